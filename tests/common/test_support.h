@@ -1,0 +1,51 @@
+// Helpers for tests that start real processes and write files: subprocesses with a timeout,
+// temporary directories, and where CTest says the binaries and tools are.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+namespace mortar::testing {
+
+struct CommandResult {
+  int exit_code = -1;    // the process's exit status, or 128+signal, or -1 if it could not start
+  bool timed_out = false;
+  std::string output;    // stdout and stderr together
+};
+
+// Runs argv[0] with arguments, capturing stdout+stderr; kills the process group after
+// `timeout_s` seconds.
+CommandResult RunCommand(const std::vector<std::string>& argv, double timeout_s = 120);
+
+// argv prefix "mpiexec -n NP <flags>" from the test environment.
+std::vector<std::string> MpiExec(int np);
+
+// Rank count an MPI driver test was registered for (MORTAR_TEST_NP), 1 if unset.
+int TestNp();
+
+std::string BinDir();      // build/bin
+std::string SharedDir();   // ../shared
+std::string SourceDir();   // repository root
+std::string Python();      // /usr/bin/python3
+
+// A fresh directory under $TMPDIR, removed (recursively) when the object dies.
+class TempDir {
+ public:
+  TempDir();
+  ~TempDir();
+  TempDir(const TempDir&) = delete;
+  TempDir& operator=(const TempDir&) = delete;
+  const std::string& path() const { return path_; }
+  std::string File(const std::string& name) const { return path_ + "/" + name; }
+
+ private:
+  std::string path_;
+};
+
+std::string ReadFileBytes(const std::string& path);
+void WriteFileBytes(const std::string& path, const std::string& bytes);
+// Names of the entries of a directory, sorted.
+std::vector<std::string> ListDir(const std::string& path);
+
+}  // namespace mortar::testing

@@ -1,0 +1,124 @@
+#include "partition/chunk_directory.h"
+
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <cstring>
+#include <filesystem>
+#include <random>
+
+#include "absl/strings/str_cat.h"
+#include "partition/file_io.h"
+#include "partition/mpi_util.h"
+#include "partition/status_macros.h"
+
+namespace mortar::partition {
+namespace fs = std::filesystem;
+namespace {
+
+absl::StatusOr<std::string> MakeTempDirBeside(const std::string& out_dir, bool force) {
+  std::error_code ec;
+  const fs::path out = fs::path(out_dir).lexically_normal();
+  if (out.filename().empty()) {
+    return absl::InvalidArgumentError(absl::StrCat(out_dir, ": not a usable output path"));
+  }
+  if (fs::exists(out, ec) && !force) {
+    return absl::AlreadyExistsError(
+        absl::StrCat(out_dir, ": output exists (pass --force to replace it)"));
+  }
+  if (fs::exists(out, ec) && !fs::is_directory(out, ec)) {
+    return absl::AlreadyExistsError(absl::StrCat(out_dir, ": exists and is not a directory"));
+  }
+  const fs::path parent = out.has_parent_path() ? out.parent_path() : fs::path(".");
+  std::random_device rd;
+  const std::string temp =
+      (parent / absl::StrCat(".", out.filename().string(), ".tmp-", getpid(), "-", rd() % 1000000))
+          .string();
+  if (::mkdir(temp.c_str(), 0755) != 0) {
+    return absl::PermissionDeniedError(absl::StrCat(
+        out_dir, ": cannot create output beside it in ", parent.string(), ": ",
+        std::strerror(errno)));
+  }
+  return temp;
+}
+
+absl::Status BroadcastString(MPI_Comm comm, std::string& s) {
+  int len = static_cast<int>(s.size());
+  MORTAR_RETURN_IF_ERROR(MpiStatus(MPI_Bcast(&len, 1, MPI_INT, 0, comm), "MPI_Bcast"));
+  s.resize(static_cast<size_t>(len));
+  return MpiStatus(MPI_Bcast(s.data(), len, MPI_CHAR, 0, comm), "MPI_Bcast");
+}
+
+}  // namespace
+
+absl::StatusOr<ChunkDirectoryWriter> ChunkDirectoryWriter::Begin(MPI_Comm comm,
+                                                                 const std::string& out_dir,
+                                                                 bool force) {
+  absl::StatusOr<std::string> temp = std::string();
+  if (CommRank(comm) == 0) temp = MakeTempDirBeside(out_dir, force);
+  MORTAR_RETURN_IF_ERROR(AgreeOnStatus(comm, temp.status()));
+  MORTAR_RETURN_IF_ERROR(BroadcastString(comm, *temp));
+  return ChunkDirectoryWriter(comm, out_dir, *temp, force);
+}
+
+ChunkDirectoryWriter::ChunkDirectoryWriter(ChunkDirectoryWriter&& other) noexcept
+    : comm_(other.comm_),
+      out_dir_(std::move(other.out_dir_)),
+      temp_dir_(std::move(other.temp_dir_)),
+      force_(other.force_),
+      committed_(other.committed_) {
+  other.committed_ = true;  // the moved-from object owns nothing to clean up
+}
+
+ChunkDirectoryWriter::~ChunkDirectoryWriter() {
+  if (committed_ || temp_dir_.empty() || CommRank(comm_) != 0) return;
+  std::error_code ec;
+  fs::remove_all(temp_dir_, ec);
+}
+
+absl::Status ChunkDirectoryWriter::WriteChunks(const std::vector<SceneChunk>& chunks) {
+  absl::Status local;
+  for (const SceneChunk& c : chunks) {
+    local = WriteChunkFile(temp_dir_ + "/" + ChunkFileName(c.header, c.header_bits), c);
+    if (!local.ok()) break;
+  }
+  return AgreeOnStatus(comm_, local);
+}
+
+absl::Status ChunkDirectoryWriter::Commit(const Manifest& manifest) {
+  absl::Status local;
+  if (CommRank(comm_) == 0) {
+    local = [&]() -> absl::Status {
+      const std::string json = ManifestJson(manifest);
+      MORTAR_RETURN_IF_ERROR(
+          WriteNewFile(temp_dir_ + "/manifest.json", {{json.data(), json.size()}}));
+      std::error_code ec;
+      std::string old;
+      if (fs::exists(out_dir_, ec)) {
+        if (!force_) {
+          return absl::AlreadyExistsError(
+              absl::StrCat(out_dir_, ": appeared while the partition ran; not replaced"));
+        }
+        old = temp_dir_ + ".old";
+        if (::rename(out_dir_.c_str(), old.c_str()) != 0) {
+          return absl::InternalError(absl::StrCat(out_dir_, ": cannot move the old output aside: ",
+                                                  std::strerror(errno)));
+        }
+      }
+      if (::rename(temp_dir_.c_str(), out_dir_.c_str()) != 0) {
+        const int err = errno;
+        if (!old.empty()) ::rename(old.c_str(), out_dir_.c_str());
+        return absl::InternalError(
+            absl::StrCat(out_dir_, ": cannot rename output into place: ", std::strerror(err)));
+      }
+      if (!old.empty()) fs::remove_all(old, ec);
+      return absl::OkStatus();
+    }();
+  }
+  absl::Status agreed = AgreeOnStatus(comm_, local);
+  committed_ = agreed.ok();
+  return agreed;
+}
+
+}  // namespace mortar::partition

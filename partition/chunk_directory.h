@@ -1,0 +1,46 @@
+// Writing a chunk directory all-or-nothing: every rank writes its chunk files into a temporary
+// directory beside the target, and rank 0 renames it into place only when all ranks succeeded.
+#pragma once
+
+#include <mpi.h>
+
+#include <string>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "partition/manifest.h"
+#include "partition/scene_chunk.h"
+
+namespace mortar::partition {
+
+class ChunkDirectoryWriter {
+ public:
+  // Collective. Fails on every rank if `out_dir` exists (and !force) or its parent can't be
+  // written; on success all ranks share one new temporary directory.
+  static absl::StatusOr<ChunkDirectoryWriter> Begin(MPI_Comm comm, const std::string& out_dir,
+                                                    bool force);
+  ChunkDirectoryWriter(ChunkDirectoryWriter&& other) noexcept;
+  ChunkDirectoryWriter(const ChunkDirectoryWriter&) = delete;
+  ChunkDirectoryWriter& operator=(const ChunkDirectoryWriter&) = delete;
+  // Rank 0 removes the temporary directory unless Commit() succeeded. Not collective: callers
+  // reach it after a failure every rank agreed on, so no rank is still writing.
+  ~ChunkDirectoryWriter();
+
+  // Collective: each rank writes its own chunks; returns the agreed status.
+  absl::Status WriteChunks(const std::vector<SceneChunk>& chunks);
+  // Collective: rank 0 writes manifest.json and renames the directory into place (replacing the
+  // old one when forced).
+  absl::Status Commit(const Manifest& manifest);
+
+  const std::string& temp_dir() const { return temp_dir_; }
+
+ private:
+  ChunkDirectoryWriter(MPI_Comm comm, std::string out, std::string temp, bool force)
+      : comm_(comm), out_dir_(std::move(out)), temp_dir_(std::move(temp)), force_(force) {}
+  MPI_Comm comm_;
+  std::string out_dir_, temp_dir_;
+  bool force_ = false;
+  bool committed_ = false;
+};
+
+}  // namespace mortar::partition

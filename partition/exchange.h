@@ -1,0 +1,44 @@
+// All-to-all exchange of fixed-size records with no 32-bit limit (DESIGN.md step 4).
+//
+// Open MPI 4.1 has no MPI_Alltoallv_c, and the report's MPI_Alltoallv overflowed past 2^31
+// elements. Here totals are u64; the data moves in rounds of point-to-point messages in which each
+// rank sends and receives at most `max_round_bytes`, counted in a contiguous record datatype, so no
+// count or displacement passed to MPI ever exceeds INT_MAX.
+#pragma once
+
+#include <mpi.h>
+
+#include <cstdint>
+#include <memory>
+#include <vector>
+
+#include "absl/status/statusor.h"
+
+namespace mortar::partition {
+
+struct ExchangeStats {
+  uint64_t rounds = 0;
+  uint64_t bytes_sent = 0;      // to other ranks
+  uint64_t bytes_received = 0;  // from other ranks
+};
+
+// Records per destination rank, laid out in rank order in `send`.
+struct ExchangeResult {
+  std::unique_ptr<uint8_t[]> data;  // received records, grouped by source rank in rank order
+  uint64_t records = 0;
+  std::vector<uint64_t> recv_counts;  // records from each source rank
+  ExchangeStats stats;
+};
+
+// Collective. `send` holds sum(send_counts) records of `record_bytes` each, destination 0's first.
+// `progress` (may be null) is called on every rank after each round with (round, rounds).
+absl::StatusOr<ExchangeResult> ExchangeRecords(
+    MPI_Comm comm, const uint8_t* send, const std::vector<uint64_t>& send_counts,
+    uint64_t record_bytes, uint64_t max_round_bytes,
+    void (*progress)(uint64_t round, uint64_t rounds) = nullptr);
+
+// Records one pair (source -> destination) may carry in one round: max_round_bytes is split over
+// the P destinations, and at least one record always moves so a tiny limit still makes progress.
+uint64_t RecordsPerPairPerRound(uint64_t max_round_bytes, uint64_t record_bytes, int ranks);
+
+}  // namespace mortar::partition

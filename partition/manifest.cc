@@ -1,0 +1,121 @@
+#include "partition/manifest.h"
+
+#include <openssl/evp.h>
+
+#include <algorithm>
+
+#include "absl/strings/str_cat.h"
+#include "nlohmann/json.hpp"
+#include "partition/mesh_reader.h"
+#include "partition/scene_chunk.h"
+#include "partition/status_macros.h"
+
+namespace mortar::partition {
+namespace {
+
+using nlohmann::json;
+
+std::string Sha256Hex(const uint8_t* data, size_t bytes) {
+  unsigned char digest[EVP_MAX_MD_SIZE];
+  unsigned int len = 0;
+  EVP_Digest(data, bytes, digest, &len, EVP_sha256(), nullptr);
+  static const char* kHex = "0123456789abcdef";
+  std::string out;
+  for (unsigned int i = 0; i < len; ++i) {
+    out += kHex[digest[i] >> 4];
+    out += kHex[digest[i] & 15];
+  }
+  return out;
+}
+
+}  // namespace
+
+absl::StatusOr<MeshIdentity> IdentifyMesh(const std::string& path) {
+  MORTAR_ASSIGN_OR_RETURN(MeshFile mesh, MeshFile::Open(path));
+  MeshIdentity id;
+  id.path = path;
+  id.bytes = mesh.file().size();
+  id.facet_count = mesh.header().facet_count;
+  id.vertex_count = mesh.header().vertex_count;
+  std::vector<uint8_t> head(std::min<uint64_t>(id.bytes, 1 << 20));
+  MORTAR_RETURN_IF_ERROR(mesh.file().ReadAt(0, head.data(), head.size()));
+  id.sha256_first_mib = Sha256Hex(head.data(), head.size());
+  return id;
+}
+
+std::string ManifestJson(const Manifest& m) {
+  json chunks = json::array();
+  for (const ChunkInfo& c : m.chunks) {
+    chunks.push_back({{"header", c.header},
+                      {"file", ChunkFileName(c.header, m.header_bits)},
+                      {"rank", c.rank},
+                      {"facet_count", c.facet_count},
+                      {"vertex_count", c.vertex_count},
+                      {"aabb", c.aabb}});
+  }
+  json j = {
+      {"format", "mortar-chunks"},
+      {"version", 1},
+      {"mesh",
+       {{"path", m.mesh.path},
+        {"bytes", m.mesh.bytes},
+        {"facet_count", m.mesh.facet_count},
+        {"vertex_count", m.mesh.vertex_count},
+        {"sha256_first_mib", m.mesh.sha256_first_mib}}},
+      {"bbox", m.bbox},
+      {"min_facets_per_chunk", m.min_facets_per_chunk},
+      {"header_bits", m.header_bits},
+      {"ranks", m.ranks},
+      {"max_exchange_bytes", m.max_exchange_bytes},
+      {"exchange_rounds", m.exchange_rounds},
+      {"chunks", chunks},
+      {"timings_s",
+       {{"load", m.times.load},
+        {"morton", m.times.morton},
+        {"assign", m.times.assign},
+        {"exchange", m.times.exchange},
+        {"remap", m.times.remap},
+        {"write", m.times.write},
+        {"total", m.times.total}}},
+      {"peak_rss_bytes_per_rank", m.peak_rss_bytes_per_rank},
+  };
+  return j.dump(1) + "\n";
+}
+
+absl::StatusOr<Manifest> ParseManifest(const std::string& text, const std::string& source) {
+  json j = json::parse(text, nullptr, /*allow_exceptions=*/false);
+  if (j.is_discarded() || !j.is_object()) {
+    return absl::InvalidArgumentError(absl::StrCat(source, ": not valid JSON"));
+  }
+  try {
+    if (j.at("format") != "mortar-chunks" || j.at("version") != 1) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(source, ": not a mortar-chunks version 1 manifest"));
+    }
+    Manifest m;
+    const json& mesh = j.at("mesh");
+    m.mesh.path = mesh.at("path").get<std::string>();
+    m.mesh.bytes = mesh.at("bytes").get<uint64_t>();
+    m.mesh.facet_count = mesh.at("facet_count").get<uint64_t>();
+    m.mesh.vertex_count = mesh.at("vertex_count").get<uint64_t>();
+    m.mesh.sha256_first_mib = mesh.at("sha256_first_mib").get<std::string>();
+    m.bbox = j.at("bbox").get<std::array<double, 6>>();
+    m.min_facets_per_chunk = j.at("min_facets_per_chunk").get<uint64_t>();
+    m.header_bits = j.at("header_bits").get<int>();
+    m.ranks = j.at("ranks").get<int>();
+    for (const json& c : j.at("chunks")) {
+      ChunkInfo info;
+      info.header = c.at("header").get<uint64_t>();
+      info.rank = c.at("rank").get<int32_t>();
+      info.facet_count = c.at("facet_count").get<uint64_t>();
+      info.vertex_count = c.at("vertex_count").get<uint64_t>();
+      info.aabb = c.at("aabb").get<std::array<double, 6>>();
+      m.chunks.push_back(info);
+    }
+    return m;
+  } catch (const json::exception& e) {
+    return absl::InvalidArgumentError(absl::StrCat(source, ": bad manifest: ", e.what()));
+  }
+}
+
+}  // namespace mortar::partition

@@ -1,0 +1,49 @@
+// 2D Morton codes of facet centroids (FORMATS.md §2): 42 bits per axis, 84-bit codes, and the
+// n-bit header that names a facet's Scene Chunk.
+#pragma once
+
+#include <cstdint>
+
+namespace mortar::partition {
+
+using MortonCode = unsigned __int128;
+
+inline constexpr int kMortonAxisBits = 42;
+inline constexpr int kMortonCodeBits = 2 * kMortonAxisBits;
+inline constexpr uint64_t kMortonAxisMax = (uint64_t{1} << kMortonAxisBits) - 1;
+
+// Normalises coordinate `c` into the box axis [lo, lo + extent] and quantises it to 42 bits:
+// min(floor(2^42 · (c - lo) / extent), 2^42 - 1); an axis of zero extent gives 0.
+uint64_t QuantizeAxis(double c, double lo, double extent);
+
+// Interleaves two 42-bit integers, most significant first, x before y (code bit 83 is x bit 41,
+// code bit 0 is y bit 0).
+MortonCode InterleaveBits(uint64_t xi, uint64_t yi);
+
+// The top `header_bits` bits of an 84-bit code.
+inline uint64_t MortonHeader(MortonCode code, int header_bits) {
+  return header_bits == 0 ? 0 : static_cast<uint64_t>(code >> (kMortonCodeBits - header_bits));
+}
+
+// n = ceil(log2(N / m)) clamped to [0, 84]; 0 when N <= m. Exact integer arithmetic; m >= 1.
+// N < 2^64 keeps n <= 64, so a header always fits in a u64.
+int HeaderBits(uint64_t facet_count, uint64_t min_facets_per_chunk);
+
+// The Morton frame of a global bounding box: origin and extent of the x and y axes.
+struct MortonFrame {
+  double lo_x = 0, lo_y = 0, extent_x = 0, extent_y = 0;
+
+  static MortonFrame FromBox(const double box[6]) {
+    return {box[0], box[1], box[3] - box[0], box[4] - box[1]};
+  }
+  // Header of the facet with vertices a, b, c (xyz each); centroid = (a + b + c) / 3 in f64.
+  uint64_t FacetHeader(const double* a, const double* b, const double* c, int header_bits) const {
+    const double cx = (a[0] + b[0] + c[0]) / 3.0;
+    const double cy = (a[1] + b[1] + c[1]) / 3.0;
+    return MortonHeader(
+        InterleaveBits(QuantizeAxis(cx, lo_x, extent_x), QuantizeAxis(cy, lo_y, extent_y)),
+        header_bits);
+  }
+};
+
+}  // namespace mortar::partition

@@ -1,0 +1,225 @@
+#include "partition/partitioner.h"
+
+#include <chrono>
+#include <cstring>
+#include <limits>
+
+#include "absl/strings/str_cat.h"
+#include "partition/chunk_builder.h"
+#include "partition/exchange.h"
+#include "partition/facet_record.h"
+#include "partition/mesh_reader.h"
+#include "partition/morton.h"
+#include "partition/mpi_util.h"
+#include "partition/slice_load.h"
+#include "partition/status_macros.h"
+#include "spdlog/spdlog.h"
+
+namespace mortar::partition {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+double Since(Clock::time_point t) {
+  return std::chrono::duration<double>(Clock::now() - t).count();
+}
+
+// Logs a finished phase on rank 0: facets, bytes, seconds, rate.
+void LogPhase(int rank, const char* phase, uint64_t facets, uint64_t bytes, double seconds) {
+  if (rank != 0) return;
+  spdlog::info("{:<8} {:>12} facets {:>10.1f} MiB {:>8.3f} s {:>8.2f} Mfacets/s", phase, facets,
+               double(bytes) / (1 << 20), seconds, seconds > 0 ? facets / seconds / 1e6 : 0.0);
+}
+
+void ExchangeProgress(uint64_t round, uint64_t rounds) {
+  if (round == rounds || round % 16 == 0) {
+    std::fprintf(stderr, "\rexchange: round %llu/%llu%s", (unsigned long long)round,
+                 (unsigned long long)rounds, round == rounds ? "\n" : "");
+  }
+}
+
+// Reads this rank's facets and their vertices and checks its share of the vertex array.
+absl::StatusOr<LoadedSlice> LoadPhase(const MeshFile& mesh, int rank, int ranks) {
+  uint64_t checked = 0;
+  MORTAR_RETURN_IF_ERROR(CheckVerticesFinite(
+      mesh, VertexSliceForRank(mesh.header().vertex_count, rank, ranks), &checked));
+  MORTAR_ASSIGN_OR_RETURN(LoadedSlice slice,
+                          LoadSlice(mesh, SliceForRank(mesh.header().facet_count, rank, ranks)));
+  slice.bytes_read += checked;
+  return slice;
+}
+
+// Global box of the referenced vertices (FORMATS.md §2).
+absl::Status GlobalBox(MPI_Comm comm, const LoadedSlice& slice, std::array<double, 6>& box) {
+  constexpr double kInf = std::numeric_limits<double>::infinity();
+  double lo[3] = {kInf, kInf, kInf}, hi[3] = {-kInf, -kInf, -kInf};
+  for (size_t i = 0; i < slice.xyz.size(); ++i) {
+    lo[i % 3] = std::min(lo[i % 3], slice.xyz[i]);
+    hi[i % 3] = std::max(hi[i % 3], slice.xyz[i]);
+  }
+  MORTAR_RETURN_IF_ERROR(AllreduceMin(comm, lo, 3));
+  MORTAR_RETURN_IF_ERROR(AllreduceMax(comm, hi, 3));
+  if (lo[0] > hi[0]) {  // no facets anywhere
+    box = {};
+    return absl::OkStatus();
+  }
+  box = {lo[0], lo[1], lo[2], hi[0], hi[1], hi[2]};
+  return absl::OkStatus();
+}
+
+// Packs this rank's facets into records grouped by destination rank, in global id order within
+// each destination (a stable counting sort), then frees the slice.
+std::vector<FacetRecord> PackRecords(LoadedSlice& slice, const std::vector<uint64_t>& headers,
+                                     const HeaderRanges& ranges, int ranks,
+                                     std::vector<uint64_t>& send_counts) {
+  const uint64_t n = slice.facets.size();
+  std::vector<int32_t> dest(n);
+  send_counts.assign(ranks, 0);
+  for (uint64_t f = 0; f < n; ++f) {
+    dest[f] = ranges.OwnerOf(headers[f]);
+    ++send_counts[dest[f]];
+  }
+  std::vector<uint64_t> at(ranks, 0);
+  for (int r = 1; r < ranks; ++r) at[r] = at[r - 1] + send_counts[r - 1];
+  std::vector<FacetRecord> records(n);
+  const auto& ids = slice.remap.unique_ids;
+  const auto& local = slice.remap.local;
+  for (uint64_t f = 0; f < n; ++f) {
+    FacetRecord& r = records[at[dest[f]]++];
+    r.header = headers[f];
+    r.global_id = slice.facets.begin + f;
+    for (int k = 0; k < 3; ++k) {
+      const uint32_t v = local[3 * f + k];
+      r.vertex[k] = ids[v];
+      std::memcpy(&r.xyz[3 * k], &slice.xyz[3 * uint64_t{v}], 3 * sizeof(double));
+    }
+  }
+  slice = LoadedSlice{};
+  return records;
+}
+
+// Every rank's chunk summaries, in header order, on every rank.
+absl::StatusOr<std::vector<ChunkInfo>> GatherChunkInfo(MPI_Comm comm,
+                                                       const std::vector<SceneChunk>& chunks) {
+  const int ranks = CommSize(comm), rank = CommRank(comm);
+  std::vector<ChunkInfo> mine;
+  for (const SceneChunk& c : chunks) {
+    mine.push_back({c.header, rank, 0, c.facet_count(), c.vertex_count(), c.aabb});
+  }
+  static_assert(sizeof(ChunkInfo) == 80);
+  int bytes = static_cast<int>(mine.size() * sizeof(ChunkInfo));
+  std::vector<int> counts(ranks), displs(ranks, 0);
+  MORTAR_RETURN_IF_ERROR(MpiStatus(
+      MPI_Allgather(&bytes, 1, MPI_INT, counts.data(), 1, MPI_INT, comm), "MPI_Allgather"));
+  uint64_t total = 0;
+  for (int r = 0; r < ranks; ++r) {
+    displs[r] = static_cast<int>(total);
+    total += static_cast<uint64_t>(counts[r]);
+  }
+  // 2^24 chunks of 80 bytes stay far below INT_MAX bytes.
+  std::vector<ChunkInfo> all(total / sizeof(ChunkInfo));
+  MORTAR_RETURN_IF_ERROR(MpiStatus(MPI_Allgatherv(mine.data(), bytes, MPI_BYTE, all.data(),
+                                                  counts.data(), displs.data(), MPI_BYTE, comm),
+                                   "MPI_Allgatherv (chunk summaries)"));
+  return all;  // ranks own increasing header runs, so rank order is header order
+}
+
+}  // namespace
+
+absl::StatusOr<PartitionResult> PartitionMesh(MPI_Comm comm, const PartitionOptions& options) {
+  const int rank = CommRank(comm), ranks = CommSize(comm);
+  const auto t_start = Clock::now();
+  PartitionResult result;
+  if (options.min_facets_per_chunk == 0) {
+    return absl::InvalidArgumentError("--min-facets-per-chunk must be at least 1");
+  }
+  auto max_of = [&](double t) -> absl::StatusOr<double> {
+    MORTAR_RETURN_IF_ERROR(AllreduceMax(comm, &t, 1));
+    return t;
+  };
+
+  // 1. Load.
+  auto t = Clock::now();
+  absl::StatusOr<MeshFile> mesh = MeshFile::Open(options.mesh_path);
+  MORTAR_RETURN_IF_ERROR(AgreeOnStatus(comm, mesh.status()));
+  const MeshHeader header = mesh->header();
+  result.facet_count = header.facet_count;
+  result.vertex_count = header.vertex_count;
+  absl::StatusOr<LoadedSlice> slice = LoadPhase(*mesh, rank, ranks);
+  MORTAR_RETURN_IF_ERROR(AgreeOnStatus(comm, slice.status()));
+  result.bytes_read = slice->bytes_read;
+  MORTAR_ASSIGN_OR_RETURN(result.times.load, max_of(Since(t)));
+  LogPhase(rank, "load", header.facet_count, header.FileBytes(), result.times.load);
+
+  // 2. Morton headers of the facet centroids in the global box.
+  t = Clock::now();
+  MORTAR_RETURN_IF_ERROR(AgreeOnStatus(comm, GlobalBox(comm, *slice, result.bbox)));
+  result.header_bits = HeaderBits(header.facet_count, options.min_facets_per_chunk);
+  if (result.header_bits > kMaxHeaderBits) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        header.facet_count, " facets with --min-facets-per-chunk ", options.min_facets_per_chunk,
+        " need ", result.header_bits, "-bit headers; at most ", kMaxHeaderBits,
+        " are supported (use --min-facets-per-chunk >= ",
+        (header.facet_count >> kMaxHeaderBits) + 1, ")"));
+  }
+  const MortonFrame frame = MortonFrame::FromBox(result.bbox.data());
+  std::vector<uint64_t> headers(slice->facets.size());
+  {
+    const auto& local = slice->remap.local;
+    const double* xyz = slice->xyz.data();
+    for (uint64_t f = 0; f < headers.size(); ++f) {
+      headers[f] = frame.FacetHeader(xyz + 3 * uint64_t{local[3 * f]},
+                                     xyz + 3 * uint64_t{local[3 * f + 1]},
+                                     xyz + 3 * uint64_t{local[3 * f + 2]}, result.header_bits);
+    }
+  }
+  MORTAR_ASSIGN_OR_RETURN(result.times.morton, max_of(Since(t)));
+  LogPhase(rank, "morton", header.facet_count, 0, result.times.morton);
+
+  // 3. Assign: global histogram of headers, cut at equal weight.
+  t = Clock::now();
+  std::vector<uint64_t> histogram(uint64_t{1} << result.header_bits, 0);
+  for (uint64_t h : headers) ++histogram[h];
+  MORTAR_RETURN_IF_ERROR(AgreeOnStatus(comm, AllreduceSum(comm, histogram)));
+  result.ranges = CutByWeight(histogram, ranks);
+  MORTAR_ASSIGN_OR_RETURN(result.times.assign, max_of(Since(t)));
+  LogPhase(rank, "assign", header.facet_count, histogram.size() * 8, result.times.assign);
+
+  // 4. Exchange.
+  t = Clock::now();
+  std::vector<uint64_t> send_counts;
+  std::vector<FacetRecord> send = PackRecords(*slice, headers, result.ranges, ranks, send_counts);
+  headers = {};
+  absl::StatusOr<ExchangeResult> received = ExchangeRecords(
+      comm, reinterpret_cast<const uint8_t*>(send.data()), send_counts, sizeof(FacetRecord),
+      options.max_exchange_bytes, options.progress && rank == 0 ? ExchangeProgress : nullptr);
+  send = {};
+  MORTAR_RETURN_IF_ERROR(AgreeOnStatus(comm, received.status()));
+  result.exchange_rounds = received->stats.rounds;
+  uint64_t moved = received->stats.bytes_sent;
+  {
+    std::vector<uint64_t> total_moved = {moved};
+    MORTAR_RETURN_IF_ERROR(AllreduceSum(comm, total_moved));
+    moved = total_moved[0];
+  }
+  MORTAR_ASSIGN_OR_RETURN(result.times.exchange, max_of(Since(t)));
+  LogPhase(rank, "exchange", header.facet_count, moved, result.times.exchange);
+  if (rank == 0) spdlog::info("exchange: {} rounds", result.exchange_rounds);
+
+  // 5. Chunks: group by header, remap to local vertices.
+  t = Clock::now();
+  const uint64_t first = result.ranges.first[rank], end = result.ranges.first[rank + 1];
+  absl::StatusOr<std::vector<SceneChunk>> chunks = BuildChunks(
+      reinterpret_cast<const FacetRecord*>(received->data.get()), received->records, histogram,
+      first, end, result.header_bits, header.vertex_count);
+  received = ExchangeResult{};
+  MORTAR_RETURN_IF_ERROR(AgreeOnStatus(comm, chunks.status()));
+  result.chunks = std::move(*chunks);
+  MORTAR_ASSIGN_OR_RETURN(result.all_chunks, GatherChunkInfo(comm, result.chunks));
+  MORTAR_ASSIGN_OR_RETURN(result.times.remap, max_of(Since(t)));
+  LogPhase(rank, "remap", header.facet_count, 0, result.times.remap);
+  MORTAR_ASSIGN_OR_RETURN(result.times.total, max_of(Since(t_start)));
+  return result;
+}
+
+}  // namespace mortar::partition

@@ -1,0 +1,55 @@
+// The partition pipeline of DESIGN.md steps 1–5, collective over an MPI communicator. It leaves
+// each rank with its Scene Chunks in memory; chunk_directory.h writes them out.
+#pragma once
+
+#include <mpi.h>
+
+#include <array>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "partition/assign.h"
+#include "partition/scene_chunk.h"
+
+namespace mortar::partition {
+
+struct PartitionOptions {
+  std::string mesh_path;
+  uint64_t min_facets_per_chunk = 100000;
+  uint64_t max_exchange_bytes = uint64_t{512} << 20;
+  bool progress = false;  // rank 0 redraws a progress line on stderr during long phases
+};
+
+// Everything every rank knows about a chunk, its own or not (what the router will need).
+struct ChunkInfo {
+  uint64_t header = 0;
+  int32_t rank = 0;
+  int32_t reserved = 0;
+  uint64_t facet_count = 0;
+  uint64_t vertex_count = 0;
+  std::array<double, 6> aabb{};
+};
+
+struct PhaseTimes {  // seconds, the slowest rank's
+  double load = 0, morton = 0, assign = 0, exchange = 0, remap = 0, write = 0, total = 0;
+};
+
+struct PartitionResult {
+  uint64_t facet_count = 0, vertex_count = 0;
+  int header_bits = 0;
+  std::array<double, 6> bbox{};     // of all referenced vertices; zeros for an empty mesh
+  HeaderRanges ranges;              // headers owned by each rank
+  std::vector<SceneChunk> chunks;   // this rank's, in header order
+  std::vector<ChunkInfo> all_chunks;  // every rank's, in header order (same on all ranks)
+  PhaseTimes times;
+  uint64_t exchange_rounds = 0;
+  uint64_t bytes_read = 0;          // by this rank
+};
+
+// Collective. Every rank returns the same status; on failure the message names the rank that
+// failed and the cause (file offset, facet, vertex).
+absl::StatusOr<PartitionResult> PartitionMesh(MPI_Comm comm, const PartitionOptions& options);
+
+}  // namespace mortar::partition

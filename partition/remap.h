@@ -1,0 +1,31 @@
+// Deduplicating vertex references and remapping them to local indices (report §2.4.1, §3.1).
+//
+// The report sorts the unique ids and binary-searches each reference. We get both results from one
+// stable LSD radix sort of (id, slot) packed into a u64: O(n) and streaming, where n binary
+// searches over a multi-megabyte table would each miss the cache.
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+#include "absl/status/statusor.h"
+
+namespace mortar::partition {
+
+struct Remap {
+  std::vector<uint64_t> unique_ids;  // sorted ascending, no duplicates
+  std::vector<uint32_t> local;       // local[i]: index of refs[i] in unique_ids
+};
+
+// Sorts `keys` ascending by bits [lo_bit, hi_bit) only, stably; `scratch` is resized and reused.
+void RadixSortBits(std::vector<uint64_t>& keys, int lo_bit, int hi_bit,
+                   std::vector<uint64_t>& scratch);
+
+// Number of bits needed to represent v (0 for v == 0).
+int BitWidth(uint64_t v);
+
+// Remaps `count` references (each < id_limit) to indices into their sorted unique ids. Fails only if
+// more than 2^32 distinct ids are referenced (local indices are u32, as in chunk files).
+absl::StatusOr<Remap> DedupAndRemap(const uint64_t* refs, uint64_t count, uint64_t id_limit);
+
+}  // namespace mortar::partition

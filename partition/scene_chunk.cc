@@ -1,0 +1,116 @@
+#include "partition/scene_chunk.h"
+
+#include <cstring>
+#include <limits>
+
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "partition/file_io.h"
+#include "partition/status_macros.h"
+
+namespace mortar::partition {
+namespace {
+
+constexpr char kChunkMagic[8] = {'M', 'O', 'R', 'T', 'C', 'H', 'N', 'K'};
+
+std::array<uint8_t, kChunkHeaderBytes> EncodeChunkHeader(const SceneChunk& c) {
+  std::array<uint8_t, kChunkHeaderBytes> b{};
+  const uint32_t bits = static_cast<uint32_t>(c.header_bits);
+  const uint64_t nv = c.vertex_count(), nf = c.facet_count();
+  std::memcpy(b.data(), kChunkMagic, 8);
+  std::memcpy(b.data() + 8, &kChunkVersion, 4);
+  std::memcpy(b.data() + 12, &bits, 4);
+  std::memcpy(b.data() + 16, &c.header, 8);
+  std::memcpy(b.data() + 24, &nv, 8);
+  std::memcpy(b.data() + 32, &nf, 8);
+  std::memcpy(b.data() + 40, c.aabb.data(), 48);
+  return b;
+}
+
+}  // namespace
+
+uint64_t SceneChunk::FileBytes() const {
+  return kChunkHeaderBytes + 24 * vertex_count() + 20 * facet_count();
+}
+
+std::string ChunkFileName(uint64_t header, int header_bits) {
+  const int digits = std::max(1, (header_bits + 3) / 4);
+  return absl::StrFormat("chunk-%0*x.mchunk", digits, header);
+}
+
+void ComputeAabb(SceneChunk& chunk) {
+  constexpr double kInf = std::numeric_limits<double>::infinity();
+  chunk.aabb = {kInf, kInf, kInf, -kInf, -kInf, -kInf};
+  for (size_t i = 0; i < chunk.xyz.size(); ++i) {
+    const size_t axis = i % 3;
+    chunk.aabb[axis] = std::min(chunk.aabb[axis], chunk.xyz[i]);
+    chunk.aabb[axis + 3] = std::max(chunk.aabb[axis + 3], chunk.xyz[i]);
+  }
+}
+
+absl::Status WriteChunkFile(const std::string& path, const SceneChunk& chunk) {
+  const auto header = EncodeChunkHeader(chunk);
+  return WriteNewFile(path, {{header.data(), header.size()},
+                             {chunk.xyz.data(), chunk.xyz.size() * sizeof(double)},
+                             {chunk.facets.data(), chunk.facets.size() * sizeof(uint32_t)},
+                             {chunk.global_ids.data(), chunk.global_ids.size() * sizeof(uint64_t)}});
+}
+
+absl::StatusOr<SceneChunk> ReadChunkFile(const std::string& path) {
+  MORTAR_ASSIGN_OR_RETURN(ReadOnlyFile file, ReadOnlyFile::Open(path));
+  std::array<uint8_t, kChunkHeaderBytes> b{};
+  if (file.size() < kChunkHeaderBytes) {
+    return absl::InvalidArgumentError(absl::StrCat(path, ": shorter than the 128-byte header"));
+  }
+  MORTAR_RETURN_IF_ERROR(file.ReadAt(0, b.data(), b.size()));
+  if (std::memcmp(b.data(), kChunkMagic, 8) != 0) {
+    return absl::InvalidArgumentError(absl::StrCat(path, ": offset 0: wrong magic, not MORTCHNK"));
+  }
+  uint32_t version, bits;
+  uint64_t nv, nf;
+  SceneChunk c;
+  std::memcpy(&version, b.data() + 8, 4);
+  std::memcpy(&bits, b.data() + 12, 4);
+  std::memcpy(&c.header, b.data() + 16, 8);
+  std::memcpy(&nv, b.data() + 24, 8);
+  std::memcpy(&nf, b.data() + 32, 8);
+  std::memcpy(c.aabb.data(), b.data() + 40, 48);
+  if (version != kChunkVersion || bits > 64) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(path, ": offset 8: version ", version, ", header_bits ", bits));
+  }
+  c.header_bits = static_cast<int>(bits);
+  // Sizes are checked before allocating, so a corrupt count cannot ask for petabytes.
+  const unsigned __int128 want = static_cast<unsigned __int128>(nv) * 24 +
+                                 static_cast<unsigned __int128>(nf) * 20 + kChunkHeaderBytes;
+  if (want != file.size()) {
+    return absl::InvalidArgumentError(absl::StrCat(path, ": file is ", file.size(),
+                                                   " bytes, header implies ",
+                                                   static_cast<uint64_t>(want)));
+  }
+  c.xyz.resize(3 * nv);
+  c.facets.resize(3 * nf);
+  c.global_ids.resize(nf);
+  uint64_t at = kChunkHeaderBytes;
+  MORTAR_RETURN_IF_ERROR(file.ReadAt(at, c.xyz.data(), 24 * nv));
+  at += 24 * nv;
+  MORTAR_RETURN_IF_ERROR(file.ReadAt(at, c.facets.data(), 12 * nf));
+  const uint64_t facets_at = at;
+  at += 12 * nf;
+  MORTAR_RETURN_IF_ERROR(file.ReadAt(at, c.global_ids.data(), 8 * nf));
+  for (size_t i = 0; i < c.facets.size(); ++i) {
+    if (c.facets[i] >= nv) {
+      return absl::InvalidArgumentError(absl::StrCat(path, ": offset ", facets_at + 4 * i,
+                                                     ": local index ", c.facets[i], " >= ", nv));
+    }
+  }
+  for (size_t i = 1; i < c.global_ids.size(); ++i) {
+    if (c.global_ids[i] <= c.global_ids[i - 1]) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(path, ": offset ", at + 8 * i, ": global facet ids not ascending"));
+    }
+  }
+  return c;
+}
+
+}  // namespace mortar::partition

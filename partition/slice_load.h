@@ -1,0 +1,51 @@
+// Step 1 of the pipeline (report §2.4): each rank reads its slice of facets straight from the
+// mesh file, then only the vertices those facets use.
+#pragma once
+
+#include <mpi.h>
+
+#include <cstdint>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "partition/mesh_reader.h"
+#include "partition/remap.h"
+
+namespace mortar::partition {
+
+// Facets [begin, end) of rank `rank` of `ranks`: rank r starts at r·floor(N/P) and the last rank
+// runs to N (report eqs. 2.3–2.4).
+struct FacetSlice {
+  uint64_t begin = 0, end = 0;
+  uint64_t size() const { return end - begin; }
+};
+FacetSlice SliceForRank(uint64_t facet_count, int rank, int ranks);
+
+// Vertex ids [begin, end) whose coordinates rank `rank` checks for finiteness: the same split
+// applied to the vertex array.
+FacetSlice VertexSliceForRank(uint64_t vertex_count, int rank, int ranks);
+
+// One rank's slice after loading: its facets' vertex ids remapped to the sorted unique vertices it
+// fetched.
+struct LoadedSlice {
+  FacetSlice facets;
+  Remap remap;              // remap.local has 3 entries per facet; unique_ids sorted
+  std::vector<double> xyz;  // 3 per unique vertex, f64 exactly as in the file
+  uint64_t bytes_read = 0;
+};
+
+// Reads this rank's facets, checks every id < vertex_count (the error names the facet and its
+// file offset) and fetches the referenced vertices with neighbouring ids coalesced into one read.
+// Finiteness is CheckVerticesFinite's job, over every vertex of the file. Not collective.
+absl::StatusOr<LoadedSlice> LoadSlice(const MeshFile& mesh, FacetSlice slice);
+
+// Checks vertices [slice.begin, slice.end) are finite, streaming in bounded memory; the error
+// names the vertex, the axis and the file offset. Not collective.
+absl::Status CheckVerticesFinite(const MeshFile& mesh, FacetSlice vertices, uint64_t* bytes_read);
+
+// Reads the vertices `ids` (sorted, unique) into out[3*i..]: runs of ids closer than a few KiB
+// apart are fetched in one read and the gaps discarded.
+absl::Status FetchVertices(const MeshFile& mesh, const std::vector<uint64_t>& ids, double* out,
+                           uint64_t* bytes_read);
+
+}  // namespace mortar::partition

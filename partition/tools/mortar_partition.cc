@@ -1,0 +1,161 @@
+// mortar-partition: partitions a .mesh file across MPI ranks into a Scene Chunk directory.
+//
+//   mpirun -np P mortar-partition --mesh F.mesh --out DIR [--min-facets-per-chunk M]
+//          [--max-exchange-bytes 512MiB] [--force] [--config mortar.toml]
+
+#include <unistd.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <string>
+
+#include "CLI/CLI.hpp"
+#include "partition/chunk_directory.h"
+#include "partition/manifest.h"
+#include "partition/mpi_util.h"
+#include "partition/partitioner.h"
+#include "partition/status_macros.h"
+#include "spdlog/spdlog.h"
+
+namespace mortar::partition {
+namespace {
+
+struct ToolOptions {
+  PartitionOptions partition;
+  std::string out_dir;
+  bool force = false;
+  bool quiet = false;
+};
+
+absl::Status Run(MPI_Comm comm, const ToolOptions& options) {
+  const int rank = CommRank(comm), ranks = CommSize(comm);
+  const auto t0 = std::chrono::steady_clock::now();
+  // The output is claimed first, so a bad --out fails before any heavy work.
+  MORTAR_ASSIGN_OR_RETURN(ChunkDirectoryWriter writer,
+                          ChunkDirectoryWriter::Begin(comm, options.out_dir, options.force));
+  MORTAR_ASSIGN_OR_RETURN(PartitionResult result, PartitionMesh(comm, options.partition));
+
+  const auto t_write = std::chrono::steady_clock::now();
+  MORTAR_RETURN_IF_ERROR(writer.WriteChunks(result.chunks));
+  uint64_t chunk_bytes = 0;
+  for (const SceneChunk& c : result.chunks) chunk_bytes += c.FileBytes();
+  double write_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_write).count();
+  MORTAR_RETURN_IF_ERROR(AllreduceMax(comm, &write_s, 1));
+
+  Manifest manifest;
+  absl::StatusOr<MeshIdentity> identity = MeshIdentity{};
+  if (rank == 0) identity = IdentifyMesh(options.partition.mesh_path);
+  MORTAR_RETURN_IF_ERROR(AgreeOnStatus(comm, identity.status()));
+  manifest.mesh = *identity;
+  manifest.bbox = result.bbox;
+  manifest.min_facets_per_chunk = options.partition.min_facets_per_chunk;
+  manifest.header_bits = result.header_bits;
+  manifest.ranks = ranks;
+  manifest.chunks = result.all_chunks;
+  manifest.times = result.times;
+  manifest.times.write = write_s;
+  manifest.times.total =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  MORTAR_RETURN_IF_ERROR(AllreduceMax(comm, &manifest.times.total, 1));
+  manifest.max_exchange_bytes = options.partition.max_exchange_bytes;
+  manifest.exchange_rounds = result.exchange_rounds;
+  uint64_t rss = PeakRssBytes();
+  manifest.peak_rss_bytes_per_rank.resize(ranks);
+  MORTAR_RETURN_IF_ERROR(MpiStatus(MPI_Allgather(&rss, 1, MPI_UINT64_T,
+                                                 manifest.peak_rss_bytes_per_rank.data(), 1,
+                                                 MPI_UINT64_T, comm),
+                                   "MPI_Allgather (peak RSS)"));
+  std::vector<uint64_t> bytes_written = {chunk_bytes};
+  MORTAR_RETURN_IF_ERROR(AllreduceSum(comm, bytes_written));
+  MORTAR_RETURN_IF_ERROR(writer.Commit(manifest));
+
+  if (rank == 0 && !options.quiet) {
+    std::vector<uint64_t> load(ranks, 0);
+    for (const ChunkInfo& c : result.all_chunks) load[c.rank] += c.facet_count;
+    const double mean = result.facet_count / double(ranks);
+    const uint64_t worst = *std::max_element(load.begin(), load.end());
+    spdlog::info("write    {:>12} files  {:>10.1f} MiB {:>8.3f} s", result.all_chunks.size(),
+                 double(bytes_written[0]) / (1 << 20), write_s);
+    std::printf(
+        "partitioned %s: %llu facets, %llu vertices -> %zu chunks (header_bits %d) on %d ranks\n"
+        "  per-rank facets: max %llu, mean %.0f, imbalance %.3f\n"
+        "  seconds: load %.3f morton %.3f assign %.3f exchange %.3f (%llu rounds) remap %.3f "
+        "write %.3f total %.3f\n"
+        "  rate excluding write: %.2f Mfacets/s; peak RSS rank 0: %.1f MiB\n"
+        "  output: %s\n",
+        options.partition.mesh_path.c_str(), (unsigned long long)result.facet_count,
+        (unsigned long long)result.vertex_count, result.all_chunks.size(), result.header_bits,
+        ranks, (unsigned long long)worst, mean, mean > 0 ? worst / mean : 1.0,
+        manifest.times.load, manifest.times.morton, manifest.times.assign,
+        manifest.times.exchange, (unsigned long long)result.exchange_rounds, manifest.times.remap,
+        manifest.times.write, manifest.times.total,
+        result.times.total > 0 ? result.facet_count / result.times.total / 1e6 : 0.0,
+        double(manifest.peak_rss_bytes_per_rank[0]) / (1 << 20), options.out_dir.c_str());
+  }
+  return absl::OkStatus();
+}
+
+}  // namespace
+}  // namespace mortar::partition
+
+int main(int argc, char** argv) {
+  using namespace mortar::partition;
+  if (absl::Status st = InitMpi(&argc, &argv, MPI_THREAD_FUNNELED); !st.ok()) {
+    std::fprintf(stderr, "mortar-partition: %s\n", std::string(st.message()).c_str());
+    return 1;
+  }
+  MPI_Comm comm = DupWorldReturningErrors();
+  const int rank = CommRank(comm);
+
+  ToolOptions options;
+  CLI::App app{"Partition a .mesh file into Scene Chunks across MPI ranks (Morton codes)"};
+  app.set_config("--config", "", "TOML or INI file with any of these options; flags override it");
+  app.add_option("--mesh", options.partition.mesh_path, "Input .mesh file")->required();
+  app.add_option("--out", options.out_dir, "Output chunk directory (must not exist)")->required();
+  app.add_option("--min-facets-per-chunk", options.partition.min_facets_per_chunk,
+                 "m: header bits n = ceil(log2(N/m))")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
+  app.add_option("--max-exchange-bytes", options.partition.max_exchange_bytes,
+                 "Bytes each rank sends per exchange round (suffixes KiB, MiB, GiB allowed)")
+      ->capture_default_str()
+      ->transform(CLI::AsSizeValue(false))
+      ->check(CLI::PositiveNumber);
+  app.add_flag("--force", options.force, "Replace the output directory if it exists");
+  app.add_flag("--quiet", options.quiet, "Only warnings and errors");
+  bool progress = isatty(2);
+  app.add_flag("--progress,!--no-progress", progress,
+               "Progress line on stderr (default: when stderr is a terminal)");
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    int code = 0;
+    if (rank == 0) code = app.exit(e);
+    else code = e.get_exit_code();
+    MPI_Finalize();
+    return code == 0 ? 0 : 2;
+  }
+  options.partition.progress = progress;
+  spdlog::set_pattern("%H:%M:%S.%e %^%l%$ %v");
+  spdlog::set_level(options.quiet ? spdlog::level::warn : spdlog::level::info);
+
+  absl::Status st;
+  try {
+    st = Run(comm, options);
+  } catch (const std::exception& e) {
+    // A failure here would leave the other ranks waiting in a collective.
+    std::fprintf(stderr, "mortar-partition: rank %d: fatal: %s\n", rank, e.what());
+    MPI_Abort(MPI_COMM_WORLD, 1);
+  }
+  if (!st.ok()) {
+    if (rank == 0) {
+      std::fprintf(stderr, "mortar-partition: error: %s\n", std::string(st.message()).c_str());
+    } else {
+      std::fprintf(stderr, "mortar-partition: rank %d: stopping after the error above\n", rank);
+    }
+  }
+  MPI_Comm_free(&comm);
+  MPI_Finalize();
+  return st.ok() ? 0 : 1;
+}

@@ -6,17 +6,22 @@
 
 #include "absl/status/statusor.h"
 #include "partition/facet_record.h"
+#include "partition/mesh_reader.h"
 #include "partition/scene_chunk.h"
 
 namespace mortar::partition {
 
-// Groups `records` (ascending global id) by header and remaps each group into a chunk: vertices
-// sorted by mesh id without duplicates, local facets in mesh vertex order, global ids ascending.
-// `histogram` gives the global count of every header in [first_header, end_header), so the
-// grouping is one stable counting pass. Chunks come back in header order.
-absl::StatusOr<std::vector<SceneChunk>> BuildChunks(const FacetRecord* records, uint64_t count,
+// Groups the records (from[r] holds counts[r] records of source rank r; together ascending in
+// global id) by header and remaps each group into a chunk: vertices
+// sorted by mesh id without duplicates and read from `mesh`, local facets in mesh vertex order,
+// global ids ascending. `histogram` gives the global count of every header in
+// [first_header, end_header), so the grouping is one stable counting pass. Chunks come back in
+// header order. `bytes_read` accumulates the vertex bytes read.
+absl::StatusOr<std::vector<SceneChunk>> BuildChunks(const MeshFile& mesh,
+                                                    const std::vector<const FacetRecord*>& from,
+                                                    const std::vector<uint64_t>& counts,
                                                     const std::vector<uint64_t>& histogram,
                                                     uint64_t first_header, uint64_t end_header,
-                                                    int header_bits, uint64_t vertex_limit);
+                                                    int header_bits, uint64_t* bytes_read);
 
 }  // namespace mortar::partition

@@ -47,9 +47,15 @@ absl::StatusOr<ExchangeResult> ExchangeRecords(MPI_Comm comm, const uint8_t* sen
                                                 result.recv_counts.data(), 1, MPI_UINT64_T, comm),
                                    "MPI_Alltoall (exchange counts)"));
   const std::vector<uint64_t> send_at = Offsets(send_counts);
-  const std::vector<uint64_t> recv_at = Offsets(result.recv_counts);
-  result.records = recv_at.back();
-  result.data = std::make_unique_for_overwrite<uint8_t[]>(result.records * record_bytes);
+  std::vector<uint64_t> remote_counts = result.recv_counts;
+  remote_counts[rank] = 0;
+  const std::vector<uint64_t> recv_at = Offsets(remote_counts);
+  result.records = recv_at.back() + result.recv_counts[rank];
+  result.data.resize(recv_at.back() * record_bytes);
+  for (int r = 0; r < ranks; ++r) {
+    result.from.push_back(r == rank ? send + send_at[r] * record_bytes
+                                    : result.data.data() + recv_at[r] * record_bytes);
+  }
 
   // Both sides of every pair derive the same per-round amounts from the same totals, so no
   // per-round counts travel.
@@ -65,11 +71,6 @@ absl::StatusOr<ExchangeResult> ExchangeRecords(MPI_Comm comm, const uint8_t* sen
       MPI_Allreduce(&my_rounds, &rounds, 1, MPI_UINT64_T, MPI_MAX, comm), "MPI_Allreduce"));
   result.stats.rounds = rounds;
 
-  // This rank's own records never touch MPI.
-  if (send_counts[rank] > 0) {
-    std::memcpy(result.data.get() + recv_at[rank] * record_bytes,
-                send + send_at[rank] * record_bytes, send_counts[rank] * record_bytes);
-  }
 
   TypeGuard record_type;
   MORTAR_RETURN_IF_ERROR(MpiStatus(
@@ -87,7 +88,7 @@ absl::StatusOr<ExchangeResult> ExchangeRecords(MPI_Comm comm, const uint8_t* sen
       const uint64_t n = std::min(quota, result.recv_counts[r] - done);
       MPI_Request req;
       MORTAR_RETURN_IF_ERROR(MpiStatus(
-          MPI_Irecv(result.data.get() + (recv_at[r] + done) * record_bytes, static_cast<int>(n),
+          MPI_Irecv(result.data.data() + (recv_at[r] + done) * record_bytes, static_cast<int>(n),
                     record_type.type, r, 0, comm, &req),
           "MPI_Irecv"));
       requests.push_back(req);

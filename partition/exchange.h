@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "absl/status/statusor.h"
+#include "partition/big_vector.h"
 
 namespace mortar::partition {
 
@@ -24,7 +25,10 @@ struct ExchangeStats {
 
 // Records per destination rank, laid out in rank order in `send`.
 struct ExchangeResult {
-  std::unique_ptr<uint8_t[]> data;  // received records, grouped by source rank in rank order
+  BigVector<uint8_t> data;  // records received from other ranks, by source rank in rank order
+  // Where each source's records are, in rank order: this rank's own point into the caller's
+  // `send` buffer (never copied), so `send` must outlive the result.
+  std::vector<const uint8_t*> from;
   uint64_t records = 0;
   std::vector<uint64_t> recv_counts;  // records from each source rank
   ExchangeStats stats;

@@ -1,5 +1,6 @@
-// The unit of the facet exchange: one facet with everything its new owner needs, so no rank has
-// to fetch vertices a second time after the redistribution.
+// The unit of the facet exchange: 40 bytes a facet. Coordinates do not travel: the new owner
+// reads its chunks' vertices from the mesh file, by sorted unique id, which for spatially compact
+// chunks coalesces into few reads and costs far less than shipping 72 bytes of f64 per facet.
 #pragma once
 
 #include <cstdint>
@@ -11,8 +12,7 @@ struct FacetRecord {
   uint64_t header;     // Morton header = the facet's chunk
   uint64_t global_id;  // position in the mesh file
   uint64_t vertex[3];  // mesh vertex ids
-  double xyz[9];       // the three vertices, f64 exactly as in the file
 };
-static_assert(sizeof(FacetRecord) == 112 && std::is_trivially_copyable_v<FacetRecord>);
+static_assert(sizeof(FacetRecord) == 40 && std::is_trivially_copyable_v<FacetRecord>);
 
 }  // namespace mortar::partition

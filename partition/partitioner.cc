@@ -68,33 +68,31 @@ absl::Status GlobalBox(MPI_Comm comm, const LoadedSlice& slice, std::array<doubl
 }
 
 // Packs this rank's facets into records grouped by destination rank, in global id order within
-// each destination (a stable counting sort), then frees the slice.
-std::vector<FacetRecord> PackRecords(LoadedSlice& slice, const std::vector<uint64_t>& headers,
-                                     const HeaderRanges& ranges, int ranks,
-                                     std::vector<uint64_t>& send_counts) {
-  const uint64_t n = slice.facets.size();
-  std::vector<int32_t> dest(n);
+// each destination (a stable counting sort). The vertex ids are read again from the file, in
+// order, which is cheaper than gathering them back through the remap table.
+absl::StatusOr<BigVector<FacetRecord>> PackRecords(const MeshFile& mesh, FacetSlice slice,
+                                                   const BigVector<uint64_t>& headers,
+                                                   const HeaderRanges& ranges, int ranks,
+                                                   std::vector<uint64_t>& send_counts) {
+  const uint64_t n = slice.size();
   send_counts.assign(ranks, 0);
-  for (uint64_t f = 0; f < n; ++f) {
-    dest[f] = ranges.OwnerOf(headers[f]);
-    ++send_counts[dest[f]];
-  }
+  for (uint64_t f = 0; f < n; ++f) ++send_counts[ranges.OwnerOf(headers[f])];
   std::vector<uint64_t> at(ranks, 0);
   for (int r = 1; r < ranks; ++r) at[r] = at[r - 1] + send_counts[r - 1];
-  std::vector<FacetRecord> records(n);
-  const auto& ids = slice.remap.unique_ids;
-  const auto& local = slice.remap.local;
-  for (uint64_t f = 0; f < n; ++f) {
-    FacetRecord& r = records[at[dest[f]]++];
-    r.header = headers[f];
-    r.global_id = slice.facets.begin + f;
-    for (int k = 0; k < 3; ++k) {
-      const uint32_t v = local[3 * f + k];
-      r.vertex[k] = ids[v];
-      std::memcpy(&r.xyz[3 * k], &slice.xyz[3 * uint64_t{v}], 3 * sizeof(double));
+  BigVector<FacetRecord> records(n);
+  constexpr uint64_t kBlock = 1 << 16;
+  std::vector<uint64_t> ids(3 * std::min(n, kBlock));
+  for (uint64_t b = 0; b < n; b += kBlock) {
+    const uint64_t m = std::min(kBlock, n - b);
+    MORTAR_RETURN_IF_ERROR(mesh.ReadFacets(slice.begin + b, m, ids.data()));
+    for (uint64_t i = 0; i < m; ++i) {
+      const uint64_t f = b + i;
+      FacetRecord& r = records[at[ranges.OwnerOf(headers[f])]++];
+      r.header = headers[f];
+      r.global_id = slice.begin + f;
+      std::memcpy(r.vertex, &ids[3 * i], sizeof r.vertex);
     }
   }
-  slice = LoadedSlice{};
   return records;
 }
 
@@ -163,7 +161,7 @@ absl::StatusOr<PartitionResult> PartitionMesh(MPI_Comm comm, const PartitionOpti
         (header.facet_count >> kMaxHeaderBits) + 1, ")"));
   }
   const MortonFrame frame = MortonFrame::FromBox(result.bbox.data());
-  std::vector<uint64_t> headers(slice->facets.size());
+  BigVector<uint64_t> headers(slice->facets.size());
   {
     const auto& local = slice->remap.local;
     const double* xyz = slice->xyz.data();
@@ -188,12 +186,16 @@ absl::StatusOr<PartitionResult> PartitionMesh(MPI_Comm comm, const PartitionOpti
   // 4. Exchange.
   t = Clock::now();
   std::vector<uint64_t> send_counts;
-  std::vector<FacetRecord> send = PackRecords(*slice, headers, result.ranges, ranks, send_counts);
+  const FacetSlice facets = slice->facets;
+  slice = LoadedSlice{};
+  absl::StatusOr<BigVector<FacetRecord>> packed =
+      PackRecords(*mesh, facets, headers, result.ranges, ranks, send_counts);
   headers = {};
+  MORTAR_RETURN_IF_ERROR(AgreeOnStatus(comm, packed.status()));
+  BigVector<FacetRecord> send = std::move(*packed);
   absl::StatusOr<ExchangeResult> received = ExchangeRecords(
       comm, reinterpret_cast<const uint8_t*>(send.data()), send_counts, sizeof(FacetRecord),
       options.max_exchange_bytes, options.progress && rank == 0 ? ExchangeProgress : nullptr);
-  send = {};
   MORTAR_RETURN_IF_ERROR(AgreeOnStatus(comm, received.status()));
   result.exchange_rounds = received->stats.rounds;
   uint64_t moved = received->stats.bytes_sent;
@@ -209,10 +211,13 @@ absl::StatusOr<PartitionResult> PartitionMesh(MPI_Comm comm, const PartitionOpti
   // 5. Chunks: group by header, remap to local vertices.
   t = Clock::now();
   const uint64_t first = result.ranges.first[rank], end = result.ranges.first[rank + 1];
-  absl::StatusOr<std::vector<SceneChunk>> chunks = BuildChunks(
-      reinterpret_cast<const FacetRecord*>(received->data.get()), received->records, histogram,
-      first, end, result.header_bits, header.vertex_count);
+  std::vector<const FacetRecord*> from;
+  for (const uint8_t* p : received->from) from.push_back(reinterpret_cast<const FacetRecord*>(p));
+  absl::StatusOr<std::vector<SceneChunk>> chunks =
+      BuildChunks(*mesh, from, received->recv_counts, histogram, first, end, result.header_bits,
+                  &result.bytes_read);
   received = ExchangeResult{};
+  send = {};
   MORTAR_RETURN_IF_ERROR(AgreeOnStatus(comm, chunks.status()));
   result.chunks = std::move(*chunks);
   MORTAR_ASSIGN_OR_RETURN(result.all_chunks, GatherChunkInfo(comm, result.chunks));

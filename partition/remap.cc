@@ -10,8 +10,7 @@ namespace mortar::partition {
 
 int BitWidth(uint64_t v) { return v == 0 ? 0 : 64 - __builtin_clzll(v); }
 
-void RadixSortBits(std::vector<uint64_t>& keys, int lo_bit, int hi_bit,
-                   std::vector<uint64_t>& scratch) {
+void RadixSortBits(BigVector<uint64_t>& keys, int lo_bit, int hi_bit, BigVector<uint64_t>& scratch) {
   const int bits = hi_bit - lo_bit;
   if (bits <= 0 || keys.size() < 2) return;
   // Digits of at most 12 bits keep the 4096 counters and write cursors in L1/L2.
@@ -47,7 +46,7 @@ absl::StatusOr<Remap> DedupAndRemap(const uint64_t* refs, uint64_t count, uint64
   };
   bool ok = true;
   if (id_bits + slot_bits <= 64) {
-    std::vector<uint64_t> packed(count), scratch;
+    BigVector<uint64_t> packed(count), scratch;
     for (uint64_t i = 0; i < count; ++i) packed[i] = (refs[i] << slot_bits) | i;
     RadixSortBits(packed, slot_bits, slot_bits + id_bits, scratch);
     scratch = {};

@@ -9,17 +9,17 @@
 #include <vector>
 
 #include "absl/status/statusor.h"
+#include "partition/big_vector.h"
 
 namespace mortar::partition {
 
 struct Remap {
-  std::vector<uint64_t> unique_ids;  // sorted ascending, no duplicates
-  std::vector<uint32_t> local;       // local[i]: index of refs[i] in unique_ids
+  BigVector<uint64_t> unique_ids;  // sorted ascending, no duplicates
+  BigVector<uint32_t> local;       // local[i]: index of refs[i] in unique_ids
 };
 
 // Sorts `keys` ascending by bits [lo_bit, hi_bit) only, stably; `scratch` is resized and reused.
-void RadixSortBits(std::vector<uint64_t>& keys, int lo_bit, int hi_bit,
-                   std::vector<uint64_t>& scratch);
+void RadixSortBits(BigVector<uint64_t>& keys, int lo_bit, int hi_bit, BigVector<uint64_t>& scratch);
 
 // Number of bits needed to represent v (0 for v == 0).
 int BitWidth(uint64_t v);

@@ -8,6 +8,7 @@
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
+#include "partition/big_vector.h"
 
 namespace mortar::partition {
 
@@ -18,9 +19,9 @@ struct SceneChunk {
   int header_bits = 0;
   uint64_t header = 0;                   // the chunk's n-bit Morton prefix
   std::array<double, 6> aabb{};          // min x, y, z, max x, y, z of its vertices (world)
-  std::vector<double> xyz;               // 3 per local vertex, f64 world, sorted by mesh vertex id
-  std::vector<uint32_t> facets;          // 3 local indices per facet, mesh vertex order
-  std::vector<uint64_t> global_ids;      // mesh facet id of each local facet, ascending
+  BigVector<double> xyz;                 // 3 per local vertex, f64 world, sorted by mesh vertex id
+  BigVector<uint32_t> facets;            // 3 local indices per facet, mesh vertex order
+  BigVector<uint64_t> global_ids;        // mesh facet id of each local facet, ascending
 
   uint64_t vertex_count() const { return xyz.size() / 3; }
   uint64_t facet_count() const { return global_ids.size(); }

@@ -52,13 +52,13 @@ absl::Status CheckVerticesFinite(const MeshFile& mesh, FacetSlice vertices, uint
   return absl::OkStatus();
 }
 
-absl::Status FetchVertices(const MeshFile& mesh, const std::vector<uint64_t>& ids, double* out,
+absl::Status FetchVertices(const MeshFile& mesh, const uint64_t* ids, uint64_t count, double* out,
                            uint64_t* bytes_read) {
   std::vector<double> staging;
   size_t i = 0;
-  while (i < ids.size()) {
+  while (i < count) {
     size_t j = i + 1;
-    while (j < ids.size() && ids[j] - ids[j - 1] <= kMaxGapVertices &&
+    while (j < count && ids[j] - ids[j - 1] <= kMaxGapVertices &&
            ids[j] - ids[i] < kMaxSpanVertices) {
       ++j;
     }
@@ -82,7 +82,7 @@ absl::StatusOr<LoadedSlice> LoadSlice(const MeshFile& mesh, FacetSlice slice) {
   const MeshHeader& h = mesh.header();
   LoadedSlice out;
   out.facets = slice;
-  std::vector<uint64_t> refs(3 * slice.size());
+  BigVector<uint64_t> refs(3 * slice.size());
   MORTAR_RETURN_IF_ERROR(mesh.ReadFacets(slice.begin, slice.size(), refs.data()));
   out.bytes_read += slice.size() * h.FacetBytes();
   uint64_t worst = 0;
@@ -100,7 +100,8 @@ absl::StatusOr<LoadedSlice> LoadSlice(const MeshFile& mesh, FacetSlice slice) {
   MORTAR_ASSIGN_OR_RETURN(out.remap, DedupAndRemap(refs.data(), refs.size(), h.vertex_count));
   refs = {};
   out.xyz.resize(3 * out.remap.unique_ids.size());
-  MORTAR_RETURN_IF_ERROR(FetchVertices(mesh, out.remap.unique_ids, out.xyz.data(),
+  MORTAR_RETURN_IF_ERROR(FetchVertices(mesh, out.remap.unique_ids.data(),
+                                       out.remap.unique_ids.size(), out.xyz.data(),
                                        &out.bytes_read));
   return out;
 }

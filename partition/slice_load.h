@@ -30,7 +30,7 @@ FacetSlice VertexSliceForRank(uint64_t vertex_count, int rank, int ranks);
 struct LoadedSlice {
   FacetSlice facets;
   Remap remap;              // remap.local has 3 entries per facet; unique_ids sorted
-  std::vector<double> xyz;  // 3 per unique vertex, f64 exactly as in the file
+  BigVector<double> xyz;  // 3 per unique vertex, f64 exactly as in the file
   uint64_t bytes_read = 0;
 };
 
@@ -45,7 +45,7 @@ absl::Status CheckVerticesFinite(const MeshFile& mesh, FacetSlice vertices, uint
 
 // Reads the vertices `ids` (sorted, unique) into out[3*i..]: runs of ids closer than a few KiB
 // apart are fetched in one read and the gaps discarded.
-absl::Status FetchVertices(const MeshFile& mesh, const std::vector<uint64_t>& ids, double* out,
+absl::Status FetchVertices(const MeshFile& mesh, const uint64_t* ids, uint64_t count, double* out,
                            uint64_t* bytes_read);
 
 }  // namespace mortar::partition

@@ -24,7 +24,9 @@ function(mortar_add_gtest)
   cmake_parse_arguments(ARG "" "NAME" "SOURCES;LIBS" ${ARGN})
   add_executable(${ARG_NAME} ${ARG_SOURCES})
   target_link_libraries(${ARG_NAME} PRIVATE ${ARG_LIBS} mortar_test_support GTest::gtest_main)
-  gtest_discover_tests(${ARG_NAME} PROPERTIES ENVIRONMENT "${MORTAR_TEST_ENV}" TIMEOUT 300
+  # PROPERTIES is a key/value list, so the environment's own semicolons must be escaped.
+  string(REPLACE ";" "\\;" env "${MORTAR_TEST_ENV}")
+  gtest_discover_tests(${ARG_NAME} PROPERTIES ENVIRONMENT "${env}" TIMEOUT 300
                        DISCOVERY_TIMEOUT 60)
 endfunction()
 

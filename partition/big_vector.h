@@ -3,7 +3,9 @@
 // memory that the next read from disk or sort pass will overwrite anyway.
 //
 // Why: first touch of fresh pages dominated every phase (measured 3.6 s/GiB with 4 KiB pages on
-// this project's VMs, 1.7 s/GiB with 2 MiB pages); a zeroing resize doubled the traffic.
+// this project's VMs, 1.7 s/GiB with 2 MiB pages); a zeroing resize doubled the traffic. Freed
+// blocks are kept for reuse rather than unmapped, since a VM's host reclaims freed huge pages
+// within seconds and the next phase would pay the first touch again.
 #pragma once
 
 #include <sys/mman.h>
@@ -13,6 +15,14 @@
 #include <vector>
 
 namespace mortar::partition {
+
+// Process-wide cache of mapped blocks, reused best-fit. Not thread-safe: the partitioner
+// allocates from one thread.
+void* TakeCachedBlock(size_t bytes);
+// Keeps the block for reuse.
+void CacheBlock(void* p, size_t bytes);
+// Unmaps every cached block (for long-lived processes after partitioning).
+void ReleaseCachedBlocks();
 
 template <class T>
 class BigAllocator {
@@ -27,6 +37,7 @@ class BigAllocator {
   T* allocate(size_t n) {
     const size_t bytes = n * sizeof(T);
     if (bytes < kHugeBytes) return static_cast<T*>(::operator new(bytes));
+    if (void* cached = TakeCachedBlock(RoundUp(bytes))) return static_cast<T*>(cached);
     void* p = ::mmap(nullptr, RoundUp(bytes), PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS,
                      -1, 0);
     if (p == MAP_FAILED) throw std::bad_alloc();
@@ -38,7 +49,7 @@ class BigAllocator {
     if (bytes < kHugeBytes) {
       ::operator delete(p);
     } else {
-      ::munmap(p, RoundUp(bytes));
+      CacheBlock(p, RoundUp(bytes));
     }
   }
   // Default-initialisation: a resize leaves trivial elements unwritten.

@@ -36,13 +36,16 @@ struct MortonFrame {
   static MortonFrame FromBox(const double box[6]) {
     return {box[0], box[1], box[3] - box[0], box[4] - box[1]};
   }
-  // Header of the facet with vertices a, b, c (xyz each); centroid = (a + b + c) / 3 in f64.
-  uint64_t FacetHeader(const double* a, const double* b, const double* c, int header_bits) const {
-    const double cx = (a[0] + b[0] + c[0]) / 3.0;
-    const double cy = (a[1] + b[1] + c[1]) / 3.0;
+  // Header of a centroid (cx, cy); a facet's centroid is (a + b + c) / 3 in f64, summed in
+  // vertex order, as FacetHeader does.
+  uint64_t CentroidHeader(double cx, double cy, int header_bits) const {
     return MortonHeader(
         InterleaveBits(QuantizeAxis(cx, lo_x, extent_x), QuantizeAxis(cy, lo_y, extent_y)),
         header_bits);
+  }
+  // Header of the facet with vertices a, b, c (xyz each).
+  uint64_t FacetHeader(const double* a, const double* b, const double* c, int header_bits) const {
+    return CentroidHeader((a[0] + b[0] + c[0]) / 3.0, (a[1] + b[1] + c[1]) / 3.0, header_bits);
   }
 };
 

@@ -49,6 +49,35 @@ absl::StatusOr<LoadedSlice> LoadPhase(const MeshFile& mesh, int rank, int ranks)
   return slice;
 }
 
+// Morton header of every facet of the slice. Facets are in file order, so their vertices are
+// scattered over the slice's vertex array: the gather runs in blocks with prefetching, apart from
+// the arithmetic, because interleaving the two left one cache miss in flight at a time (measured
+// 5x slower on 10M facets).
+BigVector<uint64_t> FacetHeaders(const LoadedSlice& slice, const MortonFrame& frame, int bits) {
+  constexpr uint64_t kBlock = 4096, kAhead = 16;
+  const uint64_t n = slice.facets.size();
+  const uint32_t* local = slice.remap.local.data();
+  const double* xyz = slice.xyz.data();
+  BigVector<uint64_t> headers(n);
+  std::vector<double> cx(kBlock), cy(kBlock);
+  for (uint64_t b = 0; b < n; b += kBlock) {
+    const uint64_t m = std::min(kBlock, n - b);
+    for (uint64_t i = 0; i < m; ++i) {
+      const uint64_t f = b + i;
+      if (f + kAhead < n) {
+        for (int k = 0; k < 3; ++k) __builtin_prefetch(xyz + 3 * uint64_t{local[3 * (f + kAhead) + k]});
+      }
+      const double* v0 = xyz + 3 * uint64_t{local[3 * f]};
+      const double* v1 = xyz + 3 * uint64_t{local[3 * f + 1]};
+      const double* v2 = xyz + 3 * uint64_t{local[3 * f + 2]};
+      cx[i] = (v0[0] + v1[0] + v2[0]) / 3.0;
+      cy[i] = (v0[1] + v1[1] + v2[1]) / 3.0;
+    }
+    for (uint64_t i = 0; i < m; ++i) headers[b + i] = frame.CentroidHeader(cx[i], cy[i], bits);
+  }
+  return headers;
+}
+
 // Global box of the referenced vertices (FORMATS.md §2).
 absl::Status GlobalBox(MPI_Comm comm, const LoadedSlice& slice, std::array<double, 6>& box) {
   constexpr double kInf = std::numeric_limits<double>::infinity();
@@ -143,6 +172,15 @@ absl::StatusOr<PartitionResult> PartitionMesh(MPI_Comm comm, const PartitionOpti
   const MeshHeader header = mesh->header();
   result.facet_count = header.facet_count;
   result.vertex_count = header.vertex_count;
+  // Same answer on every rank, so every rank returns here together.
+  result.header_bits = HeaderBits(header.facet_count, options.min_facets_per_chunk);
+  if (result.header_bits > kMaxHeaderBits) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        header.facet_count, " facets with --min-facets-per-chunk ", options.min_facets_per_chunk,
+        " need ", result.header_bits, "-bit headers; at most ", kMaxHeaderBits,
+        " are supported (use --min-facets-per-chunk >= ",
+        (header.facet_count >> kMaxHeaderBits) + 1, ")"));
+  }
   absl::StatusOr<LoadedSlice> slice = LoadPhase(*mesh, rank, ranks);
   MORTAR_RETURN_IF_ERROR(AgreeOnStatus(comm, slice.status()));
   result.bytes_read = slice->bytes_read;
@@ -152,25 +190,8 @@ absl::StatusOr<PartitionResult> PartitionMesh(MPI_Comm comm, const PartitionOpti
   // 2. Morton headers of the facet centroids in the global box.
   t = Clock::now();
   MORTAR_RETURN_IF_ERROR(AgreeOnStatus(comm, GlobalBox(comm, *slice, result.bbox)));
-  result.header_bits = HeaderBits(header.facet_count, options.min_facets_per_chunk);
-  if (result.header_bits > kMaxHeaderBits) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        header.facet_count, " facets with --min-facets-per-chunk ", options.min_facets_per_chunk,
-        " need ", result.header_bits, "-bit headers; at most ", kMaxHeaderBits,
-        " are supported (use --min-facets-per-chunk >= ",
-        (header.facet_count >> kMaxHeaderBits) + 1, ")"));
-  }
   const MortonFrame frame = MortonFrame::FromBox(result.bbox.data());
-  BigVector<uint64_t> headers(slice->facets.size());
-  {
-    const auto& local = slice->remap.local;
-    const double* xyz = slice->xyz.data();
-    for (uint64_t f = 0; f < headers.size(); ++f) {
-      headers[f] = frame.FacetHeader(xyz + 3 * uint64_t{local[3 * f]},
-                                     xyz + 3 * uint64_t{local[3 * f + 1]},
-                                     xyz + 3 * uint64_t{local[3 * f + 2]}, result.header_bits);
-    }
-  }
+  BigVector<uint64_t> headers = FacetHeaders(*slice, frame, result.header_bits);
   MORTAR_ASSIGN_OR_RETURN(result.times.morton, max_of(Since(t)));
   LogPhase(rank, "morton", header.facet_count, 0, result.times.morton);
 

@@ -16,11 +16,11 @@ void RadixSortBits(BigVector<uint64_t>& keys, int lo_bit, int hi_bit, BigVector<
   // Digits of at most 12 bits keep the 4096 counters and write cursors in L1/L2.
   const int passes = (bits + 11) / 12;
   const int digit = (bits + passes - 1) / passes;
-  const uint64_t mask = (uint64_t{1} << digit) - 1;
   scratch.resize(keys.size());
   std::vector<uint64_t> count(size_t{1} << digit);
   for (int pass = 0; pass < passes; ++pass) {
     const int shift = lo_bit + pass * digit;
+    const uint64_t mask = (uint64_t{1} << std::min(digit, hi_bit - shift)) - 1;  // not past hi_bit
     std::fill(count.begin(), count.end(), 0);
     for (uint64_t k : keys) ++count[(k >> shift) & mask];
     uint64_t sum = 0;
@@ -30,12 +30,53 @@ void RadixSortBits(BigVector<uint64_t>& keys, int lo_bit, int hi_bit, BigVector<
   }
 }
 
-absl::StatusOr<Remap> DedupAndRemap(const uint64_t* refs, uint64_t count, uint64_t id_limit) {
+namespace {
+
+absl::Status TooManyVertices() {
+  return absl::ResourceExhaustedError(
+      "more than 2^32 distinct vertices referenced by one rank or chunk; use more ranks or a "
+      "smaller --min-facets-per-chunk");
+}
+
+}  // namespace
+
+bool PackedRefsFit(uint64_t count, uint64_t id_limit) {
+  return BitWidth(id_limit == 0 ? 0 : id_limit - 1) + BitWidth(count == 0 ? 0 : count - 1) <= 64;
+}
+
+absl::StatusOr<Remap> RemapPackedRefs(BigVector<uint64_t>& packed, uint64_t id_limit) {
+  const uint64_t count = packed.size();
+  const int id_bits = BitWidth(id_limit == 0 ? 0 : id_limit - 1);
+  const int slot_bits = BitWidth(count == 0 ? 0 : count - 1);
   Remap out;
   out.local.resize(count);
-  if (count == 0) return out;
-  const int id_bits = BitWidth(id_limit == 0 ? 0 : id_limit - 1);
-  const int slot_bits = BitWidth(count - 1);
+  {
+    BigVector<uint64_t> scratch;
+    RadixSortBits(packed, slot_bits, slot_bits + id_bits, scratch);
+  }
+  const uint64_t slot_mask = (uint64_t{1} << slot_bits) - 1;
+  uint64_t prev = ~uint64_t{0};
+  for (uint64_t p : packed) {
+    const uint64_t id = p >> slot_bits;
+    if (id != prev) {
+      if (out.unique_ids.size() == (uint64_t{1} << 32)) return TooManyVertices();
+      out.unique_ids.push_back(id);
+      prev = id;
+    }
+    out.local[p & slot_mask] = static_cast<uint32_t>(out.unique_ids.size() - 1);
+  }
+  return out;
+}
+
+absl::StatusOr<Remap> DedupAndRemap(const uint64_t* refs, uint64_t count, uint64_t id_limit) {
+  if (PackedRefsFit(count, id_limit)) {
+    const int slot_bits = BitWidth(count == 0 ? 0 : count - 1);
+    BigVector<uint64_t> packed(count);
+    for (uint64_t i = 0; i < count; ++i) packed[i] = (refs[i] << slot_bits) | i;
+    return RemapPackedRefs(packed, id_limit);
+  }
+  Remap out;
+  out.local.resize(count);
   auto emit = [&](uint64_t id, uint64_t slot) -> bool {
     if (out.unique_ids.empty() || out.unique_ids.back() != id) {
       if (out.unique_ids.size() == (uint64_t{1} << 32)) return false;
@@ -44,26 +85,13 @@ absl::StatusOr<Remap> DedupAndRemap(const uint64_t* refs, uint64_t count, uint64
     out.local[slot] = static_cast<uint32_t>(out.unique_ids.size() - 1);
     return true;
   };
+  // Ids and slots too wide to pack into 64 bits: a comparison sort of pairs.
+  std::vector<std::pair<uint64_t, uint64_t>> pairs(count);
+  for (uint64_t i = 0; i < count; ++i) pairs[i] = {refs[i], i};
+  std::sort(pairs.begin(), pairs.end());
   bool ok = true;
-  if (id_bits + slot_bits <= 64) {
-    BigVector<uint64_t> packed(count), scratch;
-    for (uint64_t i = 0; i < count; ++i) packed[i] = (refs[i] << slot_bits) | i;
-    RadixSortBits(packed, slot_bits, slot_bits + id_bits, scratch);
-    scratch = {};
-    const uint64_t slot_mask = slot_bits == 64 ? ~uint64_t{0} : (uint64_t{1} << slot_bits) - 1;
-    for (uint64_t p : packed) ok = ok && emit(slot_bits == 64 ? 0 : p >> slot_bits, p & slot_mask);
-  } else {
-    // Ids and slots too wide to pack (beyond 2^64 combined): a comparison sort of pairs.
-    std::vector<std::pair<uint64_t, uint64_t>> pairs(count);
-    for (uint64_t i = 0; i < count; ++i) pairs[i] = {refs[i], i};
-    std::sort(pairs.begin(), pairs.end());
-    for (const auto& [id, slot] : pairs) ok = ok && emit(id, slot);
-  }
-  if (!ok) {
-    return absl::ResourceExhaustedError(
-        "more than 2^32 distinct vertices referenced by one rank or chunk; use more ranks or a "
-        "smaller --min-facets-per-chunk");
-  }
+  for (const auto& [id, slot] : pairs) ok = ok && emit(id, slot);
+  if (!ok) return TooManyVertices();
   return out;
 }
 

@@ -28,4 +28,10 @@ int BitWidth(uint64_t v);
 // more than 2^32 distinct ids are referenced (local indices are u32, as in chunk files).
 absl::StatusOr<Remap> DedupAndRemap(const uint64_t* refs, uint64_t count, uint64_t id_limit);
 
+// The same, for callers that build the packed keys themselves (saving a copy of the references):
+// packed[i] = (ref_i << BitWidth(count - 1)) | i, possible when PackedRefsFit(count, id_limit).
+// Sorts `packed` in place.
+bool PackedRefsFit(uint64_t count, uint64_t id_limit);
+absl::StatusOr<Remap> RemapPackedRefs(BigVector<uint64_t>& packed, uint64_t id_limit);
+
 }  // namespace mortar::partition

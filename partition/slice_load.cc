@@ -82,23 +82,38 @@ absl::StatusOr<LoadedSlice> LoadSlice(const MeshFile& mesh, FacetSlice slice) {
   const MeshHeader& h = mesh.header();
   LoadedSlice out;
   out.facets = slice;
-  BigVector<uint64_t> refs(3 * slice.size());
-  MORTAR_RETURN_IF_ERROR(mesh.ReadFacets(slice.begin, slice.size(), refs.data()));
-  out.bytes_read += slice.size() * h.FacetBytes();
-  uint64_t worst = 0;
-  for (uint64_t id : refs) worst = std::max(worst, id);
-  if (!refs.empty() && worst >= h.vertex_count) {
-    for (uint64_t i = 0; i < refs.size(); ++i) {
-      if (refs[i] < h.vertex_count) continue;
-      const uint64_t facet = slice.begin + i / 3;
+  const uint64_t count = 3 * slice.size();
+  const bool packed_fits = PackedRefsFit(count, h.vertex_count);
+  const int slot_bits = BitWidth(count == 0 ? 0 : count - 1);
+  // Facets are read in blocks straight into the packed sort keys, never held widened.
+  BigVector<uint64_t> keys(count);
+  constexpr uint64_t kBlock = 1 << 16;
+  std::vector<uint64_t> ids(3 * std::min(kBlock, slice.size()));
+  for (uint64_t b = 0; b < slice.size(); b += kBlock) {
+    const uint64_t m = std::min(kBlock, slice.size() - b);
+    MORTAR_RETURN_IF_ERROR(mesh.ReadFacets(slice.begin + b, m, ids.data()));
+    for (uint64_t i = 0; i < 3 * m; ++i) {
+      if (ids[i] < h.vertex_count) continue;
+      const uint64_t facet = slice.begin + b + i / 3;
       return absl::InvalidArgumentError(absl::StrCat(
           mesh.path(), ": offset ", h.FacetOffset(facet) + (i % 3) * h.index_bytes, ": facet ",
-          facet, " vertex ", i % 3, " is ", refs[i], ", but the mesh has ", h.vertex_count,
+          facet, " vertex ", i % 3, " is ", ids[i], ", but the mesh has ", h.vertex_count,
           " vertices"));
     }
+    uint64_t* dst = keys.data() + 3 * b;
+    if (packed_fits) {
+      for (uint64_t i = 0; i < 3 * m; ++i) dst[i] = (ids[i] << slot_bits) | (3 * b + i);
+    } else {
+      std::memcpy(dst, ids.data(), 3 * m * sizeof(uint64_t));
+    }
   }
-  MORTAR_ASSIGN_OR_RETURN(out.remap, DedupAndRemap(refs.data(), refs.size(), h.vertex_count));
-  refs = {};
+  out.bytes_read += slice.size() * h.FacetBytes();
+  if (packed_fits) {
+    MORTAR_ASSIGN_OR_RETURN(out.remap, RemapPackedRefs(keys, h.vertex_count));
+  } else {
+    MORTAR_ASSIGN_OR_RETURN(out.remap, DedupAndRemap(keys.data(), count, h.vertex_count));
+  }
+  keys = {};
   out.xyz.resize(3 * out.remap.unique_ids.size());
   MORTAR_RETURN_IF_ERROR(FetchVertices(mesh, out.remap.unique_ids.data(),
                                        out.remap.unique_ids.size(), out.xyz.data(),

@@ -9,8 +9,8 @@
 namespace mortar::partition {
 namespace {
 
-// A cached block is reused for a request at least half its size, so a small array never pins a
-// large block.
+// Freed blocks, best-fit; a request smaller than the block is carved from its front and the rest
+// stays cached, so later phases' many small arrays reuse the memory of earlier phases' big ones.
 struct Block {
   size_t bytes;
   void* p;
@@ -26,17 +26,17 @@ void* TakeCachedBlock(size_t bytes) {
   auto& cache = Cache();
   auto best = cache.end();
   for (auto it = cache.begin(); it != cache.end(); ++it) {
-    if (it->bytes >= bytes && it->bytes / 2 <= bytes &&
-        (best == cache.end() || it->bytes < best->bytes)) {
+    if (it->bytes >= bytes && (best == cache.end() || it->bytes < best->bytes)) {
       best = it;
     }
   }
   if (best == cache.end()) return nullptr;
   void* p = best->p;
-  // The block's tail beyond `bytes` stays mapped; deallocate() returns the rounded request size,
-  // so give the tail back now to keep the bookkeeping exact.
-  if (best->bytes > bytes) ::munmap(static_cast<char*>(p) + bytes, best->bytes - bytes);
-  cache.erase(best);
+  if (best->bytes > bytes) {
+    *best = {best->bytes - bytes, static_cast<char*>(p) + bytes};
+  } else {
+    cache.erase(best);
+  }
   return p;
 }
 

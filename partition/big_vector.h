@@ -1,5 +1,5 @@
-// BigVector<T>: std::vector for the partitioner's large arrays. Blocks of 2 MiB and more are mapped
-// with transparent huge pages, and elements are default-initialised, so resize() does not write
+// BigVector<T>: std::vector for the partitioner's large arrays. Blocks of 64 KiB and more are
+// mapped (with transparent huge pages from 2 MiB) and pooled, and elements are default-initialised, so resize() does not write
 // memory that the next read from disk or sort pass will overwrite anyway.
 //
 // Why: first touch of fresh pages dominated every phase (measured 3.6 s/GiB with 4 KiB pages on
@@ -28,7 +28,8 @@ template <class T>
 class BigAllocator {
  public:
   using value_type = T;
-  static constexpr size_t kHugeBytes = size_t{2} << 20;
+  static constexpr size_t kHugeBytes = size_t{2} << 20;   // mapped with huge pages from here
+  static constexpr size_t kPooledBytes = size_t{64} << 10;  // pooled (and carved) from here
 
   BigAllocator() noexcept = default;
   template <class U>
@@ -36,17 +37,17 @@ class BigAllocator {
 
   T* allocate(size_t n) {
     const size_t bytes = n * sizeof(T);
-    if (bytes < kHugeBytes) return static_cast<T*>(::operator new(bytes));
-    if (void* cached = TakeCachedBlock(RoundUp(bytes))) return static_cast<T*>(cached);
-    void* p = ::mmap(nullptr, RoundUp(bytes), PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS,
-                     -1, 0);
+    if (bytes < kPooledBytes) return static_cast<T*>(::operator new(bytes));
+    const size_t mapped = RoundUp(bytes);
+    if (void* cached = TakeCachedBlock(mapped)) return static_cast<T*>(cached);
+    void* p = ::mmap(nullptr, mapped, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0);
     if (p == MAP_FAILED) throw std::bad_alloc();
-    ::madvise(p, RoundUp(bytes), MADV_HUGEPAGE);
+    if (mapped >= kHugeBytes) ::madvise(p, mapped, MADV_HUGEPAGE);
     return static_cast<T*>(p);
   }
   void deallocate(T* p, size_t n) noexcept {
     const size_t bytes = n * sizeof(T);
-    if (bytes < kHugeBytes) {
+    if (bytes < kPooledBytes) {
       ::operator delete(p);
     } else {
       CacheBlock(p, RoundUp(bytes));
@@ -67,7 +68,7 @@ class BigAllocator {
   }
 
  private:
-  static size_t RoundUp(size_t bytes) { return (bytes + kHugeBytes - 1) & ~(kHugeBytes - 1); }
+  static size_t RoundUp(size_t bytes) { return (bytes + kPooledBytes - 1) & ~(kPooledBytes - 1); }
 };
 
 template <class T>

@@ -51,7 +51,11 @@ absl::StatusOr<std::vector<SceneChunk>> BuildChunks(const MeshFile& mesh,
     const uint64_t n = end - begin;
     chunk.global_ids.resize(n);
     refs.resize(3 * n);
+    // The chunk's records are scattered over the receive buffer; prefetching keeps several
+    // misses in flight.
+    constexpr uint64_t kAhead = 16;
     for (uint64_t k = 0; k < n; ++k) {
+      if (k + kAhead < n) __builtin_prefetch(order[begin + k + kAhead]);
       const FacetRecord& r = *order[begin + k];
       chunk.global_ids[k] = r.global_id;
       std::memcpy(&refs[3 * k], r.vertex, sizeof r.vertex);

@@ -55,15 +55,23 @@ absl::StatusOr<Remap> RemapPackedRefs(BigVector<uint64_t>& packed, uint64_t id_l
     RadixSortBits(packed, slot_bits, slot_bits + id_bits, scratch);
   }
   const uint64_t slot_mask = (uint64_t{1} << slot_bits) - 1;
-  uint64_t prev = ~uint64_t{0};
+  // Count first so unique_ids is allocated once, at its final size.
+  uint64_t unique = 0, prev = ~uint64_t{0};
+  for (uint64_t p : packed) {
+    unique += (p >> slot_bits) != prev;
+    prev = p >> slot_bits;
+  }
+  if (unique > (uint64_t{1} << 32)) return TooManyVertices();
+  out.unique_ids.resize(unique);
+  int64_t u = -1;
+  prev = ~uint64_t{0};
   for (uint64_t p : packed) {
     const uint64_t id = p >> slot_bits;
     if (id != prev) {
-      if (out.unique_ids.size() == (uint64_t{1} << 32)) return TooManyVertices();
-      out.unique_ids.push_back(id);
+      out.unique_ids[++u] = id;
       prev = id;
     }
-    out.local[p & slot_mask] = static_cast<uint32_t>(out.unique_ids.size() - 1);
+    out.local[p & slot_mask] = static_cast<uint32_t>(u);
   }
   return out;
 }

@@ -40,12 +40,15 @@ std::string ChunkFileName(uint64_t header, int header_bits) {
 
 void ComputeAabb(SceneChunk& chunk) {
   constexpr double kInf = std::numeric_limits<double>::infinity();
-  chunk.aabb = {kInf, kInf, kInf, -kInf, -kInf, -kInf};
-  for (size_t i = 0; i < chunk.xyz.size(); ++i) {
-    const size_t axis = i % 3;
-    chunk.aabb[axis] = std::min(chunk.aabb[axis], chunk.xyz[i]);
-    chunk.aabb[axis + 3] = std::max(chunk.aabb[axis + 3], chunk.xyz[i]);
+  double lo[3] = {kInf, kInf, kInf}, hi[3] = {-kInf, -kInf, -kInf};
+  const double* v = chunk.xyz.data();
+  for (uint64_t i = 0; i < chunk.vertex_count(); ++i, v += 3) {
+    for (int a = 0; a < 3; ++a) {
+      lo[a] = std::min(lo[a], v[a]);
+      hi[a] = std::max(hi[a], v[a]);
+    }
   }
+  chunk.aabb = {lo[0], lo[1], lo[2], hi[0], hi[1], hi[2]};
 }
 
 absl::Status WriteChunkFile(const std::string& path, const SceneChunk& chunk) {

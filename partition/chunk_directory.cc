@@ -19,9 +19,13 @@ namespace {
 
 absl::StatusOr<std::string> MakeTempDirBeside(const std::string& out_dir, bool force) {
   std::error_code ec;
-  const fs::path out = fs::path(out_dir).lexically_normal();
-  if (out.filename().empty()) {
-    return absl::InvalidArgumentError(absl::StrCat(out_dir, ": not a usable output path"));
+  std::string trimmed = out_dir;
+  while (trimmed.size() > 1 && trimmed.back() == '/') trimmed.pop_back();
+  const fs::path out = fs::path(trimmed).lexically_normal();
+  const std::string name = out.filename().string();
+  if (name.empty() || name == "." || name == ".." || out == out.root_path()) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        out_dir, ": not a usable output path (name a new directory, not '.', '..' or '/')"));
   }
   if (fs::exists(out, ec) && !force) {
     return absl::AlreadyExistsError(

@@ -8,6 +8,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
+#include <limits>
 #include <string>
 
 #include "CLI/CLI.hpp"
@@ -116,12 +117,12 @@ int main(int argc, char** argv) {
   app.add_option("--min-facets-per-chunk", options.partition.min_facets_per_chunk,
                  "m: header bits n = ceil(log2(N/m))")
       ->capture_default_str()
-      ->check(CLI::PositiveNumber);
+      ->check(CLI::Range(uint64_t{1}, std::numeric_limits<uint64_t>::max()));
   app.add_option("--max-exchange-bytes", options.partition.max_exchange_bytes,
                  "Bytes each rank sends per exchange round (suffixes KiB, MiB, GiB allowed)")
       ->capture_default_str()
       ->transform(CLI::AsSizeValue(false))
-      ->check(CLI::PositiveNumber);
+      ->check(CLI::Range(uint64_t{1}, std::numeric_limits<uint64_t>::max()));
   app.add_flag("--force", options.force, "Replace the output directory if it exists");
   app.add_flag("--quiet", options.quiet, "Only warnings and errors");
   bool progress = isatty(2);

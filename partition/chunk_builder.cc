@@ -14,7 +14,8 @@ absl::StatusOr<std::vector<SceneChunk>> BuildChunks(const MeshFile& mesh,
                                                     const std::vector<uint64_t>& counts,
                                                     const std::vector<uint64_t>& histogram,
                                                     uint64_t first_header, uint64_t end_header,
-                                                    int header_bits, uint64_t* bytes_read) {
+                                                    int header_bits, uint64_t* bytes_read,
+                                                    FILE* progress) {
   // Start of each header's group in `order`, from the global histogram.
   std::vector<uint64_t> cursor(end_header - first_header + 1, 0);
   for (uint64_t h = first_header; h < end_header; ++h) {
@@ -67,7 +68,13 @@ absl::StatusOr<std::vector<SceneChunk>> BuildChunks(const MeshFile& mesh,
     MORTAR_RETURN_IF_ERROR(FetchVertices(mesh, remap.unique_ids.data(), remap.unique_ids.size(),
                                          chunk.xyz.data(), bytes_read));
     ComputeAabb(chunk);
+    if (progress && (chunks.size() % 16 == 0)) {
+      std::fprintf(progress, "\rchunks: %zu built, %.0f%% of this rank's facets", chunks.size(),
+                   100.0 * double(end) / double(count));
+      std::fflush(progress);
+    }
   }
+  if (progress) std::fprintf(progress, "\r%60s\r", "");
   return chunks;
 }
 

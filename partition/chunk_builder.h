@@ -2,6 +2,7 @@
 #pragma once
 
 #include <cstdint>
+#include <cstdio>
 #include <vector>
 
 #include "absl/status/statusor.h"
@@ -22,6 +23,7 @@ absl::StatusOr<std::vector<SceneChunk>> BuildChunks(const MeshFile& mesh,
                                                     const std::vector<uint64_t>& counts,
                                                     const std::vector<uint64_t>& histogram,
                                                     uint64_t first_header, uint64_t end_header,
-                                                    int header_bits, uint64_t* bytes_read);
+                                                    int header_bits, uint64_t* bytes_read,
+                                                    FILE* progress = nullptr);
 
 }  // namespace mortar::partition

@@ -31,11 +31,16 @@ void LogPhase(int rank, const char* phase, uint64_t facets, uint64_t bytes, doub
                double(bytes) / (1 << 20), seconds, seconds > 0 ? facets / seconds / 1e6 : 0.0);
 }
 
+FILE* g_progress = nullptr;  // the stream ExchangeProgress draws on (rank 0 only)
+
 void ExchangeProgress(uint64_t round, uint64_t rounds) {
-  if (round == rounds || round % 16 == 0) {
-    std::fprintf(stderr, "\rexchange: round %llu/%llu%s", (unsigned long long)round,
-                 (unsigned long long)rounds, round == rounds ? "\n" : "");
+  if (round == rounds) {
+    std::fprintf(g_progress, "\r%60s\r", "");
+  } else if (round % 16 == 0) {
+    std::fprintf(g_progress, "\rexchange: round %llu/%llu", (unsigned long long)round,
+                 (unsigned long long)rounds);
   }
+  std::fflush(g_progress);
 }
 
 // Reads this rank's facets and their vertices and checks its share of the vertex array.
@@ -207,6 +212,8 @@ absl::StatusOr<PartitionResult> PartitionMesh(MPI_Comm comm, const PartitionOpti
   // 4. Exchange.
   t = Clock::now();
   std::vector<uint64_t> send_counts;
+  FILE* progress = rank == 0 ? options.progress : nullptr;
+  g_progress = progress;
   const FacetSlice facets = slice->facets;
   slice = LoadedSlice{};
   absl::StatusOr<BigVector<FacetRecord>> packed =
@@ -216,7 +223,7 @@ absl::StatusOr<PartitionResult> PartitionMesh(MPI_Comm comm, const PartitionOpti
   BigVector<FacetRecord> send = std::move(*packed);
   absl::StatusOr<ExchangeResult> received = ExchangeRecords(
       comm, reinterpret_cast<const uint8_t*>(send.data()), send_counts, sizeof(FacetRecord),
-      options.max_exchange_bytes, options.progress && rank == 0 ? ExchangeProgress : nullptr);
+      options.max_exchange_bytes, progress ? ExchangeProgress : nullptr);
   MORTAR_RETURN_IF_ERROR(AgreeOnStatus(comm, received.status()));
   result.exchange_rounds = received->stats.rounds;
   uint64_t moved = received->stats.bytes_sent;
@@ -236,7 +243,7 @@ absl::StatusOr<PartitionResult> PartitionMesh(MPI_Comm comm, const PartitionOpti
   for (const uint8_t* p : received->from) from.push_back(reinterpret_cast<const FacetRecord*>(p));
   absl::StatusOr<std::vector<SceneChunk>> chunks =
       BuildChunks(*mesh, from, received->recv_counts, histogram, first, end, result.header_bits,
-                  &result.bytes_read);
+                  &result.bytes_read, progress);
   received = ExchangeResult{};
   send = {};
   MORTAR_RETURN_IF_ERROR(AgreeOnStatus(comm, chunks.status()));

@@ -6,6 +6,7 @@
 
 #include <array>
 #include <cstdint>
+#include <cstdio>
 #include <string>
 #include <vector>
 
@@ -19,7 +20,9 @@ struct PartitionOptions {
   std::string mesh_path;
   uint64_t min_facets_per_chunk = 100000;
   uint64_t max_exchange_bytes = uint64_t{512} << 20;
-  bool progress = false;  // rank 0 redraws a progress line on stderr during long phases
+  // Where rank 0 redraws a progress line during the exchange and chunk phases (a terminal), or
+  // null for none. Under mpirun a rank's stdout is a pty when mpirun's is, its stderr never.
+  FILE* progress = nullptr;
 };
 
 // Everything every rank knows about a chunk, its own or not (what the router will need).

@@ -125,7 +125,7 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(uint64_t{1}, std::numeric_limits<uint64_t>::max()));
   app.add_flag("--force", options.force, "Replace the output directory if it exists");
   app.add_flag("--quiet", options.quiet, "Only warnings and errors");
-  bool progress = isatty(2);
+  bool progress = isatty(2) || isatty(1);
   app.add_flag("--progress,!--no-progress", progress,
                "Progress line on stderr (default: when stderr is a terminal)");
   try {
@@ -137,7 +137,7 @@ int main(int argc, char** argv) {
     MPI_Finalize();
     return code == 0 ? 0 : 2;
   }
-  options.partition.progress = progress;
+  options.partition.progress = !progress ? nullptr : isatty(2) ? stderr : stdout;
   spdlog::set_pattern("%H:%M:%S.%e %^%l%$ %v");
   spdlog::set_level(options.quiet ? spdlog::level::warn : spdlog::level::info);
 

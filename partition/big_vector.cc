@@ -3,6 +3,7 @@
 #include <sys/mman.h>
 
 #include <algorithm>
+#include <mutex>
 #include <utility>
 #include <vector>
 
@@ -15,14 +16,21 @@ struct Block {
   size_t bytes;
   void* p;
 };
+// Never destroyed: BigVectors in static objects may be freed after every destructor has run.
 std::vector<Block>& Cache() {
-  static std::vector<Block> cache;
-  return cache;
+  static auto* cache = new std::vector<Block>;
+  return *cache;
+}
+
+std::mutex& CacheMutex() {
+  static auto* mutex = new std::mutex;
+  return *mutex;
 }
 
 }  // namespace
 
 void* TakeCachedBlock(size_t bytes) {
+  std::lock_guard<std::mutex> lock(CacheMutex());
   auto& cache = Cache();
   auto best = cache.end();
   for (auto it = cache.begin(); it != cache.end(); ++it) {
@@ -40,9 +48,13 @@ void* TakeCachedBlock(size_t bytes) {
   return p;
 }
 
-void CacheBlock(void* p, size_t bytes) { Cache().push_back({bytes, p}); }
+void CacheBlock(void* p, size_t bytes) {
+  std::lock_guard<std::mutex> lock(CacheMutex());
+  Cache().push_back({bytes, p});
+}
 
 void ReleaseCachedBlocks() {
+  std::lock_guard<std::mutex> lock(CacheMutex());
   for (const Block& b : Cache()) ::munmap(b.p, b.bytes);
   Cache().clear();
 }

@@ -16,8 +16,7 @@
 
 namespace mortar::partition {
 
-// Process-wide cache of mapped blocks, reused best-fit. Not thread-safe: the partitioner
-// allocates from one thread.
+// Process-wide cache of mapped blocks, reused best-fit; thread-safe (one mutex).
 void* TakeCachedBlock(size_t bytes);
 // Keeps the block for reuse.
 void CacheBlock(void* p, size_t bytes);

@@ -22,7 +22,6 @@ class ReadOnlyFile {
 
   uint64_t size() const { return size_; }
   const std::string& path() const { return path_; }
-  int fd() const { return fd_; }
 
   // Reads exactly `bytes` bytes at `offset`; an error names the path and offset.
   absl::Status ReadAt(uint64_t offset, void* dst, uint64_t bytes) const;

@@ -1,7 +1,5 @@
 #include "partition/mesh_reader.h"
 
-#include <sys/mman.h>
-
 #include <cstring>
 
 #include "absl/strings/str_cat.h"
@@ -16,22 +14,7 @@ absl::StatusOr<MeshFile> MeshFile::Open(const std::string& path) {
   MORTAR_RETURN_IF_ERROR(file.ReadAt(0, bytes.data(), available));
   MORTAR_ASSIGN_OR_RETURN(MeshHeader header,
                           DecodeMeshHeader(bytes.data(), available, file.size(), path));
-  std::shared_ptr<const uint8_t> map;
-  if (const uint64_t size = file.size(); size > 0) {
-    void* p = ::mmap(nullptr, size, PROT_READ, MAP_SHARED, file.fd(), 0);
-    if (p != MAP_FAILED) {
-      ::madvise(p, size, MADV_RANDOM);
-      map.reset(static_cast<const uint8_t*>(p),
-                [size](const uint8_t* q) { ::munmap(const_cast<uint8_t*>(q), size); });
-    }
-  }
-  return MeshFile(std::move(file), header, std::move(map));
-}
-
-absl::Status MeshFile::Copy(uint64_t offset, void* dst, uint64_t bytes) const {
-  if (!map_) return file_.ReadAt(offset, dst, bytes);
-  std::memcpy(dst, map_.get() + offset, bytes);
-  return absl::OkStatus();
+  return MeshFile(std::move(file), header);
 }
 
 absl::Status MeshFile::ReadFacets(uint64_t first, uint64_t count, uint64_t* out) const {
@@ -40,12 +23,12 @@ absl::Status MeshFile::ReadFacets(uint64_t first, uint64_t count, uint64_t* out)
                                               ") outside 0..", header_.facet_count));
   }
   const uint64_t offset = header_.FacetOffset(first);
-  if (header_.index_bytes == 8) return Copy(offset, out, count * 24);
+  if (header_.index_bytes == 8) return file_.ReadAt(offset, out, count * 24);
   // Widen in place from the back: read the u32 ids into the tail of `out`'s storage.
   // Each u64 store ends at or before the u32 it would clobber is read; memcpy keeps the
   // compiler from assuming the two views don't alias.
   auto* narrow = reinterpret_cast<unsigned char*>(out) + 12 * count;
-  MORTAR_RETURN_IF_ERROR(Copy(offset, narrow, count * 12));
+  MORTAR_RETURN_IF_ERROR(file_.ReadAt(offset, narrow, count * 12));
   for (uint64_t i = 0; i < 3 * count; ++i) {
     uint32_t id;
     std::memcpy(&id, narrow + 4 * i, 4);
@@ -59,7 +42,7 @@ absl::Status MeshFile::ReadVertices(uint64_t first, uint64_t count, double* out)
     return absl::OutOfRangeError(absl::StrCat(path(), ": vertices [", first, ", ", first + count,
                                               ") outside 0..", header_.vertex_count));
   }
-  return Copy(header_.VertexOffset(first), out, count * kVertexBytes);
+  return file_.ReadAt(header_.VertexOffset(first), out, count * kVertexBytes);
 }
 
 }  // namespace mortar::partition

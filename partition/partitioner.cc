@@ -54,43 +54,21 @@ absl::StatusOr<LoadedSlice> LoadPhase(const MeshFile& mesh, int rank, int ranks)
   return slice;
 }
 
-// Morton header of every facet of the slice. Facets are in file order, so their vertices are
-// scattered over the slice's vertex array: the gather runs in blocks with prefetching, apart from
-// the arithmetic, because interleaving the two left one cache miss in flight at a time (measured
-// 5x slower on 10M facets).
+// Morton header of every facet of the slice; the centroid sums the vertices in facet order.
 BigVector<uint64_t> FacetHeaders(const LoadedSlice& slice, const MortonFrame& frame, int bits) {
-  constexpr uint64_t kBlock = 4096, kAhead = 16;
   const uint64_t n = slice.facets.size();
-  const uint32_t* local = slice.remap.local.data();
-  const double* xyz = slice.xyz.data();
+  const double* c = slice.corner_xy.data();
   BigVector<uint64_t> headers(n);
-  std::vector<double> cx(kBlock), cy(kBlock);
-  for (uint64_t b = 0; b < n; b += kBlock) {
-    const uint64_t m = std::min(kBlock, n - b);
-    for (uint64_t i = 0; i < m; ++i) {
-      const uint64_t f = b + i;
-      if (f + kAhead < n) {
-        for (int k = 0; k < 3; ++k) __builtin_prefetch(xyz + 3 * uint64_t{local[3 * (f + kAhead) + k]});
-      }
-      const double* v0 = xyz + 3 * uint64_t{local[3 * f]};
-      const double* v1 = xyz + 3 * uint64_t{local[3 * f + 1]};
-      const double* v2 = xyz + 3 * uint64_t{local[3 * f + 2]};
-      cx[i] = (v0[0] + v1[0] + v2[0]) / 3.0;
-      cy[i] = (v0[1] + v1[1] + v2[1]) / 3.0;
-    }
-    for (uint64_t i = 0; i < m; ++i) headers[b + i] = frame.CentroidHeader(cx[i], cy[i], bits);
+  for (uint64_t f = 0; f < n; ++f, c += 6) {
+    headers[f] = frame.CentroidHeader((c[0] + c[2] + c[4]) / 3.0, (c[1] + c[3] + c[5]) / 3.0, bits);
   }
   return headers;
 }
 
 // Global box of the referenced vertices (FORMATS.md §2).
 absl::Status GlobalBox(MPI_Comm comm, const LoadedSlice& slice, std::array<double, 6>& box) {
-  constexpr double kInf = std::numeric_limits<double>::infinity();
-  double lo[3] = {kInf, kInf, kInf}, hi[3] = {-kInf, -kInf, -kInf};
-  for (size_t i = 0; i < slice.xyz.size(); ++i) {
-    lo[i % 3] = std::min(lo[i % 3], slice.xyz[i]);
-    hi[i % 3] = std::max(hi[i % 3], slice.xyz[i]);
-  }
+  double lo[3] = {slice.box[0], slice.box[1], slice.box[2]};
+  double hi[3] = {slice.box[3], slice.box[4], slice.box[5]};
   MORTAR_RETURN_IF_ERROR(AllreduceMin(comm, lo, 3));
   MORTAR_RETURN_IF_ERROR(AllreduceMax(comm, hi, 3));
   if (lo[0] > hi[0]) {  // no facets anywhere

@@ -20,8 +20,7 @@ struct PartitionOptions {
   std::string mesh_path;
   uint64_t min_facets_per_chunk = 100000;
   uint64_t max_exchange_bytes = uint64_t{512} << 20;
-  // Where rank 0 redraws a progress line during the exchange and chunk phases (a terminal), or
-  // null for none. Under mpirun a rank's stdout is a pty when mpirun's is, its stderr never.
+  // Where rank 0 redraws a progress line during the exchange and chunk phases, or null for none.
   FILE* progress = nullptr;
 };
 

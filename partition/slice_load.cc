@@ -1,6 +1,9 @@
 #include "partition/slice_load.h"
 
+#include <algorithm>
 #include <cmath>
+#include <limits>
+#include <utility>
 #include <cstring>
 
 #include "absl/strings/str_cat.h"
@@ -78,14 +81,62 @@ absl::Status FetchVertices(const MeshFile& mesh, const uint64_t* ids, uint64_t c
   return absl::OkStatus();
 }
 
+namespace {
+
+// Walks references sorted by vertex id, id_of(k) and slot_of(k) giving the k-th one, fetching the
+// vertices in batches of unique ids and scattering x, y to corner_xy[2 * slot].
+template <class IdOf, class SlotOf>
+absl::Status ScatterCorners(const MeshFile& mesh, uint64_t count, IdOf id_of, SlotOf slot_of,
+                            LoadedSlice& out) {
+  constexpr size_t kBatch = 1 << 16;
+  constexpr double kInf = std::numeric_limits<double>::infinity();
+  double lo[3] = {kInf, kInf, kInf}, hi[3] = {-kInf, -kInf, -kInf};
+  std::vector<uint64_t> ids;
+  std::vector<double> xyz(3 * kBatch);
+  ids.reserve(kBatch);
+  uint64_t i = 0;
+  while (i < count) {
+    ids.clear();
+    uint64_t j = i;
+    for (; j < count; ++j) {
+      const uint64_t id = id_of(j);
+      if (ids.empty() || id != ids.back()) {
+        if (ids.size() == kBatch) break;
+        ids.push_back(id);
+      }
+    }
+    MORTAR_RETURN_IF_ERROR(FetchVertices(mesh, ids.data(), ids.size(), xyz.data(),
+                                         &out.bytes_read));
+    for (size_t u = 0; u < ids.size(); ++u) {
+      for (int a = 0; a < 3; ++a) {
+        lo[a] = std::min(lo[a], xyz[3 * u + a]);
+        hi[a] = std::max(hi[a], xyz[3 * u + a]);
+      }
+    }
+    size_t u = 0;
+    for (uint64_t k = i; k < j; ++k) {
+      if (id_of(k) != ids[u]) ++u;
+      const uint64_t slot = slot_of(k);
+      out.corner_xy[2 * slot] = xyz[3 * u];
+      out.corner_xy[2 * slot + 1] = xyz[3 * u + 1];
+    }
+    i = j;
+  }
+  out.box = {lo[0], lo[1], lo[2], hi[0], hi[1], hi[2]};
+  return absl::OkStatus();
+}
+
+}  // namespace
+
 absl::StatusOr<LoadedSlice> LoadSlice(const MeshFile& mesh, FacetSlice slice) {
   const MeshHeader& h = mesh.header();
   LoadedSlice out;
   out.facets = slice;
   const uint64_t count = 3 * slice.size();
-  const bool packed_fits = PackedRefsFit(count, h.vertex_count);
+  const bool packed = PackedRefsFit(count, h.vertex_count);
   const int slot_bits = BitWidth(count == 0 ? 0 : count - 1);
-  // Facets are read in blocks straight into the packed sort keys, never held widened.
+  const int id_bits = BitWidth(h.vertex_count == 0 ? 0 : h.vertex_count - 1);
+  // Facets are read in blocks straight into the sort keys (id << slot_bits | slot).
   BigVector<uint64_t> keys(count);
   constexpr uint64_t kBlock = 1 << 16;
   std::vector<uint64_t> ids(3 * std::min(kBlock, slice.size()));
@@ -101,23 +152,33 @@ absl::StatusOr<LoadedSlice> LoadSlice(const MeshFile& mesh, FacetSlice slice) {
           " vertices"));
     }
     uint64_t* dst = keys.data() + 3 * b;
-    if (packed_fits) {
+    if (packed) {
       for (uint64_t i = 0; i < 3 * m; ++i) dst[i] = (ids[i] << slot_bits) | (3 * b + i);
     } else {
       std::memcpy(dst, ids.data(), 3 * m * sizeof(uint64_t));
     }
   }
   out.bytes_read += slice.size() * h.FacetBytes();
-  if (packed_fits) {
-    MORTAR_ASSIGN_OR_RETURN(out.remap, RemapPackedRefs(keys, h.vertex_count));
+  out.corner_xy.resize(2 * count);
+  if (packed) {
+    {
+      BigVector<uint64_t> scratch;
+      RadixSortBits(keys, slot_bits, slot_bits + id_bits, scratch);
+    }
+    const uint64_t mask = (uint64_t{1} << slot_bits) - 1;
+    MORTAR_RETURN_IF_ERROR(ScatterCorners(
+        mesh, count, [&](uint64_t k) { return keys[k] >> slot_bits; },
+        [&](uint64_t k) { return keys[k] & mask; }, out));
   } else {
-    MORTAR_ASSIGN_OR_RETURN(out.remap, DedupAndRemap(keys.data(), count, h.vertex_count));
+    // Ids and slots too wide to pack into 64 bits: a comparison sort of pairs.
+    std::vector<std::pair<uint64_t, uint64_t>> pairs(count);
+    for (uint64_t i = 0; i < count; ++i) pairs[i] = {keys[i], i};
+    keys = {};
+    std::sort(pairs.begin(), pairs.end());
+    MORTAR_RETURN_IF_ERROR(ScatterCorners(
+        mesh, count, [&](uint64_t k) { return pairs[k].first; },
+        [&](uint64_t k) { return pairs[k].second; }, out));
   }
-  keys = {};
-  out.xyz.resize(3 * out.remap.unique_ids.size());
-  MORTAR_RETURN_IF_ERROR(FetchVertices(mesh, out.remap.unique_ids.data(),
-                                       out.remap.unique_ids.size(), out.xyz.data(),
-                                       &out.bytes_read));
   return out;
 }
 

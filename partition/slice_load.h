@@ -4,6 +4,7 @@
 
 #include <mpi.h>
 
+#include <array>
 #include <cstdint>
 #include <vector>
 
@@ -25,17 +26,20 @@ FacetSlice SliceForRank(uint64_t facet_count, int rank, int ranks);
 // applied to the vertex array.
 FacetSlice VertexSliceForRank(uint64_t vertex_count, int rank, int ranks);
 
-// One rank's slice after loading: its facets' vertex ids remapped to the sorted unique vertices it
-// fetched.
+// One rank's slice after loading: the x and y of every facet corner (all a Morton code needs) and
+// the box of the vertices the slice uses. Memory is 48 bytes a facet, whatever the file order: a
+// rank never holds the coordinates of all the vertices its facets touch, which in a shuffled file
+// is nearly every vertex of the mesh on every rank.
 struct LoadedSlice {
   FacetSlice facets;
-  Remap remap;              // remap.local has 3 entries per facet; unique_ids sorted
-  BigVector<double> xyz;  // 3 per unique vertex, f64 exactly as in the file
+  BigVector<double> corner_xy;  // 6 per facet: x, y of its vertices in the facet's order
+  std::array<double, 6> box;    // min x, y, z, max x, y, z; min > max when the slice is empty
   uint64_t bytes_read = 0;
 };
 
 // Reads this rank's facets, checks every id < vertex_count (the error names the facet and its
-// file offset) and fetches the referenced vertices with neighbouring ids coalesced into one read.
+// file offset), sorts the references by vertex id and streams the referenced vertices through in
+// that order, reading neighbouring ids in one go, to scatter their x and y to the corners.
 // Finiteness is CheckVerticesFinite's job, over every vertex of the file. Not collective.
 absl::StatusOr<LoadedSlice> LoadSlice(const MeshFile& mesh, FacetSlice slice);
 

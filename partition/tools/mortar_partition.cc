@@ -125,9 +125,11 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(uint64_t{1}, std::numeric_limits<uint64_t>::max()));
   app.add_flag("--force", options.force, "Replace the output directory if it exists");
   app.add_flag("--quiet", options.quiet, "Only warnings and errors");
-  bool progress = isatty(2) || isatty(1);
+  // Open MPI gives every rank a pty for stdout whatever mpirun's own is, and a pipe for stderr, so
+  // only stderr tells: on by default when run alone on a terminal, --progress under mpirun.
+  bool progress = isatty(2);
   app.add_flag("--progress,!--no-progress", progress,
-               "Progress line on stderr (default: when stderr is a terminal)");
+               "Progress line on stderr (default: when stderr is a terminal; under mpirun it never is)");
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -137,7 +139,7 @@ int main(int argc, char** argv) {
     MPI_Finalize();
     return code == 0 ? 0 : 2;
   }
-  options.partition.progress = !progress ? nullptr : isatty(2) ? stderr : stdout;
+  options.partition.progress = progress ? stderr : nullptr;
   spdlog::set_pattern("%H:%M:%S.%e %^%l%$ %v");
   spdlog::set_level(options.quiet ? spdlog::level::warn : spdlog::level::info);
 

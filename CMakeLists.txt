@@ -28,8 +28,10 @@ find_package(CLI11 REQUIRED)
 find_package(nlohmann_json REQUIRED)
 find_package(Threads REQUIRED)
 find_package(OpenSSL REQUIRED)
+find_package(embree 3 REQUIRED)
 
 add_subdirectory(partition)
+add_subdirectory(raycast)
 
 if(MORTAR_BUILD_TESTS)
   enable_testing()

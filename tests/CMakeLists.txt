@@ -8,4 +8,5 @@ target_include_directories(mortar_test_support PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(mortar_test_support PUBLIC mortar_partition GTest::gtest)
 
 add_subdirectory(partition)
+add_subdirectory(raycast)
 add_subdirectory(bench)

@@ -1,0 +1,128 @@
+// One Scene Chunk as an Embree scene: f32 vertices rebased to the chunk's own origin, one
+// triangle geometry, and trace entry points that take and return f64 origins and t.
+#pragma once
+
+#include <embree3/rtcore.h>
+
+#include <array>
+#include <cstddef>
+#include <cstdint>
+#include <memory>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "partition/scene_chunk.h"
+#include "raycast/embree_device.h"
+#include "raycast/ray.h"
+#include "raycast/ray_box.h"
+
+namespace mortar::raycast {
+
+enum class BuildQuality { kLow, kMedium, kHigh };
+
+// Where the f32 vertices are measured from. kWorld exists only so that tests and benchmarks can
+// show what rebasing buys: at UTM coordinates f32 world positions are off by a quarter metre.
+enum class SceneFrame { kChunk, kWorld };
+
+// How rays reach Embree: one at a time (rtcIntersect1) or in packets of 16 (rtcIntersect16).
+enum class TraceMode { kSingle, kPacket16 };
+
+struct ChunkSceneOptions {
+  BuildQuality quality = BuildQuality::kMedium;
+  bool robust = false;   // RTC_SCENE_FLAG_ROBUST: no cracks on shared edges, a little slower
+  bool compact = false;  // RTC_SCENE_FLAG_COMPACT: about half the BVH memory, a little slower
+  // Recomputes t, u, v of each Embree hit in f64 against the hit facet's f64 vertices, so that t
+  // carries f64 accuracy; Embree's f32 values are kept where the refinement is ill-conditioned.
+  bool refine_hits = true;
+  SceneFrame frame = SceneFrame::kChunk;
+  TraceMode mode = TraceMode::kSingle;
+};
+
+// Memory a scene keeps resident, by owner.
+struct ResidentBytes {
+  uint64_t embree = 0;        // BVH and Embree's own allocations, from the device's monitor
+  uint64_t vertices_f32 = 0;  // the rebased f32 vertex buffer (with its 16-byte load padding)
+  uint64_t indices = 0;       // an index buffer copy; 0 when the chunk's facets are shared
+  uint64_t facet_map = 0;  // Embree primitive → local facet, only when degenerates were skipped
+  uint64_t chunk = 0;      // the SceneChunk itself: f64 vertices, facets, global ids
+  uint64_t total() const { return embree + vertices_f32 + indices + facet_map + chunk; }
+};
+
+// Each ray is clipped in f64 to the chunk's box (grown by a margin of a few hundred f32 ulps),
+// its origin moved to the clipped entry and rebased to the chunk origin before the single rounding
+// to f32, and its direction scaled by a power of two; hits come back as f64 world t, global facet
+// ids and f64 normals, so neither the distance a ray travelled nor the UTM offset costs accuracy.
+class ChunkScene {
+ public:
+  // Builds and commits the scene. `chunk` must outlive the scene: its local facets are shared
+  // with Embree as the index buffer (unless degenerate facets had to be skipped) and its f64
+  // vertices give the normals and refined hits. Degenerate facets (zero f64 cross product) are
+  // left out, so they are never reported. Errors name the chunk header and the bad facet.
+  static absl::StatusOr<std::unique_ptr<ChunkScene>> Create(std::shared_ptr<EmbreeDevice> device,
+                                                            const partition::SceneChunk& chunk,
+                                                            const ChunkSceneOptions& options = {});
+
+  ~ChunkScene();
+  ChunkScene(const ChunkScene&) = delete;
+  ChunkScene& operator=(const ChunkScene&) = delete;
+
+  // Closest hit of each ray within its [tnear, tfar]. Rays are validated first (the error names
+  // the ray and nothing is traced). Thread-safe; single-threaded per call.
+  absl::Status Intersect(const Ray* rays, size_t n, Hit* hits) const;
+  // Any hit within [tnear, tfar]: occluded[i] = 1 or 0.
+  absl::Status Occluded(const Ray* rays, size_t n, uint8_t* occluded) const;
+
+  // As above within windows[i] as well, e.g. the router's clip of each ray to this chunk's AABB.
+  // The window is widened by this scene's margin (since hits exactly at a clipped bound are not
+  // guaranteed in f32) but never past the ray's own [tnear, tfar].
+  absl::Status IntersectWindows(const Ray* rays, const TWindow* windows, size_t n, Hit* hits) const;
+  absl::Status OccludedWindows(const Ray* rays, const TWindow* windows, size_t n,
+                               uint8_t* occluded) const;
+
+  const Box& bounds() const { return bounds_; }  // of the chunk's vertices (world, f64)
+  const std::array<double, 3>& frame_origin() const { return origin_; }
+  double margin() const { return margin_; }  // world units each box side grew
+  uint64_t facet_count() const { return chunk_.facet_count(); }
+  uint64_t degenerate_count() const { return degenerate_count_; }  // facets left out
+  const ChunkSceneOptions& options() const { return options_; }
+  ResidentBytes resident_bytes() const { return resident_; }
+  double BytesPerFacet() const;
+  RTCScene rtc_scene() const { return scene_; }
+
+ private:
+  struct Prepared;    // a ray moved into the chunk frame (chunk_trace.cc)
+  struct PendingHit;  // an Embree hit waiting for its f64 facet data (chunk_trace.cc)
+
+  ChunkScene(std::shared_ptr<EmbreeDevice> device, const partition::SceneChunk& chunk,
+             const ChunkSceneOptions& options);
+  absl::Status Build();
+  absl::Status Trace(const Ray* rays, const TWindow* windows, size_t n, Hit* hits,
+                     uint8_t* occluded) const;
+  bool Prepare(const Ray& ray, const TWindow* window, Prepared& p) const;
+  PendingHit Pend(size_t ray, const Prepared& p, float t_local, unsigned prim, float u,
+                  float v) const;
+  void FinishHits(const Ray* rays, const PendingHit* pending, size_t count, Hit* hits) const;
+  void Finish(const Ray& ray, const PendingHit& pending, Hit& hit) const;
+  void TraceSingle(const Ray* rays, const TWindow* windows, size_t n, Hit* hits,
+                   uint8_t* occluded) const;
+  void TracePacket16(const Ray* rays, const TWindow* windows, size_t n, Hit* hits,
+                     uint8_t* occluded) const;
+
+  std::shared_ptr<EmbreeDevice> device_;
+  const partition::SceneChunk& chunk_;
+  const ChunkSceneOptions options_;
+  Box bounds_{};
+  Box widened_{};  // bounds_ grown by margin_: rays are clipped to it before tracing
+  std::array<double, 3> origin_{};
+  double margin_ = 0;
+  std::vector<float> vertices_;          // 3 per vertex relative to origin_, plus one pad float
+  std::vector<uint32_t> indices_;        // only when degenerate facets were skipped
+  std::vector<uint32_t> prim_to_local_;  // likewise; empty means primID == local facet
+  uint64_t degenerate_count_ = 0;
+  uint64_t prim_count_ = 0;  // facets Embree holds; none means every ray misses
+  RTCScene scene_ = nullptr;
+  ResidentBytes resident_;
+};
+
+}  // namespace mortar::raycast

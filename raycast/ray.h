@@ -1,0 +1,53 @@
+// Rays and hits as the ray service carries them (FORMATS.md §4): f64 origins and t, f32
+// directions, t in units of the given (not normalised) direction.
+#pragma once
+
+#include <cstdint>
+#include <limits>
+#include <span>
+
+#include "absl/status/status.h"
+
+namespace mortar::raycast {
+
+inline constexpr double kInfinity = std::numeric_limits<double>::infinity();
+inline constexpr uint64_t kNoFacet = std::numeric_limits<uint64_t>::max();
+
+struct Ray {
+  double origin[3] = {0, 0, 0};
+  float dir[3] = {0, 0, 0};
+  float tnear = 0;
+  float tfar = std::numeric_limits<float>::infinity();
+};
+
+struct Hit {
+  double t = kInfinity;         // +inf on a miss
+  uint64_t facet = kNoFacet;    // global facet id; UINT64_MAX on a miss
+  float u = 0;                  // barycentric weight of the facet's vertex 1
+  float v = 0;                  // barycentric weight of the facet's vertex 2
+  float normal[3] = {0, 0, 0};  // (v1-v0)x(v2-v0) of the facet as stored, normalised
+  bool hit = false;
+};
+
+// A per-ray parametric window in units of the ray's direction, e.g. the part of the ray inside
+// one chunk's AABB as the router computed it.
+struct TWindow {
+  double tnear = 0;
+  double tfar = kInfinity;
+};
+
+// Checks every ray: finite origin and direction, non-zero direction, 0 <= tnear <= tfar, tnear
+// finite, tfar not NaN (+inf is valid). The error names the first bad ray's index. Debian's
+// Embree aborts the process on an invalid ray, so every trace entry point calls this first.
+absl::Status ValidateRays(std::span<const Ray> rays);
+
+// True when ValidateRay would accept the ray (the hot-loop form of it).
+bool IsValidRay(const Ray& ray);
+
+// Checks one ray; `index` only names it in the message.
+absl::Status ValidateRay(const Ray& ray, uint64_t index);
+
+// Resets `hit` to the miss encoding.
+inline void SetMiss(Hit& hit) { hit = Hit{}; }
+
+}  // namespace mortar::raycast

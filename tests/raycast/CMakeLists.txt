@@ -1,0 +1,17 @@
+# --- mortar_raycast: rays, boxes, the reference tracer, Embree chunk scenes ---
+add_library(mortar_raycast_test_util STATIC raycast_test_util.cc)
+target_link_libraries(mortar_raycast_test_util PUBLIC mortar_raycast mortar_test_support)
+
+mortar_add_gtest(NAME raycast_ray_test SOURCES ray_test.cc LIBS mortar_raycast)
+mortar_add_gtest(NAME raycast_ray_box_test SOURCES ray_box_test.cc LIBS mortar_raycast)
+mortar_add_gtest(NAME raycast_reference_tracer_test SOURCES reference_tracer_test.cc
+                 LIBS mortar_raycast_test_util)
+mortar_add_gtest(NAME raycast_embree_device_test SOURCES embree_device_test.cc LIBS mortar_raycast)
+mortar_add_gtest(NAME raycast_chunk_scene_test SOURCES chunk_scene_test.cc
+                 LIBS mortar_raycast_test_util)
+mortar_add_gtest(NAME raycast_chunk_scene_accuracy_test SOURCES chunk_scene_accuracy_test.cc
+                 LIBS mortar_raycast_test_util)
+
+# Benchmark (prints figures, not a test): build-*/bin/raycast_bench [grid] [rays] [threads]
+add_executable(raycast_bench raycast_bench.cc)
+target_link_libraries(raycast_bench PRIVATE mortar_raycast_test_util GTest::gtest)

@@ -1,0 +1,267 @@
+#include "raycast/chunk_scene.h"
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <iostream>
+#include <limits>
+#include <thread>
+
+#include "tests/common/test_support.h"
+#include "tests/raycast/raycast_test_util.h"
+
+namespace mortar::raycast {
+namespace {
+
+using testing::kUtm;
+using testing::Landscape;
+using testing::LandscapeCase;
+using testing::MakeRay;
+using testing::Scene;
+using testing::Square;
+using testing::Trace;
+
+TEST(ChunkScene, HitReportsGlobalIdTBarycentricsAndNormalInF64) {
+  for (const auto& at : {std::array<double, 3>{0, 0, 0}, kUtm}) {
+    const partition::SceneChunk chunk = Square(at);
+    const auto scene = Scene(chunk);
+    ASSERT_NE(scene, nullptr);
+    const Ray r = MakeRay(at[0] + 0.75, at[1] + 0.25, at[2] + 4, 0, 0, -0.5f);
+    Hit h;
+    ASSERT_TRUE(scene->Intersect(&r, 1, &h).ok());
+    ASSERT_TRUE(h.hit);
+    EXPECT_EQ(h.facet, 5u);  // below the diagonal: the lower triangle (0, 1, 3)
+    EXPECT_DOUBLE_EQ(h.t, 8);
+    EXPECT_NEAR(h.u, 0.5, 1e-6);   // weight of vertex 1 = (1, 0)
+    EXPECT_NEAR(h.v, 0.25, 1e-6);  // weight of vertex 2 = (1, 1)
+    EXPECT_FLOAT_EQ(h.normal[2], 1);
+    const Ray upper = MakeRay(at[0] + 0.25, at[1] + 0.75, at[2] - 1, 0, 0, 1);  // from below
+    ASSERT_TRUE(scene->Intersect(&upper, 1, &h).ok());
+    EXPECT_EQ(h.facet, 17u);
+    EXPECT_DOUBLE_EQ(h.t, 1);
+  }
+}
+
+TEST(ChunkScene, MissesAndHonoursTnearTfar) {
+  const partition::SceneChunk chunk = Square(kUtm);
+  const auto scene = Scene(chunk);
+  ASSERT_NE(scene, nullptr);
+  std::vector<Ray> rays(4, MakeRay(kUtm[0] + 0.5, kUtm[1] + 0.3, kUtm[2] + 2, 0, 0, -1));
+  rays[0].origin[0] += 2;  // beside the square
+  rays[1].tfar = 1.99f;    // stops short
+  rays[2].tnear = 2.01f;   // starts past it
+  rays[3].dir[2] = 1;      // points away
+  for (const Hit& h : Trace(*scene, rays)) {
+    EXPECT_FALSE(h.hit);
+    EXPECT_EQ(h.facet, kNoFacet);
+    EXPECT_EQ(h.t, kInfinity);
+  }
+}
+
+TEST(ChunkScene, InvalidRaysAreRejectedByIndexBeforeEmbreeSeesThem) {
+  const partition::SceneChunk chunk = Square({0, 0, 0});
+  const auto scene = Scene(chunk);
+  ASSERT_NE(scene, nullptr);
+  std::vector<Ray> rays(3, MakeRay(0.5, 0.5, 1, 0, 0, -1));
+  rays[2].dir[2] = std::nanf("");
+  std::vector<Hit> hits(3);
+  std::vector<uint8_t> occluded(3);
+  const absl::Status st = scene->Intersect(rays.data(), 3, hits.data());
+  EXPECT_EQ(st.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(st.message().find("ray 2"), absl::string_view::npos) << st;
+  EXPECT_NE(scene->Occluded(rays.data(), 3, occluded.data()).message().find("ray 2"),
+            absl::string_view::npos);
+  rays[2] = rays[0];
+  std::vector<TWindow> windows(3);
+  windows[1].tfar = std::nan("");
+  EXPECT_NE(scene->IntersectWindows(rays.data(), windows.data(), 3, hits.data())
+                .message()
+                .find("ray 1: window"),
+            absl::string_view::npos);
+}
+
+TEST(ChunkScene, BadChunkIsRejectedWithTheFacet) {
+  partition::SceneChunk chunk = Square({0, 0, 0});
+  chunk.facets[4] = 9;
+  auto scene = ChunkScene::Create(testing::SharedDevice(), chunk);
+  EXPECT_EQ(scene.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(scene.status().message().find("local facet 1 (global id 17) index 1 = 9"),
+            absl::string_view::npos)
+      << scene.status();
+}
+
+// Zero-area facets (a repeated vertex, exactly collinear vertices) lie where the rays go, at
+// UTM where an f64-collinear facet is no longer collinear after rounding to f32 unrebased.
+TEST(ChunkScene, DegenerateFacetsAreNeverReported) {
+  for (SceneFrame frame : {SceneFrame::kChunk, SceneFrame::kWorld}) {
+    partition::MeshData mesh;
+    const double x0 = kUtm[0] + 0.1, y0 = kUtm[1] + 0.1, z0 = kUtm[2];
+    // Collinear in f64: (x0 + k·0.5, y0 + k·0.5, z0 + k·0.25) for k = 0, 1, 2, with 0.5 and
+    // 0.25 exact, so the cross product is exactly zero.
+    for (int k = 0; k < 3; ++k)
+      mesh.xyz.insert(mesh.xyz.end(), {x0 + k * 0.5, y0 + k * 0.5, z0 + k * 0.25});
+    mesh.xyz.insert(mesh.xyz.end(), {x0, y0 + 2, z0});      // vertex 3
+    mesh.xyz.insert(mesh.xyz.end(), {x0 + 4, y0, z0 - 5});  // vertex 4: a proper facet far below
+    mesh.xyz.insert(mesh.xyz.end(), {x0 - 4, y0 + 4, z0 - 5});
+    mesh.xyz.insert(mesh.xyz.end(), {x0 - 4, y0 - 4, z0 - 5});
+    mesh.facets = {0, 1, 2, 3, 3, 0, 4, 5, 6, 1, 1, 1};
+    const partition::SceneChunk chunk = testing::WholeChunk(mesh);
+    ChunkSceneOptions options;
+    options.frame = frame;
+    const auto scene = Scene(chunk, options);
+    ASSERT_NE(scene, nullptr);
+    EXPECT_EQ(scene->degenerate_count(), 3u);
+    EXPECT_GT(scene->resident_bytes().facet_map, 0u);
+    std::vector<Ray> rays;
+    for (int k = 0; k <= 40; ++k) {
+      const double s = k / 20.0;  // along the degenerate line and onto vertex 3's spike
+      rays.push_back(MakeRay(x0 + s * 0.5, y0 + s * 0.5, z0 + 3, 0, 0, -1));
+      rays.push_back(MakeRay(x0 + s * 0.5 - 1, y0 + s * 0.5 + 1, z0 + s * 0.25, 1, -1, 0));
+      rays.push_back(MakeRay(x0, y0 + s, z0 + 1, 0, 0, -1));
+    }
+    for (const Hit& h : Trace(*scene, rays)) {
+      if (h.hit) {
+        EXPECT_EQ(h.facet, 2u);  // only the proper facet
+      }
+    }
+  }
+}
+
+TEST(ChunkScene, EmptyOrAllDegenerateChunksMissEverything) {
+  partition::SceneChunk empty;
+  partition::SceneChunk flat;  // one facet with a repeated vertex
+  flat.xyz = {0, 0, 0, 1, 0, 0};
+  flat.facets = {0, 1, 1};
+  flat.global_ids = {4};
+  partition::ComputeAabb(flat);
+  for (const partition::SceneChunk* chunk : {&empty, &flat}) {
+    const auto scene = Scene(*chunk);
+    ASSERT_NE(scene, nullptr);
+    const Ray r = MakeRay(0.5, 0, 1, 0, 0, -1);
+    Hit h;
+    uint8_t occluded = 1;
+    ASSERT_TRUE(scene->Intersect(&r, 1, &h).ok());
+    ASSERT_TRUE(scene->Occluded(&r, 1, &occluded).ok());
+    EXPECT_FALSE(h.hit);
+    EXPECT_EQ(occluded, 0);
+  }
+}
+
+// A chunk written as chunk-<header>.mchunk and read back traces like the original, and a stored
+// AABB that is too small does not clip away hits: the scene measures its own box.
+TEST(ChunkScene, ChunkFileRoundTripAndAStaleAabb) {
+  mortar::testing::TempDir dir;
+  partition::SceneChunk chunk = Square(kUtm);
+  const std::string path = dir.File(partition::ChunkFileName(chunk.header, chunk.header_bits));
+  ASSERT_TRUE(partition::WriteChunkFile(path, chunk).ok());
+  auto read = partition::ReadChunkFile(path);
+  ASSERT_TRUE(read.ok()) << read.status();
+  read->aabb[3] = read->aabb[0] + 0.25;  // claims x ends a quarter of the way across
+  const auto scene = Scene(*read);
+  ASSERT_NE(scene, nullptr);
+  EXPECT_EQ(scene->bounds()[3], kUtm[0] + 1);
+  const Ray r = MakeRay(kUtm[0] + 0.9, kUtm[1] + 0.1, kUtm[2] + 1, 0, 0, -1);
+  Hit h;
+  ASSERT_TRUE(scene->Intersect(&r, 1, &h).ok());
+  EXPECT_TRUE(h.hit);
+  EXPECT_EQ(h.facet, 5u);
+}
+
+// Rays aimed exactly at every shared edge midpoint and vertex of a UTM grid: ROBUST mode closes
+// every crack; the default mode's leaks are counted and must stay rare.
+TEST(ChunkScene, SharedEdgesAndVerticesDoNotLeak) {
+  const int n = 40;
+  const partition::MeshData mesh = testing::GridMesh(
+      n, n, 0.75, kUtm, [](int i, int j) { return 0.25 * ((i * 7 + j * 3) % 5); });
+  const partition::SceneChunk chunk = testing::WholeChunk(mesh);
+  std::vector<Ray> rays;
+  auto height = [&](int i, int j) { return mesh.xyz[3 * (j * (n + 1) + i) + 2]; };
+  for (float slant : {0.0f, 0.3f, -0.45f}) {
+    const float d[3] = {slant, 0.5f * slant, -1};
+    auto aim = [&](double x, double y, double z) {
+      rays.push_back(MakeRay(x - 10 * d[0], y - 10 * d[1], z - 10 * d[2], d[0], d[1], d[2]));
+    };
+    for (int j = 1; j < n; ++j) {
+      for (int i = 1; i < n; ++i) {
+        const double x = kUtm[0] + i * 0.75, y = kUtm[1] + j * 0.75;
+        aim(x, y, height(i, j));
+        aim(x + 0.375, y, 0.5 * (height(i, j) + height(i + 1, j)));
+        aim(x, y + 0.375, 0.5 * (height(i, j) + height(i, j + 1)));
+        aim(x + 0.375, y + 0.375, 0.5 * (height(i, j) + height(i + 1, j + 1)));
+      }
+    }
+  }
+  for (bool robust : {true, false}) {
+    ChunkSceneOptions options;
+    options.robust = robust;
+    const auto scene = Scene(chunk, options);
+    ASSERT_NE(scene, nullptr);
+    size_t misses = 0;
+    for (const Hit& h : Trace(*scene, rays)) misses += !h.hit;
+    std::cout << (robust ? "robust" : "default") << ": " << misses << " of " << rays.size()
+              << " edge/vertex rays leaked\n";
+    if (robust) {
+      EXPECT_EQ(misses, 0u);
+    } else {
+      EXPECT_LE(misses, rays.size() / 100);  // measured: 81 of 18252 (0.44%)
+    }
+  }
+}
+
+// Directions of any f32 magnitude: Embree refuses |dir| above 1.8e18, and t of 1e30 does not fit
+// its f32 ray, so the scene rescales directions by powers of two.
+TEST(ChunkScene, HugeAndTinyDirectionsGiveExactT) {
+  const partition::SceneChunk chunk = Square(kUtm);
+  const auto scene = Scene(chunk);
+  ASSERT_NE(scene, nullptr);
+  for (float len : {1e-30f, 1e-8f, 1.0f, 1e8f, 1e30f}) {
+    const Ray r = MakeRay(kUtm[0] + 0.5, kUtm[1] + 0.3, kUtm[2] + 2, 0, 0, -len);
+    Hit h;
+    ASSERT_TRUE(scene->Intersect(&r, 1, &h).ok());
+    ASSERT_TRUE(h.hit) << len;
+    EXPECT_NEAR(h.t * len, 2.0, 1e-12) << len;
+  }
+}
+
+TEST(ChunkScene, ResidentBytesAccountForEveryBuffer) {
+  const LandscapeCase& c = Landscape(false);
+  ChunkSceneOptions compact;
+  compact.compact = true;
+  const auto normal = Scene(c.chunk);
+  const auto small = Scene(c.chunk, compact);
+  ASSERT_NE(normal, nullptr);
+  ASSERT_NE(small, nullptr);
+  const ResidentBytes r = normal->resident_bytes();
+  EXPECT_EQ(r.indices, 0u);  // the chunk's facets are shared with Embree
+  EXPECT_EQ(r.facet_map, 0u);
+  EXPECT_EQ(r.vertices_f32, (3 * c.chunk.vertex_count() + 1) * sizeof(float));
+  EXPECT_EQ(r.chunk, 24 * c.chunk.vertex_count() + 20 * c.chunk.facet_count());
+  EXPECT_GT(r.embree, 16 * c.chunk.facet_count());  // a BVH costs more than 16 B a facet
+  EXPECT_LT(small->resident_bytes().embree, r.embree);
+  EXPECT_DOUBLE_EQ(normal->BytesPerFacet(),
+                   static_cast<double>(r.total()) / static_cast<double>(c.chunk.facet_count()));
+  std::cout << "bytes/facet: default " << normal->BytesPerFacet() << " (Embree "
+            << static_cast<double>(r.embree) / c.chunk.facet_count() << "), compact "
+            << small->BytesPerFacet() << " (Embree "
+            << static_cast<double>(small->resident_bytes().embree) / c.chunk.facet_count() << ")\n";
+}
+
+TEST(ChunkScene, ConcurrentCallersGetTheSameHits) {
+  const LandscapeCase& c = Landscape(true);
+  const auto scene = Scene(c.chunk);
+  ASSERT_NE(scene, nullptr);
+  const std::vector<Hit> expected = Trace(*scene, c.rays);
+  std::vector<Hit> x(c.rays.size()), y(c.rays.size());
+  std::thread tx([&] { (void)scene->Intersect(c.rays.data(), c.rays.size(), x.data()); });
+  std::thread ty([&] { (void)scene->Intersect(c.rays.data(), c.rays.size(), y.data()); });
+  tx.join();
+  ty.join();
+  for (size_t i = 0; i < c.rays.size(); ++i) {
+    EXPECT_EQ(x[i].facet, expected[i].facet);
+    EXPECT_EQ(y[i].t, expected[i].t);
+  }
+}
+
+}  // namespace
+}  // namespace mortar::raycast

@@ -1,3 +1,7 @@
 # Benchmarks: they print figures and are not tests. Run tests/bench/partition_bench.sh.
 add_executable(exchange_bench exchange_bench.cc)
 target_link_libraries(exchange_bench PRIVATE mortar_partition)
+
+# Embree chunk scenes against the f64 reference: build/bin/raycast_bench [grid] [rays] [threads]
+add_executable(raycast_bench raycast_bench.cc)
+target_link_libraries(raycast_bench PRIVATE mortar_raycast_test_util GTest::gtest)

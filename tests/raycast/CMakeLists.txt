@@ -11,7 +11,3 @@ mortar_add_gtest(NAME raycast_chunk_scene_test SOURCES chunk_scene_test.cc
                  LIBS mortar_raycast_test_util)
 mortar_add_gtest(NAME raycast_chunk_scene_accuracy_test SOURCES chunk_scene_accuracy_test.cc
                  LIBS mortar_raycast_test_util)
-
-# Benchmark (prints figures, not a test): build-*/bin/raycast_bench [grid] [rays] [threads]
-add_executable(raycast_bench raycast_bench.cc)
-target_link_libraries(raycast_bench PRIVATE mortar_raycast_test_util GTest::gtest)

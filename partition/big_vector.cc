@@ -53,10 +53,4 @@ void CacheBlock(void* p, size_t bytes) {
   Cache().push_back({bytes, p});
 }
 
-void ReleaseCachedBlocks() {
-  std::lock_guard<std::mutex> lock(CacheMutex());
-  for (const Block& b : Cache()) ::munmap(b.p, b.bytes);
-  Cache().clear();
-}
-
 }  // namespace mortar::partition

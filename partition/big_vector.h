@@ -20,8 +20,6 @@ namespace mortar::partition {
 void* TakeCachedBlock(size_t bytes);
 // Keeps the block for reuse.
 void CacheBlock(void* p, size_t bytes);
-// Unmaps every cached block (for long-lived processes after partitioning).
-void ReleaseCachedBlocks();
 
 template <class T>
 class BigAllocator {

@@ -35,7 +35,7 @@ uint64_t RecordsPerPairPerRound(uint64_t max_round_bytes, uint64_t record_bytes,
 absl::StatusOr<ExchangeResult> ExchangeRecords(MPI_Comm comm, const uint8_t* send,
                                                const std::vector<uint64_t>& send_counts,
                                                uint64_t record_bytes, uint64_t max_round_bytes,
-                                               void (*progress)(uint64_t, uint64_t)) {
+                                               const std::function<void(uint64_t, uint64_t)>& progress) {
   const int ranks = CommSize(comm), rank = CommRank(comm);
   if (send_counts.size() != static_cast<size_t>(ranks) || record_bytes == 0 ||
       record_bytes > INT_MAX) {

@@ -9,6 +9,7 @@
 #include <mpi.h>
 
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <vector>
 
@@ -23,7 +24,6 @@ struct ExchangeStats {
   uint64_t bytes_received = 0;  // from other ranks
 };
 
-// Records per destination rank, laid out in rank order in `send`.
 struct ExchangeResult {
   BigVector<uint8_t> data;  // records received from other ranks, by source rank in rank order
   // Where each source's records are, in rank order: this rank's own point into the caller's
@@ -39,7 +39,7 @@ struct ExchangeResult {
 absl::StatusOr<ExchangeResult> ExchangeRecords(
     MPI_Comm comm, const uint8_t* send, const std::vector<uint64_t>& send_counts,
     uint64_t record_bytes, uint64_t max_round_bytes,
-    void (*progress)(uint64_t round, uint64_t rounds) = nullptr);
+    const std::function<void(uint64_t round, uint64_t rounds)>& progress = {});
 
 // Records one pair (source -> destination) may carry in one round: max_round_bytes is split over
 // the P destinations, and at least one record always moves so a tiny limit still makes progress.

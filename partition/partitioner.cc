@@ -31,16 +31,15 @@ void LogPhase(int rank, const char* phase, uint64_t facets, uint64_t bytes, doub
                double(bytes) / (1 << 20), seconds, seconds > 0 ? facets / seconds / 1e6 : 0.0);
 }
 
-FILE* g_progress = nullptr;  // the stream ExchangeProgress draws on (rank 0 only)
-
-void ExchangeProgress(uint64_t round, uint64_t rounds) {
+// Redraws "exchange: round k/R" on `out` every 16 rounds and clears it after the last.
+void ExchangeProgress(FILE* out, uint64_t round, uint64_t rounds) {
   if (round == rounds) {
-    std::fprintf(g_progress, "\r%60s\r", "");
+    std::fprintf(out, "\r%60s\r", "");
   } else if (round % 16 == 0) {
-    std::fprintf(g_progress, "\rexchange: round %llu/%llu", (unsigned long long)round,
+    std::fprintf(out, "\rexchange: round %llu/%llu", (unsigned long long)round,
                  (unsigned long long)rounds);
   }
-  std::fflush(g_progress);
+  std::fflush(out);
 }
 
 // Reads this rank's facets and their vertices and checks its share of the vertex array.
@@ -191,7 +190,6 @@ absl::StatusOr<PartitionResult> PartitionMesh(MPI_Comm comm, const PartitionOpti
   t = Clock::now();
   std::vector<uint64_t> send_counts;
   FILE* progress = rank == 0 ? options.progress : nullptr;
-  g_progress = progress;
   const FacetSlice facets = slice->facets;
   slice = LoadedSlice{};
   absl::StatusOr<BigVector<FacetRecord>> packed =
@@ -201,7 +199,10 @@ absl::StatusOr<PartitionResult> PartitionMesh(MPI_Comm comm, const PartitionOpti
   BigVector<FacetRecord> send = std::move(*packed);
   absl::StatusOr<ExchangeResult> received = ExchangeRecords(
       comm, reinterpret_cast<const uint8_t*>(send.data()), send_counts, sizeof(FacetRecord),
-      options.max_exchange_bytes, progress ? ExchangeProgress : nullptr);
+      options.max_exchange_bytes,
+      [progress](uint64_t round, uint64_t rounds) {
+        if (progress) ExchangeProgress(progress, round, rounds);
+      });
   MORTAR_RETURN_IF_ERROR(AgreeOnStatus(comm, received.status()));
   result.exchange_rounds = received->stats.rounds;
   uint64_t moved = received->stats.bytes_sent;

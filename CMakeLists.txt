@@ -29,9 +29,13 @@ find_package(nlohmann_json REQUIRED)
 find_package(Threads REQUIRED)
 find_package(OpenSSL REQUIRED)
 find_package(embree 3 REQUIRED)
+find_package(TBB REQUIRED)
+find_package(Protobuf REQUIRED)
+find_package(gRPC REQUIRED)
 
 add_subdirectory(partition)
 add_subdirectory(raycast)
+add_subdirectory(proto)
 
 if(MORTAR_BUILD_TESTS)
   enable_testing()

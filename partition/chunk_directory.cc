@@ -47,13 +47,6 @@ absl::StatusOr<std::string> MakeTempDirBeside(const std::string& out_dir, bool f
   return temp;
 }
 
-absl::Status BroadcastString(MPI_Comm comm, std::string& s) {
-  int len = static_cast<int>(s.size());
-  MORTAR_RETURN_IF_ERROR(MpiStatus(MPI_Bcast(&len, 1, MPI_INT, 0, comm), "MPI_Bcast"));
-  s.resize(static_cast<size_t>(len));
-  return MpiStatus(MPI_Bcast(s.data(), len, MPI_CHAR, 0, comm), "MPI_Bcast");
-}
-
 }  // namespace
 
 absl::StatusOr<ChunkDirectoryWriter> ChunkDirectoryWriter::Begin(MPI_Comm comm,
@@ -123,6 +116,48 @@ absl::Status ChunkDirectoryWriter::Commit(const Manifest& manifest) {
   absl::Status agreed = AgreeOnStatus(comm_, local);
   committed_ = agreed.ok();
   return agreed;
+}
+
+absl::StatusOr<ChunkDirectoryWriter::Written> ChunkDirectoryWriter::WriteResult(
+    const PartitionResult& result, const PartitionOptions& options,
+    std::chrono::steady_clock::time_point start) {
+  const int rank = CommRank(comm_), ranks = CommSize(comm_);
+  Written out;
+  const auto t_write = std::chrono::steady_clock::now();
+  MORTAR_RETURN_IF_ERROR(WriteChunks(result.chunks));
+  uint64_t chunk_bytes = 0;
+  for (const SceneChunk& c : result.chunks) chunk_bytes += c.FileBytes();
+  out.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_write).count();
+  MORTAR_RETURN_IF_ERROR(AllreduceMax(comm_, &out.seconds, 1));
+
+  Manifest& manifest = out.manifest;
+  absl::StatusOr<MeshIdentity> identity = MeshIdentity{};
+  if (rank == 0) identity = IdentifyMesh(options.mesh_path);
+  MORTAR_RETURN_IF_ERROR(AgreeOnStatus(comm_, identity.status()));
+  manifest.mesh = *identity;
+  manifest.bbox = result.bbox;
+  manifest.min_facets_per_chunk = options.min_facets_per_chunk;
+  manifest.header_bits = result.header_bits;
+  manifest.ranks = ranks;
+  manifest.chunks = result.all_chunks;
+  manifest.times = result.times;
+  manifest.times.write = out.seconds;
+  manifest.times.total =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  MORTAR_RETURN_IF_ERROR(AllreduceMax(comm_, &manifest.times.total, 1));
+  manifest.max_exchange_bytes = options.max_exchange_bytes;
+  manifest.exchange_rounds = result.exchange_rounds;
+  uint64_t rss = PeakRssBytes();
+  manifest.peak_rss_bytes_per_rank.resize(ranks);
+  MORTAR_RETURN_IF_ERROR(MpiStatus(MPI_Allgather(&rss, 1, MPI_UINT64_T,
+                                                 manifest.peak_rss_bytes_per_rank.data(), 1,
+                                                 MPI_UINT64_T, comm_),
+                                   "MPI_Allgather (peak RSS)"));
+  std::vector<uint64_t> bytes_written = {chunk_bytes};
+  MORTAR_RETURN_IF_ERROR(AllreduceSum(comm_, bytes_written));
+  out.bytes = bytes_written[0];
+  MORTAR_RETURN_IF_ERROR(Commit(manifest));
+  return out;
 }
 
 }  // namespace mortar::partition

@@ -4,11 +4,13 @@
 
 #include <mpi.h>
 
+#include <chrono>
 #include <string>
 #include <vector>
 
 #include "absl/status/statusor.h"
 #include "partition/manifest.h"
+#include "partition/partitioner.h"
 #include "partition/scene_chunk.h"
 
 namespace mortar::partition {
@@ -31,6 +33,17 @@ class ChunkDirectoryWriter {
   // Collective: rank 0 writes manifest.json and renames the directory into place (replacing the
   // old one when forced).
   absl::Status Commit(const Manifest& manifest);
+
+  struct Written {
+    Manifest manifest;
+    uint64_t bytes = 0;   // chunk file bytes, all ranks
+    double seconds = 0;   // the write, slowest rank
+  };
+  // Collective: WriteChunks(result.chunks), then the manifest of `result` (phase times, total
+  // measured from `start`, every rank's peak RSS), then Commit.
+  absl::StatusOr<Written> WriteResult(const PartitionResult& result,
+                                      const PartitionOptions& options,
+                                      std::chrono::steady_clock::time_point start);
 
   const std::string& temp_dir() const { return temp_dir_; }
 

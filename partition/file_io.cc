@@ -10,6 +10,7 @@
 #include <random>
 
 #include "absl/strings/str_cat.h"
+#include "partition/status_macros.h"
 
 namespace mortar::partition {
 namespace {
@@ -194,6 +195,13 @@ absl::Status WriteNewFile(const std::string& path, const std::vector<ConstBytes>
     return absl::InternalError(absl::StrCat(path, ": cannot close: ", ErrnoText()));
   }
   return absl::OkStatus();
+}
+
+absl::StatusOr<std::string> ReadWholeFile(const std::string& path) {
+  MORTAR_ASSIGN_OR_RETURN(ReadOnlyFile file, ReadOnlyFile::Open(path));
+  std::string text(file.size(), '\0');
+  MORTAR_RETURN_IF_ERROR(file.ReadAt(0, text.data(), text.size()));
+  return text;
 }
 
 }  // namespace mortar::partition

@@ -34,6 +34,9 @@ class ReadOnlyFile {
   uint64_t size_ = 0;
 };
 
+// The whole of a (small) file, e.g. a manifest.
+absl::StatusOr<std::string> ReadWholeFile(const std::string& path);
+
 // Writes a file under a temporary name beside `path` and renames it into place on Commit(), so
 // readers never see a half-written file. Destroying it uncommitted removes the temporary.
 class AtomicFileWriter {

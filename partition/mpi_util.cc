@@ -5,6 +5,7 @@
 #include <climits>
 
 #include "absl/strings/str_cat.h"
+#include "partition/status_macros.h"
 
 namespace mortar::partition {
 
@@ -91,6 +92,13 @@ uint64_t PeakRssBytes() {
   rusage usage{};
   getrusage(RUSAGE_SELF, &usage);
   return static_cast<uint64_t>(usage.ru_maxrss) * 1024;
+}
+
+absl::Status BroadcastString(MPI_Comm comm, std::string& s) {
+  int len = static_cast<int>(s.size());
+  MORTAR_RETURN_IF_ERROR(MpiStatus(MPI_Bcast(&len, 1, MPI_INT, 0, comm), "MPI_Bcast"));
+  s.resize(static_cast<size_t>(len));
+  return MpiStatus(MPI_Bcast(s.data(), len, MPI_CHAR, 0, comm), "MPI_Bcast");
 }
 
 }  // namespace mortar::partition

@@ -29,6 +29,9 @@ int CommSize(MPI_Comm comm);
 // This is the gate at the end of each phase that keeps one rank's failure from hanging the others.
 absl::Status AgreeOnStatus(MPI_Comm comm, const absl::Status& local);
 
+// Collective: rank 0's `s` on every rank.
+absl::Status BroadcastString(MPI_Comm comm, std::string& s);
+
 // Element-wise sum/min/max across ranks, in place.
 absl::Status AllreduceSum(MPI_Comm comm, std::vector<uint64_t>& values);
 absl::Status AllreduceMin(MPI_Comm comm, double* values, int count);

@@ -37,39 +37,9 @@ absl::Status Run(MPI_Comm comm, const ToolOptions& options) {
                           ChunkDirectoryWriter::Begin(comm, options.out_dir, options.force));
   MORTAR_ASSIGN_OR_RETURN(PartitionResult result, PartitionMesh(comm, options.partition));
 
-  const auto t_write = std::chrono::steady_clock::now();
-  MORTAR_RETURN_IF_ERROR(writer.WriteChunks(result.chunks));
-  uint64_t chunk_bytes = 0;
-  for (const SceneChunk& c : result.chunks) chunk_bytes += c.FileBytes();
-  double write_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_write).count();
-  MORTAR_RETURN_IF_ERROR(AllreduceMax(comm, &write_s, 1));
-
-  Manifest manifest;
-  absl::StatusOr<MeshIdentity> identity = MeshIdentity{};
-  if (rank == 0) identity = IdentifyMesh(options.partition.mesh_path);
-  MORTAR_RETURN_IF_ERROR(AgreeOnStatus(comm, identity.status()));
-  manifest.mesh = *identity;
-  manifest.bbox = result.bbox;
-  manifest.min_facets_per_chunk = options.partition.min_facets_per_chunk;
-  manifest.header_bits = result.header_bits;
-  manifest.ranks = ranks;
-  manifest.chunks = result.all_chunks;
-  manifest.times = result.times;
-  manifest.times.write = write_s;
-  manifest.times.total =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  MORTAR_RETURN_IF_ERROR(AllreduceMax(comm, &manifest.times.total, 1));
-  manifest.max_exchange_bytes = options.partition.max_exchange_bytes;
-  manifest.exchange_rounds = result.exchange_rounds;
-  uint64_t rss = PeakRssBytes();
-  manifest.peak_rss_bytes_per_rank.resize(ranks);
-  MORTAR_RETURN_IF_ERROR(MpiStatus(MPI_Allgather(&rss, 1, MPI_UINT64_T,
-                                                 manifest.peak_rss_bytes_per_rank.data(), 1,
-                                                 MPI_UINT64_T, comm),
-                                   "MPI_Allgather (peak RSS)"));
-  std::vector<uint64_t> bytes_written = {chunk_bytes};
-  MORTAR_RETURN_IF_ERROR(AllreduceSum(comm, bytes_written));
-  MORTAR_RETURN_IF_ERROR(writer.Commit(manifest));
+  MORTAR_ASSIGN_OR_RETURN(ChunkDirectoryWriter::Written written,
+                          writer.WriteResult(result, options.partition, t0));
+  const Manifest& manifest = written.manifest;
 
   if (rank == 0 && !options.quiet) {
     std::vector<uint64_t> load(ranks, 0);
@@ -77,7 +47,7 @@ absl::Status Run(MPI_Comm comm, const ToolOptions& options) {
     const double mean = result.facet_count / double(ranks);
     const uint64_t worst = *std::max_element(load.begin(), load.end());
     spdlog::info("write    {:>12} files  {:>10.1f} MiB {:>8.3f} s", result.all_chunks.size(),
-                 double(bytes_written[0]) / (1 << 20), write_s);
+                 double(written.bytes) / (1 << 20), written.seconds);
     std::printf(
         "partitioned %s: %llu facets, %llu vertices -> %zu chunks (header_bits %d) on %d ranks\n"
         "  per-rank facets: max %llu, mean %.0f, imbalance %.3f\n"

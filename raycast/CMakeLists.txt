@@ -1,9 +1,12 @@
-# mortar_raycast: Embree scenes of Scene Chunks, the f64 ray/box test and the f64 reference
-# tracer. No gRPC and no MPI calls here; server/ builds on it.
+# mortar_raycast: Embree scenes of Scene Chunks, the f64 ray/box test, the f64 reference
+# tracer, and the chunk router and local tracer that serve rays over many chunks. No gRPC and
+# no MPI calls here; server/ builds on it.
 add_library(mortar_raycast
+  chunk_router.cc
   chunk_scene.cc
   chunk_trace.cc
   embree_device.cc
+  local_tracer.cc
   ray.cc
   ray_box.cc
   reference_bvh.cc
@@ -12,7 +15,7 @@ add_library(mortar_raycast
 target_include_directories(mortar_raycast PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(mortar_raycast
   PUBLIC mortar_partition embree absl::status absl::statusor absl::strings
-  PRIVATE spdlog::spdlog)
+  PRIVATE spdlog::spdlog TBB::tbb)
 # The watertight test relies on a shared edge giving exactly opposite edge functions in its two
 # triangles, which a fused multiply-add would break.
 set_source_files_properties(reference_tracer.cc PROPERTIES COMPILE_OPTIONS -ffp-contract=off)

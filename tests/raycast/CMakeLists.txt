@@ -11,3 +11,13 @@ mortar_add_gtest(NAME raycast_chunk_scene_test SOURCES chunk_scene_test.cc
                  LIBS mortar_raycast_test_util)
 mortar_add_gtest(NAME raycast_chunk_scene_accuracy_test SOURCES chunk_scene_accuracy_test.cc
                  LIBS mortar_raycast_test_util)
+
+# --- the chunk router and the local tracer over many chunks ---
+add_library(mortar_raycast_chunked_util STATIC chunked_test_util.cc)
+target_link_libraries(mortar_raycast_chunked_util PUBLIC mortar_raycast_test_util)
+mortar_add_gtest(NAME raycast_chunk_router_test SOURCES chunk_router_test.cc
+                 LIBS mortar_raycast_test_util)
+mortar_add_gtest(NAME raycast_local_tracer_test SOURCES local_tracer_test.cc
+                 LIBS mortar_raycast_chunked_util)
+mortar_add_gtest(NAME raycast_local_tracer_landscape_test SOURCES local_tracer_landscape_test.cc
+                 LIBS mortar_raycast_chunked_util)

@@ -1,0 +1,341 @@
+// The wave loop: route every item once, keep the run of resident chunks each one may still
+// visit, then repeatedly group the active rays by their current chunk and trace every group in
+// parallel blocks, so that each chunk's BVH is walked by many rays at once.
+#include "raycast/local_tracer.h"
+
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+
+#include <algorithm>
+#include <cmath>
+#include <mutex>
+#include <utility>
+
+#include "absl/strings/str_cat.h"
+#include "partition/status_macros.h"
+
+namespace mortar::raycast {
+namespace {
+
+// Items routed by one task; each such block keeps its routes in its own arena.
+constexpr size_t kRouteBlock = 1024;
+
+// The first error of a parallel loop, kept under a lock (errors are rare and end the call).
+class FirstError {
+ public:
+  void Note(absl::Status status) {
+    if (status.ok()) return;
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (status_.ok()) status_ = std::move(status);
+  }
+  absl::Status Take() { return std::exchange(status_, absl::OkStatus()); }
+
+ private:
+  std::mutex mutex_;
+  absl::Status status_;
+};
+
+}  // namespace
+
+struct LocalTracer::State {
+  const RouteEntry* run = nullptr;  // the resident entries from the item's cursor on
+  uint32_t run_len = 0;
+  uint32_t pos = 0;             // next entry of `run` to trace
+  uint32_t after = kRouteDone;  // route index of the non-resident entry that ends the run
+  double after_t_enter = 0;
+  double t_best = kInfinity;
+  uint64_t facet_best = kNoFacet;
+  uint32_t visits = 0;
+  bool improved = false;
+  bool done = false;
+  uint32_t cursor = kRouteDone;  // the result's cursor, once done
+  Hit best;
+};
+
+struct LocalTracer::Batch {
+  std::span<const TraceItem> items;
+  std::vector<State> states;
+  std::vector<std::vector<RouteEntry>> arenas;  // one per route block; owns every State::run
+};
+
+LocalTracer::LocalTracer(const ChunkRouter& router, std::vector<const ChunkScene*> scenes,
+                         LocalTracerOptions options)
+    : router_(router), scenes_(std::move(scenes)), options_(options) {
+  options_.block_rays = std::max<size_t>(options_.block_rays, 1);
+  options_.batch_items = std::clamp<size_t>(options_.batch_items, 1, size_t{1} << 30);
+  slot_.assign(scenes_.size(), kRouteDone);
+  for (uint32_t c = 0; c < scenes_.size(); ++c) {
+    if (scenes_[c] != nullptr) slot_[c] = resident_count_++;
+  }
+}
+
+absl::Status LocalTracer::Check(std::span<const TraceItem> items,
+                                std::span<TraceResult> results) const {
+  if (scenes_.size() != router_.chunk_count()) {
+    return absl::FailedPreconditionError(absl::StrCat(
+        "LocalTracer: ", scenes_.size(), " scenes for ", router_.chunk_count(), " routed chunks"));
+  }
+  if (items.size() != results.size()) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("LocalTracer: ", items.size(), " items but ", results.size(), " results"));
+  }
+  for (size_t i = 0; i < items.size(); ++i) {
+    if (!IsValidRay(items[i].ray)) return ValidateRay(items[i].ray, i);
+    if (std::isnan(items[i].t_best)) {
+      return absl::InvalidArgumentError(absl::StrCat("ray ", i, ": t_best is NaN"));
+    }
+  }
+  return absl::OkStatus();
+}
+
+absl::Status LocalTracer::Intersect(std::span<const TraceItem> items,
+                                    std::span<TraceResult> results) const {
+  return Trace(items, results, false);
+}
+
+absl::Status LocalTracer::Occluded(std::span<const TraceItem> items,
+                                   std::span<TraceResult> results) const {
+  return Trace(items, results, true);
+}
+
+absl::Status LocalTracer::Trace(std::span<const TraceItem> items, std::span<TraceResult> results,
+                                bool any_hit) const {
+  MORTAR_RETURN_IF_ERROR(Check(items, results));
+  for (size_t first = 0; first < items.size(); first += options_.batch_items) {
+    const size_t n = std::min(options_.batch_items, items.size() - first);
+    MORTAR_RETURN_IF_ERROR(TraceBatch(items.subspan(first, n), results.subspan(first, n), any_hit));
+  }
+  return absl::OkStatus();
+}
+
+absl::Status LocalTracer::TraceBatch(std::span<const TraceItem> items,
+                                     std::span<TraceResult> results, bool any_hit) const {
+  Batch batch;
+  StartBatch(items, any_hit, batch);
+  MORTAR_RETURN_IF_ERROR(options_.waves ? RunWaves(batch, any_hit) : RunWalks(batch, any_hit));
+  for (size_t i = 0; i < items.size(); ++i) {
+    const State& s = batch.states[i];
+    TraceResult& r = results[i];
+    r.ray_index = items[i].ray_index;
+    r.cursor = s.cursor;
+    r.visits = s.visits;
+    r.improved = s.improved ? 1 : 0;
+    r.hit = any_hit || !s.improved ? Hit{} : s.best;
+    if (any_hit) r.hit.hit = s.improved;
+  }
+  return absl::OkStatus();
+}
+
+void LocalTracer::StartBatch(std::span<const TraceItem> items, bool any_hit, Batch& batch) const {
+  batch.items = items;
+  batch.states.assign(items.size(), State{});
+  batch.arenas.resize((items.size() + kRouteBlock - 1) / kRouteBlock);
+  tbb::parallel_for(size_t{0}, batch.arenas.size(), [&](size_t b) {
+    std::vector<RouteEntry> route;
+    std::vector<RouteEntry>& arena = batch.arenas[b];
+    std::vector<uint32_t> offsets;
+    const size_t first = b * kRouteBlock, last = std::min(items.size(), first + kRouteBlock);
+    for (size_t i = first; i < last; ++i) {
+      const TraceItem& item = items[i];
+      State& s = batch.states[i];
+      if (!any_hit) {
+        s.t_best = item.t_best;
+        s.facet_best = item.facet_best;
+      }
+      offsets.push_back(static_cast<uint32_t>(arena.size()));
+      router_.Route(item.ray, route);
+      // The run ends at the first entry that is not resident or cannot hold a nearer hit even
+      // now; entries past one that cannot hold one cannot either (the route is sorted).
+      size_t k = item.cursor;
+      while (k < route.size() && slot_[route[k].chunk] != kRouteDone &&
+             MayHoldNearer(route[k], s.t_best)) {
+        arena.push_back(route[k++]);
+      }
+      s.run_len = static_cast<uint32_t>(k - std::min<size_t>(item.cursor, k));
+      if (k < route.size() && slot_[route[k].chunk] == kRouteDone &&
+          MayHoldNearer(route[k], s.t_best)) {
+        s.after = static_cast<uint32_t>(k);
+        s.after_t_enter = route[k].t_enter;
+      }
+      if (s.run_len == 0) {
+        s.done = true;
+        s.cursor = s.after;
+      }
+    }
+    for (size_t i = first; i < last; ++i) batch.states[i].run = arena.data() + offsets[i - first];
+  });
+}
+
+absl::Status LocalTracer::TraceBlock(Batch& batch, const uint32_t* states, size_t n, uint32_t chunk,
+                                     bool any_hit) const {
+  constexpr size_t kStackRays = 64;
+  Ray ray_buf[kStackRays];
+  TWindow window_buf[kStackRays];
+  std::vector<Ray> ray_heap;
+  std::vector<TWindow> window_heap;
+  Ray* rays = ray_buf;
+  TWindow* windows = window_buf;
+  if (n > kStackRays) {
+    ray_heap.resize(n);
+    window_heap.resize(n);
+    rays = ray_heap.data();
+    windows = window_heap.data();
+  }
+  for (size_t j = 0; j < n; ++j) {
+    const State& s = batch.states[states[j]];
+    const RouteEntry& e = s.run[s.pos];
+    rays[j] = batch.items[states[j]].ray;
+    windows[j] = {e.t_enter, any_hit ? e.t_exit : std::min(e.t_exit, s.t_best)};
+  }
+  const ChunkScene& scene = *scenes_[chunk];
+  std::vector<Hit> hits(any_hit ? 0 : n);
+  std::vector<uint8_t> occluded(any_hit ? n : 0);
+  MORTAR_RETURN_IF_ERROR(any_hit ? scene.OccludedWindows(rays, windows, n, occluded.data())
+                                 : scene.IntersectWindows(rays, windows, n, hits.data()));
+  for (size_t j = 0; j < n; ++j) {
+    State& s = batch.states[states[j]];
+    ++s.visits;
+    ++s.pos;
+    if (any_hit) {
+      if (occluded[j]) {
+        s.improved = true;
+        s.done = true;
+        s.cursor = kRouteDone;
+        continue;
+      }
+    } else if (hits[j].hit && IsNearer(hits[j].t, hits[j].facet, s.t_best, s.facet_best)) {
+      s.best = hits[j];
+      s.t_best = hits[j].t;
+      s.facet_best = hits[j].facet;
+      s.improved = true;
+    }
+    if (s.pos < s.run_len && MayHoldNearer(s.run[s.pos], s.t_best)) continue;
+    s.done = true;
+    s.cursor = s.after != kRouteDone && s.after_t_enter <= s.t_best ? s.after : kRouteDone;
+  }
+  return absl::OkStatus();
+}
+
+absl::Status LocalTracer::RunWaves(Batch& batch, bool any_hit) const {
+  std::vector<uint32_t> active, order, counts(resident_count_ + 1);
+  for (uint32_t i = 0; i < batch.states.size(); ++i) {
+    if (!batch.states[i].done) active.push_back(i);
+  }
+  struct Task {
+    size_t begin, n;
+    uint32_t chunk;
+  };
+  std::vector<Task> tasks;
+  FirstError error;
+  while (!active.empty()) {
+    // Counting sort of the active rays by the resident slot of their current chunk.
+    std::fill(counts.begin(), counts.end(), 0);
+    for (uint32_t i : active) {
+      const State& s = batch.states[i];
+      ++counts[slot_[s.run[s.pos].chunk] + 1];
+    }
+    for (size_t k = 1; k < counts.size(); ++k) counts[k] += counts[k - 1];
+    order.resize(active.size());
+    std::vector<uint32_t> fill(counts.begin(), counts.end() - 1);
+    for (uint32_t i : active) {
+      const State& s = batch.states[i];
+      order[fill[slot_[s.run[s.pos].chunk]]++] = i;
+    }
+    tasks.clear();
+    for (size_t g = 0; g + 1 < counts.size(); ++g) {
+      for (size_t b = counts[g]; b < counts[g + 1]; b += options_.block_rays) {
+        const State& s = batch.states[order[b]];
+        tasks.push_back(
+            {b, std::min<size_t>(options_.block_rays, counts[g + 1] - b), s.run[s.pos].chunk});
+      }
+    }
+    tbb::parallel_for(
+        tbb::blocked_range<size_t>(0, tasks.size(), 1),
+        [&](const tbb::blocked_range<size_t>& range) {
+          for (size_t t = range.begin(); t != range.end(); ++t) {
+            const Task& task = tasks[t];
+            error.Note(TraceBlock(batch, order.data() + task.begin, task.n, task.chunk, any_hit));
+          }
+        });
+    MORTAR_RETURN_IF_ERROR(error.Take());
+    active.erase(std::remove_if(active.begin(), active.end(),
+                                [&](uint32_t i) { return batch.states[i].done; }),
+                 active.end());
+  }
+  return absl::OkStatus();
+}
+
+absl::Status LocalTracer::RunWalks(Batch& batch, bool any_hit) const {
+  FirstError error;
+  const size_t n = batch.states.size(), block = options_.block_rays;
+  tbb::parallel_for(
+      tbb::blocked_range<size_t>(0, (n + block - 1) / block, 1),
+      [&](const tbb::blocked_range<size_t>& range) {
+        for (size_t b = range.begin(); b != range.end(); ++b) {
+          for (auto i = static_cast<uint32_t>(b * block); i < std::min(n, (b + 1) * block); ++i) {
+            State& s = batch.states[i];
+            while (!s.done) {
+              const absl::Status st = TraceBlock(batch, &i, 1, s.run[s.pos].chunk, any_hit);
+              if (!st.ok()) return error.Note(st);
+            }
+          }
+        }
+      });
+  return error.Take();
+}
+
+absl::Status LocalTracer::TraceAll(std::span<const Ray> rays, Hit* hits, uint8_t* occluded,
+                                   uint64_t* visits) const {
+  MORTAR_RETURN_IF_ERROR(ValidateRays(rays));
+  if (visits != nullptr) *visits = 0;
+  std::vector<TraceItem> items;
+  std::vector<TraceResult> results;
+  std::vector<RouteEntry> route;
+  for (size_t first = 0; first < rays.size(); first += options_.batch_items) {
+    const size_t n = std::min(options_.batch_items, rays.size() - first);
+    items.assign(n, TraceItem{});
+    results.resize(n);
+    for (size_t i = 0; i < n; ++i) {
+      items[i].ray = rays[first + i];
+      items[i].ray_index = static_cast<uint32_t>(first + i);
+    }
+    MORTAR_RETURN_IF_ERROR(Trace(items, results, occluded != nullptr));
+    for (size_t i = 0; i < n; ++i) {
+      const TraceResult& r = results[i];
+      if (r.cursor != kRouteDone) {
+        router_.Route(rays[first + i], route);
+        return absl::FailedPreconditionError(absl::StrCat(
+            "ray ", first + i, " needs chunk ", route[r.cursor].chunk, ", not resident here"));
+      }
+      if (visits != nullptr) *visits += r.visits;
+      if (occluded != nullptr) {
+        occluded[first + i] = r.improved ? 1 : 0;
+      } else {
+        hits[first + i] = r.hit;
+      }
+    }
+  }
+  return absl::OkStatus();
+}
+
+absl::Status LocalTracer::IntersectAll(std::span<const Ray> rays, std::span<Hit> hits,
+                                       uint64_t* visits) const {
+  if (hits.size() != rays.size()) {
+    return absl::InvalidArgumentError(absl::StrCat("LocalTracer::IntersectAll: ", rays.size(),
+                                                   " rays but ", hits.size(), " hits"));
+  }
+  return TraceAll(rays, hits.data(), nullptr, visits);
+}
+
+absl::Status LocalTracer::OccludedAll(std::span<const Ray> rays, std::span<uint8_t> occluded,
+                                      uint64_t* visits) const {
+  if (occluded.size() != rays.size()) {
+    return absl::InvalidArgumentError(absl::StrCat("LocalTracer::OccludedAll: ", rays.size(),
+                                                   " rays but ", occluded.size(), " flags"));
+  }
+  // A non-null flag array selects the any-hit trace even when there are no rays.
+  uint8_t none = 0;
+  return TraceAll(rays, nullptr, occluded.empty() ? &none : occluded.data(), visits);
+}
+
+}  // namespace mortar::raycast

@@ -1,0 +1,128 @@
+// One rank's share of DESIGN.md §6 Serve: trace the rays sent here through the consecutive run of
+// resident chunks along each ray's route, and say where each one stopped. Rank 0 merges the
+// answers with IsNearer and forwards a ray to the owner of its next chunk until kRouteDone.
+//
+// Results do not depend on how chunks are spread over ranks: every rank routes with the same
+// ChunkRouter, traces a chunk with the same window, and stops by the same rule (MayHoldNearer),
+// so a ray visits the same chunks in the same order with the same best hit so far.
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+#include <limits>
+#include <span>
+#include <type_traits>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "raycast/chunk_router.h"
+#include "raycast/chunk_scene.h"
+#include "raycast/ray.h"
+
+namespace mortar::raycast {
+
+inline constexpr uint32_t kRouteDone = std::numeric_limits<uint32_t>::max();
+
+// One ray's state as it travels between ranks (sent over MPI as bytes).
+struct TraceItem {
+  Ray ray;
+  uint32_t ray_index = 0;     // caller's tag, carried through unchanged
+  uint32_t cursor = 0;        // index into Route(ray) of the next chunk to trace
+  double t_best = kInfinity;  // nearest hit so far (+inf or ray.tfar when none); Intersect only
+  uint64_t facet_best = kNoFacet;  // its facet id (kNoFacet when none): the tie rule needs it
+};
+
+struct TraceResult {
+  uint32_t ray_index = 0;
+  // Index of the next route entry still to trace (owned by a chunk not resident here), or
+  // kRouteDone when no chunk left on the route may hold a nearer hit (or, Occluded, when occluded).
+  uint32_t cursor = kRouteDone;
+  uint32_t visits = 0;    // chunks traced here for this ray
+  uint32_t improved = 0;  // 1 when `hit` is nearer than the item's best [Intersect] / occluded
+  Hit hit;                // Intersect: the best hit found here when improved, else a miss.
+                          // Occluded: hit.hit = occluded; t and facet keep the miss values.
+};
+
+static_assert(std::is_trivially_copyable_v<TraceItem>);
+static_assert(std::is_trivially_copyable_v<TraceResult>);
+
+// The tie rule used everywhere: (t, facet) is nearer than (t_best, facet_best) when t < t_best,
+// or t == t_best and facet < facet_best.
+inline bool IsNearer(double t, uint64_t facet, double t_best, uint64_t facet_best) {
+  return t < t_best || (t == t_best && facet < facet_best);
+}
+
+// A route entry may still hold a nearer hit (or one that wins the tie): entry.t_enter <= t_best.
+inline bool MayHoldNearer(const RouteEntry& entry, double t_best) {
+  return entry.t_enter <= t_best;
+}
+
+struct LocalTracerOptions {
+  size_t block_rays = 256;  // rays per parallel task (one ChunkScene call)
+  // Items routed and traced together in one wave loop; bounds the memory of stored routes.
+  size_t batch_items = size_t{1} << 16;
+  // Group each wave's rays by chunk (true), or walk each ray's route alone (false: the
+  // benchmark's baseline). Both give the same results.
+  bool waves = true;
+};
+
+class LocalTracer {
+ public:
+  // scenes[c]: chunk c's scene when resident on this rank, else null; scenes.size() must equal
+  // router.chunk_count() (checked by each trace call). Router and scenes must outlive the tracer.
+  // Bit-for-bit independence from the chunk distribution needs scenes whose per-ray result does
+  // not depend on the other rays of a call: TraceMode::kSingle (packets may break ties otherwise).
+  LocalTracer(const ChunkRouter& router, std::vector<const ChunkScene*> scenes,
+              LocalTracerOptions options = {});
+
+  // For each item: recompute its route, then from item.cursor trace resident chunks in entry
+  // order, each within [entry.t_enter, min(entry.t_exit, t_best)] (ChunkScene::IntersectWindows),
+  // keeping the best hit by IsNearer, and go on to the next entry only while it MayHoldNearer and
+  // is resident. result.cursor is then the first non-resident entry that MayHoldNearer, or
+  // kRouteDone. An item whose cursor entry is not resident comes back with that cursor and visits
+  // 0 (kRouteDone instead when the entry cannot hold a nearer hit or the cursor is past the
+  // route). Rays are validated first; results.size() must equal items.size(). Work runs in waves:
+  // the active rays grouped by their current chunk, each chunk's rays traced in blocks of
+  // block_rays in parallel (tbb::parallel_for, in the caller's task arena).
+  absl::Status Intersect(std::span<const TraceItem> items, std::span<TraceResult> results) const;
+  // Any hit: as Intersect over each entry's whole window, stopping at the first occluding chunk
+  // (cursor kRouteDone, improved 1). item.t_best is ignored.
+  absl::Status Occluded(std::span<const TraceItem> items, std::span<TraceResult> results) const;
+
+  // One process holding every chunk a ray reaches (tests, the single-process baseline): traces
+  // from cursor 0 and returns hits in ray order, `visits` summed. FailedPrecondition when a ray
+  // needs a chunk that is not resident.
+  absl::Status IntersectAll(std::span<const Ray> rays, std::span<Hit> hits,
+                            uint64_t* visits = nullptr) const;
+  absl::Status OccludedAll(std::span<const Ray> rays, std::span<uint8_t> occluded,
+                           uint64_t* visits = nullptr) const;
+
+  const ChunkRouter& router() const { return router_; }
+  bool resident(uint32_t chunk) const { return scenes_[chunk] != nullptr; }
+  const LocalTracerOptions& options() const { return options_; }
+
+ private:
+  struct State;  // one item's progress through a call (local_tracer.cc)
+  struct Batch;  // the items of one wave loop with their stored routes
+
+  absl::Status Check(std::span<const TraceItem> items, std::span<TraceResult> results) const;
+  absl::Status Trace(std::span<const TraceItem> items, std::span<TraceResult> results,
+                     bool any_hit) const;
+  absl::Status TraceBatch(std::span<const TraceItem> items, std::span<TraceResult> results,
+                          bool any_hit) const;
+  void StartBatch(std::span<const TraceItem> items, bool any_hit, Batch& batch) const;
+  absl::Status RunWaves(Batch& batch, bool any_hit) const;
+  absl::Status RunWalks(Batch& batch, bool any_hit) const;
+  absl::Status TraceBlock(Batch& batch, const uint32_t* states, size_t n, uint32_t chunk,
+                          bool any_hit) const;
+  absl::Status TraceAll(std::span<const Ray> rays, Hit* hits, uint8_t* occluded,
+                        uint64_t* visits) const;
+
+  const ChunkRouter& router_;
+  std::vector<const ChunkScene*> scenes_;
+  std::vector<uint32_t> slot_;  // chunk → index among the resident chunks, or kRouteDone
+  uint32_t resident_count_ = 0;
+  LocalTracerOptions options_;
+};
+
+}  // namespace mortar::raycast

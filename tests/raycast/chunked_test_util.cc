@@ -1,0 +1,175 @@
+#include "tests/raycast/chunked_test_util.h"
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cstring>
+#include <numeric>
+
+#include "absl/strings/str_cat.h"
+#include "tests/raycast/raycast_test_util.h"
+
+namespace mortar::raycast::testing {
+namespace {
+
+// Facet centroids, 2 per facet (x, y), summed in vertex order.
+std::vector<double> Centroids(const partition::MeshData& mesh) {
+  std::vector<double> c(2 * mesh.facet_count());
+  for (uint64_t f = 0; f < mesh.facet_count(); ++f) {
+    for (int a = 0; a < 2; ++a) {
+      double s = 0;
+      for (int k = 0; k < 3; ++k) s += mesh.xyz[3 * mesh.facets[3 * f + k] + a];
+      c[2 * f + a] = s / 3;
+    }
+  }
+  return c;
+}
+
+uint64_t Spread(uint64_t v) {  // 21 low bits to the even bits of 42
+  uint64_t out = 0;
+  for (int b = 0; b < 21; ++b) out |= ((v >> b) & 1) << (2 * b);
+  return out;
+}
+
+}  // namespace
+
+std::vector<std::vector<uint64_t>> MortonRuns(const partition::MeshData& mesh, size_t count) {
+  const std::vector<double> c = Centroids(mesh);
+  const std::array<double, 6> b = MeshBounds(mesh);
+  const double scale = (1u << 21) - 1;
+  std::vector<std::pair<uint64_t, uint64_t>> keyed(mesh.facet_count());
+  for (uint64_t f = 0; f < keyed.size(); ++f) {
+    auto q = [&](int a) {
+      const double extent = b[a + 3] - b[a];
+      return static_cast<uint64_t>(extent > 0 ? (c[2 * f + a] - b[a]) / extent * scale : 0);
+    };
+    keyed[f] = {(Spread(q(0)) << 1) | Spread(q(1)), f};
+  }
+  std::sort(keyed.begin(), keyed.end());
+  std::vector<std::vector<uint64_t>> runs(count);
+  for (size_t k = 0; k < keyed.size(); ++k) {
+    runs[k * count / keyed.size()].push_back(keyed[k].second);
+  }
+  return runs;
+}
+
+std::vector<std::vector<uint64_t>> GridRuns(const partition::MeshData& mesh, int nx, int ny) {
+  const std::vector<double> c = Centroids(mesh);
+  const std::array<double, 6> b = MeshBounds(mesh);
+  std::vector<std::vector<uint64_t>> runs(static_cast<size_t>(nx) * ny);
+  for (uint64_t f = 0; f < mesh.facet_count(); ++f) {
+    auto cell = [&](int a, int n) {
+      const double x = (c[2 * f + a] - b[a]) / (b[a + 3] - b[a]) * n;
+      return std::clamp(static_cast<int>(x), 0, n - 1);
+    };
+    runs[static_cast<size_t>(cell(1, ny)) * nx + cell(0, nx)].push_back(f);
+  }
+  return runs;
+}
+
+std::vector<const ChunkScene*> ChunkedScene::Resident() const {
+  std::vector<const ChunkScene*> out;
+  for (const auto& s : scenes) out.push_back(s.get());
+  return out;
+}
+
+std::vector<const ChunkScene*> ChunkedScene::Resident(const std::vector<int>& owner,
+                                                      int rank) const {
+  std::vector<const ChunkScene*> out = Resident();
+  for (size_t c = 0; c < out.size(); ++c) {
+    if (owner[c] != rank) out[c] = nullptr;
+  }
+  return out;
+}
+
+std::unique_ptr<ChunkedScene> BuildChunked(const partition::MeshData& mesh,
+                                           const std::vector<std::vector<uint64_t>>& runs,
+                                           const ChunkSceneOptions& options) {
+  auto out = std::make_unique<ChunkedScene>();
+  out->chunks.reserve(runs.size());
+  std::vector<Box> boxes;
+  for (size_t c = 0; c < runs.size(); ++c) {
+    out->chunks.push_back(MakeChunk(mesh, runs[c], c, 0));
+    boxes.push_back(out->chunks.back().aabb);
+  }
+  for (const partition::SceneChunk& chunk : out->chunks) {
+    out->scenes.push_back(chunk.facet_count() == 0 ? nullptr : Scene(chunk, options));
+  }
+  out->router = std::make_unique<ChunkRouter>(std::move(boxes));
+  return out;
+}
+
+absl::Status RankSimulation::Run(const std::vector<Ray>& rays, std::vector<Hit>* hits,
+                                 std::vector<uint8_t>* occluded, uint64_t* visits) const {
+  const size_t n = rays.size();
+  std::vector<TraceItem> items(n);
+  std::vector<uint8_t> done(n, 0);
+  if (hits) hits->assign(n, Hit{});
+  if (occluded) occluded->assign(n, 0);
+  if (visits) *visits = 0;
+  for (size_t i = 0; i < n; ++i) {
+    items[i].ray = rays[i];
+    items[i].ray_index = static_cast<uint32_t>(i);
+  }
+  std::vector<RouteEntry> route;
+  std::vector<std::vector<TraceItem>> outbox(tracers.size());
+  std::vector<TraceResult> results;
+  while (true) {
+    for (auto& box : outbox) box.clear();
+    size_t sent = 0;
+    for (size_t i = 0; i < n; ++i) {
+      if (done[i]) continue;
+      router->Route(items[i].ray, route);
+      if (items[i].cursor >= route.size()) {  // only a ray that crosses no chunk at all
+        done[i] = 1;
+        continue;
+      }
+      outbox[owner[route[items[i].cursor].chunk]].push_back(items[i]);
+      ++sent;
+    }
+    if (sent == 0) return absl::OkStatus();
+    for (size_t r = 0; r < tracers.size(); ++r) {
+      if (outbox[r].empty()) continue;
+      results.assign(outbox[r].size(), TraceResult{});
+      const absl::Status st = occluded ? tracers[r]->Occluded(outbox[r], results)
+                                       : tracers[r]->Intersect(outbox[r], results);
+      if (!st.ok()) return st;
+      for (const TraceResult& res : results) {
+        TraceItem& item = items[res.ray_index];
+        if (res.visits == 0 || (res.cursor != kRouteDone && res.cursor <= item.cursor)) {
+          return absl::InternalError(absl::StrCat("rank ", r, " made no progress on ray ",
+                                                  res.ray_index, " at cursor ", item.cursor));
+        }
+        if (visits) *visits += res.visits;
+        if (res.improved && occluded) (*occluded)[res.ray_index] = 1;
+        if (res.improved && hits) {
+          (*hits)[res.ray_index] = res.hit;
+          item.t_best = res.hit.t;
+          item.facet_best = res.hit.facet;
+        }
+        item.cursor = res.cursor;
+        if (res.cursor == kRouteDone) done[res.ray_index] = 1;
+      }
+    }
+  }
+}
+
+RankSimulation SimulateRanks(const ChunkedScene& scene, std::vector<int> owner, int ranks,
+                             const LocalTracerOptions& options) {
+  RankSimulation sim;
+  sim.router = scene.router.get();
+  for (int r = 0; r < ranks; ++r) {
+    sim.tracers.push_back(
+        std::make_unique<LocalTracer>(*scene.router, scene.Resident(owner, r), options));
+  }
+  sim.owner = std::move(owner);
+  return sim;
+}
+
+bool SameBits(const Hit& a, const Hit& b) {
+  return std::memcmp(&a.t, &b.t, sizeof a.t) == 0 && a.facet == b.facet &&
+         std::memcmp(&a.u, &b.u, sizeof a.u) == 0 && std::memcmp(&a.v, &b.v, sizeof a.v) == 0 &&
+         std::memcmp(a.normal, b.normal, sizeof a.normal) == 0 && a.hit == b.hit;
+}
+
+}  // namespace mortar::raycast::testing

@@ -1,0 +1,17 @@
+# mortar_client: ray/hit files and the gRPC client of the ray service; mortar-query. No MPI and
+# no raycast/partition library here (partition/status_macros.h is header-only).
+add_library(mortar_client
+  client.cc
+  csv_fields.cc
+  grpc_status.cc
+  rpc_messages.cc
+  ray_files.cc
+  ray_writers.cc
+)
+target_include_directories(mortar_client PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(mortar_client
+  PUBLIC mortar_proto absl::status absl::statusor absl::strings Threads::Threads)
+
+add_executable(mortar_query tools/mortar_query.cc tools/progress_bar.cc)
+set_target_properties(mortar_query PROPERTIES OUTPUT_NAME mortar-query)
+target_link_libraries(mortar_query PRIVATE mortar_client CLI11::CLI11)

@@ -1,0 +1,203 @@
+#include "client/client.h"
+
+#include <grpcpp/create_channel.h>
+#include <grpcpp/security/credentials.h>
+#include <grpcpp/support/channel_arguments.h>
+
+#include <algorithm>
+#include <chrono>
+#include <thread>
+
+#include "absl/strings/str_cat.h"
+#include "client/grpc_status.h"
+#include "client/rpc_messages.h"
+#include "client/stream_call.h"
+#include "grpc/health/v1/health.grpc.pb.h"
+#include "partition/status_macros.h"
+
+namespace mortar::client {
+namespace {
+
+constexpr int kMaxMessageBytes = 1 << 30;
+constexpr uint64_t kGrpcDefaultMessageBytes = 4 << 20;
+constexpr uint64_t kMessageHeadroomBytes = 4096;
+
+std::chrono::system_clock::time_point After(double seconds) {
+  return std::chrono::system_clock::now() +
+         std::chrono::microseconds(static_cast<int64_t>(seconds * 1e6));
+}
+
+}  // namespace
+
+absl::StatusOr<std::unique_ptr<Client>> Client::Connect(const ClientOptions& options) {
+  if (options.target.empty()) return absl::InvalidArgumentError("no server target given");
+  if (options.max_in_flight < 1) {
+    return absl::InvalidArgumentError("max_in_flight must be at least 1");
+  }
+  grpc::ChannelArguments args;
+  args.SetMaxReceiveMessageSize(kMaxMessageBytes);
+  args.SetMaxSendMessageSize(kMaxMessageBytes);
+  // A client started with (or before) its server should not sit out long reconnect backoffs.
+  args.SetInt(GRPC_ARG_INITIAL_RECONNECT_BACKOFF_MS, 100);
+  args.SetInt(GRPC_ARG_MIN_RECONNECT_BACKOFF_MS, 100);
+  args.SetInt(GRPC_ARG_MAX_RECONNECT_BACKOFF_MS, 1000);
+  std::shared_ptr<grpc::Channel> channel =
+      grpc::CreateCustomChannel(options.target, grpc::InsecureChannelCredentials(), args);
+  if (channel == nullptr) {
+    return absl::InvalidArgumentError(absl::StrCat("cannot create a channel to ", options.target));
+  }
+  return std::unique_ptr<Client>(new Client(options, std::move(channel)));
+}
+
+Client::Client(ClientOptions options, std::shared_ptr<grpc::Channel> channel)
+    : options_(std::move(options)),
+      channel_(std::move(channel)),
+      stub_(v1::RayService::NewStub(channel_)) {}
+
+void Client::SetDeadline(grpc::ClientContext& context) const {
+  if (options_.deadline_seconds > 0) context.set_deadline(After(options_.deadline_seconds));
+}
+
+absl::Status Client::WaitForServing(double timeout_seconds) {
+  auto health = grpc::health::v1::Health::NewStub(channel_);
+  const auto deadline = std::chrono::steady_clock::now() +
+                        std::chrono::microseconds(static_cast<int64_t>(timeout_seconds * 1e6));
+  std::string last = "no answer";
+  for (;;) {
+    grpc::ClientContext context;
+    context.set_deadline(After(std::clamp(timeout_seconds, 0.05, 1.0)));
+    grpc::health::v1::HealthCheckRequest request;
+    grpc::health::v1::HealthCheckResponse response;
+    grpc::Status status = health->Check(&context, request, &response);
+    if (status.ok() && response.status() == grpc::health::v1::HealthCheckResponse::SERVING) {
+      return absl::OkStatus();
+    }
+    last = status.ok()
+               ? absl::StrCat(
+                     "health status ",
+                     grpc::health::v1::HealthCheckResponse::ServingStatus_Name(response.status()))
+               : absl::StrCat(absl::StatusCodeToString(ToAbslStatus(status).code()), ": ",
+                              status.error_message());
+    if (std::chrono::steady_clock::now() >= deadline) break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  }
+  return absl::DeadlineExceededError(absl::StrCat("server ", options_.target, " not SERVING after ",
+                                                  timeout_seconds, " s; last seen: ", last));
+}
+
+absl::StatusOr<v1::SceneInfo> Client::GetSceneInfo() {
+  grpc::ClientContext context;
+  SetDeadline(context);
+  v1::SceneInfo info;
+  MORTAR_RETURN_IF_ERROR(ToAbslStatus(stub_->GetSceneInfo(&context, {}, &info)));
+  return info;
+}
+
+absl::StatusOr<uint64_t> Client::RaysPerMessage() {
+  if (options_.max_rays_per_message > 0) return options_.max_rays_per_message;
+  if (rays_per_message_ > 0) return rays_per_message_;
+  MORTAR_ASSIGN_OR_RETURN(v1::SceneInfo info, GetSceneInfo());
+  const uint64_t bytes =
+      info.max_message_bytes() > 0 ? info.max_message_bytes() : kGrpcDefaultMessageBytes;
+  uint64_t rays = bytes > kMessageHeadroomBytes ? (bytes - kMessageHeadroomBytes) / 48 : 1;
+  if (info.max_batch_rays() > 0) rays = std::min(rays, info.max_batch_rays());
+  rays_per_message_ = std::max<uint64_t>(rays, 1);
+  return rays_per_message_;
+}
+
+absl::Status Client::Run(bool occlusion, const RaySource& next, const HitSink* hit_sink,
+                         const OcclusionSink* occlusion_sink, uint64_t total_rays) {
+  last_stats_.Clear();
+  MORTAR_ASSIGN_OR_RETURN(uint64_t per_message, RaysPerMessage());
+  MessageSource source(next, per_message);
+  MessageSource::Message first, second;
+  MORTAR_ASSIGN_OR_RETURN(first.rays, source.Next(first.batch));
+  if (first.rays == 0) return absl::OkStatus();
+  MORTAR_ASSIGN_OR_RETURN(second.rays, source.Next(second.batch));
+
+  uint64_t done = 0;
+  // Validates and delivers one answer; `Answer` is HitBatch or OcclusionBatch.
+  auto deliver = [&](const auto& answer, const MessageInfo& m) -> absl::Status {
+    AddStats(answer.stats(), last_stats_);
+    if constexpr (std::is_same_v<std::decay_t<decltype(answer)>, v1::HitBatch>) {
+      MORTAR_ASSIGN_OR_RETURN(std::vector<Hit> hits, DecodeHits(answer, m));
+      MORTAR_RETURN_IF_ERROR((*hit_sink)(hits));
+    } else {
+      MORTAR_ASSIGN_OR_RETURN(std::vector<uint8_t> occluded, DecodeOcclusion(answer, m));
+      MORTAR_RETURN_IF_ERROR((*occlusion_sink)(occluded));
+    }
+    done += m.rays;
+    if (options_.progress) options_.progress(done, total_rays);
+    return absl::OkStatus();
+  };
+
+  grpc::ClientContext context;
+  SetDeadline(context);
+  const MessageInfo only{0, 0, first.rays};
+  if (second.rays == 0) {  // one message: the unary RPC, whose errors name rays of the input
+    if (occlusion) {
+      v1::OcclusionBatch answer;
+      MORTAR_RETURN_IF_ERROR(ToAbslStatus(stub_->Occluded(&context, first.batch, &answer)));
+      return deliver(answer, only);
+    }
+    v1::HitBatch answer;
+    MORTAR_RETURN_IF_ERROR(ToAbslStatus(stub_->Intersect(&context, first.batch, &answer)));
+    return deliver(answer, only);
+  }
+  if (occlusion) {
+    StreamCall<v1::OcclusionBatch> call(context, stub_->OccludedStream(&context),
+                                        options_.max_in_flight);
+    return call.Run(source, std::move(first), std::move(second), deliver);
+  }
+  StreamCall<v1::HitBatch> call(context, stub_->IntersectStream(&context), options_.max_in_flight);
+  return call.Run(source, std::move(first), std::move(second), deliver);
+}
+
+absl::Status Client::IntersectBlocks(const RaySource& next, const HitSink& sink,
+                                     uint64_t total_rays) {
+  return Run(false, next, &sink, nullptr, total_rays);
+}
+
+absl::Status Client::OccludedBlocks(const RaySource& next, const OcclusionSink& sink,
+                                    uint64_t total_rays) {
+  return Run(true, next, nullptr, &sink, total_rays);
+}
+
+// The span forms: the whole input is one block, answers are appended in order.
+absl::StatusOr<std::vector<Hit>> Client::Intersect(std::span<const Ray> rays) {
+  std::vector<Hit> hits;
+  hits.reserve(rays.size());
+  bool given = false;
+  MORTAR_RETURN_IF_ERROR(IntersectBlocks(
+      [&]() -> absl::StatusOr<std::span<const Ray>> {
+        if (given) return std::span<const Ray>();
+        given = true;
+        return rays;
+      },
+      [&](std::span<const Hit> block) {
+        hits.insert(hits.end(), block.begin(), block.end());
+        return absl::OkStatus();
+      },
+      rays.size()));
+  return hits;
+}
+
+absl::StatusOr<std::vector<uint8_t>> Client::Occluded(std::span<const Ray> rays) {
+  std::vector<uint8_t> occluded;
+  occluded.reserve(rays.size());
+  bool given = false;
+  MORTAR_RETURN_IF_ERROR(OccludedBlocks(
+      [&]() -> absl::StatusOr<std::span<const Ray>> {
+        if (given) return std::span<const Ray>();
+        given = true;
+        return rays;
+      },
+      [&](std::span<const uint8_t> block) {
+        occluded.insert(occluded.end(), block.begin(), block.end());
+        return absl::OkStatus();
+      },
+      rays.size()));
+  return occluded;
+}
+
+}  // namespace mortar::client

@@ -1,0 +1,84 @@
+// mortar::client::Client: the C++ client of mortar.v1.RayService (FORMATS.md §5). It splits ray
+// sets into RayBatch messages the server accepts, uses the unary RPCs for one message and the
+// streaming RPCs (several messages in flight) for more, and returns answers in ray order.
+#pragma once
+
+#include <grpcpp/channel.h>
+
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <span>
+#include <string>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "client/ray_types.h"
+#include "mortar/v1/mortar.grpc.pb.h"
+
+namespace mortar::client {
+
+struct ClientOptions {
+  std::string target;           // "host:port" or any gRPC target string
+  double deadline_seconds = 0;  // per call (a whole stream is one call); 0 = none
+  // 0: derive from the server's SceneInfo as
+  // min(max_batch_rays, (max_message_bytes - 4096) / 48).
+  uint64_t max_rays_per_message = 0;
+  int max_in_flight = 4;  // streamed messages written ahead of their answers
+  // Called after each answered message with rays done and the total (0 when unknown).
+  std::function<void(uint64_t done, uint64_t total)> progress;
+};
+
+// Supplies rays block by block: each call returns the next block, valid until the next call;
+// an empty span ends the input. Blocks need not match message sizes.
+using RaySource = std::function<absl::StatusOr<std::span<const Ray>>()>;
+// Receives answers in ray order, one call per answered message.
+using HitSink = std::function<absl::Status(std::span<const Hit>)>;
+using OcclusionSink = std::function<absl::Status(std::span<const uint8_t>)>;
+
+class Client {
+ public:
+  // Creates the channel (insecure, message limits raised to 1 GiB: the server enforces its own).
+  // Does not wait for the server.
+  static absl::StatusOr<std::unique_ptr<Client>> Connect(const ClientOptions& options);
+
+  // Polls grpc.health.v1.Health/Check (service "") until SERVING; on timeout the error says
+  // what was seen last.
+  absl::Status WaitForServing(double timeout_seconds);
+
+  absl::StatusOr<mortar::v1::SceneInfo> GetSceneInfo();
+
+  // Closest hit of every ray, in ray order.
+  absl::StatusOr<std::vector<Hit>> Intersect(std::span<const Ray> rays);
+  // One 0/1 per ray: any hit within [tnear, tfar].
+  absl::StatusOr<std::vector<uint8_t>> Occluded(std::span<const Ray> rays);
+
+  // Streaming forms for inputs of any size. `next` may be called from a helper thread, `sink`
+  // and the progress callback are called from the calling thread; none concurrently with itself.
+  // Errors from `next` and `sink` are returned unchanged. `total_rays` only feeds progress.
+  absl::Status IntersectBlocks(const RaySource& next, const HitSink& sink, uint64_t total_rays = 0);
+  absl::Status OccludedBlocks(const RaySource& next, const OcclusionSink& sink,
+                              uint64_t total_rays = 0);
+
+  // Server statistics summed over the messages of the last Intersect/Occluded call (ranks_used
+  // is the maximum, as a sum of it means nothing).
+  const mortar::v1::TraceStats& last_stats() const { return last_stats_; }
+
+  // The message size in use: the option, or derived from SceneInfo on first use.
+  absl::StatusOr<uint64_t> RaysPerMessage();
+
+ private:
+  Client(ClientOptions options, std::shared_ptr<grpc::Channel> channel);
+  void SetDeadline(grpc::ClientContext& context) const;
+  absl::Status Run(bool occlusion, const RaySource& next, const HitSink* hit_sink,
+                   const OcclusionSink* occlusion_sink, uint64_t total_rays);
+
+  ClientOptions options_;
+  std::shared_ptr<grpc::Channel> channel_;
+  std::unique_ptr<mortar::v1::RayService::Stub> stub_;
+  uint64_t rays_per_message_ = 0;
+  mortar::v1::TraceStats last_stats_;
+};
+
+}  // namespace mortar::client

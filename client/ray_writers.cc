@@ -1,0 +1,301 @@
+// Writers of ray, hit and occlusion files (FORMATS.md §4), all through AtomicFile so that a
+// failed run leaves no half-written output.
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <cinttypes>
+#include <cstring>
+#include <filesystem>
+
+#include "absl/strings/str_cat.h"
+#include "client/ray_files.h"
+#include "partition/status_macros.h"
+
+namespace mortar::client {
+namespace {
+
+void AppendF(std::string& out, const char* format, auto... args) {
+  char buf[256];
+  int n = std::snprintf(buf, sizeof buf, format, args...);
+  out.append(buf, static_cast<size_t>(std::max(0, std::min<int>(n, sizeof buf - 1))));
+}
+
+bool IsDefaultWindow(const Ray& r) { return r.tnear == 0 && r.tfar == kInfinityF; }
+
+// Writes the binary header with count 0 up front and the real count at Commit().
+class BinaryFileWriter {
+ public:
+  static absl::StatusOr<BinaryFileWriter> Create(const std::string& path, const char* magic) {
+    MORTAR_ASSIGN_OR_RETURN(std::unique_ptr<AtomicFile> file, AtomicFile::Create(path));
+    BinaryFileWriter w(std::move(file), magic);
+    MORTAR_RETURN_IF_ERROR(w.WriteHeader(0, false));
+    return w;
+  }
+  AtomicFile& file() { return *file_; }
+  absl::Status Commit(uint64_t count) {
+    MORTAR_RETURN_IF_ERROR(WriteHeader(count, true));
+    return file_->Commit();
+  }
+
+ private:
+  BinaryFileWriter(std::unique_ptr<AtomicFile> file, const char* magic)
+      : file_(std::move(file)), magic_(magic) {}
+  absl::Status WriteHeader(uint64_t count, bool patch) {
+    unsigned char header[kBinaryHeaderBytes] = {};
+    std::memcpy(header, magic_, 8);
+    std::memcpy(header + 8, &kBinaryVersion, 4);
+    std::memcpy(header + 16, &count, 8);
+    return patch ? file_->WriteAt(0, header, sizeof header) : file_->Write(header, sizeof header);
+  }
+  std::unique_ptr<AtomicFile> file_;
+  const char* magic_;
+};
+
+class RayFileWriter final : public RayWriter {
+ public:
+  RayFileWriter(FileFormat format, std::unique_ptr<AtomicFile> csv,
+                std::optional<BinaryFileWriter> binary)
+      : format_(format), csv_(std::move(csv)), binary_(std::move(binary)) {}
+
+  absl::Status Append(std::span<const Ray> rays) override {
+    buffer_.clear();
+    for (const Ray& r : rays) {
+      if (format_ == FileFormat::kCsv) {
+        AppendF(buffer_, "%.17g,%.17g,%.17g,%.9g,%.9g,%.9g", r.origin[0], r.origin[1], r.origin[2],
+                double{r.dir[0]}, double{r.dir[1]}, double{r.dir[2]});
+        if (!IsDefaultWindow(r)) AppendF(buffer_, ",%.9g,%.9g", double{r.tnear}, double{r.tfar});
+        buffer_ += '\n';
+      } else {
+        unsigned char rec[kRayRecordBytes] = {};
+        std::memcpy(rec, r.origin, 24);
+        std::memcpy(rec + 24, r.dir, 12);
+        std::memcpy(rec + 36, &r.tnear, 4);
+        std::memcpy(rec + 40, &r.tfar, 4);
+        buffer_.append(reinterpret_cast<const char*>(rec), sizeof rec);
+      }
+    }
+    written_ += rays.size();
+    return file().Write(buffer_.data(), buffer_.size());
+  }
+  absl::Status Commit() override {
+    return format_ == FileFormat::kCsv ? csv_->Commit() : binary_->Commit(written_);
+  }
+
+ private:
+  AtomicFile& file() { return format_ == FileFormat::kCsv ? *csv_ : binary_->file(); }
+  FileFormat format_;
+  std::unique_ptr<AtomicFile> csv_;
+  std::optional<BinaryFileWriter> binary_;
+  std::string buffer_;
+};
+
+class HitFileWriter final : public HitWriter {
+ public:
+  HitFileWriter(FileFormat format, std::unique_ptr<AtomicFile> csv,
+                std::optional<BinaryFileWriter> binary)
+      : format_(format), csv_(std::move(csv)), binary_(std::move(binary)) {}
+
+  absl::Status Append(std::span<const Hit> hits) override {
+    buffer_.clear();
+    for (const Hit& h : hits) {
+      if (format_ == FileFormat::kCsv) {
+        buffer_ += FormatHitCsvLine(written_++, h);
+        buffer_ += '\n';
+        continue;
+      }
+      unsigned char rec[kHitRecordBytes] = {};
+      Hit miss;
+      const Hit& w = h.hit ? h : miss;
+      const uint32_t flags = h.hit ? 1 : 0;
+      std::memcpy(rec, &w.t, 8);
+      std::memcpy(rec + 8, &w.facet, 8);
+      std::memcpy(rec + 16, &w.u, 4);
+      std::memcpy(rec + 20, &w.v, 4);
+      std::memcpy(rec + 24, w.normal, 12);
+      std::memcpy(rec + 36, &flags, 4);
+      buffer_.append(reinterpret_cast<const char*>(rec), sizeof rec);
+      ++written_;
+    }
+    return file().Write(buffer_.data(), buffer_.size());
+  }
+  absl::Status Commit() override {
+    return format_ == FileFormat::kCsv ? csv_->Commit() : binary_->Commit(written_);
+  }
+
+ private:
+  AtomicFile& file() { return format_ == FileFormat::kCsv ? *csv_ : binary_->file(); }
+  FileFormat format_;
+  std::unique_ptr<AtomicFile> csv_;
+  std::optional<BinaryFileWriter> binary_;
+  std::string buffer_;
+};
+
+class OcclusionFileWriter final : public OcclusionWriter {
+ public:
+  OcclusionFileWriter(FileFormat format, std::unique_ptr<AtomicFile> file)
+      : format_(format), file_(std::move(file)) {}
+
+  absl::Status Append(std::span<const uint8_t> occluded) override {
+    buffer_.clear();
+    for (uint8_t o : occluded) {
+      if (format_ == FileFormat::kCsv) {
+        absl::StrAppend(&buffer_, written_, o ? ",1\n" : ",0\n");
+      } else {
+        buffer_ += static_cast<char>(o ? 1 : 0);
+      }
+      ++written_;
+    }
+    return file_->Write(buffer_.data(), buffer_.size());
+  }
+  absl::Status Commit() override { return file_->Commit(); }
+
+ private:
+  FileFormat format_;
+  std::unique_ptr<AtomicFile> file_;
+  std::string buffer_;
+};
+
+// Opens the text or binary file for a writer; a text file gets `csv_header` first.
+absl::Status OpenOutput(const std::string& path, FileFormat format, const char* magic,
+                        const char* csv_header, std::unique_ptr<AtomicFile>& csv,
+                        std::optional<BinaryFileWriter>& binary) {
+  if (format == FileFormat::kBinary) {
+    MORTAR_ASSIGN_OR_RETURN(BinaryFileWriter w, BinaryFileWriter::Create(path, magic));
+    binary.emplace(std::move(w));
+    return absl::OkStatus();
+  }
+  MORTAR_ASSIGN_OR_RETURN(csv, AtomicFile::Create(path));
+  if (csv_header == nullptr) return absl::OkStatus();
+  std::string line = absl::StrCat(csv_header, "\n");
+  return csv->Write(line.data(), line.size());
+}
+
+}  // namespace
+
+std::string FormatHitCsvLine(uint64_t index, const Hit& hit) {
+  std::string line;
+  if (!hit.hit) return absl::StrCat(index, ",0,inf,-1,0,0,0,0,0");
+  AppendF(line, "%" PRIu64 ",1,%.17g,%" PRIu64 ",%.9g,%.9g,%.9g,%.9g,%.9g", index, hit.t, hit.facet,
+          double{hit.u}, double{hit.v}, double{hit.normal[0]}, double{hit.normal[1]},
+          double{hit.normal[2]});
+  return line;
+}
+
+absl::StatusOr<std::unique_ptr<AtomicFile>> AtomicFile::Create(const std::string& path) {
+  std::filesystem::path target(path);
+  std::filesystem::path dir = target.parent_path();
+  std::string temp = (dir.empty() ? std::filesystem::path(".") : dir) /
+                     ("." + target.filename().string() + ".tmp-XXXXXX");
+  int fd = ::mkstemp(temp.data());
+  if (fd < 0) {
+    return absl::PermissionDeniedError(
+        absl::StrCat(path, ": cannot create a temporary file beside it: ", std::strerror(errno)));
+  }
+  ::fchmod(fd, 0644);
+  std::FILE* f = ::fdopen(fd, "w+b");
+  if (f == nullptr) {
+    ::close(fd);
+    ::unlink(temp.c_str());
+    return absl::InternalError(absl::StrCat(path, ": fdopen failed: ", std::strerror(errno)));
+  }
+  std::setvbuf(f, nullptr, _IOFBF, 1 << 20);
+  return std::unique_ptr<AtomicFile>(new AtomicFile(path, std::move(temp), f));
+}
+
+AtomicFile::AtomicFile(std::string path, std::string temp_path, std::FILE* file)
+    : path_(std::move(path)), temp_path_(std::move(temp_path)), file_(file) {}
+
+AtomicFile::~AtomicFile() {
+  if (file_ != nullptr) {
+    std::fclose(file_);
+    ::unlink(temp_path_.c_str());
+  }
+}
+
+absl::Status AtomicFile::IoError(const char* what) const {
+  return absl::DataLossError(absl::StrCat(path_, ": ", what, ": ", std::strerror(errno)));
+}
+
+absl::Status AtomicFile::Write(const void* data, size_t bytes) {
+  if (file_ == nullptr) return absl::FailedPreconditionError(path_ + ": already committed");
+  if (bytes > 0 && std::fwrite(data, 1, bytes, file_) != bytes) return IoError("write failed");
+  return absl::OkStatus();
+}
+
+absl::Status AtomicFile::WriteAt(uint64_t offset, const void* data, size_t bytes) {
+  if (file_ == nullptr) return absl::FailedPreconditionError(path_ + ": already committed");
+  const long end = std::ftell(file_);
+  if (end < 0 || std::fseek(file_, static_cast<long>(offset), SEEK_SET) != 0) {
+    return IoError("seek failed");
+  }
+  MORTAR_RETURN_IF_ERROR(Write(data, bytes));
+  if (std::fseek(file_, end, SEEK_SET) != 0) return IoError("seek failed");
+  return absl::OkStatus();
+}
+
+absl::Status AtomicFile::Commit() {
+  if (file_ == nullptr) return absl::FailedPreconditionError(path_ + ": already committed");
+  const bool flushed = std::fflush(file_) == 0 && ::fsync(::fileno(file_)) == 0;
+  const int flush_errno = errno;
+  const bool closed = std::fclose(file_) == 0;
+  file_ = nullptr;
+  if (!flushed || !closed) {
+    errno = flushed ? errno : flush_errno;
+    absl::Status status = IoError("write failed");
+    ::unlink(temp_path_.c_str());
+    return status;
+  }
+  if (std::rename(temp_path_.c_str(), path_.c_str()) != 0) {
+    absl::Status status = IoError("cannot rename the finished temporary file into place");
+    ::unlink(temp_path_.c_str());
+    return status;
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<std::unique_ptr<RayWriter>> CreateRayWriter(const std::string& path) {
+  MORTAR_ASSIGN_OR_RETURN(FileFormat format, FormatForPath(path, ".rays", "rays"));
+  std::unique_ptr<AtomicFile> csv;
+  std::optional<BinaryFileWriter> binary;
+  MORTAR_RETURN_IF_ERROR(OpenOutput(path, format, kRaysMagic, nullptr, csv, binary));
+  return std::make_unique<RayFileWriter>(format, std::move(csv), std::move(binary));
+}
+
+absl::StatusOr<std::unique_ptr<HitWriter>> CreateHitWriter(const std::string& path) {
+  MORTAR_ASSIGN_OR_RETURN(FileFormat format, FormatForPath(path, ".hits", "hits"));
+  std::unique_ptr<AtomicFile> csv;
+  std::optional<BinaryFileWriter> binary;
+  MORTAR_RETURN_IF_ERROR(OpenOutput(path, format, kHitsMagic, kHitCsvHeader, csv, binary));
+  return std::make_unique<HitFileWriter>(format, std::move(csv), std::move(binary));
+}
+
+absl::StatusOr<std::unique_ptr<OcclusionWriter>> CreateOcclusionWriter(const std::string& path) {
+  MORTAR_ASSIGN_OR_RETURN(FileFormat format, FormatForPath(path, ".bin", "occlusion"));
+  MORTAR_ASSIGN_OR_RETURN(std::unique_ptr<AtomicFile> file, AtomicFile::Create(path));
+  if (format == FileFormat::kCsv) {
+    std::string line = absl::StrCat(kOcclusionCsvHeader, "\n");
+    MORTAR_RETURN_IF_ERROR(file->Write(line.data(), line.size()));
+  }
+  return std::make_unique<OcclusionFileWriter>(format, std::move(file));
+}
+
+absl::Status WriteAllRays(const std::string& path, std::span<const Ray> rays) {
+  MORTAR_ASSIGN_OR_RETURN(std::unique_ptr<RayWriter> writer, CreateRayWriter(path));
+  MORTAR_RETURN_IF_ERROR(writer->Append(rays));
+  return writer->Commit();
+}
+
+absl::Status WriteAllHits(const std::string& path, std::span<const Hit> hits) {
+  MORTAR_ASSIGN_OR_RETURN(std::unique_ptr<HitWriter> writer, CreateHitWriter(path));
+  MORTAR_RETURN_IF_ERROR(writer->Append(hits));
+  return writer->Commit();
+}
+
+absl::Status WriteAllOcclusion(const std::string& path, std::span<const uint8_t> occluded) {
+  MORTAR_ASSIGN_OR_RETURN(std::unique_ptr<OcclusionWriter> writer, CreateOcclusionWriter(path));
+  MORTAR_RETURN_IF_ERROR(writer->Append(occluded));
+  return writer->Commit();
+}
+
+}  // namespace mortar::client

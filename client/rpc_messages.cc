@@ -1,0 +1,129 @@
+#include "client/rpc_messages.h"
+
+#include <algorithm>
+#include <cctype>
+#include <charconv>
+
+#include "absl/strings/str_cat.h"
+#include "partition/status_macros.h"
+
+namespace mortar::client {
+namespace {
+
+absl::Status ShapeError(const MessageInfo& m, const char* what, size_t got, uint64_t want) {
+  return absl::InternalError(absl::StrCat("message ", m.index, " (rays ", m.first_ray, "..",
+                                          m.first_ray + m.rays - 1,
+                                          " of the input): the answer has ", got, " ", what,
+                                          " values for ", m.rays, " rays (expected ", want, ")"));
+}
+
+}  // namespace
+
+absl::StatusOr<uint64_t> MessageSource::Next(v1::RayBatch& batch) {
+  batch.Clear();
+  uint64_t n = 0;
+  bool default_windows = true;
+  while (n < max_rays_) {
+    if (position_ == block_.size()) {
+      if (ended_) break;
+      MORTAR_ASSIGN_OR_RETURN(block_, next_());
+      position_ = 0;
+      if (block_.empty()) {
+        ended_ = true;
+        break;
+      }
+    }
+    const size_t take =
+        static_cast<size_t>(std::min<uint64_t>(max_rays_ - n, block_.size() - position_));
+    const int total = static_cast<int>(n + take);
+    batch.mutable_origins()->Reserve(3 * total);
+    batch.mutable_directions()->Reserve(3 * total);
+    batch.mutable_tnear()->Reserve(total);
+    batch.mutable_tfar()->Reserve(total);
+    for (const Ray& r : block_.subspan(position_, take)) {
+      for (int k = 0; k < 3; ++k) batch.add_origins(r.origin[k]);
+      for (int k = 0; k < 3; ++k) batch.add_directions(r.dir[k]);
+      batch.add_tnear(r.tnear);
+      batch.add_tfar(r.tfar);
+      default_windows = default_windows && r.tnear == 0 && r.tfar == kInfinityF;
+    }
+    position_ += take;
+    n += take;
+  }
+  if (default_windows) {
+    batch.clear_tnear();
+    batch.clear_tfar();
+  }
+  return n;
+}
+
+absl::StatusOr<std::vector<Hit>> DecodeHits(const v1::HitBatch& batch, const MessageInfo& m) {
+  const auto n = static_cast<size_t>(m.rays);
+  if (static_cast<size_t>(batch.t_size()) != n) return ShapeError(m, "t", batch.t_size(), n);
+  if (static_cast<size_t>(batch.facet_size()) != n) {
+    return ShapeError(m, "facet", batch.facet_size(), n);
+  }
+  if (static_cast<size_t>(batch.u_size()) != n) return ShapeError(m, "u", batch.u_size(), n);
+  if (static_cast<size_t>(batch.v_size()) != n) return ShapeError(m, "v", batch.v_size(), n);
+  if (static_cast<size_t>(batch.normals_size()) != 3 * n) {
+    return ShapeError(m, "normals", batch.normals_size(), 3 * n);
+  }
+  std::vector<Hit> hits(n);
+  for (size_t i = 0; i < n; ++i) {
+    Hit& h = hits[i];
+    h.facet = batch.facet(static_cast<int>(i));
+    h.hit = h.facet != kNoFacet;
+    if (!h.hit) continue;  // the miss encoding, whatever the other fields say
+    h.t = batch.t(static_cast<int>(i));
+    h.u = batch.u(static_cast<int>(i));
+    h.v = batch.v(static_cast<int>(i));
+    for (int k = 0; k < 3; ++k) h.normal[k] = batch.normals(static_cast<int>(3 * i) + k);
+  }
+  return hits;
+}
+
+absl::StatusOr<std::vector<uint8_t>> DecodeOcclusion(const v1::OcclusionBatch& batch,
+                                                     const MessageInfo& m) {
+  const std::string& bytes = batch.occluded();
+  if (bytes.size() != m.rays) return ShapeError(m, "occluded", bytes.size(), m.rays);
+  std::vector<uint8_t> occluded(bytes.begin(), bytes.end());
+  for (size_t i = 0; i < occluded.size(); ++i) {
+    if (occluded[i] > 1) {
+      return absl::InternalError(absl::StrCat("message ", m.index, ": occluded byte of ray ", i,
+                                              " is ", occluded[i], ", expected 0 or 1"));
+    }
+  }
+  return occluded;
+}
+
+void AddStats(const v1::TraceStats& stats, v1::TraceStats& total) {
+  total.set_rays(total.rays() + stats.rays());
+  total.set_chunk_candidates(total.chunk_candidates() + stats.chunk_candidates());
+  total.set_chunk_visits(total.chunk_visits() + stats.chunk_visits());
+  total.set_rounds(total.rounds() + stats.rounds());
+  total.set_ranks_used(std::max(total.ranks_used(), stats.ranks_used()));
+  total.set_server_seconds(total.server_seconds() + stats.server_seconds());
+}
+
+absl::Status AnnotateRayIndex(const absl::Status& status, const MessageInfo& m) {
+  const absl::string_view text = status.message();
+  for (size_t pos = text.find("ray "); pos != absl::string_view::npos;
+       pos = text.find("ray ", pos + 4)) {
+    if (pos > 0 &&
+        (std::isalnum(static_cast<unsigned char>(text[pos - 1])) || text[pos - 1] == '_')) {
+      continue;
+    }
+    const char* begin = text.data() + pos + 4;
+    const char* end = text.data() + text.size();
+    uint64_t local = 0;
+    auto [digits_end, ec] = std::from_chars(begin, end, local);
+    if (ec != std::errc() || local >= m.rays) continue;
+    const size_t after = static_cast<size_t>(digits_end - text.data());
+    return absl::Status(status.code(),
+                        absl::StrCat(text.substr(0, after), " of message ", m.index, " (ray ",
+                                     m.first_ray + local, " of the input)", text.substr(after)));
+  }
+  return status;
+}
+
+}  // namespace mortar::client

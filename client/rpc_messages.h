@@ -1,0 +1,59 @@
+// The message layer of the client: packing rays into RayBatch messages, checking and unpacking
+// the answers, and naming a server-reported ray by its index in the whole input.
+#pragma once
+
+#include <cstdint>
+#include <span>
+#include <string>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "client/client.h"
+#include "client/ray_types.h"
+#include "mortar/v1/mortar.pb.h"
+
+namespace mortar::client {
+
+// Where one message sits in the input.
+struct MessageInfo {
+  uint64_t index = 0;      // 0-based message number within the call
+  uint64_t first_ray = 0;  // index in the whole input of the message's ray 0
+  uint64_t rays = 0;
+};
+
+// Cuts the blocks of a RaySource into RayBatch messages of at most `max_rays` rays each.
+class MessageSource {
+ public:
+  struct Message {
+    v1::RayBatch batch;
+    uint64_t rays = 0;
+  };
+
+  MessageSource(const RaySource& next, uint64_t max_rays) : next_(next), max_rays_(max_rays) {}
+
+  // Fills `batch` with the next message and returns its ray count, 0 at the end of the input.
+  // tnear/tfar are left empty when every ray of the message has the defaults (0, +inf).
+  absl::StatusOr<uint64_t> Next(v1::RayBatch& batch);
+
+ private:
+  const RaySource& next_;
+  uint64_t max_rays_;
+  std::span<const Ray> block_;
+  size_t position_ = 0;
+  bool ended_ = false;
+};
+
+// Answers checked against the message they answer: INTERNAL naming the message on a wrong shape.
+absl::StatusOr<std::vector<Hit>> DecodeHits(const v1::HitBatch& batch, const MessageInfo& m);
+absl::StatusOr<std::vector<uint8_t>> DecodeOcclusion(const v1::OcclusionBatch& batch,
+                                                     const MessageInfo& m);
+
+// Adds one message's statistics to `total` (ranks_used: the maximum).
+void AddStats(const v1::TraceStats& stats, v1::TraceStats& total);
+
+// A failed message's status with the first "ray N" of its text, if N is a ray of the message,
+// rewritten as "ray N of message K (ray G of the input)"; the rest of the text is kept.
+absl::Status AnnotateRayIndex(const absl::Status& status, const MessageInfo& m);
+
+}  // namespace mortar::client

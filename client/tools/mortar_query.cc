@@ -1,0 +1,240 @@
+// mortar-query: sends rays from a file (or one --ray) to a running mortard and writes the hits
+// or occlusion answers; `info` prints the server's SceneInfo as JSON.
+#include <google/protobuf/util/json_util.h>
+#include <unistd.h>
+
+#include <cinttypes>
+#include <cstdio>
+#include <iostream>
+#include <memory>
+#include <string>
+
+#include "CLI/CLI.hpp"
+#include "absl/strings/str_cat.h"
+#include "client/client.h"
+#include "client/ray_files.h"
+#include "client/tools/progress_bar.h"
+
+namespace mortar::client {
+namespace {
+
+// Exit codes, also listed in --help.
+constexpr int kExitOk = 0;
+constexpr int kExitWriteFailed = 1;
+constexpr int kExitBadInput = 2;
+constexpr int kExitServerError = 3;
+
+constexpr size_t kBlockRays = 1 << 16;
+
+constexpr char kExitCodesHelp[] =
+    "Exit codes:\n"
+    "  0  success\n"
+    "  1  the output file could not be written\n"
+    "  2  usage error or bad local input: bad options or --ray text, a missing or malformed\n"
+    "     rays file, an unknown file extension\n"
+    "  3  server or RPC error (unreachable, not serving, deadline, rejected rays); the\n"
+    "     server's message is printed\n";
+
+int Fail(int code, const absl::Status& status) {
+  const char* kind = code == kExitServerError   ? "server error"
+                     : code == kExitWriteFailed ? "cannot write output"
+                                                : "bad input";
+  std::fprintf(stderr, "mortar-query: %s (%s): %s\n", kind,
+               absl::StatusCodeToString(status.code()).c_str(),
+               std::string(status.message()).c_str());
+  return code;
+}
+
+struct QueryArgs {
+  std::string rays_path;
+  std::string out_path;
+  std::string ray_text;
+};
+
+// Prints the answer for one --ray in words.
+void PrintOne(const Ray& ray, const Hit& hit) {
+  if (!hit.hit) {
+    std::printf("miss\n");
+    return;
+  }
+  std::printf("hit\n");
+  std::printf("  t       %.17g\n", hit.t);
+  std::printf("  facet   %" PRIu64 "\n", hit.facet);
+  std::printf("  u, v    %.9g, %.9g\n", double{hit.u}, double{hit.v});
+  std::printf("  normal  %.9g, %.9g, %.9g\n", double{hit.normal[0]}, double{hit.normal[1]},
+              double{hit.normal[2]});
+  std::printf("  point   %.17g, %.17g, %.17g\n", ray.origin[0] + hit.t * double{ray.dir[0]},
+              ray.origin[1] + hit.t * double{ray.dir[1]},
+              ray.origin[2] + hit.t * double{ray.dir[2]});
+}
+
+int RunOneRay(Client& client, bool occlusion, const std::string& text) {
+  absl::StatusOr<Ray> ray = ParseRayText(text);
+  if (!ray.ok()) {
+    return Fail(kExitBadInput, absl::InvalidArgumentError(
+                                   absl::StrCat("--ray '", text, "': ", ray.status().message())));
+  }
+  if (occlusion) {
+    absl::StatusOr<std::vector<uint8_t>> occluded = client.Occluded({&*ray, 1});
+    if (!occluded.ok()) return Fail(kExitServerError, occluded.status());
+    std::printf("%s\n", (*occluded)[0] ? "occluded" : "not occluded");
+    return kExitOk;
+  }
+  absl::StatusOr<std::vector<Hit>> hits = client.Intersect({&*ray, 1});
+  if (!hits.ok()) return Fail(kExitServerError, hits.status());
+  PrintOne(*ray, (*hits)[0]);
+  return kExitOk;
+}
+
+// Streams the rays file through the server into the output file, block by block.
+int RunFile(Client& client, bool occlusion, const QueryArgs& args, ProgressBar& bar) {
+  if (absl::StatusOr<FileFormat> f = FormatForPath(args.out_path, occlusion ? ".bin" : ".hits",
+                                                   occlusion ? "occlusion" : "hits");
+      !f.ok()) {
+    return Fail(kExitBadInput, f.status());
+  }
+  absl::StatusOr<std::unique_ptr<RayReader>> reader = RayReader::Open(args.rays_path);
+  if (!reader.ok()) return Fail(kExitBadInput, reader.status());
+  bool source_failed = false, sink_failed = false;
+  std::vector<Ray> block;
+  RaySource next = [&]() -> absl::StatusOr<std::span<const Ray>> {
+    absl::Status s = (*reader)->ReadBlock(kBlockRays, block);
+    if (!s.ok()) {
+      source_failed = true;
+      return s;
+    }
+    return std::span<const Ray>(block);
+  };
+  const uint64_t total = (*reader)->count().value_or(0);
+  absl::Status status;
+  if (occlusion) {
+    absl::StatusOr<std::unique_ptr<OcclusionWriter>> writer = CreateOcclusionWriter(args.out_path);
+    if (!writer.ok()) return Fail(kExitWriteFailed, writer.status());
+    status = client.OccludedBlocks(
+        next,
+        [&](std::span<const uint8_t> answers) {
+          absl::Status s = (*writer)->Append(answers);
+          sink_failed = !s.ok();
+          return s;
+        },
+        total);
+    if (status.ok()) status = (*writer)->Commit(), sink_failed = !status.ok();
+  } else {
+    absl::StatusOr<std::unique_ptr<HitWriter>> writer = CreateHitWriter(args.out_path);
+    if (!writer.ok()) return Fail(kExitWriteFailed, writer.status());
+    status = client.IntersectBlocks(
+        next,
+        [&](std::span<const Hit> answers) {
+          absl::Status s = (*writer)->Append(answers);
+          sink_failed = !s.ok();
+          return s;
+        },
+        total);
+    if (status.ok()) status = (*writer)->Commit(), sink_failed = !status.ok();
+  }
+  bar.Finish();
+  if (status.ok()) return kExitOk;
+  return Fail(source_failed ? kExitBadInput
+              : sink_failed ? kExitWriteFailed
+                            : kExitServerError,
+              status);
+}
+
+int RunQuery(Client& client, bool occlusion, const QueryArgs& args, ProgressBar& bar) {
+  if (!args.ray_text.empty()) return RunOneRay(client, occlusion, args.ray_text);
+  if (args.rays_path.empty() || args.out_path.empty()) {
+    std::fprintf(stderr, "mortar-query: give --rays FILE and --out FILE, or --ray\n");
+    return kExitBadInput;
+  }
+  return RunFile(client, occlusion, args, bar);
+}
+
+int RunInfo(Client& client) {
+  absl::StatusOr<v1::SceneInfo> info = client.GetSceneInfo();
+  if (!info.ok()) return Fail(kExitServerError, info.status());
+  google::protobuf::util::JsonPrintOptions options;
+  options.add_whitespace = true;
+  options.always_print_primitive_fields = true;
+  options.preserve_proto_field_names = true;
+  std::string json;
+  if (auto s = google::protobuf::util::MessageToJsonString(*info, &json, options); !s.ok()) {
+    return Fail(kExitServerError, absl::InternalError(s.ToString()));
+  }
+  std::fputs(json.c_str(), stdout);
+  if (json.empty() || json.back() != '\n') std::fputc('\n', stdout);
+  return kExitOk;
+}
+
+void AddQueryOptions(CLI::App& sub, QueryArgs& args, const char* out_help) {
+  CLI::Option* rays = sub.add_option("--rays", args.rays_path, "Rays file: .csv or .rays");
+  CLI::Option* out = sub.add_option("--out", args.out_path, out_help);
+  sub.add_option("--ray", args.ray_text,
+                 "One ray 'ox,oy,oz,dx,dy,dz[,tnear,tfar]'; prints its result")
+      ->excludes(rays)
+      ->excludes(out);
+}
+
+int Main(int argc, char** argv) {
+  CLI::App app{"Query a running mortard ray service.", "mortar-query"};
+  app.footer(kExitCodesHelp);
+  app.require_subcommand(1);
+  app.fallthrough();
+  ClientOptions options;
+  options.target = "127.0.0.1:50051";
+  double wait_seconds = 0;
+  int progress_flag = 0;  // +1 --progress, -1 --no-progress, 0 when stderr is a terminal
+  bool print_stats = false;
+  app.add_option("--server", options.target, "Server address HOST:PORT")->capture_default_str();
+  app.add_option("--deadline", options.deadline_seconds,
+                 "Deadline of each RPC in seconds (0: none)");
+  app.add_option("--wait", wait_seconds,
+                 "Wait up to SECONDS for the server to report SERVING first (0: don't wait)");
+  app.add_option("--max-rays-per-message", options.max_rays_per_message,
+                 "Rays per RayBatch message (0: derive from the server's limits)");
+  app.add_option("--in-flight", options.max_in_flight, "Messages streamed ahead of answers")
+      ->check(CLI::PositiveNumber);
+  app.add_flag("--progress,!--no-progress", progress_flag,
+               "Force the progress bar on stderr on or off (default: on when stderr is a TTY)");
+  app.add_flag("--stats", print_stats, "Print the server's trace statistics to stderr");
+
+  QueryArgs query;
+  CLI::App* intersect = app.add_subcommand("intersect", "Closest hit of every ray");
+  AddQueryOptions(*intersect, query, "Hits file: .csv or .hits");
+  CLI::App* occluded =
+      app.add_subcommand("occluded", "Whether each ray is blocked in [tnear, tfar]");
+  AddQueryOptions(*occluded, query, "Occlusion file: .csv or .bin (one byte per ray)");
+  CLI::App* info = app.add_subcommand("info", "Print the server's SceneInfo as JSON");
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e) == 0 ? kExitOk : kExitBadInput;
+  }
+
+  const bool show_progress = progress_flag > 0 || (progress_flag == 0 && ::isatty(2));
+  ProgressBar bar(show_progress && query.ray_text.empty() && !info->parsed());
+  options.progress = [&bar](uint64_t done, uint64_t total) { bar.Update(done, total); };
+  absl::StatusOr<std::unique_ptr<Client>> client = Client::Connect(options);
+  if (!client.ok()) return Fail(kExitBadInput, client.status());
+  if (wait_seconds > 0) {
+    if (absl::Status s = (*client)->WaitForServing(wait_seconds); !s.ok()) {
+      return Fail(kExitServerError, s);
+    }
+  }
+  if (info->parsed()) return RunInfo(**client);
+  const int rc = RunQuery(**client, occluded->parsed(), query, bar);
+  if (print_stats && rc == kExitOk) {
+    const v1::TraceStats& s = (*client)->last_stats();
+    std::fprintf(stderr,
+                 "stats: rays %" PRIu64 ", chunk candidates %" PRIu64 ", chunk visits %" PRIu64
+                 ", rounds %u, ranks used %u, server %.6f s\n",
+                 s.rays(), s.chunk_candidates(), s.chunk_visits(), s.rounds(), s.ranks_used(),
+                 s.server_seconds());
+  }
+  (void)intersect;
+  return rc;
+}
+
+}  // namespace
+}  // namespace mortar::client
+
+int main(int argc, char** argv) { return mortar::client::Main(argc, argv); }

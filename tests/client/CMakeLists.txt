@@ -1,0 +1,17 @@
+# --- mortar_client: ray files, the gRPC client (against an in-process fake server), mortar-query ---
+add_library(mortar_fake_ray_service STATIC fake_ray_service.cc)
+target_link_libraries(mortar_fake_ray_service PUBLIC mortar_client mortar_test_support)
+
+mortar_add_gtest(NAME client_ray_files_test SOURCES ray_files_test.cc LIBS mortar_client)
+mortar_add_gtest(NAME client_ray_files_errors_test SOURCES ray_files_errors_test.cc
+                 LIBS mortar_client GTest::gmock)
+mortar_add_gtest(NAME client_test SOURCES client_test.cc LIBS mortar_fake_ray_service GTest::gmock)
+mortar_add_gtest(NAME client_mortar_query_test SOURCES mortar_query_test.cc
+                 LIBS mortar_fake_ray_service GTest::gmock)
+add_dependencies(client_mortar_query_test mortar_query)
+# The binary's own path, so the test does not depend on MORTAR_BIN_DIR reaching its environment.
+target_compile_definitions(client_mortar_query_test PRIVATE
+                           MORTAR_QUERY_BINARY="$<TARGET_FILE:mortar_query>")
+
+add_executable(fake_ray_server fake_ray_server_main.cc)
+target_link_libraries(fake_ray_server PRIVATE mortar_fake_ray_service)

@@ -1,0 +1,276 @@
+// mortar::client::Client against an in-process fake RayService: message splitting, unary vs
+// streaming, answer order, write-ahead, error mapping with the global ray index, answer shape
+// checks, deadlines and health waiting.
+#include "client/client.h"
+
+#include <gtest/gtest.h>
+
+#include <thread>
+
+#include "gmock/gmock.h"
+#include "tests/client/fake_ray_service.h"
+
+namespace mortar::client {
+namespace {
+
+using mortar::testing::FakeBehaviour;
+using mortar::testing::FakeServer;
+using mortar::testing::IndexRay;
+using ::testing::HasSubstr;
+
+std::vector<Ray> Rays(uint64_t n) {
+  std::vector<Ray> rays;
+  for (uint64_t i = 0; i < n; ++i) {
+    rays.push_back(IndexRay(i));
+    if (i % 5 == 0) rays.back().origin[1] = -1;  // the fake misses these
+  }
+  return rays;
+}
+
+std::unique_ptr<Client> Connect(const FakeServer& server, uint64_t per_message,
+                                double deadline = 30, int in_flight = 4) {
+  ClientOptions options;
+  options.target = server.target();
+  options.max_rays_per_message = per_message;
+  options.deadline_seconds = deadline;
+  options.max_in_flight = in_flight;
+  absl::StatusOr<std::unique_ptr<Client>> client = Client::Connect(options);
+  EXPECT_TRUE(client.ok()) << client.status();
+  return std::move(*client);
+}
+
+void ExpectIndexHits(const std::vector<Hit>& hits, uint64_t n) {
+  ASSERT_EQ(hits.size(), n);
+  for (uint64_t i = 0; i < n; ++i) {
+    if (i % 5 == 0) {
+      ASSERT_FALSE(hits[i].hit) << i;
+      ASSERT_EQ(hits[i].facet, kNoFacet) << i;
+      continue;
+    }
+    ASSERT_TRUE(hits[i].hit) << i;
+    ASSERT_EQ(hits[i].t, static_cast<double>(i));
+    ASSERT_EQ(hits[i].facet, i);
+    ASSERT_EQ(hits[i].normal[2], 1.0f);
+  }
+}
+
+TEST(Client, OneMessageUsesTheUnaryCall) {
+  FakeServer server;
+  auto client = Connect(server, 100);
+  absl::StatusOr<std::vector<Hit>> hits = client->Intersect(Rays(10));
+  ASSERT_TRUE(hits.ok()) << hits.status();
+  ExpectIndexHits(*hits, 10);
+  EXPECT_EQ(server.service().counters().unary_calls, 1);
+  EXPECT_EQ(server.service().counters().stream_calls, 0);
+}
+
+TEST(Client, ManyMessagesStreamAndComeBackInOrder) {
+  FakeServer server;
+  auto client = Connect(server, 100);
+  absl::StatusOr<std::vector<Hit>> hits = client->Intersect(Rays(10007));
+  ASSERT_TRUE(hits.ok()) << hits.status();
+  ExpectIndexHits(*hits, 10007);
+  auto& c = server.service().counters();
+  EXPECT_EQ(c.unary_calls, 0);
+  EXPECT_EQ(c.stream_calls, 1);
+  EXPECT_EQ(c.messages, 101);
+  EXPECT_EQ(c.max_message_rays, 100u);
+  EXPECT_LE(c.max_outstanding, 4);
+  EXPECT_EQ(client->last_stats().rays(), 10007u);
+  EXPECT_EQ(client->last_stats().chunk_visits(), 2 * 10007u);
+  EXPECT_EQ(client->last_stats().rounds(), 101u);
+  EXPECT_EQ(client->last_stats().ranks_used(), 3u);
+}
+
+TEST(Client, OccludedStreamsInOrder) {
+  FakeServer server;
+  auto client = Connect(server, 64);
+  absl::StatusOr<std::vector<uint8_t>> occ = client->Occluded(Rays(1000));
+  ASSERT_TRUE(occ.ok()) << occ.status();
+  ASSERT_EQ(occ->size(), 1000u);
+  for (size_t i = 0; i < occ->size(); ++i) ASSERT_EQ((*occ)[i], i % 2) << i;
+  EXPECT_EQ(server.service().counters().stream_calls, 1);
+  EXPECT_EQ(server.service().counters().messages, 16);
+}
+
+TEST(Client, WritesAheadUpToMaxInFlight) {
+  // The fake answers nothing until it holds 4 messages: a client that waited for each answer
+  // before writing on would hit the deadline.
+  FakeBehaviour b;
+  b.hold_answers_until = 4;
+  FakeServer server(b);
+  auto client = Connect(server, 10, 20, 4);
+  absl::StatusOr<std::vector<Hit>> hits = client->Intersect(Rays(200));
+  ASSERT_TRUE(hits.ok()) << hits.status();
+  ExpectIndexHits(*hits, 200);
+  EXPECT_EQ(server.service().counters().max_outstanding, 4);
+}
+
+TEST(Client, NeverMoreThanMaxInFlightOutstanding) {
+  FakeServer server;
+  auto client = Connect(server, 10, 20, 2);
+  ASSERT_TRUE(client->Intersect(Rays(500)).ok());
+  EXPECT_LE(server.service().counters().max_outstanding, 2);
+  EXPECT_GE(server.service().counters().max_outstanding, 1);
+}
+
+TEST(Client, MessageSizeDerivedFromSceneInfo) {
+  FakeBehaviour b;
+  b.max_message_bytes = 4096 + 48 * 250 + 47;
+  FakeServer server(b);
+  auto client = Connect(server, 0);
+  EXPECT_EQ(client->RaysPerMessage().value(), 250u);
+  ASSERT_TRUE(client->Intersect(Rays(1000)).ok());
+  EXPECT_EQ(server.service().counters().messages, 4);
+  EXPECT_EQ(server.service().counters().max_message_rays, 250u);
+
+  FakeBehaviour small;
+  small.max_batch_rays = 70;
+  FakeServer server2(small);
+  EXPECT_EQ(Connect(server2, 0)->RaysPerMessage().value(), 70u);
+}
+
+TEST(Client, RayWindowsAreSentOnlyWhenNotDefault) {
+  FakeServer server;
+  auto client = Connect(server, 10);
+  std::vector<Ray> rays = Rays(30);
+  rays[26].tnear = 0.5f;
+  rays[26].tfar = 99.0f;
+  absl::StatusOr<std::vector<Hit>> hits = client->Intersect(rays);
+  ASSERT_TRUE(hits.ok()) << hits.status();
+  EXPECT_EQ(server.service().counters().messages_with_windows, 1);  // only message 2
+  EXPECT_EQ((*hits)[26].u, 0.5f);  // the fake echoes tnear and tfar as u and v
+  EXPECT_EQ((*hits)[26].v, 99.0f);
+  EXPECT_EQ((*hits)[24].v, 1e30f);  // +inf tfar sent for the other rays of that message
+}
+
+TEST(Client, StreamErrorNamesTheRayInTheWholeInput) {
+  FakeBehaviour b;
+  b.reject_ox = 3017;
+  FakeServer server(b);
+  auto client = Connect(server, 1000);
+  absl::StatusOr<std::vector<Hit>> hits = client->Intersect(Rays(5000));
+  ASSERT_FALSE(hits.ok());
+  EXPECT_EQ(hits.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(hits.status().message(),
+            "ray 17 of message 3 (ray 3017 of the input): rejected by fake");
+}
+
+TEST(Client, UnaryErrorKeepsTheServerText) {
+  FakeBehaviour b;
+  b.reject_ox = 5;
+  FakeServer server(b);
+  auto client = Connect(server, 1000);
+  absl::StatusOr<std::vector<uint8_t>> occ = client->Occluded(Rays(10));
+  ASSERT_FALSE(occ.ok());
+  EXPECT_EQ(occ.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(occ.status().message(), "ray 5: rejected by fake");
+}
+
+TEST(Client, WrongAnswerShapeIsInternalAndNamesTheMessage) {
+  FakeBehaviour b;
+  b.drop_one_t = true;
+  FakeServer server(b);
+  auto client = Connect(server, 10);
+  absl::StatusOr<std::vector<Hit>> one = client->Intersect(Rays(10));
+  EXPECT_EQ(one.status().code(), absl::StatusCode::kInternal);
+  EXPECT_THAT(std::string(one.status().message()),
+              HasSubstr("message 0 (rays 0..9 of the input): the answer has 9 t values for 10"));
+  absl::StatusOr<std::vector<uint8_t>> many = client->Occluded(Rays(35));
+  EXPECT_EQ(many.status().code(), absl::StatusCode::kInternal);
+  EXPECT_THAT(std::string(many.status().message()), HasSubstr("9 occluded values for 10 rays"));
+}
+
+TEST(Client, DeadlineExceeded) {
+  FakeBehaviour b;
+  b.delay_ms = 1500;
+  FakeServer server(b);
+  auto client = Connect(server, 10, 0.2);
+  absl::StatusOr<std::vector<Hit>> hits = client->Intersect(Rays(5));
+  EXPECT_EQ(hits.status().code(), absl::StatusCode::kDeadlineExceeded) << hits.status();
+  hits = client->Intersect(Rays(50));
+  EXPECT_EQ(hits.status().code(), absl::StatusCode::kDeadlineExceeded) << hits.status();
+}
+
+TEST(Client, WaitForServingFollowsTheHealthService) {
+  FakeServer server;
+  auto client = Connect(server, 10);
+  server.SetServing(false);
+  absl::Status s = client->WaitForServing(0.3);
+  EXPECT_EQ(s.code(), absl::StatusCode::kDeadlineExceeded);
+  EXPECT_THAT(std::string(s.message()), HasSubstr("last seen: health status NOT_SERVING"));
+  std::thread later([&] {
+    std::this_thread::sleep_for(std::chrono::milliseconds(300));
+    server.SetServing(true);
+  });
+  s = client->WaitForServing(10);
+  later.join();
+  EXPECT_TRUE(s.ok()) << s;
+}
+
+TEST(Client, WaitForServingReportsTheConnectionError) {
+  int port;
+  {
+    FakeServer gone;
+    port = gone.port();
+  }
+  ClientOptions options;
+  options.target = "127.0.0.1:" + std::to_string(port);
+  auto client = Client::Connect(options).value();
+  absl::Status s = client->WaitForServing(0.3);
+  EXPECT_EQ(s.code(), absl::StatusCode::kDeadlineExceeded);
+  EXPECT_THAT(std::string(s.message()), HasSubstr("last seen: UNAVAILABLE"));
+}
+
+TEST(Client, BlocksOfAnySizeStreamThroughAndErrorsPassUnchanged) {
+  FakeServer server;
+  auto client = Connect(server, 250);
+  uint64_t next_index = 0, received = 0;
+  std::vector<Ray> block;
+  auto source = [&]() -> absl::StatusOr<std::span<const Ray>> {
+    block.clear();
+    for (int i = 0; i < 333 && next_index < 3000; ++i) block.push_back(IndexRay(next_index++));
+    return std::span<const Ray>(block);
+  };
+  auto sink = [&](std::span<const Hit> hits) {
+    for (const Hit& h : hits) {
+      if (h.t != static_cast<double>(received++)) return absl::DataLossError("out of order");
+    }
+    return absl::OkStatus();
+  };
+  ASSERT_TRUE(client->IntersectBlocks(source, sink, 3000).ok());
+  EXPECT_EQ(received, 3000u);
+  EXPECT_EQ(server.service().counters().messages, 12);
+
+  int calls = 0;
+  auto failing = [&]() -> absl::StatusOr<std::span<const Ray>> {
+    if (++calls == 3) return absl::InvalidArgumentError("rays.csv:7: bad");
+    block.assign(300, IndexRay(1));
+    return std::span<const Ray>(block);
+  };
+  absl::Status s = client->IntersectBlocks(failing, [](auto) { return absl::OkStatus(); });
+  EXPECT_EQ(s, absl::InvalidArgumentError("rays.csv:7: bad"));
+  next_index = 0;
+  s = client->IntersectBlocks(source, [](auto) { return absl::DataLossError("disk full"); });
+  EXPECT_EQ(s, absl::DataLossError("disk full"));
+}
+
+TEST(Client, EmptyInputMakesNoCall) {
+  FakeServer server;
+  auto client = Connect(server, 10);
+  absl::StatusOr<std::vector<Hit>> hits = client->Intersect({});
+  ASSERT_TRUE(hits.ok());
+  EXPECT_TRUE(hits->empty());
+  EXPECT_EQ(server.service().counters().messages, 0);
+}
+
+TEST(Client, GetSceneInfo) {
+  FakeServer server;
+  absl::StatusOr<v1::SceneInfo> info = Connect(server, 10)->GetSceneInfo();
+  ASSERT_TRUE(info.ok()) << info.status();
+  EXPECT_EQ(info->facet_count(), 12u);
+  EXPECT_EQ(info->mesh_path(), "fake.mesh");
+}
+
+}  // namespace
+}  // namespace mortar::client

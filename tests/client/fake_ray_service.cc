@@ -1,0 +1,164 @@
+#include "tests/client/fake_ray_service.h"
+
+#include <grpcpp/health_check_service_interface.h>
+#include <grpcpp/server_builder.h>
+
+#include <algorithm>
+#include <chrono>
+#include <thread>
+
+#include "absl/strings/str_cat.h"
+
+namespace mortar::testing {
+namespace {
+
+void AtLeast(std::atomic<int>& a, int v) {
+  int cur = a.load();
+  while (v > cur && !a.compare_exchange_weak(cur, v)) {
+  }
+}
+
+grpc::Status CheckShape(const mortar::v1::RayBatch& r) {
+  const int n = r.origins_size() / 3;
+  if (r.origins_size() != 3 * n || r.directions_size() != 3 * n ||
+      (r.tnear_size() != 0 && r.tnear_size() != n) || (r.tfar_size() != 0 && r.tfar_size() != n)) {
+    return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, "fake: bad RayBatch shape");
+  }
+  return grpc::Status::OK;
+}
+
+}  // namespace
+
+mortar::client::Ray IndexRay(uint64_t index) {
+  mortar::client::Ray r;
+  r.origin[0] = static_cast<double>(index);
+  r.origin[1] = 0.5;
+  r.origin[2] = -3;
+  r.dir[2] = 1;
+  return r;
+}
+
+grpc::Status FakeRayService::Answer(const mortar::v1::RayBatch& r, mortar::v1::HitBatch* reply) {
+  if (grpc::Status s = CheckShape(r); !s.ok()) return s;
+  const int n = r.origins_size() / 3;
+  counters_.messages++;
+  if (r.tnear_size() > 0) counters_.messages_with_windows++;
+  if (uint64_t(n) > counters_.max_message_rays) counters_.max_message_rays = uint64_t(n);
+  if (behaviour_.delay_ms > 0) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(behaviour_.delay_ms));
+  }
+  for (int i = 0; i < n; ++i) {
+    const double ox = r.origins(3 * i);
+    if (ox == behaviour_.reject_ox) {
+      return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
+                          absl::StrCat("ray ", i, ": rejected by fake"));
+    }
+    const bool hit = r.origins(3 * i + 1) >= 0;
+    reply->add_t(hit ? ox : mortar::client::kInfinity);
+    reply->add_facet(hit ? static_cast<uint64_t>(ox) : mortar::client::kNoFacet);
+    reply->add_u(hit && r.tnear_size() ? r.tnear(i) : 0.f);
+    reply->add_v(hit && r.tfar_size() ? std::min(r.tfar(i), 1e30f) : 0.f);
+    for (int k = 0; k < 3; ++k) reply->add_normals(hit ? r.directions(3 * i + k) : 0.f);
+  }
+  if (behaviour_.drop_one_t && n > 0) reply->mutable_t()->RemoveLast();
+  reply->mutable_stats()->set_rays(uint64_t(n));
+  reply->mutable_stats()->set_chunk_visits(2 * uint64_t(n));
+  reply->mutable_stats()->set_rounds(1);
+  reply->mutable_stats()->set_ranks_used(3);
+  return grpc::Status::OK;
+}
+
+grpc::Status FakeRayService::Answer(const mortar::v1::RayBatch& r,
+                                    mortar::v1::OcclusionBatch* reply) {
+  mortar::v1::HitBatch hits;
+  if (grpc::Status s = Answer(r, &hits); !s.ok()) return s;
+  std::string* bytes = reply->mutable_occluded();
+  for (int i = 0; i < r.origins_size() / 3; ++i) {
+    bytes->push_back(static_cast<uint64_t>(r.origins(3 * i)) % 2 == 1 ? 1 : 0);
+  }
+  if (behaviour_.drop_one_t && !bytes->empty()) bytes->pop_back();
+  *reply->mutable_stats() = hits.stats();
+  return grpc::Status::OK;
+}
+
+grpc::Status FakeRayService::Intersect(grpc::ServerContext*, const mortar::v1::RayBatch* request,
+                                       mortar::v1::HitBatch* reply) {
+  counters_.unary_calls++;
+  return Answer(*request, reply);
+}
+
+grpc::Status FakeRayService::Occluded(grpc::ServerContext*, const mortar::v1::RayBatch* request,
+                                      mortar::v1::OcclusionBatch* reply) {
+  counters_.unary_calls++;
+  return Answer(*request, reply);
+}
+
+template <typename Reply>
+grpc::Status FakeRayService::Stream(grpc::ServerReaderWriter<Reply, mortar::v1::RayBatch>* stream) {
+  counters_.stream_calls++;
+  std::vector<mortar::v1::RayBatch> held;
+  int read = 0, written = 0;
+  mortar::v1::RayBatch request;
+  bool more = true;
+  while (more) {
+    more = stream->Read(&request);
+    if (more) {
+      held.push_back(request);
+      ++read;
+      AtLeast(counters_.max_outstanding, read - written);
+      if (read < behaviour_.hold_answers_until) continue;
+    }
+    for (const mortar::v1::RayBatch& r : held) {
+      Reply reply;
+      if (grpc::Status s = Answer(r, &reply); !s.ok()) return s;
+      if (!stream->Write(reply)) return grpc::Status(grpc::StatusCode::UNAVAILABLE, "write");
+      ++written;
+    }
+    held.clear();
+  }
+  return grpc::Status::OK;
+}
+
+grpc::Status FakeRayService::IntersectStream(
+    grpc::ServerContext*,
+    grpc::ServerReaderWriter<mortar::v1::HitBatch, mortar::v1::RayBatch>* stream) {
+  return Stream(stream);
+}
+
+grpc::Status FakeRayService::OccludedStream(
+    grpc::ServerContext*,
+    grpc::ServerReaderWriter<mortar::v1::OcclusionBatch, mortar::v1::RayBatch>* stream) {
+  return Stream(stream);
+}
+
+grpc::Status FakeRayService::GetSceneInfo(grpc::ServerContext*, const mortar::v1::SceneInfoRequest*,
+                                          mortar::v1::SceneInfo* reply) {
+  reply->set_facet_count(12);
+  reply->set_vertex_count(8);
+  reply->set_chunk_count(2);
+  reply->set_ranks(3);
+  reply->set_mesh_path("fake.mesh");
+  reply->set_max_batch_rays(behaviour_.max_batch_rays);
+  reply->set_max_message_bytes(behaviour_.max_message_bytes);
+  reply->mutable_mode()->set_vertex_frame("chunk-f32");
+  return grpc::Status::OK;
+}
+
+FakeServer::FakeServer(FakeBehaviour behaviour) : service_(behaviour) {
+  grpc::EnableDefaultHealthCheckService(true);
+  grpc::ServerBuilder builder;
+  builder.AddListeningPort("127.0.0.1:0", grpc::InsecureServerCredentials(), &port_);
+  builder.RegisterService(&service_);
+  builder.SetMaxReceiveMessageSize(256 << 20);
+  server_ = builder.BuildAndStart();
+}
+
+FakeServer::~FakeServer() {
+  if (server_) server_->Shutdown(std::chrono::system_clock::now() + std::chrono::seconds(2));
+}
+
+void FakeServer::SetServing(bool serving) {
+  server_->GetHealthCheckService()->SetServingStatus("", serving);
+}
+
+}  // namespace mortar::testing

@@ -36,6 +36,8 @@ find_package(gRPC REQUIRED)
 add_subdirectory(partition)
 add_subdirectory(raycast)
 add_subdirectory(proto)
+add_subdirectory(client)
+add_subdirectory(server)
 
 if(MORTAR_BUILD_TESTS)
   enable_testing()

@@ -1,0 +1,23 @@
+# mortar_server: the gRPC front end, the rank-to-rank serving engine and mortard. Builds on
+# raycast/ (scenes, router, tracer) and proto/ (the API).
+add_library(mortar_server
+  batch_codec.cc
+  daemon.cc
+  engine.cc
+  grpc_status.cc
+  job.cc
+  ray_service.cc
+  resident_scene.cc
+  scene_info.cc
+  scene_loader.cc
+  server_options.cc
+  signal_watcher.cc
+)
+target_include_directories(mortar_server PUBLIC ${PROJECT_SOURCE_DIR})
+target_compile_definitions(mortar_server PRIVATE MORTAR_VERSION="${PROJECT_VERSION}")
+target_link_libraries(mortar_server
+  PUBLIC mortar_raycast mortar_proto CLI11::CLI11 TBB::tbb gRPC::grpc++
+  PRIVATE gRPC::grpc++_reflection spdlog::spdlog Threads::Threads)
+
+add_executable(mortard tools/mortard.cc)
+target_link_libraries(mortard PRIVATE mortar_server spdlog::spdlog)

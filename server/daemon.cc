@@ -1,0 +1,161 @@
+#include "server/daemon.h"
+
+#include <grpcpp/ext/proto_server_reflection_plugin.h>
+#include <grpcpp/grpcpp.h>
+#include <grpcpp/health_check_service_interface.h>
+#include <sched.h>
+#include <signal.h>
+#include <tbb/global_control.h>
+#include <tbb/task_arena.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <atomic>
+#include <cstdio>
+#include <memory>
+#include <thread>
+
+#include "absl/strings/str_cat.h"
+#include "partition/file_io.h"
+#include "partition/mpi_util.h"
+#include "partition/status_macros.h"
+#include "server/engine.h"
+#include "server/ray_service.h"
+#include "server/resident_scene.h"
+#include "server/scene_info.h"
+#include "server/scene_loader.h"
+#include "server/signal_watcher.h"
+#include "spdlog/spdlog.h"
+
+namespace mortar::server {
+namespace {
+
+constexpr const char* kServiceName = "mortar.v1.RayService";
+
+// Cores this process may run on, shared among the ranks on its node.
+absl::StatusOr<int> DefaultThreads(MPI_Comm comm) {
+  cpu_set_t set;
+  int cores = static_cast<int>(std::thread::hardware_concurrency());
+  if (sched_getaffinity(0, sizeof(set), &set) == 0) cores = CPU_COUNT(&set);
+  MPI_Comm node;
+  MORTAR_RETURN_IF_ERROR(partition::MpiStatus(
+      MPI_Comm_split_type(comm, MPI_COMM_TYPE_SHARED, 0, MPI_INFO_NULL, &node),
+      "MPI_Comm_split_type"));
+  const int local = partition::CommSize(node);
+  MPI_Comm_free(&node);
+  return std::max(1, cores / std::max(1, local));
+}
+
+absl::Status WritePidFile(const std::string& path) {
+  MORTAR_ASSIGN_OR_RETURN(partition::AtomicFileWriter writer,
+                          partition::AtomicFileWriter::Create(path, /*overwrite=*/true));
+  const std::string text = absl::StrCat(getpid(), "\n");
+  MORTAR_RETURN_IF_ERROR(writer.Write(text.data(), text.size()));
+  return writer.Commit();
+}
+
+// Rank 0's gRPC server, listening before the scene loads so that health can say NOT_SERVING.
+absl::StatusOr<std::unique_ptr<grpc::Server>> Listen(const ServerOptions& options,
+                                                     RayServiceImpl& service,
+                                                     std::string& address) {
+  grpc::EnableDefaultHealthCheckService(true);
+  grpc::reflection::InitProtoReflectionServerBuilderPlugin();
+  grpc::ServerBuilder builder;
+  int port = 0;
+  builder.AddListeningPort(options.listen, grpc::InsecureServerCredentials(), &port);
+  builder.RegisterService(&service);
+  builder.SetMaxReceiveMessageSize(static_cast<int>(options.max_message_bytes));
+  builder.SetMaxSendMessageSize(std::numeric_limits<int>::max());
+  std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
+  if (server == nullptr || port == 0) {
+    return absl::UnavailableError(
+        absl::StrCat("cannot listen on ", options.listen, " (address in use or not local?)"));
+  }
+  server->GetHealthCheckService()->SetServingStatus(false);
+  const std::string host = options.listen.substr(0, options.listen.rfind(':'));
+  // Tests and scripts read this line to learn the port when --listen asked for port 0.
+  address = absl::StrCat(host, ":", port);
+  std::printf("mortard: listening on %s\n", address.c_str());
+  std::fflush(stdout);
+  return server;
+}
+
+}  // namespace
+
+absl::Status Serve(MPI_Comm comm, const ServerOptions& options) {
+  const int rank = partition::CommRank(comm);
+  std::atomic<Engine*> engine_ptr{nullptr};
+  std::atomic<bool> stop_early{false};
+  SignalWatcher watcher([&](int signo) {
+    spdlog::info("rank {}: {} received; stopping gracefully", rank,
+                 signo == SIGINT ? "SIGINT" : "SIGTERM");
+    stop_early.store(true);
+    if (Engine* e = engine_ptr.load()) e->RequestStop();
+  });
+
+  RayServiceImpl service(options);
+  absl::StatusOr<std::unique_ptr<grpc::Server>> server = std::unique_ptr<grpc::Server>();
+  std::string address;
+  if (rank == 0) {
+    absl::Status pid = options.pid_file.empty() ? absl::OkStatus() : WritePidFile(options.pid_file);
+    server = pid.ok() ? Listen(options, service, address) : pid;
+  }
+  MORTAR_RETURN_IF_ERROR(partition::AgreeOnStatus(comm, server.status()));
+
+  MORTAR_ASSIGN_OR_RETURN(int threads, options.threads > 0 ? options.threads
+                                                           : DefaultThreads(comm));
+  // The arena's threads trace; the engine thread only moves messages, so it is not counted.
+  tbb::global_control parallelism(tbb::global_control::max_allowed_parallelism, threads + 1);
+  tbb::task_arena arena(threads, /*reserved_for_masters=*/0);
+
+  MORTAR_ASSIGN_OR_RETURN(LoadedScene loaded, LoadScene(comm, options));
+  if (rank == 0) {
+    spdlog::info("load     {} chunks, {} s ({})", loaded.all_chunks.size(), loaded.seconds,
+                 loaded.source);
+  }
+  absl::StatusOr<std::unique_ptr<ResidentScene>> resident =
+      ResidentScene::Build(std::move(loaded), options, arena, threads);
+  MORTAR_RETURN_IF_ERROR(partition::AgreeOnStatus(comm, resident.status()));
+  MORTAR_ASSIGN_OR_RETURN(std::vector<RankFigures> figures,
+                          GatherFigures(comm, (*resident)->figures()));
+
+  Engine engine(comm, (*resident)->router(), (*resident)->tracer(), (*resident)->owners(), arena);
+  std::thread shutdown;
+  if (rank == 0) {
+    v1::SceneInfo info = MakeSceneInfo((*resident)->scene(), figures, options);
+    LogSceneInfo(info);
+    service.SetReady(&engine, std::move(info));
+    grpc::Server* grpc_server = server->get();
+    engine.set_on_stop_requested([&, grpc_server] {
+      shutdown = std::thread([&, grpc_server] {
+        service.SetStopping();
+        grpc_server->GetHealthCheckService()->SetServingStatus(false);
+        const auto grace = std::chrono::duration_cast<std::chrono::system_clock::duration>(
+            std::chrono::duration<double>(options.shutdown_grace_seconds));
+        grpc_server->Shutdown(std::chrono::system_clock::now() + grace);
+        engine.Finish();
+      });
+    });
+    grpc_server->GetHealthCheckService()->SetServingStatus(true);
+    grpc_server->GetHealthCheckService()->SetServingStatus(kServiceName, true);
+    spdlog::info("serving  {} on {} ranks", address, partition::CommSize(comm));
+  }
+  engine_ptr.store(&engine);
+  if (stop_early.load()) engine.RequestStop();
+
+  absl::Status run = engine.Run();
+  if (!run.ok()) {
+    spdlog::critical("rank {}: serving failed: {}", rank, std::string(run.message()));
+    MPI_Abort(MPI_COMM_WORLD, 1);
+  }
+  engine_ptr.store(nullptr);
+  if (shutdown.joinable()) shutdown.join();
+  if (rank == 0) {
+    (*server)->Wait();
+    if (!options.pid_file.empty()) std::remove(options.pid_file.c_str());
+    spdlog::info("stopped");
+  }
+  return absl::OkStatus();
+}
+
+}  // namespace mortar::server

@@ -1,0 +1,370 @@
+#include "server/engine.h"
+
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+
+#include <algorithm>
+#include <chrono>
+#include <string>
+
+#include "absl/strings/str_cat.h"
+#include "partition/mpi_util.h"
+#include "partition/status_macros.h"
+#include "spdlog/spdlog.h"
+
+namespace mortar::server {
+namespace {
+
+using partition::MpiStatus;
+using raycast::RouteEntry;
+using raycast::TraceItem;
+using raycast::TraceResult;
+
+constexpr size_t kRouteBlock = 4096;
+// The loop sleeps this long at most when idle: the latency a message from another rank can wait
+// (local events wake it at once). Open MPI's blocking receive would spin a core instead.
+constexpr auto kMaxIdleSleep = std::chrono::microseconds(200);
+
+absl::Status Invariant(const std::string& what) {
+  return absl::InternalError(absl::StrCat("internal error: ", what));
+}
+
+double BestT(const raycast::Hit& hit, const raycast::Ray& ray) {
+  return hit.hit ? hit.t : double(ray.tfar);
+}
+
+}  // namespace
+
+Engine::Engine(MPI_Comm comm, const raycast::ChunkRouter& router,
+               const raycast::LocalTracer& tracer, std::vector<int> owners,
+               tbb::task_arena& arena)
+    : comm_(comm),
+      rank_(partition::CommRank(comm)),
+      ranks_(partition::CommSize(comm)),
+      router_(router),
+      tracer_(tracer),
+      owners_(std::move(owners)),
+      arena_(arena) {}
+
+void Engine::Submit(std::shared_ptr<Job> job) {
+  preparing_.fetch_add(1);
+  arena_.enqueue([this, job = std::move(job)] {
+    Prepare(job);
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      prepared_.push_back(job);
+      preparing_.fetch_sub(1);
+    }
+    wake_.notify_one();
+  });
+}
+
+// Routes every ray (in parallel blocks) and buckets the first round by the owner of each ray's
+// first chunk. Rays that cross no chunk are finished misses.
+void Engine::Prepare(const std::shared_ptr<Job>& job) {
+  const std::vector<raycast::Ray>& rays = job->rays();
+  const size_t n = rays.size(), blocks = (n + kRouteBlock - 1) / kRouteBlock;
+  std::vector<std::vector<RouteEntry>> block_routes(blocks);
+  job->route_begin.assign(n + 1, 0);
+  tbb::parallel_for(size_t{0}, blocks, [&](size_t b) {
+    std::vector<RouteEntry> route;
+    for (size_t i = b * kRouteBlock; i < std::min(n, (b + 1) * kRouteBlock); ++i) {
+      router_.Route(rays[i], route);
+      job->route_begin[i + 1] = static_cast<uint32_t>(route.size());
+      block_routes[b].insert(block_routes[b].end(), route.begin(), route.end());
+    }
+  });
+  for (size_t i = 0; i < n; ++i) job->route_begin[i + 1] += job->route_begin[i];
+  job->routes.reserve(job->route_begin[n]);
+  for (auto& r : block_routes) job->routes.insert(job->routes.end(), r.begin(), r.end());
+  job->stats.chunk_candidates = job->routes.size();
+  if (job->kind() == TraceKind::kIntersect) {
+    job->hits.assign(n, raycast::Hit{});
+  } else {
+    job->occluded.assign(n, 0);
+  }
+  job->rank_used.assign(ranks_, 0);
+  job->next_round.assign(ranks_, {});
+  for (size_t i = 0; i < n; ++i) {
+    if (job->route_begin[i] == job->route_begin[i + 1]) continue;
+    const RouteEntry& first = job->routes[job->route_begin[i]];
+    job->next_round[owners_[first.chunk]].push_back(
+        TraceItem{rays[i], static_cast<uint32_t>(i), 0, double(rays[i].tfar), raycast::kNoFacet});
+  }
+}
+
+void Engine::ScheduleTrace(int reply_to, uint64_t job, uint32_t round, TraceKind kind,
+                           std::vector<TraceItem> items) {
+  tasks_in_flight_.fetch_add(1);
+  arena_.enqueue([this, reply_to, job, round, kind, items = std::move(items)] {
+    Completion done{reply_to, job, round, absl::OkStatus(), {}};
+    done.results.resize(items.size());
+    done.status = kind == TraceKind::kIntersect ? tracer_.Intersect(items, done.results)
+                                                : tracer_.Occluded(items, done.results);
+    if (!done.status.ok()) done.results.clear();
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      completions_.push_back(std::move(done));
+      tasks_in_flight_.fetch_sub(1);
+    }
+    wake_.notify_one();
+  });
+}
+
+absl::Status Engine::StartRound(Job& job, std::vector<std::vector<TraceItem>>& buckets) {
+  ++job.round;
+  ++job.stats.rounds;
+  for (int r = 0; r < ranks_; ++r) {
+    if (buckets[r].empty()) continue;
+    ++job.outstanding;
+    job.rank_used[r] = 1;
+    if (r == rank_) {
+      ScheduleTrace(rank_, job.id(), job.round, job.kind(), std::move(buckets[r]));
+    } else {
+      WorkHeader header{job.id(), job.round, job.kind(), buckets[r].size()};
+      MORTAR_RETURN_IF_ERROR(
+          Send(r, kTagWork, Pack(header, std::span<const TraceItem>(buckets[r]))));
+    }
+    buckets[r] = {};
+  }
+  if (job.outstanding == 0) Complete(job);
+  return absl::OkStatus();
+}
+
+void Engine::Merge(Job& job, const std::vector<TraceResult>& results) {
+  const std::vector<raycast::Ray>& rays = job.rays();
+  const bool intersect = job.kind() == TraceKind::kIntersect;
+  for (const TraceResult& r : results) {
+    const uint32_t i = r.ray_index;
+    const uint32_t route_size = i < rays.size() ? job.route_begin[i + 1] - job.route_begin[i] : 0;
+    if (i >= rays.size() || (r.cursor != raycast::kRouteDone && r.cursor >= route_size)) {
+      if (job.failure.ok()) job.failure = Invariant("a rank answered for a ray it was not sent");
+      return;
+    }
+    job.stats.chunk_visits += r.visits;
+    double best = 0;
+    uint64_t best_facet = raycast::kNoFacet;
+    if (intersect) {
+      raycast::Hit& hit = job.hits[i];
+      if (r.improved && raycast::IsNearer(r.hit.t, r.hit.facet, hit.t, hit.facet)) hit = r.hit;
+      best = BestT(hit, rays[i]);
+      best_facet = hit.facet;
+    } else {
+      if (r.improved) job.occluded[i] = 1;
+      if (job.occluded[i]) continue;
+      best = double(rays[i].tfar);
+    }
+    if (r.cursor == raycast::kRouteDone) continue;
+    const RouteEntry& next = job.routes[job.route_begin[i] + r.cursor];
+    if (!raycast::MayHoldNearer(next, best)) continue;
+    job.next_round[owners_[next.chunk]].push_back(TraceItem{rays[i], i, r.cursor, best, best_facet});
+  }
+}
+
+absl::Status Engine::OnResults(uint64_t job_id, uint32_t round, const absl::Status& status,
+                               const std::vector<TraceResult>& results) {
+  auto it = jobs_.find(job_id);
+  if (it == jobs_.end()) return Invariant(absl::StrCat("an answer for unknown job ", job_id));
+  Job& job = *it->second;
+  if (round != job.round) return Invariant(absl::StrCat("an answer for an old round of job ", job_id));
+  --job.outstanding;
+  if (!status.ok() && job.failure.ok()) job.failure = status;
+  if (job.failure.ok() && !job.abandoned()) Merge(job, results);
+  if (job.outstanding > 0) return absl::OkStatus();
+  bool more = false;
+  for (const auto& bucket : job.next_round) more |= !bucket.empty();
+  if (!more || !job.failure.ok() || job.abandoned()) {
+    Complete(job);
+    return absl::OkStatus();
+  }
+  return StartRound(job, job.next_round);
+}
+
+void Engine::Complete(Job& job) {
+  job.stats.ranks_used =
+      static_cast<uint32_t>(std::count(job.rank_used.begin(), job.rank_used.end(), uint8_t{1}));
+  absl::Status status = job.failure;
+  if (status.ok() && job.abandoned()) status = absl::CancelledError("abandoned");
+  const uint64_t id = job.id();
+  job.Finish(std::move(status));
+  jobs_.erase(id);  // may destroy `job`
+}
+
+absl::Status Engine::Send(int dest, int tag, std::vector<char> buffer) {
+  if (buffer.size() > size_t(std::numeric_limits<int>::max())) {
+    return Invariant(absl::StrCat("a message of ", buffer.size(), " bytes"));
+  }
+  sends_.push_back(PendingSend{MPI_REQUEST_NULL, std::move(buffer)});
+  PendingSend& send = sends_.back();
+  return MpiStatus(MPI_Isend(send.buffer.data(), static_cast<int>(send.buffer.size()), MPI_BYTE,
+                             dest, tag, comm_, &send.request),
+                   "MPI_Isend");
+}
+
+absl::StatusOr<bool> Engine::TestSends() {
+  bool progress = false;
+  for (auto it = sends_.begin(); it != sends_.end();) {
+    int done = 0;
+    MORTAR_RETURN_IF_ERROR(MpiStatus(MPI_Test(&it->request, &done, MPI_STATUS_IGNORE), "MPI_Test"));
+    if (done) {
+      it = sends_.erase(it);
+      progress = true;
+    } else {
+      ++it;
+    }
+  }
+  return progress;
+}
+
+absl::Status Engine::HandleWork(int source, const std::vector<char>& buffer) {
+  WorkHeader header;
+  std::vector<TraceItem> items;
+  if (!UnpackHeader(buffer, header) || !UnpackBody<WorkHeader>(buffer, header.count, items)) {
+    return Invariant(absl::StrCat("a work message of ", buffer.size(), " bytes from rank ", source));
+  }
+  ScheduleTrace(source, header.job, header.round, header.kind, std::move(items));
+  return absl::OkStatus();
+}
+
+absl::Status Engine::HandleResult(const std::vector<char>& buffer) {
+  ResultHeader header;
+  if (!UnpackHeader(buffer, header)) return Invariant("a short result message");
+  if (header.status_code != 0) {
+    const std::string text(buffer.begin() + sizeof(ResultHeader), buffer.end());
+    return OnResults(header.job, header.round,
+                     absl::Status(static_cast<absl::StatusCode>(header.status_code), text), {});
+  }
+  std::vector<TraceResult> results;
+  if (!UnpackBody<ResultHeader>(buffer, header.count, results)) {
+    return Invariant(absl::StrCat("a result message of ", buffer.size(), " bytes"));
+  }
+  return OnResults(header.job, header.round, absl::OkStatus(), results);
+}
+
+absl::StatusOr<bool> Engine::DrainMpi() {
+  bool progress = false;
+  for (;;) {
+    int flag = 0;
+    MPI_Status status;
+    MORTAR_RETURN_IF_ERROR(
+        MpiStatus(MPI_Iprobe(MPI_ANY_SOURCE, MPI_ANY_TAG, comm_, &flag, &status), "MPI_Iprobe"));
+    if (!flag) return progress;
+    progress = true;
+    int bytes = 0;
+    MORTAR_RETURN_IF_ERROR(MpiStatus(MPI_Get_count(&status, MPI_BYTE, &bytes), "MPI_Get_count"));
+    std::vector<char> buffer(static_cast<size_t>(bytes));
+    MORTAR_RETURN_IF_ERROR(MpiStatus(MPI_Recv(buffer.data(), bytes, MPI_BYTE, status.MPI_SOURCE,
+                                              status.MPI_TAG, comm_, MPI_STATUS_IGNORE),
+                                     "MPI_Recv"));
+    switch (status.MPI_TAG) {
+      case kTagWork:
+        MORTAR_RETURN_IF_ERROR(HandleWork(status.MPI_SOURCE, buffer));
+        break;
+      case kTagResult:
+        MORTAR_RETURN_IF_ERROR(HandleResult(buffer));
+        break;
+      case kTagStop:
+        stop_received_ = true;
+        break;
+      case kTagStopRequest:
+        spdlog::info("rank {} asks to stop", status.MPI_SOURCE);
+        stop_requested_.store(true);
+        break;
+      default:
+        return Invariant(absl::StrCat("a message with tag ", status.MPI_TAG));
+    }
+  }
+}
+
+absl::StatusOr<bool> Engine::DrainLocal() {
+  std::deque<std::shared_ptr<Job>> prepared;
+  std::deque<Completion> completions;
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    prepared.swap(prepared_);
+    completions.swap(completions_);
+  }
+  for (std::shared_ptr<Job>& job : prepared) {
+    jobs_.emplace(job->id(), job);
+    MORTAR_RETURN_IF_ERROR(StartRound(*job, job->next_round));
+  }
+  for (Completion& done : completions) {
+    if (done.reply_to == rank_) {
+      MORTAR_RETURN_IF_ERROR(OnResults(done.job, done.round, done.status, done.results));
+      continue;
+    }
+    ResultHeader header{done.job, done.round, static_cast<int32_t>(done.status.code()),
+                        done.results.size()};
+    if (done.status.ok()) {
+      MORTAR_RETURN_IF_ERROR(Send(done.reply_to, kTagResult,
+                                  Pack(header, std::span<const TraceResult>(done.results))));
+    } else {
+      header.count = 0;
+      const std::string text = absl::StrCat("rank ", rank_, ": ", done.status.message());
+      MORTAR_RETURN_IF_ERROR(Send(done.reply_to, kTagResult,
+                                  Pack(header, std::span<const char>(text.data(), text.size()))));
+    }
+  }
+  return !prepared.empty() || !completions.empty();
+}
+
+void Engine::RequestStop() {
+  stop_requested_.store(true);
+  wake_.notify_one();
+}
+
+void Engine::Finish() {
+  finish_.store(true);
+  wake_.notify_one();
+}
+
+absl::Status Engine::StopAll() {
+  for (int r = 0; r < ranks_; ++r) {
+    if (r != rank_) MORTAR_RETURN_IF_ERROR(Send(r, kTagStop, {}));
+  }
+  while (!sends_.empty()) MORTAR_RETURN_IF_ERROR(TestSends().status());
+  return absl::OkStatus();
+}
+
+bool Engine::Idle() const {
+  return jobs_.empty() && preparing_.load() == 0 && tasks_in_flight_.load() == 0 &&
+         sends_.empty();
+}
+
+absl::Status Engine::Run() {
+  auto sleep = std::chrono::microseconds(10);
+  for (;;) {
+    MORTAR_ASSIGN_OR_RETURN(bool mpi, DrainMpi());
+    MORTAR_ASSIGN_OR_RETURN(bool local, DrainLocal());
+    MORTAR_ASSIGN_OR_RETURN(bool sent, TestSends());
+    if (stop_requested_.load() && !stop_handled_) {
+      stop_handled_ = true;
+      if (rank_ == 0) {
+        if (on_stop_) on_stop_();
+      } else {
+        MORTAR_RETURN_IF_ERROR(Send(0, kTagStopRequest, {}));
+      }
+    }
+    if (rank_ == 0 && finish_.load()) {
+      std::lock_guard<std::mutex> lock(mu_);
+      if (Idle() && prepared_.empty() && completions_.empty()) break;
+    }
+    if (rank_ != 0 && stop_received_ && Idle()) {
+      std::lock_guard<std::mutex> lock(mu_);
+      if (completions_.empty()) return absl::OkStatus();
+    }
+    if (mpi || local || sent) {
+      sleep = std::chrono::microseconds(10);
+      continue;
+    }
+    std::unique_lock<std::mutex> lock(mu_);
+    wake_.wait_for(lock, sleep, [this] {
+      return !prepared_.empty() || !completions_.empty() ||
+             (stop_requested_.load() && !stop_handled_);
+    });
+    sleep = std::min(sleep * 2, std::chrono::duration_cast<std::chrono::microseconds>(kMaxIdleSleep));
+  }
+  return StopAll();
+}
+
+}  // namespace mortar::server

@@ -1,0 +1,109 @@
+// The serving loop of every rank. One thread per rank (the one that calls Run) makes every MPI
+// call; tracing runs as tasks in a TBB arena, and on rank 0 the gRPC threads hand in jobs. Rank 0
+// also coordinates: it routes each ray to the owner of the next chunk on its path, merges the
+// answers, and sends the rays that may still find a nearer hit on to the next owner, round after
+// round, until every ray is done.
+#pragma once
+
+#include <mpi.h>
+#include <tbb/task_arena.h>
+
+#include <atomic>
+#include <condition_variable>
+#include <cstdint>
+#include <deque>
+#include <functional>
+#include <list>
+#include <memory>
+#include <mutex>
+#include <unordered_map>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "raycast/chunk_router.h"
+#include "raycast/local_tracer.h"
+#include "server/job.h"
+#include "server/wire.h"
+
+namespace mortar::server {
+
+class Engine {
+ public:
+  // `router`, `tracer` and `arena` must outlive the engine; owners[c] is chunk c's rank.
+  Engine(MPI_Comm comm, const raycast::ChunkRouter& router, const raycast::LocalTracer& tracer,
+         std::vector<int> owners, tbb::task_arena& arena);
+
+  // Rank 0, any thread: routes the job's rays (in the arena) and runs its rounds; the job
+  // finishes through Job::Finish.
+  void Submit(std::shared_ptr<Job> job);
+
+  // Any thread: this rank was asked to stop (a signal). On rank 0 the callback below runs on the
+  // engine thread; another rank forwards the request to rank 0.
+  void RequestStop();
+  // Rank 0: runs once, on the engine thread, when a stop is requested here or by any rank.
+  void set_on_stop_requested(std::function<void()> callback) { on_stop_ = std::move(callback); }
+
+  // Rank 0, any thread: no more jobs will be submitted. Once the jobs in flight (abandoned ones
+  // included, whose answers are still on their way) are done, every rank is told to stop.
+  void Finish();
+
+  // Every rank: the loop. Returns when stopped, or with an MPI error (the caller aborts the job,
+  // because the other ranks can't be told reliably).
+  absl::Status Run();
+
+ private:
+  struct Completion {  // a local trace task's answer
+    int reply_to;
+    uint64_t job;
+    uint32_t round;
+    absl::Status status;
+    std::vector<raycast::TraceResult> results;
+  };
+  struct PendingSend {
+    MPI_Request request;
+    std::vector<char> buffer;
+  };
+
+  void Prepare(const std::shared_ptr<Job>& job);
+  void ScheduleTrace(int reply_to, uint64_t job, uint32_t round, TraceKind kind,
+                     std::vector<raycast::TraceItem> items);
+  absl::Status StartRound(Job& job, std::vector<std::vector<raycast::TraceItem>>& buckets);
+  absl::Status OnResults(uint64_t job_id, uint32_t round, const absl::Status& status,
+                         const std::vector<raycast::TraceResult>& results);
+  void Merge(Job& job, const std::vector<raycast::TraceResult>& results);
+  void Complete(Job& job);
+  absl::Status Send(int dest, int tag, std::vector<char> buffer);
+  absl::StatusOr<bool> DrainMpi();
+  absl::StatusOr<bool> DrainLocal();
+  absl::StatusOr<bool> TestSends();
+  absl::Status HandleWork(int source, const std::vector<char>& buffer);
+  absl::Status HandleResult(const std::vector<char>& buffer);
+  absl::Status StopAll();
+  bool Idle() const;
+
+  const MPI_Comm comm_;
+  const int rank_, ranks_;
+  const raycast::ChunkRouter& router_;
+  const raycast::LocalTracer& tracer_;
+  const std::vector<int> owners_;
+  tbb::task_arena& arena_;
+  std::function<void()> on_stop_;
+
+  // Shared with other threads, under mu_.
+  mutable std::mutex mu_;
+  std::condition_variable wake_;
+  std::deque<std::shared_ptr<Job>> prepared_;
+  std::deque<Completion> completions_;
+  std::atomic<int> preparing_{0};
+  std::atomic<int> tasks_in_flight_{0};
+  std::atomic<bool> stop_requested_{false};
+  std::atomic<bool> finish_{false};
+
+  // Engine thread only.
+  std::unordered_map<uint64_t, std::shared_ptr<Job>> jobs_;
+  std::list<PendingSend> sends_;
+  bool stop_handled_ = false;
+  bool stop_received_ = false;
+};
+
+}  // namespace mortar::server

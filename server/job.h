@@ -1,0 +1,72 @@
+// One ray batch in flight on rank 0: its rays, their routes through the chunks, the best answer
+// so far, and the handshake between the gRPC thread that waits for it and the engine thread.
+#pragma once
+
+#include <atomic>
+#include <chrono>
+#include <condition_variable>
+#include <cstdint>
+#include <mutex>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "raycast/chunk_router.h"
+#include "raycast/local_tracer.h"
+#include "raycast/ray.h"
+#include "server/wire.h"
+
+namespace mortar::server {
+
+struct JobStats {
+  uint64_t chunk_candidates = 0;
+  uint64_t chunk_visits = 0;
+  uint32_t rounds = 0;
+  uint32_t ranks_used = 0;
+};
+
+class Job {
+ public:
+  Job(uint64_t id, TraceKind kind, std::vector<raycast::Ray> rays)
+      : id_(id), kind_(kind), rays_(std::move(rays)), start_(std::chrono::steady_clock::now()) {}
+
+  uint64_t id() const { return id_; }
+  TraceKind kind() const { return kind_; }
+  const std::vector<raycast::Ray>& rays() const { return rays_; }
+  std::chrono::steady_clock::time_point start() const { return start_; }
+
+  // The waiting side gives up (deadline, cancellation): the engine stops issuing rounds for it
+  // and drops it once the ranks' answers already in flight are back.
+  void Abandon() { abandoned_.store(true, std::memory_order_relaxed); }
+  bool abandoned() const { return abandoned_.load(std::memory_order_relaxed); }
+
+  // Engine side, once: the answer is final.
+  void Finish(absl::Status status);
+  // Waiting side: true when finished by `until` (then status() is final).
+  bool WaitUntil(std::chrono::steady_clock::time_point until);
+  const absl::Status& status() const { return status_; }
+
+  // Owned by the engine thread until Finish(); read by the waiting side after it.
+  std::vector<uint32_t> route_begin;         // rays + 1 offsets into routes
+  std::vector<raycast::RouteEntry> routes;   // every ray's chunks in entry order
+  std::vector<raycast::Hit> hits;            // Intersect: best hit so far
+  std::vector<uint8_t> occluded;             // Occluded: 1 once any chunk occludes
+  std::vector<std::vector<raycast::TraceItem>> next_round;  // per rank: the coming round's work
+  std::vector<uint8_t> rank_used;            // per rank
+  JobStats stats;
+  uint32_t round = 0;
+  int outstanding = 0;    // work messages of the current round not yet answered
+  absl::Status failure;   // the first rank error seen; the job finishes with it
+
+ private:
+  const uint64_t id_;
+  const TraceKind kind_;
+  const std::vector<raycast::Ray> rays_;
+  const std::chrono::steady_clock::time_point start_;
+  std::atomic<bool> abandoned_{false};
+  std::mutex mu_;
+  std::condition_variable cv_;
+  bool finished_ = false;
+  absl::Status status_;
+};
+
+}  // namespace mortar::server

@@ -1,0 +1,60 @@
+// What a rank keeps resident to serve: its Scene Chunks with their Embree scenes, every chunk's
+// AABB and owner (the router), and the tracer over its own chunks.
+#pragma once
+
+#include <mpi.h>
+#include <tbb/task_arena.h>
+
+#include <cstdint>
+#include <memory>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "raycast/chunk_router.h"
+#include "raycast/chunk_scene.h"
+#include "raycast/embree_device.h"
+#include "raycast/local_tracer.h"
+#include "server/scene_loader.h"
+#include "server/server_options.h"
+
+namespace mortar::server {
+
+// One rank's figures, gathered on rank 0 for the log and GetSceneInfo.
+struct RankFigures {
+  uint32_t chunks = 0;
+  uint32_t threads = 0;
+  uint64_t facets = 0;
+  uint64_t degenerate = 0;
+  uint64_t resident_bytes = 0;
+  double build_seconds = 0;
+};
+
+class ResidentScene {
+ public:
+  // Builds the Embree scenes of this rank's chunks (one at a time, each with the arena's threads)
+  // and the router over every chunk. Not collective.
+  static absl::StatusOr<std::unique_ptr<ResidentScene>> Build(LoadedScene scene,
+                                                              const ServerOptions& options,
+                                                              tbb::task_arena& arena, int threads);
+
+  const LoadedScene& scene() const { return scene_; }
+  const raycast::ChunkRouter& router() const { return *router_; }
+  const raycast::LocalTracer& tracer() const { return *tracer_; }
+  const std::vector<int>& owners() const { return owners_; }
+  const RankFigures& figures() const { return figures_; }
+
+ private:
+  ResidentScene() = default;
+  LoadedScene scene_;
+  std::shared_ptr<raycast::EmbreeDevice> device_;
+  std::vector<std::unique_ptr<raycast::ChunkScene>> scenes_;  // this rank's, same order as chunks
+  std::unique_ptr<raycast::ChunkRouter> router_;
+  std::unique_ptr<raycast::LocalTracer> tracer_;
+  std::vector<int> owners_;
+  RankFigures figures_;
+};
+
+// Collective: every rank's figures on rank 0 (empty elsewhere).
+absl::StatusOr<std::vector<RankFigures>> GatherFigures(MPI_Comm comm, const RankFigures& mine);
+
+}  // namespace mortar::server

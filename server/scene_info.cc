@@ -1,0 +1,81 @@
+#include "server/scene_info.h"
+
+#include "spdlog/spdlog.h"
+
+namespace mortar::server {
+namespace {
+
+void SetBox(const std::array<double, 6>& b, v1::Aabb& out) {
+  out.set_min_x(b[0]);
+  out.set_min_y(b[1]);
+  out.set_min_z(b[2]);
+  out.set_max_x(b[3]);
+  out.set_max_y(b[4]);
+  out.set_max_z(b[5]);
+}
+
+}  // namespace
+
+v1::SceneInfo MakeSceneInfo(const LoadedScene& scene, const std::vector<RankFigures>& ranks,
+                            const ServerOptions& options) {
+  v1::SceneInfo info;
+  info.set_facet_count(scene.facet_count);
+  info.set_vertex_count(scene.vertex_count);
+  SetBox(scene.bbox, *info.mutable_bbox());
+  info.set_chunk_count(static_cast<uint32_t>(scene.all_chunks.size()));
+  info.set_ranks(static_cast<uint32_t>(ranks.size()));
+  info.set_header_bits(static_cast<uint32_t>(scene.header_bits));
+  for (const partition::ChunkInfo& c : scene.all_chunks) {
+    v1::ChunkSummary* s = info.add_chunks();
+    s->set_header(c.header);
+    s->set_rank(static_cast<uint32_t>(c.rank));
+    s->set_facet_count(c.facet_count);
+    s->set_vertex_count(c.vertex_count);
+    SetBox(c.aabb, *s->mutable_aabb());
+  }
+  info.set_mesh_path(options.mesh_path);
+  info.set_mesh_sha256(scene.mesh.sha256_first_mib);
+  info.set_mesh_bytes(scene.mesh.bytes);
+  info.set_min_facets_per_chunk(options.min_facets_per_chunk);
+  v1::TracingMode* mode = info.mutable_mode();
+  mode->set_vertex_frame(options.vertex_frame);
+  mode->set_robust(options.robust);
+  mode->set_compact(options.compact);
+  mode->set_build_quality(options.build_quality);
+  mode->set_refine_hits(options.refine_hits);
+  info.set_max_batch_rays(options.max_batch_rays);
+  info.set_max_message_bytes(options.max_message_bytes);
+  uint64_t resident = 0, degenerate = 0;
+  for (size_t r = 0; r < ranks.size(); ++r) {
+    v1::RankSummary* s = info.add_rank_summaries();
+    s->set_rank(static_cast<uint32_t>(r));
+    s->set_chunks(ranks[r].chunks);
+    s->set_facets(ranks[r].facets);
+    s->set_resident_bytes(ranks[r].resident_bytes);
+    s->set_bvh_build_seconds(ranks[r].build_seconds);
+    s->set_threads(ranks[r].threads);
+    resident += ranks[r].resident_bytes;
+    degenerate += ranks[r].degenerate;
+  }
+  info.set_resident_bytes(resident);
+  info.set_resident_bytes_per_facet(scene.facet_count ? double(resident) / scene.facet_count : 0);
+  info.set_degenerate_facets(degenerate);
+  info.set_version(MORTAR_VERSION);
+  return info;
+}
+
+void LogSceneInfo(const v1::SceneInfo& info) {
+  for (const v1::RankSummary& r : info.rank_summaries()) {
+    spdlog::info("rank {:>3}  {:>6} chunks {:>12} facets  BVH build {:>7.3f} s  {:>6.1f} B/facet "
+                 "resident  {} threads",
+                 r.rank(), r.chunks(), r.facets(), r.bvh_build_seconds(),
+                 r.facets() ? double(r.resident_bytes()) / r.facets() : 0.0, r.threads());
+  }
+  spdlog::info("scene    {} facets, {} vertices, {} chunks (header bits {}), {:.1f} MiB resident "
+               "({:.1f} B/facet), {} degenerate facets never hit",
+               info.facet_count(), info.vertex_count(), info.chunk_count(), info.header_bits(),
+               double(info.resident_bytes()) / (1 << 20), info.resident_bytes_per_facet(),
+               info.degenerate_facets());
+}
+
+}  // namespace mortar::server

@@ -1,0 +1,193 @@
+#include "server/scene_loader.h"
+
+#include <chrono>
+#include <filesystem>
+
+#include "absl/strings/str_cat.h"
+#include "partition/assign.h"
+#include "partition/chunk_directory.h"
+#include "partition/file_io.h"
+#include "partition/mpi_util.h"
+#include "partition/status_macros.h"
+#include "spdlog/spdlog.h"
+
+namespace mortar::server {
+namespace {
+
+namespace fs = std::filesystem;
+using partition::ChunkInfo;
+using partition::Manifest;
+using partition::MeshIdentity;
+
+enum class CacheState : int { kNone = 0, kReuse = 1, kRebuild = 2, kCreate = 3 };
+
+double SecondsSince(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+
+// Rank 0: what to do with the cache, the manifest text when reusing, and why when rebuilding.
+CacheState InspectCache(const ServerOptions& options, const MeshIdentity& mesh,
+                        std::string& manifest_json, std::string& why) {
+  const std::string path = (fs::path(options.cache_dir) / "manifest.json").string();
+  std::error_code ec;
+  if (!fs::exists(options.cache_dir, ec)) return CacheState::kCreate;
+  absl::StatusOr<std::string> text = partition::ReadWholeFile(path);
+  if (!text.ok()) {
+    why = std::string(text.status().message());
+    return CacheState::kRebuild;
+  }
+  absl::StatusOr<Manifest> manifest = partition::ParseManifest(*text, path);
+  if (!manifest.ok()) {
+    why = std::string(manifest.status().message());
+    return CacheState::kRebuild;
+  }
+  why = CacheMismatch(*manifest, mesh, options.min_facets_per_chunk);
+  if (!why.empty()) return CacheState::kRebuild;
+  manifest_json = std::move(*text);
+  return CacheState::kReuse;
+}
+
+// Each rank reads its chunks from the cache and checks them against the manifest.
+absl::Status ReadOwnChunks(MPI_Comm comm, const ServerOptions& options, const Manifest& manifest,
+                           LoadedScene& scene) {
+  const int rank = partition::CommRank(comm);
+  for (const ChunkInfo& info : scene.all_chunks) {
+    if (info.rank != rank) continue;
+    const std::string path =
+        (fs::path(options.cache_dir) / partition::ChunkFileName(info.header, manifest.header_bits))
+            .string();
+    MORTAR_ASSIGN_OR_RETURN(partition::SceneChunk chunk, partition::ReadChunkFile(path));
+    if (chunk.header != info.header || chunk.facet_count() != info.facet_count ||
+        chunk.vertex_count() != info.vertex_count || chunk.header_bits != manifest.header_bits) {
+      return absl::DataLossError(absl::StrCat(path, ": does not match manifest.json (header ",
+                                              info.header, ", ", info.facet_count, " facets)"));
+    }
+    scene.chunks.push_back(std::move(chunk));
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<LoadedScene> FromCache(MPI_Comm comm, const ServerOptions& options,
+                                      const std::string& manifest_json) {
+  MORTAR_ASSIGN_OR_RETURN(Manifest manifest,
+                          partition::ParseManifest(manifest_json, options.cache_dir));
+  LoadedScene scene;
+  scene.facet_count = manifest.mesh.facet_count;
+  scene.vertex_count = manifest.mesh.vertex_count;
+  scene.header_bits = manifest.header_bits;
+  scene.bbox = manifest.bbox;
+  scene.all_chunks = manifest.chunks;
+  const std::vector<int> owners =
+      AssignChunks(scene.all_chunks, scene.header_bits, partition::CommSize(comm));
+  for (size_t i = 0; i < owners.size(); ++i) scene.all_chunks[i].rank = owners[i];
+  MORTAR_RETURN_IF_ERROR(
+      partition::AgreeOnStatus(comm, ReadOwnChunks(comm, options, manifest, scene)));
+  return scene;
+}
+
+absl::StatusOr<LoadedScene> Partition(MPI_Comm comm, const ServerOptions& options,
+                                      CacheState cache) {
+  const auto t0 = std::chrono::steady_clock::now();
+  partition::PartitionOptions p;
+  p.mesh_path = options.mesh_path;
+  p.min_facets_per_chunk = options.min_facets_per_chunk;
+  p.max_exchange_bytes = options.max_exchange_bytes;
+  MORTAR_ASSIGN_OR_RETURN(partition::PartitionResult result, partition::PartitionMesh(comm, p));
+  if (cache != CacheState::kNone) {
+    // Serving does not need the cache, so a cache that can't be written is only a warning.
+    absl::StatusOr<partition::ChunkDirectoryWriter> writer = partition::ChunkDirectoryWriter::Begin(
+        comm, options.cache_dir, /*force=*/cache == CacheState::kRebuild);
+    absl::Status st = writer.status();
+    if (st.ok()) st = writer->WriteResult(result, p, t0).status();
+    if (partition::CommRank(comm) == 0) {
+      if (st.ok()) {
+        spdlog::info("cache    wrote {} chunks to {}", result.all_chunks.size(), options.cache_dir);
+      } else {
+        spdlog::warn("cache    not written: {}", std::string(st.message()));
+      }
+    }
+  }
+  LoadedScene scene;
+  scene.facet_count = result.facet_count;
+  scene.vertex_count = result.vertex_count;
+  scene.header_bits = result.header_bits;
+  scene.bbox = result.bbox;
+  scene.all_chunks = std::move(result.all_chunks);
+  scene.chunks = std::move(result.chunks);
+  return scene;
+}
+
+}  // namespace
+
+std::string CacheMismatch(const Manifest& manifest, const MeshIdentity& mesh,
+                          uint64_t min_facets_per_chunk) {
+  if (manifest.mesh.bytes != mesh.bytes) {
+    return absl::StrCat("mesh size differs (cache ", manifest.mesh.bytes, " bytes, mesh ",
+                        mesh.bytes, ")");
+  }
+  if (manifest.mesh.sha256_first_mib != mesh.sha256_first_mib) {
+    return "SHA-256 of the mesh's first MiB differs";
+  }
+  if (manifest.mesh.facet_count != mesh.facet_count ||
+      manifest.mesh.vertex_count != mesh.vertex_count) {
+    return "facet or vertex count differs";
+  }
+  if (manifest.min_facets_per_chunk != min_facets_per_chunk) {
+    return absl::StrCat("made with --min-facets-per-chunk ", manifest.min_facets_per_chunk,
+                        ", asked for ", min_facets_per_chunk);
+  }
+  return "";
+}
+
+std::vector<int> AssignChunks(const std::vector<ChunkInfo>& chunks, int header_bits, int ranks) {
+  std::vector<uint64_t> histogram(uint64_t{1} << header_bits, 0);
+  for (const ChunkInfo& c : chunks) histogram[c.header] = c.facet_count;
+  const partition::HeaderRanges ranges = partition::CutByWeight(histogram, ranks);
+  std::vector<int> owners;
+  owners.reserve(chunks.size());
+  for (const ChunkInfo& c : chunks) owners.push_back(ranges.OwnerOf(c.header));
+  return owners;
+}
+
+absl::StatusOr<LoadedScene> LoadScene(MPI_Comm comm, const ServerOptions& options) {
+  const auto t0 = std::chrono::steady_clock::now();
+  const int rank = partition::CommRank(comm);
+  absl::StatusOr<MeshIdentity> mesh = MeshIdentity{};
+  if (rank == 0) mesh = partition::IdentifyMesh(options.mesh_path);
+  MORTAR_RETURN_IF_ERROR(partition::AgreeOnStatus(comm, mesh.status()));
+
+  CacheState state = CacheState::kNone;
+  std::string manifest_json, why;
+  if (rank == 0 && !options.cache_dir.empty()) {
+    state = InspectCache(options, *mesh, manifest_json, why);
+  }
+  int state_int = static_cast<int>(state);
+  MORTAR_RETURN_IF_ERROR(
+      partition::MpiStatus(MPI_Bcast(&state_int, 1, MPI_INT, 0, comm), "MPI_Bcast (cache)"));
+  state = static_cast<CacheState>(state_int);
+
+  absl::StatusOr<LoadedScene> scene = absl::UnknownError("unset");
+  if (state == CacheState::kReuse) {
+    MORTAR_RETURN_IF_ERROR(partition::BroadcastString(comm, manifest_json));
+    scene = FromCache(comm, options, manifest_json);
+    if (scene.ok()) {
+      scene->source = absl::StrCat("cache ", options.cache_dir);
+    } else {
+      why = std::string(scene.status().message());
+      state = CacheState::kRebuild;
+    }
+  }
+  if (state != CacheState::kReuse) {
+    if (rank == 0 && state == CacheState::kRebuild) {
+      spdlog::warn("cache    {} is not usable ({}); partitioning again", options.cache_dir, why);
+    }
+    scene = Partition(comm, options, state);
+    if (scene.ok()) scene->source = "partitioned in memory";
+  }
+  MORTAR_RETURN_IF_ERROR(scene.status());
+  if (rank == 0) scene->mesh = *mesh;
+  scene->seconds = SecondsSince(t0);
+  return scene;
+}
+
+}  // namespace mortar::server

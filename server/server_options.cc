@@ -1,0 +1,90 @@
+#include "server/server_options.h"
+
+#include <limits>
+
+#include "absl/strings/str_cat.h"
+
+namespace mortar::server {
+
+raycast::ChunkSceneOptions ServerOptions::SceneOptions() const {
+  raycast::ChunkSceneOptions o;
+  o.frame = vertex_frame == "world-f32" ? raycast::SceneFrame::kWorld : raycast::SceneFrame::kChunk;
+  o.quality = build_quality == "low"    ? raycast::BuildQuality::kLow
+              : build_quality == "high" ? raycast::BuildQuality::kHigh
+                                        : raycast::BuildQuality::kMedium;
+  o.robust = robust;
+  o.compact = compact;
+  o.refine_hits = refine_hits;
+  return o;
+}
+
+void AddServerOptions(CLI::App& app, ServerOptions& o) {
+  constexpr uint64_t kMax = std::numeric_limits<uint64_t>::max();
+  app.set_config("--config", "", "TOML or INI file with any of these options; flags override it");
+  app.add_option("--mesh", o.mesh_path, "Input .mesh file")->required();
+  app.add_option("--min-facets-per-chunk", o.min_facets_per_chunk,
+                 "m: header bits n = ceil(log2(N/m))")
+      ->capture_default_str()
+      ->check(CLI::Range(uint64_t{1}, kMax));
+  app.add_option("--max-exchange-bytes", o.max_exchange_bytes,
+                 "Bytes each rank sends per partition exchange round (KiB, MiB, GiB allowed)")
+      ->capture_default_str()
+      ->transform(CLI::AsSizeValue(false))
+      ->check(CLI::Range(uint64_t{1}, kMax));
+  app.add_option("--cache", o.cache_dir,
+                 "Chunk directory to reuse when it was made from this mesh, else to write");
+  app.add_option("--listen", o.listen, "gRPC address of rank 0")->capture_default_str();
+  app.add_option("--pid-file", o.pid_file, "Write rank 0's pid here (signal it to stop)");
+  app.add_option("--max-batch-rays", o.max_batch_rays,
+                 "Rays one RayBatch may hold; more get RESOURCE_EXHAUSTED")
+      ->capture_default_str()
+      ->check(CLI::Range(uint64_t{1}, kMaxBatchRaysLimit));
+  app.add_option("--max-message-bytes", o.max_message_bytes,
+                 "Largest gRPC message rank 0 accepts (KiB, MiB, GiB allowed)")
+      ->capture_default_str()
+      ->transform(CLI::AsSizeValue(false))
+      ->check(CLI::Range(uint64_t{1024}, uint64_t{2047} << 20));
+  app.add_option("--request-timeout", o.request_timeout_seconds,
+                 "Seconds a call may take when the client set no deadline")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
+  app.add_option("--shutdown-grace", o.shutdown_grace_seconds,
+                 "Seconds calls in flight get to finish after SIGTERM/SIGINT")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
+  app.add_option("--threads", o.threads,
+                 "Tracing threads per rank (0: the node's cores shared among its ranks)")
+      ->capture_default_str()
+      ->check(CLI::Range(0, 1024));
+  app.add_option("--block-rays", o.block_rays, "Rays per parallel tracing task")
+      ->capture_default_str()
+      ->check(CLI::Range(size_t{1}, size_t{1} << 20));
+  app.add_option("--vertex-frame", o.vertex_frame,
+                 "f32 vertices relative to each chunk's origin, or raw world coordinates")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"chunk-f32", "world-f32"}));
+  app.add_option("--build-quality", o.build_quality, "Embree BVH build quality")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"low", "medium", "high"}));
+  app.add_flag("--robust", o.robust, "Embree RTC_SCENE_FLAG_ROBUST (no cracks on shared edges)");
+  app.add_flag("--compact", o.compact, "Embree RTC_SCENE_FLAG_COMPACT (less BVH memory)");
+  app.add_flag("--refine-hits,!--no-refine-hits", o.refine_hits,
+               "Recompute t, u, v of each hit in f64")
+      ->capture_default_str();
+  app.add_flag("--quiet", o.quiet, "Only warnings and errors");
+}
+
+absl::Status Validate(const ServerOptions& o) {
+  // A batch's rays and hits both travel in one message each; 48 bytes a ray is a lower bound.
+  if (o.max_batch_rays * 40 > uint64_t{1} << 40) {
+    return absl::InvalidArgumentError("--max-batch-rays is too large");
+  }
+  if (o.listen.empty()) return absl::InvalidArgumentError("--listen is empty");
+  if (o.listen.find(':') == std::string::npos) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("--listen ", o.listen, ": expected HOST:PORT, e.g. 127.0.0.1:50051"));
+  }
+  return absl::OkStatus();
+}
+
+}  // namespace mortar::server

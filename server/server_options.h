@@ -1,0 +1,46 @@
+// Every setting of mortard, from flags or a config file (flags override the file).
+#pragma once
+
+#include <cstdint>
+#include <string>
+
+#include "CLI/CLI.hpp"
+#include "absl/status/status.h"
+#include "raycast/chunk_scene.h"
+
+namespace mortar::server {
+
+struct ServerOptions {
+  std::string mesh_path;
+  uint64_t min_facets_per_chunk = 100000;
+  uint64_t max_exchange_bytes = uint64_t{512} << 20;
+  std::string cache_dir;  // empty: partition in memory only
+  std::string listen = "127.0.0.1:50051";
+  std::string pid_file;
+  uint64_t max_batch_rays = uint64_t{1} << 20;
+  uint64_t max_message_bytes = uint64_t{64} << 20;
+  double request_timeout_seconds = 600;  // the server's own deadline for calls without one
+  double shutdown_grace_seconds = 30;    // how long calls in flight may take to finish on stop
+  int threads = 0;                       // tracing threads per rank; 0: cores / ranks on the node
+  size_t block_rays = 256;               // rays per parallel tracing task
+  std::string vertex_frame = "chunk-f32";
+  std::string build_quality = "medium";
+  bool robust = false;
+  bool compact = false;
+  bool refine_hits = true;
+  bool quiet = false;
+
+  // The Embree scene options these settings ask for (Validate() first).
+  raycast::ChunkSceneOptions SceneOptions() const;
+};
+
+// The largest batch a rank-to-rank message can carry (MPI counts are int).
+inline constexpr uint64_t kMaxBatchRaysLimit = uint64_t{1} << 24;
+
+// Registers every option on `app` (including --config).
+void AddServerOptions(CLI::App& app, ServerOptions& options);
+
+// Cross-field checks CLI11 can't express.
+absl::Status Validate(const ServerOptions& options);
+
+}  // namespace mortar::server

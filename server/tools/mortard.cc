@@ -1,0 +1,65 @@
+// mortard: the Mortar ray service. An MPI job that keeps Scene Chunks resident with Embree BVHs;
+// rank 0 answers mortar.v1.RayService over gRPC.
+//
+//   mpirun -np P mortard --mesh F.mesh [--min-facets-per-chunk M] [--cache DIR]
+//          --listen 127.0.0.1:50051 [--pid-file F] [--config mortar.toml]
+
+#include <unistd.h>
+
+#include <cstdio>
+#include <string>
+
+#include "CLI/CLI.hpp"
+#include "partition/mpi_util.h"
+#include "server/daemon.h"
+#include "server/server_options.h"
+#include "server/signal_watcher.h"
+#include "spdlog/spdlog.h"
+
+int main(int argc, char** argv) {
+  using namespace mortar;
+  // Before any thread exists (MPI's and gRPC's included), so that only the watcher takes them.
+  server::BlockStopSignals();
+  // Only the engine thread calls MPI; gRPC and tracing threads never do.
+  if (absl::Status st = partition::InitMpi(&argc, &argv, MPI_THREAD_FUNNELED); !st.ok()) {
+    std::fprintf(stderr, "mortard: %s\n", std::string(st.message()).c_str());
+    return 1;
+  }
+  MPI_Comm comm = partition::DupWorldReturningErrors();
+  const int rank = partition::CommRank(comm);
+
+  server::ServerOptions options;
+  CLI::App app{"Mortar ray service: Scene Chunks resident on MPI ranks, gRPC on rank 0"};
+  server::AddServerOptions(app, options);
+  try {
+    app.parse(argc, argv);
+    if (absl::Status st = server::Validate(options); !st.ok()) {
+      throw CLI::ValidationError(std::string(st.message()));
+    }
+  } catch (const CLI::ParseError& e) {
+    int code = 0;
+    if (rank == 0) code = app.exit(e);
+    else code = e.get_exit_code();
+    MPI_Finalize();
+    return code == 0 ? 0 : 2;
+  }
+  spdlog::set_pattern(std::string("%H:%M:%S.%e %^%l%$ ") + (rank == 0 ? "" : "[rank " +
+                      std::to_string(rank) + "] ") + "%v");
+  spdlog::set_level(options.quiet ? spdlog::level::warn : spdlog::level::info);
+  if (rank != 0) spdlog::set_level(spdlog::level::warn);
+
+  absl::Status st;
+  try {
+    st = server::Serve(comm, options);
+  } catch (const std::exception& e) {
+    // A failure here would leave the other ranks waiting in a collective.
+    std::fprintf(stderr, "mortard: rank %d: fatal: %s\n", rank, e.what());
+    MPI_Abort(MPI_COMM_WORLD, 1);
+  }
+  if (!st.ok()) {
+    if (rank == 0) std::fprintf(stderr, "mortard: error: %s\n", std::string(st.message()).c_str());
+  }
+  MPI_Comm_free(&comm);
+  MPI_Finalize();
+  return st.ok() ? 0 : 1;
+}

@@ -1,0 +1,69 @@
+// Rank-to-rank messages of the serving loop. Payloads are arrays of trivially copyable structs
+// sent as bytes: every rank runs the same binary, so layouts agree.
+#pragma once
+
+#include <cstdint>
+#include <cstring>
+#include <span>
+#include <string>
+#include <type_traits>
+#include <vector>
+
+#include "raycast/local_tracer.h"
+
+namespace mortar::server {
+
+enum MessageTag : int {
+  kTagWork = 101,         // rank 0 → owner: rays to trace in the owner's chunks
+  kTagResult = 102,       // owner → rank 0: what it found and where each ray goes next
+  kTagStop = 103,         // rank 0 → all: finish and finalise
+  kTagStopRequest = 104,  // any rank → rank 0: this rank was signalled; please stop the job
+};
+
+enum class TraceKind : uint32_t { kIntersect = 1, kOccluded = 2 };
+
+struct WorkHeader {
+  uint64_t job = 0;
+  uint32_t round = 0;
+  TraceKind kind = TraceKind::kIntersect;
+  uint64_t count = 0;  // TraceItems that follow
+};
+
+struct ResultHeader {
+  uint64_t job = 0;
+  uint32_t round = 0;
+  int32_t status_code = 0;  // absl::StatusCode; non-zero: the message text follows, no results
+  uint64_t count = 0;       // TraceResults that follow
+};
+
+static_assert(std::is_trivially_copyable_v<raycast::TraceItem>);
+static_assert(std::is_trivially_copyable_v<raycast::TraceResult>);
+
+// A header followed by `body` as one byte buffer.
+template <typename Header, typename T>
+std::vector<char> Pack(const Header& header, std::span<const T> body) {
+  std::vector<char> buffer(sizeof(Header) + body.size_bytes());
+  std::memcpy(buffer.data(), &header, sizeof(Header));
+  if (!body.empty()) std::memcpy(buffer.data() + sizeof(Header), body.data(), body.size_bytes());
+  return buffer;
+}
+
+// The header of a received buffer, or false when it is too short to hold one.
+template <typename Header>
+bool UnpackHeader(const std::vector<char>& buffer, Header& header) {
+  if (buffer.size() < sizeof(Header)) return false;
+  std::memcpy(&header, buffer.data(), sizeof(Header));
+  return true;
+}
+
+// The body of a received buffer as `count` elements of T (copied, so alignment is never an
+// issue), or false when the buffer's size does not match.
+template <typename Header, typename T>
+bool UnpackBody(const std::vector<char>& buffer, uint64_t count, std::vector<T>& out) {
+  if (buffer.size() != sizeof(Header) + count * sizeof(T)) return false;
+  out.resize(count);
+  if (count) std::memcpy(out.data(), buffer.data() + sizeof(Header), count * sizeof(T));
+  return true;
+}
+
+}  // namespace mortar::server

@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
-# From a fresh Debian 12 machine to a partitioned landscape: installs what is missing, builds
-# (Release), generates the default landscape if there is none, and partitions it on 2 MPI ranks.
+# From a fresh Debian 12 machine to a running ray service: installs what is missing, builds
+# (Release), generates the default landscape if there is none, and serves it with mortard on 2 MPI
+# ranks at 127.0.0.1:50051 (chunks cached in data/default.chunks, so later starts skip the
+# partition). MORTAR_LISTEN overrides the address.
 set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
 bash "$root/deploy/install-deps.sh"
@@ -17,5 +19,16 @@ fi
 if [ "$(id -u)" -eq 0 ]; then
   export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1
 fi
-mpirun -np 2 --oversubscribe --bind-to none "$bin/mortar-partition" \
-  --mesh "$mesh" --out "$data/default.chunks" --min-facets-per-chunk 100000 --force
+listen=${MORTAR_LISTEN:-127.0.0.1:50051}
+cat <<EOF
+Starting mortard on $listen (2 ranks). Once it logs "serving", try in another terminal:
+  $bin/mortar-query --server $listen info
+  $bin/mortar-query --server $listen intersect --ray 500500,4500500,2000,0.1,0.05,-1
+Stop it with: kill -TERM \$(cat $data/mortard.pid)   (graceful; mpirun exits 0)
+EOF
+# Ctrl-C goes to mpirun alone (the ranks have process groups of their own); it answers by sending
+# SIGTERM to the ranks, which still stop gracefully, but mpirun then reports the job as aborted
+# (exit 1). Signalling rank 0 is the clean stop.
+exec mpirun -np 2 --oversubscribe --bind-to none "$bin/mortard" \
+  --mesh "$mesh" --cache "$data/default.chunks" --min-facets-per-chunk 100000 \
+  --listen "$listen" --pid-file "$data/mortard.pid"

@@ -7,6 +7,8 @@ add_library(mortar_raycast
   chunk_trace.cc
   embree_device.cc
   local_tracer.cc
+  local_tracer_rank.cc
+  rank_scene.cc
   ray.cc
   ray_box.cc
   reference_bvh.cc

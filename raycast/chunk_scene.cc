@@ -19,9 +19,9 @@ namespace {
 // (2^-23 each), far more than the f32 rounding of the vertices and of the rebased origin.
 constexpr double kMarginPerLocalExtent = 0x1p-16;
 
-// The chunk's own origin: its AABB centre rounded to a multiple of a power of two about 1/256
-// of its extent, so that the origin has few significant bits and reads well in logs.
-std::array<double, 3> ChunkOrigin(const Box& b) {
+}  // namespace
+
+std::array<double, 3> FrameOrigin(const Box& b) {
   std::array<double, 3> origin{};
   double extent = 0;
   for (int a = 0; a < 3; ++a) extent = std::max(extent, b[a + 3] - b[a]);
@@ -48,8 +48,6 @@ RTCBuildQuality ToRtc(BuildQuality q) {
   }
   return RTC_BUILD_QUALITY_MEDIUM;
 }
-
-}  // namespace
 
 ChunkScene::ChunkScene(std::shared_ptr<EmbreeDevice> device, const partition::SceneChunk& chunk,
                        const ChunkSceneOptions& options)
@@ -94,7 +92,7 @@ absl::Status ChunkScene::Build() {
   }
   if (nv == 0) bounds_ = {0, 0, 0, 0, 0, 0};
   origin_ =
-      options_.frame == SceneFrame::kChunk ? ChunkOrigin(bounds_) : std::array<double, 3>{0, 0, 0};
+      options_.frame == SceneFrame::kChunk ? FrameOrigin(bounds_) : std::array<double, 3>{0, 0, 0};
   double reach = 0;  // largest |local coordinate| inside the box
   for (int a = 0; a < 3; ++a) {
     reach =

@@ -21,6 +21,13 @@ namespace mortar::raycast {
 
 enum class BuildQuality { kLow, kMedium, kHigh };
 
+RTCBuildQuality ToRtc(BuildQuality quality);
+
+// The frame origin of a scene over `box`: its centre rounded to a multiple of a power of two
+// about 1/256 of its largest extent, so that the origin has few significant bits (and frame
+// origins of nested boxes differ by values that f32 often holds exactly).
+std::array<double, 3> FrameOrigin(const Box& box);
+
 // Where the f32 vertices are measured from. kWorld exists only so that tests and benchmarks can
 // show what rebasing buys: at UTM coordinates f32 world positions are off by a quarter metre.
 enum class SceneFrame { kChunk, kWorld };
@@ -89,9 +96,24 @@ class ChunkScene {
   ResidentBytes resident_bytes() const { return resident_; }
   double BytesPerFacet() const;
   RTCScene rtc_scene() const { return scene_; }
+  const std::shared_ptr<EmbreeDevice>& device() const { return device_; }
+  const Box& widened_bounds() const { return widened_; }  // bounds() grown by margin()
+  uint64_t prim_count() const { return prim_count_; }      // facets Embree holds
+
+  // For a scene that instances this one (RankScene), so that its hits are finished by the same
+  // code: the local facet of an Embree primitive id, two cache prefetches (the facet's indices
+  // and global id, then its f64 vertices) to issue over a block of hits before finishing them,
+  // and the f64 refinement and normal of one hit. `t_embree` is Embree's t mapped to world t,
+  // kept where the refinement is ill-conditioned; `ray` is the caller's world ray.
+  uint32_t LocalFacet(unsigned prim) const {
+    return prim_to_local_.empty() ? prim : prim_to_local_[prim];
+  }
+  void PrefetchFacet(uint32_t local) const;
+  void PrefetchVertices(uint32_t local) const;
+  void FinishHit(const Ray& ray, double t_embree, uint32_t local, float u, float v,
+                 Hit& hit) const;
 
  private:
-  struct Prepared;    // a ray moved into the chunk frame (chunk_trace.cc)
   struct PendingHit;  // an Embree hit waiting for its f64 facet data (chunk_trace.cc)
 
   ChunkScene(std::shared_ptr<EmbreeDevice> device, const partition::SceneChunk& chunk,
@@ -99,11 +121,10 @@ class ChunkScene {
   absl::Status Build();
   absl::Status Trace(const Ray* rays, const TWindow* windows, size_t n, Hit* hits,
                      uint8_t* occluded) const;
-  bool Prepare(const Ray& ray, const TWindow* window, Prepared& p) const;
-  PendingHit Pend(size_t ray, const Prepared& p, float t_local, unsigned prim, float u,
+  bool Prepare(const Ray& ray, const TWindow* window, FrameRay& p) const;
+  PendingHit Pend(size_t ray, const FrameRay& p, float t_local, unsigned prim, float u,
                   float v) const;
   void FinishHits(const Ray* rays, const PendingHit* pending, size_t count, Hit* hits) const;
-  void Finish(const Ray& ray, const PendingHit& pending, Hit& hit) const;
   void TraceSingle(const Ray* rays, const TWindow* windows, size_t n, Hit* hits,
                    uint8_t* occluded) const;
   void TracePacket16(const Ray* rays, const TWindow* windows, size_t n, Hit* hits,

@@ -2,8 +2,6 @@
 // to the clipped entry and rebased to the chunk frame before the one rounding to f32, and each
 // Embree hit is mapped back to a global facet id and an f64 t.
 #include <algorithm>
-#include <bit>
-#include <cfloat>
 #include <cmath>
 #include <limits>
 
@@ -23,26 +21,7 @@ constexpr double kRefineMinSine = 1e-9;
 // those reads miss the cache and cost as much as the Embree trace when taken one by one.
 constexpr size_t kFinishBlock = 64;
 
-// 2^e as a double, for |e| < 1000 (exact, and cheaper than std::ldexp).
-inline double Pow2(int e) { return std::bit_cast<double>(static_cast<uint64_t>(1023 + e) << 52); }
-
-// floor(log2 |x|) of a non-zero finite float.
-inline int FloatExponent(float x) {
-  const int biased = static_cast<int>((std::bit_cast<uint32_t>(x) >> 23) & 0xff);
-  return biased != 0 ? biased - 127 : std::ilogb(x);  // subnormals take the slow path
-}
-
 }  // namespace
-
-// A ray as Embree sees it: f32 origin in the scene frame, direction scaled by a power of two
-// (exact) so its largest component is in [1, 2), and the f64 terms that map t back.
-struct ChunkScene::Prepared {
-  float org[3];
-  float dir[3];
-  float tfar;
-  double shift;    // world t of the traced origin
-  double t_scale;  // world t per traced t
-};
 
 struct ChunkScene::PendingHit {
   size_t ray;
@@ -51,55 +30,38 @@ struct ChunkScene::PendingHit {
   float u, v;
 };
 
-bool ChunkScene::Prepare(const Ray& ray, const TWindow* window, Prepared& p) const {
-  const double d[3] = {ray.dir[0], ray.dir[1], ray.dir[2]};
-  double lo = ray.tnear, hi = ray.tfar;
-  if (window != nullptr) {
-    // The window is soft: widen it by the margin, but the ray's own limits are hard.
-    const double margin_t = margin_ / std::sqrt(Dot3(d, d));
-    lo = std::max(lo, window->tnear - margin_t);
-    hi = std::min(hi, window->tfar + margin_t);
-  }
-  const std::optional<TWindow> clip = SlabRay(ray.origin, d).Clip(widened_.data(), lo, hi);
-  if (!clip) return false;
-  const double s = clip->tnear;
-  const float big = std::max({std::abs(ray.dir[0]), std::abs(ray.dir[1]), std::abs(ray.dir[2])});
-  const int k = FloatExponent(big);
-  const double down = Pow2(-k);
-  for (int a = 0; a < 3; ++a) {
-    p.org[a] = static_cast<float>((ray.origin[a] - origin_[a]) + s * d[a]);
-    p.dir[a] = static_cast<float>(d[a] * down);
-  }
-  const double span = (clip->tfar - s) * Pow2(k);
-  p.tfar = span > FLT_MAX ? kFloatInf : static_cast<float>(span);
-  p.shift = s;
-  p.t_scale = down;
-  return true;
+bool ChunkScene::Prepare(const Ray& ray, const TWindow* window, FrameRay& p) const {
+  return PrepareFrameRay(ray, window, widened_, origin_, margin_, p);
 }
 
-ChunkScene::PendingHit ChunkScene::Pend(size_t ray, const Prepared& p, float t_local, unsigned prim,
-                                        float u, float v) const {
-  const uint32_t local = prim_to_local_.empty() ? prim : prim_to_local_[prim];
-  return {ray, p.shift + static_cast<double>(t_local) * p.t_scale, local, u, v};
+ChunkScene::PendingHit ChunkScene::Pend(size_t ray, const FrameRay& p, float t_local,
+                                        unsigned prim, float u, float v) const {
+  return {ray, p.shift + static_cast<double>(t_local) * p.t_scale, LocalFacet(prim), u, v};
+}
+
+void ChunkScene::PrefetchFacet(uint32_t local) const {
+  __builtin_prefetch(chunk_.facets.data() + 3 * static_cast<uint64_t>(local));
+  __builtin_prefetch(chunk_.global_ids.data() + local);
+}
+
+void ChunkScene::PrefetchVertices(uint32_t local) const {
+  const uint32_t* f = chunk_.facets.data() + 3 * static_cast<uint64_t>(local);
+  for (int k = 0; k < 3; ++k) __builtin_prefetch(chunk_.xyz.data() + 3 * static_cast<uint64_t>(f[k]));
 }
 
 void ChunkScene::FinishHits(const Ray* rays, const PendingHit* pending, size_t count,
                             Hit* hits) const {
-  const uint32_t* facets = chunk_.facets.data();
-  const double* xyz = chunk_.xyz.data();
+  for (size_t i = 0; i < count; ++i) PrefetchFacet(pending[i].local);
+  for (size_t i = 0; i < count; ++i) PrefetchVertices(pending[i].local);
   for (size_t i = 0; i < count; ++i) {
-    __builtin_prefetch(facets + 3 * pending[i].local);
-    __builtin_prefetch(chunk_.global_ids.data() + pending[i].local);
+    const PendingHit& h = pending[i];
+    FinishHit(rays[h.ray], h.t, h.local, h.u, h.v, hits[h.ray]);
   }
-  for (size_t i = 0; i < count; ++i) {
-    const uint32_t* f = facets + 3 * pending[i].local;
-    for (int k = 0; k < 3; ++k) __builtin_prefetch(xyz + 3 * f[k]);
-  }
-  for (size_t i = 0; i < count; ++i) Finish(rays[pending[i].ray], pending[i], hits[pending[i].ray]);
 }
 
-void ChunkScene::Finish(const Ray& ray, const PendingHit& pending, Hit& hit) const {
-  const uint32_t* f = chunk_.facets.data() + 3 * static_cast<uint64_t>(pending.local);
+void ChunkScene::FinishHit(const Ray& ray, double t_embree, uint32_t local, float u, float v,
+                           Hit& hit) const {
+  const uint32_t* f = chunk_.facets.data() + 3 * static_cast<uint64_t>(local);
   const double* a = chunk_.xyz.data() + 3 * static_cast<uint64_t>(f[0]);
   const double* b = chunk_.xyz.data() + 3 * static_cast<uint64_t>(f[1]);
   const double* c = chunk_.xyz.data() + 3 * static_cast<uint64_t>(f[2]);
@@ -107,7 +69,7 @@ void ChunkScene::Finish(const Ray& ray, const PendingHit& pending, Hit& hit) con
   Sub3(b, a, e1);
   Sub3(c, a, e2);
   Cross3(e1, e2, n);
-  double t = pending.t, uu = pending.u, vv = pending.v;
+  double t = t_embree, uu = u, vv = v;
   if (options_.refine_hits) {
     // Möller–Trumbore in f64 on the facet Embree found, from the f64 world origin.
     const double d[3] = {ray.dir[0], ray.dir[1], ray.dir[2]};
@@ -136,7 +98,7 @@ void ChunkScene::Finish(const Ray& ray, const PendingHit& pending, Hit& hit) con
     vv /= sum;
   }
   hit.t = t;
-  hit.facet = chunk_.global_ids[pending.local];
+  hit.facet = chunk_.global_ids[local];
   hit.u = static_cast<float>(uu);
   hit.v = static_cast<float>(vv);
   StoreUnitNormal(n, hit.normal);
@@ -179,7 +141,7 @@ void ChunkScene::TraceSingle(const Ray* rays, const TWindow* windows, size_t n, 
   for (size_t i = 0; i < n; ++i) {
     if (hits) SetMiss(hits[i]);
     if (occluded) occluded[i] = 0;
-    Prepared p;
+    FrameRay p;
     if (!Prepare(rays[i], windows ? windows + i : nullptr, p)) continue;
     RTCRayHit rh;
     RTCRay& r = rh.ray;
@@ -220,7 +182,7 @@ void ChunkScene::TracePacket16(const Ray* rays, const TWindow* windows, size_t n
   context.flags = RTC_INTERSECT_CONTEXT_FLAG_COHERENT;
   alignas(64) RTCRayHit16 rh;
   alignas(64) int valid[16];
-  Prepared prepared[16];
+  FrameRay prepared[16];
   size_t index[16];
   PendingHit pending[kFinishBlock];
   size_t count = 0;
@@ -238,7 +200,7 @@ void ChunkScene::TracePacket16(const Ray* rays, const TWindow* windows, size_t n
     RTCRay16& r = rh.ray;
     for (int l = 0; l < 16; ++l) {
       const bool on = l < lanes;
-      const Prepared& p = prepared[on ? l : 0];
+      const FrameRay& p = prepared[on ? l : 0];
       valid[l] = on ? -1 : 0;
       r.org_x[l] = p.org[0];
       r.org_y[l] = p.org[1];

@@ -67,13 +67,23 @@ LocalTracer::LocalTracer(const ChunkRouter& router, std::vector<const ChunkScene
   for (uint32_t c = 0; c < scenes_.size(); ++c) {
     if (scenes_[c] != nullptr) slot_[c] = resident_count_++;
   }
+  all_resident_ = scenes_.size() == router_.chunk_count();
+  for (uint32_t c = 0; all_resident_ && c < scenes_.size(); ++c) {
+    all_resident_ = scenes_[c] != nullptr || router_.empty(c);
+  }
 }
+
+LocalTracer::~LocalTracer() = default;
 
 absl::Status LocalTracer::Check(std::span<const TraceItem> items,
                                 std::span<TraceResult> results) const {
   if (scenes_.size() != router_.chunk_count()) {
     return absl::FailedPreconditionError(absl::StrCat(
         "LocalTracer: ", scenes_.size(), " scenes for ", router_.chunk_count(), " routed chunks"));
+  }
+  if (options_.rank_scene && rank_scene_ == nullptr && resident_count_ > 0) {
+    return absl::FailedPreconditionError(
+        "LocalTracer: rank_scene mode needs the RankScene that LocalTracer::Create builds");
   }
   if (items.size() != results.size()) {
     return absl::InvalidArgumentError(
@@ -101,6 +111,7 @@ absl::Status LocalTracer::Occluded(std::span<const TraceItem> items,
 absl::Status LocalTracer::Trace(std::span<const TraceItem> items, std::span<TraceResult> results,
                                 bool any_hit) const {
   MORTAR_RETURN_IF_ERROR(Check(items, results));
+  if (options_.rank_scene) return TraceRank(items, results, any_hit);
   for (size_t first = 0; first < items.size(); first += options_.batch_items) {
     const size_t n = std::min(options_.batch_items, items.size() - first);
     MORTAR_RETURN_IF_ERROR(TraceBatch(items.subspan(first, n), results.subspan(first, n), any_hit));

@@ -10,13 +10,17 @@
 #include <cstddef>
 #include <cstdint>
 #include <limits>
+#include <memory>
 #include <span>
 #include <type_traits>
 #include <vector>
 
 #include "absl/status/status.h"
+#include "absl/status/statusor.h"
 #include "raycast/chunk_router.h"
 #include "raycast/chunk_scene.h"
+#include "raycast/embree_device.h"
+#include "raycast/rank_scene.h"
 #include "raycast/ray.h"
 
 namespace mortar::raycast {
@@ -37,7 +41,7 @@ struct TraceResult {
   // Index of the next route entry still to trace (owned by a chunk not resident here), or
   // kRouteDone when no chunk left on the route may hold a nearer hit (or, Occluded, when occluded).
   uint32_t cursor = kRouteDone;
-  uint32_t visits = 0;    // chunks traced here for this ray
+  uint32_t visits = 0;    // chunks traced here for this ray (rank scene mode: 1 per rank visit)
   uint32_t improved = 0;  // 1 when `hit` is nearer than the item's best [Intersect] / occluded
   Hit hit;                // Intersect: the best hit found here when improved, else a miss.
                           // Occluded: hit.hit = occluded; t and facet keep the miss values.
@@ -64,6 +68,11 @@ struct LocalTracerOptions {
   // Group each wave's rays by chunk (true), or walk each ray's route alone (false: the
   // benchmark's baseline). Both give the same results.
   bool waves = true;
+  // Trace each item once through one RankScene over every resident chunk (LocalTracer::Create
+  // builds it) instead of chunk by chunk. Agrees with the per-chunk trace on hit/miss and facet
+  // except exact ties, which the one traversal breaks by Embree's order rather than IsNearer.
+  bool rank_scene = false;
+  RankSceneOptions rank_scene_options;
 };
 
 class LocalTracer {
@@ -74,6 +83,18 @@ class LocalTracer {
   // not depend on the other rays of a call: TraceMode::kSingle (packets may break ties otherwise).
   LocalTracer(const ChunkRouter& router, std::vector<const ChunkScene*> scenes,
               LocalTracerOptions options = {});
+  ~LocalTracer();
+  LocalTracer(const LocalTracer&) = delete;
+  LocalTracer& operator=(const LocalTracer&) = delete;
+
+  // As the constructor, and with options.rank_scene builds the RankScene over the resident
+  // scenes on `device` (null: the first resident scene's device), framed by the union of every
+  // routed chunk's box unless rank_scene_options.frame_box is set. The constructor alone cannot
+  // build it, so its trace calls fail with FailedPrecondition in that mode unless no chunk is
+  // resident. Errors: scenes.size() != router.chunk_count(), or the Embree build's.
+  static absl::StatusOr<std::unique_ptr<LocalTracer>> Create(
+      const ChunkRouter& router, std::vector<const ChunkScene*> scenes,
+      LocalTracerOptions options = {}, std::shared_ptr<EmbreeDevice> device = nullptr);
 
   // For each item: recompute its route, then from item.cursor trace resident chunks in entry
   // order, each within [entry.t_enter, min(entry.t_exit, t_best)] (ChunkScene::IntersectWindows),
@@ -85,6 +106,13 @@ class LocalTracer {
   // the active rays grouped by their current chunk, each chunk's rays traced in blocks of
   // block_rays in parallel (tbb::parallel_for, in the caller's task arena).
   absl::Status Intersect(std::span<const TraceItem> items, std::span<TraceResult> results) const;
+  // Rank scene mode: an item whose cursor entry is resident and MayHoldNearer is traced once
+  // through the RankScene within [entry.t_enter, min(t_best, the largest t_exit of the resident
+  // entries from the cursor on)]; result.cursor is then the first non-resident entry after the
+  // cursor when it MayHoldNearer the new best, else kRouteDone, and visits is 1. With every
+  // non-empty chunk resident an item at cursor 0 is not routed at all: it is traced over its
+  // own [tnear, min(tfar, t_best)] and comes back kRouteDone with visits 1.
+  //
   // Any hit: as Intersect over each entry's whole window, stopping at the first occluding chunk
   // (cursor kRouteDone, improved 1). item.t_best is ignored.
   absl::Status Occluded(std::span<const TraceItem> items, std::span<TraceResult> results) const;
@@ -100,6 +128,7 @@ class LocalTracer {
   const ChunkRouter& router() const { return router_; }
   bool resident(uint32_t chunk) const { return scenes_[chunk] != nullptr; }
   const LocalTracerOptions& options() const { return options_; }
+  const RankScene* rank_scene() const { return rank_scene_.get(); }  // null unless built
 
  private:
   struct State;  // one item's progress through a call (local_tracer.cc)
@@ -117,12 +146,20 @@ class LocalTracer {
                           bool any_hit) const;
   absl::Status TraceAll(std::span<const Ray> rays, Hit* hits, uint8_t* occluded,
                         uint64_t* visits) const;
+  // Rank scene mode (local_tracer_rank.cc): items in blocks of block_rays, routed and traced
+  // per block in parallel.
+  absl::Status TraceRank(std::span<const TraceItem> items, std::span<TraceResult> results,
+                         bool any_hit) const;
+  void TraceRankBlock(std::span<const TraceItem> items, std::span<TraceResult> results,
+                      bool any_hit, absl::Status& status) const;
 
   const ChunkRouter& router_;
   std::vector<const ChunkScene*> scenes_;
   std::vector<uint32_t> slot_;  // chunk → index among the resident chunks, or kRouteDone
   uint32_t resident_count_ = 0;
+  bool all_resident_ = false;  // every non-empty routed chunk is resident
   LocalTracerOptions options_;
+  std::unique_ptr<RankScene> rank_scene_;  // rank scene mode only
 };
 
 }  // namespace mortar::raycast

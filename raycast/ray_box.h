@@ -3,8 +3,12 @@
 // ray grazing a face, running along one or starting on one always counts as inside.
 #pragma once
 
+#include <algorithm>
 #include <array>
+#include <bit>
+#include <cfloat>
 #include <cmath>
+#include <cstdint>
 #include <limits>
 #include <optional>
 #include <utility>
@@ -71,5 +75,57 @@ std::optional<TWindow> ClipRayToBox(const double origin[3], const double dir[3],
 
 // The ray's own [tnear, tfar] clipped to `box`.
 std::optional<TWindow> ClipRayToBox(const Ray& ray, const Box& box);
+
+// 2^e as a double, for |e| < 1000 (exact, and cheaper than std::ldexp).
+inline double Pow2(int e) { return std::bit_cast<double>(static_cast<uint64_t>(1023 + e) << 52); }
+
+// floor(log2 |x|) of a non-zero finite float.
+inline int FloatExponent(float x) {
+  const int biased = static_cast<int>((std::bit_cast<uint32_t>(x) >> 23) & 0xff);
+  return biased != 0 ? biased - 127 : std::ilogb(x);  // subnormals take the slow path
+}
+
+// A ray as an f32 scene sees it: origin in the scene's frame, direction scaled by a power of two
+// (exact) so its largest component is in [1, 2), and the f64 terms that map t back.
+struct FrameRay {
+  float org[3];
+  float dir[3];
+  float tnear;
+  float tfar;
+  double shift;    // world t of the traced origin
+  double t_scale;  // world t per traced t
+};
+
+// Clips the ray to `widened` (a scene's box grown by `margin` world units) within its own
+// [tnear, tfar] and, when given, `window` widened by the margin; moves the origin to the clipped
+// entry and rebases it to `frame` in f64 before the single rounding to f32. False when the ray
+// provably misses. The traced tnear is 0 (RankScene prepares its own, from the same parts).
+inline bool PrepareFrameRay(const Ray& ray, const TWindow* window, const Box& widened,
+                            const std::array<double, 3>& frame, double margin, FrameRay& p) {
+  const double d[3] = {ray.dir[0], ray.dir[1], ray.dir[2]};
+  double lo = ray.tnear, hi = ray.tfar;
+  if (window != nullptr) {
+    // The window is soft: widen it by the margin, but the ray's own limits are hard.
+    const double margin_t = margin / std::sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
+    lo = std::max(lo, window->tnear - margin_t);
+    hi = std::min(hi, window->tfar + margin_t);
+  }
+  const std::optional<TWindow> clip = SlabRay(ray.origin, d).Clip(widened.data(), lo, hi);
+  if (!clip) return false;
+  const double s = clip->tnear;
+  const float big = std::max({std::abs(ray.dir[0]), std::abs(ray.dir[1]), std::abs(ray.dir[2])});
+  const int k = FloatExponent(big);
+  const double down = Pow2(-k);
+  for (int a = 0; a < 3; ++a) {
+    p.org[a] = static_cast<float>((ray.origin[a] - frame[a]) + s * d[a]);
+    p.dir[a] = static_cast<float>(d[a] * down);
+  }
+  const double span = (clip->tfar - s) * Pow2(k);
+  p.tfar = span > FLT_MAX ? std::numeric_limits<float>::infinity() : static_cast<float>(span);
+  p.tnear = 0;
+  p.shift = s;
+  p.t_scale = down;
+  return true;
+}
 
 }  // namespace mortar::raycast

@@ -21,3 +21,5 @@ mortar_add_gtest(NAME raycast_local_tracer_test SOURCES local_tracer_test.cc
                  LIBS mortar_raycast_chunked_util)
 mortar_add_gtest(NAME raycast_local_tracer_landscape_test SOURCES local_tracer_landscape_test.cc
                  LIBS mortar_raycast_chunked_util)
+mortar_add_gtest(NAME raycast_rank_scene_test SOURCES rank_scene_test.cc
+                 LIBS mortar_raycast_chunked_util)

@@ -159,8 +159,14 @@ RankSimulation SimulateRanks(const ChunkedScene& scene, std::vector<int> owner, 
   RankSimulation sim;
   sim.router = scene.router.get();
   for (int r = 0; r < ranks; ++r) {
-    sim.tracers.push_back(
-        std::make_unique<LocalTracer>(*scene.router, scene.Resident(owner, r), options));
+    // Create builds the rank scene when options.rank_scene asks for one.
+    absl::StatusOr<std::unique_ptr<LocalTracer>> tracer =
+        LocalTracer::Create(*scene.router, scene.Resident(owner, r), options, SharedDevice());
+    EXPECT_TRUE(tracer.ok()) << tracer.status();
+    if (!tracer.ok()) {
+      tracer = std::make_unique<LocalTracer>(*scene.router, scene.Resident(owner, r), options);
+    }
+    sim.tracers.push_back(*std::move(tracer));
   }
   sim.owner = std::move(owner);
   return sim;

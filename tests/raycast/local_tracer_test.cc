@@ -189,6 +189,74 @@ TEST(LocalTracer, OccludedStopsAtTheFirstOccludingChunk) {
   EXPECT_EQ(visits, (kRow + 1u) + 1u + (kRow + 1u));
 }
 
+TEST(LocalTracer, RankSceneModeTracesTheResidentChunksOnceAndHandsOnAtTheNextForeignOne) {
+  const Row& row = TheRow();
+  LocalTracerOptions o;
+  o.rank_scene = true;
+  auto all = LocalTracer::Create(*row.scene->router, row.scene->Resident(), o);
+  ASSERT_TRUE(all.ok()) << all.status();
+  TraceResult r = TraceOne(**all, Item(Forward()));
+  EXPECT_EQ(r.cursor, kRouteDone);
+  EXPECT_EQ(r.visits, 1u);
+  EXPECT_EQ(r.improved, 1u);
+  EXPECT_EQ(r.hit.t, kRow + 0.5);
+  EXPECT_TRUE(r.hit.facet == 2 * kRow || r.hit.facet == 2 * kRow + 1);
+  const TraceResult free_run = r;
+  r = TraceOne(**all, Item(Forward()), true);
+  EXPECT_EQ(r.cursor, kRouteDone);
+  EXPECT_EQ(r.improved, 1u);
+  Ray short_ray = Forward();
+  short_ray.tfar = 5.5f;
+  r = TraceOne(**all, Item(short_ray));
+  EXPECT_EQ(r.improved, 0u);
+  EXPECT_FALSE(r.hit.hit);
+  // A carried best: the tie rule on the wall, and nothing left past the best.
+  TraceItem item = Item(Forward());
+  item.t_best = free_run.hit.t;
+  item.facet_best = free_run.hit.facet + 1;
+  r = TraceOne(**all, item);
+  EXPECT_EQ(r.improved, 1u);
+  EXPECT_TRUE(SameBits(r.hit, free_run.hit));
+  item.facet_best = free_run.hit.facet;
+  EXPECT_EQ(TraceOne(**all, item).improved, 0u);
+  item.t_best = 5;
+  item.cursor = 6;  // chunk 5, entered at t = 6
+  r = TraceOne(**all, item);
+  EXPECT_EQ(r.cursor, kRouteDone);
+  EXPECT_EQ(r.visits, 0u);
+  // Route 0 1 2 8 3 4 5 6 7 owned E O E E O E O E O: the odd rank finds the wall on its first
+  // visit, and the ray still calls at every rank whose entry may hold a nearer hit.
+  std::vector<int> owner(kRow + 2);
+  for (int c = 0; c < kRow + 2; ++c) owner[c] = c % 2;
+  auto even = LocalTracer::Create(*row.scene->router, row.scene->Resident(owner, 0), o);
+  auto odd = LocalTracer::Create(*row.scene->router, row.scene->Resident(owner, 1), o);
+  ASSERT_TRUE(even.ok() && odd.ok());
+  const std::vector<uint32_t> expected_cursor = {1, 2, 4, 5, 6, 7, 8, kRouteDone};
+  item = Item(Forward());
+  for (size_t step = 0; step < expected_cursor.size(); ++step) {
+    const LocalTracer& tracer = step % 2 == 0 ? **even : **odd;
+    const TraceResult skipped = TraceOne(step % 2 == 0 ? **odd : **even, item);
+    EXPECT_EQ(skipped.cursor, item.cursor);
+    EXPECT_EQ(skipped.visits, 0u);
+    r = TraceOne(tracer, item);
+    EXPECT_EQ(r.cursor, expected_cursor[step]) << "step " << step;
+    EXPECT_EQ(r.visits, 1u) << "step " << step;
+    EXPECT_EQ(r.improved, step == 1 ? 1u : 0u) << "step " << step;
+    item.cursor = r.cursor;
+    if (r.improved) {
+      item.t_best = r.hit.t;
+      item.facet_best = r.hit.facet;
+    }
+  }
+  EXPECT_EQ(item.t_best, kRow + 0.5);
+  // Through the degenerate facet of chunk kRow (a segment inside chunk 2's box) at t = 1: it is
+  // never hit, and the ray goes on to chunk 2's floor.
+  const Ray at_degenerate = MakeRay(2.3, 0.8, 1.0, 0.2f, -0.3f, -0.5f);
+  r = TraceOne(**all, Item(at_degenerate));
+  EXPECT_TRUE(r.hit.hit);
+  EXPECT_EQ(r.hit.facet, 4u);  // chunk 2's floor below it
+}
+
 TEST(LocalTracer, AllEntryPointsRejectBadInputByIndex) {
   const Row& row = TheRow();
   const LocalTracer tracer(*row.scene->router, row.scene->Resident());

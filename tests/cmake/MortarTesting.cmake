@@ -24,10 +24,9 @@ function(mortar_add_gtest)
   cmake_parse_arguments(ARG "" "NAME" "SOURCES;LIBS" ${ARGN})
   add_executable(${ARG_NAME} ${ARG_SOURCES})
   target_link_libraries(${ARG_NAME} PRIVATE ${ARG_LIBS} mortar_test_support GTest::gtest_main)
-  # PROPERTIES is a key/value list, so the environment's own semicolons must be escaped.
-  string(REPLACE ";" "\\;" env "${MORTAR_TEST_ENV}")
-  gtest_discover_tests(${ARG_NAME} PROPERTIES ENVIRONMENT "${env}" TIMEOUT 300
-                       DISCOVERY_TIMEOUT 60)
+  # gtest_discover_tests keeps only the first entry of a list-valued ENVIRONMENT, so the paths the
+  # tests need are compiled into mortar_test_support instead (tests/CMakeLists.txt).
+  gtest_discover_tests(${ARG_NAME} PROPERTIES TIMEOUT 300 DISCOVERY_TIMEOUT 60)
 endfunction()
 
 # mortar_add_mpi_test(NAME name TARGET target NP 1 2 3 4 [DRIVER] [ARGS ...]

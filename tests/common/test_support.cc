@@ -22,6 +22,15 @@ std::string EnvOr(const char* name, const std::string& fallback) {
   return v && *v ? std::string(v) : fallback;
 }
 
+// gtest_discover_tests (CMake 3.25) keeps only the first entry of a list-valued ENVIRONMENT
+// property, so the build's paths are compiled in as well and the environment, when set, wins.
+// Open MPI refuses to start as root without these, and CI runs as root.
+[[maybe_unused]] const bool kMpiRootEnv = [] {
+  ::setenv("OMPI_ALLOW_RUN_AS_ROOT", "1", 0);
+  ::setenv("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1", 0);
+  return true;
+}();
+
 }  // namespace
 
 CommandResult RunCommand(const std::vector<std::string>& argv, double timeout_s) {
@@ -79,20 +88,21 @@ CommandResult RunCommand(const std::vector<std::string>& argv, double timeout_s)
 }
 
 std::vector<std::string> MpiExec(int np) {
-  std::vector<std::string> argv = {EnvOr("MORTAR_MPIEXEC", "mpiexec"), "-n", std::to_string(np)};
-  std::istringstream flags(EnvOr("MORTAR_MPIEXEC_FLAGS", "--oversubscribe;--bind-to;none"));
-  std::string flag;
-  while (std::getline(flags, flag, ';')) {
-    if (!flag.empty()) argv.push_back(flag);
-  }
+  std::vector<std::string> argv = {EnvOr("MORTAR_MPIEXEC", MORTAR_TEST_MPIEXEC), "-n",
+                                   std::to_string(np)};
+  // A CMake list (';') from the environment, or space-separated as compiled in.
+  std::string flags = EnvOr("MORTAR_MPIEXEC_FLAGS", MORTAR_TEST_MPIEXEC_FLAGS);
+  std::replace(flags.begin(), flags.end(), ';', ' ');
+  std::istringstream words(flags);
+  for (std::string flag; words >> flag;) argv.push_back(flag);
   return argv;
 }
 
 int TestNp() { return std::atoi(EnvOr("MORTAR_TEST_NP", "1").c_str()); }
-std::string BinDir() { return EnvOr("MORTAR_BIN_DIR", "build/bin"); }
-std::string SourceDir() { return EnvOr("MORTAR_SOURCE_DIR", "."); }
-std::string SharedDir() { return EnvOr("MORTAR_SHARED_DIR", SourceDir() + "/../shared"); }
-std::string Python() { return EnvOr("MORTAR_PYTHON", "/usr/bin/python3"); }
+std::string BinDir() { return EnvOr("MORTAR_BIN_DIR", MORTAR_TEST_BIN_DIR); }
+std::string SourceDir() { return EnvOr("MORTAR_SOURCE_DIR", MORTAR_TEST_SOURCE_DIR); }
+std::string SharedDir() { return EnvOr("MORTAR_SHARED_DIR", MORTAR_TEST_SHARED_DIR); }
+std::string Python() { return EnvOr("MORTAR_PYTHON", MORTAR_TEST_PYTHON); }
 
 TempDir::TempDir() {
   std::string tmpl = EnvOr("TMPDIR", "/tmp") + "/mortar-test-XXXXXX";

@@ -6,7 +6,16 @@ add_library(mortar_test_support STATIC
 )
 target_include_directories(mortar_test_support PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(mortar_test_support PUBLIC mortar_partition GTest::gtest)
+string(REPLACE ";" " " mortar_mpiexec_flags "${MORTAR_MPIEXEC_FLAGS}")
+target_compile_definitions(mortar_test_support PRIVATE
+  MORTAR_TEST_BIN_DIR="${CMAKE_BINARY_DIR}/bin"
+  MORTAR_TEST_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+  MORTAR_TEST_SHARED_DIR="${MORTAR_SHARED_DIR}"
+  MORTAR_TEST_PYTHON="${MORTAR_PYTHON}"
+  MORTAR_TEST_MPIEXEC="${MPIEXEC_EXECUTABLE}"
+  MORTAR_TEST_MPIEXEC_FLAGS="${mortar_mpiexec_flags}")
 
 add_subdirectory(partition)
 add_subdirectory(raycast)
+add_subdirectory(client)
 add_subdirectory(bench)

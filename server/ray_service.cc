@@ -118,8 +118,6 @@ grpc::Status RayServiceImpl::Stream(grpc::ServerContext* context, TraceKind kind
       Entry entry;
       if (!stream->Read(&batch)) {
         entry.last = true;
-      } else if (absl::Status st = Admit(); !st.ok()) {
-        entry.error = st;
       } else if (absl::StatusOr<std::shared_ptr<Job>> job = Start(kind, batch); !job.ok()) {
         entry.error = job.status();
       } else {

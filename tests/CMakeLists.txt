@@ -18,4 +18,5 @@ target_compile_definitions(mortar_test_support PRIVATE
 add_subdirectory(partition)
 add_subdirectory(raycast)
 add_subdirectory(client)
+add_subdirectory(server)
 add_subdirectory(bench)

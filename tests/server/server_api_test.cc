@@ -1,0 +1,461 @@
+// mortard's API behaviour on one live server (small limits: --max-batch-rays 1000,
+// --max-message-bytes 1 MiB): bad rays and batches, limits, empty batches, deadlines,
+// cancellation, concurrent clients, and mortar-query end to end. Every error case is followed by
+// a good request on the same server. A DRIVER test run at MORTAR_TEST_NP = 1, 2, 3.
+#include <grpcpp/grpcpp.h>
+#include <gtest/gtest.h>
+
+#include <array>
+#include <atomic>
+#include <filesystem>
+#include <cmath>
+#include <limits>
+#include <nlohmann/json.hpp>
+#include <sstream>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "client/ray_files.h"
+#include "tests/common/test_support.h"
+#include "tests/raycast/raycast_test_util.h"
+#include "tests/server/server_process.h"
+#include "tests/server/server_test_util.h"
+
+namespace mortar::testing {
+namespace {
+
+constexpr uint64_t kMaxBatchRays = 1000;
+constexpr uint64_t kMaxMessageBytes = 1 << 20;
+constexpr float kNaN = std::numeric_limits<float>::quiet_NaN();
+constexpr float kInf = std::numeric_limits<float>::infinity();
+
+struct Shared {
+  TempDir dir;
+  std::string mesh;
+  std::unique_ptr<ServerProcess> server;
+  MeshReference reference;
+};
+Shared* g_shared = nullptr;
+
+class ServerEnvironment : public ::testing::Environment {
+ public:
+  void SetUp() override {
+    auto s = std::make_unique<Shared>();
+    s->mesh = s->dir.File("land.mesh");
+    std::string error;
+    ASSERT_TRUE(WriteLandscape({40, 1, 1, 1.0, {0, 0, 0}, 3}, s->mesh, error)) << error;
+    ServerConfig config;
+    config.np = TestNp();
+    config.mesh = s->mesh;
+    config.min_facets_per_chunk = 800;
+    config.extra_args = {"--max-batch-rays", std::to_string(kMaxBatchRays),
+                         "--max-message-bytes", std::to_string(kMaxMessageBytes)};
+    s->server = std::make_unique<ServerProcess>(config, s->dir.path());
+    ASSERT_TRUE(s->server->StartServing(error)) << error;
+    absl::StatusOr<MeshReference> ref = LoadReference(s->mesh);
+    ASSERT_TRUE(ref.ok()) << ref.status();
+    s->reference = std::move(*ref);
+    g_shared = s.release();
+  }
+  void TearDown() override {
+    if (g_shared == nullptr) return;
+    std::string error;
+    EXPECT_TRUE(g_shared->server->Stop(60, error)) << error;
+    EXPECT_EQ(g_shared->server->exit_code(), 0) << g_shared->server->Logs();
+    delete g_shared;
+    g_shared = nullptr;
+  }
+};
+const ::testing::Environment* const kEnv =
+    ::testing::AddGlobalTestEnvironment(new ServerEnvironment);
+
+class ServerApi : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    if (g_shared == nullptr) GTEST_FAIL() << "the server did not start";
+    channel_ = grpc::CreateChannel(server().address(), grpc::InsecureChannelCredentials());
+    stub_ = v1::RayService::NewStub(channel_);
+  }
+  ServerProcess& server() { return *g_shared->server; }
+  const MeshReference& reference() { return g_shared->reference; }
+
+  static v1::RayBatch Batch(const std::vector<raycast::Ray>& rays) {
+    v1::RayBatch b;
+    for (const raycast::Ray& r : rays) {
+      b.add_origins(r.origin[0]);
+      b.add_origins(r.origin[1]);
+      b.add_origins(r.origin[2]);
+      b.add_directions(r.dir[0]);
+      b.add_directions(r.dir[1]);
+      b.add_directions(r.dir[2]);
+      b.add_tnear(r.tnear);
+      b.add_tfar(r.tfar);
+    }
+    return b;
+  }
+
+  grpc::Status RawIntersect(const v1::RayBatch& batch, v1::HitBatch& out, double deadline_s = 30) {
+    grpc::ClientContext context;
+    context.set_deadline(std::chrono::system_clock::now() +
+                         std::chrono::milliseconds(static_cast<int64_t>(deadline_s * 1000)));
+    return stub_->Intersect(&context, batch, &out);
+  }
+  grpc::Status RawOccluded(const v1::RayBatch& batch, v1::OcclusionBatch& out) {
+    grpc::ClientContext context;
+    context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(30));
+    return stub_->Occluded(&context, batch, &out);
+  }
+
+  // A good request after an error: the server still answers, and correctly.
+  void ExpectServerStillAnswers() {
+    const std::vector<raycast::Ray> rays = DownRays(reference().bounds, 500, 99);
+    absl::StatusOr<std::vector<client::Hit>> hits = server().client().Intersect(ToClient(rays));
+    ASSERT_TRUE(hits.ok()) << hits.status() << "\n" << server().Logs();
+    size_t agree = 0;
+    for (size_t i = 0; i < rays.size(); ++i) {
+      const raycast::Hit ref = reference().tracer->Intersect(rays[i]);
+      agree += ref.hit == (*hits)[i].hit && (!ref.hit || std::abs(ref.t - (*hits)[i].t) < 1e-6);
+    }
+    EXPECT_GE(agree, rays.size() - 1);
+  }
+
+  std::shared_ptr<grpc::Channel> channel_;
+  std::unique_ptr<v1::RayService::Stub> stub_;
+};
+
+// --- Bad rays: INVALID_ARGUMENT naming the first bad ray, from both unary RPCs ---
+
+struct BadRayCase {
+  const char* name;
+  void (*spoil)(raycast::Ray&);
+};
+
+class ServerBadRay : public ServerApi, public ::testing::WithParamInterface<BadRayCase> {};
+
+TEST_P(ServerBadRay, IsInvalidArgumentNamingTheRayThenServerAnswers) {
+  std::vector<raycast::Ray> rays = DownRays(reference().bounds, 100, 5);
+  GetParam().spoil(rays[37]);
+  GetParam().spoil(rays[60]);  // a later bad ray must not be the one named
+  v1::HitBatch hits;
+  grpc::Status st = RawIntersect(Batch(rays), hits);
+  EXPECT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << st.error_message();
+  EXPECT_NE(st.error_message().find("ray 37"), std::string::npos) << st.error_message();
+  EXPECT_EQ(st.error_message().find("ray 60"), std::string::npos) << st.error_message();
+  v1::OcclusionBatch occluded;
+  st = RawOccluded(Batch(rays), occluded);
+  EXPECT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << st.error_message();
+  EXPECT_NE(st.error_message().find("ray 37"), std::string::npos) << st.error_message();
+  // Through the client library too (the same status, unchanged).
+  absl::StatusOr<std::vector<client::Hit>> c = server().client().Intersect(ToClient(rays));
+  EXPECT_EQ(c.status().code(), absl::StatusCode::kInvalidArgument) << c.status();
+  ExpectServerStillAnswers();
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    Cases, ServerBadRay,
+    ::testing::Values(
+        BadRayCase{"NanOrigin", [](raycast::Ray& r) { r.origin[1] = std::nan(""); }},
+        BadRayCase{"InfOrigin", [](raycast::Ray& r) { r.origin[2] = -raycast::kInfinity; }},
+        BadRayCase{"NanDirection", [](raycast::Ray& r) { r.dir[0] = kNaN; }},
+        BadRayCase{"InfDirection", [](raycast::Ray& r) { r.dir[2] = kInf; }},
+        BadRayCase{"ZeroDirection", [](raycast::Ray& r) { r.dir[0] = r.dir[1] = r.dir[2] = 0; }},
+        BadRayCase{"NegativeTnear", [](raycast::Ray& r) { r.tnear = -1; }},
+        BadRayCase{"TnearAboveTfar", [](raycast::Ray& r) { r.tnear = 5, r.tfar = 4; }},
+        BadRayCase{"NanTfar", [](raycast::Ray& r) { r.tfar = kNaN; }},
+        BadRayCase{"InfTnear", [](raycast::Ray& r) { r.tnear = kInf; }}),
+    [](const ::testing::TestParamInfo<BadRayCase>& p) { return std::string(p.param.name); });
+
+// --- Malformed batches and limits ---
+
+TEST_F(ServerApi, MismatchedArrayLengthsAreInvalidArgument) {
+  const v1::RayBatch good = Batch(DownRays(reference().bounds, 10, 6));
+  std::vector<v1::RayBatch> bad(5, good);
+  bad[0].mutable_directions()->RemoveLast();      // 29 direction values for 10 rays
+  bad[1].mutable_origins()->RemoveLast();          // origins not a multiple of 3
+  bad[2].mutable_tnear()->RemoveLast();            // 9 tnear for 10 rays
+  bad[3].add_tfar(1.0f);                           // 11 tfar for 10 rays
+  for (int k = 0; k < 3; ++k) bad[4].add_directions(0);  // 11 directions, 10 origins
+  for (size_t i = 0; i < bad.size(); ++i) {
+    v1::HitBatch hits;
+    const grpc::Status st = RawIntersect(bad[i], hits);
+    EXPECT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT)
+        << "case " << i << ": " << st.error_message();
+  }
+  v1::HitBatch hits;
+  const grpc::Status st = RawIntersect(good, hits);
+  ASSERT_TRUE(st.ok()) << st.error_message();
+  EXPECT_EQ(hits.t_size(), 10);
+  // Empty tnear/tfar mean the defaults.
+  v1::RayBatch defaults = good;
+  defaults.clear_tnear();
+  defaults.clear_tfar();
+  v1::HitBatch default_hits;
+  ASSERT_TRUE(RawIntersect(defaults, default_hits).ok());
+  EXPECT_EQ(default_hits.t_size(), 10);
+  ExpectServerStillAnswers();
+}
+
+TEST_F(ServerApi, BatchOverMaxBatchRaysIsResourceExhaustedNamingTheLimit) {
+  const std::vector<raycast::Ray> rays = DownRays(reference().bounds, kMaxBatchRays + 1, 7);
+  v1::HitBatch hits;
+  grpc::Status st = RawIntersect(Batch(rays), hits);
+  EXPECT_EQ(st.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED) << st.error_message();
+  EXPECT_NE(st.error_message().find(std::to_string(kMaxBatchRays)), std::string::npos)
+      << st.error_message();
+  // Exactly the limit is fine, and the client library splits larger inputs on its own.
+  const std::vector<raycast::Ray> at_limit(rays.begin(), rays.begin() + kMaxBatchRays);
+  st = RawIntersect(Batch(at_limit), hits);
+  EXPECT_TRUE(st.ok()) << st.error_message();
+  EXPECT_EQ(hits.t_size(), static_cast<int>(kMaxBatchRays));
+  absl::StatusOr<std::vector<client::Hit>> split = server().client().Intersect(ToClient(rays));
+  ASSERT_TRUE(split.ok()) << split.status();
+  EXPECT_EQ(split->size(), rays.size());
+  ExpectServerStillAnswers();
+}
+
+TEST_F(ServerApi, MessageOverMaxMessageBytesIsResourceExhausted) {
+  // 10 rays, but padded past 1 MiB with an unknown field (proto3 keeps and counts it).
+  v1::RayBatch batch = Batch(DownRays(reference().bounds, 10, 8));
+  batch.GetReflection()->MutableUnknownFields(&batch)->AddLengthDelimited(
+      99, std::string(kMaxMessageBytes + 100, 'x'));
+  ASSERT_GT(batch.ByteSizeLong(), kMaxMessageBytes);
+  v1::HitBatch hits;
+  const grpc::Status st = RawIntersect(batch, hits);
+  EXPECT_EQ(st.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED) << st.error_message();
+  ExpectServerStillAnswers();
+}
+
+TEST_F(ServerApi, EmptyBatchGetsAnEmptyAnswer) {
+  v1::HitBatch hits;
+  grpc::Status st = RawIntersect(v1::RayBatch(), hits);
+  ASSERT_TRUE(st.ok()) << st.error_message();
+  EXPECT_EQ(hits.t_size(), 0);
+  EXPECT_EQ(hits.facet_size(), 0);
+  v1::OcclusionBatch occluded;
+  st = RawOccluded(v1::RayBatch(), occluded);
+  ASSERT_TRUE(st.ok()) << st.error_message();
+  EXPECT_TRUE(occluded.occluded().empty());
+  absl::StatusOr<std::vector<client::Hit>> c = server().client().Intersect({});
+  ASSERT_TRUE(c.ok()) << c.status();
+  EXPECT_TRUE(c->empty());
+  ExpectServerStillAnswers();
+}
+
+// --- Deadlines, cancellation, concurrency ---
+
+TEST_F(ServerApi, StreamPastItsDeadlineIsDeadlineExceeded) {
+  std::unique_ptr<client::Client> c = server().Connect(/*deadline_seconds=*/0.001);
+  ASSERT_NE(c, nullptr);
+  ASSERT_TRUE(c->RaysPerMessage().ok());  // SceneInfo fetched before the clock starts
+  const std::vector<client::Ray> block = ToClient(DownRays(reference().bounds, 1 << 16, 9));
+  size_t blocks = 0;  // 2M rays in all
+  const absl::Status st = c->IntersectBlocks(
+      [&]() -> absl::StatusOr<std::span<const client::Ray>> {
+        if (blocks++ == 32) return std::span<const client::Ray>();
+        return std::span<const client::Ray>(block);
+      },
+      [](std::span<const client::Hit>) { return absl::OkStatus(); });
+  EXPECT_EQ(st.code(), absl::StatusCode::kDeadlineExceeded) << st;
+  ExpectServerStillAnswers();
+}
+
+TEST_F(ServerApi, CancelledStreamIsCancelledAndServerGoesOn) {
+  grpc::ClientContext context;
+  auto stream = stub_->IntersectStream(&context);
+  const v1::RayBatch batch = Batch(DownRays(reference().bounds, kMaxBatchRays, 10));
+  std::atomic<int> written{0};
+  std::thread writer([&] {
+    while (written.load() < 5000 && stream->Write(batch)) written.fetch_add(1);
+  });
+  v1::HitBatch answer;
+  ASSERT_TRUE(stream->Read(&answer));  // the call is under way
+  EXPECT_EQ(answer.t_size(), static_cast<int>(kMaxBatchRays));
+  context.TryCancel();
+  while (stream->Read(&answer)) {
+  }
+  writer.join();
+  const grpc::Status st = stream->Finish();
+  EXPECT_EQ(st.error_code(), grpc::StatusCode::CANCELLED) << st.error_message();
+  EXPECT_LT(written.load(), 5000);
+  ExpectServerStillAnswers();
+}
+
+TEST_F(ServerApi, ConcurrentClientsGetTheSameAnswersAsOneAtATime) {
+  constexpr int kThreads = 6, kCalls = 3;
+  std::vector<std::vector<client::Ray>> rays(kThreads);
+  std::vector<std::vector<client::Hit>> expected_hits(kThreads);
+  std::vector<std::vector<uint8_t>> expected_occluded(kThreads);
+  for (int t = 0; t < kThreads; ++t) {
+    rays[t] = ToClient(raycast::testing::LandscapeRays(reference().bounds, 2500, 100 + t));
+    absl::StatusOr<std::vector<client::Hit>> h = server().client().Intersect(rays[t]);
+    absl::StatusOr<std::vector<uint8_t>> o = server().client().Occluded(rays[t]);
+    ASSERT_TRUE(h.ok() && o.ok()) << h.status() << o.status();
+    expected_hits[t] = std::move(*h);
+    expected_occluded[t] = std::move(*o);
+    const std::vector<raycast::Hit> ref =
+        raycast::testing::ReferenceHits(*reference().tracer, raycast::testing::LandscapeRays(
+                                                                 reference().bounds, 2500, 100 + t));
+    size_t mismatch = 0;
+    for (size_t i = 0; i < ref.size(); ++i) mismatch += ref[i].hit != expected_hits[t][i].hit;
+    EXPECT_LE(mismatch, ref.size() / 1000);
+  }
+  std::atomic<int> failures{0};
+  std::vector<std::thread> threads;
+  for (int t = 0; t < kThreads; ++t) {
+    threads.emplace_back([&, t] {
+      std::unique_ptr<client::Client> c = server().Connect(60);
+      if (c == nullptr) return (void)failures.fetch_add(1);
+      for (int k = 0; k < kCalls; ++k) {
+        absl::StatusOr<std::vector<client::Hit>> h = c->Intersect(rays[t]);
+        if (!h.ok() || FirstDifference(*h, ToRaycast(expected_hits[t])) != -1) failures++;
+        absl::StatusOr<std::vector<uint8_t>> o = c->Occluded(rays[t]);
+        if (!o.ok() || *o != expected_occluded[t]) failures++;
+      }
+    });
+  }
+  for (std::thread& t : threads) t.join();
+  EXPECT_EQ(failures.load(), 0);
+}
+
+// --- mortar-query against the live server ---
+
+CommandResult Query(const std::vector<std::string>& args) {
+  std::vector<std::string> argv = {ToolPath("mortar-query")};
+  argv.insert(argv.end(), args.begin(), args.end());
+  return RunCommand(argv, 60);
+}
+
+std::vector<uint8_t> ReadOcclusionCsv(const std::string& path) {
+  std::istringstream in(ReadFileBytes(path));
+  std::string line;
+  std::vector<uint8_t> out;
+  std::getline(in, line);  // header
+  while (std::getline(in, line)) {
+    if (!line.empty()) out.push_back(line.substr(line.find(',') + 1) == "1");
+  }
+  return out;
+}
+
+TEST_F(ServerApi, MortarQueryIntersectCsvAndBinaryMatchTheClientLibrary) {
+  const std::vector<client::Ray> rays =
+      ToClient(raycast::testing::LandscapeRays(reference().bounds, 2500, 11));
+  absl::StatusOr<std::vector<client::Hit>> expected = server().client().Intersect(rays);
+  ASSERT_TRUE(expected.ok()) << expected.status();
+  TempDir dir;
+  for (const char* ext : {"csv", "rays"}) {
+    const std::string in = dir.File(std::string("in.") + ext);
+    const std::string out = dir.File(std::string("out.") + (ext == std::string("csv") ? "csv" : "hits"));
+    ASSERT_TRUE(client::WriteAllRays(in, rays).ok());
+    const CommandResult r =
+        Query({"--server", server().address(), "intersect", "--rays", in, "--out", out});
+    ASSERT_EQ(r.exit_code, 0) << r.output;
+    absl::StatusOr<std::vector<client::Hit>> got = client::ReadAllHits(out);
+    ASSERT_TRUE(got.ok()) << got.status();
+    // The text ray file round-trips exactly (%.17g / %.9g), so both match bit for bit.
+    const int64_t diff = FirstDifference(*got, ToRaycast(*expected));
+    EXPECT_EQ(diff, -1) << ext << " ray " << diff;
+  }
+}
+
+TEST_F(ServerApi, MortarQueryOccludedMatchesTheClientLibrary) {
+  const std::vector<client::Ray> rays =
+      ToClient(raycast::testing::LandscapeRays(reference().bounds, 1500, 12));
+  absl::StatusOr<std::vector<uint8_t>> expected = server().client().Occluded(rays);
+  ASSERT_TRUE(expected.ok()) << expected.status();
+  TempDir dir;
+  ASSERT_TRUE(client::WriteAllRays(dir.File("in.rays"), rays).ok());
+  CommandResult r = Query({"--server", server().address(), "occluded", "--rays",
+                           dir.File("in.rays"), "--out", dir.File("occ.csv")});
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_EQ(ReadOcclusionCsv(dir.File("occ.csv")), *expected);
+  r = Query({"--server", server().address(), "occluded", "--rays", dir.File("in.rays"), "--out",
+             dir.File("occ.bin")});
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const std::string bin = ReadFileBytes(dir.File("occ.bin"));
+  ASSERT_GE(bin.size(), expected->size());
+  EXPECT_EQ(std::vector<uint8_t>(bin.end() - static_cast<long>(expected->size()), bin.end()),
+            *expected);
+}
+
+TEST_F(ServerApi, MortarQueryOneRayPrintsTheHit) {
+  const std::array<double, 6>& b = reference().bounds;
+  // Off the grid's vertices and edges: a ray through a shared vertex may leak in Embree's f32.
+  const double x = 0.5 * (b[0] + b[3]) + 0.37, y = 0.5 * (b[1] + b[4]) + 0.21, z = b[5] + 10;
+  raycast::Ray ray;
+  ray.origin[0] = x, ray.origin[1] = y, ray.origin[2] = z, ray.dir[2] = -1;
+  absl::StatusOr<std::vector<client::Hit>> expected = server().client().Intersect(
+      std::vector<client::Ray>{ToClient(ray)});
+  ASSERT_TRUE(expected.ok()) << expected.status();
+  ASSERT_TRUE((*expected)[0].hit);
+  char text[256];
+  std::snprintf(text, sizeof text, "%.17g,%.17g,%.17g,0,0,-1", x, y, z);
+  CommandResult r = Query({"--server", server().address(), "intersect", "--ray", text});
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("hit"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("facet   " + std::to_string((*expected)[0].facet)), std::string::npos)
+      << r.output;
+  r = Query({"--server", server().address(), "occluded", "--ray", text});
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("occluded"), std::string::npos);
+  EXPECT_EQ(r.output.find("not occluded"), std::string::npos) << r.output;
+  std::snprintf(text, sizeof text, "%.17g,%.17g,%.17g,0,0,1", x, y, z);  // upwards: a miss
+  r = Query({"--server", server().address(), "intersect", "--ray", text});
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("miss"), std::string::npos) << r.output;
+}
+
+uint64_t JsonU64(const nlohmann::json& j) {
+  return j.is_string() ? std::stoull(j.get<std::string>()) : j.get<uint64_t>();
+}
+
+TEST_F(ServerApi, MortarQueryInfoPrintsSceneInfoJson) {
+  const CommandResult r = Query({"--server", server().address(), "info"});
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const nlohmann::json j = nlohmann::json::parse(r.output, nullptr, /*allow_exceptions=*/false);
+  ASSERT_FALSE(j.is_discarded()) << r.output;
+  EXPECT_EQ(JsonU64(j.at("facet_count")), reference().facet_count);
+  EXPECT_GT(JsonU64(j.at("chunk_count")), 1u);
+  EXPECT_EQ(JsonU64(j.at("chunk_count")), j.at("chunks").size());
+  EXPECT_EQ(JsonU64(j.at("ranks")), static_cast<uint64_t>(TestNp()));
+  EXPECT_EQ(JsonU64(j.at("max_batch_rays")), kMaxBatchRays);
+}
+
+TEST_F(ServerApi, MortarQueryExitsThreeWithTheServersMessageOnRejectedRays) {
+  TempDir dir;
+  const std::string in = dir.File("bad.csv");
+  WriteFileBytes(in, "0,0,50,0,0,-1\n1,1,50,0,0,-1\n2,2,50,0,0,0\n");  // ray 2: zero direction
+  const CommandResult r = Query(
+      {"--server", server().address(), "intersect", "--rays", in, "--out", dir.File("o.csv")});
+  EXPECT_EQ(r.exit_code, 3) << r.output;
+  EXPECT_NE(r.output.find("INVALID_ARGUMENT"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("ray 2"), std::string::npos) << r.output;
+  EXPECT_FALSE(std::filesystem::exists(dir.File("o.csv")));
+  ExpectServerStillAnswers();
+}
+
+TEST_F(ServerApi, MortarQueryExitsTwoOnUsageErrors) {
+  const std::string addr = server().address();
+  TempDir dir;
+  WriteFileBytes(dir.File("in.csv"), "0,0,50,0,0,-1\n");
+  const std::vector<std::vector<std::string>> cases = {
+      {},                                                        // no subcommand
+      {"--server", addr, "frobnicate"},                          // unknown subcommand
+      {"--server", addr, "intersect"},                           // neither --rays nor --ray
+      {"--server", addr, "intersect", "--ray", "1,2,3"},         // too few fields
+      {"--server", addr, "intersect", "--rays", dir.File("missing.csv"), "--out",
+       dir.File("o.csv")},                                       // no such file
+      {"--server", addr, "intersect", "--rays", dir.File("in.csv"), "--out",
+       dir.File("o.txt")},                                       // unknown extension
+      {"--server", addr, "intersect", "--ray", "0,0,1,0,0,-1", "--rays", dir.File("in.csv")},
+  };
+  for (const auto& args : cases) {
+    const CommandResult r = Query(args);
+    std::string joined;
+    for (const std::string& a : args) joined += a + " ";
+    EXPECT_EQ(r.exit_code, 2) << joined << "\n" << r.output;
+  }
+}
+
+}  // namespace
+}  // namespace mortar::testing

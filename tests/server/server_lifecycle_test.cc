@@ -1,0 +1,295 @@
+// mortard's life: graceful stop on SIGTERM (to rank 0, or to every rank) with a call in flight,
+// the pid file, the chunk cache (written, reused at another rank count, rebuilt when the mesh
+// changed), and start-up failures that end every rank with a message. A DRIVER test run at
+// MORTAR_TEST_NP = 1, 2, 3; each test starts its own servers.
+#include <arpa/inet.h>
+#include <grpcpp/grpcpp.h>
+#include <gtest/gtest.h>
+#include <netinet/in.h>
+#include <signal.h>
+#include <sys/socket.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <atomic>
+#include <cmath>
+#include <chrono>
+#include <filesystem>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "grpc/health/v1/health.grpc.pb.h"
+#include "tests/common/test_support.h"
+#include "tests/raycast/raycast_test_util.h"
+#include "tests/server/server_process.h"
+#include "tests/server/server_test_util.h"
+
+namespace mortar::testing {
+namespace {
+
+namespace fs = std::filesystem;
+
+constexpr double kStopTimeoutS = 60;
+const LandscapeSpec kSmall = {30, 1, 1, 1.0, {0, 0, 0}, 21};
+
+bool Contains(const std::string& s, const std::string& part) {
+  return s.find(part) != std::string::npos;
+}
+
+class ServerLifecycle : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    mesh_ = dir_.File("small.mesh");
+    std::string error;
+    ASSERT_TRUE(WriteLandscape(kSmall, mesh_, error)) << error;
+    absl::StatusOr<MeshReference> ref = LoadReference(mesh_);
+    ASSERT_TRUE(ref.ok()) << ref.status();
+    reference_ = std::move(*ref);
+  }
+
+  ServerConfig Config(int np) const {
+    ServerConfig c;
+    c.np = np;
+    c.mesh = mesh_;
+    c.min_facets_per_chunk = 500;
+    c.extra_args = {"--max-batch-rays", "2000"};
+    return c;
+  }
+
+  // Streams many messages while the server is told to stop after the first answer; the call must
+  // complete with every answer, and a call started after the signal must be refused.
+  void StopWithCallInFlight(bool all_ranks) {
+    ServerProcess server(Config(TestNp()), dir_.path());
+    std::string error;
+    ASSERT_TRUE(server.StartServing(error)) << error;
+    const std::vector<raycast::Ray> rays = DownRays(reference_.bounds, 200000, 31);
+    const std::vector<client::Ray> crays = ToClient(rays);
+    std::vector<raycast::Hit> expected;
+    for (const raycast::Ray& r : rays) expected.push_back(reference_.tracer->Intersect(r));
+
+    std::unique_ptr<client::Client> c = server.Connect(120, 2000);
+    ASSERT_NE(c, nullptr);
+    std::atomic<bool> signalled{false};
+    std::vector<client::Hit> hits;
+    const std::string address = server.address();
+    auto channel = grpc::CreateChannel(address, grpc::InsecureChannelCredentials());
+    auto health = grpc::health::v1::Health::NewStub(channel);
+    bool saw_not_serving = false;
+    grpc::Status after_call;
+    bool after_done = false;
+    size_t given = 0;
+    const absl::Status st = c->IntersectBlocks(
+        [&]() -> absl::StatusOr<std::span<const client::Ray>> {
+          if (given >= crays.size()) return std::span<const client::Ray>();
+          const size_t n = std::min<size_t>(2000, crays.size() - given);
+          given += n;
+          return std::span<const client::Ray>(crays.data() + given - n, n);
+        },
+        [&](std::span<const client::Hit> block) {
+          hits.insert(hits.end(), block.begin(), block.end());
+          if (!signalled.exchange(true)) {
+            EXPECT_TRUE(all_ranks ? server.SignalAllRanks(SIGTERM) : server.SignalRank0(SIGTERM));
+          } else if (!after_done && hits.size() >= 20000) {
+            // By now the signal has been seen: health says so, and a new call is refused.
+            for (int k = 0; k < 100 && !saw_not_serving; ++k) {
+              grpc::ClientContext hc;
+              hc.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(2));
+              grpc::health::v1::HealthCheckResponse resp;
+              grpc::Status hs = health->Check(&hc, {}, &resp);
+              saw_not_serving = !hs.ok() || resp.status() != resp.SERVING;
+              if (!saw_not_serving) std::this_thread::sleep_for(std::chrono::milliseconds(20));
+            }
+            auto stub = v1::RayService::NewStub(
+                grpc::CreateChannel(address, grpc::InsecureChannelCredentials()));
+            grpc::ClientContext cc;
+            cc.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(10));
+            v1::RayBatch b;
+            for (double v : {rays[0].origin[0], rays[0].origin[1], rays[0].origin[2]}) {
+              b.add_origins(v);
+            }
+            for (float v : {0.f, 0.f, -1.f}) b.add_directions(v);
+            v1::HitBatch out;
+            after_call = stub->Intersect(&cc, b, &out);
+            after_done = true;
+          }
+          return absl::OkStatus();
+        });
+    ASSERT_TRUE(st.ok()) << st << "\n" << server.Logs();
+    ASSERT_EQ(hits.size(), rays.size());
+    size_t agree = 0;
+    for (size_t i = 0; i < expected.size(); ++i) {
+      agree += expected[i].hit == hits[i].hit &&
+               (!hits[i].hit || std::abs(expected[i].t - hits[i].t) < 1e-6);
+    }
+    // Every answer, in order, before and after the signal.
+    EXPECT_GE(agree, expected.size() - expected.size() / 1000);
+    EXPECT_TRUE(after_done);
+    EXPECT_TRUE(saw_not_serving);
+    EXPECT_EQ(after_call.error_code(), grpc::StatusCode::UNAVAILABLE) << after_call.error_message();
+    ASSERT_TRUE(server.WaitForExit(kStopTimeoutS, error)) << error;
+    EXPECT_EQ(server.exit_code(), 0) << server.Logs();
+    EXPECT_FALSE(fs::exists(server.pid_file()));
+    // After the exit, nothing listens there any more.
+    std::unique_ptr<client::Client> late = server.Connect(2);
+    ASSERT_NE(late, nullptr);
+    EXPECT_FALSE(late->GetSceneInfo().ok());
+  }
+
+  TempDir dir_;
+  std::string mesh_;
+  MeshReference reference_;
+};
+
+TEST_F(ServerLifecycle, SigtermToRank0LetsTheCallInFlightFinish) { StopWithCallInFlight(false); }
+
+TEST_F(ServerLifecycle, SigtermToEveryRankLetsTheCallInFlightFinish) {
+  StopWithCallInFlight(true);
+}
+
+TEST_F(ServerLifecycle, PidFileHoldsRank0PidAndIsRemovedAfterExit) {
+  ServerProcess server(Config(TestNp()), dir_.path());
+  std::string error;
+  ASSERT_TRUE(server.StartServing(error)) << error;
+  const std::string text = ReadFileBytes(server.pid_file());
+  const pid_t pid = static_cast<pid_t>(std::atol(text.c_str()));
+  const std::vector<pid_t> ranks = server.RankPids();
+  ASSERT_EQ(ranks.size(), static_cast<size_t>(TestNp()));
+  EXPECT_NE(std::find(ranks.begin(), ranks.end(), pid), ranks.end())
+      << "pid file " << text << " is not one of mpiexec's children";
+  EXPECT_EQ(text, std::to_string(pid) + "\n");
+  ASSERT_TRUE(server.Stop(kStopTimeoutS, error)) << error;
+  EXPECT_EQ(server.exit_code(), 0) << server.Logs();
+  EXPECT_FALSE(fs::exists(server.pid_file()));
+  EXPECT_TRUE(Contains(server.Stderr() + server.Stdout(), "SIGTERM received")) << server.Logs();
+}
+
+TEST_F(ServerLifecycle, SigintStopsGracefullyToo) {
+  ServerProcess server(Config(TestNp()), dir_.path());
+  std::string error;
+  ASSERT_TRUE(server.StartServing(error)) << error;
+  ASSERT_TRUE(server.SignalRank0(SIGINT));
+  ASSERT_TRUE(server.WaitForExit(kStopTimeoutS, error)) << error;
+  EXPECT_EQ(server.exit_code(), 0) << server.Logs();
+}
+
+// Answers of a server to a fixed ray set, through the client library.
+std::vector<client::Hit> Answers(ServerProcess& server, const std::vector<raycast::Ray>& rays) {
+  absl::StatusOr<std::vector<client::Hit>> hits = server.client().Intersect(ToClient(rays));
+  EXPECT_TRUE(hits.ok()) << hits.status();
+  return hits.ok() ? *hits : std::vector<client::Hit>();
+}
+
+TEST_F(ServerLifecycle, CacheIsWrittenReusedAtAnotherNpAndRebuiltWhenTheMeshChanges) {
+  const int np = TestNp(), other_np = np % 3 + 1;
+  const std::string cache = dir_.File("cache");
+  const std::vector<raycast::Ray> rays = raycast::testing::LandscapeRays(reference_.bounds, 4000, 5);
+  std::vector<client::Hit> first;
+  std::string error;
+  {
+    ServerConfig config = Config(np);
+    config.cache_dir = cache;
+    ServerProcess server(config, dir_.path());
+    ASSERT_TRUE(server.StartServing(error)) << error;
+    first = Answers(server, rays);
+    ASSERT_TRUE(server.Stop(kStopTimeoutS, error)) << error;
+    EXPECT_EQ(server.exit_code(), 0);
+    EXPECT_TRUE(Contains(server.Stdout() + server.Stderr(), "cache    wrote")) << server.Logs();
+  }
+  ASSERT_TRUE(fs::exists(cache + "/manifest.json"));
+  CommandResult check =
+      RunCommand({Python(), SharedDir() + "/tools/check_chunks.py", mesh_, cache}, 120);
+  EXPECT_EQ(check.exit_code, 0) << check.output;
+  const auto written = fs::last_write_time(cache + "/manifest.json");
+  {
+    ServerConfig config = Config(other_np);
+    config.cache_dir = cache;
+    ServerProcess server(config, dir_.path());
+    ASSERT_TRUE(server.StartServing(error)) << error;
+    const std::string log = server.Stdout() + server.Stderr();
+    EXPECT_TRUE(Contains(log, "(cache " + cache + ")")) << server.Logs();
+    EXPECT_FALSE(Contains(log, "partitioning again")) << server.Logs();
+    const std::vector<client::Hit> again = Answers(server, rays);
+    const int64_t diff = FirstDifference(again, ToRaycast(first));
+    EXPECT_EQ(diff, -1) << "ray " << diff << " differs at np " << other_np << " from np " << np;
+    ASSERT_TRUE(server.Stop(kStopTimeoutS, error)) << error;
+  }
+  EXPECT_EQ(fs::last_write_time(cache + "/manifest.json"), written) << "the cache was rewritten";
+
+  // Same path, another landscape: the cache no longer matches and is rebuilt.
+  LandscapeSpec changed = kSmall;
+  changed.seed = 99;
+  ASSERT_TRUE(WriteLandscape(changed, mesh_, error)) << error;
+  absl::StatusOr<MeshReference> new_ref = LoadReference(mesh_);
+  ASSERT_TRUE(new_ref.ok());
+  {
+    ServerConfig config = Config(np);
+    config.cache_dir = cache;
+    ServerProcess server(config, dir_.path());
+    ASSERT_TRUE(server.StartServing(error)) << error;
+    const std::string log = server.Stdout() + server.Stderr();
+    EXPECT_TRUE(Contains(log, "is not usable")) << server.Logs();
+    EXPECT_TRUE(Contains(log, "differs")) << server.Logs();  // why: size or SHA-256
+    EXPECT_TRUE(Contains(log, "cache    wrote")) << server.Logs();
+    const std::vector<client::Hit> rebuilt = Answers(server, rays);
+    const std::vector<raycast::Hit> ref = raycast::testing::ReferenceHits(*new_ref->tracer, rays);
+    const raycast::testing::Agreement a =
+        raycast::testing::Compare(rays, ToRaycast(rebuilt), ref, 1e-3);
+    EXPECT_LE(a.hit_mismatch, rays.size() / 1000) << raycast::testing::Describe(a);
+    EXPECT_LE(a.facet_mismatch_far, rays.size() / 1000) << raycast::testing::Describe(a);
+    EXPECT_NE(FirstDifference(rebuilt, ToRaycast(first)), -1) << "answers of the old mesh";
+    ASSERT_TRUE(server.Stop(kStopTimeoutS, error)) << error;
+  }
+  check = RunCommand({Python(), SharedDir() + "/tools/check_chunks.py", mesh_, cache}, 120);
+  EXPECT_EQ(check.exit_code, 0) << check.output;
+}
+
+// --- Start-up failures: mpiexec ends non-zero, soon, with a message ---
+
+CommandResult StartExpectingFailure(const std::vector<std::string>& args) {
+  std::vector<std::string> argv = MpiExec(TestNp());
+  argv.push_back(ToolPath("mortard"));
+  argv.insert(argv.end(), args.begin(), args.end());
+  return RunCommand(argv, 60);
+}
+
+TEST_F(ServerLifecycle, MissingMeshFailsOnAllRanks) {
+  const CommandResult r = StartExpectingFailure(
+      {"--mesh", dir_.File("nope.mesh"), "--listen", "127.0.0.1:0"});
+  EXPECT_FALSE(r.timed_out) << r.output;
+  EXPECT_NE(r.exit_code, 0) << r.output;
+  EXPECT_TRUE(Contains(r.output, "nope.mesh")) << r.output;
+}
+
+TEST_F(ServerLifecycle, TruncatedMeshFailsOnAllRanks) {
+  const std::string bad = dir_.File("truncated.mesh");
+  const std::string bytes = ReadFileBytes(mesh_);
+  WriteFileBytes(bad, bytes.substr(0, bytes.size() / 2));
+  const CommandResult r = StartExpectingFailure({"--mesh", bad, "--listen", "127.0.0.1:0"});
+  EXPECT_FALSE(r.timed_out) << r.output;
+  EXPECT_NE(r.exit_code, 0) << r.output;
+  EXPECT_TRUE(Contains(r.output, "truncated.mesh")) << r.output;
+}
+
+TEST_F(ServerLifecycle, PortInUseFailsOnAllRanks) {
+  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+  ASSERT_GE(fd, 0);
+  sockaddr_in addr{};
+  addr.sin_family = AF_INET;
+  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  addr.sin_port = 0;
+  ASSERT_EQ(::bind(fd, reinterpret_cast<sockaddr*>(&addr), sizeof addr), 0);
+  ASSERT_EQ(::listen(fd, 1), 0);
+  socklen_t len = sizeof addr;
+  ASSERT_EQ(::getsockname(fd, reinterpret_cast<sockaddr*>(&addr), &len), 0);
+  const std::string listen = "127.0.0.1:" + std::to_string(ntohs(addr.sin_port));
+  const CommandResult r = StartExpectingFailure({"--mesh", mesh_, "--listen", listen});
+  ::close(fd);
+  EXPECT_FALSE(r.timed_out) << r.output;
+  EXPECT_NE(r.exit_code, 0) << r.output;
+  EXPECT_TRUE(Contains(r.output, listen)) << r.output;
+  EXPECT_FALSE(Contains(r.output, "mortard: listening on")) << r.output;
+}
+
+}  // namespace
+}  // namespace mortar::testing

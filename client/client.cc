@@ -21,6 +21,10 @@ namespace {
 constexpr int kMaxMessageBytes = 1 << 30;
 constexpr uint64_t kGrpcDefaultMessageBytes = 4 << 20;
 constexpr uint64_t kMessageHeadroomBytes = 4096;
+// The largest message the client makes unless told otherwise: big enough that per-message costs
+// vanish, small enough that a large input streams with several messages in flight, so encoding,
+// tracing and decoding overlap (one 1M-ray message serialises all three).
+constexpr uint64_t kDefaultMaxRaysPerMessage = uint64_t{1} << 16;
 
 std::chrono::system_clock::time_point After(double seconds) {
   return std::chrono::system_clock::now() +
@@ -101,6 +105,7 @@ absl::StatusOr<uint64_t> Client::RaysPerMessage() {
       info.max_message_bytes() > 0 ? info.max_message_bytes() : kGrpcDefaultMessageBytes;
   uint64_t rays = bytes > kMessageHeadroomBytes ? (bytes - kMessageHeadroomBytes) / 48 : 1;
   if (info.max_batch_rays() > 0) rays = std::min(rays, info.max_batch_rays());
+  rays = std::min(rays, kDefaultMaxRaysPerMessage);
   rays_per_message_ = std::max<uint64_t>(rays, 1);
   return rays_per_message_;
 }

@@ -23,7 +23,7 @@ struct ClientOptions {
   std::string target;           // "host:port" or any gRPC target string
   double deadline_seconds = 0;  // per call (a whole stream is one call); 0 = none
   // 0: derive from the server's SceneInfo as
-  // min(max_batch_rays, (max_message_bytes - 4096) / 48).
+  // min(max_batch_rays, (max_message_bytes - 4096) / 48, 65536).
   uint64_t max_rays_per_message = 0;
   int max_in_flight = 4;  // streamed messages written ahead of their answers
   // Called after each answered message with rays done and the total (0 when unknown).

@@ -6,8 +6,7 @@
 
 namespace mortar::server {
 
-absl::StatusOr<std::vector<raycast::Ray>> DecodeRays(const v1::RayBatch& batch,
-                                                     uint64_t max_rays) {
+absl::StatusOr<std::vector<raycast::Ray>> DecodeRays(const v1::RayBatch& batch, uint64_t max_rays) {
   const uint64_t origins = batch.origins_size(), directions = batch.directions_size();
   if (origins % 3 != 0) {
     return absl::InvalidArgumentError(
@@ -16,21 +15,20 @@ absl::StatusOr<std::vector<raycast::Ray>> DecodeRays(const v1::RayBatch& batch,
   const uint64_t n = origins / 3;
   if (directions != origins) {
     return absl::InvalidArgumentError(absl::StrCat("origins holds ", n, " rays but directions ",
-                                                   directions, " values (expected ", origins,
-                                                   ")"));
+                                                   directions, " values (expected ", origins, ")"));
   }
   if (batch.tnear_size() != 0 && uint64_t(batch.tnear_size()) != n) {
     return absl::InvalidArgumentError(absl::StrCat(
         "tnear holds ", batch.tnear_size(), " values for ", n, " rays (expected 0 or ", n, ")"));
   }
   if (batch.tfar_size() != 0 && uint64_t(batch.tfar_size()) != n) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        "tfar holds ", batch.tfar_size(), " values for ", n, " rays (expected 0 or ", n, ")"));
+    return absl::InvalidArgumentError(absl::StrCat("tfar holds ", batch.tfar_size(), " values for ",
+                                                   n, " rays (expected 0 or ", n, ")"));
   }
   if (n > max_rays) {
-    return absl::ResourceExhaustedError(absl::StrCat(
-        "batch of ", n, " rays is over the server's limit of ", max_rays,
-        " rays per message (--max-batch-rays); split it or use IntersectStream"));
+    return absl::ResourceExhaustedError(
+        absl::StrCat("batch of ", n, " rays is over the server's limit of ", max_rays,
+                     " rays per message (--max-batch-rays); split it or use IntersectStream"));
   }
   std::vector<raycast::Ray> rays(n);
   const double* o = batch.origins().data();

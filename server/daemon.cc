@@ -38,9 +38,9 @@ absl::StatusOr<int> DefaultThreads(MPI_Comm comm) {
   int cores = static_cast<int>(std::thread::hardware_concurrency());
   if (sched_getaffinity(0, sizeof(set), &set) == 0) cores = CPU_COUNT(&set);
   MPI_Comm node;
-  MORTAR_RETURN_IF_ERROR(partition::MpiStatus(
-      MPI_Comm_split_type(comm, MPI_COMM_TYPE_SHARED, 0, MPI_INFO_NULL, &node),
-      "MPI_Comm_split_type"));
+  MORTAR_RETURN_IF_ERROR(
+      partition::MpiStatus(MPI_Comm_split_type(comm, MPI_COMM_TYPE_SHARED, 0, MPI_INFO_NULL, &node),
+                           "MPI_Comm_split_type"));
   const int local = partition::CommSize(node);
   MPI_Comm_free(&node);
   return std::max(1, cores / std::max(1, local));
@@ -102,8 +102,8 @@ absl::Status Serve(MPI_Comm comm, const ServerOptions& options) {
   }
   MORTAR_RETURN_IF_ERROR(partition::AgreeOnStatus(comm, server.status()));
 
-  MORTAR_ASSIGN_OR_RETURN(int threads, options.threads > 0 ? options.threads
-                                                           : DefaultThreads(comm));
+  MORTAR_ASSIGN_OR_RETURN(int threads,
+                          options.threads > 0 ? options.threads : DefaultThreads(comm));
   // The arena's threads trace; the engine thread only moves messages, so it is not counted.
   tbb::global_control parallelism(tbb::global_control::max_allowed_parallelism, threads + 1);
   tbb::task_arena arena(threads, /*reserved_for_masters=*/0);

@@ -36,8 +36,7 @@ double BestT(const raycast::Hit& hit, const raycast::Ray& ray) {
 }  // namespace
 
 Engine::Engine(MPI_Comm comm, const raycast::ChunkRouter& router,
-               const raycast::LocalTracer& tracer, std::vector<int> owners,
-               tbb::task_arena& arena)
+               const raycast::LocalTracer& tracer, std::vector<int> owners, tbb::task_arena& arena)
     : comm_(comm),
       rank_(partition::CommRank(comm)),
       ranks_(partition::CommSize(comm)),
@@ -64,8 +63,26 @@ void Engine::Submit(std::shared_ptr<Job> job) {
 void Engine::Prepare(const std::shared_ptr<Job>& job) {
   const std::vector<raycast::Ray>& rays = job->rays();
   const size_t n = rays.size(), blocks = (n + kRouteBlock - 1) / kRouteBlock;
-  std::vector<std::vector<RouteEntry>> block_routes(blocks);
+  if (job->kind() == TraceKind::kIntersect) {
+    job->hits.assign(n, raycast::Hit{});
+  } else {
+    job->occluded.assign(n, 0);
+  }
+  job->rank_used.assign(ranks_, 0);
+  job->next_round.assign(ranks_, {});
   job->route_begin.assign(n + 1, 0);
+  if (ranks_ == 1) {
+    // Every chunk is here, so the tracer follows each route to its end: routing here as well
+    // would only repeat its work (chunk_candidates stays 0).
+    std::vector<TraceItem>& all = job->next_round[0];
+    all.reserve(n);
+    for (size_t i = 0; i < n; ++i) {
+      all.push_back(
+          TraceItem{rays[i], static_cast<uint32_t>(i), 0, double(rays[i].tfar), raycast::kNoFacet});
+    }
+    return;
+  }
+  std::vector<std::vector<RouteEntry>> block_routes(blocks);
   tbb::parallel_for(size_t{0}, blocks, [&](size_t b) {
     std::vector<RouteEntry> route;
     for (size_t i = b * kRouteBlock; i < std::min(n, (b + 1) * kRouteBlock); ++i) {
@@ -78,13 +95,6 @@ void Engine::Prepare(const std::shared_ptr<Job>& job) {
   job->routes.reserve(job->route_begin[n]);
   for (auto& r : block_routes) job->routes.insert(job->routes.end(), r.begin(), r.end());
   job->stats.chunk_candidates = job->routes.size();
-  if (job->kind() == TraceKind::kIntersect) {
-    job->hits.assign(n, raycast::Hit{});
-  } else {
-    job->occluded.assign(n, 0);
-  }
-  job->rank_used.assign(ranks_, 0);
-  job->next_round.assign(ranks_, {});
   for (size_t i = 0; i < n; ++i) {
     if (job->route_begin[i] == job->route_begin[i + 1]) continue;
     const RouteEntry& first = job->routes[job->route_begin[i]];
@@ -157,7 +167,8 @@ void Engine::Merge(Job& job, const std::vector<TraceResult>& results) {
     if (r.cursor == raycast::kRouteDone) continue;
     const RouteEntry& next = job.routes[job.route_begin[i] + r.cursor];
     if (!raycast::MayHoldNearer(next, best)) continue;
-    job.next_round[owners_[next.chunk]].push_back(TraceItem{rays[i], i, r.cursor, best, best_facet});
+    job.next_round[owners_[next.chunk]].push_back(
+        TraceItem{rays[i], i, r.cursor, best, best_facet});
   }
 }
 
@@ -166,7 +177,8 @@ absl::Status Engine::OnResults(uint64_t job_id, uint32_t round, const absl::Stat
   auto it = jobs_.find(job_id);
   if (it == jobs_.end()) return Invariant(absl::StrCat("an answer for unknown job ", job_id));
   Job& job = *it->second;
-  if (round != job.round) return Invariant(absl::StrCat("an answer for an old round of job ", job_id));
+  if (round != job.round)
+    return Invariant(absl::StrCat("an answer for an old round of job ", job_id));
   --job.outstanding;
   if (!status.ok() && job.failure.ok()) job.failure = status;
   if (job.failure.ok() && !job.abandoned()) Merge(job, results);
@@ -220,7 +232,8 @@ absl::Status Engine::HandleWork(int source, const std::vector<char>& buffer) {
   WorkHeader header;
   std::vector<TraceItem> items;
   if (!UnpackHeader(buffer, header) || !UnpackBody<WorkHeader>(buffer, header.count, items)) {
-    return Invariant(absl::StrCat("a work message of ", buffer.size(), " bytes from rank ", source));
+    return Invariant(
+        absl::StrCat("a work message of ", buffer.size(), " bytes from rank ", source));
   }
   ScheduleTrace(source, header.job, header.round, header.kind, std::move(items));
   return absl::OkStatus();
@@ -327,8 +340,7 @@ absl::Status Engine::StopAll() {
 }
 
 bool Engine::Idle() const {
-  return jobs_.empty() && preparing_.load() == 0 && tasks_in_flight_.load() == 0 &&
-         sends_.empty();
+  return jobs_.empty() && preparing_.load() == 0 && tasks_in_flight_.load() == 0 && sends_.empty();
 }
 
 absl::Status Engine::Run() {
@@ -362,7 +374,8 @@ absl::Status Engine::Run() {
       return !prepared_.empty() || !completions_.empty() ||
              (stop_requested_.load() && !stop_handled_);
     });
-    sleep = std::min(sleep * 2, std::chrono::duration_cast<std::chrono::microseconds>(kMaxIdleSleep));
+    sleep =
+        std::min(sleep * 2, std::chrono::duration_cast<std::chrono::microseconds>(kMaxIdleSleep));
   }
   return StopAll();
 }

@@ -46,16 +46,16 @@ class Job {
   const absl::Status& status() const { return status_; }
 
   // Owned by the engine thread until Finish(); read by the waiting side after it.
-  std::vector<uint32_t> route_begin;         // rays + 1 offsets into routes
-  std::vector<raycast::RouteEntry> routes;   // every ray's chunks in entry order
-  std::vector<raycast::Hit> hits;            // Intersect: best hit so far
-  std::vector<uint8_t> occluded;             // Occluded: 1 once any chunk occludes
+  std::vector<uint32_t> route_begin;                        // rays + 1 offsets into routes
+  std::vector<raycast::RouteEntry> routes;                  // every ray's chunks in entry order
+  std::vector<raycast::Hit> hits;                           // Intersect: best hit so far
+  std::vector<uint8_t> occluded;                            // Occluded: 1 once any chunk occludes
   std::vector<std::vector<raycast::TraceItem>> next_round;  // per rank: the coming round's work
-  std::vector<uint8_t> rank_used;            // per rank
+  std::vector<uint8_t> rank_used;                           // per rank
   JobStats stats;
   uint32_t round = 0;
-  int outstanding = 0;    // work messages of the current round not yet answered
-  absl::Status failure;   // the first rank error seen; the job finishes with it
+  int outstanding = 0;   // work messages of the current round not yet answered
+  absl::Status failure;  // the first rank error seen; the job finishes with it
 
  private:
   const uint64_t id_;

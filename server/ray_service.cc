@@ -51,7 +51,7 @@ absl::Status RayServiceImpl::Admit() const {
 }
 
 absl::StatusOr<std::shared_ptr<Job>> RayServiceImpl::Start(TraceKind kind,
-                                                          const v1::RayBatch& batch) {
+                                                           const v1::RayBatch& batch) {
   absl::StatusOr<std::vector<raycast::Ray>> rays = DecodeRays(batch, options_.max_batch_rays);
   if (!rays.ok()) return rays.status();
   if (rays->empty()) return std::shared_ptr<Job>();
@@ -67,8 +67,8 @@ absl::Status RayServiceImpl::Await(grpc::ServerContext* context, Job& job) const
       std::chrono::duration<double>(options_.request_timeout_seconds));
   const bool client_sooner = client_left < server_limit;
   const Clock::time_point deadline =
-      Clock::now() + (client_sooner ? std::chrono::duration_cast<Clock::duration>(client_left)
-                                    : server_limit);
+      Clock::now() +
+      (client_sooner ? std::chrono::duration_cast<Clock::duration>(client_left) : server_limit);
   for (;;) {
     if (job.WaitUntil(std::min(Clock::now() + kPollCancel, deadline))) return job.status();
     if (Clock::now() >= deadline) {
@@ -76,7 +76,8 @@ absl::Status RayServiceImpl::Await(grpc::ServerContext* context, Job& job) const
       return absl::DeadlineExceededError(
           client_sooner ? std::string("the call's deadline passed before the batch was traced")
                         : absl::StrCat("the batch took longer than the server's --request-timeout"
-                                       " of ", options_.request_timeout_seconds, " s"));
+                                       " of ",
+                                       options_.request_timeout_seconds, " s"));
     }
     if (context->IsCancelled()) {
       job.Abandon();

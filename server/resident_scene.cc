@@ -9,15 +9,15 @@
 namespace mortar::server {
 
 absl::StatusOr<std::unique_ptr<ResidentScene>> ResidentScene::Build(LoadedScene scene,
-                                                                     const ServerOptions& options,
-                                                                     tbb::task_arena& arena,
-                                                                     int threads) {
+                                                                    const ServerOptions& options,
+                                                                    tbb::task_arena& arena,
+                                                                    int threads) {
   const auto t0 = std::chrono::steady_clock::now();
   std::unique_ptr<ResidentScene> rs(new ResidentScene());
   rs->scene_ = std::move(scene);
-  raycast::DeviceOptions device_options;
-  device_options.config = absl::StrCat("threads=", threads);
-  MORTAR_ASSIGN_OR_RETURN(rs->device_, raycast::EmbreeDevice::Create(device_options));
+  // No "threads=" for Embree: with TBB it becomes one more global_control, and TBB obeys the
+  // smallest, which left the arena one worker short. The daemon's own limit covers Embree too.
+  MORTAR_ASSIGN_OR_RETURN(rs->device_, raycast::EmbreeDevice::Create());
 
   const std::vector<partition::ChunkInfo>& all = rs->scene_.all_chunks;
   std::vector<raycast::Box> boxes;
@@ -56,8 +56,17 @@ absl::StatusOr<std::unique_ptr<ResidentScene>> ResidentScene::Build(LoadedScene 
   MORTAR_RETURN_IF_ERROR(status);
   raycast::LocalTracerOptions tracer_options;
   tracer_options.block_rays = options.block_rays;
-  rs->tracer_ =
-      std::make_unique<raycast::LocalTracer>(*rs->router_, std::move(by_chunk), tracer_options);
+  tracer_options.rank_scene = options.rank_scene;
+  tracer_options.rank_scene_options.quality = scene_options.quality;
+  tracer_options.rank_scene_options.robust = scene_options.robust;
+  tracer_options.rank_scene_options.compact = scene_options.compact;
+  absl::StatusOr<std::unique_ptr<raycast::LocalTracer>> tracer;
+  arena.execute([&] {
+    tracer = raycast::LocalTracer::Create(*rs->router_, std::move(by_chunk), tracer_options,
+                                          rs->device_);
+  });
+  MORTAR_RETURN_IF_ERROR(tracer.status());
+  rs->tracer_ = std::move(*tracer);
   rs->figures_.chunks = static_cast<uint32_t>(rs->scenes_.size());
   rs->figures_.threads = static_cast<uint32_t>(threads);
   rs->figures_.build_seconds =
@@ -68,10 +77,10 @@ absl::StatusOr<std::unique_ptr<ResidentScene>> ResidentScene::Build(LoadedScene 
 absl::StatusOr<std::vector<RankFigures>> GatherFigures(MPI_Comm comm, const RankFigures& mine) {
   const int rank = partition::CommRank(comm), ranks = partition::CommSize(comm);
   std::vector<RankFigures> all(rank == 0 ? ranks : 0);
-  MORTAR_RETURN_IF_ERROR(partition::MpiStatus(
-      MPI_Gather(&mine, sizeof(RankFigures), MPI_BYTE, all.data(), sizeof(RankFigures), MPI_BYTE,
-                 0, comm),
-      "MPI_Gather (rank figures)"));
+  MORTAR_RETURN_IF_ERROR(
+      partition::MpiStatus(MPI_Gather(&mine, sizeof(RankFigures), MPI_BYTE, all.data(),
+                                      sizeof(RankFigures), MPI_BYTE, 0, comm),
+                           "MPI_Gather (rank figures)"));
   return all;
 }
 

@@ -43,6 +43,7 @@ v1::SceneInfo MakeSceneInfo(const LoadedScene& scene, const std::vector<RankFigu
   mode->set_compact(options.compact);
   mode->set_build_quality(options.build_quality);
   mode->set_refine_hits(options.refine_hits);
+  mode->set_rank_scene(options.rank_scene);
   info.set_max_batch_rays(options.max_batch_rays);
   info.set_max_message_bytes(options.max_message_bytes);
   uint64_t resident = 0, degenerate = 0;
@@ -66,16 +67,18 @@ v1::SceneInfo MakeSceneInfo(const LoadedScene& scene, const std::vector<RankFigu
 
 void LogSceneInfo(const v1::SceneInfo& info) {
   for (const v1::RankSummary& r : info.rank_summaries()) {
-    spdlog::info("rank {:>3}  {:>6} chunks {:>12} facets  BVH build {:>7.3f} s  {:>6.1f} B/facet "
-                 "resident  {} threads",
-                 r.rank(), r.chunks(), r.facets(), r.bvh_build_seconds(),
-                 r.facets() ? double(r.resident_bytes()) / r.facets() : 0.0, r.threads());
+    spdlog::info(
+        "rank {:>3}  {:>6} chunks {:>12} facets  BVH build {:>7.3f} s  {:>6.1f} B/facet "
+        "resident  {} threads",
+        r.rank(), r.chunks(), r.facets(), r.bvh_build_seconds(),
+        r.facets() ? double(r.resident_bytes()) / r.facets() : 0.0, r.threads());
   }
-  spdlog::info("scene    {} facets, {} vertices, {} chunks (header bits {}), {:.1f} MiB resident "
-               "({:.1f} B/facet), {} degenerate facets never hit",
-               info.facet_count(), info.vertex_count(), info.chunk_count(), info.header_bits(),
-               double(info.resident_bytes()) / (1 << 20), info.resident_bytes_per_facet(),
-               info.degenerate_facets());
+  spdlog::info(
+      "scene    {} facets, {} vertices, {} chunks (header bits {}), {:.1f} MiB resident "
+      "({:.1f} B/facet), {} degenerate facets never hit",
+      info.facet_count(), info.vertex_count(), info.chunk_count(), info.header_bits(),
+      double(info.resident_bytes()) / (1 << 20), info.resident_bytes_per_facet(),
+      info.degenerate_facets());
 }
 
 }  // namespace mortar::server

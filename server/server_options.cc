@@ -71,14 +71,14 @@ void AddServerOptions(CLI::App& app, ServerOptions& o) {
   app.add_flag("--refine-hits,!--no-refine-hits", o.refine_hits,
                "Recompute t, u, v of each hit in f64")
       ->capture_default_str();
+  app.add_flag("--rank-scene", o.rank_scene,
+               "Trace each rank's chunks as one two-level Embree scene (instances of the chunk "
+               "scenes) in one traversal per ray, instead of chunk by chunk; exact ties may then "
+               "depend on the rank count");
   app.add_flag("--quiet", o.quiet, "Only warnings and errors");
 }
 
 absl::Status Validate(const ServerOptions& o) {
-  // A batch's rays and hits both travel in one message each; 48 bytes a ray is a lower bound.
-  if (o.max_batch_rays * 40 > uint64_t{1} << 40) {
-    return absl::InvalidArgumentError("--max-batch-rays is too large");
-  }
   if (o.listen.empty()) return absl::InvalidArgumentError("--listen is empty");
   if (o.listen.find(':') == std::string::npos) {
     return absl::InvalidArgumentError(

@@ -28,6 +28,7 @@ struct ServerOptions {
   bool robust = false;
   bool compact = false;
   bool refine_hits = true;
+  bool rank_scene = false;  // one two-level Embree scene per rank instead of chunk by chunk
   bool quiet = false;
 
   // The Embree scene options these settings ask for (Validate() first).

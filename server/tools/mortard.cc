@@ -4,6 +4,7 @@
 //   mpirun -np P mortard --mesh F.mesh [--min-facets-per-chunk M] [--cache DIR]
 //          --listen 127.0.0.1:50051 [--pid-file F] [--config mortar.toml]
 
+#include <malloc.h>
 #include <unistd.h>
 
 #include <cstdio>
@@ -18,6 +19,11 @@
 
 int main(int argc, char** argv) {
   using namespace mortar;
+  // Every batch allocates tens of MiB of rays, items and hits and frees them when answered. By
+  // default glibc gives such blocks back to the kernel (mmap/trim), and on these VMs touching
+  // fresh pages costs seconds a GiB (a fifth of serving time, measured with perf). Keep them.
+  mallopt(M_MMAP_THRESHOLD, 1 << 30);
+  mallopt(M_TRIM_THRESHOLD, 1 << 30);
   // Before any thread exists (MPI's and gRPC's included), so that only the watcher takes them.
   server::BlockStopSignals();
   // Only the engine thread calls MPI; gRPC and tracing threads never do.
@@ -38,13 +44,15 @@ int main(int argc, char** argv) {
     }
   } catch (const CLI::ParseError& e) {
     int code = 0;
-    if (rank == 0) code = app.exit(e);
-    else code = e.get_exit_code();
+    if (rank == 0)
+      code = app.exit(e);
+    else
+      code = e.get_exit_code();
     MPI_Finalize();
     return code == 0 ? 0 : 2;
   }
-  spdlog::set_pattern(std::string("%H:%M:%S.%e %^%l%$ ") + (rank == 0 ? "" : "[rank " +
-                      std::to_string(rank) + "] ") + "%v");
+  spdlog::set_pattern(std::string("%H:%M:%S.%e %^%l%$ ") +
+                      (rank == 0 ? "" : "[rank " + std::to_string(rank) + "] ") + "%v");
   spdlog::set_level(options.quiet ? spdlog::level::warn : spdlog::level::info);
   if (rank != 0) spdlog::set_level(spdlog::level::warn);
 

@@ -10,3 +10,9 @@ target_link_libraries(raycast_bench PRIVATE mortar_raycast_test_util GTest::gtes
 # build/bin/local_tracer_bench [grid] [vegetation] [rays] [threads]
 add_executable(local_tracer_bench local_tracer_bench.cc)
 target_link_libraries(local_tracer_bench PRIVATE mortar_raycast_chunked_util TBB::tbb)
+
+# mortard under mpiexec against one whole-mesh ChunkScene in this process:
+# tests/bench/ray_service_bench.sh [--facets 2.5] [--ranks "1 2"] [--repeat 3] [--rays 1000000]
+add_executable(ray_service_bench ray_service_bench.cc)
+target_link_libraries(ray_service_bench PRIVATE mortar_server_test_support CLI11::CLI11 TBB::tbb)
+add_dependencies(ray_service_bench mortard mortar-mesh)

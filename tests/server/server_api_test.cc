@@ -2,13 +2,14 @@
 // --max-message-bytes 1 MiB): bad rays and batches, limits, empty batches, deadlines,
 // cancellation, concurrent clients, and mortar-query end to end. Every error case is followed by
 // a good request on the same server. A DRIVER test run at MORTAR_TEST_NP = 1, 2, 3.
+#include <grpcpp/generic/generic_stub.h>
 #include <grpcpp/grpcpp.h>
 #include <gtest/gtest.h>
 
 #include <array>
 #include <atomic>
-#include <filesystem>
 #include <cmath>
+#include <filesystem>
 #include <limits>
 #include <nlohmann/json.hpp>
 #include <sstream>
@@ -49,8 +50,8 @@ class ServerEnvironment : public ::testing::Environment {
     config.np = TestNp();
     config.mesh = s->mesh;
     config.min_facets_per_chunk = 800;
-    config.extra_args = {"--max-batch-rays", std::to_string(kMaxBatchRays),
-                         "--max-message-bytes", std::to_string(kMaxMessageBytes)};
+    config.extra_args = {"--max-batch-rays", std::to_string(kMaxBatchRays), "--max-message-bytes",
+                         std::to_string(kMaxMessageBytes)};
     s->server = std::make_unique<ServerProcess>(config, s->dir.path());
     ASSERT_TRUE(s->server->StartServing(error)) << error;
     absl::StatusOr<MeshReference> ref = LoadReference(s->mesh);
@@ -171,10 +172,10 @@ INSTANTIATE_TEST_SUITE_P(
 TEST_F(ServerApi, MismatchedArrayLengthsAreInvalidArgument) {
   const v1::RayBatch good = Batch(DownRays(reference().bounds, 10, 6));
   std::vector<v1::RayBatch> bad(5, good);
-  bad[0].mutable_directions()->RemoveLast();      // 29 direction values for 10 rays
-  bad[1].mutable_origins()->RemoveLast();          // origins not a multiple of 3
-  bad[2].mutable_tnear()->RemoveLast();            // 9 tnear for 10 rays
-  bad[3].add_tfar(1.0f);                           // 11 tfar for 10 rays
+  bad[0].mutable_directions()->RemoveLast();             // 29 direction values for 10 rays
+  bad[1].mutable_origins()->RemoveLast();                // origins not a multiple of 3
+  bad[2].mutable_tnear()->RemoveLast();                  // 9 tnear for 10 rays
+  bad[3].add_tfar(1.0f);                                 // 11 tfar for 10 rays
   for (int k = 0; k < 3; ++k) bad[4].add_directions(0);  // 11 directions, 10 origins
   for (size_t i = 0; i < bad.size(); ++i) {
     v1::HitBatch hits;
@@ -224,6 +225,52 @@ TEST_F(ServerApi, MessageOverMaxMessageBytesIsResourceExhausted) {
   const grpc::Status st = RawIntersect(batch, hits);
   EXPECT_EQ(st.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED) << st.error_message();
   ExpectServerStillAnswers();
+}
+
+// Server reflection, through a generic call with a hand-encoded ServerReflectionRequest
+// {list_services: ""} (field 7, length 0): libgrpc++_reflection ships no client headers.
+TEST_F(ServerApi, ReflectionListsTheRayServiceAndHealth) {
+  grpc::GenericStub generic(channel_);
+  grpc::CompletionQueue cq;
+  grpc::ClientContext context;
+  context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(30));
+  auto call = generic.PrepareCall(
+      &context, "/grpc.reflection.v1alpha.ServerReflection/ServerReflectionInfo", &cq);
+  void* tag = nullptr;
+  bool ok = false;
+  auto step = [&](intptr_t want) {
+    ASSERT_TRUE(cq.Next(&tag, &ok));
+    EXPECT_EQ(reinterpret_cast<intptr_t>(tag), want);
+  };
+  call->StartCall(reinterpret_cast<void*>(1));
+  step(1);
+  ASSERT_TRUE(ok);
+  const char request[] = {0x3a, 0x00};
+  grpc::Slice slice(request, sizeof(request));
+  grpc::ByteBuffer out(&slice, 1);
+  call->Write(out, reinterpret_cast<void*>(2));
+  step(2);
+  ASSERT_TRUE(ok);
+  grpc::ByteBuffer in;
+  call->Read(&in, reinterpret_cast<void*>(3));
+  step(3);
+  ASSERT_TRUE(ok) << "no reflection answer";
+  std::vector<grpc::Slice> slices;
+  ASSERT_TRUE(in.Dump(&slices).ok());
+  std::string answer;
+  for (const grpc::Slice& s : slices)
+    answer.append(reinterpret_cast<const char*>(s.begin()), s.size());
+  EXPECT_NE(answer.find("mortar.v1.RayService"), std::string::npos);
+  EXPECT_NE(answer.find("grpc.health.v1.Health"), std::string::npos);
+  call->WritesDone(reinterpret_cast<void*>(4));
+  step(4);
+  grpc::Status status;
+  call->Finish(&status, reinterpret_cast<void*>(5));
+  step(5);
+  EXPECT_TRUE(status.ok()) << status.error_message();
+  cq.Shutdown();
+  while (cq.Next(&tag, &ok)) {
+  }
 }
 
 TEST_F(ServerApi, EmptyBatchGetsAnEmptyAnswer) {
@@ -293,9 +340,8 @@ TEST_F(ServerApi, ConcurrentClientsGetTheSameAnswersAsOneAtATime) {
     ASSERT_TRUE(h.ok() && o.ok()) << h.status() << o.status();
     expected_hits[t] = std::move(*h);
     expected_occluded[t] = std::move(*o);
-    const std::vector<raycast::Hit> ref =
-        raycast::testing::ReferenceHits(*reference().tracer, raycast::testing::LandscapeRays(
-                                                                 reference().bounds, 2500, 100 + t));
+    const std::vector<raycast::Hit> ref = raycast::testing::ReferenceHits(
+        *reference().tracer, raycast::testing::LandscapeRays(reference().bounds, 2500, 100 + t));
     size_t mismatch = 0;
     for (size_t i = 0; i < ref.size(); ++i) mismatch += ref[i].hit != expected_hits[t][i].hit;
     EXPECT_LE(mismatch, ref.size() / 1000);
@@ -345,7 +391,8 @@ TEST_F(ServerApi, MortarQueryIntersectCsvAndBinaryMatchTheClientLibrary) {
   TempDir dir;
   for (const char* ext : {"csv", "rays"}) {
     const std::string in = dir.File(std::string("in.") + ext);
-    const std::string out = dir.File(std::string("out.") + (ext == std::string("csv") ? "csv" : "hits"));
+    const std::string out =
+        dir.File(std::string("out.") + (ext == std::string("csv") ? "csv" : "hits"));
     ASSERT_TRUE(client::WriteAllRays(in, rays).ok());
     const CommandResult r =
         Query({"--server", server().address(), "intersect", "--rays", in, "--out", out});
@@ -384,8 +431,8 @@ TEST_F(ServerApi, MortarQueryOneRayPrintsTheHit) {
   const double x = 0.5 * (b[0] + b[3]) + 0.37, y = 0.5 * (b[1] + b[4]) + 0.21, z = b[5] + 10;
   raycast::Ray ray;
   ray.origin[0] = x, ray.origin[1] = y, ray.origin[2] = z, ray.dir[2] = -1;
-  absl::StatusOr<std::vector<client::Hit>> expected = server().client().Intersect(
-      std::vector<client::Ray>{ToClient(ray)});
+  absl::StatusOr<std::vector<client::Hit>> expected =
+      server().client().Intersect(std::vector<client::Ray>{ToClient(ray)});
   ASSERT_TRUE(expected.ok()) << expected.status();
   ASSERT_TRUE((*expected)[0].hit);
   char text[256];
@@ -439,14 +486,14 @@ TEST_F(ServerApi, MortarQueryExitsTwoOnUsageErrors) {
   TempDir dir;
   WriteFileBytes(dir.File("in.csv"), "0,0,50,0,0,-1\n");
   const std::vector<std::vector<std::string>> cases = {
-      {},                                                        // no subcommand
-      {"--server", addr, "frobnicate"},                          // unknown subcommand
-      {"--server", addr, "intersect"},                           // neither --rays nor --ray
-      {"--server", addr, "intersect", "--ray", "1,2,3"},         // too few fields
+      {},                                                 // no subcommand
+      {"--server", addr, "frobnicate"},                   // unknown subcommand
+      {"--server", addr, "intersect"},                    // neither --rays nor --ray
+      {"--server", addr, "intersect", "--ray", "1,2,3"},  // too few fields
       {"--server", addr, "intersect", "--rays", dir.File("missing.csv"), "--out",
-       dir.File("o.csv")},                                       // no such file
+       dir.File("o.csv")},  // no such file
       {"--server", addr, "intersect", "--rays", dir.File("in.csv"), "--out",
-       dir.File("o.txt")},                                       // unknown extension
+       dir.File("o.txt")},  // unknown extension
       {"--server", addr, "intersect", "--ray", "0,0,1,0,0,-1", "--rays", dir.File("in.csv")},
   };
   for (const auto& args : cases) {

@@ -59,7 +59,9 @@ bool WriteLandscape(const LandscapeSpec& spec, const std::string& path, std::str
 ServerProcess::ServerProcess(ServerConfig config, std::string work_dir)
     : config_(std::move(config)), work_dir_(std::move(work_dir)) {
   static int serial = 0;
-  const std::string stem = work_dir_ + "/mortard-" + std::to_string(++serial);
+  // The pid too: forked processes (the benchmark's) would otherwise reuse one another's logs.
+  const std::string stem =
+      work_dir_ + "/mortard-" + std::to_string(::getpid()) + "-" + std::to_string(++serial);
   stdout_path_ = stem + ".out";
   stderr_path_ = stem + ".err";
   pid_file_ = stem + ".pid";

@@ -1,0 +1,657 @@
+// Benchmark, not a test: ray throughput of mortard (under mpiexec, driven through
+// mortar::client::Client) against the same rays traced in this process on one whole-mesh
+// ChunkScene in a TBB arena of the same total thread count. Two ray sets: coherent pinhole-camera
+// rays in scanline order, and incoherent cosine-weighted hemisphere rays from facet centroids.
+// Prints Mrays/s (median of --repeat), the server's statistics, server-side against client wall
+// seconds, and the agreement of the service's hits with the baseline's. Run it through
+// tests/bench/ray_service_bench.sh, which generates and caches the mesh.
+#include <signal.h>
+#include <sys/wait.h>
+#include <tbb/parallel_for.h>
+#include <tbb/task_arena.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <functional>
+#include <memory>
+#include <random>
+#include <sstream>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "CLI/CLI.hpp"
+#include "client/client.h"
+#include "client/rpc_messages.h"
+#include "partition/mesh_reader.h"
+#include "raycast/chunk_scene.h"
+#include "tests/raycast/raycast_test_util.h"
+#include "tests/server/server_process.h"
+
+namespace mortar::bench {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+using raycast::Hit;
+using raycast::Ray;
+
+struct Options {
+  std::string mesh;
+  std::string work_dir = "/tmp/mortar-ray-service-bench";
+  std::string cache_dir;  // empty: mortard partitions in memory at every start
+  size_t rays = 1000000;
+  std::vector<int> ranks = {1, 2};
+  int repeat = 3;
+  int threads = 0;  // total over all ranks; 0: this machine's cores
+  uint64_t seed = 17;
+  uint64_t rays_per_message = 0;  // 0: the client's own choice (from SceneInfo)
+  int max_in_flight = 4;
+  uint64_t min_facets_per_chunk = 0;  // 0: mortard's default
+  double camera_distance = 2000;      // metres from the landscape centre
+  bool profile = false;
+  std::vector<std::string> server_args;  // passed on to mortard, e.g. --rank-scene
+};
+
+double Seconds(Clock::time_point t0) {
+  return std::chrono::duration<double>(Clock::now() - t0).count();
+}
+
+double Median(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  const size_t n = v.size();
+  return n == 0 ? 0 : n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
+}
+
+std::string Uptime() {
+  std::FILE* f = std::fopen("/proc/loadavg", "r");
+  char buf[128] = {0};
+  if (f != nullptr) {
+    if (std::fgets(buf, sizeof(buf), f) == nullptr) buf[0] = 0;
+    std::fclose(f);
+  }
+  std::string s(buf);
+  while (!s.empty() && s.back() == '\n') s.pop_back();
+  return s;
+}
+
+absl::StatusOr<partition::MeshData> ReadMesh(const std::string& path) {
+  absl::StatusOr<partition::MeshFile> file = partition::MeshFile::Open(path);
+  if (!file.ok()) return file.status();
+  partition::MeshData mesh;
+  mesh.xyz.resize(3 * file->header().vertex_count);
+  mesh.facets.resize(3 * file->header().facet_count);
+  if (absl::Status st = file->ReadVertices(0, file->header().vertex_count, mesh.xyz.data());
+      !st.ok()) {
+    return st;
+  }
+  if (absl::Status st = file->ReadFacets(0, file->header().facet_count, mesh.facets.data());
+      !st.ok()) {
+    return st;
+  }
+  return mesh;
+}
+
+// A pinhole camera `distance` metres from the bounds' centre, 40 degrees above the horizon at
+// azimuth 30 degrees, looking at the centre; side x side pixels in scanline order, unit directions.
+std::vector<Ray> CameraRays(const std::array<double, 6>& b, size_t count, double distance) {
+  const size_t side = std::max<size_t>(1, static_cast<size_t>(std::sqrt(double(count))));
+  const double c[3] = {0.5 * (b[0] + b[3]), 0.5 * (b[1] + b[4]), 0.5 * (b[2] + b[5])};
+  const double el = 40 * M_PI / 180, az = 30 * M_PI / 180;
+  const double back[3] = {std::cos(el) * std::cos(az), std::cos(el) * std::sin(az), std::sin(el)};
+  const double eye[3] = {c[0] + distance * back[0], c[1] + distance * back[1],
+                         c[2] + distance * back[2]};
+  const double fwd[3] = {-back[0], -back[1], -back[2]};
+  const double right[3] = {-std::sin(az), std::cos(az), 0};  // fwd x up, normalised
+  const double up[3] = {right[1] * fwd[2] - right[2] * fwd[1],
+                        right[2] * fwd[0] - right[0] * fwd[2],
+                        right[0] * fwd[1] - right[1] * fwd[0]};
+  // A field of view about as wide as the landscape (the corners are cut off), so that most
+  // pixels see terrain or vegetation rather than sky.
+  const double half = 0.5 * std::max(b[3] - b[0], b[4] - b[1]);
+  const double tan_half = 0.9 * half / distance;
+  std::vector<Ray> rays;
+  rays.reserve(count);
+  for (size_t j = 0; rays.size() < count; ++j) {
+    for (size_t i = 0; i < side && rays.size() < count; ++i) {
+      const double sx = (2 * (i + 0.5) / side - 1) * tan_half;
+      const double sy = (1 - 2 * ((j % side) + 0.5) / side) * tan_half;
+      double d[3], len = 0;
+      for (int k = 0; k < 3; ++k) {
+        d[k] = fwd[k] + sx * right[k] + sy * up[k];
+        len += d[k] * d[k];
+      }
+      len = std::sqrt(len);
+      Ray r;
+      for (int k = 0; k < 3; ++k) {
+        r.origin[k] = eye[k];
+        r.dir[k] = static_cast<float>(d[k] / len);
+      }
+      rays.push_back(r);
+    }
+  }
+  return rays;
+}
+
+// From the centroids of random facets, lifted 1 mm along the facet's normal (turned to face up),
+// in cosine-weighted directions about that normal: the rays a radiative-transfer solver sends.
+std::vector<Ray> HemisphereRays(const partition::MeshData& mesh, size_t count, uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> unit(0, 1);
+  std::vector<Ray> rays;
+  rays.reserve(count);
+  while (rays.size() < count) {
+    const uint64_t f = rng() % mesh.facet_count();
+    const double* p[3];
+    for (int k = 0; k < 3; ++k) p[k] = &mesh.xyz[3 * mesh.facets[3 * f + k]];
+    const double e1[3] = {p[1][0] - p[0][0], p[1][1] - p[0][1], p[1][2] - p[0][2]};
+    const double e2[3] = {p[2][0] - p[0][0], p[2][1] - p[0][1], p[2][2] - p[0][2]};
+    double n[3] = {e1[1] * e2[2] - e1[2] * e2[1], e1[2] * e2[0] - e1[0] * e2[2],
+                   e1[0] * e2[1] - e1[1] * e2[0]};
+    const double len = std::sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]);
+    if (!(len > 0)) continue;  // degenerate facet: no normal
+    const double s = n[2] < 0 ? -1 / len : 1 / len;
+    for (double& x : n) x *= s;
+    // An orthonormal frame (t, b, n) about the normal.
+    const double a[3] = {std::abs(n[0]) < 0.9 ? 1.0 : 0.0, std::abs(n[0]) < 0.9 ? 0.0 : 1.0, 0};
+    double t[3] = {a[1] * n[2] - a[2] * n[1], a[2] * n[0] - a[0] * n[2], a[0] * n[1] - a[1] * n[0]};
+    const double tl = std::sqrt(t[0] * t[0] + t[1] * t[1] + t[2] * t[2]);
+    for (double& x : t) x /= tl;
+    const double bt[3] = {n[1] * t[2] - n[2] * t[1], n[2] * t[0] - n[0] * t[2],
+                          n[0] * t[1] - n[1] * t[0]};
+    const double u1 = unit(rng), phi = 2 * M_PI * unit(rng), sr = std::sqrt(u1);
+    const double lx = sr * std::cos(phi), ly = sr * std::sin(phi), lz = std::sqrt(1 - u1);
+    Ray r;
+    for (int k = 0; k < 3; ++k) {
+      r.origin[k] = (p[0][k] + p[1][k] + p[2][k]) / 3 + 1e-3 * n[k];
+      r.dir[k] = static_cast<float>(lx * t[k] + ly * bt[k] + lz * n[k]);
+    }
+    rays.push_back(r);
+  }
+  return rays;
+}
+
+struct RaySet {
+  const char* name;
+  std::vector<Ray> rays;
+  std::vector<client::Ray> client_rays;
+  std::vector<Hit> baseline;
+  std::vector<uint8_t> baseline_occluded;
+  double baseline_mrays = 0, baseline_occluded_mrays = 0;
+};
+
+std::vector<client::Ray> ToClient(const std::vector<Ray>& rays) {
+  std::vector<client::Ray> out(rays.size());
+  for (size_t i = 0; i < rays.size(); ++i) {
+    for (int k = 0; k < 3; ++k) {
+      out[i].origin[k] = rays[i].origin[k];
+      out[i].dir[k] = rays[i].dir[k];
+    }
+    out[i].tnear = rays[i].tnear;
+    out[i].tfar = rays[i].tfar;
+  }
+  return out;
+}
+
+std::vector<Hit> FromClient(const std::vector<client::Hit>& hits) {
+  std::vector<Hit> out(hits.size());
+  for (size_t i = 0; i < hits.size(); ++i) {
+    out[i].t = hits[i].t;
+    out[i].facet = hits[i].facet;
+    out[i].u = hits[i].u;
+    out[i].v = hits[i].v;
+    for (int k = 0; k < 3; ++k) out[i].normal[k] = hits[i].normal[k];
+    out[i].hit = hits[i].hit;
+  }
+  return out;
+}
+
+// Median Mrays/s of `repeat` timed runs after one untimed warm-up.
+double TimeMrays(size_t rays, int repeat, const std::function<bool()>& run) {
+  if (!run()) return 0;
+  std::vector<double> rates;
+  for (int i = 0; i < repeat; ++i) {
+    const auto t0 = Clock::now();
+    if (!run()) return 0;
+    rates.push_back(double(rays) / Seconds(t0) / 1e6);
+  }
+  return Median(rates);
+}
+
+bool Baseline(const raycast::ChunkScene& scene, tbb::task_arena& arena, int repeat, RaySet& set) {
+  constexpr size_t kBlock = 256;
+  const size_t n = set.rays.size(), blocks = (n + kBlock - 1) / kBlock;
+  set.baseline.assign(n, Hit{});
+  set.baseline_occluded.assign(n, 0);
+  auto each_block = [&](const std::function<absl::Status(size_t, size_t)>& trace) {
+    std::atomic<bool> ok{true};
+    arena.execute([&] {
+      tbb::parallel_for(size_t{0}, blocks, [&](size_t b) {
+        const size_t first = kBlock * b;
+        if (!trace(first, std::min(kBlock, n - first)).ok()) ok.store(false);
+      });
+    });
+    return ok.load();
+  };
+  set.baseline_mrays = TimeMrays(n, repeat, [&] {
+    return each_block([&](size_t first, size_t count) {
+      return scene.Intersect(&set.rays[first], count, &set.baseline[first]);
+    });
+  });
+  set.baseline_occluded_mrays = TimeMrays(n, repeat, [&] {
+    return each_block([&](size_t first, size_t count) {
+      return scene.Occluded(&set.rays[first], count, &set.baseline_occluded[first]);
+    });
+  });
+  return set.baseline_mrays > 0 && set.baseline_occluded_mrays > 0;
+}
+
+struct ServiceRow {
+  std::string set;
+  int np = 0, threads_per_rank = 0;
+  double mrays = 0, baseline_mrays = 0;
+  double visits = 0, candidates = 0;
+  uint64_t rounds = 0, messages = 0;
+  double server_s = 0, wall_s = 0;  // of the median run
+  std::string agreement;
+  std::string runs;  // every timed run's wall seconds, in order
+};
+
+std::string WallList(const std::vector<double>& walls) {
+  std::string s;
+  for (double w : walls) s += (s.empty() ? "" : " ") + std::to_string(w).substr(0, 5);
+  return s;
+}
+
+// Client-side cost of one set's messages without the network: RayBatch packing, its
+// serialisation (gRPC's send) and parsing (the server's receive), and the same for the answers
+// (HitBatch built from `hits` as the server encodes it) plus the client's DecodeHits.
+void Profile(const std::vector<client::Ray>& rays, const std::vector<client::Hit>& hits,
+             uint64_t per_message) {
+  double encode = 0, serialize = 0, parse = 0, answer_serialize = 0, answer_decode = 0;
+  uint64_t request_bytes = 0, answer_bytes = 0, messages = 0;
+  bool given = false;
+  const client::RaySource next = [&]() -> absl::StatusOr<std::span<const client::Ray>> {
+    if (given) return std::span<const client::Ray>();
+    given = true;
+    return std::span<const client::Ray>(rays);
+  };
+  client::MessageSource source(next, per_message);
+  uint64_t first = 0;
+  for (;;) {
+    v1::RayBatch batch;
+    auto t0 = Clock::now();
+    absl::StatusOr<uint64_t> n = source.Next(batch);
+    encode += Seconds(t0);
+    if (!n.ok() || *n == 0) break;
+    t0 = Clock::now();
+    std::string wire = batch.SerializeAsString();
+    serialize += Seconds(t0);
+    request_bytes += wire.size();
+    v1::RayBatch received;
+    t0 = Clock::now();
+    (void)received.ParseFromString(wire);
+    parse += Seconds(t0);
+
+    v1::HitBatch answer;
+    for (uint64_t i = first; i < first + *n; ++i) {
+      const client::Hit& h = hits[i];
+      answer.add_t(h.t);
+      answer.add_facet(h.facet);
+      answer.add_u(h.u);
+      answer.add_v(h.v);
+      for (int k = 0; k < 3; ++k) answer.add_normals(h.normal[k]);
+    }
+    t0 = Clock::now();
+    std::string answer_wire = answer.SerializeAsString();
+    answer_serialize += Seconds(t0);
+    answer_bytes += answer_wire.size();
+    t0 = Clock::now();
+    v1::HitBatch got;
+    (void)got.ParseFromString(answer_wire);
+    absl::StatusOr<std::vector<client::Hit>> decoded =
+        client::DecodeHits(got, client::MessageInfo{messages, first, *n});
+    answer_decode += Seconds(t0);
+    first += *n;
+    ++messages;
+  }
+  std::printf(
+      "    profile: %llu msgs, %.1f MiB rays + %.1f MiB hits; single-threaded s: pack %.3f, "
+      "serialise %.3f, parse %.3f | hits serialise %.3f, parse+DecodeHits %.3f\n",
+      static_cast<unsigned long long>(messages), request_bytes / 1048576.0,
+      answer_bytes / 1048576.0, encode, serialize, parse, answer_serialize, answer_decode);
+}
+
+std::string AgreementText(const std::vector<Ray>& rays, const std::vector<Hit>& hits,
+                          const std::vector<Hit>& reference) {
+  const raycast::testing::Agreement a = raycast::testing::Compare(rays, hits, reference, 1e-3);
+  char buf[160];
+  std::snprintf(
+      buf, sizeof(buf), "hit %.4f%% facet %.4f%% (far %zu)",
+      100.0 * double(a.rays - a.hit_mismatch) / double(std::max<size_t>(1, a.rays)),
+      100.0 * double(a.both_hit - a.facet_mismatch) / double(std::max<size_t>(1, a.both_hit)),
+      a.facet_mismatch_far);
+  return buf;
+}
+
+std::string OcclusionAgreement(const std::vector<uint8_t>& got, const std::vector<uint8_t>& want) {
+  size_t same = 0;
+  for (size_t i = 0; i < got.size() && i < want.size(); ++i) same += got[i] == want[i];
+  char buf[64];
+  std::snprintf(buf, sizeof(buf), "occluded %.4f%%",
+                100.0 * double(same) / double(std::max<size_t>(1, want.size())));
+  return got.size() == want.size() ? buf : "WRONG SIZE";
+}
+
+// Starts mortard at `np` ranks, times both sets and the occlusion query, stops it with SIGTERM.
+bool RunService(const Options& o, int np, int threads, std::vector<RaySet>& sets,
+                std::vector<ServiceRow>& rows) {
+  testing::ServerConfig config;
+  config.np = np;
+  config.mesh = o.mesh;
+  config.cache_dir = o.cache_dir;
+  config.start_timeout_s = 180;
+  if (o.min_facets_per_chunk > 0)
+    config.min_facets_per_chunk = o.min_facets_per_chunk;
+  else
+    config.min_facets_per_chunk = 100000;  // mortard's own default
+  const int per_rank = std::max(1, threads / np);
+  config.extra_args = {"--threads", std::to_string(per_rank), "--quiet"};
+  config.extra_args.insert(config.extra_args.end(), o.server_args.begin(), o.server_args.end());
+  testing::ServerProcess server(config, o.work_dir);
+  std::string error;
+  const auto t0 = Clock::now();
+  if (!server.StartServing(error)) {
+    std::fprintf(stderr, "np %d: %s\n", np, error.c_str());
+    return false;
+  }
+  std::printf("np %d: serving after %.1f s (%d threads/rank)\n", np, Seconds(t0), per_rank);
+  client::ClientOptions co;
+  co.target = server.address();
+  co.max_rays_per_message = o.rays_per_message;
+  co.max_in_flight = o.max_in_flight;
+  absl::StatusOr<std::unique_ptr<client::Client>> made = client::Client::Connect(co);
+  if (!made.ok()) {
+    std::fprintf(stderr, "connect: %s\n", made.status().ToString().c_str());
+    return false;
+  }
+  client::Client& c = **made;
+  absl::StatusOr<uint64_t> per_message = c.RaysPerMessage();
+  if (!per_message.ok()) return false;
+
+  bool ok = true;
+  for (RaySet& set : sets) {
+    const size_t n = set.client_rays.size();
+    const std::span<const client::Ray> all(set.client_rays);
+    if (!c.Intersect(all.first(std::min<size_t>(n, 20000))).ok()) return false;  // warm-up
+    struct Run {
+      double wall, server;
+      v1::TraceStats stats;
+    };
+    std::vector<Run> runs;
+    std::vector<double> walls;
+    std::vector<client::Hit> hits;
+    for (int i = 0; i < o.repeat; ++i) {
+      const auto s0 = Clock::now();
+      absl::StatusOr<std::vector<client::Hit>> got = c.Intersect(all);
+      const double wall = Seconds(s0);
+      if (!got.ok()) {
+        std::fprintf(stderr, "np %d %s: %s\n", np, set.name, got.status().ToString().c_str());
+        return false;
+      }
+      runs.push_back({wall, c.last_stats().server_seconds(), c.last_stats()});
+      walls.push_back(wall);
+      hits = std::move(*got);
+    }
+    std::sort(runs.begin(), runs.end(), [](const Run& a, const Run& b) { return a.wall < b.wall; });
+    const Run& med = runs[runs.size() / 2];
+    ServiceRow row;
+    row.set = set.name;
+    row.np = np;
+    row.threads_per_rank = per_rank;
+    row.mrays = double(n) / med.wall / 1e6;
+    row.baseline_mrays = set.baseline_mrays;
+    row.visits = double(med.stats.chunk_visits()) / double(n);
+    row.candidates = double(med.stats.chunk_candidates()) / double(n);
+    row.rounds = med.stats.rounds();
+    row.messages = (n + *per_message - 1) / *per_message;
+    row.server_s = med.server;
+    row.wall_s = med.wall;
+    row.agreement = AgreementText(set.rays, FromClient(hits), set.baseline);
+    row.runs = WallList(walls);
+    rows.push_back(row);
+    if (o.profile) Profile(set.client_rays, hits, *per_message);
+
+    if (std::string(set.name) == "hemisphere") {
+      std::vector<Run> occ;
+      std::vector<double> occ_walls;
+      std::vector<uint8_t> occluded;
+      for (int i = 0; i <= o.repeat; ++i) {  // the first is the warm-up
+        const auto s0 = Clock::now();
+        absl::StatusOr<std::vector<uint8_t>> got = c.Occluded(all);
+        const double wall = Seconds(s0);
+        if (!got.ok()) {
+          std::fprintf(stderr, "np %d occluded: %s\n", np, got.status().ToString().c_str());
+          return false;
+        }
+        if (i > 0) occ.push_back({wall, c.last_stats().server_seconds(), c.last_stats()});
+        if (i > 0) occ_walls.push_back(wall);
+        occluded = std::move(*got);
+      }
+      std::sort(occ.begin(), occ.end(), [](const Run& a, const Run& b) { return a.wall < b.wall; });
+      const Run& om = occ[occ.size() / 2];
+      ServiceRow orow = row;
+      orow.set = "hemi-occl";
+      orow.mrays = double(n) / om.wall / 1e6;
+      orow.baseline_mrays = set.baseline_occluded_mrays;
+      orow.visits = double(om.stats.chunk_visits()) / double(n);
+      orow.candidates = double(om.stats.chunk_candidates()) / double(n);
+      orow.rounds = om.stats.rounds();
+      orow.server_s = om.server;
+      orow.wall_s = om.wall;
+      orow.agreement = OcclusionAgreement(occluded, set.baseline_occluded);
+      orow.runs = WallList(occ_walls);
+      rows.push_back(orow);
+    }
+  }
+  made->reset();
+  if (!server.Stop(120, error)) {
+    std::fprintf(stderr, "np %d: stop failed: %s\n", np, error.c_str());
+    ok = false;
+  } else if (server.exit_code() != 0) {
+    std::fprintf(stderr, "np %d: mortard exited %d after SIGTERM\n%s\n", np, server.exit_code(),
+                 server.Logs().c_str());
+    ok = false;
+  } else {
+    std::printf("np %d: SIGTERM to rank 0 -> exit 0\n", np);
+  }
+  return ok;
+}
+
+// One row as a tab-separated line, and back: how a per-np child process reports to its parent.
+std::string RowLine(const ServiceRow& r) {
+  std::ostringstream o;
+  o.precision(17);
+  o << r.set << '\t' << r.np << '\t' << r.threads_per_rank << '\t' << r.mrays << '\t'
+    << r.baseline_mrays << '\t' << r.visits << '\t' << r.candidates << '\t' << r.rounds << '\t'
+    << r.messages << '\t' << r.server_s << '\t' << r.wall_s << '\t' << r.agreement << '\t' << r.runs
+    << '\n';
+  return o.str();
+}
+
+bool ParseRow(const std::string& line, ServiceRow& r) {
+  std::vector<std::string> f;
+  std::istringstream in(line);
+  for (std::string field; std::getline(in, field, '\t');) f.push_back(field);
+  if (f.size() != 13) return false;
+  r.set = f[0];
+  r.np = std::stoi(f[1]);
+  r.threads_per_rank = std::stoi(f[2]);
+  r.mrays = std::stod(f[3]);
+  r.baseline_mrays = std::stod(f[4]);
+  r.visits = std::stod(f[5]);
+  r.candidates = std::stod(f[6]);
+  r.rounds = std::stoull(f[7]);
+  r.messages = std::stoull(f[8]);
+  r.server_s = std::stod(f[9]);
+  r.wall_s = std::stod(f[10]);
+  r.agreement = f[11];
+  r.runs = f[12];
+  return true;
+}
+
+// Runs RunService in a child process that inherits the rays and baseline hits. This process
+// never uses gRPC: forking mpiexec from a process whose gRPC client has already run left the next
+// channel unable to connect (gRPC 1.51's fork handlers), so each rank count gets a fresh process.
+bool RunServiceInChild(const Options& o, int np, std::vector<RaySet>& sets,
+                       std::vector<ServiceRow>& rows) {
+  int fds[2];
+  if (::pipe(fds) != 0) return false;
+  std::fflush(stdout);
+  std::fflush(stderr);
+  const pid_t pid = ::fork();
+  if (pid < 0) return false;
+  if (pid == 0) {
+    ::close(fds[0]);
+    std::vector<ServiceRow> mine;
+    const bool ok = RunService(o, np, o.threads, sets, mine);
+    std::string text;
+    for (const ServiceRow& r : mine) text += RowLine(r);
+    for (size_t done = 0; done < text.size();) {
+      const ssize_t w = ::write(fds[1], text.data() + done, text.size() - done);
+      if (w <= 0) break;
+      done += static_cast<size_t>(w);
+    }
+    ::close(fds[1]);
+    std::fflush(stdout);
+    std::fflush(stderr);
+    ::_exit(ok ? 0 : 1);
+  }
+  ::close(fds[1]);
+  std::string text;
+  char buf[4096];
+  for (ssize_t r; (r = ::read(fds[0], buf, sizeof(buf))) > 0;) text.append(buf, size_t(r));
+  ::close(fds[0]);
+  int status = 0;
+  ::waitpid(pid, &status, 0);
+  std::istringstream lines(text);
+  for (std::string line; std::getline(lines, line);) {
+    ServiceRow r;
+    if (ParseRow(line, r)) rows.push_back(r);
+  }
+  return WIFEXITED(status) && WEXITSTATUS(status) == 0;
+}
+
+void PrintTable(const std::vector<ServiceRow>& rows) {
+  std::printf("\n%-10s %3s %4s %6s %8s %8s %6s %6s %7s %7s %4s %8s %8s %6s  %s\n", "rays", "np",
+              "thr", "msgs", "service", "baseline", "ratio", "target", "visits", "cands", "rnds",
+              "server_s", "wall_s", "srv%", "agreement with baseline");
+  for (const ServiceRow& r : rows) {
+    const double ratio = r.mrays / r.baseline_mrays;
+    const double target = r.set == "camera" ? 0.7 : 0.9;
+    std::printf(
+        "%-10s %3d %4d %6llu %8.2f %8.2f %6.2f %4.1f%s %7.3f %7.3f %4llu %8.3f %8.3f %5.0f%%  %s\n",
+        r.set.c_str(), r.np, r.threads_per_rank, static_cast<unsigned long long>(r.messages),
+        r.mrays, r.baseline_mrays, ratio, target, ratio >= target ? " " : "!", r.visits,
+        r.candidates, static_cast<unsigned long long>(r.rounds), r.server_s, r.wall_s,
+        100 * r.server_s / r.wall_s, r.agreement.c_str());
+  }
+  std::printf("\nwall seconds of every timed run:\n");
+  for (const ServiceRow& r : rows) {
+    std::printf("  %-10s np %d: %s\n", r.set.c_str(), r.np, r.runs.c_str());
+  }
+  std::printf(
+      "(Mrays/s, median of the runs; thr = tracing threads per rank; visits/cands = chunks traced "
+      "/\n"
+      " crossed per ray; rnds = dispatch rounds summed over messages; server_s = TraceStats\n"
+      " server_seconds summed over messages (decoded request to encoded answer); wall_s = client\n"
+      " wall time of the call; ! = below target)\n");
+}
+
+int Main(int argc, char** argv) {
+  std::setvbuf(stdout, nullptr, _IOLBF, 0);  // progress lines show up when piped
+  Options o;
+  CLI::App app("mortard ray throughput against a single-process Embree baseline");
+  app.add_option("--mesh", o.mesh, ".mesh file")->required()->check(CLI::ExistingFile);
+  app.add_option("--work", o.work_dir, "Directory for server logs and pid files");
+  app.add_option("--cache", o.cache_dir, "mortard --cache directory (reused between rank counts)");
+  app.add_option("--rays", o.rays, "Rays per set")->capture_default_str();
+  app.add_option("--ranks", o.ranks, "Rank counts")->capture_default_str();
+  app.add_option("--repeat", o.repeat, "Timed runs per figure")->capture_default_str();
+  app.add_option("--threads", o.threads, "Total threads (0: cores)")->capture_default_str();
+  app.add_option("--seed", o.seed, "Hemisphere ray seed")->capture_default_str();
+  app.add_option("--rays-per-message", o.rays_per_message, "Client message size (0: derived)");
+  app.add_option("--max-in-flight", o.max_in_flight, "Client streamed messages ahead")
+      ->capture_default_str();
+  app.add_option("--min-facets-per-chunk", o.min_facets_per_chunk, "mortard option (0: default)");
+  app.add_option("--camera-distance", o.camera_distance, "Metres")->capture_default_str();
+  app.add_option("--server-arg", o.server_args,
+                 "An argument for mortard (repeatable), e.g. "
+                 "--server-arg=--rank-scene");
+  app.add_flag("--profile", o.profile, "Client-side pack/serialise/parse/decode seconds");
+  CLI11_PARSE(app, argc, argv);
+  if (o.repeat < 1) o.repeat = 1;
+  if (o.threads <= 0) o.threads = static_cast<int>(std::thread::hardware_concurrency());
+  std::filesystem::create_directories(o.work_dir);
+  std::printf("load average at start: %s\n", Uptime().c_str());
+
+  auto t0 = Clock::now();
+  absl::StatusOr<partition::MeshData> mesh = ReadMesh(o.mesh);
+  if (!mesh.ok()) {
+    std::fprintf(stderr, "%s\n", mesh.status().ToString().c_str());
+    return 1;
+  }
+  const std::array<double, 6> b = raycast::testing::MeshBounds(*mesh);
+  std::printf(
+      "mesh %s: %llu facets, %llu vertices, bounds x %.0f..%.0f y %.0f..%.0f z %.0f..%.0f "
+      "(read %.1f s)\n",
+      o.mesh.c_str(), static_cast<unsigned long long>(mesh->facet_count()),
+      static_cast<unsigned long long>(mesh->xyz.size() / 3), b[0], b[3], b[1], b[4], b[2], b[5],
+      Seconds(t0));
+  std::vector<RaySet> sets(2);
+  sets[0].name = "camera";
+  sets[0].rays = CameraRays(b, o.rays, o.camera_distance);
+  sets[1].name = "hemisphere";
+  sets[1].rays = HemisphereRays(*mesh, o.rays, o.seed);
+  for (RaySet& s : sets) s.client_rays = ToClient(s.rays);
+
+  {
+    t0 = Clock::now();
+    const partition::SceneChunk whole = raycast::testing::WholeChunk(*mesh);
+    absl::StatusOr<std::unique_ptr<raycast::ChunkScene>> scene =
+        raycast::ChunkScene::Create(raycast::testing::SharedDevice(), whole);
+    if (!scene.ok()) {
+      std::fprintf(stderr, "%s\n", scene.status().ToString().c_str());
+      return 1;
+    }
+    std::printf("baseline: one ChunkScene of the whole mesh (%.1f s to build), %d threads\n",
+                Seconds(t0), o.threads);
+    tbb::task_arena arena(o.threads);
+    for (RaySet& s : sets) {
+      if (!Baseline(**scene, arena, o.repeat, s)) {
+        std::fprintf(stderr, "baseline %s failed\n", s.name);
+        return 1;
+      }
+      size_t hits = 0;
+      for (const Hit& h : s.baseline) hits += h.hit;
+      std::printf("  %-10s %zu rays, %.1f%% hit: intersect %.2f Mrays/s, occluded %.2f Mrays/s\n",
+                  s.name, s.rays.size(), 100.0 * double(hits) / double(s.rays.size()),
+                  s.baseline_mrays, s.baseline_occluded_mrays);
+    }
+  }  // the baseline's scene and chunk go before the servers start
+
+  std::vector<ServiceRow> rows;
+  bool ok = true;
+  for (int np : o.ranks) ok = RunServiceInChild(o, np, sets, rows) && ok;
+  PrintTable(rows);
+  std::printf("load average at end: %s\n", Uptime().c_str());
+  return ok ? 0 : 1;
+}
+
+}  // namespace
+}  // namespace mortar::bench
+
+int main(int argc, char** argv) { return mortar::bench::Main(argc, argv); }

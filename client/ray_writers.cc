@@ -52,11 +52,29 @@ class BinaryFileWriter {
   const char* magic_;
 };
 
-class RayFileWriter final : public RayWriter {
+// What the ray and hit writers share: a text file, or a binary one whose header count is patched
+// at Commit(), and the buffer each Append() fills.
+template <typename T>
+class FormattedFileWriter : public BlockWriter<T> {
  public:
-  RayFileWriter(FileFormat format, std::unique_ptr<AtomicFile> csv,
-                std::optional<BinaryFileWriter> binary)
+  FormattedFileWriter(FileFormat format, std::unique_ptr<AtomicFile> csv,
+                      std::optional<BinaryFileWriter> binary)
       : format_(format), csv_(std::move(csv)), binary_(std::move(binary)) {}
+  absl::Status Commit() override {
+    return format_ == FileFormat::kCsv ? csv_->Commit() : binary_->Commit(this->written_);
+  }
+
+ protected:
+  AtomicFile& file() { return format_ == FileFormat::kCsv ? *csv_ : binary_->file(); }
+  FileFormat format_;
+  std::unique_ptr<AtomicFile> csv_;
+  std::optional<BinaryFileWriter> binary_;
+  std::string buffer_;
+};
+
+class RayFileWriter final : public FormattedFileWriter<Ray> {
+ public:
+  using FormattedFileWriter::FormattedFileWriter;
 
   absl::Status Append(std::span<const Ray> rays) override {
     buffer_.clear();
@@ -78,23 +96,11 @@ class RayFileWriter final : public RayWriter {
     written_ += rays.size();
     return file().Write(buffer_.data(), buffer_.size());
   }
-  absl::Status Commit() override {
-    return format_ == FileFormat::kCsv ? csv_->Commit() : binary_->Commit(written_);
-  }
-
- private:
-  AtomicFile& file() { return format_ == FileFormat::kCsv ? *csv_ : binary_->file(); }
-  FileFormat format_;
-  std::unique_ptr<AtomicFile> csv_;
-  std::optional<BinaryFileWriter> binary_;
-  std::string buffer_;
 };
 
-class HitFileWriter final : public HitWriter {
+class HitFileWriter final : public FormattedFileWriter<Hit> {
  public:
-  HitFileWriter(FileFormat format, std::unique_ptr<AtomicFile> csv,
-                std::optional<BinaryFileWriter> binary)
-      : format_(format), csv_(std::move(csv)), binary_(std::move(binary)) {}
+  using FormattedFileWriter::FormattedFileWriter;
 
   absl::Status Append(std::span<const Hit> hits) override {
     buffer_.clear();
@@ -119,16 +125,6 @@ class HitFileWriter final : public HitWriter {
     }
     return file().Write(buffer_.data(), buffer_.size());
   }
-  absl::Status Commit() override {
-    return format_ == FileFormat::kCsv ? csv_->Commit() : binary_->Commit(written_);
-  }
-
- private:
-  AtomicFile& file() { return format_ == FileFormat::kCsv ? *csv_ : binary_->file(); }
-  FileFormat format_;
-  std::unique_ptr<AtomicFile> csv_;
-  std::optional<BinaryFileWriter> binary_;
-  std::string buffer_;
 };
 
 class OcclusionFileWriter final : public OcclusionWriter {

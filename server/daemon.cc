@@ -130,9 +130,13 @@ absl::Status Serve(MPI_Comm comm, const ServerOptions& options) {
       shutdown = std::thread([&, grpc_server] {
         service.SetStopping();
         grpc_server->GetHealthCheckService()->SetServingStatus(false);
-        const auto grace = std::chrono::duration_cast<std::chrono::system_clock::duration>(
+        const auto grace = std::chrono::duration_cast<std::chrono::steady_clock::duration>(
             std::chrono::duration<double>(options.shutdown_grace_seconds));
-        grpc_server->Shutdown(std::chrono::system_clock::now() + grace);
+        if (!service.WaitIdle(std::chrono::steady_clock::now() + grace)) {
+          spdlog::warn("calls still in flight after --shutdown-grace; cancelling them");
+        }
+        // Nothing is in flight now (or the grace is over): close every connection at once.
+        grpc_server->Shutdown(std::chrono::system_clock::now());
         engine.Finish();
       });
     });

@@ -18,6 +18,18 @@ constexpr auto kPollCancel = std::chrono::milliseconds(20);
 // Batches a stream may have submitted ahead of the answer being written.
 constexpr size_t kStreamAhead = 4;
 
+// Counts a handler as in flight for as long as it runs.
+class ActiveCall {
+ public:
+  explicit ActiveCall(std::atomic<int>& count) : count_(count) { count_.fetch_add(1); }
+  ~ActiveCall() { count_.fetch_sub(1); }
+  ActiveCall(const ActiveCall&) = delete;
+  ActiveCall& operator=(const ActiveCall&) = delete;
+
+ private:
+  std::atomic<int>& count_;
+};
+
 void FillStats(const Job& job, v1::TraceStats& stats) {
   stats.set_rays(job.rays().size());
   stats.set_chunk_candidates(job.stats.chunk_candidates);
@@ -38,6 +50,14 @@ void Answer(const Job& job, v1::OcclusionBatch& out) {
 }
 
 }  // namespace
+
+bool RayServiceImpl::WaitIdle(Clock::time_point until) const {
+  while (active_calls_.load() > 0) {
+    if (Clock::now() >= until) return false;
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  }
+  return true;
+}
 
 void RayServiceImpl::SetReady(Engine* engine, v1::SceneInfo info) {
   info_ = std::move(info);
@@ -89,6 +109,7 @@ absl::Status RayServiceImpl::Await(grpc::ServerContext* context, Job& job) const
 template <typename AnswerT>
 grpc::Status RayServiceImpl::Unary(grpc::ServerContext* context, TraceKind kind,
                                    const v1::RayBatch& batch, AnswerT* answer) {
+  ActiveCall active(active_calls_);
   if (absl::Status st = Admit(); !st.ok()) return ToGrpcStatus(st);
   absl::StatusOr<std::shared_ptr<Job>> job = Start(kind, batch);
   if (!job.ok()) return ToGrpcStatus(job.status());
@@ -103,6 +124,7 @@ grpc::Status RayServiceImpl::Unary(grpc::ServerContext* context, TraceKind kind,
 template <typename AnswerT>
 grpc::Status RayServiceImpl::Stream(grpc::ServerContext* context, TraceKind kind,
                                     grpc::ServerReaderWriter<AnswerT, v1::RayBatch>* stream) {
+  ActiveCall active(active_calls_);
   if (absl::Status st = Admit(); !st.ok()) return ToGrpcStatus(st);
   struct Entry {
     std::shared_ptr<Job> job;  // null: an empty batch, or the end when `last`

@@ -6,6 +6,7 @@
 #include <grpcpp/grpcpp.h>
 
 #include <atomic>
+#include <chrono>
 #include <cstdint>
 #include <memory>
 #include <mutex>
@@ -26,6 +27,11 @@ class RayServiceImpl final : public v1::RayService::Service {
   void SetReady(Engine* engine, v1::SceneInfo info);
   // New calls are refused (UNAVAILABLE) from now on; calls in flight finish.
   void SetStopping() { stopping_.store(true); }
+  // After SetStopping(): true once no RayService call is in flight, false if `until` came first.
+  // grpc::Server::Shutdown(deadline) itself also waits for idle connections to close, which a
+  // client holding its channel open may never do, so the daemon waits here and then shuts down
+  // at once.
+  bool WaitIdle(std::chrono::steady_clock::time_point until) const;
 
   grpc::Status Intersect(grpc::ServerContext* context, const v1::RayBatch* request,
                          v1::HitBatch* response) override;
@@ -59,6 +65,7 @@ class RayServiceImpl final : public v1::RayService::Service {
   std::atomic<Engine*> engine_{nullptr};
   std::atomic<bool> stopping_{false};
   std::atomic<uint64_t> next_job_{1};
+  mutable std::atomic<int> active_calls_{0};
   v1::SceneInfo info_;  // written once, before engine_ is set
 };
 

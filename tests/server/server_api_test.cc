@@ -292,9 +292,10 @@ TEST_F(ServerApi, EmptyBatchGetsAnEmptyAnswer) {
 // --- Deadlines, cancellation, concurrency ---
 
 TEST_F(ServerApi, StreamPastItsDeadlineIsDeadlineExceeded) {
-  std::unique_ptr<client::Client> c = server().Connect(/*deadline_seconds=*/0.001);
+  // The message size is given, so no SceneInfo call has to beat the 1 ms deadline first.
+  std::unique_ptr<client::Client> c =
+      server().Connect(/*deadline_seconds=*/0.001, /*max_rays_per_message=*/kMaxBatchRays);
   ASSERT_NE(c, nullptr);
-  ASSERT_TRUE(c->RaysPerMessage().ok());  // SceneInfo fetched before the clock starts
   const std::vector<client::Ray> block = ToClient(DownRays(reference().bounds, 1 << 16, 9));
   size_t blocks = 0;  // 2M rays in all
   const absl::Status st = c->IntersectBlocks(

@@ -19,6 +19,14 @@ namespace mortar::testing {
 namespace {
 
 namespace fs = std::filesystem;
+
+// gRPC's fork handlers (on by default) sometimes left a channel made after forking mpiexec
+// never connecting (3 of 4 starts in the benchmark); nothing here forks a process that uses gRPC
+// itself, so they are not needed. Read at gRPC's first use, which comes after static init.
+[[maybe_unused]] const bool kNoGrpcForkSupport = [] {
+  ::setenv("GRPC_ENABLE_FORK_SUPPORT", "false", 0);
+  return true;
+}();
 using Clock = std::chrono::steady_clock;
 
 std::string ReadOrEmpty(const std::string& path) {

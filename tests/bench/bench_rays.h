@@ -1,0 +1,30 @@
+// The benchmark's ray sets: a whole mesh read into memory, coherent pinhole-camera rays and
+// incoherent cosine-weighted hemisphere rays from facet centroids, all deterministic.
+#pragma once
+
+#include <array>
+#include <cstddef>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "partition/mesh_writer.h"
+#include "raycast/ray.h"
+
+namespace mortar::bench {
+
+// The whole .mesh file in memory.
+absl::StatusOr<partition::MeshData> ReadMesh(const std::string& path);
+
+// A pinhole camera `distance` metres from the bounds' centre, 40 degrees above the horizon at
+// azimuth 30 degrees, looking at the centre; side x side pixels in scanline order, unit directions.
+std::vector<raycast::Ray> CameraRays(const std::array<double, 6>& bounds, size_t count,
+                                     double distance);
+
+// `count` rays from random facet centroids, lifted slightly along the upward-turned normal, in
+// cosine-weighted directions about it.
+std::vector<raycast::Ray> HemisphereRays(const partition::MeshData& mesh, size_t count,
+                                         uint64_t seed);
+
+}  // namespace mortar::bench

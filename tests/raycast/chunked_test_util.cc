@@ -4,6 +4,8 @@
 
 #include <algorithm>
 #include <cstring>
+#include <map>
+#include <memory>
 #include <numeric>
 
 #include "absl/strings/str_cat.h"
@@ -176,6 +178,17 @@ bool SameBits(const Hit& a, const Hit& b) {
   return std::memcmp(&a.t, &b.t, sizeof a.t) == 0 && a.facet == b.facet &&
          std::memcmp(&a.u, &b.u, sizeof a.u) == 0 && std::memcmp(&a.v, &b.v, sizeof a.v) == 0 &&
          std::memcmp(a.normal, b.normal, sizeof a.normal) == 0 && a.hit == b.hit;
+}
+
+const ChunkedScene& ChunkedLandscape(const Cut& cut) {
+  static auto* cache = new std::map<std::pair<bool, int>, std::unique_ptr<ChunkedScene>>;
+  auto& slot = (*cache)[{cut.utm, cut.chunks}];
+  if (!slot) {
+    const LandscapeCase& c = Landscape(cut.utm);
+    slot = BuildChunked(c.mesh,
+                        cut.chunks > 0 ? MortonRuns(c.mesh, cut.chunks) : GridRuns(c.mesh, 8, 8));
+  }
+  return *slot;
 }
 
 }  // namespace mortar::raycast::testing

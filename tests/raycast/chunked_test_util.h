@@ -39,6 +39,15 @@ std::unique_ptr<ChunkedScene> BuildChunked(const partition::MeshData& mesh,
                                            const std::vector<std::vector<uint64_t>>& runs,
                                            const ChunkSceneOptions& options = {});
 
+// How a landscape case (raycast_test_util's Landscape) is cut into chunks.
+struct Cut {
+  bool utm;
+  int chunks;  // Morton runs; 0: an 8 x 8 grid
+};
+
+// The chunked scene of Landscape(cut.utm) cut as `cut` says, built once per binary.
+const ChunkedScene& ChunkedLandscape(const Cut& cut);
+
 // Rank 0's loop over `ranks` in-process LocalTracers: route each ray, send it to the tracer that
 // owns its cursor chunk (owner[c]), merge with IsNearer, repeat until every ray is kRouteDone.
 // Fills hits (Intersect) or occluded (when non-null); `visits` summed.

@@ -22,22 +22,9 @@ using testing::Landscape;
 using testing::LandscapeCase;
 using testing::SameBits;
 
-struct Cut {
-  bool utm;
-  int chunks;  // Morton runs; 0: an 8 x 8 grid
-};
+using testing::Cut;
 
-const ChunkedScene& Chunked(const Cut& cut) {
-  static std::map<std::pair<bool, int>, std::unique_ptr<ChunkedScene>>* cache =
-      new std::map<std::pair<bool, int>, std::unique_ptr<ChunkedScene>>;
-  auto& slot = (*cache)[{cut.utm, cut.chunks}];
-  if (!slot) {
-    const LandscapeCase& c = Landscape(cut.utm);
-    slot = testing::BuildChunked(c.mesh, cut.chunks > 0 ? testing::MortonRuns(c.mesh, cut.chunks)
-                                                        : testing::GridRuns(c.mesh, 8, 8));
-  }
-  return *slot;
-}
+const ChunkedScene& Chunked(const Cut& cut) { return testing::ChunkedLandscape(cut); }
 
 class LocalTracerLandscape : public ::testing::TestWithParam<Cut> {};
 

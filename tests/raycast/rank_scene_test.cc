@@ -26,21 +26,9 @@ using testing::Landscape;
 using testing::LandscapeCase;
 using testing::SameBits;
 
-struct Cut {
-  bool utm;
-  int chunks;  // Morton runs; 0: an 8 x 8 grid
-};
+using testing::Cut;
 
-const ChunkedScene& Chunked(const Cut& cut) {
-  static auto* cache = new std::map<std::pair<bool, int>, std::unique_ptr<ChunkedScene>>;
-  auto& slot = (*cache)[{cut.utm, cut.chunks}];
-  if (!slot) {
-    const LandscapeCase& c = Landscape(cut.utm);
-    slot = testing::BuildChunked(c.mesh, cut.chunks > 0 ? testing::MortonRuns(c.mesh, cut.chunks)
-                                                        : testing::GridRuns(c.mesh, 8, 8));
-  }
-  return *slot;
-}
+const ChunkedScene& Chunked(const Cut& cut) { return testing::ChunkedLandscape(cut); }
 
 LocalTracerOptions RankMode() {
   LocalTracerOptions o;
@@ -81,8 +69,8 @@ TEST_P(RankSceneLandscape, AgreesWithTheReferenceAndThePerChunkTrace) {
   uint64_t visits = 0;
   ASSERT_TRUE(tracer->IntersectAll(c.rays, hits, &visits).ok());
   const testing::Agreement ref = testing::Compare(c.rays, hits, c.reference, 1e-3);
-  std::cout << chunked.chunks.size() << " chunks, rank scene vs reference: "
-            << testing::Describe(ref) << "\n";
+  std::cout << chunked.chunks.size()
+            << " chunks, rank scene vs reference: " << testing::Describe(ref) << "\n";
   EXPECT_LE(ref.hit_mismatch, c.rays.size() / 10000);  // >= 99.99% hit/miss agreement
   EXPECT_EQ(ref.facet_mismatch_far, 0u);
   EXPECT_LE(ref.p99, 1e-3);
@@ -207,10 +195,10 @@ TEST(RankScene, DegenerateFacetsAreNeverHitAndPrimitiveIdsMapToFacets) {
   ASSERT_EQ(chunked->scenes[0]->degenerate_count(), 2u);
   const auto tracer = RankTracer(*chunked->router, chunked->Resident());
   ASSERT_NE(tracer, nullptr);
-  const std::vector<Ray> rays = {testing::MakeRay(0.2, 0.2, 2, 0, 0, -1),   // facet 1
-                                 testing::MakeRay(5.2, 0.2, 2, 0, 0, -1),   // facet 3
-                                 testing::MakeRay(3, 0.5, 2, 0, 0, -1),     // degenerate 2
-                                 testing::MakeRay(0, 0, 2, 0, 0, -1)};      // degenerate 0's vertex
+  const std::vector<Ray> rays = {testing::MakeRay(0.2, 0.2, 2, 0, 0, -1),  // facet 1
+                                 testing::MakeRay(5.2, 0.2, 2, 0, 0, -1),  // facet 3
+                                 testing::MakeRay(3, 0.5, 2, 0, 0, -1),    // degenerate 2
+                                 testing::MakeRay(0, 0, 2, 0, 0, -1)};     // degenerate 0's vertex
   std::vector<Hit> hits(rays.size());
   ASSERT_TRUE(tracer->IntersectAll(rays, hits).ok());
   EXPECT_TRUE(hits[0].hit && hits[0].facet == 1u);

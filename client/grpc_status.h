@@ -1,5 +1,5 @@
-// Conversions between grpc::Status and absl::Status. The numeric codes of the two are the same
-// canonical set, so the code and the message cross unchanged.
+// grpc::Status as absl::Status. The numeric codes of the two are the same canonical set, so the
+// code and the message cross unchanged.
 #pragma once
 
 #include <grpcpp/support/status.h>
@@ -9,6 +9,5 @@
 namespace mortar::client {
 
 absl::Status ToAbslStatus(const grpc::Status& status);
-grpc::Status ToGrpcStatus(const absl::Status& status);
 
 }  // namespace mortar::client

@@ -71,15 +71,15 @@ void Engine::Prepare(const std::shared_ptr<Job>& job) {
   job->rank_used.assign(ranks_, 0);
   job->next_round.assign(ranks_, {});
   job->route_begin.assign(n + 1, 0);
+  auto first_item = [&](size_t i) {
+    return TraceItem{rays[i], static_cast<uint32_t>(i), 0, double(rays[i].tfar), raycast::kNoFacet};
+  };
   if (ranks_ == 1) {
     // Every chunk is here, so the tracer follows each route to its end: routing here as well
     // would only repeat its work (chunk_candidates stays 0).
     std::vector<TraceItem>& all = job->next_round[0];
     all.reserve(n);
-    for (size_t i = 0; i < n; ++i) {
-      all.push_back(
-          TraceItem{rays[i], static_cast<uint32_t>(i), 0, double(rays[i].tfar), raycast::kNoFacet});
-    }
+    for (size_t i = 0; i < n; ++i) all.push_back(first_item(i));
     return;
   }
   std::vector<std::vector<RouteEntry>> block_routes(blocks);
@@ -98,8 +98,7 @@ void Engine::Prepare(const std::shared_ptr<Job>& job) {
   for (size_t i = 0; i < n; ++i) {
     if (job->route_begin[i] == job->route_begin[i + 1]) continue;
     const RouteEntry& first = job->routes[job->route_begin[i]];
-    job->next_round[owners_[first.chunk]].push_back(
-        TraceItem{rays[i], static_cast<uint32_t>(i), 0, double(rays[i].tfar), raycast::kNoFacet});
+    job->next_round[owners_[first.chunk]].push_back(first_item(i));
   }
 }
 
@@ -122,16 +121,15 @@ void Engine::ScheduleTrace(int reply_to, uint64_t job, uint32_t round, TraceKind
 }
 
 absl::Status Engine::StartRound(Job& job, std::vector<std::vector<TraceItem>>& buckets) {
-  ++job.round;
   ++job.stats.rounds;
   for (int r = 0; r < ranks_; ++r) {
     if (buckets[r].empty()) continue;
     ++job.outstanding;
     job.rank_used[r] = 1;
     if (r == rank_) {
-      ScheduleTrace(rank_, job.id(), job.round, job.kind(), std::move(buckets[r]));
+      ScheduleTrace(rank_, job.id(), job.stats.rounds, job.kind(), std::move(buckets[r]));
     } else {
-      WorkHeader header{job.id(), job.round, job.kind(), buckets[r].size()};
+      WorkHeader header{job.id(), job.stats.rounds, job.kind(), buckets[r].size()};
       MORTAR_RETURN_IF_ERROR(
           Send(r, kTagWork, Pack(header, std::span<const TraceItem>(buckets[r]))));
     }
@@ -177,7 +175,7 @@ absl::Status Engine::OnResults(uint64_t job_id, uint32_t round, const absl::Stat
   auto it = jobs_.find(job_id);
   if (it == jobs_.end()) return Invariant(absl::StrCat("an answer for unknown job ", job_id));
   Job& job = *it->second;
-  if (round != job.round)
+  if (round != job.stats.rounds)
     return Invariant(absl::StrCat("an answer for an old round of job ", job_id));
   --job.outstanding;
   if (!status.ok() && job.failure.ok()) job.failure = status;

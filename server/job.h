@@ -20,7 +20,7 @@ namespace mortar::server {
 struct JobStats {
   uint64_t chunk_candidates = 0;
   uint64_t chunk_visits = 0;
-  uint32_t rounds = 0;
+  uint32_t rounds = 0;  // also the number of the round in progress
   uint32_t ranks_used = 0;
 };
 
@@ -53,7 +53,6 @@ class Job {
   std::vector<std::vector<raycast::TraceItem>> next_round;  // per rank: the coming round's work
   std::vector<uint8_t> rank_used;                           // per rank
   JobStats stats;
-  uint32_t round = 0;
   int outstanding = 0;   // work messages of the current round not yet answered
   absl::Status failure;  // the first rank error seen; the job finishes with it
 

@@ -3,6 +3,7 @@
 # no MPI calls here; server/ builds on it.
 add_library(mortar_raycast
   chunk_router.cc
+  chunk_seams.cc
   chunk_scene.cc
   chunk_trace.cc
   embree_device.cc

@@ -37,6 +37,19 @@ std::array<double, 3> FrameOrigin(const Box& b) {
   return origin;
 }
 
+std::array<double, 3> SceneFrameOrigin(const Box& box, SceneFrame frame) {
+  return frame == SceneFrame::kChunk ? FrameOrigin(box) : std::array<double, 3>{0, 0, 0};
+}
+
+double FrameReach(const Box& box, SceneFrame frame) {
+  const std::array<double, 3> origin = SceneFrameOrigin(box, frame);
+  double reach = 0;
+  for (int a = 0; a < 3; ++a) {
+    reach = std::max({reach, std::abs(box[a] - origin[a]), std::abs(box[a + 3] - origin[a])});
+  }
+  return reach;
+}
+
 RTCBuildQuality ToRtc(BuildQuality q) {
   switch (q) {
     case BuildQuality::kLow:
@@ -91,14 +104,9 @@ absl::Status ChunkScene::Build() {
     bounds_[3 + i % 3] = std::max(bounds_[3 + i % 3], xyz[i]);
   }
   if (nv == 0) bounds_ = {0, 0, 0, 0, 0, 0};
-  origin_ =
-      options_.frame == SceneFrame::kChunk ? FrameOrigin(bounds_) : std::array<double, 3>{0, 0, 0};
-  double reach = 0;  // largest |local coordinate| inside the box
-  for (int a = 0; a < 3; ++a) {
-    reach =
-        std::max({reach, std::abs(bounds_[a] - origin_[a]), std::abs(bounds_[a + 3] - origin_[a])});
-  }
-  margin_ = reach * kMarginPerLocalExtent + std::numeric_limits<double>::min();
+  origin_ = SceneFrameOrigin(bounds_, options_.frame);
+  reach_ = FrameReach(bounds_, options_.frame);
+  margin_ = reach_ * kMarginPerLocalExtent + std::numeric_limits<double>::min();
   for (int a = 0; a < 3; ++a) {
     widened_[a] = bounds_[a] - margin_;
     widened_[a + 3] = bounds_[a + 3] + margin_;
@@ -178,6 +186,7 @@ absl::Status ChunkScene::Build() {
   resident_.facet_map = prim_to_local_.capacity() * sizeof(uint32_t);
   resident_.chunk = chunk_.xyz.size() * sizeof(double) + chunk_.facets.size() * sizeof(uint32_t) +
                     chunk_.global_ids.size() * sizeof(uint64_t);
+  if (options_.seam_test) MORTAR_RETURN_IF_ERROR(BuildSeams());
   return absl::OkStatus();
 }
 

@@ -16,6 +16,7 @@
 #include "raycast/embree_device.h"
 #include "raycast/ray.h"
 #include "raycast/ray_box.h"
+#include "raycast/reference_tracer.h"
 
 namespace mortar::raycast {
 
@@ -32,6 +33,12 @@ std::array<double, 3> FrameOrigin(const Box& box);
 // show what rebasing buys: at UTM coordinates f32 world positions are off by a quarter metre.
 enum class SceneFrame { kChunk, kWorld };
 
+// The origin of the f32 frame of a scene over `box` (FrameOrigin, or the world origin), and the
+// largest |coordinate| that frame holds inside the box: f32 rounding errors of the scene's
+// vertices and of the rays it is given are half an ulp of it.
+std::array<double, 3> SceneFrameOrigin(const Box& box, SceneFrame frame);
+double FrameReach(const Box& box, SceneFrame frame);
+
 // How rays reach Embree: one at a time (rtcIntersect1) or in packets of 16 (rtcIntersect16).
 enum class TraceMode { kSingle, kPacket16 };
 
@@ -44,6 +51,13 @@ struct ChunkSceneOptions {
   bool refine_hits = true;
   SceneFrame frame = SceneFrame::kChunk;
   TraceMode mode = TraceMode::kSingle;
+  // Closes the cracks at chunk seams: the chunk's seam facets (those with an edge no other facet
+  // of the chunk shares, between two vertices that other facets of the chunk use) are kept in
+  // f64 under a small BVH and every ray is also tested against them with the reference's
+  // watertight test on its f64 world ray. Two chunks sharing an edge then compute exactly
+  // opposite edge functions for it, as one watertight scene would, whatever their f32 frames.
+  // Pair it with `robust`, which closes the cracks inside a chunk.
+  bool seam_test = false;
 };
 
 // Memory a scene keeps resident, by owner.
@@ -53,7 +67,8 @@ struct ResidentBytes {
   uint64_t indices = 0;       // an index buffer copy; 0 when the chunk's facets are shared
   uint64_t facet_map = 0;  // Embree primitive → local facet, only when degenerates were skipped
   uint64_t chunk = 0;      // the SceneChunk itself: f64 vertices, facets, global ids
-  uint64_t total() const { return embree + vertices_f32 + indices + facet_map + chunk; }
+  uint64_t seams = 0;      // the f64 seam facets and their BVH (seam_test only)
+  uint64_t total() const { return embree + vertices_f32 + indices + facet_map + chunk + seams; }
 };
 
 // Each ray is clipped in f64 to the chunk's box (grown by a margin of a few hundred f32 ulps),
@@ -90,6 +105,7 @@ class ChunkScene {
   const Box& bounds() const { return bounds_; }  // of the chunk's vertices (world, f64)
   const std::array<double, 3>& frame_origin() const { return origin_; }
   double margin() const { return margin_; }  // world units each box side grew
+  double frame_reach() const { return reach_; }  // FrameReach(bounds(), options().frame)
   uint64_t facet_count() const { return chunk_.facet_count(); }
   uint64_t degenerate_count() const { return degenerate_count_; }  // facets left out
   const ChunkSceneOptions& options() const { return options_; }
@@ -99,6 +115,7 @@ class ChunkScene {
   const std::shared_ptr<EmbreeDevice>& device() const { return device_; }
   const Box& widened_bounds() const { return widened_; }  // bounds() grown by margin()
   uint64_t prim_count() const { return prim_count_; }      // facets Embree holds
+  uint64_t seam_facet_count() const;                       // 0 without seam_test
 
   // For a scene that instances this one (RankScene), so that its hits are finished by the same
   // code: the local facet of an Embree primitive id, two cache prefetches (the facet's indices
@@ -129,6 +146,11 @@ class ChunkScene {
                    uint8_t* occluded) const;
   void TracePacket16(const Ray* rays, const TWindow* windows, size_t n, Hit* hits,
                      uint8_t* occluded) const;
+  // seam_test (chunk_seams.cc): picks the seam facets and builds their f64 BVH; after Embree,
+  // replaces a hit (or a miss) by a nearer seam hit within the same clipped window.
+  absl::Status BuildSeams();
+  void SeamPass(const Ray* rays, const TWindow* windows, size_t n, Hit* hits,
+                uint8_t* occluded) const;
 
   std::shared_ptr<EmbreeDevice> device_;
   const partition::SceneChunk& chunk_;
@@ -136,6 +158,7 @@ class ChunkScene {
   Box bounds_{};
   Box widened_{};  // bounds_ grown by margin_: rays are clipped to it before tracing
   std::array<double, 3> origin_{};
+  double reach_ = 0;
   double margin_ = 0;
   std::vector<float> vertices_;          // 3 per vertex relative to origin_, plus one pad float
   std::vector<uint32_t> indices_;        // only when degenerate facets were skipped
@@ -143,6 +166,7 @@ class ChunkScene {
   uint64_t degenerate_count_ = 0;
   uint64_t prim_count_ = 0;  // facets Embree holds; none means every ray misses
   RTCScene scene_ = nullptr;
+  std::unique_ptr<ReferenceTracer> seams_;  // seam_test only; reports local facet indices
   ResidentBytes resident_;
 };
 

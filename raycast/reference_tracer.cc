@@ -72,6 +72,14 @@ bool IntersectWatertight(const ShearedRay& r, const double* v, double tnear, dou
 
 }  // namespace
 
+bool ReferenceTracer::IntersectTriangle(const Ray& ray, const double* v, double tnear,
+                                        double tfar, double* t) {
+  const double d[3] = {ray.dir[0], ray.dir[1], ray.dir[2]};
+  const ShearedRay r(ray.origin, d);
+  double b1 = 0, b2 = 0;
+  return IntersectWatertight(r, v, tnear, tfar, t, &b1, &b2);
+}
+
 template <bool kAnyHit>
 bool ReferenceTracer::Traverse(const Ray& ray, double tnear, double tfar, Hit* hit) const {
   if (ids_.empty()) return false;

@@ -38,6 +38,12 @@ class ReferenceTracer {
   bool Occluded(const Ray& ray, double tnear, double tfar) const;
   bool Occluded(const Ray& ray) const { return Occluded(ray, ray.tnear, ray.tfar); }
 
+  // The same watertight test against one triangle v[0..9) (xyz of its three vertices), for
+  // accuracy figures that must tell a tie on a shared edge from a wrong facet: true and t when
+  // the ray crosses it (edges and vertices included) within [tnear, tfar].
+  static bool IntersectTriangle(const Ray& ray, const double* v, double tnear, double tfar,
+                                double* t);
+
   // Batch forms that validate the rays first (the error names the first bad ray).
   absl::Status Intersect(std::span<const Ray> rays, std::span<Hit> hits) const;
   absl::Status Occluded(std::span<const Ray> rays, std::span<uint8_t> occluded) const;

@@ -1,5 +1,9 @@
 #include "server/scene_info.h"
 
+#include <algorithm>
+
+#include "raycast/chunk_scene.h"
+#include "raycast/ray_offset.h"
 #include "spdlog/spdlog.h"
 
 namespace mortar::server {
@@ -44,6 +48,13 @@ v1::SceneInfo MakeSceneInfo(const LoadedScene& scene, const std::vector<RankFigu
   mode->set_build_quality(options.build_quality);
   mode->set_refine_hits(options.refine_hits);
   mode->set_rank_scene(options.rank_scene);
+  mode->set_seam_test(options.seam_test);
+  double reach = 0;
+  const raycast::SceneFrame frame = options.SceneOptions().frame;
+  for (const partition::ChunkInfo& c : scene.all_chunks) {
+    if (c.facet_count > 0) reach = std::max(reach, raycast::FrameReach(c.aabb, frame));
+  }
+  mode->set_self_hit_offset(raycast::SelfHitOffset(reach));
   info.set_max_batch_rays(options.max_batch_rays);
   info.set_max_message_bytes(options.max_message_bytes);
   uint64_t resident = 0, degenerate = 0;

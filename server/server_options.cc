@@ -13,6 +13,7 @@ raycast::ChunkSceneOptions ServerOptions::SceneOptions() const {
               : build_quality == "high" ? raycast::BuildQuality::kHigh
                                         : raycast::BuildQuality::kMedium;
   o.robust = robust;
+  o.seam_test = seam_test;
   o.compact = compact;
   o.refine_hits = refine_hits;
   return o;
@@ -66,7 +67,13 @@ void AddServerOptions(CLI::App& app, ServerOptions& o) {
   app.add_option("--build-quality", o.build_quality, "Embree BVH build quality")
       ->capture_default_str()
       ->check(CLI::IsMember({"low", "medium", "high"}));
-  app.add_flag("--robust", o.robust, "Embree RTC_SCENE_FLAG_ROBUST (no cracks on shared edges)");
+  app.add_flag("--robust,!--no-robust", o.robust,
+               "Embree RTC_SCENE_FLAG_ROBUST (no cracks on shared edges within a chunk)")
+      ->capture_default_str();
+  app.add_flag("--seam-test,!--no-seam-test", o.seam_test,
+               "Also test facets at chunk seams and slivers in f64, on the f64 ray (no cracks "
+               "between chunks)")
+      ->capture_default_str();
   app.add_flag("--compact", o.compact, "Embree RTC_SCENE_FLAG_COMPACT (less BVH memory)");
   app.add_flag("--refine-hits,!--no-refine-hits", o.refine_hits,
                "Recompute t, u, v of each hit in f64")

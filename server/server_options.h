@@ -25,7 +25,8 @@ struct ServerOptions {
   size_t block_rays = 256;               // rays per parallel tracing task
   std::string vertex_frame = "chunk-f32";
   std::string build_quality = "medium";
-  bool robust = false;
+  bool robust = true;     // with seam_test: watertight (tests/accuracy, README)
+  bool seam_test = true;
   bool compact = false;
   bool refine_hits = true;
   bool rank_scene = false;  // one two-level Embree scene per rank instead of chunk by chunk

@@ -17,6 +17,7 @@ target_compile_definitions(mortar_test_support PRIVATE
 
 add_subdirectory(partition)
 add_subdirectory(raycast)
+add_subdirectory(accuracy)
 add_subdirectory(client)
 add_subdirectory(server)
 add_subdirectory(bench)

@@ -16,3 +16,8 @@ target_link_libraries(local_tracer_bench PRIVATE mortar_raycast_chunked_util TBB
 add_executable(ray_service_bench ray_service_bench.cc bench_rays.cc)
 target_link_libraries(ray_service_bench PRIVATE mortar_server_test_support CLI11::CLI11 TBB::tbb)
 add_dependencies(ray_service_bench mortard mortar-mesh)
+
+# Every tracing mode on every failure scene against the f64 reference (issue 4):
+# tests/bench/speed_accuracy.sh writes docs/speed_accuracy.csv and docs/speed_accuracy.png.
+add_executable(speed_accuracy speed_accuracy.cc)
+target_link_libraries(speed_accuracy PRIVATE mortar_accuracy CLI11::CLI11 absl::strings)

@@ -1,0 +1,456 @@
+#include "tests/accuracy/accuracy_scenes.h"
+
+#include <algorithm>
+#include <cmath>
+#include <numbers>
+#include <random>
+
+#include "partition/landscape.h"
+#include "raycast/ray_box.h"
+#include "raycast/triangle.h"
+#include "tests/raycast/chunked_test_util.h"
+#include "tests/raycast/raycast_test_util.h"
+
+namespace mortar::raycast::accuracy {
+namespace {
+
+using testing::kUtm;
+
+constexpr double kDegree = std::numbers::pi / 180;
+
+bool Small(SceneSize size) { return size == SceneSize::kTest; }
+size_t RandomRays(SceneSize size) { return Small(size) ? 20000 : 100000; }
+size_t AimedRays(SceneSize size) { return Small(size) ? 8000 : 50000; }
+// Facets per chunk: small in tests so that every scene has seams; the server's default at the
+// benchmark's size.
+uint64_t MinFacets(SceneSize size) { return Small(size) ? 4096 : 100000; }
+
+class Random {
+ public:
+  explicit Random(uint64_t seed) : rng_(seed) {}
+  double Unit() { return unit_(rng_); }
+  double Uniform(double lo, double hi) { return lo + (hi - lo) * Unit(); }
+  int Int(int lo, int hi_exclusive) {
+    return std::min(hi_exclusive - 1, lo + static_cast<int>((hi_exclusive - lo) * Unit()));
+  }
+
+ private:
+  std::mt19937_64 rng_;
+  std::uniform_real_distribution<double> unit_{0.0, 1.0};
+};
+
+// A ray through `target` with unit direction `dir` scaled to `length`, starting `distance`
+// units of length back: the f32 direction is fixed first and the origin computed from it in f64,
+// so that the ray passes through the target to f64 rounding.
+Ray Aim(const double* target, const double* dir, double distance, double length = 1.0) {
+  Ray r;
+  for (int a = 0; a < 3; ++a) r.dir[a] = static_cast<float>(dir[a] * length);
+  const double back = distance / length;
+  for (int a = 0; a < 3; ++a) r.origin[a] = target[a] - back * r.dir[a];
+  return r;
+}
+
+// A unit direction at `elevation` above the horizontal (negative: downwards), azimuth `az`.
+void Direction(double elevation, double az, double* d) {
+  d[0] = std::cos(elevation) * std::cos(az);
+  d[1] = std::cos(elevation) * std::sin(az);
+  d[2] = std::sin(elevation);
+}
+
+partition::MeshData Landscape(SceneSize size, double vegetation, uint64_t seed,
+                              const std::string& dir) {
+  partition::LandscapeOptions o;
+  o.grid = Small(size) ? 96 : 512;
+  o.cell_size = 2.0;
+  o.vegetation = vegetation;
+  o.origin = kUtm;
+  o.seed = seed;
+  return testing::LandscapeMesh(o, dir);
+}
+
+// A vertex of the mesh, for aiming at the surface or the vegetation.
+const double* RandomVertex(const partition::MeshData& mesh, Random& rnd) {
+  const uint64_t v = std::min<uint64_t>(mesh.vertex_count() - 1,
+                                        static_cast<uint64_t>(rnd.Unit() * mesh.vertex_count()));
+  return &mesh.xyz[3 * v];
+}
+
+// Rays from sensors 1–5 km from the scene's centre and 200–1500 m above its top at targets near
+// the mesh's vertices.
+std::vector<Ray> CameraRays(const partition::MeshData& mesh, size_t count, double jitter,
+                            uint64_t seed) {
+  const Box b = testing::MeshBounds(mesh);
+  Random rnd(seed);
+  std::vector<Ray> rays;
+  rays.reserve(count);
+  for (size_t i = 0; i < count; ++i) {
+    const double* v = RandomVertex(mesh, rnd);
+    const double target[3] = {v[0] + jitter * rnd.Uniform(-1, 1), v[1] + jitter * rnd.Uniform(-1, 1),
+                              v[2] + jitter * rnd.Uniform(-1, 1)};
+    const double range = rnd.Uniform(1000, 5000), az = rnd.Uniform(0, 2 * std::numbers::pi);
+    const double eye[3] = {0.5 * (b[0] + b[3]) + range * std::cos(az),
+                           0.5 * (b[1] + b[4]) + range * std::sin(az),
+                           b[5] + rnd.Uniform(200, 1500)};
+    double d[3] = {target[0] - eye[0], target[1] - eye[1], target[2] - eye[2]};
+    const double len = std::sqrt(Dot3(d, d));
+    for (double& c : d) c /= len;
+    Ray r;
+    for (int a = 0; a < 3; ++a) {
+      r.origin[a] = eye[a];
+      r.dir[a] = static_cast<float>(d[a]);
+    }
+    rays.push_back(r);
+  }
+  return rays;
+}
+
+// Rays from above the mesh's top, down at up to 45° from the vertical.
+std::vector<Ray> FromAbove(const partition::MeshData& mesh, size_t count, uint64_t seed) {
+  const Box b = testing::MeshBounds(mesh);
+  Random rnd(seed);
+  std::vector<Ray> rays(count);
+  for (Ray& r : rays) {
+    r.origin[0] = rnd.Uniform(b[0], b[3]);
+    r.origin[1] = rnd.Uniform(b[1], b[4]);
+    r.origin[2] = b[5] + rnd.Uniform(1, 50);
+    double d[3];
+    Direction(-rnd.Uniform(45, 90) * kDegree, rnd.Uniform(0, 2 * std::numbers::pi), d);
+    for (int a = 0; a < 3; ++a) r.dir[a] = static_cast<float>(d[a]);
+  }
+  return rays;
+}
+
+// Rays at a point from above (within 10° of the vertical) or at a slant (20–70° elevation).
+Ray AimFromAboveOrSlant(const double* target, size_t i, Random& rnd) {
+  const double elevation = i % 2 == 0 ? rnd.Uniform(80, 90) : rnd.Uniform(20, 70);
+  double d[3];
+  Direction(-elevation * kDegree, rnd.Uniform(0, 2 * std::numbers::pi), d);
+  return Aim(target, d, rnd.Uniform(5, 500), std::pow(10.0, rnd.Uniform(-1, 1)));
+}
+
+// Boxes of each run's vertices.
+std::vector<Box> RunBoxes(const partition::MeshData& mesh,
+                          const std::vector<std::vector<uint64_t>>& runs) {
+  std::vector<Box> boxes;
+  for (const auto& run : runs) {
+    Box b = {kInfinity, kInfinity, kInfinity, -kInfinity, -kInfinity, -kInfinity};
+    for (uint64_t f : run) {
+      for (int k = 0; k < 3; ++k) {
+        const double* v = &mesh.xyz[3 * mesh.facets[3 * f + k]];
+        for (int a = 0; a < 3; ++a) {
+          b[a] = std::min(b[a], v[a]);
+          b[a + 3] = std::max(b[a + 3], v[a]);
+        }
+      }
+    }
+    if (!run.empty()) boxes.push_back(b);
+  }
+  return boxes;
+}
+
+double Heights(int i, int j) {
+  return 3.0 * std::sin(i / 17.0) * std::cos(j / 23.0) + 0.02 * i;
+}
+
+}  // namespace
+
+std::vector<std::vector<uint64_t>> PartitionerRuns(const partition::MeshData& mesh,
+                                                   uint64_t min_facets) {
+  const uint64_t n = mesh.facet_count();
+  int bits = 0;
+  while (min_facets > 0 && (min_facets << bits) < n) ++bits;
+  return testing::MortonRuns(mesh, size_t{1} << bits);
+}
+
+AccuracyScene UtmCamera(SceneSize size, const std::string& dir) {
+  AccuracyScene s;
+  s.name = "utm_camera";
+  s.title = "1 UTM terrain, camera 1-5 km";
+  s.utm = true;
+  s.mesh = Landscape(size, 1.0, 11, dir);
+  s.runs = PartitionerRuns(s.mesh, MinFacets(size));
+  s.random = CameraRays(s.mesh, RandomRays(size), 0.5, 101);
+  return s;
+}
+
+AccuracyScene SharedEdges(SceneSize size) {
+  AccuracyScene s;
+  s.name = "shared_edges";
+  s.title = "2 shared edges and vertices";
+  s.utm = true;
+  const int n = Small(size) ? 128 : 700;
+  const int cut = Small(size) ? 4 : 8;
+  const double cell = 1.0;
+  s.mesh = testing::GridMesh(n, n, cell, kUtm, Heights);
+  s.runs = testing::GridRuns(s.mesh, cut, cut);
+  s.random = testing::LandscapeRays(testing::MeshBounds(s.mesh), RandomRays(size), 102);
+  Random rnd(202);
+  auto vertex = [&](int i, int j) { return &s.mesh.xyz[3 * (static_cast<size_t>(j) * (n + 1) + i)]; };
+  const size_t count = AimedRays(size);
+  for (size_t k = 0; k < count; ++k) {
+    // A third of the targets on the grid lines that are chunk seams.
+    int i = rnd.Int(1, n - 1), j = rnd.Int(1, n - 1);
+    if (k % 3 == 0) i = (n / cut) * rnd.Int(1, cut);
+    if (k % 3 == 1) j = (n / cut) * rnd.Int(1, cut);
+    i = std::clamp(i, 1, n - 2);
+    j = std::clamp(j, 1, n - 2);
+    const double* a = vertex(i, j);
+    const double* b = nullptr;
+    switch (k % 4) {
+      case 0: b = a; break;                      // the vertex itself
+      case 1: b = vertex(i + 1, j); break;       // an edge along x
+      case 2: b = vertex(i, j + 1); break;       // an edge along y
+      default: b = vertex(i + 1, j + 1); break;  // a cell diagonal
+    }
+    const double u = b == a ? 0.0 : rnd.Unit();
+    const double target[3] = {a[0] + u * (b[0] - a[0]), a[1] + u * (b[1] - a[1]),
+                              a[2] + u * (b[2] - a[2])};
+    s.aimed.push_back(AimFromAboveOrSlant(target, k / 4, rnd));
+  }
+  return s;
+}
+
+AccuracyScene Grazing(SceneSize size) {
+  AccuracyScene s;
+  s.name = "grazing";
+  s.title = "3 grazing rays";
+  s.utm = true;
+  const int n = Small(size) ? 128 : 700;
+  const double cell = 1.0;
+  // Exactly flat for x below the middle, then a 2 % slope with a centimetre ripple.
+  auto height = [n](int i, int j) {
+    if (i <= n / 2) return 0.0;
+    return 0.02 * (i - n / 2) + 0.01 * std::sin(0.3 * i + 0.7 * j);
+  };
+  s.mesh = testing::GridMesh(n, n, cell, kUtm, height);
+  s.runs = PartitionerRuns(s.mesh, MinFacets(size));
+  Random rnd(103);
+  const size_t count = RandomRays(size);
+  for (size_t k = 0; k < count; ++k) {
+    // A target inside the grid, on the flat half or the slope.
+    const double fx = rnd.Uniform(2, n - 2), fy = rnd.Uniform(2, n - 2);
+    const int i = static_cast<int>(fx), j = static_cast<int>(fy);
+    const double ux = fx - i, uy = fy - j;
+    // The cell's lower-right triangle holds ux >= uy (GridMesh's split).
+    const double h00 = height(i, j), h11 = height(i + 1, j + 1);
+    const double z = ux >= uy ? h00 + ux * (height(i + 1, j) - h00) + uy * (h11 - height(i + 1, j))
+                              : h00 + uy * (height(i, j + 1) - h00) + ux * (h11 - height(i, j + 1));
+    const double target[3] = {kUtm[0] + fx * cell, kUtm[1] + fy * cell, kUtm[2] + z};
+    // 0.001° to 3° below the horizontal; one ray in 20 exactly horizontal, a millimetre up.
+    double d[3];
+    const double az = rnd.Uniform(0, 2 * std::numbers::pi);
+    if (k % 20 == 0) {
+      Direction(0, az, d);
+      const double above[3] = {target[0], target[1], target[2] + 1e-3};
+      s.random.push_back(Aim(above, d, rnd.Uniform(10, 300)));
+      continue;
+    }
+    Direction(-std::pow(10.0, rnd.Uniform(-3, std::log10(3.0))) * kDegree, az, d);
+    s.random.push_back(Aim(target, d, rnd.Uniform(10, 300), std::pow(10.0, rnd.Uniform(-1, 1))));
+  }
+  return s;
+}
+
+AccuracyScene ChunkFaces(SceneSize size, const std::string& dir) {
+  AccuracyScene s;
+  s.name = "chunk_faces";
+  s.title = "4 rays on chunk faces";
+  s.utm = true;
+  s.mesh = Landscape(size, 1.0, 14, dir);
+  const int cut = Small(size) ? 8 : 16;
+  s.runs = testing::GridRuns(s.mesh, cut, cut);
+  const std::vector<Box> boxes = RunBoxes(s.mesh, s.runs);
+  const Box all = testing::MeshBounds(s.mesh);
+  Random rnd(104);
+  const size_t count = RandomRays(size);
+  for (size_t k = 0; k < count; ++k) {
+    const Box& b = boxes[static_cast<size_t>(rnd.Int(0, static_cast<int>(boxes.size())))];
+    const int axis = rnd.Int(0, 3), side = rnd.Int(0, 2);
+    double o[3];
+    for (int a = 0; a < 3; ++a) o[a] = rnd.Uniform(b[a], b[a + 3]);
+    o[axis] = b[axis + 3 * side];  // exactly on the face
+    double d[3];
+    Ray r;
+    switch (k % 3) {
+      case 0:  // from the face, into or out of the box, downwards
+        Direction(-rnd.Uniform(5, 85) * kDegree, rnd.Uniform(0, 2 * std::numbers::pi), d);
+        break;
+      case 1:  // within the face's plane (an exactly zero component), downwards
+        Direction(-rnd.Uniform(5, 60) * kDegree, rnd.Uniform(0, 2 * std::numbers::pi), d);
+        if (axis == 2) {  // a horizontal face: along it, horizontally
+          d[2] = 0;
+        } else {
+          d[axis] = 0;
+        }
+        break;
+      default: {  // long, low and nearly level: across many chunks
+        o[0] = all[0] + rnd.Uniform(0, 0.1) * (all[3] - all[0]);
+        o[1] = all[1] + rnd.Uniform(0, 0.1) * (all[4] - all[1]);
+        o[2] = all[5] + rnd.Uniform(0, 5);
+        Direction(-rnd.Uniform(0.5, 4) * kDegree, rnd.Uniform(20, 70) * kDegree, d);
+        break;
+      }
+    }
+    for (int a = 0; a < 3; ++a) {
+      r.origin[a] = o[a];
+      r.dir[a] = static_cast<float>(d[a]);
+    }
+    s.random.push_back(r);
+  }
+  return s;
+}
+
+AccuracyScene Secondary(SceneSize size, const std::string& dir) {
+  AccuracyScene s;
+  s.name = "secondary";
+  s.title = "5 secondary rays";
+  s.utm = true;
+  s.mesh = Landscape(size, 2.0, 15, dir);
+  s.runs = PartitionerRuns(s.mesh, MinFacets(size));
+  s.random = FromAbove(s.mesh, RandomRays(size), 105);
+  return s;
+}
+
+AccuracyScene Slivers(SceneSize size) {
+  AccuracyScene s;
+  s.name = "slivers";
+  s.title = "6 slivers and degenerate facets";
+  s.utm = true;
+  const int n = Small(size) ? 96 : 400;
+  const double cell = 1.0;
+  partition::MeshData& m = s.mesh;
+  auto grid_id = [n](int i, int j) { return static_cast<uint64_t>(j) * (n + 1) + i; };
+  for (int j = 0; j <= n; ++j) {
+    for (int i = 0; i <= n; ++i) {
+      m.xyz.insert(m.xyz.end(), {kUtm[0] + i * cell, kUtm[1] + j * cell, kUtm[2] + Heights(i, j)});
+    }
+  }
+  Random rnd(106);
+  std::vector<double> aim_points;  // xyz of surface points to aim at
+  for (int j = 0; j < n; ++j) {
+    for (int i = 0; i < n; ++i) {
+      const uint64_t v00 = grid_id(i, j), v10 = grid_id(i + 1, j), v11 = grid_id(i + 1, j + 1),
+                     v01 = grid_id(i, j + 1);
+      // The lower-right triangle split at a point 10^-6 cells off the diagonal into it: two
+      // ordinary triangles and a sliver along the diagonal.
+      const double t = rnd.Uniform(0.2, 0.8), off = 1e-6;
+      // Copies: the vertex array grows below.
+      double p00[3], p10[3], p11[3];
+      std::copy_n(&m.xyz[3 * v00], 3, p00);
+      std::copy_n(&m.xyz[3 * v10], 3, p10);
+      std::copy_n(&m.xyz[3 * v11], 3, p11);
+      double mid[3];
+      for (int a = 0; a < 3; ++a) mid[a] = p00[a] + t * (p11[a] - p00[a]);
+      mid[0] += off * cell;  // towards (i+1, j): inside the lower-right triangle
+      mid[1] -= off * cell;
+      // Keep the split point on the triangle's plane: z from the plane through p00, p10, p11.
+      const double ux = (mid[0] - p00[0]) / cell, uy = (mid[1] - p00[1]) / cell;
+      mid[2] = p00[2] + ux * (p10[2] - p00[2]) + uy * (p11[2] - p10[2]);
+      const uint64_t vm = m.vertex_count();
+      m.xyz.insert(m.xyz.end(), mid, mid + 3);
+      m.facets.insert(m.facets.end(), {v00, v10, vm, v10, v11, vm, v11, v00, vm});
+      m.facets.insert(m.facets.end(), {v00, v11, v01});
+      if ((i + 3 * j) % 7 == 0 && i > 0 && j > 0) {
+        // Zero-area facets (a repeated vertex) along the diagonal, aimed at through its end and
+        // its middle.
+        const uint64_t f = m.facet_count();
+        m.facets.insert(m.facets.end(), {v00, v00, v11, v10, v11, v11});
+        s.degenerate.push_back(f);
+        s.degenerate.push_back(f + 1);
+        aim_points.insert(aim_points.end(), p00, p00 + 3);
+        for (int a = 0; a < 3; ++a) aim_points.push_back(p00[a] + 0.5 * (p11[a] - p00[a]));
+      }
+      // The sliver's own middle and a point on the diagonal it shares (inner cells only: a ray
+      // aimed at the mesh's rim may pass it by a rounding).
+      if (i == 0 || j == 0 || i == n - 1 || j == n - 1) continue;
+      for (int a = 0; a < 3; ++a) aim_points.push_back((p00[a] + p11[a] + mid[a]) / 3);
+      for (int a = 0; a < 3; ++a) aim_points.push_back(p00[a] + rnd.Unit() * (p11[a] - p00[a]));
+    }
+  }
+  s.runs = PartitionerRuns(s.mesh, MinFacets(size));
+  s.random = testing::LandscapeRays(testing::MeshBounds(s.mesh), RandomRays(size), 106);
+  const size_t points = aim_points.size() / 3, count = std::min(AimedRays(size), points);
+  for (size_t k = 0; k < count; ++k) {
+    const size_t p = std::min(points - 1, static_cast<size_t>(rnd.Unit() * points));
+    s.aimed.push_back(AimFromAboveOrSlant(&aim_points[3 * p], k, rnd));
+  }
+  return s;
+}
+
+AccuracyScene DenseVegetation(SceneSize size) {
+  AccuracyScene s;
+  s.name = "dense_vegetation";
+  s.title = "7 centimetre leaves in 10 km";
+  s.utm = true;
+  const int n = Small(size) ? 50 : 100;
+  const double cell = 10000.0 / n;
+  auto hills = [](int i, int j) { return 40.0 * std::sin(i / 9.0) * std::cos(j / 7.0); };
+  s.mesh = testing::GridMesh(n, n, cell, kUtm, hills);
+  partition::MeshData& m = s.mesh;
+  const int shrubs = Small(size) ? 40 : 500;
+  const int leaves = Small(size) ? 500 : 1000;
+  Random rnd(107);
+  std::vector<double> centres;
+  for (int p = 0; p < shrubs; ++p) {
+    // On a terrain vertex, so that the shrub stands on the ground without computing the surface.
+    const int i = rnd.Int(1, n), j = rnd.Int(1, n);
+    const double* g = &m.xyz[3 * (static_cast<size_t>(j) * (n + 1) + i)];
+    const double radius = rnd.Uniform(0.5, 1.5);
+    const double c[3] = {g[0], g[1], g[2] + radius};
+    centres.insert(centres.end(), {c[0], c[1], c[2], radius});
+    for (int l = 0; l < leaves; ++l) {
+      double q[3];
+      do {
+        for (double& x : q) x = rnd.Uniform(-1, 1);
+      } while (Dot3(q, q) > 1);
+      const double edge = rnd.Uniform(0.01, 0.03);
+      const uint64_t v = m.vertex_count();
+      for (int k = 0; k < 3; ++k) {
+        for (int a = 0; a < 3; ++a) m.xyz.push_back(c[a] + radius * q[a] + edge * rnd.Uniform(-1, 1));
+      }
+      m.facets.insert(m.facets.end(), {v, v + 1, v + 2});
+    }
+  }
+  s.runs = PartitionerRuns(s.mesh, MinFacets(size));
+  // Camera rays at the shrubs (most hit leaves, some pass through to the ground), and one in
+  // five at the open terrain.
+  const Box b = testing::MeshBounds(m);
+  const size_t count = RandomRays(size);
+  for (size_t k = 0; k < count; ++k) {
+    double target[3];
+    if (k % 5 == 4) {
+      target[0] = rnd.Uniform(b[0], b[3]);
+      target[1] = rnd.Uniform(b[1], b[4]);
+      target[2] = kUtm[2];
+    } else {
+      const double* c = &centres[4 * static_cast<size_t>(rnd.Int(0, shrubs))];
+      for (int a = 0; a < 3; ++a) target[a] = c[a] + c[3] * rnd.Uniform(-1, 1);
+    }
+    const double range = rnd.Uniform(1000, 5000), az = rnd.Uniform(0, 2 * std::numbers::pi);
+    const double eye[3] = {target[0] + range * std::cos(az), target[1] + range * std::sin(az),
+                           target[2] + rnd.Uniform(100, 800)};
+    double d[3] = {target[0] - eye[0], target[1] - eye[1], target[2] - eye[2]};
+    const double len = std::sqrt(Dot3(d, d));
+    Ray r;
+    for (int a = 0; a < 3; ++a) {
+      r.origin[a] = eye[a];
+      r.dir[a] = static_cast<float>(d[a] / len);
+    }
+    s.random.push_back(r);
+  }
+  return s;
+}
+
+std::vector<AccuracyScene> AllScenes(SceneSize size, const std::string& dir) {
+  std::vector<AccuracyScene> scenes;
+  scenes.push_back(UtmCamera(size, dir));
+  scenes.push_back(SharedEdges(size));
+  scenes.push_back(Grazing(size));
+  scenes.push_back(ChunkFaces(size, dir));
+  scenes.push_back(Secondary(size, dir));
+  scenes.push_back(Slivers(size));
+  scenes.push_back(DenseVegetation(size));
+  return scenes;
+}
+
+}  // namespace mortar::raycast::accuracy

@@ -1,0 +1,124 @@
+// The default tracing mode on every scene where methods fail (issue 4), against the f64
+// reference: hit/miss agreement, no leaks of aimed rays, sub-millimetre hit points at UTM, no
+// self-hits of offset secondary rays, no degenerate facet ever hit. And the checks that show
+// these tests can fail: world-f32 at UTM and secondary rays without the offset.
+#include <gtest/gtest.h>
+
+#include <map>
+#include <memory>
+#include <string>
+
+#include "tests/accuracy/accuracy_run.h"
+#include "tests/accuracy/accuracy_scenes.h"
+#include "tests/common/test_support.h"
+#include "tests/raycast/raycast_test_util.h"
+
+namespace mortar::raycast::accuracy {
+namespace {
+
+constexpr double kMaxDisagreement = 1e-4;  // hit/miss agreement >= 99.99 %
+constexpr double kMaxUtmP99Metres = 1e-3;
+
+// Each scene made and its reference traced once per binary.
+const PreparedScene& Scene(const std::string& name) {
+  static std::map<std::string, std::pair<std::unique_ptr<AccuracyScene>,
+                                         std::unique_ptr<PreparedScene>>> made;
+  auto& slot = made[name];
+  if (!slot.second) {
+    static mortar::testing::TempDir dir;
+    slot.first = std::make_unique<AccuracyScene>();
+    if (name == "utm_camera") *slot.first = UtmCamera(SceneSize::kTest, dir.path());
+    if (name == "shared_edges") *slot.first = SharedEdges(SceneSize::kTest);
+    if (name == "grazing") *slot.first = Grazing(SceneSize::kTest);
+    if (name == "chunk_faces") *slot.first = ChunkFaces(SceneSize::kTest, dir.path());
+    if (name == "secondary") *slot.first = Secondary(SceneSize::kTest, dir.path());
+    if (name == "slivers") *slot.first = Slivers(SceneSize::kTest);
+    if (name == "dense_vegetation") *slot.first = DenseVegetation(SceneSize::kTest);
+    auto prepared = Prepare(*slot.first);
+    EXPECT_TRUE(prepared.ok()) << prepared.status();
+    if (prepared.ok()) slot.second = std::move(*prepared);
+  }
+  return *slot.second;
+}
+
+Figures MeasureMode(const std::string& scene, const TracingMode& mode) {
+  MeasureOptions options;
+  options.device = raycast::testing::SharedDevice();
+  auto f = Measure(Scene(scene), mode, options);
+  EXPECT_TRUE(f.ok()) << f.status();
+  return f.ok() ? *f : Figures{};
+}
+
+class FailureScene : public ::testing::TestWithParam<std::string> {};
+
+TEST_P(FailureScene, DefaultModeMeetsTheAccuracyTargets) {
+  const PreparedScene& prepared = Scene(GetParam());
+  ASSERT_GT(prepared.scene->mesh.facet_count(), 10000u);
+  ASSERT_GT(prepared.chunks.size(), 1u) << "every scene must have chunk seams";
+  const Figures f = MeasureMode(GetParam(), DefaultMode());
+  SCOPED_TRACE(Describe(f));
+  ASSERT_GE(f.rays, 20000u);
+  EXPECT_GT(f.both_hit, f.rays / 4) << "most rays must hit for the figures to mean anything";
+  EXPECT_LE(f.disagreement_rate(), kMaxDisagreement);
+  EXPECT_EQ(f.leaks, 0u);
+  if (prepared.scene->utm) {
+    EXPECT_LE(f.position_error.p99, kMaxUtmP99Metres);
+    EXPECT_LE(f.t_error.p99, kMaxUtmP99Metres);
+  }
+  EXPECT_GT(f.secondary, 0u);
+  EXPECT_EQ(f.self_hits_offset, 0u);
+  EXPECT_EQ(f.degenerate_hits, 0u);
+}
+
+INSTANTIATE_TEST_SUITE_P(Scenes, FailureScene,
+                         ::testing::Values("utm_camera", "shared_edges", "grazing", "chunk_faces",
+                                           "secondary", "slivers", "dense_vegetation"),
+                         [](const auto& param_info) { return param_info.param; });
+
+TEST(FailureScenes, ScenesWithAimedRaysAndDegenerateFacetsHaveThem) {
+  EXPECT_GT(Scene("shared_edges").scene->aimed.size(), 1000u);
+  EXPECT_GT(Scene("slivers").scene->aimed.size(), 1000u);
+  EXPECT_GT(Scene("slivers").scene->degenerate.size(), 100u);
+  // Every aimed ray hits in the reference: the aiming itself is right.
+  for (const char* name : {"shared_edges", "slivers"}) {
+    size_t misses = 0;
+    for (const Hit& h : Scene(name).aimed_reference) misses += !h.hit;
+    EXPECT_EQ(misses, 0u) << name;
+  }
+}
+
+// Proof that the UTM test can fail: f32 world coordinates are a quarter metre off at a
+// northing of 4.5e6 and the position test sees it.
+TEST(FailureScenes, WorldF32IsMeasurablyWorseAtUtm) {
+  const Figures chunk = MeasureMode("utm_camera", DefaultMode());
+  const Figures world = MeasureMode("utm_camera", ModeNamed("naive"));
+  SCOPED_TRACE(Describe(chunk) + "\n" + Describe(world));
+  EXPECT_GT(world.position_error.p99, kMaxUtmP99Metres);
+  EXPECT_GT(world.position_error.p99, 100 * chunk.position_error.p99);
+  const Figures world_refined = MeasureMode("utm_camera", ModeNamed("world-f32"));
+  EXPECT_GT(world_refined.disagreements + world_refined.wrong_facets,
+            chunk.disagreements + chunk.wrong_facets);
+}
+
+// Proof that the leak test can fail: Embree alone, even robust, lets aimed rays through shared
+// edges at chunk seams (and through slivers); the f64 seam test closes them.
+TEST(FailureScenes, WithoutTheSeamTestAimedRaysLeak) {
+  for (const char* scene : {"shared_edges", "slivers"}) {
+    const Figures robust = MeasureMode(scene, ModeNamed("robust"));
+    const Figures plain = MeasureMode(scene, ModeNamed("chunk-f32"));
+    SCOPED_TRACE(Describe(robust) + "\n" + Describe(plain));
+    EXPECT_GT(robust.leaks, 0u);
+    EXPECT_GT(plain.leaks, robust.leaks);
+  }
+}
+
+// Proof that the self-hit test can fail: without the offset, secondary rays find their own facet.
+TEST(FailureScenes, SecondaryRaysWithoutTheOffsetHitTheirOwnFacet) {
+  const Figures f = MeasureMode("secondary", DefaultMode());
+  SCOPED_TRACE(Describe(f));
+  EXPECT_GT(f.self_hits_raw, f.secondary / 1000);
+  EXPECT_EQ(f.self_hits_offset, 0u);
+}
+
+}  // namespace
+}  // namespace mortar::raycast::accuracy

@@ -19,7 +19,11 @@ def main(path, png):
     scenes = list(dict.fromkeys(r["scene"] for r in rows))
     modes = list(dict.fromkeys(r["mode"] for r in rows))
     markers = "osD^v<>PX*"
-    colours = plt.get_cmap("tab10")
+    palette = [plt.get_cmap("tab10")(i) for i in range(10)] + ["black", "gold", "lime"]
+
+    def colours(i):
+        return palette[i % len(palette)]
+
     panels = [("pos_err_p99_m", "hit-position error p99 (m)", 1e-10),
               ("disagreement_rate", "hit/miss disagreement with the f64 reference", 1e-6)]
     fig, axes = plt.subplots(1, 2, figsize=(15, 6.5))
@@ -28,7 +32,7 @@ def main(path, png):
             value = max(float(r[key]), floor)
             ax.scatter(float(r["mrays_per_s"]), value,
                        marker=markers[scenes.index(r["scene"]) % len(markers)],
-                       color=colours(modes.index(r["mode"]) % 10), s=46, alpha=0.85,
+                       color=colours(modes.index(r["mode"])), s=46, alpha=0.85,
                        edgecolors="black", linewidths=0.4)
         ax.set_yscale("log")
         ax.set_ylim(floor / 3, None)
@@ -43,18 +47,18 @@ def main(path, png):
     axes[1].axhline(1e-4, color="red", lw=0.8, ls="--")
     axes[1].text(axes[1].get_xlim()[1], 1e-4, "99.99 % agreement ", ha="right", va="bottom",
                  fontsize=8, color="red")
-    mode_handles = [plt.Line2D([], [], marker="o", ls="", color=colours(i % 10), label=m)
+    mode_handles = [plt.Line2D([], [], marker="o", ls="", color=colours(i), label=m)
                     for i, m in enumerate(modes)]
     scene_handles = [plt.Line2D([], [], marker=markers[i % len(markers)], ls="", color="grey",
                                 markeredgecolor="black", label=s) for i, s in enumerate(scenes)]
     fig.legend(handles=mode_handles, title="mode (colour)", loc="upper left",
-               bbox_to_anchor=(0.91, 0.95), fontsize=8)
+               bbox_to_anchor=(0.875, 0.95), fontsize=8)
     fig.legend(handles=scene_handles, title="scene (marker)", loc="lower left",
-               bbox_to_anchor=(0.91, 0.08), fontsize=8)
+               bbox_to_anchor=(0.875, 0.08), fontsize=8)
     facets = {r["scene"]: int(r["facets"]) for r in rows}
     fig.suptitle("Mortar tracing modes: speed against accuracy (%d scenes, %.1f M facets each "
                  "on average)" % (len(scenes), sum(facets.values()) / len(facets) / 1e6))
-    fig.subplots_adjust(left=0.06, right=0.9, wspace=0.22)
+    fig.subplots_adjust(left=0.06, right=0.865, wspace=0.22)
     fig.savefig(png, dpi=110)
 
 

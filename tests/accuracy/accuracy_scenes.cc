@@ -148,6 +148,15 @@ std::vector<Box> RunBoxes(const partition::MeshData& mesh,
   return boxes;
 }
 
+// A scene at UTM coordinates, named.
+AccuracyScene Named(const char* name, const char* title) {
+  AccuracyScene s;
+  s.name = name;
+  s.title = title;
+  s.utm = true;
+  return s;
+}
+
 double Heights(int i, int j) {
   return 3.0 * std::sin(i / 17.0) * std::cos(j / 23.0) + 0.02 * i;
 }
@@ -163,10 +172,7 @@ std::vector<std::vector<uint64_t>> PartitionerRuns(const partition::MeshData& me
 }
 
 AccuracyScene UtmCamera(SceneSize size, const std::string& dir) {
-  AccuracyScene s;
-  s.name = "utm_camera";
-  s.title = "1 UTM terrain, camera 1-5 km";
-  s.utm = true;
+  AccuracyScene s = Named("utm_camera", "1 UTM terrain, camera 1-5 km");
   s.mesh = Landscape(size, 1.0, 11, dir);
   s.runs = PartitionerRuns(s.mesh, MinFacets(size));
   s.random = CameraRays(s.mesh, RandomRays(size), 0.5, 101);
@@ -174,10 +180,7 @@ AccuracyScene UtmCamera(SceneSize size, const std::string& dir) {
 }
 
 AccuracyScene SharedEdges(SceneSize size) {
-  AccuracyScene s;
-  s.name = "shared_edges";
-  s.title = "2 shared edges and vertices";
-  s.utm = true;
+  AccuracyScene s = Named("shared_edges", "2 shared edges and vertices");
   const int n = Small(size) ? 128 : 700;
   const int cut = Small(size) ? 4 : 8;
   const double cell = 1.0;
@@ -211,10 +214,7 @@ AccuracyScene SharedEdges(SceneSize size) {
 }
 
 AccuracyScene Grazing(SceneSize size) {
-  AccuracyScene s;
-  s.name = "grazing";
-  s.title = "3 grazing rays";
-  s.utm = true;
+  AccuracyScene s = Named("grazing", "3 grazing rays");
   const int n = Small(size) ? 128 : 700;
   const double cell = 1.0;
   // Exactly flat for x below the middle, then a 2 % slope with a centimetre ripple.
@@ -252,10 +252,7 @@ AccuracyScene Grazing(SceneSize size) {
 }
 
 AccuracyScene ChunkFaces(SceneSize size, const std::string& dir) {
-  AccuracyScene s;
-  s.name = "chunk_faces";
-  s.title = "4 rays on chunk faces";
-  s.utm = true;
+  AccuracyScene s = Named("chunk_faces", "4 rays on chunk faces");
   s.mesh = Landscape(size, 1.0, 14, dir);
   const int cut = Small(size) ? 8 : 16;
   s.runs = testing::GridRuns(s.mesh, cut, cut);
@@ -301,10 +298,7 @@ AccuracyScene ChunkFaces(SceneSize size, const std::string& dir) {
 }
 
 AccuracyScene Secondary(SceneSize size, const std::string& dir) {
-  AccuracyScene s;
-  s.name = "secondary";
-  s.title = "5 secondary rays";
-  s.utm = true;
+  AccuracyScene s = Named("secondary", "5 secondary rays");
   s.mesh = Landscape(size, 2.0, 15, dir);
   s.runs = PartitionerRuns(s.mesh, MinFacets(size));
   s.random = FromAbove(s.mesh, RandomRays(size), 105);
@@ -312,10 +306,7 @@ AccuracyScene Secondary(SceneSize size, const std::string& dir) {
 }
 
 AccuracyScene Slivers(SceneSize size) {
-  AccuracyScene s;
-  s.name = "slivers";
-  s.title = "6 slivers and degenerate facets";
-  s.utm = true;
+  AccuracyScene s = Named("slivers", "6 slivers and degenerate facets");
   const int n = Small(size) ? 96 : 400;
   const double cell = 1.0;
   partition::MeshData& m = s.mesh;
@@ -378,10 +369,7 @@ AccuracyScene Slivers(SceneSize size) {
 }
 
 AccuracyScene DenseVegetation(SceneSize size) {
-  AccuracyScene s;
-  s.name = "dense_vegetation";
-  s.title = "7 centimetre leaves in 10 km";
-  s.utm = true;
+  AccuracyScene s = Named("dense_vegetation", "7 centimetre leaves in 10 km");
   const int n = Small(size) ? 50 : 100;
   const double cell = 10000.0 / n;
   auto hills = [](int i, int j) { return 40.0 * std::sin(i / 9.0) * std::cos(j / 7.0); };

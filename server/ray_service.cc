@@ -15,6 +15,8 @@ namespace {
 using Clock = std::chrono::steady_clock;
 // How often a waiting handler looks at its call's cancellation flag.
 constexpr auto kPollCancel = std::chrono::milliseconds(20);
+// How long a stream past its client's deadline waits for gRPC to end the call itself.
+constexpr auto kDeadlineGrace = std::chrono::seconds(2);
 // Batches a stream may have submitted ahead of the answer being written.
 constexpr size_t kStreamAhead = 4;
 
@@ -187,6 +189,7 @@ grpc::Status RayServiceImpl::Stream(grpc::ServerContext* context, TraceKind kind
       break;
     }
   }
+  bool release_reader = false;
   {
     std::lock_guard<std::mutex> lock(mu);
     stop = true;
@@ -194,9 +197,20 @@ grpc::Status RayServiceImpl::Stream(grpc::ServerContext* context, TraceKind kind
       if (e.job) e.job->Abandon();
     }
     cv.notify_all();
-    // A reader still blocked in Read() is released only by cancelling the call; its status is
-    // then CANCELLED on the client's side whatever we return.
-    if (!reader_done && !status.ok()) context->TryCancel();
+    release_reader = !reader_done && !status.ok();
+  }
+  if (release_reader) {
+    // A reader still blocked in Read() is released only by the call ending, and a cancel from
+    // here reaches the client as CANCELLED whatever we return. Past the client's own deadline
+    // gRPC ends the call as DEADLINE_EXCEEDED by itself within moments, so let it.
+    if (absl::IsDeadlineExceeded(status) &&
+        std::chrono::system_clock::now() >= context->deadline() - kPollCancel) {
+      const Clock::time_point until = Clock::now() + kDeadlineGrace;
+      while (!context->IsCancelled() && Clock::now() < until) {
+        std::this_thread::sleep_for(std::chrono::milliseconds(1));
+      }
+    }
+    if (!context->IsCancelled()) context->TryCancel();
   }
   reader.join();
   return ToGrpcStatus(status);

@@ -20,7 +20,7 @@
 namespace mortar::raycast {
 namespace {
 
-constexpr double kSliverUlps = 16;
+constexpr double kSliverUlps = 4;
 
 // True when the facet's smallest altitude (twice its area over its longest edge) is below `h`.
 bool IsThin(const double* a, const double* b, const double* c, double h) {
@@ -64,21 +64,22 @@ absl::Status ChunkScene::BuildSeams() {
     const auto [lo, hi] = std::equal_range(edges.begin(), edges.end(), e);
     return hi - lo == 1;
   };
-  // Seam vertices: the ends of unshared edges between vertices other facets use. The chunk's
-  // surface ends there and a facet of another chunk (or nothing, at the mesh's own rim) goes on;
-  // a lone leaf triangle, whose vertices are its own, is not a seam.
+  // Seam vertices: the ends of the unshared edges of facets that share a vertex with another
+  // facet of the chunk. The chunk's surface ends there and a facet of another chunk (or nothing,
+  // at the mesh's own rim) goes on; a lone leaf triangle, whose vertices are its own, is not a
+  // seam (nor, undetectably, a lone terrain facet whose every neighbour is in other chunks).
   std::vector<uint8_t> seam_vertex(uses.size(), 0);
   for (uint64_t i = 0; i < nf; ++i) {
     const uint32_t* v = f + 3 * i;
-    if (degenerate[i]) continue;
+    if (degenerate[i] || (uses[v[0]] == 1 && uses[v[1]] == 1 && uses[v[2]] == 1)) continue;
     for (int k = 0; k < 3; ++k) {
       const uint32_t a = v[k], b = v[(k + 1) % 3];
-      if (uses[a] > 1 && uses[b] > 1 && once(key(a, b))) seam_vertex[a] = seam_vertex[b] = 1;
+      if (once(key(a, b))) seam_vertex[a] = seam_vertex[b] = 1;
     }
   }
   // Seam facets: every facet touching a seam vertex, so that a ray through a vertex on the seam
   // meets the whole fan of facets around it in f64, however the fan is split between chunks.
-  // Slivers too: a facet thinner than 16 f32 ulps of the frame reach may fold over or
+  // Slivers too: a facet thinner than 4 f32 ulps of the frame reach may fold over or
   // vanish when its vertices are rounded, and Embree then misses rays that cross it (measured on
   // the slivers scene, even in robust mode).
   const double thin = kSliverUlps * std::ldexp(reach_, -23);

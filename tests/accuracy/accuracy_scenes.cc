@@ -182,7 +182,8 @@ AccuracyScene UtmCamera(SceneSize size, const std::string& dir) {
 AccuracyScene SharedEdges(SceneSize size) {
   AccuracyScene s = Named("shared_edges", "2 shared edges and vertices");
   const int n = Small(size) ? 128 : 700;
-  const int cut = Small(size) ? 4 : 8;
+  // Chunk lines fall inside cells, so seams also run along cell diagonals.
+  const int cut = Small(size) ? 5 : 8;
   const double cell = 1.0;
   s.mesh = testing::GridMesh(n, n, cell, kUtm, Heights);
   s.runs = testing::GridRuns(s.mesh, cut, cut);
@@ -193,8 +194,8 @@ AccuracyScene SharedEdges(SceneSize size) {
   for (size_t k = 0; k < count; ++k) {
     // A third of the targets on the grid lines that are chunk seams.
     int i = rnd.Int(1, n - 1), j = rnd.Int(1, n - 1);
-    if (k % 3 == 0) i = (n / cut) * rnd.Int(1, cut);
-    if (k % 3 == 1) j = (n / cut) * rnd.Int(1, cut);
+    if (k % 3 == 0) i = n * rnd.Int(1, cut) / cut;
+    if (k % 3 == 1) j = n * rnd.Int(1, cut) / cut;
     i = std::clamp(i, 1, n - 2);
     j = std::clamp(j, 1, n - 2);
     const double* a = vertex(i, j);

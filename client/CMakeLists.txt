@@ -1,7 +1,10 @@
 # mortar_client: ray/hit files and the gRPC client of the ray service; mortar-query. No MPI and
-# no raycast/partition library here (partition/status_macros.h is header-only).
+# no raycast/partition library here (partition/status_macros.h and raycast/ray_offset.h are
+# header-only).
 add_library(mortar_client
   client.cc
+  camera.cc
+  facet_cursor.cc
   csv_fields.cc
   grpc_status.cc
   rpc_messages.cc
@@ -12,6 +15,9 @@ target_include_directories(mortar_client PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(mortar_client
   PUBLIC mortar_proto absl::status absl::statusor absl::strings Threads::Threads)
 
-add_executable(mortar_query tools/mortar_query.cc tools/progress_bar.cc)
+find_package(PNG REQUIRED)
+add_executable(mortar_query tools/mortar_query.cc tools/progress_bar.cc tools/facet_query.cc
+               tools/facet_commands.cc tools/render_command.cc tools/png_image.cc)
 set_target_properties(mortar_query PROPERTIES OUTPUT_NAME mortar-query)
-target_link_libraries(mortar_query PRIVATE mortar_client CLI11::CLI11)
+target_link_libraries(mortar_query PRIVATE mortar_client CLI11::CLI11 PNG::PNG)
+add_subdirectory(python)

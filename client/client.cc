@@ -205,4 +205,8 @@ absl::StatusOr<std::vector<uint8_t>> Client::Occluded(std::span<const Ray> rays)
   return occluded;
 }
 
+std::unique_ptr<FacetCursor> Client::OpenFacets(const v1::FacetRequest& request) {
+  return std::make_unique<FacetCursor>(*stub_, request, options_.deadline_seconds);
+}
+
 }  // namespace mortar::client

@@ -14,6 +14,7 @@
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
+#include "client/facet_cursor.h"
 #include "client/ray_types.h"
 #include "mortar/v1/mortar.grpc.pb.h"
 
@@ -67,6 +68,9 @@ class Client {
 
   // The message size in use: the option, or derived from SceneInfo on first use.
   absl::StatusOr<uint64_t> RaysPerMessage();
+
+  // Streams facet geometry (GetFacets) under the call deadline of the options.
+  std::unique_ptr<FacetCursor> OpenFacets(const mortar::v1::FacetRequest& request);
 
  private:
   Client(ClientOptions options, std::shared_ptr<grpc::Channel> channel);

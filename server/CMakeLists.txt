@@ -6,6 +6,7 @@ add_library(mortar_server
   engine.cc
   grpc_status.cc
   job.cc
+  facet_reader.cc
   ray_service.cc
   resident_scene.cc
   scene_info.cc

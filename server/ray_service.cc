@@ -7,6 +7,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "server/batch_codec.h"
+#include "server/facet_reader.h"
 #include "server/grpc_status.h"
 
 namespace mortar::server {
@@ -243,6 +244,48 @@ grpc::Status RayServiceImpl::GetSceneInfo(grpc::ServerContext*, const v1::SceneI
     return ToGrpcStatus(absl::UnavailableError("the scene is still loading"));
   }
   *response = info_;
+  return grpc::Status::OK;
+}
+
+grpc::Status RayServiceImpl::GetFacets(grpc::ServerContext* context,
+                                       const v1::FacetRequest* request,
+                                       grpc::ServerWriter<v1::FacetBatch>* writer) {
+  ActiveCall active(active_calls_);
+  if (absl::Status s = Admit(); !s.ok()) return ToGrpcStatus(s);
+  absl::StatusOr<FacetReader> reader = FacetReader::Open(options_.mesh_path);
+  if (!reader.ok()) return ToGrpcStatus(reader.status());
+  const uint64_t n = reader->facet_count();
+  const bool by_id = request->ids_size() > 0;
+  const uint64_t first = request->first();
+  if (!by_id && first > n) {
+    return ToGrpcStatus(absl::InvalidArgumentError(
+        absl::StrCat("first facet ", first, " is past the facet count ", n)));
+  }
+  const uint64_t total = by_id                   ? static_cast<uint64_t>(request->ids_size())
+                         : request->count() == 0 ? n - first
+                                                 : request->count();
+  std::vector<double> xyz;
+  for (uint64_t done = 0; done < total; done += kFacetsPerBatch) {
+    if (context->IsCancelled()) return ToGrpcStatus(absl::CancelledError("the call was cancelled"));
+    const uint64_t m = std::min(kFacetsPerBatch, total - done);
+    v1::FacetBatch batch;
+    if (by_id) {
+      const std::span<const uint64_t> ids(request->ids().data() + done, m);
+      if (absl::Status s = reader->Read(ids, xyz); !s.ok()) {
+        // Name the position in the whole request, not in this block.
+        return ToGrpcStatus(done == 0 ? s
+                                      : absl::InvalidArgumentError(absl::StrCat(
+                                            s.message(), " (block from request position ", done,
+                                            ")")));
+      }
+      batch.mutable_ids()->Add(ids.begin(), ids.end());
+    } else {
+      if (absl::Status s = reader->ReadRange(first + done, m, xyz); !s.ok()) return ToGrpcStatus(s);
+      for (uint64_t i = 0; i < m; ++i) batch.add_ids(first + done + i);
+    }
+    batch.mutable_vertices()->Add(xyz.begin(), xyz.end());
+    if (!writer->Write(batch)) return ToGrpcStatus(absl::CancelledError("the client went away"));
+  }
   return grpc::Status::OK;
 }
 

@@ -45,6 +45,10 @@ class RayServiceImpl final : public v1::RayService::Service {
       grpc::ServerReaderWriter<v1::OcclusionBatch, v1::RayBatch>* stream) override;
   grpc::Status GetSceneInfo(grpc::ServerContext* context, const v1::SceneInfoRequest* request,
                             v1::SceneInfo* response) override;
+  // Read from the mesh file by rank 0 alone, in blocks of kFacetsPerBatch.
+  grpc::Status GetFacets(grpc::ServerContext* context, const v1::FacetRequest* request,
+                         grpc::ServerWriter<v1::FacetBatch>* writer) override;
+  static constexpr uint64_t kFacetsPerBatch = 65536;
 
  private:
   // OK when the server takes calls now.

@@ -1,5 +1,6 @@
 // mortar-query: sends rays from a file (or one --ray) to a running mortard and writes the hits
-// or occlusion answers; `info` prints the server's SceneInfo as JSON.
+// or occlusion answers; `info` prints the server's SceneInfo as JSON; `render`, `skyview` and
+// `sun` are the image and facet queries of commands.h.
 #include <google/protobuf/util/json_util.h>
 #include <unistd.h>
 
@@ -13,16 +14,11 @@
 #include "absl/strings/str_cat.h"
 #include "client/client.h"
 #include "client/ray_files.h"
+#include "client/tools/commands.h"
 #include "client/tools/progress_bar.h"
 
 namespace mortar::client {
 namespace {
-
-// Exit codes, also listed in --help.
-constexpr int kExitOk = 0;
-constexpr int kExitWriteFailed = 1;
-constexpr int kExitBadInput = 2;
-constexpr int kExitServerError = 3;
 
 constexpr size_t kBlockRays = 1 << 16;
 
@@ -35,6 +31,8 @@ constexpr char kExitCodesHelp[] =
     "  3  server or RPC error (unreachable, not serving, deadline, rejected rays); the\n"
     "     server's message is printed\n";
 
+}  // namespace
+
 int Fail(int code, const absl::Status& status) {
   const char* kind = code == kExitServerError   ? "server error"
                      : code == kExitWriteFailed ? "cannot write output"
@@ -44,6 +42,8 @@ int Fail(int code, const absl::Status& status) {
                std::string(status.message()).c_str());
   return code;
 }
+
+namespace {
 
 struct QueryArgs {
   std::string rays_path;
@@ -204,6 +204,10 @@ int Main(int argc, char** argv) {
       app.add_subcommand("occluded", "Whether each ray is blocked in [tnear, tfar]");
   AddQueryOptions(*occluded, query, "Occlusion file: .csv or .bin (one byte per ray)");
   CLI::App* info = app.add_subcommand("info", "Print the server's SceneInfo as JSON");
+  CLI::App *skyview = nullptr, *sun = nullptr, *render = nullptr;
+  const CommandRunner run_skyview = AddSkyviewCommand(app, skyview);
+  const CommandRunner run_sun = AddSunCommand(app, sun);
+  const CommandRunner run_render = AddRenderCommand(app, render);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -212,7 +216,10 @@ int Main(int argc, char** argv) {
 
   const bool show_progress = progress_flag > 0 || (progress_flag == 0 && ::isatty(2));
   ProgressBar bar(show_progress && query.ray_text.empty() && !info->parsed());
-  options.progress = [&bar](uint64_t done, uint64_t total) { bar.Update(done, total); };
+  // Facet queries count facets, not rays, on their bar.
+  if (!skyview->parsed() && !sun->parsed()) {
+    options.progress = [&bar](uint64_t done, uint64_t total) { bar.Update(done, total); };
+  }
   absl::StatusOr<std::unique_ptr<Client>> client = Client::Connect(options);
   if (!client.ok()) return Fail(kExitBadInput, client.status());
   if (wait_seconds > 0) {
@@ -221,6 +228,13 @@ int Main(int argc, char** argv) {
     }
   }
   if (info->parsed()) return RunInfo(**client);
+  if (skyview->parsed()) return run_skyview(**client, bar);
+  if (sun->parsed()) return run_sun(**client, bar);
+  if (render->parsed()) {
+    const int rc = run_render(**client, bar);
+    bar.Finish();
+    return rc;
+  }
   const int rc = RunQuery(**client, occluded->parsed(), query, bar);
   if (print_stats && rc == kExitOk) {
     const v1::TraceStats& s = (*client)->last_stats();

@@ -1,0 +1,499 @@
+"""Python client of the Mortar ray service (mortar.v1.RayService, FORMATS.md section 5).
+
+Rays and answers are NumPy arrays::
+
+    import mortar_client
+    with mortar_client.Client("127.0.0.1:50051", deadline=60) as client:
+        client.wait_for_serving(30)
+        hits = client.intersect(origins, directions)   # origins N x 3, directions N x 3
+        blocked = client.occluded(origins, directions, tfar=distances)
+
+Like the C++ client (client/client.h), it splits any number of rays into messages under the
+server's limits, sends one message with the unary RPC and more through the streaming RPC with a
+few messages in flight, and returns the answers in ray order.
+
+The generated protobuf and gRPC modules (``mortar/v1/mortar_pb2.py``, ``mortar_pb2_grpc.py``,
+``grpc/health/v1/health_pb2.py``) are looked for in the directory named by the environment
+variable ``MORTAR_PYTHON_STUBS``, else in this module's own directory. The build writes them to
+``build/python/`` and copies this module there, so ``PYTHONPATH=build/python`` is enough.
+"""
+
+import dataclasses
+import importlib.util
+import os
+import re
+import sys
+import threading
+import time
+
+import grpc
+import numpy as np
+from google.protobuf import descriptor
+
+
+def _load_stubs():
+    """Imports the generated modules from MORTAR_PYTHON_STUBS or this module's directory."""
+    stubs = os.environ.get("MORTAR_PYTHON_STUBS") or os.path.dirname(os.path.abspath(__file__))
+    health_path = os.path.join(stubs, "grpc", "health", "v1", "health_pb2.py")
+    if not os.path.isfile(os.path.join(stubs, "mortar", "v1", "mortar_pb2.py")):
+        raise ImportError(
+            f"Mortar's generated Python stubs are not in {stubs}: build the project (they go to "
+            "build/python) or set MORTAR_PYTHON_STUBS to the directory holding mortar/v1/")
+    if stubs not in sys.path:
+        sys.path.insert(0, stubs)
+    from mortar.v1 import mortar_pb2 as pb, mortar_pb2_grpc as pb_grpc
+    # The installed grpc package owns the name "grpc", so grpc/health/v1 cannot be imported as a
+    # package from here; its message module needs nothing else and loads from its file.
+    spec = importlib.util.spec_from_file_location("mortar_health_pb2", health_path)
+    health = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(health)
+    return pb, pb_grpc, health
+
+
+mortar_pb2, mortar_pb2_grpc, health_pb2 = _load_stubs()
+
+NO_FACET = np.uint64(2**64 - 1)  # the facet of a miss
+
+# As client/client.cc: headroom for the message's own framing, 48 wire bytes per ray at most, and
+# a cap that keeps large inputs streaming several messages in flight.
+_GRPC_DEFAULT_MESSAGE_BYTES = 4 << 20
+_MESSAGE_HEADROOM_BYTES = 4096
+_MAX_RAYS_PER_MESSAGE = 1 << 16
+_MAX_IN_FLIGHT = 4
+_CHANNEL_OPTIONS = [
+    # The server enforces its own limits; ours must not be the smaller ones.
+    ("grpc.max_receive_message_length", 1 << 30),
+    ("grpc.max_send_message_length", 1 << 30),
+    # A client started with (or before) its server should not sit out long reconnect backoffs.
+    ("grpc.initial_reconnect_backoff_ms", 100),
+    ("grpc.min_reconnect_backoff_ms", 100),
+    ("grpc.max_reconnect_backoff_ms", 1000),
+]
+
+
+class MortarError(Exception):
+    """A failed call: the gRPC status code and the server's (or the client's) message."""
+
+    def __init__(self, code, details):
+        super().__init__(f"{code.name}: {details}")
+        self.code = code
+        self.details = details
+
+
+@dataclasses.dataclass
+class Hits:
+    """Closest hits in ray order; a miss has t = inf, facet = NO_FACET, u = v = 0, normal 0."""
+
+    t: np.ndarray       # float64
+    facet: np.ndarray   # uint64: the facet's index in the input mesh
+    u: np.ndarray       # float32: barycentric weight of the facet's vertex 1
+    v: np.ndarray       # float32: barycentric weight of the facet's vertex 2
+    normal: np.ndarray  # float32, N x 3: (v1-v0)x(v2-v0), normalised
+    hit: np.ndarray     # bool
+
+    def __len__(self):
+        return len(self.t)
+
+
+# --- The wire format of the ray batches -------------------------------------------------------
+# Converting between NumPy arrays and protobuf repeated fields goes element by element (about
+# 40 ms for a 65536-ray message each way); writing and reading the packed fields as raw bytes
+# takes about 1 ms. Field numbers and types come from the generated descriptors.
+
+_WIRE_VARINT, _WIRE_I64, _WIRE_LEN, _WIRE_I32 = 0, 1, 2, 5
+_FD = descriptor.FieldDescriptor
+# Per scalar type: its element's wire type and NumPy dtype (None: a varint).
+_SCALARS = {
+    _FD.TYPE_DOUBLE: (_WIRE_I64, np.dtype("<f8")),
+    _FD.TYPE_FLOAT: (_WIRE_I32, np.dtype("<f4")),
+    _FD.TYPE_UINT64: (_WIRE_VARINT, None),
+}
+
+
+def _packed_field(message, name):
+    """(number, element wire type, dtype) of a repeated scalar field of a generated message."""
+    field = message.DESCRIPTOR.fields_by_name[name]
+    if field.label != _FD.LABEL_REPEATED or field.type not in _SCALARS:
+        raise ImportError(f"the stubs do not match mortar_client: {field.full_name}")
+    return (field.number,) + _SCALARS[field.type]
+
+
+_RAY_ORIGINS = _packed_field(mortar_pb2.RayBatch, "origins")
+_RAY_DIRECTIONS = _packed_field(mortar_pb2.RayBatch, "directions")
+_RAY_TNEAR = _packed_field(mortar_pb2.RayBatch, "tnear")
+_RAY_TFAR = _packed_field(mortar_pb2.RayBatch, "tfar")
+_HIT_FIELDS = {name: _packed_field(mortar_pb2.HitBatch, name)
+               for name in ("t", "facet", "u", "v", "normals")}
+_HIT_STATS = mortar_pb2.HitBatch.DESCRIPTOR.fields_by_name["stats"].number
+_OCCLUSION_BYTES = mortar_pb2.OcclusionBatch.DESCRIPTOR.fields_by_name["occluded"].number
+_OCCLUSION_STATS = mortar_pb2.OcclusionBatch.DESCRIPTOR.fields_by_name["stats"].number
+
+
+def _varint(value):
+    out = bytearray()
+    while value > 0x7F:
+        out.append(value & 0x7F | 0x80)
+        value >>= 7
+    out.append(value)
+    return bytes(out)
+
+
+def _read_varint(data, pos):
+    value = shift = 0
+    while True:
+        if pos >= len(data) or shift > 63:
+            raise ValueError("a varint runs past the end of the message")
+        byte = data[pos]
+        value |= (byte & 0x7F) << shift
+        pos += 1
+        if byte < 0x80:
+            return value, pos
+        shift += 7
+
+
+def _encode_ray_batch(origins, directions, tnear, tfar):
+    """The serialised RayBatch of contiguous arrays; tnear and tfar may be None (the defaults)."""
+    parts = []
+    for (number, _, dtype), array in ((_RAY_ORIGINS, origins), (_RAY_DIRECTIONS, directions),
+                                      (_RAY_TNEAR, tnear), (_RAY_TFAR, tfar)):
+        if array is None or array.size == 0:
+            continue
+        raw = array.astype(dtype, copy=False).tobytes()
+        parts += [_varint(number << 3 | _WIRE_LEN), _varint(len(raw)), raw]
+    return b"".join(parts)
+
+
+def _split_fields(data):
+    """{field number: [(wire type, payload)]} of a serialised message, in order of appearance."""
+    fields = {}
+    view = memoryview(data)
+    pos = 0
+    while pos < len(data):
+        key, pos = _read_varint(data, pos)
+        wire = key & 7
+        start = pos
+        if wire == _WIRE_VARINT:
+            _, pos = _read_varint(data, pos)
+        elif wire == _WIRE_I64:
+            pos += 8
+        elif wire == _WIRE_I32:
+            pos += 4
+        elif wire == _WIRE_LEN:
+            size, start = _read_varint(data, pos)
+            pos = start + size
+        else:
+            raise ValueError(f"wire type {wire} is not used by mortar.v1")
+        if pos > len(data):
+            raise ValueError("a field runs past the end of the message")
+        fields.setdefault(key >> 3, []).append((wire, view[start:pos]))
+    return fields
+
+
+def _decode_varints(raw):
+    """The uint64 values of a run of varints (a packed field's payload)."""
+    b = np.frombuffer(raw, np.uint8)
+    if b.size == 0:
+        return np.empty(0, np.uint64)
+    if b[-1] >= 0x80:
+        raise ValueError("a varint runs past the end of its field")
+    ends = np.flatnonzero(b < 0x80)
+    starts = np.concatenate(([0], ends[:-1] + 1))
+    lengths = ends - starts + 1
+    if lengths.max() > 10:
+        raise ValueError("a varint is longer than 10 bytes")
+    # Byte k of every value at once: at most 10 passes over the values, none over the bytes.
+    values = (b[starts] & 0x7F).astype(np.uint64)
+    for k in range(1, int(lengths.max())):
+        longer = np.flatnonzero(lengths > k)
+        values[longer] |= (b[starts[longer] + k] & 0x7F).astype(np.uint64) << np.uint64(7 * k)
+    return values
+
+
+def _repeated(fields, spec):
+    """A repeated scalar field as an array: packed runs and single elements alike, in order."""
+    number, element_wire, dtype = spec
+    runs = [payload for wire, payload in fields.get(number, ())
+            if wire in (_WIRE_LEN, element_wire)]
+    raw = b"".join(runs)
+    if dtype is None:
+        return _decode_varints(raw)
+    if len(raw) % dtype.itemsize:
+        raise ValueError(f"field {number} holds {len(raw)} bytes, not a whole number of values")
+    return np.frombuffer(raw, dtype)
+
+
+def _stats(fields, number):
+    stats = mortar_pb2.TraceStats()
+    for _, payload in fields.get(number, ()):
+        stats.MergeFromString(bytes(payload))  # repeated occurrences of a message field merge
+    return stats
+
+
+@dataclasses.dataclass
+class _Message:
+    """Where one message sits in the input: its number and its rays [first, first + rays)."""
+
+    index: int
+    first: int
+    rays: int
+
+    def shape_error(self, what, got, want):
+        return MortarError(
+            grpc.StatusCode.INTERNAL,
+            f"message {self.index} (rays {self.first}..{self.first + self.rays - 1} of the "
+            f"input): the answer has {got} {what} values for {self.rays} rays (expected {want})")
+
+
+def _decode_hits(data, m, out):
+    """Writes the HitBatch `data` answering message `m` into `out`; returns its TraceStats."""
+    try:
+        fields = _split_fields(data)
+        arrays = {name: _repeated(fields, spec) for name, spec in _HIT_FIELDS.items()}
+    except ValueError as e:
+        raise MortarError(grpc.StatusCode.INTERNAL, f"message {m.index}: bad answer: {e}") from e
+    for name, array in arrays.items():
+        want = 3 * m.rays if name == "normals" else m.rays
+        if array.size != want:
+            raise m.shape_error(name, array.size, want)
+    rows = slice(m.first, m.first + m.rays)
+    facet = arrays["facet"]
+    hit = facet != NO_FACET
+    out.facet[rows] = facet
+    out.hit[rows] = hit
+    # The miss encoding, whatever the other fields say (as the C++ client).
+    out.t[rows] = np.where(hit, arrays["t"], np.inf)
+    out.u[rows] = np.where(hit, arrays["u"], 0)
+    out.v[rows] = np.where(hit, arrays["v"], 0)
+    out.normal[rows] = np.where(hit[:, None], arrays["normals"].reshape(-1, 3), 0)
+    return _stats(fields, _HIT_STATS)
+
+
+def _decode_occlusion(data, m, out):
+    """Writes the OcclusionBatch `data` answering message `m` into `out`; returns its stats."""
+    try:
+        fields = _split_fields(data)
+    except ValueError as e:
+        raise MortarError(grpc.StatusCode.INTERNAL, f"message {m.index}: bad answer: {e}") from e
+    occurrences = fields.get(_OCCLUSION_BYTES, ())
+    flags = np.frombuffer(occurrences[-1][1] if occurrences else b"", np.uint8)
+    if flags.size != m.rays:
+        raise m.shape_error("occluded", flags.size, m.rays)
+    bad = np.flatnonzero(flags > 1)
+    if bad.size:
+        raise MortarError(grpc.StatusCode.INTERNAL,
+                          f"message {m.index}: occluded byte of ray {bad[0]} is "
+                          f"{flags[bad[0]]}, expected 0 or 1")
+    out[m.first:m.first + m.rays] = flags != 0
+    return _stats(fields, _OCCLUSION_STATS)
+
+
+_RAY_REFERENCE = re.compile(r"(?<![A-Za-z0-9_])ray (\d+)")
+
+
+def _annotate_ray_index(details, m):
+    """The server's text with its first "ray N" of message `m` given its index in the input."""
+    for match in _RAY_REFERENCE.finditer(details):
+        local = int(match.group(1))
+        if local < m.rays:
+            return (f"{details[:match.end()]} of message {m.index} (ray {m.first + local} of "
+                    f"the input){details[match.end():]}")
+    return details
+
+
+def _add_stats(total, stats):
+    """Adds one message's statistics to `total`; ranks_used is the maximum."""
+    total.rays += stats.rays
+    total.chunk_candidates += stats.chunk_candidates
+    total.chunk_visits += stats.chunk_visits
+    total.rounds += stats.rounds
+    total.ranks_used = max(total.ranks_used, stats.ranks_used)
+    total.server_seconds += stats.server_seconds
+
+
+def _rays(origins, directions, tnear, tfar):
+    """The arguments as contiguous arrays of the wire's types; ValueError naming a bad one."""
+    o = np.ascontiguousarray(origins, dtype=np.float64)
+    d = np.ascontiguousarray(directions, dtype=np.float32)
+    if o.ndim != 2 or o.shape[1] != 3:
+        raise ValueError(f"origins must be an N x 3 array, not of shape {o.shape}")
+    if d.ndim != 2 or d.shape[1] != 3:
+        raise ValueError(f"directions must be an N x 3 array, not of shape {d.shape}")
+    if len(d) != len(o):
+        raise ValueError(f"directions holds {len(d)} rays but origins {len(o)}")
+    return o, d, _window("tnear", tnear, len(o)), _window("tfar", tfar, len(o))
+
+
+def _window(name, value, n):
+    """tnear or tfar as n float32 values, or None when not given."""
+    if value is None:
+        return None
+    w = np.asarray(value, dtype=np.float32)
+    if w.ndim == 0:
+        return np.full(n, w, np.float32)
+    if w.shape != (n,):
+        raise ValueError(f"{name} must be a scalar or hold one value per ray ({n}), "
+                         f"not of shape {w.shape}")
+    return np.ascontiguousarray(w)
+
+
+def _method_path(service, name):
+    return f"/{service.full_name}/{service.methods_by_name[name].name}"
+
+
+class Client:
+    """A connection to one mortard (rank 0's gRPC address, "host:port")."""
+
+    def __init__(self, target, deadline=None):
+        """Opens an insecure channel to `target`; `deadline` is seconds per call (a whole
+        stream is one call), None for none. Does not wait for the server."""
+        self._target = target
+        self._deadline = deadline
+        self._channel = grpc.insecure_channel(target, options=_CHANNEL_OPTIONS)
+        self._stub = mortar_pb2_grpc.RayServiceStub(self._channel)
+        # The ray RPCs carry bytes made and read by the codec above, not protobuf objects.
+        service = mortar_pb2.DESCRIPTOR.services_by_name["RayService"]
+        self._unary = {kind: self._channel.unary_unary(_method_path(service, kind))
+                       for kind in ("Intersect", "Occluded")}
+        self._stream = {kind: self._channel.stream_stream(_method_path(service, kind + "Stream"))
+                        for kind in ("Intersect", "Occluded")}
+        health = health_pb2.DESCRIPTOR.services_by_name["Health"]
+        self._health_check = self._channel.unary_unary(
+            _method_path(health, "Check"),
+            request_serializer=health_pb2.HealthCheckRequest.SerializeToString,
+            response_deserializer=health_pb2.HealthCheckResponse.FromString)
+        self._rays_per_message = 0
+        # Server statistics summed over the messages of the last intersect/occluded call.
+        self.last_stats = mortar_pb2.TraceStats()
+
+    def close(self):
+        """Closes the channel."""
+        self._channel.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def wait_for_serving(self, timeout):
+        """Polls grpc.health.v1.Health/Check until SERVING; MortarError(DEADLINE_EXCEEDED)
+        saying what was seen last after `timeout` seconds."""
+        end = time.monotonic() + timeout
+        last = "no answer"
+        while True:
+            try:
+                answer = self._health_check(health_pb2.HealthCheckRequest(),
+                                            timeout=min(max(timeout, 0.05), 1.0))
+                if answer.status == health_pb2.HealthCheckResponse.SERVING:
+                    return
+                last = "health status " + health_pb2.HealthCheckResponse.ServingStatus.Name(
+                    answer.status)
+            except grpc.RpcError as e:
+                last = f"{e.code().name}: {e.details()}"
+            if time.monotonic() >= end:
+                raise MortarError(grpc.StatusCode.DEADLINE_EXCEEDED,
+                                  f"server {self._target} not SERVING after {timeout} s; "
+                                  f"last seen: {last}")
+            time.sleep(0.1)
+
+    def scene_info(self):
+        """The server's mortar.v1.SceneInfo message."""
+        try:
+            return self._stub.GetSceneInfo(mortar_pb2.SceneInfoRequest(), timeout=self._deadline)
+        except grpc.RpcError as e:
+            raise MortarError(e.code(), e.details()) from None
+
+    def rays_per_message(self):
+        """Rays per RayBatch: min(max_batch_rays, (max_message_bytes - 4096) / 48, 65536) of
+        the server's SceneInfo, fetched on first use."""
+        if not self._rays_per_message:
+            info = self.scene_info()
+            size = info.max_message_bytes or _GRPC_DEFAULT_MESSAGE_BYTES
+            rays = (size - _MESSAGE_HEADROOM_BYTES) // 48 if size > _MESSAGE_HEADROOM_BYTES else 1
+            if info.max_batch_rays:
+                rays = min(rays, info.max_batch_rays)
+            self._rays_per_message = max(min(rays, _MAX_RAYS_PER_MESSAGE), 1)
+        return self._rays_per_message
+
+    def intersect(self, origins, directions, tnear=None, tfar=None):
+        """Closest hit of every ray within [tnear, tfar], as Hits in ray order.
+
+        origins: N x 3 (sent as float64); directions: N x 3 (sent as float32, need not be
+        normalised: t is in units of the direction); tnear, tfar: None (0 and +inf), a scalar or
+        N values (float32). ValueError on bad shapes; MortarError on a failed call, naming the
+        first bad ray by its index in the input.
+        """
+        rays = _rays(origins, directions, tnear, tfar)
+        n = len(rays[0])
+        out = Hits(t=np.empty(n, np.float64), facet=np.empty(n, np.uint64),
+                   u=np.empty(n, np.float32), v=np.empty(n, np.float32),
+                   normal=np.empty((n, 3), np.float32), hit=np.empty(n, bool))
+        self._run("Intersect", rays, lambda data, m: _decode_hits(data, m, out))
+        return out
+
+    def occluded(self, origins, directions, tnear=None, tfar=None):
+        """Whether anything is hit within [tnear, tfar], one bool per ray (the arguments and
+        errors as for intersect), for shadow and visibility rays."""
+        rays = _rays(origins, directions, tnear, tfar)
+        out = np.empty(len(rays[0]), bool)
+        self._run("Occluded", rays, lambda data, m: _decode_occlusion(data, m, out))
+        return out
+
+    def _run(self, kind, rays, decode):
+        """Sends `rays` in messages and has `decode(answer bytes, _Message)` take each answer."""
+        self.last_stats = mortar_pb2.TraceStats()
+        n = len(rays[0])
+        if n == 0:
+            return
+        per = self.rays_per_message()
+        messages = [_Message(i, first, min(per, n - first))
+                    for i, first in enumerate(range(0, n, per))]
+
+        def encode(m):
+            rows = slice(m.first, m.first + m.rays)
+            return _encode_ray_batch(*(None if a is None else a[rows] for a in rays))
+
+        if len(messages) == 1:  # the unary RPC, whose errors name rays of the input
+            try:
+                answer = self._unary[kind](encode(messages[0]), timeout=self._deadline)
+            except grpc.RpcError as e:
+                raise MortarError(e.code(), e.details()) from None
+            _add_stats(self.last_stats, decode(answer, messages[0]))
+            return
+        self._stream_messages(kind, messages, encode, decode)
+
+    def _stream_messages(self, kind, messages, encode, decode):
+        # gRPC pulls the requests from its own thread; the semaphore holds that thread back to
+        # _MAX_IN_FLIGHT unanswered messages, and `stop` lets it go when the call ends early.
+        in_flight = threading.Semaphore(_MAX_IN_FLIGHT)
+        stop = threading.Event()
+
+        def requests():
+            for m in messages:
+                in_flight.acquire()
+                if stop.is_set():
+                    return
+                yield encode(m)
+
+        call = self._stream[kind](requests(), timeout=self._deadline)
+        answered = 0
+        try:
+            for answer in call:
+                if answered == len(messages):
+                    raise MortarError(grpc.StatusCode.INTERNAL,
+                                      f"the server sent answer {answered} before its message")
+                in_flight.release()
+                _add_stats(self.last_stats, decode(answer, messages[answered]))
+                answered += 1
+        except grpc.RpcError as e:
+            # Answers come in order, so the error is about the first unanswered message.
+            failed = messages[answered] if answered < len(messages) else _Message(answered, 0, 0)
+            raise MortarError(e.code(), _annotate_ray_index(e.details(), failed)) from None
+        finally:
+            stop.set()
+            in_flight.release()
+            call.cancel()
+        if answered != len(messages):
+            raise MortarError(grpc.StatusCode.INTERNAL,
+                              f"the server ended the stream after {answered} answers, with "
+                              f"{len(messages) - answered} messages unanswered")

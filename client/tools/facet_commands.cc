@@ -1,0 +1,155 @@
+// `mortar-query skyview` and `sun`: radiative-transfer queries per facet over the Occluded API.
+#include <cmath>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "client/facet_rays.h"
+#include "client/ray_files.h"
+#include "client/tools/commands.h"
+#include "client/tools/facet_query.h"
+
+namespace mortar::client {
+namespace {
+
+struct FacetArgs {
+  std::string facets;
+  std::string out;
+  uint32_t rays_per_facet = 64;
+  uint64_t seed = 1;
+  std::vector<double> sun;
+  bool two_sided = false;
+};
+
+void AddCommon(CLI::App& sub, FacetArgs& args) {
+  sub.add_option("--facets", args.facets, "A file of facet ids (one per line), or 'all'")
+      ->required();
+  sub.add_option("--out", args.out, "Output CSV")->required();
+}
+
+// The self-hit offset the server reports for its tracing mode.
+absl::StatusOr<double> Offset(Client& client) {
+  absl::StatusOr<v1::SceneInfo> info = client.GetSceneInfo();
+  if (!info.ok()) return info.status();
+  return info->mode().self_hit_offset();
+}
+
+// Runs the query and writes `header` then one line per facet from `line`.
+using FormatLine = std::function<std::string(uint64_t id, uint8_t flag, uint32_t rays,
+                                              uint32_t occluded)>;
+
+int Run(Client& client, ProgressBar& bar, const FacetArgs& args, const MakeFacetRays& make,
+        const std::string& header, const FormatLine& line) {
+  absl::StatusOr<FacetSelection> selection = ParseFacetSelection(args.facets);
+  if (!selection.ok()) return Fail(kExitBadInput, selection.status());
+  absl::StatusOr<std::unique_ptr<AtomicFile>> out = AtomicFile::Create(args.out);
+  if (!out.ok()) return Fail(kExitWriteFailed, out.status());
+  bool write_failed = false;
+  std::string text = header + "\n";
+  auto flush = [&]() {
+    absl::Status s = (*out)->Write(text.data(), text.size());
+    text.clear();
+    write_failed = !s.ok();
+    return s;
+  };
+  absl::Status status = RunFacetQuery(
+      client, *selection, make,
+      [&](uint64_t id, uint8_t flag, uint32_t rays, uint32_t occluded) {
+        text += line(id, flag, rays, occluded);
+        return text.size() < (1 << 20) ? absl::OkStatus() : flush();
+      },
+      bar);
+  if (status.ok()) status = flush();
+  if (status.ok()) status = (*out)->Commit(), write_failed = !status.ok();
+  if (!status.ok()) return Fail(write_failed ? kExitWriteFailed : kExitServerError, status);
+  return kExitOk;
+}
+
+}  // namespace
+
+CommandRunner AddSkyviewCommand(CLI::App& app, CLI::App*& sub) {
+  auto args = std::make_shared<FacetArgs>();
+  sub = app.add_subcommand(
+      "skyview",
+      "Sky-view factor of each facet: the fraction of cosine-weighted hemisphere rays about the "
+      "facet normal, from its centroid, that nothing blocks (CSV facet,skyview; degenerate "
+      "facets get nan)");
+  AddCommon(*sub, *args);
+  sub->add_option("--rays-per-facet", args->rays_per_facet, "Hemisphere rays per facet")
+      ->capture_default_str()
+      ->check(CLI::Range(1u, 1u << 20));
+  sub->add_option("--seed", args->seed, "Seed of the per-facet ray directions")
+      ->capture_default_str();
+  return [args](Client& client, ProgressBar& bar) {
+    absl::StatusOr<double> offset = Offset(client);
+    if (!offset.ok()) return Fail(kExitServerError, offset.status());
+    const uint32_t k = args->rays_per_facet;
+    const uint64_t seed = args->seed;
+    const double off = *offset;
+    return Run(
+        client, bar, *args,
+        [k, seed, off](uint64_t id, const double* xyz, std::vector<Ray>& rays) -> uint8_t {
+          const FacetFrame f = MakeFacetFrame(xyz);
+          if (f.degenerate) return 0;
+          FacetRandom rnd(seed, id);
+          for (uint32_t i = 0; i < k; ++i) {
+            float d[3];
+            CosineDirection(f.normal, rnd, d);
+            rays.push_back(FacetRay(f, d, off));
+          }
+          return 1;
+        },
+        "facet,skyview",
+        [](uint64_t id, uint8_t ok, uint32_t rays, uint32_t occluded) {
+          if (!ok) return absl::StrCat(id, ",nan\n");
+          return absl::StrFormat("%d,%.9g\n", id, 1.0 - double(occluded) / rays);
+        });
+  };
+}
+
+CommandRunner AddSunCommand(CLI::App& app, CLI::App*& sub) {
+  auto args = std::make_shared<FacetArgs>();
+  sub = app.add_subcommand(
+      "sun",
+      "Whether each facet is lit (1) or shadowed (0) by a sun in direction --dir: lit when the "
+      "facet faces the sun (its stored normal, unless --two-sided) and nothing blocks the ray "
+      "from its centroid towards the sun (CSV facet,lit; degenerate facets get 0)");
+  AddCommon(*sub, *args);
+  sub->add_option("--dir", args->sun, "Direction towards the sun X,Y,Z")
+      ->required()
+      ->delimiter(',')
+      ->expected(3);
+  sub->add_flag("--two-sided", args->two_sided,
+                "Facets are lit from either side (leaves), not only their normal's side");
+  return [args](Client& client, ProgressBar& bar) {
+    const double len = std::sqrt(args->sun[0] * args->sun[0] + args->sun[1] * args->sun[1] +
+                                 args->sun[2] * args->sun[2]);
+    if (!(len > 0) || !std::isfinite(len)) {
+      return Fail(kExitBadInput, absl::InvalidArgumentError("--dir must be a non-zero vector"));
+    }
+    const float sun[3] = {static_cast<float>(args->sun[0] / len),
+                          static_cast<float>(args->sun[1] / len),
+                          static_cast<float>(args->sun[2] / len)};
+    absl::StatusOr<double> offset = Offset(client);
+    if (!offset.ok()) return Fail(kExitServerError, offset.status());
+    const double off = *offset;
+    const bool two_sided = args->two_sided;
+    return Run(
+        client, bar, *args,
+        [sun, off, two_sided](uint64_t, const double* xyz, std::vector<Ray>& rays) -> uint8_t {
+          const FacetFrame f = MakeFacetFrame(xyz);
+          const double facing = f.normal[0] * sun[0] + f.normal[1] * sun[1] + f.normal[2] * sun[2];
+          if (f.degenerate || (!two_sided && !(facing > 0))) return 0;
+          rays.push_back(FacetRay(f, sun, off));
+          return 1;
+        },
+        "facet,lit",
+        [](uint64_t id, uint8_t faces, uint32_t rays, uint32_t occluded) {
+          return absl::StrCat(id, ",", faces && rays == 1 && occluded == 0 ? 1 : 0, "\n");
+        });
+  };
+}
+
+}  // namespace mortar::client

@@ -1,0 +1,193 @@
+// `mortar-query render`: a pinhole-camera image of the scene, traced through the client library:
+// Lambert shading, depth or a false colour per facet, and optionally the facet id of every pixel
+// (the Sensor Engine's real input).
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <cstring>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "absl/strings/numbers.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_split.h"
+#include "client/camera.h"
+#include "client/tools/commands.h"
+#include "client/ray_files.h"
+#include "client/tools/png_image.h"
+
+namespace mortar::client {
+namespace {
+
+constexpr size_t kBlockPixels = 1 << 16;
+constexpr char kIdsMagic[8] = {'M', 'O', 'R', 'T', 'P', 'I', 'D', 'S'};
+constexpr double kAmbient = 0.15;
+
+struct RenderArgs {
+  std::vector<double> eye, look_at, up = {0, 0, 1}, sun = {0.4, 0.3, 0.85};
+  double fov = 60;
+  std::string size = "800x600";
+  std::string out;
+  std::string ids;
+  std::string mode = "shade";
+};
+
+absl::StatusOr<std::pair<uint32_t, uint32_t>> ParseSize(const std::string& s) {
+  const std::vector<std::string> parts = absl::StrSplit(s, 'x');
+  uint32_t w = 0, h = 0;
+  if (parts.size() != 2 || !absl::SimpleAtoi(parts[0], &w) || !absl::SimpleAtoi(parts[1], &h) ||
+      w == 0 || h == 0 || uint64_t{w} * h > (uint64_t{1} << 28)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("--size '", s, "': give WxH, e.g. 1920x1080 (at most 2^28 pixels)"));
+  }
+  return std::make_pair(w, h);
+}
+
+std::array<double, 3> Vec3(const std::vector<double>& v) { return {v[0], v[1], v[2]}; }
+
+// A stable, well-spread colour per facet id (SplitMix64 finaliser), never too dark.
+void FacetColour(uint64_t id, uint8_t* rgb) {
+  uint64_t z = id + 0x9E3779B97F4A7C15ull;
+  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
+  z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
+  z ^= z >> 31;
+  for (int c = 0; c < 3; ++c) rgb[c] = static_cast<uint8_t>(48 + ((z >> (16 * c)) & 0xFF) * 207 / 255);
+}
+
+// Sky for a miss: lighter at the horizon, deeper overhead.
+void Sky(const Ray& r, uint8_t* rgb) {
+  const double up = std::clamp(double{r.dir[2]}, 0.0, 1.0);
+  rgb[0] = static_cast<uint8_t>(170 - 90 * up);
+  rgb[1] = static_cast<uint8_t>(205 - 70 * up);
+  rgb[2] = static_cast<uint8_t>(240 - 20 * up);
+}
+
+absl::Status WriteIds(const std::string& path, uint32_t width, uint32_t height,
+                      const std::vector<uint64_t>& ids) {
+  absl::StatusOr<std::unique_ptr<AtomicFile>> f = AtomicFile::Create(path);
+  if (!f.ok()) return f.status();
+  const uint32_t head[4] = {1, width, height, 0};  // version, width, height, reserved
+  if (absl::Status s = (*f)->Write(kIdsMagic, sizeof(kIdsMagic)); !s.ok()) return s;
+  if (absl::Status s = (*f)->Write(head, sizeof(head)); !s.ok()) return s;
+  if (absl::Status s = (*f)->Write(ids.data(), ids.size() * sizeof(uint64_t)); !s.ok()) return s;
+  return (*f)->Commit();
+}
+
+}  // namespace
+
+CommandRunner AddRenderCommand(CLI::App& app, CLI::App*& sub) {
+  auto args = std::make_shared<RenderArgs>();
+  sub = app.add_subcommand(
+      "render",
+      "Render a pinhole-camera view to PNG. --ids writes the facet id of every pixel: magic "
+      "MORTPIDS, u32 version 1, u32 width, u32 height, u32 0, then width*height u64 ids "
+      "row-major from the top-left (2^64-1 = sky), little-endian");
+  sub->add_option("--eye", args->eye, "Camera position X,Y,Z (world)")
+      ->required()->delimiter(',')->expected(3);
+  sub->add_option("--look-at", args->look_at, "Point the camera looks at X,Y,Z")
+      ->required()->delimiter(',')->expected(3);
+  sub->add_option("--up", args->up, "Up direction X,Y,Z")->delimiter(',')->expected(3)
+      ->capture_default_str();
+  sub->add_option("--fov", args->fov, "Horizontal field of view, degrees")->capture_default_str();
+  sub->add_option("--size", args->size, "Image size WxH")->capture_default_str();
+  sub->add_option("--out", args->out, "Output PNG")->required();
+  sub->add_option("--mode", args->mode,
+                  "shade: Lambert by the geometric normal under --sun; depth: distance in grey "
+                  "(the scale is printed); facet: a stable false colour per facet id")
+      ->check(CLI::IsMember({"shade", "depth", "facet"}))
+      ->capture_default_str();
+  sub->add_option("--sun", args->sun, "Direction towards the sun X,Y,Z (shade mode)")
+      ->delimiter(',')->expected(3)->capture_default_str();
+  sub->add_option("--ids", args->ids, "Also write every pixel's facet id to this file");
+  return [args](Client& client, ProgressBar&) {
+    absl::StatusOr<std::pair<uint32_t, uint32_t>> size = ParseSize(args->size);
+    if (!size.ok()) return Fail(kExitBadInput, size.status());
+    absl::StatusOr<PinholeCamera> camera =
+        PinholeCamera::Make(Vec3(args->eye), Vec3(args->look_at), Vec3(args->up), args->fov,
+                            size->first, size->second);
+    if (!camera.ok()) return Fail(kExitBadInput, camera.status());
+    double sun[3] = {args->sun[0], args->sun[1], args->sun[2]};
+    const double sun_len = std::sqrt(sun[0] * sun[0] + sun[1] * sun[1] + sun[2] * sun[2]);
+    if (!(sun_len > 0) || !std::isfinite(sun_len)) {
+      return Fail(kExitBadInput, absl::InvalidArgumentError("--sun must be a non-zero vector"));
+    }
+    for (double& c : sun) c /= sun_len;
+
+    const uint64_t pixels = camera->pixels();
+    std::vector<uint8_t> rgb(3 * pixels);
+    std::vector<uint64_t> ids(!args->ids.empty() ? pixels : 0);
+    std::vector<float> depth(args->mode == "depth" ? pixels : 0);
+    uint64_t next = 0, done = 0;
+    std::vector<Ray> block;
+    RaySource source = [&]() -> absl::StatusOr<std::span<const Ray>> {
+      block.clear();
+      for (; next < pixels && block.size() < kBlockPixels; ++next) {
+        block.push_back(camera->PixelRay(next));
+      }
+      return std::span<const Ray>(block);
+    };
+    HitSink sink = [&](std::span<const Hit> hits) -> absl::Status {
+      for (const Hit& h : hits) {
+        const uint64_t p = done++;
+        uint8_t* px = &rgb[3 * p];
+        if (!ids.empty()) ids[p] = h.hit ? h.facet : kNoFacet;
+        const Ray r = camera->PixelRay(p);
+        if (!h.hit) {
+          Sky(r, px);
+          if (!depth.empty()) depth[p] = -1;
+          continue;
+        }
+        if (args->mode == "facet") {
+          FacetColour(h.facet, px);
+        } else if (args->mode == "depth") {
+          depth[p] = static_cast<float>(h.t);  // unit directions: t is in metres
+        } else {
+          // Two-sided Lambert: the normal turned towards the camera.
+          double n[3] = {h.normal[0], h.normal[1], h.normal[2]};
+          if (n[0] * r.dir[0] + n[1] * r.dir[1] + n[2] * r.dir[2] > 0) {
+            for (double& c : n) c = -c;
+          }
+          const double lambert = std::max(0.0, n[0] * sun[0] + n[1] * sun[1] + n[2] * sun[2]);
+          const double shade = kAmbient + (1 - kAmbient) * lambert;
+          px[0] = static_cast<uint8_t>(std::lround(225 * shade));
+          px[1] = static_cast<uint8_t>(std::lround(215 * shade));
+          px[2] = static_cast<uint8_t>(185 * shade);
+        }
+      }
+      return absl::OkStatus();
+    };
+    if (absl::Status s = client.IntersectBlocks(source, sink, pixels); !s.ok()) {
+      return Fail(kExitServerError, s);
+    }
+    if (!depth.empty()) {
+      float near = std::numeric_limits<float>::infinity(), far = 0;
+      for (float d : depth) {
+        if (d >= 0) near = std::min(near, d), far = std::max(far, d);
+      }
+      const double span = far > near ? far - near : 1;
+      for (uint64_t p = 0; p < pixels; ++p) {
+        if (depth[p] < 0) continue;
+        const auto g = static_cast<uint8_t>(std::lround(255 * (1 - (depth[p] - near) / span)));
+        rgb[3 * p] = rgb[3 * p + 1] = rgb[3 * p + 2] = g;
+      }
+      if (far > 0) {
+        std::printf("depth scale: white = %.3f m (nearest hit), black = %.3f m (farthest hit); "
+                    "sky is blue\n", double{near}, double{far});
+      } else {
+        std::printf("depth scale: no pixel hit the scene\n");
+      }
+    }
+    if (absl::Status s = WritePngRgb(args->out, size->first, size->second, rgb); !s.ok()) {
+      return Fail(kExitWriteFailed, s);
+    }
+    if (!args->ids.empty()) {
+      if (absl::Status s = WriteIds(args->ids, size->first, size->second, ids); !s.ok()) {
+        return Fail(kExitWriteFailed, s);
+      }
+    }
+    return kExitOk;
+  };
+}
+
+}  // namespace mortar::client

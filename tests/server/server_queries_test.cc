@@ -1,0 +1,344 @@
+// mortar-query's image and facet queries on live servers: `render` against the f64 reference
+// pixel by pixel (facet ids identical except on ties), `skyview` on a flat plane (1) and on the
+// floor of a long V-shaped valley (the analytic (cos a1 + cos a2) / 2), `sun` in and out of the
+// valley's shadow, and their bad input. A DRIVER test run at MORTAR_TEST_NP = 1, 2.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstring>
+#include <filesystem>
+#include <map>
+#include <numbers>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "absl/strings/str_format.h"
+#include "client/camera.h"
+#include "partition/mesh_writer.h"
+#include "tests/common/test_support.h"
+#include "tests/raycast/raycast_test_util.h"
+#include "tests/server/server_process.h"
+#include "tests/server/server_test_util.h"
+
+namespace mortar::testing {
+namespace {
+
+constexpr double kDegree = std::numbers::pi / 180;
+// The valley: walls at 30° and 45° rising 150 m on either side of a 4 m floor, 600 m long.
+constexpr double kAlpha1 = 30 * kDegree, kAlpha2 = 45 * kDegree;
+constexpr double kFloorHalf = 2, kWallRun = 150, kHalfLength = 300;
+
+// X,Y,Z with every digit (StrCat keeps only six significant ones).
+std::string Xyz(const std::array<double, 3>& v) {
+  return absl::StrFormat("%.17g,%.17g,%.17g", v[0], v[1], v[2]);
+}
+
+CommandResult Query(const std::vector<std::string>& args) {
+  std::vector<std::string> argv = {ToolPath("mortar-query")};
+  argv.insert(argv.end(), args.begin(), args.end());
+  return RunCommand(argv, 120);
+}
+
+// A heightfield z(x) extruded along y: columns at the given x, rows every `dy`.
+partition::MeshData Extruded(const std::vector<double>& xs, const std::vector<double>& zs,
+                             double half_length, double dy) {
+  partition::MeshData m;
+  const int rows = static_cast<int>(2 * half_length / dy);
+  const int cols = static_cast<int>(xs.size());
+  for (int j = 0; j <= rows; ++j) {
+    for (int i = 0; i < cols; ++i) m.xyz.insert(m.xyz.end(), {xs[i], -half_length + j * dy, zs[i]});
+  }
+  auto id = [cols](int i, int j) { return static_cast<uint64_t>(j) * cols + i; };
+  for (int j = 0; j < rows; ++j) {
+    for (int i = 0; i + 1 < cols; ++i) {
+      // Counter-clockwise from above: normals point up.
+      m.facets.insert(m.facets.end(), {id(i, j), id(i + 1, j), id(i + 1, j + 1)});
+      m.facets.insert(m.facets.end(), {id(i, j), id(i + 1, j + 1), id(i, j + 1)});
+    }
+  }
+  return m;
+}
+
+partition::MeshData Valley() {
+  std::vector<double> xs, zs;
+  for (int k = 10; k > 0; --k) {  // the wall rising to -x at kAlpha1
+    const double run = kWallRun * k / 10;
+    xs.push_back(-kFloorHalf - run);
+    zs.push_back(run * std::tan(kAlpha1));
+  }
+  for (double x : {-kFloorHalf, -kFloorHalf / 2, 0.0, kFloorHalf / 2, kFloorHalf}) {
+    xs.push_back(x);
+    zs.push_back(0);
+  }
+  for (int k = 1; k <= 10; ++k) {  // the wall rising to +x at kAlpha2
+    const double run = kWallRun * k / 10;
+    xs.push_back(kFloorHalf + run);
+    zs.push_back(run * std::tan(kAlpha2));
+  }
+  return Extruded(xs, zs, kHalfLength, 2.0);
+}
+
+partition::MeshData Plane() {
+  std::vector<double> xs, zs;
+  for (int i = 0; i <= 20; ++i) {
+    xs.push_back(-500 + 50 * i);
+    zs.push_back(0);
+  }
+  return Extruded(xs, zs, 500, 50);
+}
+
+struct Served {
+  std::string mesh;
+  partition::MeshData data;
+  std::unique_ptr<ServerProcess> server;
+};
+
+class Queries : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() { dir_ = new TempDir(); }
+  static void TearDownTestSuite() {
+    servers_.clear();
+    delete dir_;
+  }
+
+  // One server per mesh for the whole binary.
+  static Served& Serve(const std::string& name) {
+    auto& s = servers_[name];
+    if (s.server) return s;
+    s.mesh = dir_->File(name + ".mesh");
+    std::string error;
+    if (name == "land") {
+      partition::LandscapeOptions o;
+      o.grid = 64;
+      o.vegetation = 0.5;
+      o.origin = raycast::testing::kUtm;
+      o.seed = 5;
+      s.data = raycast::testing::LandscapeMesh(o, dir_->path());
+      EXPECT_TRUE(partition::WriteMesh(s.mesh, s.data, true).ok());
+    } else {
+      s.data = name == "valley" ? Valley() : Plane();
+      EXPECT_TRUE(partition::WriteMesh(s.mesh, s.data, true).ok());
+    }
+    ServerConfig config;
+    config.np = TestNp();
+    config.mesh = s.mesh;
+    config.min_facets_per_chunk = 1000;
+    std::filesystem::create_directories(dir_->path() + "/" + name);
+    s.server = std::make_unique<ServerProcess>(config, dir_->path() + "/" + name);
+    EXPECT_TRUE(s.server->StartServing(error)) << error;
+    return s;
+  }
+
+  static std::string File(const std::string& name) { return dir_->File(name); }
+
+ private:
+  static TempDir* dir_;
+  static std::map<std::string, Served> servers_;
+};
+TempDir* Queries::dir_ = nullptr;
+std::map<std::string, Served> Queries::servers_;
+
+// facet,value lines of a skyview or sun CSV.
+std::map<uint64_t, double> ReadFacetCsv(const std::string& path) {
+  std::istringstream in(ReadFileBytes(path));
+  std::string line;
+  std::map<uint64_t, double> out;
+  std::getline(in, line);
+  while (std::getline(in, line)) {
+    const size_t comma = line.find(',');
+    out[std::stoull(line.substr(0, comma))] = std::stod(line.substr(comma + 1));
+  }
+  return out;
+}
+
+// Facet ids of the valley floor away from the valley's ends.
+std::vector<uint64_t> FloorFacets(const partition::MeshData& m) {
+  std::vector<uint64_t> ids;
+  for (uint64_t f = 0; f < m.facet_count(); ++f) {
+    double cx = 0, cy = 0, cz = 0;
+    for (int k = 0; k < 3; ++k) {
+      const double* v = &m.xyz[3 * m.facets[3 * f + k]];
+      cx += v[0] / 3, cy += v[1] / 3, cz += v[2] / 3;
+    }
+    if (std::abs(cx) < kFloorHalf && std::abs(cy) < 50 && cz == 0) ids.push_back(f);
+  }
+  return ids;
+}
+
+std::string WriteIds(const std::string& path, const std::vector<uint64_t>& ids) {
+  std::string text = "# facet ids\n";
+  for (uint64_t id : ids) text += std::to_string(id) + "\n";
+  WriteFileBytes(path, text);
+  return path;
+}
+
+TEST_F(Queries, RenderedFacetIdsMatchTheReferencePixelByPixel) {
+  Served& s = Serve("land");
+  const std::array<double, 3> eye = {raycast::testing::kUtm[0] - 60, raycast::testing::kUtm[1] - 40,
+                                     raycast::testing::kUtm[2] + 80};
+  const std::array<double, 3> at = {raycast::testing::kUtm[0] + 32, raycast::testing::kUtm[1] + 32,
+                                    raycast::testing::kUtm[2]};
+  const uint32_t w = 160, h = 120;
+  const std::string png = File("view.png"), ids = File("view.bin");
+  const CommandResult r =
+      Query({"--server", s.server->address(), "render", "--eye",
+             Xyz(eye), "--look-at",
+             Xyz(at), "--up", "0,0,1", "--fov", "50",
+             "--size", absl::StrCat(w, "x", h), "--out", png, "--ids", ids});
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const std::string image = ReadFileBytes(png);
+  ASSERT_GT(image.size(), 24u);
+  EXPECT_EQ(image.substr(1, 3), "PNG");
+  auto be32 = [&](size_t at_byte) {
+    const auto* p = reinterpret_cast<const unsigned char*>(image.data() + at_byte);
+    return (uint32_t{p[0]} << 24) | (uint32_t{p[1]} << 16) | (uint32_t{p[2]} << 8) | p[3];
+  };
+  EXPECT_EQ(be32(16), w);  // IHDR width and height
+  EXPECT_EQ(be32(20), h);
+  const std::string bin = ReadFileBytes(ids);
+  ASSERT_EQ(bin.size(), 24 + 8 * size_t{w} * h);
+  EXPECT_EQ(bin.substr(0, 8), "MORTPIDS");
+  auto camera = client::PinholeCamera::Make(eye, at, {0, 0, 1}, 50, w, h);
+  ASSERT_TRUE(camera.ok()) << camera.status();
+  auto ref = raycast::ReferenceTracer::Build(s.data);
+  ASSERT_TRUE(ref.ok()) << ref.status();
+  size_t hits = 0, ties = 0, wrong = 0;
+  for (uint64_t p = 0; p < camera->pixels(); ++p) {
+    uint64_t id = 0;
+    std::memcpy(&id, bin.data() + 24 + 8 * p, 8);
+    const raycast::Ray ray = ToRaycast(camera->PixelRay(p));
+    const raycast::Hit want = ref->Intersect(ray);
+    hits += want.hit;
+    if (id == (want.hit ? want.facet : raycast::kNoFacet)) continue;
+    // A tie: the server's facet is crossed by the same ray at the reference's distance.
+    double v[9], t = 0;
+    bool tie = false;
+    if (want.hit && id < s.data.facet_count()) {
+      for (int k = 0; k < 3; ++k) {
+        std::memcpy(v + 3 * k, &s.data.xyz[3 * s.data.facets[3 * id + k]], 3 * sizeof(double));
+      }
+      tie = raycast::ReferenceTracer::IntersectTriangle(ray, v, 0, raycast::kInfinity, &t) &&
+            std::abs(t - want.t) <= 1e-6 * want.t;
+    }
+    (tie ? ties : wrong) += 1;
+    if (!tie && wrong <= 3) {
+      ADD_FAILURE() << "pixel " << p << ": server " << id << ", reference "
+                    << (want.hit ? want.facet : raycast::kNoFacet) << " at t " << want.t
+                    << " for ray " << absl::StrFormat("%.17g,%.17g,%.17g,%.9g,%.9g,%.9g",
+                                                       ray.origin[0], ray.origin[1], ray.origin[2],
+                                                       ray.dir[0], ray.dir[1], ray.dir[2]);
+    }
+  }
+  EXPECT_GT(hits, camera->pixels() / 8) << "the view must show the landscape";
+  EXPECT_EQ(wrong, 0u) << ties << " ties";
+  // The other modes write images too, and depth prints its scale.
+  const CommandResult depth =
+      Query({"--server", s.server->address(), "render", "--eye",
+             Xyz(eye), "--look-at",
+             Xyz(at), "--size", "64x48", "--mode", "depth",
+             "--out", File("depth.png")});
+  EXPECT_EQ(depth.exit_code, 0) << depth.output;
+  EXPECT_NE(depth.output.find("depth scale: white = "), std::string::npos) << depth.output;
+}
+
+TEST_F(Queries, SkyviewOfAFlatPlaneIsOne) {
+  Served& s = Serve("plane");
+  const std::string out = File("plane_sky.csv");
+  const CommandResult r = Query({"--server", s.server->address(), "skyview", "--facets", "all",
+                                 "--rays-per-facet", "32", "--out", out});
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const std::map<uint64_t, double> sky = ReadFacetCsv(out);
+  ASSERT_EQ(sky.size(), s.data.facet_count());
+  for (const auto& [id, value] : sky) ASSERT_EQ(value, 1.0) << "facet " << id;
+}
+
+TEST_F(Queries, SkyviewOnTheValleyFloorIsTheAnalyticValue) {
+  Served& s = Serve("valley");
+  const std::vector<uint64_t> floor = FloorFacets(s.data);
+  ASSERT_GE(floor.size(), 100u);
+  const std::string out = File("valley_sky.csv");
+  const CommandResult r =
+      Query({"--server", s.server->address(), "skyview", "--facets",
+             WriteIds(File("floor.txt"), floor), "--rays-per-facet", "512", "--out", out});
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const std::map<uint64_t, double> sky = ReadFacetCsv(out);
+  ASSERT_EQ(sky.size(), floor.size());
+  double mean = 0;
+  for (const auto& [id, value] : sky) mean += value / sky.size();
+  // An infinitely long valley with infinite walls: the sky seen from the floor spans the
+  // elevation angles above both walls, F = (cos a1 + cos a2) / 2. The walls end 150 m away and
+  // the valley 250 m past the tested floor, which lets slightly more sky in.
+  const double analytic = (std::cos(kAlpha1) + std::cos(kAlpha2)) / 2;
+  EXPECT_NEAR(mean, analytic, 0.01) << "analytic " << analytic;
+  EXPECT_GE(mean, analytic - 0.002);
+}
+
+TEST_F(Queries, SunLightsTheValleyFloorOnlyAboveTheWall) {
+  Served& s = Serve("valley");
+  const std::string ids = WriteIds(File("floor_sun.txt"), FloorFacets(s.data));
+  auto lit_fraction = [&](double elevation_deg) {
+    const double e = elevation_deg * kDegree;
+    const std::string out = File(absl::StrCat("sun_", elevation_deg, ".csv"));
+    // The sun beyond the +x wall (45°).
+    const CommandResult r =
+        Query({"--server", s.server->address(), "sun", "--dir",
+               absl::StrCat(std::cos(e), ",0,", std::sin(e)), "--facets", ids, "--out", out});
+    EXPECT_EQ(r.exit_code, 0) << r.output;
+    size_t lit = 0;
+    const std::map<uint64_t, double> sun = ReadFacetCsv(out);
+    for (const auto& [id, value] : sun) lit += value > 0;
+    return std::make_pair(lit, sun.size());
+  };
+  const auto low = lit_fraction(30), high = lit_fraction(60);
+  EXPECT_EQ(low.first, 0u);  // below the 45° wall: all in its shadow
+  EXPECT_EQ(high.first, high.second);  // above it: all lit
+  // Walls: the one facing the sun is lit, the one facing away is not (at 30°).
+  const std::string out = File("walls.csv");
+  const CommandResult r = Query({"--server", s.server->address(), "sun", "--dir",
+                                 absl::StrCat(std::cos(30 * kDegree), ",0,", std::sin(30 * kDegree)),
+                                 "--facets", "all", "--out", out});
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const std::map<uint64_t, double> sun = ReadFacetCsv(out);
+  // The west wall faces the sun, but its foot lies in the east wall's shadow: a point u metres
+  // up the slope sees over the east wall's top (152, 150) once 0.577 (2u + 154) > 150, u > 53.
+  size_t high_west_lit = 0, high_west = 0, low_west_lit = 0, low_west = 0, east_lit = 0, east = 0;
+  for (const auto& [id, value] : sun) {
+    double x = 0;
+    for (int k = 0; k < 3; ++k) x += s.data.xyz[3 * s.data.facets[3 * id + k]] / 3;
+    const double u = -x - kFloorHalf;
+    if (u > 70) high_west += 1, high_west_lit += value > 0;
+    if (u > 5 && u < 40) low_west += 1, low_west_lit += value > 0;
+    if (x > kFloorHalf + 1) east += 1, east_lit += value > 0;
+  }
+  EXPECT_GT(high_west, 0u);
+  EXPECT_EQ(high_west_lit, high_west);
+  EXPECT_GT(low_west, 0u);
+  EXPECT_EQ(low_west_lit, 0u);
+  EXPECT_EQ(east_lit, 0u);  // faces away from a sun lower than its slope
+}
+
+TEST_F(Queries, FacetQueriesRejectBadInputWithExitCodes) {
+  Served& s = Serve("plane");
+  WriteFileBytes(File("bad_ids.txt"), "1\n2\nbanana\n");
+  CommandResult r = Query({"--server", s.server->address(), "skyview", "--facets",
+                           File("bad_ids.txt"), "--out", File("x.csv")});
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find("line 3"), std::string::npos) << r.output;
+  WriteFileBytes(File("far_ids.txt"), absl::StrCat("0\n", s.data.facet_count(), "\n"));
+  r = Query({"--server", s.server->address(), "sun", "--dir", "0,0,1", "--facets",
+             File("far_ids.txt"), "--out", File("y.csv")});
+  EXPECT_EQ(r.exit_code, 3) << r.output;
+  EXPECT_NE(r.output.find("not below the facet count"), std::string::npos) << r.output;
+  EXPECT_FALSE(std::filesystem::exists(File("y.csv")));
+  r = Query({"--server", s.server->address(), "render", "--eye", "0,0,10", "--look-at", "0,0,0",
+             "--size", "0x10", "--out", File("z.png")});
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  r = Query({"--server", s.server->address(), "render", "--eye", "0,0,10", "--look-at", "0,0,0",
+             "--up", "0,0,1", "--out", File("z.png")});
+  EXPECT_EQ(r.exit_code, 2) << r.output;  // up parallel to the view
+  EXPECT_FALSE(std::filesystem::exists(File("z.png")));
+}
+
+}  // namespace
+}  // namespace mortar::testing

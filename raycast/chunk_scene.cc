@@ -50,6 +50,19 @@ double FrameReach(const Box& box, SceneFrame frame) {
   return reach;
 }
 
+std::array<double, 3> SeamFrame(const std::vector<Box>& boxes) {
+  Box all = {kInfinity, kInfinity, kInfinity, -kInfinity, -kInfinity, -kInfinity};
+  for (const Box& b : boxes) {
+    if (!(b[0] <= b[3] && b[1] <= b[4] && b[2] <= b[5])) continue;
+    for (int a = 0; a < 3; ++a) {
+      all[a] = std::min(all[a], b[a]);
+      all[a + 3] = std::max(all[a + 3], b[a + 3]);
+    }
+  }
+  if (!(all[0] <= all[3])) return {0, 0, 0};
+  return FrameOrigin(all);
+}
+
 RTCBuildQuality ToRtc(BuildQuality q) {
   switch (q) {
     case BuildQuality::kLow:
@@ -68,6 +81,7 @@ ChunkScene::ChunkScene(std::shared_ptr<EmbreeDevice> device, const partition::Sc
 
 ChunkScene::~ChunkScene() {
   if (scene_ != nullptr) rtcReleaseScene(scene_);
+  if (seam_scene_ != nullptr) rtcReleaseScene(seam_scene_);
 }
 
 absl::StatusOr<std::unique_ptr<ChunkScene>> ChunkScene::Create(std::shared_ptr<EmbreeDevice> device,

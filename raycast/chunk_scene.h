@@ -8,6 +8,7 @@
 #include <cstddef>
 #include <cstdint>
 #include <memory>
+#include <optional>
 #include <vector>
 
 #include "absl/status/status.h"
@@ -51,14 +52,20 @@ struct ChunkSceneOptions {
   bool refine_hits = true;
   SceneFrame frame = SceneFrame::kChunk;
   TraceMode mode = TraceMode::kSingle;
-  // Closes the cracks at chunk seams: the chunk's seam facets (those with an edge no other facet
-  // of the chunk shares, between two vertices that other facets of the chunk use) are kept in
-  // f64 under a small BVH and every ray is also tested against them with the reference's
-  // watertight test on its f64 world ray. Two chunks sharing an edge then compute exactly
-  // opposite edge functions for it, as one watertight scene would, whatever their f32 frames.
-  // Pair it with `robust`, which closes the cracks inside a chunk.
+  // Closes the cracks at chunk seams (chunk_seams.cc): the facets around the chunk's seams are
+  // also held in a second, robust Embree scene in one frame shared by every chunk (seam_frame),
+  // and every ray is traced through it unmoved from its own origin, so two chunks sharing an edge
+  // see the same f32 edge from the same f32 ray, as one watertight scene would. Slivers too thin
+  // for f32 are tested in f64 instead. Pair it with `robust`, which closes the cracks inside a
+  // chunk.
   bool seam_test = false;
+  // The seam scenes' common frame origin: SeamFrame of every chunk's box. Unset, a chunk uses
+  // its own frame origin, which closes its seams only against itself.
+  std::optional<std::array<double, 3>> seam_frame;
 };
+
+// The seam frame of a scene cut into chunks with these boxes: FrameOrigin of their union.
+std::array<double, 3> SeamFrame(const std::vector<Box>& boxes);
 
 // Memory a scene keeps resident, by owner.
 struct ResidentBytes {
@@ -67,7 +74,7 @@ struct ResidentBytes {
   uint64_t indices = 0;       // an index buffer copy; 0 when the chunk's facets are shared
   uint64_t facet_map = 0;  // Embree primitive → local facet, only when degenerates were skipped
   uint64_t chunk = 0;      // the SceneChunk itself: f64 vertices, facets, global ids
-  uint64_t seams = 0;      // the f64 seam facets and their BVH (seam_test only)
+  uint64_t seams = 0;      // the seam scene and its f32 vertices, the f64 slivers (seam_test)
   uint64_t total() const { return embree + vertices_f32 + indices + facet_map + chunk + seams; }
 };
 
@@ -166,7 +173,14 @@ class ChunkScene {
   uint64_t degenerate_count_ = 0;
   uint64_t prim_count_ = 0;  // facets Embree holds; none means every ray misses
   RTCScene scene_ = nullptr;
-  std::unique_ptr<ReferenceTracer> seams_;  // seam_test only; reports local facet indices
+  // seam_test only (chunk_seams.cc).
+  RTCScene seam_scene_ = nullptr;          // seam facets in the seam frame; null when none
+  std::array<double, 3> seam_origin_{};    // the seam frame's origin
+  std::vector<float> seam_vertices_;       // their f32 vertices relative to seam_origin_
+  std::vector<uint32_t> seam_indices_;
+  std::vector<uint32_t> seam_to_local_;    // seam primitive → local facet
+  std::unique_ptr<ReferenceTracer> slivers_;  // f64 slivers; reports local facet indices
+  uint64_t seam_facets_ = 0;
   ResidentBytes resident_;
 };
 

@@ -129,7 +129,7 @@ absl::Status ChunkScene::Trace(const Ray* rays, const TWindow* windows, size_t n
   } else {
     TraceSingle(rays, windows, n, hits, occluded);
   }
-  if (seams_ != nullptr) SeamPass(rays, windows, n, hits, occluded);
+  if (seam_scene_ != nullptr || slivers_ != nullptr) SeamPass(rays, windows, n, hits, occluded);
   return absl::OkStatus();
 }
 

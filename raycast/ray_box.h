@@ -87,6 +87,12 @@ inline int FloatExponent(float x) {
 
 // A ray as an f32 scene sees it: origin in the scene's frame, direction scaled by a power of two
 // (exact) so its largest component is in [1, 2), and the f64 terms that map t back.
+// A zero direction component as the smallest normal f32 instead: a ray lying exactly in the
+// plane of a BVH node's face (a chunk seam, a grid line) makes Embree's slab test compute
+// 0 · inf = NaN there and cull the node, so rays along faces missed facets on them (measured on
+// the chunk-faces scene, even in robust mode). The ray moves by 1e-38 of its length.
+inline float NonZeroDirection(float c) { return c == 0 ? FLT_MIN : c; }
+
 struct FrameRay {
   float org[3];
   float dir[3];
@@ -118,7 +124,7 @@ inline bool PrepareFrameRay(const Ray& ray, const TWindow* window, const Box& wi
   const double down = Pow2(-k);
   for (int a = 0; a < 3; ++a) {
     p.org[a] = static_cast<float>((ray.origin[a] - frame[a]) + s * d[a]);
-    p.dir[a] = static_cast<float>(d[a] * down);
+    p.dir[a] = NonZeroDirection(static_cast<float>(d[a] * down));
   }
   const double span = (clip->tfar - s) * Pow2(k);
   p.tfar = span > FLT_MAX ? std::numeric_limits<float>::infinity() : static_cast<float>(span);

@@ -26,11 +26,13 @@ absl::StatusOr<std::unique_ptr<ResidentScene>> ResidentScene::Build(LoadedScene 
     boxes.push_back(c.aabb);
     rs->owners_.push_back(c.rank);
   }
+  // Every rank holds every chunk's box, so every rank derives the same seam frame.
+  raycast::ChunkSceneOptions scene_options = options.SceneOptions();
+  scene_options.seam_frame = raycast::SeamFrame(boxes);
   rs->router_ = std::make_unique<raycast::ChunkRouter>(std::move(boxes));
 
   // Chunks are in header order on every rank, so this rank's follow each other in `all`.
   std::vector<const raycast::ChunkScene*> by_chunk(all.size(), nullptr);
-  const raycast::ChunkSceneOptions scene_options = options.SceneOptions();
   size_t next = 0;
   absl::Status status;
   arena.execute([&] {

@@ -152,7 +152,8 @@ absl::StatusOr<Figures> Measure(const PreparedScene& prepared, const TracingMode
   uint64_t bytes = 0;
   double reach = 0;
   for (const partition::SceneChunk& chunk : prepared.chunks) boxes.push_back(chunk.aabb);
-  const ChunkSceneOptions& scene_options = mode.scene;
+  ChunkSceneOptions scene_options = mode.scene;
+  scene_options.seam_frame = SeamFrame(boxes);
   for (const partition::SceneChunk& chunk : prepared.chunks) {
     if (chunk.facet_count() == 0) {
       scenes.push_back(nullptr);

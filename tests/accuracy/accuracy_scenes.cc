@@ -157,6 +157,14 @@ AccuracyScene Named(const char* name, const char* title) {
   return s;
 }
 
+// False for a face in the plane of the terrain's rim (x or y at the heightfield's first or last
+// grid line): a ray in that plane grazes the mesh's open edge, where hit or miss is a convention
+// (the reference counts closed edges, Embree does not). `terrain` bounds the heightfield.
+bool FaceIsSeam(const Box& b, int axis, int side, const Box& terrain) {
+  const double at = b[axis + 3 * side];
+  return axis == 2 || (at != terrain[axis] && at != terrain[axis + 3]);
+}
+
 double Heights(int i, int j) {
   return 3.0 * std::sin(i / 17.0) * std::cos(j / 23.0) + 0.02 * i;
 }
@@ -259,17 +267,21 @@ AccuracyScene ChunkFaces(SceneSize size, const std::string& dir) {
   s.runs = testing::GridRuns(s.mesh, cut, cut);
   const std::vector<Box> boxes = RunBoxes(s.mesh, s.runs);
   const Box all = testing::MeshBounds(s.mesh);
+  // The heightfield's vertices come first in a generated landscape, a (grid+1)² block.
+  const double extent = double(Small(size) ? 96 : 512) * 2.0;
+  const Box terrain = {kUtm[0], kUtm[1], 0, kUtm[0] + extent, kUtm[1] + extent, 0};
   Random rnd(104);
   const size_t count = RandomRays(size);
   for (size_t k = 0; k < count; ++k) {
     const Box& b = boxes[static_cast<size_t>(rnd.Int(0, static_cast<int>(boxes.size())))];
     const int axis = rnd.Int(0, 3), side = rnd.Int(0, 2);
+    const bool seam = FaceIsSeam(b, axis, side, terrain);
     double o[3];
     for (int a = 0; a < 3; ++a) o[a] = rnd.Uniform(b[a], b[a + 3]);
     o[axis] = b[axis + 3 * side];  // exactly on the face
     double d[3];
     Ray r;
-    switch (k % 3) {
+    switch (k % 3 == 1 && !seam ? 0 : k % 3) {  // in the rim's plane: from it instead
       case 0:  // from the face, into or out of the box, downwards
         Direction(-rnd.Uniform(5, 85) * kDegree, rnd.Uniform(0, 2 * std::numbers::pi), d);
         break;

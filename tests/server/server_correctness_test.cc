@@ -171,6 +171,13 @@ TEST_P(ServerCorrectness, SceneInfoDescribesTheMeshAndRanks) {
   EXPECT_EQ(facets, info->facet_count());
   EXPECT_DOUBLE_EQ(info->bbox().min_x(), s().reference.bounds[0]);
   EXPECT_DOUBLE_EQ(info->bbox().max_z(), s().reference.bounds[5]);
+  // The default tracing mode is the watertight one, and it says how far secondary rays step off.
+  EXPECT_EQ(info->mode().vertex_frame(), "chunk-f32");
+  EXPECT_TRUE(info->mode().robust());
+  EXPECT_TRUE(info->mode().seam_test());
+  EXPECT_TRUE(info->mode().refine_hits());
+  EXPECT_GT(info->mode().self_hit_offset(), 0.0);
+  EXPECT_LT(info->mode().self_hit_offset(), 1e-2);
 }
 
 TEST_P(ServerCorrectness, CacheDirectoryPassesCheckChunks) {

@@ -85,9 +85,12 @@ TEST(ChunkScene, EveryBuildOptionAgreesWithTheReference) {
   variants[3].second.quality = BuildQuality::kHigh;
   variants[4].first = "packet16";
   variants[4].second.mode = TraceMode::kPacket16;
-  variants[5].first = "robust compact high packet16";
-  variants[5].second = {BuildQuality::kHigh, true, true, true, SceneFrame::kChunk,
-                        TraceMode::kPacket16};
+  variants[5].first = "robust compact high packet16 seam-test";
+  variants[5].second.quality = BuildQuality::kHigh;
+  variants[5].second.robust = true;
+  variants[5].second.compact = true;
+  variants[5].second.mode = TraceMode::kPacket16;
+  variants[5].second.seam_test = true;
   for (const auto& [name, options] : variants) {
     SCOPED_TRACE(name);
     ExpectAgrees(RunLandscape(true, options), 1e-6);

@@ -10,7 +10,8 @@ PACKAGES=(
   libgrpc++-dev protobuf-compiler-grpc libprotobuf-dev protobuf-compiler libabsl-dev
   libspdlog-dev libcli11-dev nlohmann-json3-dev libssl-dev
   libgtest-dev libgmock-dev libbenchmark-dev
-  python3 python3-numpy time
+  libpng-dev python3 python3-numpy python3-grpcio python3-protobuf time
+  slurm-wlm munge
 )
 
 missing=()

@@ -24,6 +24,7 @@ cat <<EOF
 Starting mortard on $listen (2 ranks). Once it logs "serving", try in another terminal:
   $bin/mortar-query --server $listen info
   $bin/mortar-query --server $listen intersect --ray 500500,4500500,2000,0.1,0.05,-1
+  $bin/mortar-query --server $listen render --eye 499650,4499600,520 --look-at 500500,4500500,180 --size 1280x720 --out view.png
 Stop it with: kill -TERM \$(cat $data/mortard.pid)   (graceful; mpirun exits 0)
 EOF
 # Ctrl-C goes to mpirun alone (the ranks have process groups of their own); it answers by sending

@@ -1,7 +1,8 @@
 # The Python client: protoc's Python and gRPC stubs of the API, generated into
 # ${CMAKE_BINARY_DIR}/python with copies of mortar_client.py and example.py beside them, so that
 # PYTHONPATH=build/python /usr/bin/python3 -c 'import mortar_client' works after a normal build.
-find_program(MORTAR_GRPC_PYTHON_PLUGIN grpc_python_plugin REQUIRED)  # Debian's protobuf-compiler-grpc
+# From Debian's protobuf-compiler-grpc, like protoc's C++ plugin.
+find_program(MORTAR_GRPC_PYTHON_PLUGIN grpc_python_plugin REQUIRED)
 
 set(MORTAR_PYTHON_OUT ${CMAKE_BINARY_DIR}/python)
 set(proto_dir ${PROJECT_SOURCE_DIR}/proto)
@@ -9,7 +10,8 @@ file(MAKE_DIRECTORY ${MORTAR_PYTHON_OUT})
 
 set(mortar_proto ${proto_dir}/mortar/v1/mortar.proto)
 add_custom_command(
-  OUTPUT ${MORTAR_PYTHON_OUT}/mortar/v1/mortar_pb2.py ${MORTAR_PYTHON_OUT}/mortar/v1/mortar_pb2_grpc.py
+  OUTPUT ${MORTAR_PYTHON_OUT}/mortar/v1/mortar_pb2.py
+         ${MORTAR_PYTHON_OUT}/mortar/v1/mortar_pb2_grpc.py
   COMMAND protobuf::protoc
     --proto_path=${proto_dir}
     --python_out=${MORTAR_PYTHON_OUT}
@@ -25,7 +27,10 @@ add_custom_command(
 set(health_proto ${proto_dir}/grpc/health/v1/health.proto)
 add_custom_command(
   OUTPUT ${MORTAR_PYTHON_OUT}/grpc/health/v1/health_pb2.py
-  COMMAND protobuf::protoc --proto_path=${proto_dir} --python_out=${MORTAR_PYTHON_OUT} ${health_proto}
+  COMMAND protobuf::protoc
+    --proto_path=${proto_dir}
+    --python_out=${MORTAR_PYTHON_OUT}
+    ${health_proto}
   DEPENDS ${health_proto} protobuf::protoc
   COMMENT "protoc (Python) grpc/health/v1/health.proto"
   VERBATIM)
@@ -34,7 +39,8 @@ set(copies)
 foreach(script mortar_client.py example.py)
   add_custom_command(
     OUTPUT ${MORTAR_PYTHON_OUT}/${script}
-    COMMAND ${CMAKE_COMMAND} -E copy ${CMAKE_CURRENT_SOURCE_DIR}/${script} ${MORTAR_PYTHON_OUT}/${script}
+    COMMAND ${CMAKE_COMMAND} -E copy
+      ${CMAKE_CURRENT_SOURCE_DIR}/${script} ${MORTAR_PYTHON_OUT}/${script}
     DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${script}
     VERBATIM)
   list(APPEND copies ${MORTAR_PYTHON_OUT}/${script})

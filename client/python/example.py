@@ -1,4 +1,5 @@
-"""Connects to a Mortar server, prints what it serves and traces a few rays down onto the scene.
+"""Connects to a Mortar server, prints what it serves, traces a few rays down onto the scene
+and a shadow ray from each hit.
 
     PYTHONPATH=build/python /usr/bin/python3 build/python/example.py --server 127.0.0.1:50051
 """
@@ -11,8 +12,8 @@ import mortar_client
 
 
 def main():
-    """Prints the scene summary, then the hits and occlusion of rays along the bbox diagonal."""
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    """Prints the scene, where rays down its diagonal hit, and whether the sun reaches them."""
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--server", default="127.0.0.1:50051", help="mortard's HOST:PORT")
     parser.add_argument("--rays", type=int, default=5, help="how many rays to trace")
     args = parser.parse_args()
@@ -22,8 +23,8 @@ def main():
         info = client.scene_info()
         box = info.bbox
         print(f"{info.facet_count} facets, {info.vertex_count} vertices in {info.chunk_count} "
-              f"chunks on {info.ranks} ranks ({info.mode.vertex_frame}, "
-              f"{'robust' if info.mode.robust else 'fast'})")
+              f"chunks on {info.ranks} ranks ({info.mode.vertex_frame} vertices, self-hit "
+              f"offset {info.mode.self_hit_offset:.3g})")
         print(f"bbox x {box.min_x:.3f}..{box.max_x:.3f}  y {box.min_y:.3f}..{box.max_y:.3f}  "
               f"z {box.min_z:.3f}..{box.max_z:.3f}")
 
@@ -34,8 +35,20 @@ def main():
                                    np.full(args.rays, box.max_z + 10)])
         directions = np.tile([0.0, 0.0, -1.0], (args.rays, 1))
         hits = client.intersect(origins, directions)
-        # Half way to the ground, nothing should be in the way: a bounded shadow-ray query.
-        blocked = client.occluded(origins, directions, tfar=np.where(hits.hit, hits.t / 2, 1))
+        stats = client.last_stats
+        print(f"traced by {stats.ranks_used} ranks in {stats.server_seconds * 1e3:.2f} ms, "
+              f"{stats.chunk_visits} chunk visits")
+        # Shadow rays from the hit points towards the sun, stepped off their facet by the
+        # server's self_hit_offset (plus 64 f64 ulps) on the side they leave by, as
+        # raycast/ray_offset.h does, so that they cannot find that facet again.
+        sun = np.array([0.5, 0.3, 0.6]) / np.linalg.norm([0.5, 0.3, 0.6])
+        points = origins[hits.hit] + hits.t[hits.hit, None] * directions[hits.hit]
+        normals = hits.normal[hits.hit]
+        side = np.where(normals @ sun >= 0, 1.0, -1.0)
+        step = info.mode.self_hit_offset + 64 * np.spacing(np.abs(points).max(axis=1))
+        shadowed = np.zeros(args.rays, bool)
+        shadowed[hits.hit] = client.occluded(points + (side * step)[:, None] * normals,
+                                             np.tile(sun, (len(points), 1)))
         for i in range(args.rays):
             if not hits.hit[i]:
                 print(f"ray {i}: miss")
@@ -43,9 +56,8 @@ def main():
             x, y, z = origins[i] + hits.t[i] * directions[i]
             print(f"ray {i}: facet {hits.facet[i]} at t = {hits.t[i]:.6f} "
                   f"({x:.3f}, {y:.3f}, {z:.3f}), normal {np.round(hits.normal[i], 4)}, "
-                  f"blocked half way: {bool(blocked[i])}")
-        print(f"{int(hits.hit.sum())} of {args.rays} rays hit; server traced "
-              f"{client.last_stats.chunk_visits} chunk visits for the occlusion rays")
+                  f"{'in shadow' if shadowed[i] else 'in the sun'}")
+        print(f"{int(hits.hit.sum())} of {args.rays} rays hit")
 
 
 if __name__ == "__main__":

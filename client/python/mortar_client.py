@@ -65,8 +65,10 @@ _CHANNEL_OPTIONS = [
     ("grpc.max_receive_message_length", 1 << 30),
     ("grpc.max_send_message_length", 1 << 30),
     # A client started with (or before) its server should not sit out long reconnect backoffs.
+    # Not grpc.min_reconnect_backoff_ms: gRPC core also takes it as the connect timeout, and
+    # 100 ms fails handshakes on a loaded host (UNAVAILABLE "timed out before receiving
+    # SETTINGS frame").
     ("grpc.initial_reconnect_backoff_ms", 100),
-    ("grpc.min_reconnect_backoff_ms", 100),
     ("grpc.max_reconnect_backoff_ms", 1000),
 ]
 
@@ -96,9 +98,9 @@ class Hits:
 
 
 # --- The wire format of the ray batches -------------------------------------------------------
-# Converting between NumPy arrays and protobuf repeated fields goes element by element (about
-# 40 ms for a 65536-ray message each way); writing and reading the packed fields as raw bytes
-# takes about 1 ms. Field numbers and types come from the generated descriptors.
+# Converting between NumPy arrays and protobuf repeated fields goes element by element (40 to
+# 60 ms for a 65536-ray message each way); writing and reading the packed fields as raw bytes
+# takes 1 to 5 ms. Field numbers and types come from the generated descriptors.
 
 _WIRE_VARINT, _WIRE_I64, _WIRE_LEN, _WIRE_I32 = 0, 1, 2, 5
 _FD = descriptor.FieldDescriptor
@@ -130,6 +132,7 @@ _OCCLUSION_STATS = mortar_pb2.OcclusionBatch.DESCRIPTOR.fields_by_name["stats"].
 
 
 def _varint(value):
+    """The varint encoding of a non-negative int."""
     out = bytearray()
     while value > 0x7F:
         out.append(value & 0x7F | 0x80)
@@ -139,6 +142,7 @@ def _varint(value):
 
 
 def _read_varint(data, pos):
+    """(value, position after it) of the varint at `pos` of `data`."""
     value = shift = 0
     while True:
         if pos >= len(data) or shift > 63:
@@ -194,19 +198,23 @@ def _decode_varints(raw):
     b = np.frombuffer(raw, np.uint8)
     if b.size == 0:
         return np.empty(0, np.uint64)
-    if b[-1] >= 0x80:
+    last = b < 0x80  # the last byte of each value
+    if not last[-1]:
         raise ValueError("a varint runs past the end of its field")
-    ends = np.flatnonzero(b < 0x80)
+    ends = np.flatnonzero(last)
     starts = np.concatenate(([0], ends[:-1] + 1))
-    lengths = ends - starts + 1
-    if lengths.max() > 10:
+    if (ends - starts).max() >= 10:
         raise ValueError("a varint is longer than 10 bytes")
-    # Byte k of every value at once: at most 10 passes over the values, none over the bytes.
-    values = (b[starts] & 0x7F).astype(np.uint64)
-    for k in range(1, int(lengths.max())):
-        longer = np.flatnonzero(lengths > k)
-        values[longer] |= (b[starts[longer] + k] & 0x7F).astype(np.uint64) << np.uint64(7 * k)
-    return values
+    # Each byte's 7 bits go to 7 x (its place in its value); OR-ing each value's run of bytes
+    # then takes a few passes over the bytes, with no loop in Python. Small types and in-place
+    # steps: fresh temporaries cost page faults that outweigh the arithmetic.
+    value_of_byte = np.cumsum(last, dtype=np.int32)
+    value_of_byte -= last
+    place = np.arange(b.size, dtype=np.int32)
+    place -= starts.astype(np.int32)[value_of_byte]
+    parts = (b & 0x7F).astype(np.uint64)
+    parts <<= (place * 7).astype(np.uint8)
+    return np.bitwise_or.reduceat(parts, starts)
 
 
 def _repeated(fields, spec):
@@ -214,7 +222,7 @@ def _repeated(fields, spec):
     number, element_wire, dtype = spec
     runs = [payload for wire, payload in fields.get(number, ())
             if wire in (_WIRE_LEN, element_wire)]
-    raw = b"".join(runs)
+    raw = runs[0] if len(runs) == 1 else b"".join(runs)  # one run: a view, no copy
     if dtype is None:
         return _decode_varints(raw)
     if len(raw) % dtype.itemsize:
@@ -223,6 +231,7 @@ def _repeated(fields, spec):
 
 
 def _stats(fields, number):
+    """The TraceStats of field `number` of a split message."""
     stats = mortar_pb2.TraceStats()
     for _, payload in fields.get(number, ()):
         stats.MergeFromString(bytes(payload))  # repeated occurrences of a message field merge
@@ -255,16 +264,17 @@ def _decode_hits(data, m, out):
         want = 3 * m.rays if name == "normals" else m.rays
         if array.size != want:
             raise m.shape_error(name, array.size, want)
+    # Straight into the caller's arrays: fresh temporaries cost page faults.
     rows = slice(m.first, m.first + m.rays)
-    facet = arrays["facet"]
-    hit = facet != NO_FACET
-    out.facet[rows] = facet
-    out.hit[rows] = hit
+    t, u, v, normal = out.t[rows], out.u[rows], out.v[rows], out.normal[rows]
+    out.facet[rows] = arrays["facet"]
+    t[:], u[:], v[:] = arrays["t"], arrays["u"], arrays["v"]
+    normal[:] = arrays["normals"].reshape(-1, 3)
+    hit = out.hit[rows]
+    np.not_equal(arrays["facet"], NO_FACET, out=hit)
     # The miss encoding, whatever the other fields say (as the C++ client).
-    out.t[rows] = np.where(hit, arrays["t"], np.inf)
-    out.u[rows] = np.where(hit, arrays["u"], 0)
-    out.v[rows] = np.where(hit, arrays["v"], 0)
-    out.normal[rows] = np.where(hit[:, None], arrays["normals"].reshape(-1, 3), 0)
+    miss = ~hit
+    t[miss], u[miss], v[miss], normal[miss] = np.inf, 0, 0, 0
     return _stats(fields, _HIT_STATS)
 
 
@@ -337,6 +347,7 @@ def _window(name, value, n):
 
 
 def _method_path(service, name):
+    """gRPC's path of method `name` of a generated service descriptor."""
     return f"/{service.full_name}/{service.methods_by_name[name].name}"
 
 
@@ -344,8 +355,10 @@ class Client:
     """A connection to one mortard (rank 0's gRPC address, "host:port")."""
 
     def __init__(self, target, deadline=None):
-        """Opens an insecure channel to `target`; `deadline` is seconds per call (a whole
-        stream is one call), None for none. Does not wait for the server."""
+        """Opens an insecure channel to `target` ("host:port"); does not wait for the server.
+
+        deadline: seconds per call (a whole stream is one call), None for none.
+        """
         self._target = target
         self._deadline = deadline
         self._channel = grpc.insecure_channel(target, options=_CHANNEL_OPTIONS)
@@ -376,8 +389,10 @@ class Client:
         self.close()
 
     def wait_for_serving(self, timeout):
-        """Polls grpc.health.v1.Health/Check until SERVING; MortarError(DEADLINE_EXCEEDED)
-        saying what was seen last after `timeout` seconds."""
+        """Polls grpc.health.v1.Health/Check until the server is SERVING.
+
+        After `timeout` seconds, raises MortarError(DEADLINE_EXCEEDED) saying what it saw last.
+        """
         end = time.monotonic() + timeout
         last = "no answer"
         while True:
@@ -404,8 +419,10 @@ class Client:
             raise MortarError(e.code(), e.details()) from None
 
     def rays_per_message(self):
-        """Rays per RayBatch: min(max_batch_rays, (max_message_bytes - 4096) / 48, 65536) of
-        the server's SceneInfo, fetched on first use."""
+        """Rays per RayBatch, from the server's SceneInfo (fetched on first use).
+
+        min(max_batch_rays, (max_message_bytes - 4096) / 48, 65536), as the C++ client.
+        """
         if not self._rays_per_message:
             info = self.scene_info()
             size = info.max_message_bytes or _GRPC_DEFAULT_MESSAGE_BYTES
@@ -432,8 +449,10 @@ class Client:
         return out
 
     def occluded(self, origins, directions, tnear=None, tfar=None):
-        """Whether anything is hit within [tnear, tfar], one bool per ray (the arguments and
-        errors as for intersect), for shadow and visibility rays."""
+        """Whether anything is hit within [tnear, tfar]: one bool per ray, in ray order.
+
+        For shadow and visibility rays; the arguments and errors are those of intersect.
+        """
         rays = _rays(origins, directions, tnear, tfar)
         out = np.empty(len(rays[0]), bool)
         self._run("Occluded", rays, lambda data, m: _decode_occlusion(data, m, out))

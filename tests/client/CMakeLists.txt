@@ -15,3 +15,9 @@ target_compile_definitions(client_mortar_query_test PRIVATE
 
 add_executable(fake_ray_server fake_ray_server_main.cc)
 target_link_libraries(fake_ray_server PRIVATE mortar_fake_ray_service)
+
+# The Python client's codec and argument checks, no server (tests/server has the live test).
+add_test(NAME client_python_test
+         COMMAND ${MORTAR_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/python_client_test.py)
+set_tests_properties(client_python_test PROPERTIES
+  ENVIRONMENT "PYTHONPATH=$<TARGET_PROPERTY:mortar_python,MORTAR_PYTHON_DIR>" TIMEOUT 120)

@@ -22,7 +22,8 @@ mortar_add_mpi_test(NAME server_queries TARGET server_queries_test DRIVER NP 1 2
 # The Python client beside the C++ one on a live server; it runs the module and example.py as the
 # build copies them beside the generated stubs.
 add_executable(server_python_client_test server_python_client_test.cc)
-target_link_libraries(server_python_client_test PRIVATE mortar_server_test_support GTest::gtest_main)
+target_link_libraries(server_python_client_test
+                      PRIVATE mortar_server_test_support GTest::gtest_main)
 target_compile_definitions(server_python_client_test PRIVATE
   MORTAR_PYTHON_DIR="$<TARGET_PROPERTY:mortar_python,MORTAR_PYTHON_DIR>")
 add_dependencies(server_python_client_test mortard mortar_python)

@@ -1,0 +1,109 @@
+#!/usr/bin/env bash
+#SBATCH --job-name=mortard
+#SBATCH --nodes=2
+#SBATCH --ntasks-per-node=1
+#SBATCH --exclusive
+#SBATCH --output=mortard-%j.out
+#SBATCH --signal=B:TERM@120
+#
+# One mortard job across the nodes of a Slurm allocation. mpirun (Open MPI reads the allocation
+# itself) starts a rank per task, one per node by default so that each rank traces on all of its
+# node's cores; rank 0 runs on the first node, beside this script, and serves gRPC there. Once it
+# serves, HOST:PORT is written to the address file, which clients on other hosts read:
+#
+#   cd /shared/mortar && sbatch --nodes=4 deploy/slurm/mortard.sbatch [mortard flags...]
+#   build/bin/mortar-query --server "$(cat mortard.address)" info
+#   scancel --batch --signal=TERM JOBID      # graceful stop: the job ends COMPLETED, exit 0
+#
+# A plain `scancel JOBID` signals mpirun too, which makes Open MPI abort the job. Near the time
+# limit Slurm sends the graceful SIGTERM itself (--signal above). Submit from (or point MORTAR_HOME
+# at) a built checkout on storage every node mounts at the same path.
+#
+# Settings, from the environment (sbatch passes the submitter's on); arguments to this script go
+# to mortard after them and override them:
+#   MORTAR_HOME          the checkout (default: the directory sbatch ran in)
+#   MORTAR_BIN           its binaries (default: $MORTAR_HOME/build/bin)
+#   MORTAR_CONFIG        the TOML settings (default: $MORTAR_HOME/deploy/mortar.toml)
+#   MORTAR_MESH          --mesh, on shared storage (default: the config's)
+#   MORTAR_CACHE         --cache: the chunk directory, on shared storage, so that every node
+#                        reads its chunks from it and the next job skips the partition
+#                        (default: the config's)
+#   MORTAR_PORT          rank 0 listens on 0.0.0.0:PORT, over the config's listen (default: 50051;
+#                        0: any free port)
+#   MORTAR_HOST          the host name written for clients (default: the first node's hostname)
+#   MORTAR_ADDRESS_FILE  where HOST:PORT goes (default: mortard.address in the directory sbatch
+#                        ran in); removed when the job ends
+#   MORTAR_MPIRUN_ARGS   more mpirun options, e.g. "--mca btl_tcp_if_include 10.1.0.0/16"
+set -euo pipefail
+
+submit_dir=${SLURM_SUBMIT_DIR:-$PWD}
+home=${MORTAR_HOME:-$submit_dir}
+bin=${MORTAR_BIN:-$home/build/bin}
+config=${MORTAR_CONFIG:-$home/deploy/mortar.toml}
+address_file=${MORTAR_ADDRESS_FILE:-$submit_dir/mortard.address}
+host=${MORTAR_HOST:-$(hostname)}
+ranks=${SLURM_NTASKS:-${SLURM_JOB_NUM_NODES:-1}}
+read -r -a mpirun_args <<< "${MORTAR_MPIRUN_ARGS:-}"
+
+# Rank 0's pid file and mortard's output, on this (the first) node.
+run_dir=$(mktemp -d "${TMPDIR:-/tmp}/mortard-${SLURM_JOB_ID:-$$}.XXXXXX")
+pid_file=$run_dir/rank0.pid
+log=$run_dir/mortard.log
+
+args=(--config "$config" --listen "0.0.0.0:${MORTAR_PORT:-50051}" --pid-file "$pid_file")
+if [ -n "${MORTAR_MESH:-}" ]; then args+=(--mesh "$MORTAR_MESH"); fi
+if [ -n "${MORTAR_CACHE:-}" ]; then args+=(--cache "$MORTAR_CACHE"); fi
+
+port=""
+# The address file goes with the job, unless another job has written its own there since.
+cleanup() {
+  if [ "$(cat "$address_file" 2>/dev/null)" = "$host:$port" ]; then rm -f "$address_file"; fi
+  rm -rf "$run_dir"
+}
+trap cleanup EXIT
+
+echo "mortard.sbatch: job ${SLURM_JOB_ID:-none} on ${SLURM_JOB_NODELIST:-$host}, $ranks ranks"
+# --bind-to none: the ranks trace with threads on all the cores they are given. stdout and stderr
+# go to the job's output and to $log, which is read below for the port and for readiness.
+mpirun -np "$ranks" --bind-to none "${mpirun_args[@]}" "$bin/mortard" "${args[@]}" "$@" \
+  > >(tee "$log") 2>&1 &
+mpirun_pid=$!
+
+# SIGTERM to rank 0 stops every rank gracefully and mpirun exits 0; a SIGTERM to mpirun would
+# abort the job. Rank 0 writes its pid file right after MPI starts, so a stop that comes sooner
+# waits for it.
+stopping=""
+stop() {
+  local i
+  stopping=1
+  for ((i = 0; i < 300; i++)); do
+    if [ -s "$pid_file" ] || ! kill -0 "$mpirun_pid" 2>/dev/null; then break; fi
+    sleep 0.1
+  done
+  echo "mortard.sbatch: stopping rank 0 (pid $(cat "$pid_file" 2>/dev/null))"
+  kill -TERM "$(cat "$pid_file" 2>/dev/null)" 2>/dev/null || true
+}
+trap stop TERM INT
+
+# The port line comes once rank 0 listens (port 0 asks for a free one); the address file is
+# written only once the scene is loaded and the service answers.
+while [ -z "$stopping" ] && kill -0 "$mpirun_pid" 2>/dev/null; do
+  if [ -z "$port" ]; then
+    port=$(sed -n 's/^mortard: listening on .*:\([0-9][0-9]*\)$/\1/p' "$log" 2>/dev/null |
+      head -n 1 || true)
+  elif grep -q "serving  " "$log"; then
+    echo "$host:$port" > "$address_file.tmp"
+    mv "$address_file.tmp" "$address_file"
+    echo "mortard.sbatch: serving at $host:$port (written to $address_file)"
+    break
+  fi
+  sleep 0.5
+done
+
+# A trapped signal ends `wait` early; wait again until mpirun has exited, then for its status.
+while kill -0 "$mpirun_pid" 2>/dev/null; do wait "$mpirun_pid" || true; done
+status=0
+wait "$mpirun_pid" || status=$?
+wait  # for tee, so that the job's output is complete
+echo "mortard.sbatch: mpirun exited with status $status"
+exit "$status"

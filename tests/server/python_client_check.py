@@ -1,0 +1,72 @@
+"""Traces a binary ray file (FORMATS.md section 4, .rays) through mortar_client, for
+server_python_client_test: writes the hits as a .hits file, or the occlusion flags as a .bin file
+(one byte 0/1 per ray), and prints how the rays were split into messages. A MortarError prints
+"MortarError CODE: details" and exits 3, as mortar-query does on a server error.
+
+    python_client_check.py --server HOST:PORT intersect IN.rays OUT.hits
+    python_client_check.py --server HOST:PORT occluded IN.rays OUT.bin
+"""
+
+import argparse
+import sys
+
+import numpy as np
+
+import mortar_client
+
+HEADER = np.dtype([("magic", "S8"), ("version", "<u4"), ("reserved", "<u4"), ("count", "<u8")])
+RAY = np.dtype([("origin", "<f8", 3), ("dir", "<f4", 3), ("tnear", "<f4"), ("tfar", "<f4"),
+                ("reserved", "<u4")])
+HIT = np.dtype([("t", "<f8"), ("facet", "<u8"), ("u", "<f4"), ("v", "<f4"),
+                ("normal", "<f4", 3), ("flags", "<u4")])
+
+
+def read_rays(path):
+    """The records of a .rays file."""
+    with open(path, "rb") as f:
+        data = f.read()
+    header = np.frombuffer(data, HEADER, 1)[0]
+    if header["magic"] != b"MORTRAYS" or header["version"] != 1:
+        sys.exit(f"{path}: not a version 1 .rays file")
+    return np.frombuffer(data, RAY, int(header["count"]), HEADER.itemsize)
+
+
+def write_hits(path, hits):
+    """Hits as a .hits file (flags bit 0: hit)."""
+    records = np.zeros(len(hits), HIT)
+    records["t"], records["facet"] = hits.t, hits.facet
+    records["u"], records["v"], records["normal"] = hits.u, hits.v, hits.normal
+    records["flags"] = hits.hit
+    with open(path, "wb") as f:
+        f.write(np.array([(b"MORTHITS", 1, 0, len(hits))], HEADER).tobytes())
+        f.write(records.tobytes())
+
+
+def main():
+    """Runs one query; exit 0, or 3 on a MortarError."""
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--server", required=True)
+    parser.add_argument("query", choices=["intersect", "occluded"])
+    parser.add_argument("rays")
+    parser.add_argument("out")
+    args = parser.parse_args()
+
+    rays = read_rays(args.rays)
+    with mortar_client.Client(args.server, deadline=120) as client:
+        per = client.rays_per_message()
+        print(f"{len(rays)} rays in {-(-len(rays) // per)} messages of up to {per} rays")
+        try:
+            if args.query == "intersect":
+                write_hits(args.out, client.intersect(rays["origin"], rays["dir"], rays["tnear"],
+                                                      rays["tfar"]))
+            else:
+                flags = client.occluded(rays["origin"], rays["dir"], rays["tnear"], rays["tfar"])
+                flags.astype(np.uint8).tofile(args.out)
+        except mortar_client.MortarError as e:
+            print(f"MortarError {e}")
+            return 3
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,217 @@
+// The Python client (client/python/mortar_client.py, as the build copies it beside its stubs)
+// against a live mortard, beside the C++ client on the same rays: every hit and occlusion flag
+// bit for bit, in one message and streamed (a small --max-message-bytes splits the rays into
+// several), rays that miss, a NaN ray's error text, and example.py. A DRIVER test run at
+// MORTAR_TEST_NP = 1, 2, 3.
+#include <gtest/gtest.h>
+
+#include <bit>
+#include <cmath>
+#include <limits>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "absl/strings/str_cat.h"
+#include "client/ray_files.h"
+#include "tests/common/test_support.h"
+#include "tests/server/server_process.h"
+#include "tests/server/server_test_util.h"
+
+namespace mortar::testing {
+namespace {
+
+// (128 KiB - 4096) / 48 = 2645 rays per message, so the ~10k rays below take four.
+constexpr uint64_t kMaxMessageBytes = 128 << 10;
+constexpr uint64_t kRaysPerMessage = 2645;
+constexpr size_t kOneMessageRays = 500;
+
+struct Shared {
+  TempDir dir;
+  std::unique_ptr<ServerProcess> server;
+  std::vector<client::Ray> rays;
+};
+Shared* g_shared = nullptr;
+
+class ServerEnvironment : public ::testing::Environment {
+ public:
+  void SetUp() override {
+    auto s = std::make_unique<Shared>();
+    const std::string mesh = s->dir.File("land.mesh");
+    std::string error;
+    // At UTM coordinates, where the f64 origins matter.
+    ASSERT_TRUE(WriteLandscape({48, 1, 1, 1.0, {500000, 4500000, 100}, 11}, mesh, error)) << error;
+    ServerConfig config;
+    config.np = TestNp();
+    config.mesh = mesh;
+    config.min_facets_per_chunk = 1000;
+    config.extra_args = {"--max-message-bytes", std::to_string(kMaxMessageBytes)};
+    s->server = std::make_unique<ServerProcess>(config, s->dir.path());
+    ASSERT_TRUE(s->server->StartServing(error)) << error;
+    absl::StatusOr<MeshReference> ref = LoadReference(mesh);
+    ASSERT_TRUE(ref.ok()) << ref.status();
+    s->rays = ToClient(MixedRays(*ref, 1500, 21));
+    g_shared = s.release();
+  }
+  void TearDown() override {
+    if (g_shared == nullptr) return;
+    std::string error;
+    EXPECT_TRUE(g_shared->server->Stop(60, error)) << error;
+    EXPECT_EQ(g_shared->server->exit_code(), 0) << g_shared->server->Logs();
+    delete g_shared;
+    g_shared = nullptr;
+  }
+};
+const ::testing::Environment* const kEnv =
+    ::testing::AddGlobalTestEnvironment(new ServerEnvironment);
+
+bool SameBits(const client::Hit& a, const client::Hit& b) {
+  bool same = std::bit_cast<uint64_t>(a.t) == std::bit_cast<uint64_t>(b.t) &&
+              a.facet == b.facet && a.hit == b.hit &&
+              std::bit_cast<uint32_t>(a.u) == std::bit_cast<uint32_t>(b.u) &&
+              std::bit_cast<uint32_t>(a.v) == std::bit_cast<uint32_t>(b.v);
+  for (int k = 0; k < 3; ++k) {
+    same = same && std::bit_cast<uint32_t>(a.normal[k]) == std::bit_cast<uint32_t>(b.normal[k]);
+  }
+  return same;
+}
+
+class PythonClient : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    if (g_shared == nullptr) GTEST_FAIL() << "the server did not start";
+  }
+  ServerProcess& server() { return *g_shared->server; }
+  const std::vector<client::Ray>& rays() { return g_shared->rays; }
+  std::vector<client::Ray> FirstRays(size_t n) {
+    return {rays().begin(), rays().begin() + static_cast<ptrdiff_t>(n)};
+  }
+
+  // `argv` under Debian's python3 with the built module and stubs on PYTHONPATH.
+  static CommandResult RunPython(std::vector<std::string> argv) {
+    argv.insert(argv.begin(), {"env", "PYTHONPATH=" MORTAR_PYTHON_DIR, Python()});
+    return RunCommand(argv, 300);
+  }
+
+  // tests/server/python_client_check.py on `rays`; writes its answer to `out`.
+  CommandResult RunCheck(const std::string& query, const std::vector<client::Ray>& rays,
+                         const std::string& out) {
+    const std::string path = g_shared->dir.File(out + ".rays");
+    const absl::Status st = client::WriteAllRays(path, rays);
+    EXPECT_TRUE(st.ok()) << st;
+    return RunPython({SourceDir() + "/tests/server/python_client_check.py", "--server",
+                      server().address(), query, path, g_shared->dir.File(out)});
+  }
+
+  // The split the Python client reports: the same as the C++ client's.
+  static std::string SplitLine(size_t rays) {
+    return absl::StrCat(rays, " rays in ", (rays + kRaysPerMessage - 1) / kRaysPerMessage,
+                        " messages of up to ", kRaysPerMessage, " rays");
+  }
+
+  void ExpectSameHits(const std::vector<client::Ray>& rays, const std::string& out) {
+    absl::StatusOr<std::vector<client::Hit>> cpp = server().client().Intersect(rays);
+    ASSERT_TRUE(cpp.ok()) << cpp.status();
+    const CommandResult r = RunCheck("intersect", rays, out);
+    ASSERT_EQ(r.exit_code, 0) << r.output;
+    EXPECT_NE(r.output.find(SplitLine(rays.size())), std::string::npos) << r.output;
+    absl::StatusOr<std::vector<client::Hit>> py = client::ReadAllHits(g_shared->dir.File(out));
+    ASSERT_TRUE(py.ok()) << py.status();
+    ASSERT_EQ(py->size(), cpp->size());
+    size_t hits = 0;
+    for (size_t i = 0; i < cpp->size(); ++i) {
+      ASSERT_TRUE(SameBits((*cpp)[i], (*py)[i]))
+          << "C++ " << client::FormatHitCsvLine(i, (*cpp)[i]) << "\nPython "
+          << client::FormatHitCsvLine(i, (*py)[i]);
+      hits += (*cpp)[i].hit;
+    }
+    // The rays both reach the landscape and miss it.
+    EXPECT_GT(hits, rays.size() / 3);
+    EXPECT_LT(hits, rays.size() - rays.size() / 20);
+  }
+
+  void ExpectSameOcclusion(const std::vector<client::Ray>& rays, const std::string& out) {
+    absl::StatusOr<std::vector<uint8_t>> cpp = server().client().Occluded(rays);
+    ASSERT_TRUE(cpp.ok()) << cpp.status();
+    const CommandResult r = RunCheck("occluded", rays, out);
+    ASSERT_EQ(r.exit_code, 0) << r.output;
+    EXPECT_NE(r.output.find(SplitLine(rays.size())), std::string::npos) << r.output;
+    const std::string py = ReadFileBytes(g_shared->dir.File(out));
+    ASSERT_EQ(py.size(), cpp->size());
+    size_t blocked = 0;
+    for (size_t i = 0; i < cpp->size(); ++i) {
+      ASSERT_EQ(static_cast<uint8_t>(py[i]), (*cpp)[i]) << "ray " << i;
+      blocked += (*cpp)[i];
+    }
+    EXPECT_GT(blocked, rays.size() / 3);
+    EXPECT_LT(blocked, rays.size() - rays.size() / 20);
+  }
+
+  // A NaN direction at ray `bad`: both clients fail with the same INVALID_ARGUMENT text, which
+  // contains `names`.
+  void ExpectSameNaNError(std::vector<client::Ray> rays, size_t bad, const std::string& names,
+                          const std::string& out) {
+    rays[bad].dir[1] = std::numeric_limits<float>::quiet_NaN();
+    for (const std::string query : {"intersect", "occluded"}) {
+      SCOPED_TRACE(query);
+      const absl::Status cpp = query == "intersect" ? server().client().Intersect(rays).status()
+                                                    : server().client().Occluded(rays).status();
+      ASSERT_EQ(cpp.code(), absl::StatusCode::kInvalidArgument) << cpp;
+      EXPECT_NE(cpp.message().find(names), std::string::npos) << cpp;
+      const CommandResult r = RunCheck(query, rays, out);
+      EXPECT_EQ(r.exit_code, 3) << r.output;
+      EXPECT_NE(r.output.find(absl::StrCat("MortarError INVALID_ARGUMENT: ", cpp.message(), "\n")),
+                std::string::npos)
+          << r.output << "\nC++: " << cpp;
+    }
+  }
+};
+
+TEST_F(PythonClient, RaysTakeSeveralMessages) {
+  absl::StatusOr<uint64_t> per = server().client().RaysPerMessage();
+  ASSERT_TRUE(per.ok()) << per.status();
+  EXPECT_EQ(*per, kRaysPerMessage);
+  EXPECT_GT(rays().size(), 3 * kRaysPerMessage);
+}
+
+TEST_F(PythonClient, StreamedIntersectEqualsCppClientBitForBit) {
+  ExpectSameHits(rays(), "streamed.hits");
+}
+
+TEST_F(PythonClient, OneMessageIntersectEqualsCppClientBitForBit) {
+  ExpectSameHits(FirstRays(kOneMessageRays), "one.hits");
+}
+
+TEST_F(PythonClient, StreamedOccludedEqualsCppClient) {
+  ExpectSameOcclusion(rays(), "streamed.bin");
+}
+
+TEST_F(PythonClient, OneMessageOccludedEqualsCppClient) {
+  ExpectSameOcclusion(FirstRays(kOneMessageRays), "one.bin");
+}
+
+TEST_F(PythonClient, NaNRayInAStreamIsNamedByItsIndexInTheInput) {
+  const size_t bad = 2 * kRaysPerMessage + 123;
+  ExpectSameNaNError(rays(), bad,
+                     absl::StrCat("ray 123 of message 2 (ray ", bad, " of the input)"),
+                     "bad_streamed.out");
+}
+
+TEST_F(PythonClient, NaNRayInOneMessageIsNamed) {
+  ExpectSameNaNError(FirstRays(kOneMessageRays), 37, "ray 37", "bad_one.out");
+}
+
+TEST_F(PythonClient, ExampleRuns) {
+  absl::StatusOr<v1::SceneInfo> info = server().client().GetSceneInfo();
+  ASSERT_TRUE(info.ok()) << info.status();
+  const CommandResult r = RunPython(
+      {MORTAR_PYTHON_DIR "/example.py", "--server", server().address(), "--rays", "7"});
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find(absl::StrCat(info->facet_count(), " facets")), std::string::npos)
+      << r.output;
+  EXPECT_NE(r.output.find("ray 6: facet "), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("7 of 7 rays hit"), std::string::npos) << r.output;
+}
+
+}  // namespace
+}  // namespace mortar::testing

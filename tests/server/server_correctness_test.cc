@@ -68,11 +68,7 @@ class ServersEnvironment : public ::testing::Environment {
   }
 
   void TearDown() override {
-    for (auto& s : served_) {
-      std::string error;
-      EXPECT_TRUE(s->server->Stop(60, error)) << error;
-      EXPECT_EQ(s->server->exit_code(), 0) << s->server->Logs();
-    }
+    for (auto& s : served_) ExpectCleanStop(*s->server);
     served_.clear();
   }
 

@@ -1,5 +1,7 @@
 #include "tests/server/server_process.h"
 
+#include <gtest/gtest.h>
+
 #include <fcntl.h>
 #include <signal.h>
 #include <sys/wait.h>
@@ -257,6 +259,12 @@ std::string ServerProcess::Stdout() const { return ReadOrEmpty(stdout_path_); }
 std::string ServerProcess::Stderr() const { return ReadOrEmpty(stderr_path_); }
 std::string ServerProcess::Logs() const {
   return "--- mortard stdout ---\n" + Stdout() + "--- mortard stderr ---\n" + Stderr();
+}
+
+void ExpectCleanStop(ServerProcess& server) {
+  std::string error;
+  EXPECT_TRUE(server.Stop(60, error)) << error;
+  EXPECT_EQ(server.exit_code(), 0) << server.Logs();
 }
 
 }  // namespace mortar::testing

@@ -91,4 +91,8 @@ struct LandscapeSpec {
 };
 bool WriteLandscape(const LandscapeSpec& spec, const std::string& path, std::string& error);
 
+// For a test environment's TearDown: stops the server by SIGTERM to rank 0 and expects a clean
+// exit (status 0), with the logs on failure.
+void ExpectCleanStop(ServerProcess& server);
+
 }  // namespace mortar::testing

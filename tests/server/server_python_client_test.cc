@@ -55,9 +55,7 @@ class ServerEnvironment : public ::testing::Environment {
   }
   void TearDown() override {
     if (g_shared == nullptr) return;
-    std::string error;
-    EXPECT_TRUE(g_shared->server->Stop(60, error)) << error;
-    EXPECT_EQ(g_shared->server->exit_code(), 0) << g_shared->server->Logs();
+    ExpectCleanStop(*g_shared->server);
     delete g_shared;
     g_shared = nullptr;
   }

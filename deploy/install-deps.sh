@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
 # Installs Mortar's build and test dependencies from Debian 12 packages. Idempotent: it only calls
-# apt-get when a package is missing. Run as root or with sudo available.
+# apt-get when a package is missing. Run as root or with sudo available. `--tests` adds what only
+# the tests need (a one-node Slurm cluster for the batch script's test), which deploy/test.sh
+# passes and deploy/quickstart.sh does not.
 set -euo pipefail
 
 PACKAGES=(
@@ -11,8 +13,10 @@ PACKAGES=(
   libspdlog-dev libcli11-dev nlohmann-json3-dev libssl-dev
   libgtest-dev libgmock-dev libbenchmark-dev
   libpng-dev python3 python3-numpy python3-grpcio python3-protobuf time
-  slurm-wlm munge
 )
+if [ "${1:-}" = "--tests" ]; then
+  PACKAGES+=(slurm-wlm munge)
+fi
 
 missing=()
 for p in "${PACKAGES[@]}"; do

@@ -3,7 +3,7 @@ sbatch runs the script on a small mesh at 2 ranks; it must write the address fil
 directory once the service answers there, and `scancel --batch --signal=TERM` must stop it
 gracefully (job COMPLETED, exit 0, address file gone). A second job at 1 rank must reload the
 scene from the chunk cache the first one wrote. Skips, saying why, where the script cannot get a
-cluster: not root, or slurm-wlm / munge not installed (deploy/install-deps.sh installs them)."""
+cluster: not root, or slurm-wlm / munge not installed (deploy/install-deps.sh --tests installs them)."""
 
 import os
 import socket

@@ -200,8 +200,7 @@ void ChunkScene::SeamPass(const Ray* rays, const TWindow* windows, size_t n, Hit
           Hit h;
           FinishHit(ray, static_cast<double>(r.tfar) * p.t_scale, local, rh.hit.u, rh.hit.v, h);
           if (h.t >= lo - slack && h.t <= hi + slack &&
-              (!hits[i].hit || h.t < hits[i].t ||
-               (h.t == hits[i].t && h.facet < hits[i].facet))) {
+              IsNearer(h.t, h.facet, hits[i].t, hits[i].facet)) {
             hits[i] = h;
             hi = std::min(hi, h.t);
           }
@@ -216,11 +215,7 @@ void ChunkScene::SeamPass(const Ray* rays, const TWindow* windows, size_t n, Hit
     const Hit sliver = slivers_->Intersect(ray, lo, hi);
     if (!sliver.hit) continue;
     const auto local = static_cast<uint32_t>(sliver.facet);
-    // Nearer, or as near on a lower global id (the tracers' tie rule).
-    if (hits[i].hit && !(sliver.t < hits[i].t ||
-                         (sliver.t == hits[i].t && chunk_.global_ids[local] < hits[i].facet))) {
-      continue;
-    }
+    if (!IsNearer(sliver.t, chunk_.global_ids[local], hits[i].t, hits[i].facet)) continue;
     FinishHit(ray, sliver.t, local, sliver.u, sliver.v, hits[i]);
   }
 }

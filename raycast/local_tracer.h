@@ -50,12 +50,6 @@ struct TraceResult {
 static_assert(std::is_trivially_copyable_v<TraceItem>);
 static_assert(std::is_trivially_copyable_v<TraceResult>);
 
-// The tie rule used everywhere: (t, facet) is nearer than (t_best, facet_best) when t < t_best,
-// or t == t_best and facet < facet_best.
-inline bool IsNearer(double t, uint64_t facet, double t_best, uint64_t facet_best) {
-  return t < t_best || (t == t_best && facet < facet_best);
-}
-
 // A route entry may still hold a nearer hit (or one that wins the tie): entry.t_enter <= t_best.
 inline bool MayHoldNearer(const RouteEntry& entry, double t_best) {
   return entry.t_enter <= t_best;

@@ -47,6 +47,12 @@ bool IsValidRay(const Ray& ray);
 // Checks one ray; `index` only names it in the message.
 absl::Status ValidateRay(const Ray& ray, uint64_t index);
 
+// The tie rule used everywhere: (t, facet) is nearer than (t_best, facet_best) when t < t_best,
+// or t == t_best and facet < facet_best. A miss (t = +inf) is never nearer than a hit.
+inline bool IsNearer(double t, uint64_t facet, double t_best, uint64_t facet_best) {
+  return t < t_best || (t == t_best && facet < facet_best);
+}
+
 // Resets `hit` to the miss encoding.
 inline void SetMiss(Hit& hit) { hit = Hit{}; }
 

@@ -13,12 +13,14 @@ absl::StatusOr<FacetReader> FacetReader::Open(const std::string& mesh_path) {
   return FacetReader(std::move(mesh));
 }
 
-absl::Status FacetReader::Read(std::span<const uint64_t> ids, std::vector<double>& xyz) const {
+absl::Status FacetReader::Read(std::span<const uint64_t> ids, uint64_t first_position,
+                               std::vector<double>& xyz) const {
   const uint64_t n = facet_count();
   std::vector<uint64_t> corners(3 * ids.size());
   for (size_t i = 0; i < ids.size(); ++i) {
     if (ids[i] >= n) {
-      return absl::InvalidArgumentError(absl::StrCat("facet id ", i, " of the request (", ids[i],
+      return absl::InvalidArgumentError(absl::StrCat("facet id ", first_position + i,
+                                                     " of the request (", ids[i],
                                                      ") is not below the facet count ", n));
     }
     // Neighbouring ids are usually neighbours in the file too: read runs of them at once.

@@ -19,8 +19,9 @@ class FacetReader {
   uint64_t facet_count() const { return mesh_.header().facet_count; }
 
   // Writes 9 doubles per facet (v0, v1, v2) of facets `ids` into `xyz`. An id past the facet
-  // count is INVALID_ARGUMENT naming its position in `ids`.
-  absl::Status Read(std::span<const uint64_t> ids, std::vector<double>& xyz) const;
+  // count is INVALID_ARGUMENT naming its position in the request: `first_position` + its index.
+  absl::Status Read(std::span<const uint64_t> ids, uint64_t first_position,
+                    std::vector<double>& xyz) const;
   // The same for facets [first, first + count).
   absl::Status ReadRange(uint64_t first, uint64_t count, std::vector<double>& xyz) const;
 

@@ -271,13 +271,7 @@ grpc::Status RayServiceImpl::GetFacets(grpc::ServerContext* context,
     v1::FacetBatch batch;
     if (by_id) {
       const std::span<const uint64_t> ids(request->ids().data() + done, m);
-      if (absl::Status s = reader->Read(ids, xyz); !s.ok()) {
-        // Name the position in the whole request, not in this block.
-        return ToGrpcStatus(done == 0 ? s
-                                      : absl::InvalidArgumentError(absl::StrCat(
-                                            s.message(), " (block from request position ", done,
-                                            ")")));
-      }
+      if (absl::Status s = reader->Read(ids, done, xyz); !s.ok()) return ToGrpcStatus(s);
       batch.mutable_ids()->Add(ids.begin(), ids.end());
     } else {
       if (absl::Status s = reader->ReadRange(first + done, m, xyz); !s.ok()) return ToGrpcStatus(s);

@@ -41,8 +41,11 @@ absl::StatusOr<std::vector<SceneChunk>> BuildChunks(const MeshFile& mesh,
   }
   fill = {};
 
+  // Buffers reused by every chunk, so that only the chunks' own arrays take fresh memory.
+  const uint64_t id_limit = mesh.header().vertex_count;
+  BigVector<uint64_t> packed, scratch, unique_ids;
+  BigVector<double> staging;
   std::vector<SceneChunk> chunks;
-  BigVector<uint64_t> refs;
   for (uint64_t h = first_header; h < end_header; ++h) {
     const uint64_t begin = cursor[h - first_header], end = cursor[h - first_header + 1];
     if (begin == end) continue;
@@ -51,7 +54,11 @@ absl::StatusOr<std::vector<SceneChunk>> BuildChunks(const MeshFile& mesh,
     chunk.header = h;
     const uint64_t n = end - begin;
     chunk.global_ids.resize(n);
-    refs.resize(3 * n);
+    // References packed with their slot (RemapPackedRefs) as they are gathered; the plain ids
+    // when id and slot do not fit in 64 bits together.
+    const bool fit = PackedRefsFit(3 * n, id_limit);
+    const int slot_bits = fit ? BitWidth(3 * n - 1) : 0;
+    packed.resize(3 * n);
     // The chunk's records are scattered over the receive buffer; prefetching keeps several
     // misses in flight.
     constexpr uint64_t kAhead = 16;
@@ -59,14 +66,21 @@ absl::StatusOr<std::vector<SceneChunk>> BuildChunks(const MeshFile& mesh,
       if (k + kAhead < n) __builtin_prefetch(order[begin + k + kAhead]);
       const FacetRecord& r = *order[begin + k];
       chunk.global_ids[k] = r.global_id;
-      std::memcpy(&refs[3 * k], r.vertex, sizeof r.vertex);
+      for (uint64_t j = 0; j < 3; ++j) {
+        packed[3 * k + j] = fit ? (r.vertex[j] << slot_bits) | (3 * k + j) : r.vertex[j];
+      }
     }
-    MORTAR_ASSIGN_OR_RETURN(
-        Remap remap, DedupAndRemap(refs.data(), refs.size(), mesh.header().vertex_count));
-    chunk.facets = std::move(remap.local);
-    chunk.xyz.resize(3 * remap.unique_ids.size());
-    MORTAR_RETURN_IF_ERROR(FetchVertices(mesh, remap.unique_ids.data(), remap.unique_ids.size(),
-                                         chunk.xyz.data(), bytes_read));
+    if (fit) {
+      MORTAR_RETURN_IF_ERROR(
+          RemapPackedRefsInto(packed, id_limit, scratch, unique_ids, chunk.facets));
+    } else {
+      MORTAR_ASSIGN_OR_RETURN(Remap remap, DedupAndRemap(packed.data(), packed.size(), id_limit));
+      chunk.facets = std::move(remap.local);
+      unique_ids = std::move(remap.unique_ids);
+    }
+    chunk.xyz.resize(3 * unique_ids.size());
+    MORTAR_RETURN_IF_ERROR(FetchVertices(mesh, unique_ids.data(), unique_ids.size(),
+                                         chunk.xyz.data(), bytes_read, &staging));
     ComputeAabb(chunk);
     if (progress && (chunks.size() % 16 == 0)) {
       std::fprintf(progress, "\rchunks: %zu built, %.0f%% of this rank's facets", chunks.size(),

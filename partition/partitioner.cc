@@ -78,19 +78,28 @@ absl::Status GlobalBox(MPI_Comm comm, const LoadedSlice& slice, std::array<doubl
   return absl::OkStatus();
 }
 
-// Packs this rank's facets into records grouped by destination rank, in global id order within
-// each destination (a stable counting sort). The vertex ids are read again from the file, in
-// order, which is cheaper than gathering them back through the remap table.
-absl::StatusOr<BigVector<FacetRecord>> PackRecords(const MeshFile& mesh, FacetSlice slice,
-                                                   const BigVector<uint64_t>& headers,
-                                                   const HeaderRanges& ranges, int ranks,
-                                                   std::vector<uint64_t>& send_counts) {
+// This rank's facets as records: those it keeps in `own`, the others in `send` grouped by
+// destination rank, each in global id order (a stable counting sort). Kept records never enter the
+// send buffer, so that buffer can go back to the pool for the chunks as soon as the exchange ends.
+// The vertex ids are read again from the file, in order, which is cheaper than gathering them
+// back through the remap table.
+struct PackedRecords {
+  BigVector<FacetRecord> own, send;
+  std::vector<uint64_t> send_counts;  // per destination rank; 0 for this rank
+};
+
+absl::StatusOr<PackedRecords> PackRecords(const MeshFile& mesh, FacetSlice slice,
+                                          const BigVector<uint64_t>& headers,
+                                          const HeaderRanges& ranges, int rank, int ranks) {
   const uint64_t n = slice.size();
-  send_counts.assign(ranks, 0);
-  for (uint64_t f = 0; f < n; ++f) ++send_counts[ranges.OwnerOf(headers[f])];
+  PackedRecords out;
+  std::vector<uint64_t> counts(ranks, 0);
+  for (uint64_t f = 0; f < n; ++f) ++counts[ranges.OwnerOf(headers[f])];
   std::vector<uint64_t> at(ranks, 0);
-  for (int r = 1; r < ranks; ++r) at[r] = at[r - 1] + send_counts[r - 1];
-  BigVector<FacetRecord> records(n);
+  for (int r = 1; r < ranks; ++r) at[r] = at[r - 1] + (r - 1 == rank ? 0 : counts[r - 1]);
+  out.own.resize(counts[rank]);
+  out.send.resize(n - counts[rank]);
+  uint64_t own_at = 0;
   constexpr uint64_t kBlock = 1 << 16;
   std::vector<uint64_t> ids(3 * std::min(n, kBlock));
   for (uint64_t b = 0; b < n; b += kBlock) {
@@ -98,13 +107,16 @@ absl::StatusOr<BigVector<FacetRecord>> PackRecords(const MeshFile& mesh, FacetSl
     MORTAR_RETURN_IF_ERROR(mesh.ReadFacets(slice.begin + b, m, ids.data()));
     for (uint64_t i = 0; i < m; ++i) {
       const uint64_t f = b + i;
-      FacetRecord& r = records[at[ranges.OwnerOf(headers[f])]++];
+      const int owner = ranges.OwnerOf(headers[f]);
+      FacetRecord& r = owner == rank ? out.own[own_at++] : out.send[at[owner]++];
       r.header = headers[f];
       r.global_id = slice.begin + f;
       std::memcpy(r.vertex, &ids[3 * i], sizeof r.vertex);
     }
   }
-  return records;
+  out.send_counts = std::move(counts);
+  out.send_counts[rank] = 0;
+  return out;
 }
 
 // Every rank's chunk summaries, in header order, on every rank.
@@ -188,22 +200,25 @@ absl::StatusOr<PartitionResult> PartitionMesh(MPI_Comm comm, const PartitionOpti
 
   // 4. Exchange.
   t = Clock::now();
-  std::vector<uint64_t> send_counts;
   FILE* progress = rank == 0 ? options.progress : nullptr;
   const FacetSlice facets = slice->facets;
   slice = LoadedSlice{};
-  absl::StatusOr<BigVector<FacetRecord>> packed =
-      PackRecords(*mesh, facets, headers, result.ranges, ranks, send_counts);
+  absl::StatusOr<PackedRecords> packed =
+      PackRecords(*mesh, facets, headers, result.ranges, rank, ranks);
   headers = {};
   MORTAR_RETURN_IF_ERROR(AgreeOnStatus(comm, packed.status()));
-  BigVector<FacetRecord> send = std::move(*packed);
   absl::StatusOr<ExchangeResult> received = ExchangeRecords(
-      comm, reinterpret_cast<const uint8_t*>(send.data()), send_counts, sizeof(FacetRecord),
-      options.max_exchange_bytes,
+      comm, reinterpret_cast<const uint8_t*>(packed->send.data()), packed->send_counts,
+      sizeof(FacetRecord), options.max_exchange_bytes,
       [progress](uint64_t round, uint64_t rounds) {
         if (progress) ExchangeProgress(progress, round, rounds);
       });
   MORTAR_RETURN_IF_ERROR(AgreeOnStatus(comm, received.status()));
+  packed->send = {};  // its memory serves the chunks
+  BigVector<FacetRecord> own = std::move(packed->own);
+  received->from[rank] = reinterpret_cast<const uint8_t*>(own.data());
+  received->recv_counts[rank] = own.size();
+  received->records += own.size();
   result.exchange_rounds = received->stats.rounds;
   uint64_t moved = received->stats.bytes_sent;
   {
@@ -224,7 +239,7 @@ absl::StatusOr<PartitionResult> PartitionMesh(MPI_Comm comm, const PartitionOpti
       BuildChunks(*mesh, from, received->recv_counts, histogram, first, end, result.header_bits,
                   &result.bytes_read, progress);
   received = ExchangeResult{};
-  send = {};
+  own = {};
   MORTAR_RETURN_IF_ERROR(AgreeOnStatus(comm, chunks.status()));
   result.chunks = std::move(*chunks);
   MORTAR_ASSIGN_OR_RETURN(result.all_chunks, GatherChunkInfo(comm, result.chunks));

@@ -5,6 +5,7 @@
 #include <utility>
 
 #include "absl/strings/str_cat.h"
+#include "partition/status_macros.h"
 
 namespace mortar::partition {
 
@@ -44,35 +45,40 @@ bool PackedRefsFit(uint64_t count, uint64_t id_limit) {
   return BitWidth(id_limit == 0 ? 0 : id_limit - 1) + BitWidth(count == 0 ? 0 : count - 1) <= 64;
 }
 
-absl::StatusOr<Remap> RemapPackedRefs(BigVector<uint64_t>& packed, uint64_t id_limit) {
+absl::Status RemapPackedRefsInto(BigVector<uint64_t>& packed, uint64_t id_limit,
+                                 BigVector<uint64_t>& scratch, BigVector<uint64_t>& unique_ids,
+                                 BigVector<uint32_t>& local) {
   const uint64_t count = packed.size();
   const int id_bits = BitWidth(id_limit == 0 ? 0 : id_limit - 1);
   const int slot_bits = BitWidth(count == 0 ? 0 : count - 1);
-  Remap out;
-  out.local.resize(count);
-  {
-    BigVector<uint64_t> scratch;
-    RadixSortBits(packed, slot_bits, slot_bits + id_bits, scratch);
-  }
+  local.resize(count);
+  RadixSortBits(packed, slot_bits, slot_bits + id_bits, scratch);
   const uint64_t slot_mask = (uint64_t{1} << slot_bits) - 1;
-  // Count first so unique_ids is allocated once, at its final size.
+  // Count first so unique_ids is sized once.
   uint64_t unique = 0, prev = ~uint64_t{0};
   for (uint64_t p : packed) {
     unique += (p >> slot_bits) != prev;
     prev = p >> slot_bits;
   }
   if (unique > (uint64_t{1} << 32)) return TooManyVertices();
-  out.unique_ids.resize(unique);
+  unique_ids.resize(unique);
   int64_t u = -1;
   prev = ~uint64_t{0};
   for (uint64_t p : packed) {
     const uint64_t id = p >> slot_bits;
     if (id != prev) {
-      out.unique_ids[++u] = id;
+      unique_ids[++u] = id;
       prev = id;
     }
-    out.local[p & slot_mask] = static_cast<uint32_t>(u);
+    local[p & slot_mask] = static_cast<uint32_t>(u);
   }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<Remap> RemapPackedRefs(BigVector<uint64_t>& packed, uint64_t id_limit) {
+  Remap out;
+  BigVector<uint64_t> scratch;
+  MORTAR_RETURN_IF_ERROR(RemapPackedRefsInto(packed, id_limit, scratch, out.unique_ids, out.local));
   return out;
 }
 

@@ -34,4 +34,11 @@ absl::StatusOr<Remap> DedupAndRemap(const uint64_t* refs, uint64_t count, uint64
 bool PackedRefsFit(uint64_t count, uint64_t id_limit);
 absl::StatusOr<Remap> RemapPackedRefs(BigVector<uint64_t>& packed, uint64_t id_limit);
 
+// As RemapPackedRefs, into the caller's arrays: `scratch` (the sort's) and `unique_ids` keep their
+// capacity between calls, so a caller remapping many groups (chunks) touches their memory once;
+// `local` is resized to packed.size().
+absl::Status RemapPackedRefsInto(BigVector<uint64_t>& packed, uint64_t id_limit,
+                                 BigVector<uint64_t>& scratch, BigVector<uint64_t>& unique_ids,
+                                 BigVector<uint32_t>& local);
+
 }  // namespace mortar::partition

@@ -56,8 +56,9 @@ absl::Status CheckVerticesFinite(const MeshFile& mesh, FacetSlice vertices, uint
 }
 
 absl::Status FetchVertices(const MeshFile& mesh, const uint64_t* ids, uint64_t count, double* out,
-                           uint64_t* bytes_read) {
-  std::vector<double> staging;
+                           uint64_t* bytes_read, BigVector<double>* staging_buffer) {
+  BigVector<double> own;
+  BigVector<double>& staging = staging_buffer != nullptr ? *staging_buffer : own;
   size_t i = 0;
   while (i < count) {
     size_t j = i + 1;
@@ -93,6 +94,7 @@ absl::Status ScatterCorners(const MeshFile& mesh, uint64_t count, IdOf id_of, Sl
   double lo[3] = {kInf, kInf, kInf}, hi[3] = {-kInf, -kInf, -kInf};
   std::vector<uint64_t> ids;
   std::vector<double> xyz(3 * kBatch);
+  BigVector<double> staging;
   ids.reserve(kBatch);
   uint64_t i = 0;
   while (i < count) {
@@ -106,7 +108,7 @@ absl::Status ScatterCorners(const MeshFile& mesh, uint64_t count, IdOf id_of, Sl
       }
     }
     MORTAR_RETURN_IF_ERROR(FetchVertices(mesh, ids.data(), ids.size(), xyz.data(),
-                                         &out.bytes_read));
+                                         &out.bytes_read, &staging));
     for (size_t u = 0; u < ids.size(); ++u) {
       for (int a = 0; a < 3; ++a) {
         lo[a] = std::min(lo[a], xyz[3 * u + a]);

@@ -48,8 +48,9 @@ absl::StatusOr<LoadedSlice> LoadSlice(const MeshFile& mesh, FacetSlice slice);
 absl::Status CheckVerticesFinite(const MeshFile& mesh, FacetSlice vertices, uint64_t* bytes_read);
 
 // Reads the vertices `ids` (sorted, unique) into out[3*i..]: runs of ids closer than a few KiB
-// apart are fetched in one read and the gaps discarded.
+// apart are fetched in one read and the gaps discarded. `staging`, when given, holds the gapped
+// reads and keeps its memory for the next call.
 absl::Status FetchVertices(const MeshFile& mesh, const uint64_t* ids, uint64_t count, double* out,
-                           uint64_t* bytes_read);
+                           uint64_t* bytes_read, BigVector<double>* staging = nullptr);
 
 }  // namespace mortar::partition

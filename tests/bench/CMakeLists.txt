@@ -21,3 +21,8 @@ add_dependencies(ray_service_bench mortard mortar-mesh)
 # tests/bench/speed_accuracy.sh writes docs/speed_accuracy.csv and docs/speed_accuracy.png.
 add_executable(speed_accuracy speed_accuracy.cc)
 target_link_libraries(speed_accuracy PRIVATE mortar_accuracy CLI11::CLI11 absl::strings)
+
+# What a second core of this machine gives, by kind of work (compute, gather, copy, first touch):
+# build/bin/core_scaling [repeat] [MiB]. The ceiling of eq. 4.1 efficiency for each.
+add_executable(core_scaling core_scaling.cc)
+target_link_libraries(core_scaling PRIVATE Threads::Threads)

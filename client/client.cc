@@ -26,6 +26,15 @@ constexpr uint64_t kMessageHeadroomBytes = 4096;
 // tracing and decoding overlap (one 1M-ray message serialises all three).
 constexpr uint64_t kDefaultMaxRaysPerMessage = uint64_t{1} << 16;
 
+// A RaySource giving `rays` as its one block.
+RaySource OneBlock(std::span<const Ray> rays) {
+  return [rays, given = false]() mutable -> absl::StatusOr<std::span<const Ray>> {
+    if (given) return std::span<const Ray>();
+    given = true;
+    return rays;
+  };
+}
+
 std::chrono::system_clock::time_point After(double seconds) {
   return std::chrono::system_clock::now() +
          std::chrono::microseconds(static_cast<int64_t>(seconds * 1e6));
@@ -112,7 +121,8 @@ absl::StatusOr<uint64_t> Client::RaysPerMessage() {
 }
 
 absl::Status Client::Run(bool occlusion, const RaySource& next, const HitSink* hit_sink,
-                         const OcclusionSink* occlusion_sink, uint64_t total_rays) {
+                         const OcclusionSink* occlusion_sink, uint64_t total_rays, Hit* hit_out,
+                         uint8_t* occluded_out) {
   last_stats_.Clear();
   MORTAR_ASSIGN_OR_RETURN(uint64_t per_message, RaysPerMessage());
   MessageSource source(next, per_message);
@@ -122,15 +132,28 @@ absl::Status Client::Run(bool occlusion, const RaySource& next, const HitSink* h
   MORTAR_ASSIGN_OR_RETURN(second.rays, source.Next(second.batch));
 
   uint64_t done = 0;
+  std::vector<Hit> hits;  // one message's answers for a sink, reused message after message
+  std::vector<uint8_t> occluded;
   // Validates and delivers one answer; `Answer` is HitBatch or OcclusionBatch.
   auto deliver = [&](const auto& answer, const MessageInfo& m) -> absl::Status {
     AddStats(answer.stats(), last_stats_);
     if constexpr (std::is_same_v<std::decay_t<decltype(answer)>, v1::HitBatch>) {
-      MORTAR_ASSIGN_OR_RETURN(std::vector<Hit> hits, DecodeHits(answer, m));
-      MORTAR_RETURN_IF_ERROR((*hit_sink)(hits));
+      if (hit_out != nullptr) {
+        MORTAR_RETURN_IF_ERROR(DecodeHitsInto(answer, m, {hit_out + m.first_ray, m.rays}));
+      } else {
+        hits.resize(m.rays);
+        MORTAR_RETURN_IF_ERROR(DecodeHitsInto(answer, m, hits));
+        MORTAR_RETURN_IF_ERROR((*hit_sink)(hits));
+      }
     } else {
-      MORTAR_ASSIGN_OR_RETURN(std::vector<uint8_t> occluded, DecodeOcclusion(answer, m));
-      MORTAR_RETURN_IF_ERROR((*occlusion_sink)(occluded));
+      if (occluded_out != nullptr) {
+        MORTAR_RETURN_IF_ERROR(
+            DecodeOcclusionInto(answer, m, {occluded_out + m.first_ray, m.rays}));
+      } else {
+        occluded.resize(m.rays);
+        MORTAR_RETURN_IF_ERROR(DecodeOcclusionInto(answer, m, occluded));
+        MORTAR_RETURN_IF_ERROR((*occlusion_sink)(occluded));
+      }
     }
     done += m.rays;
     if (options_.progress) options_.progress(done, total_rays);
@@ -169,40 +192,32 @@ absl::Status Client::OccludedBlocks(const RaySource& next, const OcclusionSink& 
   return Run(true, next, nullptr, &sink, total_rays);
 }
 
-// The span forms: the whole input is one block, answers are appended in order.
+// The span forms: the whole input is one block, answered straight into place.
+absl::Status Client::IntersectInto(std::span<const Ray> rays, std::span<Hit> hits) {
+  if (hits.size() != rays.size()) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("IntersectInto: ", rays.size(), " rays but ", hits.size(), " hit slots"));
+  }
+  return Run(false, OneBlock(rays), nullptr, nullptr, rays.size(), hits.data(), nullptr);
+}
+
+absl::Status Client::OccludedInto(std::span<const Ray> rays, std::span<uint8_t> occluded) {
+  if (occluded.size() != rays.size()) {
+    return absl::InvalidArgumentError(absl::StrCat("OccludedInto: ", rays.size(), " rays but ",
+                                                   occluded.size(), " flag slots"));
+  }
+  return Run(true, OneBlock(rays), nullptr, nullptr, rays.size(), nullptr, occluded.data());
+}
+
 absl::StatusOr<std::vector<Hit>> Client::Intersect(std::span<const Ray> rays) {
-  std::vector<Hit> hits;
-  hits.reserve(rays.size());
-  bool given = false;
-  MORTAR_RETURN_IF_ERROR(IntersectBlocks(
-      [&]() -> absl::StatusOr<std::span<const Ray>> {
-        if (given) return std::span<const Ray>();
-        given = true;
-        return rays;
-      },
-      [&](std::span<const Hit> block) {
-        hits.insert(hits.end(), block.begin(), block.end());
-        return absl::OkStatus();
-      },
-      rays.size()));
+  std::vector<Hit> hits(rays.size());
+  MORTAR_RETURN_IF_ERROR(IntersectInto(rays, hits));
   return hits;
 }
 
 absl::StatusOr<std::vector<uint8_t>> Client::Occluded(std::span<const Ray> rays) {
-  std::vector<uint8_t> occluded;
-  occluded.reserve(rays.size());
-  bool given = false;
-  MORTAR_RETURN_IF_ERROR(OccludedBlocks(
-      [&]() -> absl::StatusOr<std::span<const Ray>> {
-        if (given) return std::span<const Ray>();
-        given = true;
-        return rays;
-      },
-      [&](std::span<const uint8_t> block) {
-        occluded.insert(occluded.end(), block.begin(), block.end());
-        return absl::OkStatus();
-      },
-      rays.size()));
+  std::vector<uint8_t> occluded(rays.size());
+  MORTAR_RETURN_IF_ERROR(OccludedInto(rays, occluded));
   return occluded;
 }
 

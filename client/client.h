@@ -54,6 +54,11 @@ class Client {
   absl::StatusOr<std::vector<Hit>> Intersect(std::span<const Ray> rays);
   // One 0/1 per ray: any hit within [tnear, tfar].
   absl::StatusOr<std::vector<uint8_t>> Occluded(std::span<const Ray> rays);
+  // As above, into the caller's arrays (one slot per ray), which a caller tracing frame after
+  // frame can reuse: each message's answers are decoded straight into place. On error the
+  // contents are unspecified.
+  absl::Status IntersectInto(std::span<const Ray> rays, std::span<Hit> hits);
+  absl::Status OccludedInto(std::span<const Ray> rays, std::span<uint8_t> occluded);
 
   // Streaming forms for inputs of any size. `next` may be called from a helper thread, `sink`
   // and the progress callback are called from the calling thread; none concurrently with itself.
@@ -75,8 +80,10 @@ class Client {
  private:
   Client(ClientOptions options, std::shared_ptr<grpc::Channel> channel);
   void SetDeadline(grpc::ClientContext& context) const;
+  // Answers go to the sinks, or (when given) straight into hit_out / occluded_out at their rays.
   absl::Status Run(bool occlusion, const RaySource& next, const HitSink* hit_sink,
-                   const OcclusionSink* occlusion_sink, uint64_t total_rays);
+                   const OcclusionSink* occlusion_sink, uint64_t total_rays,
+                   Hit* hit_out = nullptr, uint8_t* occluded_out = nullptr);
 
   ClientOptions options_;
   std::shared_ptr<grpc::Channel> channel_;

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cctype>
 #include <charconv>
+#include <cstring>
 
 #include "absl/strings/str_cat.h"
 #include "partition/status_macros.h"
@@ -57,7 +58,7 @@ absl::StatusOr<uint64_t> MessageSource::Next(v1::RayBatch& batch) {
   return n;
 }
 
-absl::StatusOr<std::vector<Hit>> DecodeHits(const v1::HitBatch& batch, const MessageInfo& m) {
+absl::Status DecodeHitsInto(const v1::HitBatch& batch, const MessageInfo& m, std::span<Hit> out) {
   const auto n = static_cast<size_t>(m.rays);
   if (static_cast<size_t>(batch.t_size()) != n) return ShapeError(m, "t", batch.t_size(), n);
   if (static_cast<size_t>(batch.facet_size()) != n) {
@@ -68,31 +69,59 @@ absl::StatusOr<std::vector<Hit>> DecodeHits(const v1::HitBatch& batch, const Mes
   if (static_cast<size_t>(batch.normals_size()) != 3 * n) {
     return ShapeError(m, "normals", batch.normals_size(), 3 * n);
   }
-  std::vector<Hit> hits(n);
-  for (size_t i = 0; i < n; ++i) {
-    Hit& h = hits[i];
-    h.facet = batch.facet(static_cast<int>(i));
-    h.hit = h.facet != kNoFacet;
-    if (!h.hit) continue;  // the miss encoding, whatever the other fields say
-    h.t = batch.t(static_cast<int>(i));
-    h.u = batch.u(static_cast<int>(i));
-    h.v = batch.v(static_cast<int>(i));
-    for (int k = 0; k < 3; ++k) h.normal[k] = batch.normals(static_cast<int>(3 * i) + k);
+  if (out.size() != n) {
+    return absl::InternalError(absl::StrCat("message ", m.index, ": ", n, " answers for ",
+                                            out.size(), " output slots"));
   }
+  const double* t = batch.t().data();
+  const uint64_t* facet = batch.facet().data();
+  const float* u = batch.u().data();
+  const float* v = batch.v().data();
+  const float* normals = batch.normals().data();
+  for (size_t i = 0; i < n; ++i) {
+    Hit h;  // a miss unless the facet says otherwise, whatever the other fields say
+    h.facet = facet[i];
+    h.hit = h.facet != kNoFacet;
+    if (h.hit) {
+      h.t = t[i];
+      h.u = u[i];
+      h.v = v[i];
+      for (int k = 0; k < 3; ++k) h.normal[k] = normals[3 * i + k];
+    }
+    out[i] = h;
+  }
+  return absl::OkStatus();
+}
+
+absl::Status DecodeOcclusionInto(const v1::OcclusionBatch& batch, const MessageInfo& m,
+                                 std::span<uint8_t> out) {
+  const std::string& bytes = batch.occluded();
+  if (bytes.size() != m.rays) return ShapeError(m, "occluded", bytes.size(), m.rays);
+  if (out.size() != m.rays) {
+    return absl::InternalError(absl::StrCat("message ", m.index, ": ", m.rays,
+                                            " answers for ", out.size(), " output slots"));
+  }
+  for (size_t i = 0; i < bytes.size(); ++i) {
+    const auto b = static_cast<uint8_t>(bytes[i]);
+    if (b > 1) {
+      return absl::InternalError(absl::StrCat("message ", m.index, ": occluded byte of ray ", i,
+                                              " is ", b, ", expected 0 or 1"));
+    }
+  }
+  std::memcpy(out.data(), bytes.data(), bytes.size());
+  return absl::OkStatus();
+}
+
+absl::StatusOr<std::vector<Hit>> DecodeHits(const v1::HitBatch& batch, const MessageInfo& m) {
+  std::vector<Hit> hits(m.rays);
+  MORTAR_RETURN_IF_ERROR(DecodeHitsInto(batch, m, hits));
   return hits;
 }
 
 absl::StatusOr<std::vector<uint8_t>> DecodeOcclusion(const v1::OcclusionBatch& batch,
                                                      const MessageInfo& m) {
-  const std::string& bytes = batch.occluded();
-  if (bytes.size() != m.rays) return ShapeError(m, "occluded", bytes.size(), m.rays);
-  std::vector<uint8_t> occluded(bytes.begin(), bytes.end());
-  for (size_t i = 0; i < occluded.size(); ++i) {
-    if (occluded[i] > 1) {
-      return absl::InternalError(absl::StrCat("message ", m.index, ": occluded byte of ray ", i,
-                                              " is ", occluded[i], ", expected 0 or 1"));
-    }
-  }
+  std::vector<uint8_t> occluded(m.rays);
+  MORTAR_RETURN_IF_ERROR(DecodeOcclusionInto(batch, m, occluded));
   return occluded;
 }
 

@@ -45,6 +45,10 @@ class MessageSource {
 };
 
 // Answers checked against the message they answer: INTERNAL naming the message on a wrong shape.
+// The Into forms write the message's m.rays answers to `out` (of that size) and nothing on error.
+absl::Status DecodeHitsInto(const v1::HitBatch& batch, const MessageInfo& m, std::span<Hit> out);
+absl::Status DecodeOcclusionInto(const v1::OcclusionBatch& batch, const MessageInfo& m,
+                                 std::span<uint8_t> out);
 absl::StatusOr<std::vector<Hit>> DecodeHits(const v1::HitBatch& batch, const MessageInfo& m);
 absl::StatusOr<std::vector<uint8_t>> DecodeOcclusion(const v1::OcclusionBatch& batch,
                                                      const MessageInfo& m);

@@ -55,6 +55,7 @@ struct Options {
   double camera_distance = 2000;      // metres from the landscape centre
   bool profile = false;
   std::vector<std::string> server_args;  // passed on to mortard, e.g. --rank-scene
+  std::vector<std::string> sets = {"camera", "hemisphere"};  // which ray sets to run
 };
 
 double Seconds(Clock::time_point t0) {
@@ -298,18 +299,18 @@ bool RunService(const Options& o, int np, int threads, std::vector<RaySet>& sets
     };
     std::vector<Run> runs;
     std::vector<double> walls;
-    std::vector<client::Hit> hits;
+    // One answer buffer for every run, as a caller tracing frame after frame keeps its own.
+    std::vector<client::Hit> hits(n);
     for (int i = 0; i < o.repeat; ++i) {
       const auto s0 = Clock::now();
-      absl::StatusOr<std::vector<client::Hit>> got = c.Intersect(all);
+      const absl::Status got = c.IntersectInto(all, hits);
       const double wall = Seconds(s0);
       if (!got.ok()) {
-        std::fprintf(stderr, "np %d %s: %s\n", np, set.name, got.status().ToString().c_str());
+        std::fprintf(stderr, "np %d %s: %s\n", np, set.name, got.ToString().c_str());
         return false;
       }
       runs.push_back({wall, c.last_stats().server_seconds(), c.last_stats()});
       walls.push_back(wall);
-      hits = std::move(*got);
     }
     std::sort(runs.begin(), runs.end(), [](const Run& a, const Run& b) { return a.wall < b.wall; });
     const Run& med = runs[runs.size() / 2];
@@ -333,18 +334,17 @@ bool RunService(const Options& o, int np, int threads, std::vector<RaySet>& sets
     if (std::string(set.name) == "hemisphere") {
       std::vector<Run> occ;
       std::vector<double> occ_walls;
-      std::vector<uint8_t> occluded;
+      std::vector<uint8_t> occluded(n);
       for (int i = 0; i <= o.repeat; ++i) {  // the first is the warm-up
         const auto s0 = Clock::now();
-        absl::StatusOr<std::vector<uint8_t>> got = c.Occluded(all);
+        const absl::Status got = c.OccludedInto(all, occluded);
         const double wall = Seconds(s0);
         if (!got.ok()) {
-          std::fprintf(stderr, "np %d occluded: %s\n", np, got.status().ToString().c_str());
+          std::fprintf(stderr, "np %d occluded: %s\n", np, got.ToString().c_str());
           return false;
         }
         if (i > 0) occ.push_back({wall, c.last_stats().server_seconds(), c.last_stats()});
         if (i > 0) occ_walls.push_back(wall);
-        occluded = std::move(*got);
       }
       std::sort(occ.begin(), occ.end(), [](const Run& a, const Run& b) { return a.wall < b.wall; });
       const Run& om = occ[occ.size() / 2];
@@ -496,6 +496,9 @@ int Main(int argc, char** argv) {
   app.add_option("--server-arg", o.server_args,
                  "An argument for mortard (repeatable), e.g. "
                  "--server-arg=--rank-scene");
+  app.add_option("--sets", o.sets, "Ray sets to run (camera, hemisphere)")
+      ->check(CLI::IsMember({"camera", "hemisphere"}))
+      ->capture_default_str();
   app.add_flag("--profile", o.profile, "Client-side pack/serialise/parse/decode seconds");
   CLI11_PARSE(app, argc, argv);
   if (o.repeat < 1) o.repeat = 1;
@@ -516,11 +519,17 @@ int Main(int argc, char** argv) {
       o.mesh.c_str(), static_cast<unsigned long long>(mesh->facet_count()),
       static_cast<unsigned long long>(mesh->xyz.size() / 3), b[0], b[3], b[1], b[4], b[2], b[5],
       Seconds(t0));
-  std::vector<RaySet> sets(2);
-  sets[0].name = "camera";
-  sets[0].rays = CameraRays(b, o.rays, o.camera_distance);
-  sets[1].name = "hemisphere";
-  sets[1].rays = HemisphereRays(*mesh, o.rays, o.seed);
+  std::vector<RaySet> sets;
+  for (const std::string& name : o.sets) {
+    RaySet& s = sets.emplace_back();
+    if (name == "camera") {
+      s.name = "camera";
+      s.rays = CameraRays(b, o.rays, o.camera_distance);
+    } else {
+      s.name = "hemisphere";
+      s.rays = HemisphereRays(*mesh, o.rays, o.seed);
+    }
+  }
   for (RaySet& s : sets) s.client_rays = ToClient(s.rays);
 
   {

@@ -93,6 +93,31 @@ TEST(Client, OccludedStreamsInOrder) {
   EXPECT_EQ(server.service().counters().messages, 16);
 }
 
+TEST(Client, IntoFormsFillTheCallersArraysInPlaceAndCheckTheirSize) {
+  FakeServer server;
+  auto client = Connect(server, 100);
+  // Stale contents, as in a buffer reused frame after frame: every slot is overwritten.
+  std::vector<Hit> hits(1003);
+  for (Hit& h : hits) h = Hit{7.0, 7, 0.5f, 0.5f, {1, 1, 1}, true};
+  ASSERT_TRUE(client->IntersectInto(Rays(1003), hits).ok());
+  ExpectIndexHits(hits, 1003);
+  for (size_t i = 0; i < hits.size(); i += 5) EXPECT_EQ(hits[i].t, kInfinity) << i;
+  std::vector<uint8_t> occluded(1003, 7);
+  ASSERT_TRUE(client->OccludedInto(Rays(1003), occluded).ok());
+  for (size_t i = 0; i < occluded.size(); ++i) ASSERT_EQ(occluded[i], i % 2) << i;
+  // One message goes through the unary call and lands in place too.
+  std::vector<Hit> one(10);
+  ASSERT_TRUE(client->IntersectInto(Rays(10), one).ok());
+  ExpectIndexHits(one, 10);
+
+  const absl::Status short_hits = client->IntersectInto(Rays(10), std::span<Hit>(hits).first(9));
+  EXPECT_EQ(short_hits.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(short_hits.message(), HasSubstr("10 rays but 9 hit slots"));
+  const absl::Status long_flags = client->OccludedInto(Rays(10), occluded);
+  EXPECT_EQ(long_flags.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(long_flags.message(), HasSubstr("10 rays but 1003 flag slots"));
+}
+
 TEST(Client, WritesAheadUpToMaxInFlight) {
   // The fake answers nothing until it holds 4 messages: a client that waited for each answer
   // before writing on would hit the deadline.

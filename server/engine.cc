@@ -21,9 +21,14 @@ using raycast::TraceItem;
 using raycast::TraceResult;
 
 constexpr size_t kRouteBlock = 4096;
-// The loop sleeps this long at most when idle: the latency a message from another rank can wait
-// (local events wake it at once). Open MPI's blocking receive would spin a core instead.
-constexpr auto kMaxIdleSleep = std::chrono::microseconds(200);
+// The loop polls MPI with sleeps doubling up to these bounds: the latency a message from another
+// rank can wait (local events wake it at once). Open MPI's blocking receive would spin a core
+// instead. While this rank has work in flight a message is due soon; with none, a longer sleep
+// keeps an idle server off the CPU (5000 polls a second cost 5-6 % of a core on these VMs). A
+// one-rank job gets no messages at all, so only local events end its sleep.
+constexpr auto kMaxBusySleep = std::chrono::microseconds(200);
+constexpr auto kMaxIdleSleep = std::chrono::microseconds(2000);
+constexpr auto kMaxAloneSleep = std::chrono::microseconds(100000);
 
 absl::Status Invariant(const std::string& what) {
   return absl::InternalError(absl::StrCat("internal error: ", what));
@@ -370,10 +375,10 @@ absl::Status Engine::Run() {
     std::unique_lock<std::mutex> lock(mu_);
     wake_.wait_for(lock, sleep, [this] {
       return !prepared_.empty() || !completions_.empty() ||
-             (stop_requested_.load() && !stop_handled_);
+             (stop_requested_.load() && !stop_handled_) || (finish_.load() && Idle());
     });
-    sleep =
-        std::min(sleep * 2, std::chrono::duration_cast<std::chrono::microseconds>(kMaxIdleSleep));
+    const auto bound = ranks_ == 1 ? kMaxAloneSleep : Idle() ? kMaxIdleSleep : kMaxBusySleep;
+    sleep = std::min(sleep * 2, std::chrono::duration_cast<std::chrono::microseconds>(bound));
   }
   return StopAll();
 }

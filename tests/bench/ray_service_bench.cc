@@ -1,23 +1,26 @@
 // Benchmark, not a test: ray throughput of mortard (under mpiexec, driven through
 // mortar::client::Client) against the same rays traced in this process on one whole-mesh
-// ChunkScene in a TBB arena of the same total thread count. Two ray sets: coherent pinhole-camera
-// rays in scanline order, and incoherent cosine-weighted hemisphere rays from facet centroids.
-// Prints Mrays/s (median of --repeat), the server's statistics, server-side against client wall
-// seconds, and the agreement of the service's hits with the baseline's. Run it through
-// tests/bench/ray_service_bench.sh, which generates and caches the mesh.
+// ChunkScene by as many threads as the service has in total. Two ray sets: coherent
+// pinhole-camera rays in scanline order, and incoherent cosine-weighted hemisphere rays from facet
+// centroids. Every timed service run is paired with a baseline run just before it, so both see
+// the machine in the same state (shared VMs drift by tens of per cent within minutes); the ratio
+// is the median of the pairs' ratios. Prints Mrays/s (medians of --repeat), the server's
+// statistics, server-side against client wall seconds, and the agreement of the service's hits
+// with the baseline's. Run it through tests/bench/ray_service_bench.sh, which generates and caches
+// the mesh.
 #include <signal.h>
 #include <sys/wait.h>
-#include <tbb/parallel_for.h>
-#include <tbb/task_arena.h>
 #include <unistd.h>
 
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <functional>
 #include <memory>
+#include <optional>
 #include <random>
 #include <sstream>
 #include <string>
@@ -115,50 +118,69 @@ std::vector<Hit> FromClient(const std::vector<client::Hit>& hits) {
   return out;
 }
 
-// Median Mrays/s of `repeat` timed runs after one untimed warm-up.
-double TimeMrays(size_t rays, int repeat, const std::function<bool()>& run) {
-  if (!run()) return 0;
+// The single-process baseline: blocks of 256 rays handed out to `threads` std::threads (not TBB:
+// the service's child process inherits the scene through fork, where TBB's workers do not
+// survive). Returns the seconds of one pass, or a negative value on a trace error.
+class Baseline {
+ public:
+  Baseline(const raycast::ChunkScene& scene, int threads) : scene_(scene), threads_(threads) {}
+
+  double Intersect(const std::vector<Ray>& rays, std::vector<Hit>& hits) const {
+    hits.resize(rays.size());
+    return Time(rays.size(), [&](size_t first, size_t count) {
+      return scene_.Intersect(&rays[first], count, &hits[first]);
+    });
+  }
+  double Occluded(const std::vector<Ray>& rays, std::vector<uint8_t>& occluded) const {
+    occluded.resize(rays.size());
+    return Time(rays.size(), [&](size_t first, size_t count) {
+      return scene_.Occluded(&rays[first], count, &occluded[first]);
+    });
+  }
+
+ private:
+  double Time(size_t n, const std::function<absl::Status(size_t, size_t)>& trace) const {
+    constexpr size_t kBlock = 256;
+    const size_t blocks = (n + kBlock - 1) / kBlock;
+    std::atomic<size_t> next{0};
+    std::atomic<bool> ok{true};
+    const auto t0 = Clock::now();
+    std::vector<std::thread> workers;
+    for (int t = 0; t < threads_; ++t) {
+      workers.emplace_back([&] {
+        for (size_t b; (b = next.fetch_add(1)) < blocks;) {
+          const size_t first = kBlock * b;
+          if (!trace(first, std::min(kBlock, n - first)).ok()) ok.store(false);
+        }
+      });
+    }
+    for (std::thread& w : workers) w.join();
+    const double seconds = Seconds(t0);
+    return ok.load() ? seconds : -1;
+  }
+
+  const raycast::ChunkScene& scene_;
+  const int threads_;
+};
+
+// Median Mrays/s of `repeat` timed baseline passes after one untimed warm-up.
+template <class Pass>
+double MedianMrays(size_t rays, int repeat, const Pass& pass) {
+  if (pass() < 0) return 0;
   std::vector<double> rates;
   for (int i = 0; i < repeat; ++i) {
-    const auto t0 = Clock::now();
-    if (!run()) return 0;
-    rates.push_back(double(rays) / Seconds(t0) / 1e6);
+    const double s = pass();
+    if (s < 0) return 0;
+    rates.push_back(double(rays) / s / 1e6);
   }
   return Median(rates);
-}
-
-bool Baseline(const raycast::ChunkScene& scene, tbb::task_arena& arena, int repeat, RaySet& set) {
-  constexpr size_t kBlock = 256;
-  const size_t n = set.rays.size(), blocks = (n + kBlock - 1) / kBlock;
-  set.baseline.assign(n, Hit{});
-  set.baseline_occluded.assign(n, 0);
-  auto each_block = [&](const std::function<absl::Status(size_t, size_t)>& trace) {
-    std::atomic<bool> ok{true};
-    arena.execute([&] {
-      tbb::parallel_for(size_t{0}, blocks, [&](size_t b) {
-        const size_t first = kBlock * b;
-        if (!trace(first, std::min(kBlock, n - first)).ok()) ok.store(false);
-      });
-    });
-    return ok.load();
-  };
-  set.baseline_mrays = TimeMrays(n, repeat, [&] {
-    return each_block([&](size_t first, size_t count) {
-      return scene.Intersect(&set.rays[first], count, &set.baseline[first]);
-    });
-  });
-  set.baseline_occluded_mrays = TimeMrays(n, repeat, [&] {
-    return each_block([&](size_t first, size_t count) {
-      return scene.Occluded(&set.rays[first], count, &set.baseline_occluded[first]);
-    });
-  });
-  return set.baseline_mrays > 0 && set.baseline_occluded_mrays > 0;
 }
 
 struct ServiceRow {
   std::string set;
   int np = 0, threads_per_rank = 0;
-  double mrays = 0, baseline_mrays = 0;
+  double mrays = 0, baseline_mrays = 0;  // medians over the runs
+  double ratio = 0;                       // median of each run's ratio to its paired baseline
   double visits = 0, candidates = 0;
   uint64_t rounds = 0, messages = 0;
   double server_s = 0, wall_s = 0;  // of the median run
@@ -253,8 +275,8 @@ std::string OcclusionAgreement(const std::vector<uint8_t>& got, const std::vecto
 }
 
 // Starts mortard at `np` ranks, times both sets and the occlusion query, stops it with SIGTERM.
-bool RunService(const Options& o, int np, int threads, std::vector<RaySet>& sets,
-                std::vector<ServiceRow>& rows) {
+bool RunService(const Options& o, int np, int threads, const Baseline& baseline,
+                std::vector<RaySet>& sets, std::vector<ServiceRow>& rows) {
   testing::ServerConfig config;
   config.np = np;
   config.mesh = o.mesh;
@@ -288,77 +310,84 @@ bool RunService(const Options& o, int np, int threads, std::vector<RaySet>& sets
   absl::StatusOr<uint64_t> per_message = c.RaysPerMessage();
   if (!per_message.ok()) return false;
 
-  bool ok = true;
-  for (RaySet& set : sets) {
-    const size_t n = set.client_rays.size();
-    const std::span<const client::Ray> all(set.client_rays);
-    if (!c.Intersect(all.first(std::min<size_t>(n, 20000))).ok()) return false;  // warm-up
-    struct Run {
-      double wall, server;
-      v1::TraceStats stats;
-    };
+  struct Run {
+    double wall, baseline, server;  // seconds: service call, its paired baseline pass, server side
+    v1::TraceStats stats;
+  };
+  // `repeat` timed pairs after one untimed warm-up pair: a baseline pass, then the service call.
+  auto time_pairs = [&](const std::function<double()>& baseline_pass,
+                        const std::function<absl::Status()>& call,
+                        const char* what) -> std::optional<std::vector<Run>> {
     std::vector<Run> runs;
-    std::vector<double> walls;
-    // One answer buffer for every run, as a caller tracing frame after frame keeps its own.
-    std::vector<client::Hit> hits(n);
-    for (int i = 0; i < o.repeat; ++i) {
+    for (int i = 0; i <= o.repeat; ++i) {
+      const double b = baseline_pass();
       const auto s0 = Clock::now();
-      const absl::Status got = c.IntersectInto(all, hits);
+      const absl::Status got = call();
       const double wall = Seconds(s0);
-      if (!got.ok()) {
-        std::fprintf(stderr, "np %d %s: %s\n", np, set.name, got.ToString().c_str());
-        return false;
+      if (!got.ok() || b < 0) {
+        std::fprintf(stderr, "np %d %s: %s\n", np, what,
+                     got.ok() ? "baseline trace failed" : got.ToString().c_str());
+        return std::nullopt;
       }
-      runs.push_back({wall, c.last_stats().server_seconds(), c.last_stats()});
-      walls.push_back(wall);
+      if (i > 0) runs.push_back({wall, b, c.last_stats().server_seconds(), c.last_stats()});
     }
-    std::sort(runs.begin(), runs.end(), [](const Run& a, const Run& b) { return a.wall < b.wall; });
-    const Run& med = runs[runs.size() / 2];
+    return runs;
+  };
+  // The row of the median service run; mrays, baseline and ratio are medians of their own.
+  auto make_row = [&](const char* name, size_t n, const std::vector<Run>& runs) {
+    std::vector<double> walls, baselines, ratios;
+    for (const Run& r : runs) {
+      walls.push_back(r.wall);
+      baselines.push_back(r.baseline);
+      ratios.push_back(r.baseline / r.wall);
+    }
+    std::vector<Run> sorted = runs;
+    std::sort(sorted.begin(), sorted.end(),
+              [](const Run& a, const Run& b) { return a.wall < b.wall; });
+    const Run& med = sorted[sorted.size() / 2];
     ServiceRow row;
-    row.set = set.name;
+    row.set = name;
     row.np = np;
     row.threads_per_rank = per_rank;
-    row.mrays = double(n) / med.wall / 1e6;
-    row.baseline_mrays = set.baseline_mrays;
+    row.mrays = double(n) / Median(walls) / 1e6;
+    row.baseline_mrays = double(n) / Median(baselines) / 1e6;
+    row.ratio = Median(ratios);
     row.visits = double(med.stats.chunk_visits()) / double(n);
     row.candidates = double(med.stats.chunk_candidates()) / double(n);
     row.rounds = med.stats.rounds();
     row.messages = (n + *per_message - 1) / *per_message;
     row.server_s = med.server;
     row.wall_s = med.wall;
-    row.agreement = AgreementText(set.rays, FromClient(hits), set.baseline);
     row.runs = WallList(walls);
+    return row;
+  };
+
+  bool ok = true;
+  std::vector<Hit> baseline_hits;
+  std::vector<uint8_t> baseline_occluded;
+  for (RaySet& set : sets) {
+    const size_t n = set.client_rays.size();
+    const std::span<const client::Ray> all(set.client_rays);
+    if (!c.Intersect(all.first(std::min<size_t>(n, 20000))).ok()) return false;  // warm-up
+    // One answer buffer for every run, as a caller tracing frame after frame keeps its own.
+    std::vector<client::Hit> hits(n);
+    const std::optional<std::vector<Run>> runs =
+        time_pairs([&] { return baseline.Intersect(set.rays, baseline_hits); },
+                   [&] { return c.IntersectInto(all, hits); }, set.name);
+    if (!runs) return false;
+    ServiceRow row = make_row(set.name, n, *runs);
+    row.agreement = AgreementText(set.rays, FromClient(hits), set.baseline);
     rows.push_back(row);
     if (o.profile) Profile(set.client_rays, hits, *per_message);
 
     if (std::string(set.name) == "hemisphere") {
-      std::vector<Run> occ;
-      std::vector<double> occ_walls;
       std::vector<uint8_t> occluded(n);
-      for (int i = 0; i <= o.repeat; ++i) {  // the first is the warm-up
-        const auto s0 = Clock::now();
-        const absl::Status got = c.OccludedInto(all, occluded);
-        const double wall = Seconds(s0);
-        if (!got.ok()) {
-          std::fprintf(stderr, "np %d occluded: %s\n", np, got.ToString().c_str());
-          return false;
-        }
-        if (i > 0) occ.push_back({wall, c.last_stats().server_seconds(), c.last_stats()});
-        if (i > 0) occ_walls.push_back(wall);
-      }
-      std::sort(occ.begin(), occ.end(), [](const Run& a, const Run& b) { return a.wall < b.wall; });
-      const Run& om = occ[occ.size() / 2];
-      ServiceRow orow = row;
-      orow.set = "hemi-occl";
-      orow.mrays = double(n) / om.wall / 1e6;
-      orow.baseline_mrays = set.baseline_occluded_mrays;
-      orow.visits = double(om.stats.chunk_visits()) / double(n);
-      orow.candidates = double(om.stats.chunk_candidates()) / double(n);
-      orow.rounds = om.stats.rounds();
-      orow.server_s = om.server;
-      orow.wall_s = om.wall;
+      const std::optional<std::vector<Run>> occ =
+          time_pairs([&] { return baseline.Occluded(set.rays, baseline_occluded); },
+                     [&] { return c.OccludedInto(all, occluded); }, "occluded");
+      if (!occ) return false;
+      ServiceRow orow = make_row("hemi-occl", n, *occ);
       orow.agreement = OcclusionAgreement(occluded, set.baseline_occluded);
-      orow.runs = WallList(occ_walls);
       rows.push_back(orow);
     }
   }
@@ -383,7 +412,7 @@ std::string RowLine(const ServiceRow& r) {
   o << r.set << '\t' << r.np << '\t' << r.threads_per_rank << '\t' << r.mrays << '\t'
     << r.baseline_mrays << '\t' << r.visits << '\t' << r.candidates << '\t' << r.rounds << '\t'
     << r.messages << '\t' << r.server_s << '\t' << r.wall_s << '\t' << r.agreement << '\t' << r.runs
-    << '\n';
+    << '\t' << r.ratio << '\n';
   return o.str();
 }
 
@@ -391,7 +420,7 @@ bool ParseRow(const std::string& line, ServiceRow& r) {
   std::vector<std::string> f;
   std::istringstream in(line);
   for (std::string field; std::getline(in, field, '\t');) f.push_back(field);
-  if (f.size() != 13) return false;
+  if (f.size() != 14) return false;
   r.set = f[0];
   r.np = std::stoi(f[1]);
   r.threads_per_rank = std::stoi(f[2]);
@@ -405,14 +434,15 @@ bool ParseRow(const std::string& line, ServiceRow& r) {
   r.wall_s = std::stod(f[10]);
   r.agreement = f[11];
   r.runs = f[12];
+  r.ratio = std::stod(f[13]);
   return true;
 }
 
 // Runs RunService in a child process that inherits the rays and baseline hits. This process
 // never uses gRPC: forking mpiexec from a process whose gRPC client has already run left the next
 // channel unable to connect (gRPC 1.51's fork handlers), so each rank count gets a fresh process.
-bool RunServiceInChild(const Options& o, int np, std::vector<RaySet>& sets,
-                       std::vector<ServiceRow>& rows) {
+bool RunServiceInChild(const Options& o, int np, const Baseline& baseline,
+                       std::vector<RaySet>& sets, std::vector<ServiceRow>& rows) {
   int fds[2];
   if (::pipe(fds) != 0) return false;
   std::fflush(stdout);
@@ -422,7 +452,7 @@ bool RunServiceInChild(const Options& o, int np, std::vector<RaySet>& sets,
   if (pid == 0) {
     ::close(fds[0]);
     std::vector<ServiceRow> mine;
-    const bool ok = RunService(o, np, o.threads, sets, mine);
+    const bool ok = RunService(o, np, o.threads, baseline, sets, mine);
     std::string text;
     for (const ServiceRow& r : mine) text += RowLine(r);
     for (size_t done = 0; done < text.size();) {
@@ -455,7 +485,7 @@ void PrintTable(const std::vector<ServiceRow>& rows) {
               "thr", "msgs", "service", "baseline", "ratio", "target", "visits", "cands", "rnds",
               "server_s", "wall_s", "srv%", "agreement with baseline");
   for (const ServiceRow& r : rows) {
-    const double ratio = r.mrays / r.baseline_mrays;
+    const double ratio = r.ratio;
     const double target = r.set == "camera" ? 0.7 : 0.9;
     std::printf(
         "%-10s %3d %4d %6llu %8.2f %8.2f %6.2f %4.1f%s %7.3f %7.3f %4llu %8.3f %8.3f %5.0f%%  %s\n",
@@ -469,8 +499,12 @@ void PrintTable(const std::vector<ServiceRow>& rows) {
     std::printf("  %-10s np %d: %s\n", r.set.c_str(), r.np, r.runs.c_str());
   }
   std::printf(
-      "(Mrays/s, median of the runs; thr = tracing threads per rank; visits/cands = chunks traced "
-      "/\n"
+      "(Mrays/s, median of the runs; baseline = the median of the single-process passes paired "
+      "with\n"
+      " them; ratio = median of each run's ratio to its paired pass; thr = tracing threads per "
+      "rank;\n"
+      " visits/cands = chunks traced /"
+      "\n"
       " crossed per ray; rnds = dispatch rounds summed over messages; server_s = TraceStats\n"
       " server_seconds summed over messages (decoded request to encoded answer); wall_s = client\n"
       " wall time of the call; ! = below target)\n");
@@ -532,34 +566,38 @@ int Main(int argc, char** argv) {
   }
   for (RaySet& s : sets) s.client_rays = ToClient(s.rays);
 
-  {
-    t0 = Clock::now();
-    const partition::SceneChunk whole = raycast::testing::WholeChunk(*mesh);
-    absl::StatusOr<std::unique_ptr<raycast::ChunkScene>> scene =
-        raycast::ChunkScene::Create(raycast::testing::SharedDevice(), whole);
-    if (!scene.ok()) {
-      std::fprintf(stderr, "%s\n", scene.status().ToString().c_str());
+  // The baseline's scene stays for the service runs, whose child processes inherit it and trace
+  // it beside each service call.
+  t0 = Clock::now();
+  const partition::SceneChunk whole = raycast::testing::WholeChunk(*mesh);
+  absl::StatusOr<std::unique_ptr<raycast::ChunkScene>> scene =
+      raycast::ChunkScene::Create(raycast::testing::SharedDevice(), whole);
+  if (!scene.ok()) {
+    std::fprintf(stderr, "%s\n", scene.status().ToString().c_str());
+    return 1;
+  }
+  std::printf("baseline: one ChunkScene of the whole mesh (%.1f s to build), %d threads\n",
+              Seconds(t0), o.threads);
+  const Baseline baseline(**scene, o.threads);
+  for (RaySet& s : sets) {
+    s.baseline_mrays = MedianMrays(s.rays.size(), o.repeat,
+                                   [&] { return baseline.Intersect(s.rays, s.baseline); });
+    s.baseline_occluded_mrays = MedianMrays(
+        s.rays.size(), o.repeat, [&] { return baseline.Occluded(s.rays, s.baseline_occluded); });
+    if (s.baseline_mrays <= 0 || s.baseline_occluded_mrays <= 0) {
+      std::fprintf(stderr, "baseline %s failed\n", s.name);
       return 1;
     }
-    std::printf("baseline: one ChunkScene of the whole mesh (%.1f s to build), %d threads\n",
-                Seconds(t0), o.threads);
-    tbb::task_arena arena(o.threads);
-    for (RaySet& s : sets) {
-      if (!Baseline(**scene, arena, o.repeat, s)) {
-        std::fprintf(stderr, "baseline %s failed\n", s.name);
-        return 1;
-      }
-      size_t hits = 0;
-      for (const Hit& h : s.baseline) hits += h.hit;
-      std::printf("  %-10s %zu rays, %.1f%% hit: intersect %.2f Mrays/s, occluded %.2f Mrays/s\n",
-                  s.name, s.rays.size(), 100.0 * double(hits) / double(s.rays.size()),
-                  s.baseline_mrays, s.baseline_occluded_mrays);
-    }
-  }  // the baseline's scene and chunk go before the servers start
+    size_t hits = 0;
+    for (const Hit& h : s.baseline) hits += h.hit;
+    std::printf("  %-10s %zu rays, %.1f%% hit: intersect %.2f Mrays/s, occluded %.2f Mrays/s\n",
+                s.name, s.rays.size(), 100.0 * double(hits) / double(s.rays.size()),
+                s.baseline_mrays, s.baseline_occluded_mrays);
+  }
 
   std::vector<ServiceRow> rows;
   bool ok = true;
-  for (int np : o.ranks) ok = RunServiceInChild(o, np, sets, rows) && ok;
+  for (int np : o.ranks) ok = RunServiceInChild(o, np, baseline, sets, rows) && ok;
   PrintTable(rows);
   std::printf("load average at end: %s\n", Uptime().c_str());
   return ok ? 0 : 1;

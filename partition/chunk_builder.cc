@@ -9,8 +9,9 @@
 
 namespace mortar::partition {
 
+template <class Record>
 absl::StatusOr<std::vector<SceneChunk>> BuildChunks(const MeshFile& mesh,
-                                                    const std::vector<const FacetRecord*>& from,
+                                                    const std::vector<const Record*>& from,
                                                     const std::vector<uint64_t>& counts,
                                                     const std::vector<uint64_t>& histogram,
                                                     uint64_t first_header, uint64_t end_header,
@@ -27,10 +28,10 @@ absl::StatusOr<std::vector<SceneChunk>> BuildChunks(const MeshFile& mesh,
     return absl::InternalError(absl::StrCat("received ", count, " facets but the histogram says ",
                                             cursor.back(), " for this rank's headers"));
   }
-  BigVector<const FacetRecord*> order(count);
+  BigVector<const Record*> order(count);
   std::vector<uint64_t> fill(cursor.begin(), cursor.end() - 1);
   for (size_t src = 0; src < from.size(); ++src) {
-    for (const FacetRecord* r = from[src]; r != from[src] + counts[src]; ++r) {
+    for (const Record* r = from[src]; r != from[src] + counts[src]; ++r) {
       const uint64_t h = r->header;
       if (h < first_header || h >= end_header) {
         return absl::InternalError(absl::StrCat("facet ", r->global_id, " with header ", h,
@@ -64,10 +65,11 @@ absl::StatusOr<std::vector<SceneChunk>> BuildChunks(const MeshFile& mesh,
     constexpr uint64_t kAhead = 16;
     for (uint64_t k = 0; k < n; ++k) {
       if (k + kAhead < n) __builtin_prefetch(order[begin + k + kAhead]);
-      const FacetRecord& r = *order[begin + k];
+      const Record& r = *order[begin + k];
       chunk.global_ids[k] = r.global_id;
       for (uint64_t j = 0; j < 3; ++j) {
-        packed[3 * k + j] = fit ? (r.vertex[j] << slot_bits) | (3 * k + j) : r.vertex[j];
+        const uint64_t id = r.vertex[j];
+        packed[3 * k + j] = fit ? (id << slot_bits) | (3 * k + j) : id;
       }
     }
     if (fit) {
@@ -91,5 +93,12 @@ absl::StatusOr<std::vector<SceneChunk>> BuildChunks(const MeshFile& mesh,
   if (progress) std::fprintf(progress, "\r%60s\r", "");
   return chunks;
 }
+
+template absl::StatusOr<std::vector<SceneChunk>> BuildChunks<FacetRecord>(
+    const MeshFile&, const std::vector<const FacetRecord*>&, const std::vector<uint64_t>&,
+    const std::vector<uint64_t>&, uint64_t, uint64_t, int, uint64_t*, FILE*);
+template absl::StatusOr<std::vector<SceneChunk>> BuildChunks<CompactFacetRecord>(
+    const MeshFile&, const std::vector<const CompactFacetRecord*>&, const std::vector<uint64_t>&,
+    const std::vector<uint64_t>&, uint64_t, uint64_t, int, uint64_t*, FILE*);
 
 }  // namespace mortar::partition

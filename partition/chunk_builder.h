@@ -18,8 +18,10 @@ namespace mortar::partition {
 // global ids ascending. `histogram` gives the global count of every header in
 // [first_header, end_header), so the grouping is one stable counting pass. Chunks come back in
 // header order. `bytes_read` accumulates the vertex bytes read.
+// Record is FacetRecord or CompactFacetRecord.
+template <class Record>
 absl::StatusOr<std::vector<SceneChunk>> BuildChunks(const MeshFile& mesh,
-                                                    const std::vector<const FacetRecord*>& from,
+                                                    const std::vector<const Record*>& from,
                                                     const std::vector<uint64_t>& counts,
                                                     const std::vector<uint64_t>& histogram,
                                                     uint64_t first_header, uint64_t end_header,

@@ -1,6 +1,10 @@
-// The unit of the facet exchange: 40 bytes a facet. Coordinates do not travel: the new owner
-// reads its chunks' vertices from the mesh file, by sorted unique id, which for spatially compact
-// chunks coalesces into few reads and costs far less than shipping 72 bytes of f64 per facet.
+// The unit of the facet exchange. Coordinates do not travel: the new owner reads its chunks'
+// vertices from the mesh file, by sorted unique id, which for spatially compact chunks coalesces
+// into few reads and costs far less than shipping 72 bytes of f64 per facet.
+//
+// Two widths, chosen per mesh: 24 bytes a facet when every facet and vertex id fits in 32 bits
+// (any mesh under 4 G facets and 4 G vertices), 40 bytes otherwise. Records are the largest array
+// alive while chunks are built, so their width sets the partitioner's peak memory.
 #pragma once
 
 #include <cstdint>
@@ -14,5 +18,18 @@ struct FacetRecord {
   uint64_t vertex[3];  // mesh vertex ids
 };
 static_assert(sizeof(FacetRecord) == 40 && std::is_trivially_copyable_v<FacetRecord>);
+
+struct CompactFacetRecord {
+  uint64_t header;
+  uint32_t global_id;
+  uint32_t vertex[3];
+};
+static_assert(sizeof(CompactFacetRecord) == 24 &&
+              std::is_trivially_copyable_v<CompactFacetRecord>);
+
+// Whether a mesh of these counts may use CompactFacetRecord.
+inline bool CompactRecordsFit(uint64_t facet_count, uint64_t vertex_count) {
+  return facet_count <= (uint64_t{1} << 32) && vertex_count <= (uint64_t{1} << 32);
+}
 
 }  // namespace mortar::partition

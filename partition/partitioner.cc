@@ -83,16 +83,20 @@ absl::Status GlobalBox(MPI_Comm comm, const LoadedSlice& slice, std::array<doubl
 // send buffer, so that buffer can go back to the pool for the chunks as soon as the exchange ends.
 // The vertex ids are read again from the file, in order, which is cheaper than gathering them
 // back through the remap table.
+template <class Record>
 struct PackedRecords {
-  BigVector<FacetRecord> own, send;
+  BigVector<Record> own, send;
   std::vector<uint64_t> send_counts;  // per destination rank; 0 for this rank
 };
 
-absl::StatusOr<PackedRecords> PackRecords(const MeshFile& mesh, FacetSlice slice,
-                                          const BigVector<uint64_t>& headers,
-                                          const HeaderRanges& ranges, int rank, int ranks) {
+template <class Record>
+absl::StatusOr<PackedRecords<Record>> PackRecords(const MeshFile& mesh, FacetSlice slice,
+                                                  const BigVector<uint64_t>& headers,
+                                                  const HeaderRanges& ranges, int rank,
+                                                  int ranks) {
+  using Id = decltype(Record::global_id);
   const uint64_t n = slice.size();
-  PackedRecords out;
+  PackedRecords<Record> out;
   std::vector<uint64_t> counts(ranks, 0);
   for (uint64_t f = 0; f < n; ++f) ++counts[ranges.OwnerOf(headers[f])];
   std::vector<uint64_t> at(ranks, 0);
@@ -108,10 +112,10 @@ absl::StatusOr<PackedRecords> PackRecords(const MeshFile& mesh, FacetSlice slice
     for (uint64_t i = 0; i < m; ++i) {
       const uint64_t f = b + i;
       const int owner = ranges.OwnerOf(headers[f]);
-      FacetRecord& r = owner == rank ? out.own[own_at++] : out.send[at[owner]++];
+      Record& r = owner == rank ? out.own[own_at++] : out.send[at[owner]++];
       r.header = headers[f];
-      r.global_id = slice.begin + f;
-      std::memcpy(r.vertex, &ids[3 * i], sizeof r.vertex);
+      r.global_id = static_cast<Id>(slice.begin + f);  // fits: CompactRecordsFit
+      for (int k = 0; k < 3; ++k) r.vertex[k] = static_cast<Id>(ids[3 * i + k]);
     }
   }
   out.send_counts = std::move(counts);
@@ -146,6 +150,64 @@ absl::StatusOr<std::vector<ChunkInfo>> GatherChunkInfo(MPI_Comm comm,
 }
 
 }  // namespace
+
+// Steps 4 and 5 with records of one width (CompactFacetRecord or FacetRecord); `t` is when the
+// exchange phase began.
+template <class Record>
+absl::Status ExchangeAndBuild(MPI_Comm comm, const PartitionOptions& options, const MeshFile& mesh,
+                              FacetSlice facets, BigVector<uint64_t>& headers,
+                              const std::vector<uint64_t>& histogram, Clock::time_point t,
+                              PartitionResult& result) {
+  const int rank = CommRank(comm), ranks = CommSize(comm);
+  FILE* progress = rank == 0 ? options.progress : nullptr;
+  auto max_of = [&](double seconds) -> absl::StatusOr<double> {
+    MORTAR_RETURN_IF_ERROR(AllreduceMax(comm, &seconds, 1));
+    return seconds;
+  };
+  absl::StatusOr<PackedRecords<Record>> packed =
+      PackRecords<Record>(mesh, facets, headers, result.ranges, rank, ranks);
+  headers = {};
+  MORTAR_RETURN_IF_ERROR(AgreeOnStatus(comm, packed.status()));
+  absl::StatusOr<ExchangeResult> received = ExchangeRecords(
+      comm, reinterpret_cast<const uint8_t*>(packed->send.data()), packed->send_counts,
+      sizeof(Record), options.max_exchange_bytes,
+      [progress](uint64_t round, uint64_t rounds) {
+        if (progress) ExchangeProgress(progress, round, rounds);
+      });
+  MORTAR_RETURN_IF_ERROR(AgreeOnStatus(comm, received.status()));
+  packed->send = {};  // its memory serves the chunks
+  BigVector<Record> own = std::move(packed->own);
+  received->from[rank] = reinterpret_cast<const uint8_t*>(own.data());
+  received->recv_counts[rank] = own.size();
+  received->records += own.size();
+  result.exchange_rounds = received->stats.rounds;
+  uint64_t moved = received->stats.bytes_sent;
+  {
+    std::vector<uint64_t> total_moved = {moved};
+    MORTAR_RETURN_IF_ERROR(AllreduceSum(comm, total_moved));
+    moved = total_moved[0];
+  }
+  MORTAR_ASSIGN_OR_RETURN(result.times.exchange, max_of(Since(t)));
+  LogPhase(rank, "exchange", mesh.header().facet_count, moved, result.times.exchange);
+  if (rank == 0) spdlog::info("exchange: {} rounds", result.exchange_rounds);
+
+  // 5. Chunks: group by header, remap to local vertices.
+  t = Clock::now();
+  const uint64_t first = result.ranges.first[rank], end = result.ranges.first[rank + 1];
+  std::vector<const Record*> from;
+  for (const uint8_t* p : received->from) from.push_back(reinterpret_cast<const Record*>(p));
+  absl::StatusOr<std::vector<SceneChunk>> chunks =
+      BuildChunks(mesh, from, received->recv_counts, histogram, first, end, result.header_bits,
+                  &result.bytes_read, progress);
+  received = ExchangeResult{};
+  own = {};
+  MORTAR_RETURN_IF_ERROR(AgreeOnStatus(comm, chunks.status()));
+  result.chunks = std::move(*chunks);
+  MORTAR_ASSIGN_OR_RETURN(result.all_chunks, GatherChunkInfo(comm, result.chunks));
+  MORTAR_ASSIGN_OR_RETURN(result.times.remap, max_of(Since(t)));
+  LogPhase(rank, "remap", mesh.header().facet_count, 0, result.times.remap);
+  return absl::OkStatus();
+}
 
 absl::StatusOr<PartitionResult> PartitionMesh(MPI_Comm comm, const PartitionOptions& options) {
   const int rank = CommRank(comm), ranks = CommSize(comm);
@@ -200,51 +262,14 @@ absl::StatusOr<PartitionResult> PartitionMesh(MPI_Comm comm, const PartitionOpti
 
   // 4. Exchange.
   t = Clock::now();
-  FILE* progress = rank == 0 ? options.progress : nullptr;
   const FacetSlice facets = slice->facets;
   slice = LoadedSlice{};
-  absl::StatusOr<PackedRecords> packed =
-      PackRecords(*mesh, facets, headers, result.ranges, rank, ranks);
-  headers = {};
-  MORTAR_RETURN_IF_ERROR(AgreeOnStatus(comm, packed.status()));
-  absl::StatusOr<ExchangeResult> received = ExchangeRecords(
-      comm, reinterpret_cast<const uint8_t*>(packed->send.data()), packed->send_counts,
-      sizeof(FacetRecord), options.max_exchange_bytes,
-      [progress](uint64_t round, uint64_t rounds) {
-        if (progress) ExchangeProgress(progress, round, rounds);
-      });
-  MORTAR_RETURN_IF_ERROR(AgreeOnStatus(comm, received.status()));
-  packed->send = {};  // its memory serves the chunks
-  BigVector<FacetRecord> own = std::move(packed->own);
-  received->from[rank] = reinterpret_cast<const uint8_t*>(own.data());
-  received->recv_counts[rank] = own.size();
-  received->records += own.size();
-  result.exchange_rounds = received->stats.rounds;
-  uint64_t moved = received->stats.bytes_sent;
-  {
-    std::vector<uint64_t> total_moved = {moved};
-    MORTAR_RETURN_IF_ERROR(AllreduceSum(comm, total_moved));
-    moved = total_moved[0];
-  }
-  MORTAR_ASSIGN_OR_RETURN(result.times.exchange, max_of(Since(t)));
-  LogPhase(rank, "exchange", header.facet_count, moved, result.times.exchange);
-  if (rank == 0) spdlog::info("exchange: {} rounds", result.exchange_rounds);
-
-  // 5. Chunks: group by header, remap to local vertices.
-  t = Clock::now();
-  const uint64_t first = result.ranges.first[rank], end = result.ranges.first[rank + 1];
-  std::vector<const FacetRecord*> from;
-  for (const uint8_t* p : received->from) from.push_back(reinterpret_cast<const FacetRecord*>(p));
-  absl::StatusOr<std::vector<SceneChunk>> chunks =
-      BuildChunks(*mesh, from, received->recv_counts, histogram, first, end, result.header_bits,
-                  &result.bytes_read, progress);
-  received = ExchangeResult{};
-  own = {};
-  MORTAR_RETURN_IF_ERROR(AgreeOnStatus(comm, chunks.status()));
-  result.chunks = std::move(*chunks);
-  MORTAR_ASSIGN_OR_RETURN(result.all_chunks, GatherChunkInfo(comm, result.chunks));
-  MORTAR_ASSIGN_OR_RETURN(result.times.remap, max_of(Since(t)));
-  LogPhase(rank, "remap", header.facet_count, 0, result.times.remap);
+  MORTAR_RETURN_IF_ERROR(
+      CompactRecordsFit(header.facet_count, header.vertex_count) && !options.wide_records
+          ? ExchangeAndBuild<CompactFacetRecord>(comm, options, *mesh, facets, headers,
+                                                 histogram, t, result)
+          : ExchangeAndBuild<FacetRecord>(comm, options, *mesh, facets, headers, histogram, t,
+                                          result));
   MORTAR_ASSIGN_OR_RETURN(result.times.total, max_of(Since(t_start)));
   return result;
 }

@@ -22,6 +22,8 @@ struct PartitionOptions {
   uint64_t max_exchange_bytes = uint64_t{512} << 20;
   // Where rank 0 redraws a progress line during the exchange and chunk phases, or null for none.
   FILE* progress = nullptr;
+  // Exchange 40-byte records even when 24-byte ones fit (tests: both widths give the same chunks).
+  bool wide_records = false;
 };
 
 // Everything every rank knows about a chunk, its own or not (what the router will need).

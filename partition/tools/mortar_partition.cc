@@ -93,6 +93,8 @@ int main(int argc, char** argv) {
       ->capture_default_str()
       ->transform(CLI::AsSizeValue(false))
       ->check(CLI::Range(uint64_t{1}, std::numeric_limits<uint64_t>::max()));
+  app.add_flag("--wide-records", options.partition.wide_records,
+               "Exchange 40-byte facet records even where 24-byte ones fit (tests, benchmarks)");
   app.add_flag("--force", options.force, "Replace the output directory if it exists");
   app.add_flag("--quiet", options.quiet, "Only warnings and errors");
   // Open MPI gives every rank a pty for stdout whatever mpirun's own is, and a pipe for stderr, so

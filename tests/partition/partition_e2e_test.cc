@@ -471,6 +471,20 @@ TEST_P(TinyExchangeE2e, GivesTheSameChunksInHundredsOfRounds) {
   }
 }
 
+// The 40-byte records of meshes past 2^32 facets or vertices, forced on a small mesh: the same
+// chunks as the 24-byte records, also over many rounds.
+TEST_P(TinyExchangeE2e, WideRecordsGiveTheSameChunks) {
+  const GeneratedMesh& g = GetParam();
+  const std::string mesh = MeshIn(data_, g.name);
+  const std::string out = PartitionOk(mesh, g.min_facets_per_chunk,
+                                      {"--wide-records", "--max-exchange-bytes", "1024"});
+  ASSERT_FALSE(out.empty());
+  ExpectSameChunks(out, RefIn(data_, g.name));
+  if (np_ >= 2) {
+    EXPECT_GE(ReadManifest(out).at("exchange_rounds").get<uint64_t>(), 100u);
+  }
+}
+
 INSTANTIATE_TEST_SUITE_P(Landscapes, GeneratedMeshE2e, ::testing::ValuesIn(GeneratedMeshes()),
                          NameOf<GeneratedMesh>);
 // Two meshes are enough for the many-rounds path: bare terrain, and vegetation at UTM coordinates.

@@ -75,8 +75,8 @@ LocalTracer::LocalTracer(const ChunkRouter& router, std::vector<const ChunkScene
 
 LocalTracer::~LocalTracer() = default;
 
-absl::Status LocalTracer::Check(std::span<const TraceItem> items,
-                                std::span<TraceResult> results) const {
+absl::Status LocalTracer::Check(std::span<const TraceItem> items, std::span<TraceResult> results,
+                                const Routed& routed) const {
   if (scenes_.size() != router_.chunk_count()) {
     return absl::FailedPreconditionError(absl::StrCat(
         "LocalTracer: ", scenes_.size(), " scenes for ", router_.chunk_count(), " routed chunks"));
@@ -88,6 +88,18 @@ absl::Status LocalTracer::Check(std::span<const TraceItem> items,
   if (items.size() != results.size()) {
     return absl::InvalidArgumentError(
         absl::StrCat("LocalTracer: ", items.size(), " items but ", results.size(), " results"));
+  }
+  if (!routed.hints.empty() && routed.hints.size() != items.size()) {
+    return absl::InvalidArgumentError(absl::StrCat("LocalTracer: ", items.size(), " items but ",
+                                                   routed.hints.size(), " route hints"));
+  }
+  for (size_t i = 0; i < routed.hints.size(); ++i) {
+    const RouteHint& h = routed.hints[i];
+    if (uint64_t{h.first} + h.count > routed.entries.size()) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("LocalTracer: route hint ", i, " leaves the ", routed.entries.size(),
+                       " route entries"));
+    }
   }
   for (size_t i = 0; i < items.size(); ++i) {
     if (!IsValidRay(items[i].ray)) return ValidateRay(items[i].ray, i);
@@ -108,21 +120,39 @@ absl::Status LocalTracer::Occluded(std::span<const TraceItem> items,
   return Trace(items, results, true);
 }
 
+absl::Status LocalTracer::Intersect(std::span<const TraceItem> items,
+                                    std::span<const RouteHint> hints,
+                                    std::span<const RouteEntry> entries,
+                                    std::span<TraceResult> results) const {
+  return Trace(items, results, false, Routed{hints, entries});
+}
+
+absl::Status LocalTracer::Occluded(std::span<const TraceItem> items,
+                                   std::span<const RouteHint> hints,
+                                   std::span<const RouteEntry> entries,
+                                   std::span<TraceResult> results) const {
+  return Trace(items, results, true, Routed{hints, entries});
+}
+
 absl::Status LocalTracer::Trace(std::span<const TraceItem> items, std::span<TraceResult> results,
-                                bool any_hit) const {
-  MORTAR_RETURN_IF_ERROR(Check(items, results));
+                                bool any_hit, const Routed& routed) const {
+  MORTAR_RETURN_IF_ERROR(Check(items, results, routed));
   if (options_.rank_scene) return TraceRank(items, results, any_hit);
   for (size_t first = 0; first < items.size(); first += options_.batch_items) {
     const size_t n = std::min(options_.batch_items, items.size() - first);
-    MORTAR_RETURN_IF_ERROR(TraceBatch(items.subspan(first, n), results.subspan(first, n), any_hit));
+    const Routed part{routed.hints.empty() ? routed.hints : routed.hints.subspan(first, n),
+                      routed.entries};
+    MORTAR_RETURN_IF_ERROR(
+        TraceBatch(items.subspan(first, n), results.subspan(first, n), any_hit, part));
   }
   return absl::OkStatus();
 }
 
 absl::Status LocalTracer::TraceBatch(std::span<const TraceItem> items,
-                                     std::span<TraceResult> results, bool any_hit) const {
+                                     std::span<TraceResult> results, bool any_hit,
+                                     const Routed& routed) const {
   Batch batch;
-  StartBatch(items, any_hit, batch);
+  StartBatch(items, any_hit, routed, batch);
   MORTAR_RETURN_IF_ERROR(options_.waves ? RunWaves(batch, any_hit) : RunWalks(batch, any_hit));
   for (size_t i = 0; i < items.size(); ++i) {
     const State& s = batch.states[i];
@@ -137,7 +167,8 @@ absl::Status LocalTracer::TraceBatch(std::span<const TraceItem> items,
   return absl::OkStatus();
 }
 
-void LocalTracer::StartBatch(std::span<const TraceItem> items, bool any_hit, Batch& batch) const {
+void LocalTracer::StartBatch(std::span<const TraceItem> items, bool any_hit, const Routed& routed,
+                             Batch& batch) const {
   batch.items = items;
   batch.states.assign(items.size(), State{});
   batch.arenas.resize((items.size() + kRouteBlock - 1) / kRouteBlock);
@@ -154,19 +185,31 @@ void LocalTracer::StartBatch(std::span<const TraceItem> items, bool any_hit, Bat
         s.facet_best = item.facet_best;
       }
       offsets.push_back(static_cast<uint32_t>(arena.size()));
-      router_.Route(item.ray, route);
+      // The route from the item's cursor on: given, or computed here; `base` is the route index
+      // of its entry 0.
+      std::span<const RouteEntry> path;
+      size_t k = 0, base = 0;
+      if (routed.hints.empty()) {
+        router_.Route(item.ray, route);
+        path = route;
+        k = item.cursor;
+      } else {
+        const RouteHint& h = routed.hints[i];
+        path = routed.entries.subspan(h.first, h.count);
+        base = item.cursor;
+      }
       // The run ends at the first entry that is not resident or cannot hold a nearer hit even
       // now; entries past one that cannot hold one cannot either (the route is sorted).
-      size_t k = item.cursor;
-      while (k < route.size() && slot_[route[k].chunk] != kRouteDone &&
-             MayHoldNearer(route[k], s.t_best)) {
-        arena.push_back(route[k++]);
+      const size_t start = k;
+      while (k < path.size() && slot_[path[k].chunk] != kRouteDone &&
+             MayHoldNearer(path[k], s.t_best)) {
+        arena.push_back(path[k++]);
       }
-      s.run_len = static_cast<uint32_t>(k - std::min<size_t>(item.cursor, k));
-      if (k < route.size() && slot_[route[k].chunk] == kRouteDone &&
-          MayHoldNearer(route[k], s.t_best)) {
-        s.after = static_cast<uint32_t>(k);
-        s.after_t_enter = route[k].t_enter;
+      s.run_len = static_cast<uint32_t>(k - std::min(start, k));
+      if (k < path.size() && slot_[path[k].chunk] == kRouteDone &&
+          MayHoldNearer(path[k], s.t_best)) {
+        s.after = static_cast<uint32_t>(base + k);
+        s.after_t_enter = path[k].t_enter;
       }
       if (s.run_len == 0) {
         s.done = true;

@@ -47,7 +47,16 @@ struct TraceResult {
                           // Occluded: hit.hit = occluded; t and facet keep the miss values.
 };
 
+// What a caller that already routed an item tells the tracer instead of routing it again:
+// entries[first, first + count) of a flat array are the item's route from its cursor on, up to
+// and including the first entry not resident here (or to the route's end).
+struct RouteHint {
+  uint32_t first = 0;
+  uint32_t count = 0;
+};
+
 static_assert(std::is_trivially_copyable_v<TraceItem>);
+static_assert(std::is_trivially_copyable_v<RouteHint>);
 static_assert(std::is_trivially_copyable_v<TraceResult>);
 
 // A route entry may still hold a nearer hit (or one that wins the tie): entry.t_enter <= t_best.
@@ -111,6 +120,14 @@ class LocalTracer {
   // (cursor kRouteDone, improved 1). item.t_best is ignored.
   absl::Status Occluded(std::span<const TraceItem> items, std::span<TraceResult> results) const;
 
+  // As above, with each item's route given (hints[i] into `entries`) rather than recomputed: the
+  // same results, when the hints are what Route gives from each item's cursor on. Ignored in
+  // rank scene mode. InvalidArgument when hints.size() != items.size() or a hint leaves `entries`.
+  absl::Status Intersect(std::span<const TraceItem> items, std::span<const RouteHint> hints,
+                         std::span<const RouteEntry> entries, std::span<TraceResult> results) const;
+  absl::Status Occluded(std::span<const TraceItem> items, std::span<const RouteHint> hints,
+                        std::span<const RouteEntry> entries, std::span<TraceResult> results) const;
+
   // One process holding every chunk a ray reaches (tests, the single-process baseline): traces
   // from cursor 0 and returns hits in ray order, `visits` summed. FailedPrecondition when a ray
   // needs a chunk that is not resident.
@@ -128,12 +145,20 @@ class LocalTracer {
   struct State;  // one item's progress through a call (local_tracer.cc)
   struct Batch;  // the items of one wave loop with their stored routes
 
-  absl::Status Check(std::span<const TraceItem> items, std::span<TraceResult> results) const;
+  // Items with their route hints (both empty spans: route each item here).
+  struct Routed {
+    std::span<const RouteHint> hints;
+    std::span<const RouteEntry> entries;
+  };
+
+  absl::Status Check(std::span<const TraceItem> items, std::span<TraceResult> results,
+                     const Routed& routed) const;
   absl::Status Trace(std::span<const TraceItem> items, std::span<TraceResult> results,
-                     bool any_hit) const;
+                     bool any_hit, const Routed& routed = {}) const;
   absl::Status TraceBatch(std::span<const TraceItem> items, std::span<TraceResult> results,
-                          bool any_hit) const;
-  void StartBatch(std::span<const TraceItem> items, bool any_hit, Batch& batch) const;
+                          bool any_hit, const Routed& routed) const;
+  void StartBatch(std::span<const TraceItem> items, bool any_hit, const Routed& routed,
+                  Batch& batch) const;
   absl::Status RunWaves(Batch& batch, bool any_hit) const;
   absl::Status RunWalks(Batch& batch, bool any_hit) const;
   absl::Status TraceBlock(Batch& batch, const uint32_t* states, size_t n, uint32_t chunk,

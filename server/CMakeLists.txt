@@ -4,6 +4,7 @@ add_library(mortar_server
   batch_codec.cc
   daemon.cc
   engine.cc
+  wire.cc
   grpc_status.cc
   job.cc
   facet_reader.cc

@@ -75,6 +75,8 @@ void Engine::Prepare(const std::shared_ptr<Job>& job) {
   }
   job->rank_used.assign(ranks_, 0);
   job->next_round.assign(ranks_, {});
+  job->next_hints.assign(ranks_, {});
+  job->next_entries.assign(ranks_, {});
   job->route_begin.assign(n + 1, 0);
   auto first_item = [&](size_t i) {
     return TraceItem{rays[i], static_cast<uint32_t>(i), 0, double(rays[i].tfar), raycast::kNoFacet};
@@ -102,19 +104,36 @@ void Engine::Prepare(const std::shared_ptr<Job>& job) {
   job->stats.chunk_candidates = job->routes.size();
   for (size_t i = 0; i < n; ++i) {
     if (job->route_begin[i] == job->route_begin[i + 1]) continue;
-    const RouteEntry& first = job->routes[job->route_begin[i]];
-    job->next_round[owners_[first.chunk]].push_back(first_item(i));
+    Bucket(*job, first_item(i));
   }
 }
 
+void Engine::Bucket(Job& job, const TraceItem& item) {
+  const uint32_t begin = job.route_begin[item.ray_index] + item.cursor;
+  const uint32_t end = job.route_begin[item.ray_index + 1];
+  const int owner = owners_[job.routes[begin].chunk];
+  std::vector<RouteEntry>& entries = job.next_entries[owner];
+  raycast::RouteHint hint{static_cast<uint32_t>(entries.size()), 0};
+  for (uint32_t k = begin; k < end; ++k) {
+    entries.push_back(job.routes[k]);
+    ++hint.count;
+    if (owners_[job.routes[k].chunk] != owner) break;
+  }
+  job.next_hints[owner].push_back(hint);
+  job.next_round[owner].push_back(item);
+}
+
 void Engine::ScheduleTrace(int reply_to, uint64_t job, uint32_t round, TraceKind kind,
-                           std::vector<TraceItem> items) {
+                           std::vector<TraceItem> items, std::vector<raycast::RouteHint> hints,
+                           std::vector<RouteEntry> entries) {
   tasks_in_flight_.fetch_add(1);
-  arena_.enqueue([this, reply_to, job, round, kind, items = std::move(items)] {
+  arena_.enqueue([this, reply_to, job, round, kind, items = std::move(items),
+                  hints = std::move(hints), entries = std::move(entries)] {
     Completion done{reply_to, job, round, absl::OkStatus(), {}};
     done.results.resize(items.size());
-    done.status = kind == TraceKind::kIntersect ? tracer_.Intersect(items, done.results)
-                                                : tracer_.Occluded(items, done.results);
+    done.status = kind == TraceKind::kIntersect
+                      ? tracer_.Intersect(items, hints, entries, done.results)
+                      : tracer_.Occluded(items, hints, entries, done.results);
     if (!done.status.ok()) done.results.clear();
     {
       std::lock_guard<std::mutex> lock(mu_);
@@ -131,14 +150,18 @@ absl::Status Engine::StartRound(Job& job, std::vector<std::vector<TraceItem>>& b
     if (buckets[r].empty()) continue;
     ++job.outstanding;
     job.rank_used[r] = 1;
+    std::vector<raycast::RouteHint>& hints = job.next_hints[r];
+    std::vector<RouteEntry>& entries = job.next_entries[r];
     if (r == rank_) {
-      ScheduleTrace(rank_, job.id(), job.stats.rounds, job.kind(), std::move(buckets[r]));
+      ScheduleTrace(rank_, job.id(), job.stats.rounds, job.kind(), std::move(buckets[r]),
+                    std::move(hints), std::move(entries));
     } else {
-      WorkHeader header{job.id(), job.stats.rounds, job.kind(), buckets[r].size()};
-      MORTAR_RETURN_IF_ERROR(
-          Send(r, kTagWork, Pack(header, std::span<const TraceItem>(buckets[r]))));
+      WorkHeader header{job.id(), job.stats.rounds, job.kind(), buckets[r].size(), entries.size()};
+      MORTAR_RETURN_IF_ERROR(Send(r, kTagWork, PackWork(header, buckets[r], hints, entries)));
     }
     buckets[r] = {};
+    hints = {};
+    entries = {};
   }
   if (job.outstanding == 0) Complete(job);
   return absl::OkStatus();
@@ -170,8 +193,7 @@ void Engine::Merge(Job& job, const std::vector<TraceResult>& results) {
     if (r.cursor == raycast::kRouteDone) continue;
     const RouteEntry& next = job.routes[job.route_begin[i] + r.cursor];
     if (!raycast::MayHoldNearer(next, best)) continue;
-    job.next_round[owners_[next.chunk]].push_back(
-        TraceItem{rays[i], i, r.cursor, best, best_facet});
+    Bucket(job, TraceItem{rays[i], i, r.cursor, best, best_facet});
   }
 }
 
@@ -234,11 +256,14 @@ absl::StatusOr<bool> Engine::TestSends() {
 absl::Status Engine::HandleWork(int source, const std::vector<char>& buffer) {
   WorkHeader header;
   std::vector<TraceItem> items;
-  if (!UnpackHeader(buffer, header) || !UnpackBody<WorkHeader>(buffer, header.count, items)) {
+  std::vector<raycast::RouteHint> hints;
+  std::vector<RouteEntry> entries;
+  if (!UnpackWork(buffer, header, items, hints, entries)) {
     return Invariant(
         absl::StrCat("a work message of ", buffer.size(), " bytes from rank ", source));
   }
-  ScheduleTrace(source, header.job, header.round, header.kind, std::move(items));
+  ScheduleTrace(source, header.job, header.round, header.kind, std::move(items), std::move(hints),
+                std::move(entries));
   return absl::OkStatus();
 }
 

@@ -66,7 +66,11 @@ class Engine {
 
   void Prepare(const std::shared_ptr<Job>& job);
   void ScheduleTrace(int reply_to, uint64_t job, uint32_t round, TraceKind kind,
-                     std::vector<raycast::TraceItem> items);
+                     std::vector<raycast::TraceItem> items, std::vector<raycast::RouteHint> hints,
+                     std::vector<raycast::RouteEntry> entries);
+  // Puts `item` into the coming round of the owner of its cursor's chunk, with its route from
+  // there up to the first chunk that owner does not hold, so the owner need not route it again.
+  void Bucket(Job& job, const raycast::TraceItem& item);
   absl::Status StartRound(Job& job, std::vector<std::vector<raycast::TraceItem>>& buckets);
   absl::Status OnResults(uint64_t job_id, uint32_t round, const absl::Status& status,
                          const std::vector<raycast::TraceResult>& results);

@@ -51,6 +51,9 @@ class Job {
   std::vector<raycast::Hit> hits;                           // Intersect: best hit so far
   std::vector<uint8_t> occluded;                            // Occluded: 1 once any chunk occludes
   std::vector<std::vector<raycast::TraceItem>> next_round;  // per rank: the coming round's work
+  // With more than one rank: each item's route from its cursor (LocalTracer's hints), per rank.
+  std::vector<std::vector<raycast::RouteHint>> next_hints;
+  std::vector<std::vector<raycast::RouteEntry>> next_entries;
   std::vector<uint8_t> rank_used;                           // per rank
   JobStats stats;
   int outstanding = 0;   // work messages of the current round not yet answered

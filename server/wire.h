@@ -26,7 +26,8 @@ struct WorkHeader {
   uint64_t job = 0;
   uint32_t round = 0;
   TraceKind kind = TraceKind::kIntersect;
-  uint64_t count = 0;  // TraceItems that follow
+  uint64_t count = 0;    // TraceItems that follow, then as many RouteHints
+  uint64_t entries = 0;  // RouteEntries after the hints (rank 0 routed every item already)
 };
 
 struct ResultHeader {
@@ -38,6 +39,7 @@ struct ResultHeader {
 
 static_assert(std::is_trivially_copyable_v<raycast::TraceItem>);
 static_assert(std::is_trivially_copyable_v<raycast::TraceResult>);
+static_assert(std::is_trivially_copyable_v<raycast::RouteEntry>);
 
 // A header followed by `body` as one byte buffer.
 template <typename Header, typename T>
@@ -47,6 +49,15 @@ std::vector<char> Pack(const Header& header, std::span<const T> body) {
   if (!body.empty()) std::memcpy(buffer.data() + sizeof(Header), body.data(), body.size_bytes());
   return buffer;
 }
+
+// A work message: the header, the items, their route hints, and the entries the hints index.
+std::vector<char> PackWork(const WorkHeader& header, std::span<const raycast::TraceItem> items,
+                           std::span<const raycast::RouteHint> hints,
+                           std::span<const raycast::RouteEntry> entries);
+// Its parts, or false when the buffer's size does not match the header's counts.
+bool UnpackWork(const std::vector<char>& buffer, WorkHeader& header,
+                std::vector<raycast::TraceItem>& items, std::vector<raycast::RouteHint>& hints,
+                std::vector<raycast::RouteEntry>& entries);
 
 // The header of a received buffer, or false when it is too short to hold one.
 template <typename Header>

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <string>
 #include <vector>
 
 #include "tests/raycast/chunked_test_util.h"
@@ -136,6 +137,61 @@ TEST(LocalTracer, AlternatingOwnersHandTheRayOnAtEveryNonResidentEntry) {
     }
   }
   EXPECT_EQ(item.t_best, kRow + 0.5);
+}
+
+// Route hints (what rank 0 sends with each item at np >= 2) stand for the tracer's own routing:
+// the hinted walk of the alternating owners gives the same result at every step, for both kinds
+// of trace, and a hint that leaves its entries is refused by index.
+TEST(LocalTracer, RouteHintsGiveTheSameResultsAsRoutingHere) {
+  const Row& row = TheRow();
+  std::vector<int> owner(kRow + 2);
+  for (int c = 0; c < kRow + 2; ++c) owner[c] = c % 2;
+  const LocalTracer even(*row.scene->router, row.scene->Resident(owner, 0));
+  const LocalTracer odd(*row.scene->router, row.scene->Resident(owner, 1));
+  std::vector<RouteEntry> route;
+  for (bool occluded : {false, true}) {
+    TraceItem item = Item(Forward());
+    row.scene->router->Route(item.ray, route);
+    for (int step = 0; item.cursor != kRouteDone; ++step) {
+      ASSERT_LT(step, 20);
+      const LocalTracer& tracer = step % 2 == 0 ? even : odd;
+      // The hint: the route from the cursor up to the first entry this owner does not hold.
+      std::vector<RouteEntry> entries;
+      for (size_t k = item.cursor; k < route.size(); ++k) {
+        entries.push_back(route[k]);
+        if (owner[route[k].chunk] != step % 2) break;
+      }
+      const RouteHint hint{0, static_cast<uint32_t>(entries.size())};
+      const TraceResult routed = TraceOne(tracer, item, occluded);
+      TraceResult hinted;
+      const absl::Status st =
+          occluded ? tracer.Occluded({&item, 1}, {&hint, 1}, entries, {&hinted, 1})
+                   : tracer.Intersect({&item, 1}, {&hint, 1}, entries, {&hinted, 1});
+      ASSERT_TRUE(st.ok()) << st;
+      EXPECT_EQ(hinted.cursor, routed.cursor) << "step " << step;
+      EXPECT_EQ(hinted.visits, routed.visits) << "step " << step;
+      EXPECT_EQ(hinted.improved, routed.improved) << "step " << step;
+      EXPECT_EQ(hinted.hit.hit, routed.hit.hit) << "step " << step;
+      EXPECT_EQ(hinted.hit.t, routed.hit.t) << "step " << step;
+      EXPECT_EQ(hinted.hit.facet, routed.hit.facet) << "step " << step;
+      if (occluded && routed.improved) break;
+      item.cursor = routed.cursor;
+      if (routed.improved) {
+        item.t_best = routed.hit.t;
+        item.facet_best = routed.hit.facet;
+      }
+    }
+  }
+  const TraceItem item = Item(Forward());
+  const std::vector<RouteEntry> one(1, route[0]);
+  const RouteHint past{0, 2};
+  TraceResult result;
+  const absl::Status bad = even.Intersect({&item, 1}, {&past, 1}, one, {&result, 1});
+  EXPECT_EQ(bad.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(std::string(bad.message()).find("route hint 0 leaves the 1"), std::string::npos)
+      << bad;
+  const absl::Status count = even.Intersect({&item, 1}, {}, one, {&result, 1});
+  EXPECT_TRUE(count.ok()) << "no hints: the tracer routes the item itself";
 }
 
 TEST(LocalTracer, CarriedBestLimitsTheChunksAndWinsTies) {

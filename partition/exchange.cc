@@ -35,7 +35,8 @@ uint64_t RecordsPerPairPerRound(uint64_t max_round_bytes, uint64_t record_bytes,
 absl::StatusOr<ExchangeResult> ExchangeRecords(MPI_Comm comm, const uint8_t* send,
                                                const std::vector<uint64_t>& send_counts,
                                                uint64_t record_bytes, uint64_t max_round_bytes,
-                                               const std::function<void(uint64_t, uint64_t)>& progress) {
+                                               const std::function<void(uint64_t, uint64_t)>& progress,
+                                               const uint8_t* kept) {
   const int ranks = CommSize(comm), rank = CommRank(comm);
   if (send_counts.size() != static_cast<size_t>(ranks) || record_bytes == 0 ||
       record_bytes > INT_MAX) {
@@ -46,15 +47,20 @@ absl::StatusOr<ExchangeResult> ExchangeRecords(MPI_Comm comm, const uint8_t* sen
   MORTAR_RETURN_IF_ERROR(MpiStatus(MPI_Alltoall(send_counts.data(), 1, MPI_UINT64_T,
                                                 result.recv_counts.data(), 1, MPI_UINT64_T, comm),
                                    "MPI_Alltoall (exchange counts)"));
-  const std::vector<uint64_t> send_at = Offsets(send_counts);
+  std::vector<uint64_t> in_send = send_counts;  // records of each destination held in `send`
+  if (kept != nullptr) in_send[rank] = 0;
+  const std::vector<uint64_t> send_at = Offsets(in_send);
   std::vector<uint64_t> remote_counts = result.recv_counts;
   remote_counts[rank] = 0;
   const std::vector<uint64_t> recv_at = Offsets(remote_counts);
   result.records = recv_at.back() + result.recv_counts[rank];
   result.data.resize(recv_at.back() * record_bytes);
   for (int r = 0; r < ranks; ++r) {
-    result.from.push_back(r == rank ? send + send_at[r] * record_bytes
-                                    : result.data.data() + recv_at[r] * record_bytes);
+    if (r == rank) {
+      result.from.push_back(kept != nullptr ? kept : send + send_at[r] * record_bytes);
+    } else {
+      result.from.push_back(result.data.data() + recv_at[r] * record_bytes);
+    }
   }
 
   // Both sides of every pair derive the same per-round amounts from the same totals, so no

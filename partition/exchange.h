@@ -36,10 +36,14 @@ struct ExchangeResult {
 
 // Collective. `send` holds sum(send_counts) records of `record_bytes` each, destination 0's first.
 // `progress` (may be null) is called on every rank after each round with (round, rounds).
+// With `kept`, this rank's own send_counts[rank] records are there instead, and `send` holds only
+// the other destinations' (so it may be freed as soon as the exchange returns); from[rank] is
+// then `kept`, which must outlive the result.
 absl::StatusOr<ExchangeResult> ExchangeRecords(
     MPI_Comm comm, const uint8_t* send, const std::vector<uint64_t>& send_counts,
     uint64_t record_bytes, uint64_t max_round_bytes,
-    const std::function<void(uint64_t round, uint64_t rounds)>& progress = {});
+    const std::function<void(uint64_t round, uint64_t rounds)>& progress = {},
+    const uint8_t* kept = nullptr);
 
 // Records one pair (source -> destination) may carry in one round: max_round_bytes is split over
 // the P destinations, and at least one record always moves so a tiny limit still makes progress.

@@ -86,7 +86,7 @@ absl::Status GlobalBox(MPI_Comm comm, const LoadedSlice& slice, std::array<doubl
 template <class Record>
 struct PackedRecords {
   BigVector<Record> own, send;
-  std::vector<uint64_t> send_counts;  // per destination rank; 0 for this rank
+  std::vector<uint64_t> send_counts;  // per destination rank; this rank's are `own`
 };
 
 template <class Record>
@@ -119,7 +119,6 @@ absl::StatusOr<PackedRecords<Record>> PackRecords(const MeshFile& mesh, FacetSli
     }
   }
   out.send_counts = std::move(counts);
-  out.send_counts[rank] = 0;
   return out;
 }
 
@@ -173,13 +172,11 @@ absl::Status ExchangeAndBuild(MPI_Comm comm, const PartitionOptions& options, co
       sizeof(Record), options.max_exchange_bytes,
       [progress](uint64_t round, uint64_t rounds) {
         if (progress) ExchangeProgress(progress, round, rounds);
-      });
+      },
+      reinterpret_cast<const uint8_t*>(packed->own.data()));
   MORTAR_RETURN_IF_ERROR(AgreeOnStatus(comm, received.status()));
   packed->send = {};  // its memory serves the chunks
-  BigVector<Record> own = std::move(packed->own);
-  received->from[rank] = reinterpret_cast<const uint8_t*>(own.data());
-  received->recv_counts[rank] = own.size();
-  received->records += own.size();
+  BigVector<Record> own = std::move(packed->own);  // moving keeps its data where `from` points
   result.exchange_rounds = received->stats.rounds;
   uint64_t moved = received->stats.bytes_sent;
   {

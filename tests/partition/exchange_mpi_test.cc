@@ -45,23 +45,30 @@ class Exchange : public ::testing::Test {
   using CountFn = uint64_t (*)(uint64_t seed, int src, int dst, int ranks);
 
   // Sends count(seed, rank, dst) records of `record_bytes` to every dst and checks that every
-  // record arrives exactly once, intact, grouped by source in send order. Returns the stats.
+  // record arrives exactly once, intact, grouped by source in send order. With `separate_kept`
+  // this rank's own records are passed apart from the send buffer (ExchangeRecords' `kept`).
+  // Returns the stats.
   ExchangeStats RunAndCheck(CountFn count, uint64_t seed, uint64_t record_bytes,
-                            uint64_t max_round_bytes) {
+                            uint64_t max_round_bytes, bool separate_kept = false) {
     std::vector<uint64_t> send_counts(ranks_);
     uint64_t total = 0;
     for (int d = 0; d < ranks_; ++d) total += send_counts[d] = count(seed, rank_, d, ranks_);
-    std::vector<uint8_t> send(total * record_bytes);
+    const uint64_t own = separate_kept ? send_counts[rank_] : 0;
+    std::vector<uint8_t> send((total - own) * record_bytes), kept(own * record_bytes);
     uint64_t at = 0;
     for (int d = 0; d < ranks_; ++d) {
-      for (uint64_t s = 0; s < send_counts[d]; ++s, ++at) {
-        for (uint64_t b = 0; b < record_bytes; ++b) {
-          send[at * record_bytes + b] = RecordByte(rank_, d, s, b);
-        }
+      const bool apart = separate_kept && d == rank_;
+      for (uint64_t s = 0; s < send_counts[d]; ++s) {
+        uint8_t* record = apart ? &kept[s * record_bytes] : &send[at++ * record_bytes];
+        for (uint64_t b = 0; b < record_bytes; ++b) record[b] = RecordByte(rank_, d, s, b);
       }
     }
     absl::StatusOr<ExchangeResult> got =
-        ExchangeRecords(comm_, send.data(), send_counts, record_bytes, max_round_bytes, nullptr);
+        ExchangeRecords(comm_, send.data(), send_counts, record_bytes, max_round_bytes, nullptr,
+                        separate_kept ? kept.data() : nullptr);
+    if (got.ok() && separate_kept) {
+      EXPECT_EQ(got->from[rank_], kept.data()) << "kept records are used where they are";
+    }
     // Every rank must report the same number of rounds: it is a collective decision. Compared
     // before any early return, so a rank that failed alone cannot leave the others waiting.
     uint64_t lo = got.ok() ? got->stats.rounds : ~uint64_t{0}, hi = lo;
@@ -152,6 +159,15 @@ TEST_F(Exchange, TinyRoundLimitTakesHundredsOfRoundsAndDeliversTheSame) {
     // 64 bytes hold fewer than one 24-byte record per pair: one record per pair per round.
     EXPECT_GE(stats.rounds, 100u);
     EXPECT_EQ(stats.rounds, most);
+  }
+}
+
+TEST_F(Exchange, KeptRecordsApartFromTheSendBufferArriveTheSame) {
+  for (uint64_t limit : {uint64_t{1} << 30, uint64_t{64}}) {
+    const ExchangeStats apart = RunAndCheck(Between100And400, 5, 24, limit, true);
+    const ExchangeStats together = RunAndCheck(Between100And400, 5, 24, limit, false);
+    EXPECT_EQ(apart.rounds, together.rounds) << "limit " << limit;
+    EXPECT_EQ(apart.bytes_sent, together.bytes_sent) << "limit " << limit;
   }
 }
 

@@ -118,13 +118,6 @@ absl::StatusOr<std::vector<Hit>> DecodeHits(const v1::HitBatch& batch, const Mes
   return hits;
 }
 
-absl::StatusOr<std::vector<uint8_t>> DecodeOcclusion(const v1::OcclusionBatch& batch,
-                                                     const MessageInfo& m) {
-  std::vector<uint8_t> occluded(m.rays);
-  MORTAR_RETURN_IF_ERROR(DecodeOcclusionInto(batch, m, occluded));
-  return occluded;
-}
-
 void AddStats(const v1::TraceStats& stats, v1::TraceStats& total) {
   total.set_rays(total.rays() + stats.rays());
   total.set_chunk_candidates(total.chunk_candidates() + stats.chunk_candidates());

@@ -50,8 +50,6 @@ absl::Status DecodeHitsInto(const v1::HitBatch& batch, const MessageInfo& m, std
 absl::Status DecodeOcclusionInto(const v1::OcclusionBatch& batch, const MessageInfo& m,
                                  std::span<uint8_t> out);
 absl::StatusOr<std::vector<Hit>> DecodeHits(const v1::HitBatch& batch, const MessageInfo& m);
-absl::StatusOr<std::vector<uint8_t>> DecodeOcclusion(const v1::OcclusionBatch& batch,
-                                                     const MessageInfo& m);
 
 // Adds one message's statistics to `total` (ranks_used: the maximum).
 void AddStats(const v1::TraceStats& stats, v1::TraceStats& total);

@@ -2,6 +2,7 @@
 # tracer, and the chunk router and local tracer that serve rays over many chunks. No gRPC and
 # no MPI calls here; server/ builds on it.
 add_library(mortar_raycast
+  chunk_halo.cc
   chunk_router.cc
   chunk_seams.cc
   chunk_scene.cc

@@ -50,19 +50,6 @@ double FrameReach(const Box& box, SceneFrame frame) {
   return reach;
 }
 
-std::array<double, 3> SeamFrame(const std::vector<Box>& boxes) {
-  Box all = {kInfinity, kInfinity, kInfinity, -kInfinity, -kInfinity, -kInfinity};
-  for (const Box& b : boxes) {
-    if (!(b[0] <= b[3] && b[1] <= b[4] && b[2] <= b[5])) continue;
-    for (int a = 0; a < 3; ++a) {
-      all[a] = std::min(all[a], b[a]);
-      all[a + 3] = std::max(all[a + 3], b[a + 3]);
-    }
-  }
-  if (!(all[0] <= all[3])) return {0, 0, 0};
-  return FrameOrigin(all);
-}
-
 RTCBuildQuality ToRtc(BuildQuality q) {
   switch (q) {
     case BuildQuality::kLow:
@@ -76,19 +63,22 @@ RTCBuildQuality ToRtc(BuildQuality q) {
 }
 
 ChunkScene::ChunkScene(std::shared_ptr<EmbreeDevice> device, const partition::SceneChunk& chunk,
-                       const ChunkSceneOptions& options)
-    : device_(std::move(device)), chunk_(chunk), options_(options) {}
+                       const ChunkSceneOptions& options, std::vector<HaloFacet> halo)
+    : device_(std::move(device)), chunk_(chunk), options_(options) {
+  if (options_.seam_test) halo_ = std::move(halo);
+}
 
 ChunkScene::~ChunkScene() {
   if (scene_ != nullptr) rtcReleaseScene(scene_);
-  if (seam_scene_ != nullptr) rtcReleaseScene(seam_scene_);
 }
 
 absl::StatusOr<std::unique_ptr<ChunkScene>> ChunkScene::Create(std::shared_ptr<EmbreeDevice> device,
                                                                const partition::SceneChunk& chunk,
-                                                               const ChunkSceneOptions& options) {
+                                                               const ChunkSceneOptions& options,
+                                                               std::vector<HaloFacet> halo) {
   if (device == nullptr) return absl::InvalidArgumentError("ChunkScene::Create: no device");
-  std::unique_ptr<ChunkScene> scene(new ChunkScene(std::move(device), chunk, options));
+  std::unique_ptr<ChunkScene> scene(
+      new ChunkScene(std::move(device), chunk, options, std::move(halo)));
   MORTAR_RETURN_IF_ERROR(scene->Build());
   return scene;
 }
@@ -102,8 +92,17 @@ absl::Status ChunkScene::Build() {
                                                    " coordinates and ", chunk_.facets.size(),
                                                    " indices for ", nf, " facets"));
   }
-  if (nv >= std::numeric_limits<uint32_t>::max() || nf >= std::numeric_limits<uint32_t>::max()) {
+  if (nv >= std::numeric_limits<uint32_t>::max() ||
+      nf + halo_.size() >= std::numeric_limits<uint32_t>::max()) {
     return absl::InvalidArgumentError(absl::StrCat(where, ": too large for one Embree geometry"));
+  }
+  for (size_t h = 0; h < halo_.size(); ++h) {
+    for (double c : halo_[h].xyz) {
+      if (!std::isfinite(c)) {
+        return absl::InvalidArgumentError(absl::StrCat(where, ": halo facet ", halo_[h].id,
+                                                       " has a vertex that is not finite"));
+      }
+    }
   }
   // The box is recomputed from the vertices rather than trusted: rays are clipped to it, and a
   // box smaller than the geometry would lose hits silently.
@@ -185,6 +184,7 @@ absl::Status ChunkScene::Build() {
     rtcAttachGeometryByID(scene_, geom, 0);
     rtcReleaseGeometry(geom);
     MORTAR_RETURN_IF_ERROR(device_->CheckError(absl::StrCat(where, ": geometry")));
+    if (!halo_.empty()) MORTAR_RETURN_IF_ERROR(AttachHalo(dev, where));
   }
   int flags = RTC_SCENE_FLAG_NONE;
   if (options_.robust) flags |= RTC_SCENE_FLAG_ROBUST;
@@ -200,8 +200,32 @@ absl::Status ChunkScene::Build() {
   resident_.facet_map = prim_to_local_.capacity() * sizeof(uint32_t);
   resident_.chunk = chunk_.xyz.size() * sizeof(double) + chunk_.facets.size() * sizeof(uint32_t) +
                     chunk_.global_ids.size() * sizeof(uint64_t);
+  resident_.seams = halo_.capacity() * sizeof(HaloFacet) +
+                    halo_vertices_.capacity() * sizeof(float) +
+                    halo_indices_.capacity() * sizeof(uint32_t);
   if (options_.seam_test) MORTAR_RETURN_IF_ERROR(BuildSeams());
   return absl::OkStatus();
+}
+
+absl::Status ChunkScene::AttachHalo(RTCDevice dev, const std::string& where) {
+  // The halo's vertices rounded in this chunk's frame, like its own: a seam vertex comes out as
+  // the same f32 point in both of the facets that share it.
+  halo_vertices_.assign(9 * halo_.size() + 1, 0.0f);
+  halo_indices_.resize(3 * halo_.size());
+  for (size_t i = 0; i < 9 * halo_.size(); ++i) {
+    halo_vertices_[i] = static_cast<float>(halo_[i / 9].xyz[i % 9] - origin_[i % 3]);
+  }
+  for (size_t i = 0; i < halo_indices_.size(); ++i) halo_indices_[i] = static_cast<uint32_t>(i);
+  RTCGeometry geom = rtcNewGeometry(dev, RTC_GEOMETRY_TYPE_TRIANGLE);
+  rtcSetSharedGeometryBuffer(geom, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT3,
+                             halo_vertices_.data(), 0, 3 * sizeof(float), 3 * halo_.size());
+  rtcSetSharedGeometryBuffer(geom, RTC_BUFFER_TYPE_INDEX, 0, RTC_FORMAT_UINT3,
+                             halo_indices_.data(), 0, 3 * sizeof(uint32_t), halo_.size());
+  rtcSetGeometryBuildQuality(geom, ToRtc(options_.quality));
+  rtcCommitGeometry(geom);
+  rtcAttachGeometryByID(scene_, geom, kHaloGeometry);
+  rtcReleaseGeometry(geom);
+  return device_->CheckError(absl::StrCat(where, ": halo geometry"));
 }
 
 double ChunkScene::BytesPerFacet() const {

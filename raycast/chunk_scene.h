@@ -9,11 +9,13 @@
 #include <cstdint>
 #include <memory>
 #include <optional>
+#include <string>
 #include <vector>
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "partition/scene_chunk.h"
+#include "raycast/chunk_halo.h"
 #include "raycast/embree_device.h"
 #include "raycast/ray.h"
 #include "raycast/ray_box.h"
@@ -52,20 +54,12 @@ struct ChunkSceneOptions {
   bool refine_hits = true;
   SceneFrame frame = SceneFrame::kChunk;
   TraceMode mode = TraceMode::kSingle;
-  // Closes the cracks at chunk seams (chunk_seams.cc): the facets around the chunk's seams are
-  // also held in a second, robust Embree scene in one frame shared by every chunk (seam_frame),
-  // and every ray is traced through it unmoved from its own origin, so two chunks sharing an edge
-  // see the same f32 edge from the same f32 ray, as one watertight scene would. Slivers too thin
-  // for f32 are tested in f64 instead. Pair it with `robust`, which closes the cracks inside a
-  // chunk.
+  // Closes the cracks at chunk seams (chunk_halo.h): the halo facets given to Create, the
+  // neighbours' facets around this chunk's seams, join the chunk's own in its Embree scene, so a
+  // seam edge is an interior edge of one robust f32 scene. Slivers too thin for f32 are also
+  // tested in f64 (chunk_seams.cc). Pair it with `robust`, which closes the edges inside a scene.
   bool seam_test = false;
-  // The seam scenes' common frame origin: SeamFrame of every chunk's box. Unset, a chunk uses
-  // its own frame origin, which closes its seams only against itself.
-  std::optional<std::array<double, 3>> seam_frame;
 };
-
-// The seam frame of a scene cut into chunks with these boxes: FrameOrigin of their union.
-std::array<double, 3> SeamFrame(const std::vector<Box>& boxes);
 
 // Memory a scene keeps resident, by owner.
 struct ResidentBytes {
@@ -74,7 +68,7 @@ struct ResidentBytes {
   uint64_t indices = 0;       // an index buffer copy; 0 when the chunk's facets are shared
   uint64_t facet_map = 0;  // Embree primitive → local facet, only when degenerates were skipped
   uint64_t chunk = 0;      // the SceneChunk itself: f64 vertices, facets, global ids
-  uint64_t seams = 0;      // the seam scene and its f32 vertices, the f64 slivers (seam_test)
+  uint64_t seams = 0;      // the halo's f64 and f32 facets and the f64 slivers (seam_test)
   uint64_t total() const { return embree + vertices_f32 + indices + facet_map + chunk + seams; }
 };
 
@@ -88,9 +82,12 @@ class ChunkScene {
   // with Embree as the index buffer (unless degenerate facets had to be skipped) and its f64
   // vertices give the normals and refined hits. Degenerate facets (zero f64 cross product) are
   // left out, so they are never reported. Errors name the chunk header and the bad facet.
+  // `halo` (SelectHalo / BuildHalos) joins the scene with options.seam_test, and is dropped
+  // otherwise; its hits report the halo facet's global id, as its own chunk would.
   static absl::StatusOr<std::unique_ptr<ChunkScene>> Create(std::shared_ptr<EmbreeDevice> device,
                                                             const partition::SceneChunk& chunk,
-                                                            const ChunkSceneOptions& options = {});
+                                                            const ChunkSceneOptions& options = {},
+                                                            std::vector<HaloFacet> halo = {});
 
   ~ChunkScene();
   ChunkScene(const ChunkScene&) = delete;
@@ -122,39 +119,46 @@ class ChunkScene {
   const std::shared_ptr<EmbreeDevice>& device() const { return device_; }
   const Box& widened_bounds() const { return widened_; }  // bounds() grown by margin()
   uint64_t prim_count() const { return prim_count_; }      // facets Embree holds
-  uint64_t seam_facet_count() const;                       // 0 without seam_test
+  uint64_t seam_facet_count() const;                       // halo facets and slivers
+  uint64_t halo_count() const { return halo_.size(); }     // 0 without seam_test
 
   // For a scene that instances this one (RankScene), so that its hits are finished by the same
-  // code: the local facet of an Embree primitive id, two cache prefetches (the facet's indices
-  // and global id, then its f64 vertices) to issue over a block of hits before finishing them,
-  // and the f64 refinement and normal of one hit. `t_embree` is Embree's t mapped to world t,
-  // kept where the refinement is ill-conditioned; `ray` is the caller's world ray.
-  uint32_t LocalFacet(unsigned prim) const {
+  // code: the facet slot of an Embree hit (a local facet, or facet_count() + its halo index),
+  // two cache prefetches (the facet's indices and global id, then its f64 vertices) to issue over
+  // a block of hits before finishing them, and the f64 refinement and normal of one hit.
+  // `t_embree` is Embree's t mapped to world t, kept where the refinement is ill-conditioned;
+  // `ray` is the caller's world ray.
+  uint32_t LocalFacet(unsigned geom, unsigned prim) const {
+    if (geom == kHaloGeometry) return static_cast<uint32_t>(chunk_.facet_count()) + prim;
     return prim_to_local_.empty() ? prim : prim_to_local_[prim];
   }
-  void PrefetchFacet(uint32_t local) const;
-  void PrefetchVertices(uint32_t local) const;
-  void FinishHit(const Ray& ray, double t_embree, uint32_t local, float u, float v,
+  void PrefetchFacet(uint32_t slot) const;
+  void PrefetchVertices(uint32_t slot) const;
+  void FinishHit(const Ray& ray, double t_embree, uint32_t slot, float u, float v,
                  Hit& hit) const;
 
  private:
+  static constexpr unsigned kHaloGeometry = 1;  // the own facets are geometry 0
   struct PendingHit;  // an Embree hit waiting for its f64 facet data (chunk_trace.cc)
 
   ChunkScene(std::shared_ptr<EmbreeDevice> device, const partition::SceneChunk& chunk,
-             const ChunkSceneOptions& options);
+             const ChunkSceneOptions& options, std::vector<HaloFacet> halo);
   absl::Status Build();
+  absl::Status AttachHalo(RTCDevice dev, const std::string& where);
+  // The facet's three f64 vertices, for a local facet or a halo slot.
+  void FacetVertices(uint32_t slot, const double* v[3]) const;
   absl::Status Trace(const Ray* rays, const TWindow* windows, size_t n, Hit* hits,
                      uint8_t* occluded) const;
   bool Prepare(const Ray& ray, const TWindow* window, FrameRay& p) const;
-  PendingHit Pend(size_t ray, const FrameRay& p, float t_local, unsigned prim, float u,
-                  float v) const;
+  PendingHit Pend(size_t ray, const FrameRay& p, float t_local, unsigned geom, unsigned prim,
+                  float u, float v) const;
   void FinishHits(const Ray* rays, const PendingHit* pending, size_t count, Hit* hits) const;
   void TraceSingle(const Ray* rays, const TWindow* windows, size_t n, Hit* hits,
                    uint8_t* occluded) const;
   void TracePacket16(const Ray* rays, const TWindow* windows, size_t n, Hit* hits,
                      uint8_t* occluded) const;
-  // seam_test (chunk_seams.cc): picks the seam facets and builds their f64 BVH; after Embree,
-  // replaces a hit (or a miss) by a nearer seam hit within the same clipped window.
+  // seam_test (chunk_seams.cc): finds the slivers and builds their f64 BVH; after Embree,
+  // replaces a hit (or a miss) by a nearer sliver hit within the same clipped window.
   absl::Status BuildSeams();
   void SeamPass(const Ray* rays, const TWindow* windows, size_t n, Hit* hits,
                 uint8_t* occluded) const;
@@ -173,14 +177,12 @@ class ChunkScene {
   uint64_t degenerate_count_ = 0;
   uint64_t prim_count_ = 0;  // facets Embree holds; none means every ray misses
   RTCScene scene_ = nullptr;
-  // seam_test only (chunk_seams.cc).
-  RTCScene seam_scene_ = nullptr;          // seam facets in the seam frame; null when none
-  std::array<double, 3> seam_origin_{};    // the seam frame's origin
-  std::vector<float> seam_vertices_;       // their f32 vertices relative to seam_origin_
-  std::vector<uint32_t> seam_indices_;
-  std::vector<uint32_t> seam_to_local_;    // seam primitive → local facet
+  // seam_test only.
+  std::vector<HaloFacet> halo_;            // neighbours' facets around the seams, by id
+  std::vector<float> halo_vertices_;       // their f32 vertices relative to origin_, 9 per facet
+  std::vector<uint32_t> halo_indices_;     // 0, 1, 2, ...: Embree needs an index buffer
   std::unique_ptr<ReferenceTracer> slivers_;  // f64 slivers; reports local facet indices
-  uint64_t seam_facets_ = 0;
+  uint64_t sliver_count_ = 0;
   ResidentBytes resident_;
 };
 

@@ -35,18 +35,33 @@ bool ChunkScene::Prepare(const Ray& ray, const TWindow* window, FrameRay& p) con
 }
 
 ChunkScene::PendingHit ChunkScene::Pend(size_t ray, const FrameRay& p, float t_local,
-                                        unsigned prim, float u, float v) const {
-  return {ray, p.shift + static_cast<double>(t_local) * p.t_scale, LocalFacet(prim), u, v};
+                                        unsigned geom, unsigned prim, float u, float v) const {
+  return {ray, p.shift + static_cast<double>(t_local) * p.t_scale, LocalFacet(geom, prim), u, v};
 }
 
-void ChunkScene::PrefetchFacet(uint32_t local) const {
-  __builtin_prefetch(chunk_.facets.data() + 3 * static_cast<uint64_t>(local));
-  __builtin_prefetch(chunk_.global_ids.data() + local);
+void ChunkScene::PrefetchFacet(uint32_t slot) const {
+  if (slot >= chunk_.facet_count()) {
+    __builtin_prefetch(&halo_[slot - chunk_.facet_count()]);
+    return;
+  }
+  __builtin_prefetch(chunk_.facets.data() + 3 * static_cast<uint64_t>(slot));
+  __builtin_prefetch(chunk_.global_ids.data() + slot);
 }
 
-void ChunkScene::PrefetchVertices(uint32_t local) const {
-  const uint32_t* f = chunk_.facets.data() + 3 * static_cast<uint64_t>(local);
+void ChunkScene::PrefetchVertices(uint32_t slot) const {
+  if (slot >= chunk_.facet_count()) return;  // the halo facet's line holds them
+  const uint32_t* f = chunk_.facets.data() + 3 * static_cast<uint64_t>(slot);
   for (int k = 0; k < 3; ++k) __builtin_prefetch(chunk_.xyz.data() + 3 * static_cast<uint64_t>(f[k]));
+}
+
+void ChunkScene::FacetVertices(uint32_t slot, const double* v[3]) const {
+  if (slot >= chunk_.facet_count()) {
+    const HaloFacet& h = halo_[slot - chunk_.facet_count()];
+    for (int k = 0; k < 3; ++k) v[k] = h.xyz + 3 * k;
+    return;
+  }
+  const uint32_t* f = chunk_.facets.data() + 3 * static_cast<uint64_t>(slot);
+  for (int k = 0; k < 3; ++k) v[k] = chunk_.xyz.data() + 3 * static_cast<uint64_t>(f[k]);
 }
 
 void ChunkScene::FinishHits(const Ray* rays, const PendingHit* pending, size_t count,
@@ -59,12 +74,11 @@ void ChunkScene::FinishHits(const Ray* rays, const PendingHit* pending, size_t c
   }
 }
 
-void ChunkScene::FinishHit(const Ray& ray, double t_embree, uint32_t local, float u, float v,
+void ChunkScene::FinishHit(const Ray& ray, double t_embree, uint32_t slot, float u, float v,
                            Hit& hit) const {
-  const uint32_t* f = chunk_.facets.data() + 3 * static_cast<uint64_t>(local);
-  const double* a = chunk_.xyz.data() + 3 * static_cast<uint64_t>(f[0]);
-  const double* b = chunk_.xyz.data() + 3 * static_cast<uint64_t>(f[1]);
-  const double* c = chunk_.xyz.data() + 3 * static_cast<uint64_t>(f[2]);
+  const double* vertex[3];
+  FacetVertices(slot, vertex);
+  const double *a = vertex[0], *b = vertex[1], *c = vertex[2];
   double e1[3], e2[3], n[3];
   Sub3(b, a, e1);
   Sub3(c, a, e2);
@@ -98,7 +112,8 @@ void ChunkScene::FinishHit(const Ray& ray, double t_embree, uint32_t local, floa
     vv /= sum;
   }
   hit.t = t;
-  hit.facet = chunk_.global_ids[local];
+  hit.facet = slot < chunk_.facet_count() ? chunk_.global_ids[slot]
+                                          : halo_[slot - chunk_.facet_count()].id;
   hit.u = static_cast<float>(uu);
   hit.v = static_cast<float>(vv);
   StoreUnitNormal(n, hit.normal);
@@ -129,7 +144,7 @@ absl::Status ChunkScene::Trace(const Ray* rays, const TWindow* windows, size_t n
   } else {
     TraceSingle(rays, windows, n, hits, occluded);
   }
-  if (seam_scene_ != nullptr || slivers_ != nullptr) SeamPass(rays, windows, n, hits, occluded);
+  if (slivers_ != nullptr) SeamPass(rays, windows, n, hits, occluded);
   return absl::OkStatus();
 }
 
@@ -167,7 +182,7 @@ void ChunkScene::TraceSingle(const Ray* rays, const TWindow* windows, size_t n, 
     rh.hit.instID[0] = RTC_INVALID_GEOMETRY_ID;
     rtcIntersect1(scene_, &context, &rh);
     if (rh.hit.geomID == RTC_INVALID_GEOMETRY_ID) continue;
-    pending[count++] = Pend(i, p, r.tfar, rh.hit.primID, rh.hit.u, rh.hit.v);
+    pending[count++] = Pend(i, p, r.tfar, rh.hit.geomID, rh.hit.primID, rh.hit.u, rh.hit.v);
     if (count == kFinishBlock) {
       FinishHits(rays, pending, count, hits);
       count = 0;
@@ -231,7 +246,8 @@ void ChunkScene::TracePacket16(const Ray* rays, const TWindow* windows, size_t n
     for (int l = 0; l < lanes; ++l) {
       if (rh.hit.geomID[l] == RTC_INVALID_GEOMETRY_ID) continue;
       pending[count++] =
-          Pend(index[l], prepared[l], r.tfar[l], rh.hit.primID[l], rh.hit.u[l], rh.hit.v[l]);
+          Pend(index[l], prepared[l], r.tfar[l], rh.hit.geomID[l], rh.hit.primID[l], rh.hit.u[l],
+               rh.hit.v[l]);
     }
   }
   if (hits) FinishHits(rays, pending, count, hits);

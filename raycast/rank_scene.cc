@@ -222,7 +222,8 @@ absl::Status RankScene::Trace(const Ray* rays, const TWindow* windows, size_t n,
     if (rh.hit.geomID == RTC_INVALID_GEOMETRY_ID) continue;
     const unsigned instance = rh.hit.instID[0];
     pending[count++] = {i, p.shift + static_cast<double>(r.tfar) * p.t_scale, instance,
-                        chunks_[instance]->LocalFacet(rh.hit.primID), rh.hit.u, rh.hit.v};
+                        chunks_[instance]->LocalFacet(rh.hit.geomID, rh.hit.primID), rh.hit.u,
+                        rh.hit.v};
     if (count == kFinishBlock) {
       FinishHits(rays, pending, count, hits);
       count = 0;

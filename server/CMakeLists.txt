@@ -8,6 +8,7 @@ add_library(mortar_server
   grpc_status.cc
   job.cc
   facet_reader.cc
+  halo_exchange.cc
   ray_service.cc
   resident_scene.cc
   scene_info.cc

@@ -11,6 +11,7 @@
 
 #include <algorithm>
 #include <atomic>
+#include <chrono>
 #include <cstdio>
 #include <memory>
 #include <thread>
@@ -20,6 +21,7 @@
 #include "partition/mpi_util.h"
 #include "partition/status_macros.h"
 #include "server/engine.h"
+#include "server/halo_exchange.h"
 #include "server/ray_service.h"
 #include "server/resident_scene.h"
 #include "server/scene_info.h"
@@ -113,8 +115,22 @@ absl::Status Serve(MPI_Comm comm, const ServerOptions& options) {
     spdlog::info("load     {} chunks, {} s ({})", loaded.all_chunks.size(), loaded.seconds,
                  loaded.source);
   }
+  std::vector<std::vector<raycast::HaloFacet>> halos;
+  if (options.seam_test) {
+    const auto t0 = std::chrono::steady_clock::now();
+    MORTAR_ASSIGN_OR_RETURN(HaloExchange exchange,
+                            ExchangeHalos(comm, loaded.chunks, loaded.all_chunks,
+                                          options.max_exchange_bytes));
+    uint64_t kept = 0;
+    for (const auto& h : exchange.halos) kept += h.size();
+    spdlog::info("halo     rank {}: offered {} seam facets, keeps {} halo facets, sent {} bytes in "
+                 "{} rounds, {:.3f} s", rank, exchange.offered, kept, exchange.bytes_sent,
+                 exchange.rounds,
+                 std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+    halos = std::move(exchange.halos);
+  }
   absl::StatusOr<std::unique_ptr<ResidentScene>> resident =
-      ResidentScene::Build(std::move(loaded), options, arena, threads);
+      ResidentScene::Build(std::move(loaded), std::move(halos), options, arena, threads);
   MORTAR_RETURN_IF_ERROR(partition::AgreeOnStatus(comm, resident.status()));
   MORTAR_ASSIGN_OR_RETURN(std::vector<RankFigures> figures,
                           GatherFigures(comm, (*resident)->figures()));

@@ -8,10 +8,9 @@
 
 namespace mortar::server {
 
-absl::StatusOr<std::unique_ptr<ResidentScene>> ResidentScene::Build(LoadedScene scene,
-                                                                    const ServerOptions& options,
-                                                                    tbb::task_arena& arena,
-                                                                    int threads) {
+absl::StatusOr<std::unique_ptr<ResidentScene>> ResidentScene::Build(
+    LoadedScene scene, std::vector<std::vector<raycast::HaloFacet>> halos,
+    const ServerOptions& options, tbb::task_arena& arena, int threads) {
   const auto t0 = std::chrono::steady_clock::now();
   std::unique_ptr<ResidentScene> rs(new ResidentScene());
   rs->scene_ = std::move(scene);
@@ -26,9 +25,11 @@ absl::StatusOr<std::unique_ptr<ResidentScene>> ResidentScene::Build(LoadedScene 
     boxes.push_back(c.aabb);
     rs->owners_.push_back(c.rank);
   }
-  // Every rank holds every chunk's box, so every rank derives the same seam frame.
-  raycast::ChunkSceneOptions scene_options = options.SceneOptions();
-  scene_options.seam_frame = raycast::SeamFrame(boxes);
+  const raycast::ChunkSceneOptions scene_options = options.SceneOptions();
+  if (!halos.empty() && halos.size() != rs->scene_.chunks.size()) {
+    return absl::InternalError(absl::StrCat(halos.size(), " halos for ",
+                                            rs->scene_.chunks.size(), " chunks"));
+  }
   rs->router_ = std::make_unique<raycast::ChunkRouter>(std::move(boxes));
 
   // Chunks are in header order on every rank, so this rank's follow each other in `all`.
@@ -36,14 +37,17 @@ absl::StatusOr<std::unique_ptr<ResidentScene>> ResidentScene::Build(LoadedScene 
   size_t next = 0;
   absl::Status status;
   arena.execute([&] {
-    for (const partition::SceneChunk& chunk : rs->scene_.chunks) {
+    for (size_t i = 0; i < rs->scene_.chunks.size(); ++i) {
+      const partition::SceneChunk& chunk = rs->scene_.chunks[i];
       while (next < all.size() && all[next].header != chunk.header) ++next;
       if (next == all.size()) {
         status = absl::InternalError(absl::StrCat("chunk ", chunk.header, " is not in the list"));
         return;
       }
       absl::StatusOr<std::unique_ptr<raycast::ChunkScene>> built =
-          raycast::ChunkScene::Create(rs->device_, chunk, scene_options);
+          raycast::ChunkScene::Create(rs->device_, chunk, scene_options,
+                                      halos.empty() ? std::vector<raycast::HaloFacet>{}
+                                                    : std::move(halos[i]));
       if (!built.ok()) {
         status = built.status();
         return;
@@ -51,6 +55,7 @@ absl::StatusOr<std::unique_ptr<ResidentScene>> ResidentScene::Build(LoadedScene 
       by_chunk[next] = built->get();
       rs->figures_.facets += chunk.facet_count();
       rs->figures_.degenerate += (*built)->degenerate_count();
+      rs->figures_.seam_facets += (*built)->seam_facet_count();
       rs->figures_.resident_bytes += (*built)->resident_bytes().total();
       rs->scenes_.push_back(std::move(*built));
     }

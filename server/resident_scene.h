@@ -25,6 +25,7 @@ struct RankFigures {
   uint32_t threads = 0;
   uint64_t facets = 0;
   uint64_t degenerate = 0;
+  uint64_t seam_facets = 0;  // halo facets held beside the chunks' own, and f64 slivers
   uint64_t resident_bytes = 0;
   double build_seconds = 0;
 };
@@ -32,10 +33,11 @@ struct RankFigures {
 class ResidentScene {
  public:
   // Builds the Embree scenes of this rank's chunks (one at a time, each with the arena's threads)
-  // and the router over every chunk. Not collective.
-  static absl::StatusOr<std::unique_ptr<ResidentScene>> Build(LoadedScene scene,
-                                                              const ServerOptions& options,
-                                                              tbb::task_arena& arena, int threads);
+  // and the router over every chunk. `halos`: one per chunk of scene.chunks (ExchangeHalos), or
+  // empty without seam_test. Not collective.
+  static absl::StatusOr<std::unique_ptr<ResidentScene>> Build(
+      LoadedScene scene, std::vector<std::vector<raycast::HaloFacet>> halos,
+      const ServerOptions& options, tbb::task_arena& arena, int threads);
 
   const LoadedScene& scene() const { return scene_; }
   const raycast::ChunkRouter& router() const { return *router_; }

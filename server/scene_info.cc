@@ -66,6 +66,7 @@ v1::SceneInfo MakeSceneInfo(const LoadedScene& scene, const std::vector<RankFigu
     s->set_resident_bytes(ranks[r].resident_bytes);
     s->set_bvh_build_seconds(ranks[r].build_seconds);
     s->set_threads(ranks[r].threads);
+    s->set_seam_facets(ranks[r].seam_facets);
     resident += ranks[r].resident_bytes;
     degenerate += ranks[r].degenerate;
   }
@@ -80,9 +81,9 @@ void LogSceneInfo(const v1::SceneInfo& info) {
   for (const v1::RankSummary& r : info.rank_summaries()) {
     spdlog::info(
         "rank {:>3}  {:>6} chunks {:>12} facets  BVH build {:>7.3f} s  {:>6.1f} B/facet "
-        "resident  {} threads",
+        "resident  {} threads  {} seam facets",
         r.rank(), r.chunks(), r.facets(), r.bvh_build_seconds(),
-        r.facets() ? double(r.resident_bytes()) / r.facets() : 0.0, r.threads());
+        r.facets() ? double(r.resident_bytes()) / r.facets() : 0.0, r.threads(), r.seam_facets());
   }
   spdlog::info(
       "scene    {} facets, {} vertices, {} chunks (header bits {}), {:.1f} MiB resident "

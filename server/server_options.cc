@@ -71,8 +71,8 @@ void AddServerOptions(CLI::App& app, ServerOptions& o) {
                "Embree RTC_SCENE_FLAG_ROBUST (no cracks on shared edges within a chunk)")
       ->capture_default_str();
   app.add_flag("--seam-test,!--no-seam-test", o.seam_test,
-               "Also test facets at chunk seams and slivers in f64, on the f64 ray (no cracks "
-               "between chunks)")
+               "Hold the neighbours' facets around each chunk's seams in its scene, and test "
+               "slivers in f64 on the f64 ray (no cracks between chunks)")
       ->capture_default_str();
   app.add_flag("--compact", o.compact, "Embree RTC_SCENE_FLAG_COMPACT (less BVH memory)");
   app.add_flag("--refine-hits,!--no-refine-hits", o.refine_hits,

@@ -152,13 +152,17 @@ absl::StatusOr<Figures> Measure(const PreparedScene& prepared, const TracingMode
   uint64_t bytes = 0;
   double reach = 0;
   for (const partition::SceneChunk& chunk : prepared.chunks) boxes.push_back(chunk.aabb);
-  ChunkSceneOptions scene_options = mode.scene;
-  scene_options.seam_frame = SeamFrame(boxes);
-  for (const partition::SceneChunk& chunk : prepared.chunks) {
+  const ChunkSceneOptions& scene_options = mode.scene;
+  std::vector<std::vector<HaloFacet>> halos(prepared.chunks.size());
+  if (scene_options.seam_test) halos = BuildHalos(prepared.chunks);
+  for (size_t c = 0; c < prepared.chunks.size(); ++c) {
+    const partition::SceneChunk& chunk = prepared.chunks[c];
     if (chunk.facet_count() == 0) {
       scenes.push_back(nullptr);
     } else {
-      MORTAR_ASSIGN_OR_RETURN(std::unique_ptr<ChunkScene> s, ChunkScene::Create(device, chunk, scene_options));
+      MORTAR_ASSIGN_OR_RETURN(std::unique_ptr<ChunkScene> s,
+                              ChunkScene::Create(device, chunk, scene_options,
+                                                 std::move(halos[c])));
       bytes += s->resident_bytes().total();
       reach = std::max(reach, s->frame_reach());
       ++f.chunks;

@@ -21,5 +21,7 @@ mortar_add_gtest(NAME raycast_local_tracer_test SOURCES local_tracer_test.cc
                  LIBS mortar_raycast_chunked_util)
 mortar_add_gtest(NAME raycast_local_tracer_landscape_test SOURCES local_tracer_landscape_test.cc
                  LIBS mortar_raycast_chunked_util)
+mortar_add_gtest(NAME raycast_chunk_halo_test SOURCES chunk_halo_test.cc
+                 LIBS mortar_raycast_chunked_util)
 mortar_add_gtest(NAME raycast_rank_scene_test SOURCES rank_scene_test.cc
                  LIBS mortar_raycast_chunked_util)

@@ -94,8 +94,12 @@ std::unique_ptr<ChunkedScene> BuildChunked(const partition::MeshData& mesh,
     out->chunks.push_back(MakeChunk(mesh, runs[c], c, 0));
     boxes.push_back(out->chunks.back().aabb);
   }
-  for (const partition::SceneChunk& chunk : out->chunks) {
-    out->scenes.push_back(chunk.facet_count() == 0 ? nullptr : Scene(chunk, options));
+  std::vector<std::vector<HaloFacet>> halos(out->chunks.size());
+  if (options.seam_test) halos = BuildHalos(out->chunks);
+  for (size_t c = 0; c < out->chunks.size(); ++c) {
+    const partition::SceneChunk& chunk = out->chunks[c];
+    out->scenes.push_back(chunk.facet_count() == 0 ? nullptr
+                                                   : Scene(chunk, options, std::move(halos[c])));
   }
   out->router = std::make_unique<ChunkRouter>(std::move(boxes));
   return out;

@@ -199,8 +199,8 @@ std::shared_ptr<EmbreeDevice> SharedDevice() {
 }
 
 std::unique_ptr<ChunkScene> Scene(const partition::SceneChunk& chunk,
-                                  const ChunkSceneOptions& options) {
-  auto scene = ChunkScene::Create(SharedDevice(), chunk, options);
+                                  const ChunkSceneOptions& options, std::vector<HaloFacet> halo) {
+  auto scene = ChunkScene::Create(SharedDevice(), chunk, options, std::move(halo));
   EXPECT_TRUE(scene.ok()) << scene.status();
   return scene.ok() ? *std::move(scene) : nullptr;
 }

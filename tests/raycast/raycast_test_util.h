@@ -71,7 +71,8 @@ std::vector<Hit> ReferenceHits(const ReferenceTracer& tracer, const std::vector<
 std::shared_ptr<EmbreeDevice> SharedDevice();
 // A scene on the shared device, or null after a failed expectation.
 std::unique_ptr<ChunkScene> Scene(const partition::SceneChunk& chunk,
-                                  const ChunkSceneOptions& options = {});
+                                  const ChunkSceneOptions& options = {},
+                                  std::vector<HaloFacet> halo = {});
 // Intersect over every ray, expecting success.
 std::vector<Hit> Trace(const ChunkScene& scene, const std::vector<Ray>& rays);
 

@@ -29,3 +29,10 @@ target_compile_definitions(server_python_client_test PRIVATE
 add_dependencies(server_python_client_test mortard mortar_python)
 mortar_add_mpi_test(NAME server_python_client TARGET server_python_client_test DRIVER NP 1 2 3
                     TIMEOUT 300)
+
+# The halo exchange of watertight seams across ranks, against the one-process halos.
+add_executable(server_halo_exchange_mpi_test halo_exchange_mpi_test.cc)
+target_link_libraries(server_halo_exchange_mpi_test
+                      PRIVATE mortar_server mortar_raycast_chunked_util mortar_mpi_gtest_main)
+mortar_add_mpi_test(NAME server_halo_exchange_mpi TARGET server_halo_exchange_mpi_test
+                    NP 1 2 3 4 TIMEOUT 120)

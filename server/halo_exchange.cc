@@ -1,0 +1,76 @@
+#include "server/halo_exchange.h"
+
+#include <algorithm>
+
+#include "absl/strings/str_cat.h"
+#include "partition/exchange.h"
+#include "partition/mpi_util.h"
+#include "partition/status_macros.h"
+
+namespace mortar::server {
+
+absl::StatusOr<HaloExchange> ExchangeHalos(MPI_Comm comm,
+                                           const std::vector<partition::SceneChunk>& mine,
+                                           const std::vector<partition::ChunkInfo>& all,
+                                           uint64_t max_round_bytes) {
+  using raycast::HaloFacet;
+  const int rank = partition::CommRank(comm), ranks = partition::CommSize(comm);
+  HaloExchange out;
+  std::vector<raycast::ChunkSeam> seams;
+  // Offers to each rank, and to this one (kept apart: ExchangeRecords never copies them).
+  std::vector<std::vector<HaloFacet>> to(ranks);
+  absl::Status local;
+  for (const partition::SceneChunk& c : mine) {
+    seams.push_back(raycast::FindSeam(c));
+    const std::vector<HaloFacet> offered = raycast::SeamFacets(c, seams.back());
+    out.offered += offered.size();
+    std::vector<const partition::ChunkInfo*> near;
+    for (const partition::ChunkInfo& d : all) {
+      if (d.header != c.header && raycast::BoxesTouch(c.aabb, d.aabb)) near.push_back(&d);
+      if (d.rank < 0 || d.rank >= ranks) {
+        local = absl::InternalError(absl::StrCat("chunk ", d.header, " has owner rank ", d.rank,
+                                                 " of ", ranks));
+      }
+    }
+    std::vector<uint8_t> sent(ranks);
+    for (const HaloFacet& f : offered) {
+      std::fill(sent.begin(), sent.end(), 0);
+      for (const partition::ChunkInfo* d : near) {
+        if (!local.ok() || sent[d->rank]) continue;
+        for (int k = 0; k < 3; ++k) {
+          if (raycast::InBox(f.xyz + 3 * k, d->aabb)) {
+            sent[d->rank] = 1;
+            to[d->rank].push_back(f);
+            break;
+          }
+        }
+      }
+    }
+  }
+  MORTAR_RETURN_IF_ERROR(partition::AgreeOnStatus(comm, local));
+  std::vector<uint64_t> counts(ranks);
+  std::vector<HaloFacet> send;
+  for (int r = 0; r < ranks; ++r) {
+    counts[r] = to[r].size();
+    if (r != rank) send.insert(send.end(), to[r].begin(), to[r].end());
+  }
+  absl::StatusOr<partition::ExchangeResult> exchanged = partition::ExchangeRecords(
+      comm, reinterpret_cast<const uint8_t*>(send.data()), counts, sizeof(HaloFacet),
+      max_round_bytes, {}, reinterpret_cast<const uint8_t*>(to[rank].data()));
+  MORTAR_RETURN_IF_ERROR(partition::AgreeOnStatus(comm, exchanged.status()));
+  const partition::ExchangeResult& received = *exchanged;
+  out.bytes_sent = received.stats.bytes_sent;
+  out.rounds = received.stats.rounds;
+  std::vector<HaloFacet> candidates;
+  for (int r = 0; r < ranks; ++r) {
+    const auto* from = reinterpret_cast<const HaloFacet*>(received.from[r]);
+    candidates.insert(candidates.end(), from, from + received.recv_counts[r]);
+  }
+  out.halos.reserve(mine.size());
+  for (size_t i = 0; i < mine.size(); ++i) {
+    out.halos.push_back(raycast::SelectHalo(mine[i], seams[i], candidates));
+  }
+  return out;
+}
+
+}  // namespace mortar::server

@@ -106,6 +106,12 @@ class ChunkScene {
   absl::Status OccludedWindows(const Ray* rays, const TWindow* windows, size_t n,
                                uint8_t* occluded) const;
 
+  // As IntersectWindows (occluded == null) or OccludedWindows (hits == null) for a caller that
+  // has already checked every ray (IsValidRay) and every window (no NaN bound), as LocalTracer
+  // does once per call: nothing is checked again here.
+  void TraceChecked(const Ray* rays, const TWindow* windows, size_t n, Hit* hits,
+                    uint8_t* occluded) const;
+
   const Box& bounds() const { return bounds_; }  // of the chunk's vertices (world, f64)
   const std::array<double, 3>& frame_origin() const { return origin_; }
   double margin() const { return margin_; }  // world units each box side grew

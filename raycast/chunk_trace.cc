@@ -54,7 +54,7 @@ void ChunkScene::PrefetchVertices(uint32_t slot) const {
   for (int k = 0; k < 3; ++k) __builtin_prefetch(chunk_.xyz.data() + 3 * static_cast<uint64_t>(f[k]));
 }
 
-void ChunkScene::FacetVertices(uint32_t slot, const double* v[3]) const {
+inline void ChunkScene::FacetVertices(uint32_t slot, const double* v[3]) const {
   if (slot >= chunk_.facet_count()) {
     const HaloFacet& h = halo_[slot - chunk_.facet_count()];
     for (int k = 0; k < 3; ++k) v[k] = h.xyz + 3 * k;
@@ -134,6 +134,12 @@ absl::Status ChunkScene::Trace(const Ray* rays, const TWindow* windows, size_t n
       }
     }
   }
+  TraceChecked(rays, windows, n, hits, occluded);
+  return absl::OkStatus();
+}
+
+void ChunkScene::TraceChecked(const Ray* rays, const TWindow* windows, size_t n, Hit* hits,
+                              uint8_t* occluded) const {
   if (prim_count_ == 0) {
     for (size_t i = 0; i < n; ++i) {
       if (hits) SetMiss(hits[i]);
@@ -145,7 +151,6 @@ absl::Status ChunkScene::Trace(const Ray* rays, const TWindow* windows, size_t n
     TraceSingle(rays, windows, n, hits, occluded);
   }
   if (slivers_ != nullptr) SeamPass(rays, windows, n, hits, occluded);
-  return absl::OkStatus();
 }
 
 void ChunkScene::TraceSingle(const Ray* rays, const TWindow* windows, size_t n, Hit* hits,

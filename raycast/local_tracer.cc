@@ -101,6 +101,15 @@ absl::Status LocalTracer::Check(std::span<const TraceItem> items, std::span<Trac
                        " route entries"));
     }
   }
+  // The windows given to the chunk scenes come from these (or from Route, never NaN).
+  for (size_t k = 0; k < routed.entries.size(); ++k) {
+    const RouteEntry& e = routed.entries[k];
+    if (std::isnan(e.t_enter) || std::isnan(e.t_exit) || e.chunk >= scenes_.size()) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("LocalTracer: route entry ", k, " has a NaN bound or chunk ", e.chunk,
+                       " of ", scenes_.size()));
+    }
+  }
   for (size_t i = 0; i < items.size(); ++i) {
     if (!IsValidRay(items[i].ray)) return ValidateRay(items[i].ray, i);
     if (std::isnan(items[i].t_best)) {
@@ -222,30 +231,33 @@ void LocalTracer::StartBatch(std::span<const TraceItem> items, bool any_hit, con
 
 absl::Status LocalTracer::TraceBlock(Batch& batch, const uint32_t* states, size_t n, uint32_t chunk,
                                      bool any_hit) const {
-  constexpr size_t kStackRays = 64;
-  Ray ray_buf[kStackRays];
-  TWindow window_buf[kStackRays];
-  std::vector<Ray> ray_heap;
-  std::vector<TWindow> window_heap;
-  Ray* rays = ray_buf;
-  TWindow* windows = window_buf;
-  if (n > kStackRays) {
-    ray_heap.resize(n);
-    window_heap.resize(n);
-    rays = ray_heap.data();
-    windows = window_heap.data();
+  // Per-thread buffers, grown to the largest block and reused: a block costs no allocation.
+  struct Scratch {
+    std::vector<Ray> rays;
+    std::vector<TWindow> windows;
+    std::vector<Hit> hits;
+    std::vector<uint8_t> occluded;
+  };
+  thread_local Scratch scratch;
+  if (scratch.rays.size() < n) {
+    scratch.rays.resize(n);
+    scratch.windows.resize(n);
+    scratch.hits.resize(n);
+    scratch.occluded.resize(n);
   }
+  Ray* rays = scratch.rays.data();
+  TWindow* windows = scratch.windows.data();
+  Hit* hits = scratch.hits.data();
+  uint8_t* occluded = scratch.occluded.data();
   for (size_t j = 0; j < n; ++j) {
     const State& s = batch.states[states[j]];
     const RouteEntry& e = s.run[s.pos];
     rays[j] = batch.items[states[j]].ray;
     windows[j] = {e.t_enter, any_hit ? e.t_exit : std::min(e.t_exit, s.t_best)};
   }
-  const ChunkScene& scene = *scenes_[chunk];
-  std::vector<Hit> hits(any_hit ? 0 : n);
-  std::vector<uint8_t> occluded(any_hit ? n : 0);
-  MORTAR_RETURN_IF_ERROR(any_hit ? scene.OccludedWindows(rays, windows, n, occluded.data())
-                                 : scene.IntersectWindows(rays, windows, n, hits.data()));
+  // Check validated every ray and t_best; route windows are never NaN.
+  scenes_[chunk]->TraceChecked(rays, windows, n, any_hit ? nullptr : hits,
+                               any_hit ? occluded : nullptr);
   for (size_t j = 0; j < n; ++j) {
     State& s = batch.states[states[j]];
     ++s.visits;

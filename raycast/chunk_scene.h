@@ -138,8 +138,24 @@ class ChunkScene {
     if (geom == kHaloGeometry) return static_cast<uint32_t>(chunk_.facet_count()) + prim;
     return prim_to_local_.empty() ? prim : prim_to_local_[prim];
   }
-  void PrefetchFacet(uint32_t slot) const;
-  void PrefetchVertices(uint32_t slot) const;
+  // Inline on purpose: out of line, GCC judges a function of prefetches alone pure and deletes
+  // the calls (measured: FinishHit then stalled on every facet, 15 % of a camera run).
+  [[gnu::always_inline]] void PrefetchFacet(uint32_t slot) const {
+    const uint64_t nf = chunk_.facet_count();
+    if (slot < nf) {
+      __builtin_prefetch(chunk_.facets.data() + 3 * static_cast<uint64_t>(slot));
+      __builtin_prefetch(chunk_.global_ids.data() + slot);
+    } else {
+      __builtin_prefetch(halo_.data() + (slot - nf));
+    }
+  }
+  [[gnu::always_inline]] void PrefetchVertices(uint32_t slot) const {
+    if (slot >= chunk_.facet_count()) return;  // the halo facet's own lines hold them
+    const uint32_t* f = chunk_.facets.data() + 3 * static_cast<uint64_t>(slot);
+    for (int k = 0; k < 3; ++k) {
+      __builtin_prefetch(chunk_.xyz.data() + 3 * static_cast<uint64_t>(f[k]));
+    }
+  }
   void FinishHit(const Ray& ray, double t_embree, uint32_t slot, float u, float v,
                  Hit& hit) const;
 

@@ -39,21 +39,6 @@ ChunkScene::PendingHit ChunkScene::Pend(size_t ray, const FrameRay& p, float t_l
   return {ray, p.shift + static_cast<double>(t_local) * p.t_scale, LocalFacet(geom, prim), u, v};
 }
 
-void ChunkScene::PrefetchFacet(uint32_t slot) const {
-  if (slot >= chunk_.facet_count()) {
-    __builtin_prefetch(&halo_[slot - chunk_.facet_count()]);
-    return;
-  }
-  __builtin_prefetch(chunk_.facets.data() + 3 * static_cast<uint64_t>(slot));
-  __builtin_prefetch(chunk_.global_ids.data() + slot);
-}
-
-void ChunkScene::PrefetchVertices(uint32_t slot) const {
-  if (slot >= chunk_.facet_count()) return;  // the halo facet's line holds them
-  const uint32_t* f = chunk_.facets.data() + 3 * static_cast<uint64_t>(slot);
-  for (int k = 0; k < 3; ++k) __builtin_prefetch(chunk_.xyz.data() + 3 * static_cast<uint64_t>(f[k]));
-}
-
 inline void ChunkScene::FacetVertices(uint32_t slot, const double* v[3]) const {
   if (slot >= chunk_.facet_count()) {
     const HaloFacet& h = halo_[slot - chunk_.facet_count()];

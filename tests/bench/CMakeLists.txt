@@ -6,6 +6,10 @@ target_link_libraries(exchange_bench PRIVATE mortar_partition)
 add_executable(raycast_bench raycast_bench.cc)
 target_link_libraries(raycast_bench PRIVATE mortar_raycast_test_util GTest::gtest)
 
+# ChunkRouter::Route against its linear scan, ns per ray: build/bin/router_bench [nx] [ny] [rays]
+add_executable(router_bench router_bench.cc)
+target_link_libraries(router_bench PRIVATE mortar_raycast)
+
 # LocalTracer over Morton chunks vs one whole-mesh scene:
 # build/bin/local_tracer_bench [grid] [vegetation] [rays] [threads]
 add_executable(local_tracer_bench local_tracer_bench.cc)

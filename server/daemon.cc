@@ -120,7 +120,7 @@ absl::Status Serve(MPI_Comm comm, const ServerOptions& options) {
     const auto t0 = std::chrono::steady_clock::now();
     MORTAR_ASSIGN_OR_RETURN(HaloExchange exchange,
                             ExchangeHalos(comm, loaded.chunks, loaded.all_chunks,
-                                          options.max_exchange_bytes));
+                                          options.max_exchange_bytes, &arena));
     uint64_t kept = 0;
     for (const auto& h : exchange.halos) kept += h.size();
     spdlog::info("halo     rank {}: offered {} seam facets, keeps {} halo facets, sent {} bytes in "

@@ -1,5 +1,7 @@
 #include "server/halo_exchange.h"
 
+#include <tbb/parallel_for.h>
+
 #include <algorithm>
 
 #include "absl/strings/str_cat.h"
@@ -12,17 +14,32 @@ namespace mortar::server {
 absl::StatusOr<HaloExchange> ExchangeHalos(MPI_Comm comm,
                                            const std::vector<partition::SceneChunk>& mine,
                                            const std::vector<partition::ChunkInfo>& all,
-                                           uint64_t max_round_bytes) {
+                                           uint64_t max_round_bytes, tbb::task_arena* arena) {
   using raycast::HaloFacet;
   const int rank = partition::CommRank(comm), ranks = partition::CommSize(comm);
   HaloExchange out;
-  std::vector<raycast::ChunkSeam> seams;
+  // Each chunk's seam (an edge sort per chunk: the costly part, so in parallel).
+  std::vector<raycast::ChunkSeam> seams(mine.size());
+  std::vector<std::vector<HaloFacet>> offers(mine.size());
+  auto in_arena = [arena](const auto& work) {
+    if (arena != nullptr) {
+      arena->execute(work);
+    } else {
+      work();
+    }
+  };
+  in_arena([&] {
+    tbb::parallel_for(size_t{0}, mine.size(), [&](size_t i) {
+      seams[i] = raycast::FindSeam(mine[i]);
+      offers[i] = raycast::SeamFacets(mine[i], seams[i]);
+    });
+  });
   // Offers to each rank, and to this one (kept apart: ExchangeRecords never copies them).
   std::vector<std::vector<HaloFacet>> to(ranks);
   absl::Status local;
-  for (const partition::SceneChunk& c : mine) {
-    seams.push_back(raycast::FindSeam(c));
-    const std::vector<HaloFacet> offered = raycast::SeamFacets(c, seams.back());
+  for (size_t i = 0; i < mine.size(); ++i) {
+    const partition::SceneChunk& c = mine[i];
+    const std::vector<HaloFacet>& offered = offers[i];
     out.offered += offered.size();
     std::vector<const partition::ChunkInfo*> near;
     for (const partition::ChunkInfo& d : all) {
@@ -66,10 +83,12 @@ absl::StatusOr<HaloExchange> ExchangeHalos(MPI_Comm comm,
     const auto* from = reinterpret_cast<const HaloFacet*>(received.from[r]);
     candidates.insert(candidates.end(), from, from + received.recv_counts[r]);
   }
-  out.halos.reserve(mine.size());
-  for (size_t i = 0; i < mine.size(); ++i) {
-    out.halos.push_back(raycast::SelectHalo(mine[i], seams[i], candidates));
-  }
+  out.halos.resize(mine.size());
+  in_arena([&] {
+    tbb::parallel_for(size_t{0}, mine.size(), [&](size_t i) {
+      out.halos[i] = raycast::SelectHalo(mine[i], seams[i], candidates);
+    });
+  });
   return out;
 }
 

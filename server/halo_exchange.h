@@ -4,6 +4,7 @@
 #pragma once
 
 #include <mpi.h>
+#include <tbb/task_arena.h>
 
 #include <cstdint>
 #include <vector>
@@ -25,9 +26,12 @@ struct HaloExchange {
 // Collective. `mine`: this rank's chunks; `all`: every chunk (header, AABB, owner rank), the same
 // on every rank. At most `max_round_bytes` move per rank per round (partition::ExchangeRecords),
 // so any size of halo moves without 32-bit counts. The halos do not depend on the rank count.
+// Seams are found and halos picked in parallel in `arena` (null: TBB's default arena); MPI is
+// called from the calling thread only.
 absl::StatusOr<HaloExchange> ExchangeHalos(MPI_Comm comm,
                                            const std::vector<partition::SceneChunk>& mine,
                                            const std::vector<partition::ChunkInfo>& all,
-                                           uint64_t max_round_bytes);
+                                           uint64_t max_round_bytes,
+                                           tbb::task_arena* arena = nullptr);
 
 }  // namespace mortar::server

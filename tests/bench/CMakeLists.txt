@@ -18,7 +18,8 @@ target_link_libraries(local_tracer_bench PRIVATE mortar_raycast_chunked_util TBB
 # mortard under mpiexec against one whole-mesh ChunkScene in this process:
 # tests/bench/ray_service_bench.sh [--facets 2.5] [--ranks "1 2"] [--repeat 3] [--rays 1000000]
 add_executable(ray_service_bench ray_service_bench.cc bench_rays.cc)
-target_link_libraries(ray_service_bench PRIVATE mortar_server_test_support CLI11::CLI11 TBB::tbb)
+target_link_libraries(ray_service_bench
+                      PRIVATE mortar_server_test_support mortar_fake_ray_service CLI11::CLI11 TBB::tbb)
 add_dependencies(ray_service_bench mortard mortar-mesh)
 
 # Every tracing mode on every failure scene against the f64 reference (issue 4):

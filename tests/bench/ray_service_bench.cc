@@ -33,6 +33,7 @@
 #include "partition/mesh_reader.h"
 #include "raycast/chunk_scene.h"
 #include "tests/bench/bench_rays.h"
+#include "tests/client/fake_ray_service.h"
 #include "tests/raycast/raycast_test_util.h"
 #include "tests/server/server_process.h"
 
@@ -57,6 +58,7 @@ struct Options {
   uint64_t min_facets_per_chunk = 0;  // 0: mortard's default
   double camera_distance = 2000;      // metres from the landscape centre
   bool profile = false;
+  bool transport_floor = true;
   std::vector<std::string> server_args;  // passed on to mortard, e.g. --rank-scene
   std::vector<std::string> sets = {"camera", "hemisphere"};  // which ray sets to run
 };
@@ -480,6 +482,40 @@ bool RunServiceInChild(const Options& o, int np, const Baseline& baseline,
   return WIFEXITED(status) && WEXITSTATUS(status) == 0;
 }
 
+// The transport alone: the same client calls against the test fake RayService (answers made up
+// from the rays, no scene) on the same cores, so the share of the service's time that gRPC,
+// protobuf and the copies take is a measured figure, not a guess. Runs in this process after
+// every service run, when no more processes are forked.
+void TransportFloor(const Options& o, const std::vector<RaySet>& sets) {
+  testing::FakeBehaviour behaviour;
+  behaviour.max_batch_rays = uint64_t{1} << 24;
+  testing::FakeServer fake(behaviour);
+  client::ClientOptions co;
+  co.target = fake.target();
+  co.max_rays_per_message = o.rays_per_message;
+  co.max_in_flight = o.max_in_flight;
+  absl::StatusOr<std::unique_ptr<client::Client>> made = client::Client::Connect(co);
+  if (!made.ok()) {
+    std::fprintf(stderr, "transport floor: %s\n", made.status().ToString().c_str());
+    return;
+  }
+  std::printf("\ntransport floor (client -> gRPC -> a test server that traces nothing -> back, "
+              "median of %d):\n", o.repeat);
+  for (const RaySet& set : sets) {
+    const std::span<const client::Ray> all(set.client_rays);
+    std::vector<client::Hit> hits(all.size());
+    const double mrays = MedianMrays(all.size(), o.repeat, [&] {
+      const auto t0 = Clock::now();
+      return (**made).IntersectInto(all, hits).ok() ? Seconds(t0) : -1.0;
+    });
+    // Both keep the same two cores busy, so their times add: a service that traced as fast as
+    // the baseline and paid nothing but this transport would reach this ratio.
+    std::printf("  %-10s %6.2f Mrays/s; ceiling of the ratio 1 / (1 + %.2f / %.2f) = %.2f\n",
+                set.name, mrays, set.baseline_mrays, mrays,
+                mrays > 0 ? 1 / (1 + set.baseline_mrays / mrays) : 0.0);
+  }
+}
+
 void PrintTable(const std::vector<ServiceRow>& rows) {
   std::printf("\n%-10s %3s %4s %6s %8s %8s %6s %6s %7s %7s %4s %8s %8s %6s  %s\n", "rays", "np",
               "thr", "msgs", "service", "baseline", "ratio", "target", "visits", "cands", "rnds",
@@ -534,6 +570,8 @@ int Main(int argc, char** argv) {
       ->check(CLI::IsMember({"camera", "hemisphere"}))
       ->capture_default_str();
   app.add_flag("--profile", o.profile, "Client-side pack/serialise/parse/decode seconds");
+  app.add_flag("--transport-floor,!--no-transport-floor", o.transport_floor,
+               "Also time the same calls against a server that traces nothing");
   CLI11_PARSE(app, argc, argv);
   if (o.repeat < 1) o.repeat = 1;
   if (o.threads <= 0) o.threads = static_cast<int>(std::thread::hardware_concurrency());
@@ -599,6 +637,7 @@ int Main(int argc, char** argv) {
   bool ok = true;
   for (int np : o.ranks) ok = RunServiceInChild(o, np, baseline, sets, rows) && ok;
   PrintTable(rows);
+  if (o.transport_floor) TransportFloor(o, sets);
   std::printf("load average at end: %s\n", Uptime().c_str());
   return ok ? 0 : 1;
 }

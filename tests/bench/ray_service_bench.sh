@@ -9,8 +9,9 @@
 # (cached under DIR, default $MORTAR_BUILD_DIR/bench-data), then runs ray_service_bench: two sets
 # of --rays rays (pinhole camera 2 km out; cosine hemisphere from the surface) traced by one
 # whole-mesh ChunkScene in-process and by mortard at each rank count with cores/np threads a rank,
-# the partition cached in DIR between rank counts. Figures taken under load are not to be trusted:
-# the load average is printed at the start and the end.
+# the partition cached in DIR between rank counts; then the same client calls against a test
+# server that traces nothing (the transport floor, and the ratio it alone allows). Figures taken
+# under load are not to be trusted: the load average is printed at the start and the end.
 set -euo pipefail
 root=$(cd "$(dirname "$0")/../.." && pwd)
 build=${MORTAR_BUILD_DIR:-$root/build}

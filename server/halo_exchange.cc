@@ -34,26 +34,28 @@ absl::StatusOr<HaloExchange> ExchangeHalos(MPI_Comm comm,
       offers[i] = raycast::SeamFacets(mine[i], seams[i]);
     });
   });
+  absl::Status local;
+  for (const partition::ChunkInfo& d : all) {
+    if (d.rank < 0 || d.rank >= ranks) {
+      local = absl::InternalError(
+          absl::StrCat("chunk ", d.header, " has owner rank ", d.rank, " of ", ranks));
+      break;
+    }
+  }
   // Offers to each rank, and to this one (kept apart: ExchangeRecords never copies them).
   std::vector<std::vector<HaloFacet>> to(ranks);
-  absl::Status local;
-  for (size_t i = 0; i < mine.size(); ++i) {
+  for (size_t i = 0; i < mine.size() && local.ok(); ++i) {
     const partition::SceneChunk& c = mine[i];
-    const std::vector<HaloFacet>& offered = offers[i];
-    out.offered += offered.size();
+    out.offered += offers[i].size();
     std::vector<const partition::ChunkInfo*> near;
     for (const partition::ChunkInfo& d : all) {
       if (d.header != c.header && raycast::BoxesTouch(c.aabb, d.aabb)) near.push_back(&d);
-      if (d.rank < 0 || d.rank >= ranks) {
-        local = absl::InternalError(absl::StrCat("chunk ", d.header, " has owner rank ", d.rank,
-                                                 " of ", ranks));
-      }
     }
     std::vector<uint8_t> sent(ranks);
-    for (const HaloFacet& f : offered) {
+    for (const HaloFacet& f : offers[i]) {
       std::fill(sent.begin(), sent.end(), 0);
       for (const partition::ChunkInfo* d : near) {
-        if (!local.ok() || sent[d->rank]) continue;
+        if (sent[d->rank]) continue;
         for (int k = 0; k < 3; ++k) {
           if (raycast::InBox(f.xyz + 3 * k, d->aabb)) {
             sent[d->rank] = 1;
@@ -63,13 +65,17 @@ absl::StatusOr<HaloExchange> ExchangeHalos(MPI_Comm comm,
         }
       }
     }
+    offers[i] = {};  // now in `to`
   }
   MORTAR_RETURN_IF_ERROR(partition::AgreeOnStatus(comm, local));
   std::vector<uint64_t> counts(ranks);
   std::vector<HaloFacet> send;
   for (int r = 0; r < ranks; ++r) {
     counts[r] = to[r].size();
-    if (r != rank) send.insert(send.end(), to[r].begin(), to[r].end());
+    if (r != rank) {
+      send.insert(send.end(), to[r].begin(), to[r].end());
+      to[r] = {};
+    }
   }
   absl::StatusOr<partition::ExchangeResult> exchanged = partition::ExchangeRecords(
       comm, reinterpret_cast<const uint8_t*>(send.data()), counts, sizeof(HaloFacet),

@@ -277,6 +277,16 @@ std::string OcclusionAgreement(const std::vector<uint8_t>& got, const std::vecto
 }
 
 // Starts mortard at `np` ranks, times both sets and the occlusion query, stops it with SIGTERM.
+// A client with the benchmark's message size and messages in flight.
+absl::StatusOr<std::unique_ptr<client::Client>> Connect(const Options& o,
+                                                        const std::string& target) {
+  client::ClientOptions co;
+  co.target = target;
+  co.max_rays_per_message = o.rays_per_message;
+  co.max_in_flight = o.max_in_flight;
+  return client::Client::Connect(co);
+}
+
 bool RunService(const Options& o, int np, int threads, const Baseline& baseline,
                 std::vector<RaySet>& sets, std::vector<ServiceRow>& rows) {
   testing::ServerConfig config;
@@ -299,11 +309,7 @@ bool RunService(const Options& o, int np, int threads, const Baseline& baseline,
     return false;
   }
   std::printf("np %d: serving after %.1f s (%d threads/rank)\n", np, Seconds(t0), per_rank);
-  client::ClientOptions co;
-  co.target = server.address();
-  co.max_rays_per_message = o.rays_per_message;
-  co.max_in_flight = o.max_in_flight;
-  absl::StatusOr<std::unique_ptr<client::Client>> made = client::Client::Connect(co);
+  absl::StatusOr<std::unique_ptr<client::Client>> made = Connect(o, server.address());
   if (!made.ok()) {
     std::fprintf(stderr, "connect: %s\n", made.status().ToString().c_str());
     return false;
@@ -490,11 +496,7 @@ void TransportFloor(const Options& o, const std::vector<RaySet>& sets) {
   testing::FakeBehaviour behaviour;
   behaviour.max_batch_rays = uint64_t{1} << 24;
   testing::FakeServer fake(behaviour);
-  client::ClientOptions co;
-  co.target = fake.target();
-  co.max_rays_per_message = o.rays_per_message;
-  co.max_in_flight = o.max_in_flight;
-  absl::StatusOr<std::unique_ptr<client::Client>> made = client::Client::Connect(co);
+  absl::StatusOr<std::unique_ptr<client::Client>> made = Connect(o, fake.target());
   if (!made.ok()) {
     std::fprintf(stderr, "transport floor: %s\n", made.status().ToString().c_str());
     return;

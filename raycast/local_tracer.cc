@@ -8,7 +8,6 @@
 
 #include <algorithm>
 #include <cmath>
-#include <mutex>
 #include <utility>
 
 #include "absl/strings/str_cat.h"
@@ -19,21 +18,6 @@ namespace {
 
 // Items routed by one task; each such block keeps its routes in its own arena.
 constexpr size_t kRouteBlock = 1024;
-
-// The first error of a parallel loop, kept under a lock (errors are rare and end the call).
-class FirstError {
- public:
-  void Note(absl::Status status) {
-    if (status.ok()) return;
-    std::lock_guard<std::mutex> lock(mutex_);
-    if (status_.ok()) status_ = std::move(status);
-  }
-  absl::Status Take() { return std::exchange(status_, absl::OkStatus()); }
-
- private:
-  std::mutex mutex_;
-  absl::Status status_;
-};
 
 }  // namespace
 
@@ -151,18 +135,20 @@ absl::Status LocalTracer::Trace(std::span<const TraceItem> items, std::span<Trac
     const size_t n = std::min(options_.batch_items, items.size() - first);
     const Routed part{routed.hints.empty() ? routed.hints : routed.hints.subspan(first, n),
                       routed.entries};
-    MORTAR_RETURN_IF_ERROR(
-        TraceBatch(items.subspan(first, n), results.subspan(first, n), any_hit, part));
+    TraceBatch(items.subspan(first, n), results.subspan(first, n), any_hit, part);
   }
   return absl::OkStatus();
 }
 
-absl::Status LocalTracer::TraceBatch(std::span<const TraceItem> items,
-                                     std::span<TraceResult> results, bool any_hit,
-                                     const Routed& routed) const {
+void LocalTracer::TraceBatch(std::span<const TraceItem> items, std::span<TraceResult> results,
+                             bool any_hit, const Routed& routed) const {
   Batch batch;
   StartBatch(items, any_hit, routed, batch);
-  MORTAR_RETURN_IF_ERROR(options_.waves ? RunWaves(batch, any_hit) : RunWalks(batch, any_hit));
+  if (options_.waves) {
+    RunWaves(batch, any_hit);
+  } else {
+    RunWalks(batch, any_hit);
+  }
   for (size_t i = 0; i < items.size(); ++i) {
     const State& s = batch.states[i];
     TraceResult& r = results[i];
@@ -173,7 +159,6 @@ absl::Status LocalTracer::TraceBatch(std::span<const TraceItem> items,
     r.hit = any_hit || !s.improved ? Hit{} : s.best;
     if (any_hit) r.hit.hit = s.improved;
   }
-  return absl::OkStatus();
 }
 
 void LocalTracer::StartBatch(std::span<const TraceItem> items, bool any_hit, const Routed& routed,
@@ -229,8 +214,8 @@ void LocalTracer::StartBatch(std::span<const TraceItem> items, bool any_hit, con
   });
 }
 
-absl::Status LocalTracer::TraceBlock(Batch& batch, const uint32_t* states, size_t n, uint32_t chunk,
-                                     bool any_hit) const {
+void LocalTracer::TraceBlock(Batch& batch, const uint32_t* states, size_t n, uint32_t chunk,
+                             bool any_hit) const {
   // Per-thread buffers, grown to the largest block and reused: a block costs no allocation.
   struct Scratch {
     std::vector<Ray> rays;
@@ -279,10 +264,9 @@ absl::Status LocalTracer::TraceBlock(Batch& batch, const uint32_t* states, size_
     s.done = true;
     s.cursor = s.after != kRouteDone && s.after_t_enter <= s.t_best ? s.after : kRouteDone;
   }
-  return absl::OkStatus();
 }
 
-absl::Status LocalTracer::RunWaves(Batch& batch, bool any_hit) const {
+void LocalTracer::RunWaves(Batch& batch, bool any_hit) const {
   std::vector<uint32_t> active, order, counts(resident_count_ + 1);
   for (uint32_t i = 0; i < batch.states.size(); ++i) {
     if (!batch.states[i].done) active.push_back(i);
@@ -292,7 +276,6 @@ absl::Status LocalTracer::RunWaves(Batch& batch, bool any_hit) const {
     uint32_t chunk;
   };
   std::vector<Task> tasks;
-  FirstError error;
   while (!active.empty()) {
     // Counting sort of the active rays by the resident slot of their current chunk.
     std::fill(counts.begin(), counts.end(), 0);
@@ -320,19 +303,16 @@ absl::Status LocalTracer::RunWaves(Batch& batch, bool any_hit) const {
         [&](const tbb::blocked_range<size_t>& range) {
           for (size_t t = range.begin(); t != range.end(); ++t) {
             const Task& task = tasks[t];
-            error.Note(TraceBlock(batch, order.data() + task.begin, task.n, task.chunk, any_hit));
+            TraceBlock(batch, order.data() + task.begin, task.n, task.chunk, any_hit);
           }
         });
-    MORTAR_RETURN_IF_ERROR(error.Take());
     active.erase(std::remove_if(active.begin(), active.end(),
                                 [&](uint32_t i) { return batch.states[i].done; }),
                  active.end());
   }
-  return absl::OkStatus();
 }
 
-absl::Status LocalTracer::RunWalks(Batch& batch, bool any_hit) const {
-  FirstError error;
+void LocalTracer::RunWalks(Batch& batch, bool any_hit) const {
   const size_t n = batch.states.size(), block = options_.block_rays;
   tbb::parallel_for(
       tbb::blocked_range<size_t>(0, (n + block - 1) / block, 1),
@@ -340,14 +320,10 @@ absl::Status LocalTracer::RunWalks(Batch& batch, bool any_hit) const {
         for (size_t b = range.begin(); b != range.end(); ++b) {
           for (auto i = static_cast<uint32_t>(b * block); i < std::min(n, (b + 1) * block); ++i) {
             State& s = batch.states[i];
-            while (!s.done) {
-              const absl::Status st = TraceBlock(batch, &i, 1, s.run[s.pos].chunk, any_hit);
-              if (!st.ok()) return error.Note(st);
-            }
+            while (!s.done) TraceBlock(batch, &i, 1, s.run[s.pos].chunk, any_hit);
           }
         }
       });
-  return error.Take();
 }
 
 absl::Status LocalTracer::TraceAll(std::span<const Ray> rays, Hit* hits, uint8_t* occluded,

@@ -155,14 +155,15 @@ class LocalTracer {
                      const Routed& routed) const;
   absl::Status Trace(std::span<const TraceItem> items, std::span<TraceResult> results,
                      bool any_hit, const Routed& routed = {}) const;
-  absl::Status TraceBatch(std::span<const TraceItem> items, std::span<TraceResult> results,
-                          bool any_hit, const Routed& routed) const;
+  // The items, checked already, in one wave loop (or walk): nothing here can fail.
+  void TraceBatch(std::span<const TraceItem> items, std::span<TraceResult> results, bool any_hit,
+                  const Routed& routed) const;
   void StartBatch(std::span<const TraceItem> items, bool any_hit, const Routed& routed,
                   Batch& batch) const;
-  absl::Status RunWaves(Batch& batch, bool any_hit) const;
-  absl::Status RunWalks(Batch& batch, bool any_hit) const;
-  absl::Status TraceBlock(Batch& batch, const uint32_t* states, size_t n, uint32_t chunk,
-                          bool any_hit) const;
+  void RunWaves(Batch& batch, bool any_hit) const;
+  void RunWalks(Batch& batch, bool any_hit) const;
+  void TraceBlock(Batch& batch, const uint32_t* states, size_t n, uint32_t chunk,
+                  bool any_hit) const;
   absl::Status TraceAll(std::span<const Ray> rays, Hit* hits, uint8_t* occluded,
                         uint64_t* visits) const;
   // Rank scene mode (local_tracer_rank.cc): items in blocks of block_rays, routed and traced

@@ -203,7 +203,7 @@ absl::Status ChunkScene::Build() {
   resident_.seams = halo_.capacity() * sizeof(HaloFacet) +
                     halo_vertices_.capacity() * sizeof(float) +
                     halo_indices_.capacity() * sizeof(uint32_t);
-  if (options_.seam_test) MORTAR_RETURN_IF_ERROR(BuildSeams());
+  if (options_.seam_test) MORTAR_RETURN_IF_ERROR(BuildSlivers());
   return absl::OkStatus();
 }
 

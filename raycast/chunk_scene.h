@@ -8,7 +8,6 @@
 #include <cstddef>
 #include <cstdint>
 #include <memory>
-#include <optional>
 #include <string>
 #include <vector>
 
@@ -181,9 +180,9 @@ class ChunkScene {
                      uint8_t* occluded) const;
   // seam_test (chunk_seams.cc): finds the slivers and builds their f64 BVH; after Embree,
   // replaces a hit (or a miss) by a nearer sliver hit within the same clipped window.
-  absl::Status BuildSeams();
-  void SeamPass(const Ray* rays, const TWindow* windows, size_t n, Hit* hits,
-                uint8_t* occluded) const;
+  absl::Status BuildSlivers();
+  void SliverPass(const Ray* rays, const TWindow* windows, size_t n, Hit* hits,
+                  uint8_t* occluded) const;
 
   std::shared_ptr<EmbreeDevice> device_;
   const partition::SceneChunk& chunk_;

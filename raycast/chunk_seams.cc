@@ -38,7 +38,7 @@ bool IsThin(const double* a, const double* b, const double* c, double h) {
 
 }  // namespace
 
-absl::Status ChunkScene::BuildSeams() {
+absl::Status ChunkScene::BuildSlivers() {
   const uint64_t nf = chunk_.facet_count();
   const uint32_t* f = chunk_.facets.data();
   const double* xyz = chunk_.xyz.data();
@@ -65,8 +65,8 @@ absl::Status ChunkScene::BuildSeams() {
 
 uint64_t ChunkScene::seam_facet_count() const { return halo_.size() + sliver_count_; }
 
-void ChunkScene::SeamPass(const Ray* rays, const TWindow* windows, size_t n, Hit* hits,
-                          uint8_t* occluded) const {
+void ChunkScene::SliverPass(const Ray* rays, const TWindow* windows, size_t n, Hit* hits,
+                            uint8_t* occluded) const {
   for (size_t i = 0; i < n; ++i) {
     if (occluded != nullptr && occluded[i]) continue;
     FrameRay p;

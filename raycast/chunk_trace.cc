@@ -135,7 +135,7 @@ void ChunkScene::TraceChecked(const Ray* rays, const TWindow* windows, size_t n,
   } else {
     TraceSingle(rays, windows, n, hits, occluded);
   }
-  if (slivers_ != nullptr) SeamPass(rays, windows, n, hits, occluded);
+  if (slivers_ != nullptr) SliverPass(rays, windows, n, hits, occluded);
 }
 
 void ChunkScene::TraceSingle(const Ray* rays, const TWindow* windows, size_t n, Hit* hits,

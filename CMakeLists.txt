@@ -33,6 +33,8 @@ find_package(TBB REQUIRED)
 find_package(Protobuf REQUIRED)
 find_package(gRPC REQUIRED)
 
+add_subdirectory(common)
+add_subdirectory(mesh)
 add_subdirectory(partition)
 add_subdirectory(raycast)
 add_subdirectory(proto)

@@ -1,6 +1,5 @@
-# mortar_client: ray/hit files and the gRPC client of the ray service; mortar-query. No MPI and
-# no raycast/partition library here (partition/status_macros.h and raycast/ray_offset.h are
-# header-only).
+# mortar_client: ray/hit files and the gRPC client of the ray service; mortar-query. Builds on
+# common/ and proto/ alone: no MPI, no Embree.
 add_library(mortar_client
   client.cc
   camera.cc
@@ -13,7 +12,7 @@ add_library(mortar_client
 )
 target_include_directories(mortar_client PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(mortar_client
-  PUBLIC mortar_proto absl::status absl::statusor absl::strings Threads::Threads)
+  PUBLIC mortar_common mortar_proto absl::status absl::statusor absl::strings Threads::Threads)
 
 find_package(PNG REQUIRED)
 add_executable(mortar_query tools/mortar_query.cc tools/progress_bar.cc tools/facet_query.cc

@@ -6,7 +6,7 @@
 #include <cstdint>
 
 #include "absl/status/statusor.h"
-#include "client/ray_types.h"
+#include "common/ray.h"
 
 namespace mortar::client {
 

@@ -12,8 +12,8 @@
 #include "client/grpc_status.h"
 #include "client/rpc_messages.h"
 #include "client/stream_call.h"
+#include "common/status_macros.h"
 #include "grpc/health/v1/health.grpc.pb.h"
-#include "partition/status_macros.h"
 
 namespace mortar::client {
 namespace {

@@ -15,7 +15,7 @@
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "client/facet_cursor.h"
-#include "client/ray_types.h"
+#include "common/ray.h"
 #include "mortar/v1/mortar.grpc.pb.h"
 
 namespace mortar::client {

@@ -1,15 +1,14 @@
 // The rays facet-based radiative-transfer queries start from a facet: its centroid and unit
 // normal in f64, cosine-weighted directions about the normal (sky view), and origins stepped off
-// the facet against self-intersection (raycast/ray_offset.h, a header of pure arithmetic: the
-// client links neither raycast nor MPI).
+// the facet against self-intersection (common/ray_offset.h).
 #pragma once
 
 #include <cmath>
 #include <cstdint>
 #include <numbers>
 
-#include "client/ray_types.h"
-#include "raycast/ray_offset.h"
+#include "common/ray.h"
+#include "common/ray_offset.h"
 
 namespace mortar::client {
 
@@ -74,7 +73,7 @@ inline Ray FacetRay(const FacetFrame& f, const float* dir, double offset) {
   const float n[3] = {static_cast<float>(f.normal[0]), static_cast<float>(f.normal[1]),
                       static_cast<float>(f.normal[2])};
   for (int a = 0; a < 3; ++a) r.dir[a] = dir[a];
-  raycast::OffsetRayOrigin(f.centroid, n, r.dir, offset, r.origin);
+  OffsetRayOrigin(f.centroid, n, r.dir, offset, r.origin);
   return r;
 }
 

@@ -13,7 +13,7 @@
 #include "absl/strings/string_view.h"
 #include "absl/strings/strip.h"
 #include "client/csv_fields.h"
-#include "partition/status_macros.h"
+#include "common/status_macros.h"
 
 namespace mortar::client {
 namespace {

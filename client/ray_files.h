@@ -16,7 +16,7 @@
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "absl/strings/string_view.h"
-#include "client/ray_types.h"
+#include "common/ray.h"
 
 namespace mortar::client {
 

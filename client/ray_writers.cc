@@ -10,7 +10,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "client/ray_files.h"
-#include "partition/status_macros.h"
+#include "common/status_macros.h"
 
 namespace mortar::client {
 namespace {

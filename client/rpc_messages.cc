@@ -6,7 +6,7 @@
 #include <cstring>
 
 #include "absl/strings/str_cat.h"
-#include "partition/status_macros.h"
+#include "common/status_macros.h"
 
 namespace mortar::client {
 namespace {

@@ -10,7 +10,7 @@
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "client/client.h"
-#include "client/ray_types.h"
+#include "common/ray.h"
 #include "mortar/v1/mortar.pb.h"
 
 namespace mortar::client {

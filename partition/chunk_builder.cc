@@ -3,14 +3,14 @@
 #include <cstring>
 
 #include "absl/strings/str_cat.h"
+#include "common/status_macros.h"
 #include "partition/remap.h"
 #include "partition/slice_load.h"
-#include "partition/status_macros.h"
 
 namespace mortar::partition {
 
 template <class Record>
-absl::StatusOr<std::vector<SceneChunk>> BuildChunks(const MeshFile& mesh,
+absl::StatusOr<std::vector<SceneChunk>> BuildChunks(const mesh::MeshFile& mesh,
                                                     const std::vector<const Record*>& from,
                                                     const std::vector<uint64_t>& counts,
                                                     const std::vector<uint64_t>& histogram,
@@ -95,10 +95,10 @@ absl::StatusOr<std::vector<SceneChunk>> BuildChunks(const MeshFile& mesh,
 }
 
 template absl::StatusOr<std::vector<SceneChunk>> BuildChunks<FacetRecord>(
-    const MeshFile&, const std::vector<const FacetRecord*>&, const std::vector<uint64_t>&,
+    const mesh::MeshFile&, const std::vector<const FacetRecord*>&, const std::vector<uint64_t>&,
     const std::vector<uint64_t>&, uint64_t, uint64_t, int, uint64_t*, FILE*);
 template absl::StatusOr<std::vector<SceneChunk>> BuildChunks<CompactFacetRecord>(
-    const MeshFile&, const std::vector<const CompactFacetRecord*>&, const std::vector<uint64_t>&,
+    const mesh::MeshFile&, const std::vector<const CompactFacetRecord*>&, const std::vector<uint64_t>&,
     const std::vector<uint64_t>&, uint64_t, uint64_t, int, uint64_t*, FILE*);
 
 }  // namespace mortar::partition

@@ -6,8 +6,8 @@
 #include <vector>
 
 #include "absl/status/statusor.h"
+#include "mesh/mesh_reader.h"
 #include "partition/facet_record.h"
-#include "partition/mesh_reader.h"
 #include "partition/scene_chunk.h"
 
 namespace mortar::partition {
@@ -20,7 +20,7 @@ namespace mortar::partition {
 // header order. `bytes_read` accumulates the vertex bytes read.
 // Record is FacetRecord or CompactFacetRecord.
 template <class Record>
-absl::StatusOr<std::vector<SceneChunk>> BuildChunks(const MeshFile& mesh,
+absl::StatusOr<std::vector<SceneChunk>> BuildChunks(const mesh::MeshFile& mesh,
                                                     const std::vector<const Record*>& from,
                                                     const std::vector<uint64_t>& counts,
                                                     const std::vector<uint64_t>& histogram,

@@ -9,9 +9,9 @@
 #include <random>
 
 #include "absl/strings/str_cat.h"
-#include "partition/file_io.h"
-#include "partition/mpi_util.h"
-#include "partition/status_macros.h"
+#include "common/file_io.h"
+#include "common/mpi_util.h"
+#include "common/status_macros.h"
 
 namespace mortar::partition {
 namespace fs = std::filesystem;

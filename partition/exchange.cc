@@ -5,8 +5,8 @@
 #include <cstring>
 
 #include "absl/strings/str_cat.h"
-#include "partition/mpi_util.h"
-#include "partition/status_macros.h"
+#include "common/mpi_util.h"
+#include "common/status_macros.h"
 
 namespace mortar::partition {
 namespace {

@@ -14,7 +14,7 @@
 #include <vector>
 
 #include "absl/status/statusor.h"
-#include "partition/big_vector.h"
+#include "common/big_vector.h"
 
 namespace mortar::partition {
 

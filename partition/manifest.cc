@@ -5,10 +5,10 @@
 #include <algorithm>
 
 #include "absl/strings/str_cat.h"
+#include "common/status_macros.h"
+#include "mesh/mesh_reader.h"
 #include "nlohmann/json.hpp"
-#include "partition/mesh_reader.h"
 #include "partition/scene_chunk.h"
-#include "partition/status_macros.h"
 
 namespace mortar::partition {
 namespace {
@@ -31,7 +31,7 @@ std::string Sha256Hex(const uint8_t* data, size_t bytes) {
 }  // namespace
 
 absl::StatusOr<MeshIdentity> IdentifyMesh(const std::string& path) {
-  MORTAR_ASSIGN_OR_RETURN(MeshFile mesh, MeshFile::Open(path));
+  MORTAR_ASSIGN_OR_RETURN(mesh::MeshFile mesh, mesh::MeshFile::Open(path));
   MeshIdentity id;
   id.path = path;
   id.bytes = mesh.file().size();

@@ -5,14 +5,14 @@
 #include <limits>
 
 #include "absl/strings/str_cat.h"
+#include "common/mpi_util.h"
+#include "common/status_macros.h"
+#include "mesh/mesh_reader.h"
 #include "partition/chunk_builder.h"
 #include "partition/exchange.h"
 #include "partition/facet_record.h"
-#include "partition/mesh_reader.h"
 #include "partition/morton.h"
-#include "partition/mpi_util.h"
 #include "partition/slice_load.h"
-#include "partition/status_macros.h"
 #include "spdlog/spdlog.h"
 
 namespace mortar::partition {
@@ -43,7 +43,7 @@ void ExchangeProgress(FILE* out, uint64_t round, uint64_t rounds) {
 }
 
 // Reads this rank's facets and their vertices and checks its share of the vertex array.
-absl::StatusOr<LoadedSlice> LoadPhase(const MeshFile& mesh, int rank, int ranks) {
+absl::StatusOr<LoadedSlice> LoadPhase(const mesh::MeshFile& mesh, int rank, int ranks) {
   uint64_t checked = 0;
   MORTAR_RETURN_IF_ERROR(CheckVerticesFinite(
       mesh, VertexSliceForRank(mesh.header().vertex_count, rank, ranks), &checked));
@@ -90,7 +90,7 @@ struct PackedRecords {
 };
 
 template <class Record>
-absl::StatusOr<PackedRecords<Record>> PackRecords(const MeshFile& mesh, FacetSlice slice,
+absl::StatusOr<PackedRecords<Record>> PackRecords(const mesh::MeshFile& mesh, FacetSlice slice,
                                                   const BigVector<uint64_t>& headers,
                                                   const HeaderRanges& ranges, int rank,
                                                   int ranks) {
@@ -153,7 +153,7 @@ absl::StatusOr<std::vector<ChunkInfo>> GatherChunkInfo(MPI_Comm comm,
 // Steps 4 and 5 with records of one width (CompactFacetRecord or FacetRecord); `t` is when the
 // exchange phase began.
 template <class Record>
-absl::Status ExchangeAndBuild(MPI_Comm comm, const PartitionOptions& options, const MeshFile& mesh,
+absl::Status ExchangeAndBuild(MPI_Comm comm, const PartitionOptions& options, const mesh::MeshFile& mesh,
                               FacetSlice facets, BigVector<uint64_t>& headers,
                               const std::vector<uint64_t>& histogram, Clock::time_point t,
                               PartitionResult& result) {
@@ -220,9 +220,9 @@ absl::StatusOr<PartitionResult> PartitionMesh(MPI_Comm comm, const PartitionOpti
 
   // 1. Load.
   auto t = Clock::now();
-  absl::StatusOr<MeshFile> mesh = MeshFile::Open(options.mesh_path);
+  absl::StatusOr<mesh::MeshFile> mesh = mesh::MeshFile::Open(options.mesh_path);
   MORTAR_RETURN_IF_ERROR(AgreeOnStatus(comm, mesh.status()));
-  const MeshHeader header = mesh->header();
+  const mesh::MeshHeader header = mesh->header();
   result.facet_count = header.facet_count;
   result.vertex_count = header.vertex_count;
   // Same answer on every rank, so every rank returns here together.

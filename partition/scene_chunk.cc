@@ -5,8 +5,8 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
-#include "partition/file_io.h"
-#include "partition/status_macros.h"
+#include "common/file_io.h"
+#include "common/status_macros.h"
 
 namespace mortar::partition {
 namespace {

@@ -8,7 +8,7 @@
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
-#include "partition/big_vector.h"
+#include "common/big_vector.h"
 
 namespace mortar::partition {
 

@@ -7,7 +7,7 @@
 #include <cstring>
 
 #include "absl/strings/str_cat.h"
-#include "partition/status_macros.h"
+#include "common/status_macros.h"
 
 namespace mortar::partition {
 namespace {
@@ -17,7 +17,7 @@ constexpr uint64_t kMaxGapVertices = 256;
 // One read never spans more than this many vertices (24 MiB), bounding the staging buffer.
 constexpr uint64_t kMaxSpanVertices = uint64_t{1} << 20;
 
-absl::Status NonFiniteError(const MeshFile& mesh, uint64_t vertex, int axis, double value) {
+absl::Status NonFiniteError(const mesh::MeshFile& mesh, uint64_t vertex, int axis, double value) {
   return absl::InvalidArgumentError(absl::StrCat(
       mesh.path(), ": offset ", mesh.header().VertexOffset(vertex) + 8 * axis, ": vertex ",
       vertex, " coordinate ", std::string(1, "xyz"[axis]), " is ", value,
@@ -38,13 +38,13 @@ FacetSlice VertexSliceForRank(uint64_t vertex_count, int rank, int ranks) {
   return SliceForRank(vertex_count, rank, ranks);
 }
 
-absl::Status CheckVerticesFinite(const MeshFile& mesh, FacetSlice vertices, uint64_t* bytes_read) {
+absl::Status CheckVerticesFinite(const mesh::MeshFile& mesh, FacetSlice vertices, uint64_t* bytes_read) {
   constexpr uint64_t kBlock = 1 << 18;
   std::vector<double> xyz(3 * std::min(kBlock, vertices.size()));
   for (uint64_t v = vertices.begin; v < vertices.end; v += kBlock) {
     const uint64_t n = std::min(kBlock, vertices.end - v);
     MORTAR_RETURN_IF_ERROR(mesh.ReadVertices(v, n, xyz.data()));
-    *bytes_read += n * kVertexBytes;
+    *bytes_read += n * mesh::kVertexBytes;
     bool finite = true;
     for (uint64_t i = 0; i < 3 * n; ++i) finite &= std::isfinite(xyz[i]);
     if (finite) continue;
@@ -55,7 +55,7 @@ absl::Status CheckVerticesFinite(const MeshFile& mesh, FacetSlice vertices, uint
   return absl::OkStatus();
 }
 
-absl::Status FetchVertices(const MeshFile& mesh, const uint64_t* ids, uint64_t count, double* out,
+absl::Status FetchVertices(const mesh::MeshFile& mesh, const uint64_t* ids, uint64_t count, double* out,
                            uint64_t* bytes_read, BigVector<double>* staging_buffer) {
   BigVector<double> own;
   BigVector<double>& staging = staging_buffer != nullptr ? *staging_buffer : own;
@@ -73,10 +73,10 @@ absl::Status FetchVertices(const MeshFile& mesh, const uint64_t* ids, uint64_t c
       staging.resize(3 * span);
       MORTAR_RETURN_IF_ERROR(mesh.ReadVertices(first, span, staging.data()));
       for (size_t k = i; k < j; ++k) {
-        std::memcpy(out + 3 * k, staging.data() + 3 * (ids[k] - first), kVertexBytes);
+        std::memcpy(out + 3 * k, staging.data() + 3 * (ids[k] - first), mesh::kVertexBytes);
       }
     }
-    *bytes_read += span * kVertexBytes;
+    *bytes_read += span * mesh::kVertexBytes;
     i = j;
   }
   return absl::OkStatus();
@@ -87,7 +87,7 @@ namespace {
 // Walks references sorted by vertex id, id_of(k) and slot_of(k) giving the k-th one, fetching the
 // vertices in batches of unique ids and scattering x, y to corner_xy[2 * slot].
 template <class IdOf, class SlotOf>
-absl::Status ScatterCorners(const MeshFile& mesh, uint64_t count, IdOf id_of, SlotOf slot_of,
+absl::Status ScatterCorners(const mesh::MeshFile& mesh, uint64_t count, IdOf id_of, SlotOf slot_of,
                             LoadedSlice& out) {
   constexpr size_t kBatch = 1 << 16;
   constexpr double kInf = std::numeric_limits<double>::infinity();
@@ -130,8 +130,8 @@ absl::Status ScatterCorners(const MeshFile& mesh, uint64_t count, IdOf id_of, Sl
 
 }  // namespace
 
-absl::StatusOr<LoadedSlice> LoadSlice(const MeshFile& mesh, FacetSlice slice) {
-  const MeshHeader& h = mesh.header();
+absl::StatusOr<LoadedSlice> LoadSlice(const mesh::MeshFile& mesh, FacetSlice slice) {
+  const mesh::MeshHeader& h = mesh.header();
   LoadedSlice out;
   out.facets = slice;
   const uint64_t count = 3 * slice.size();

@@ -9,7 +9,7 @@
 #include <vector>
 
 #include "absl/status/statusor.h"
-#include "partition/mesh_reader.h"
+#include "mesh/mesh_reader.h"
 #include "partition/remap.h"
 
 namespace mortar::partition {
@@ -41,16 +41,16 @@ struct LoadedSlice {
 // file offset), sorts the references by vertex id and streams the referenced vertices through in
 // that order, reading neighbouring ids in one go, to scatter their x and y to the corners.
 // Finiteness is CheckVerticesFinite's job, over every vertex of the file. Not collective.
-absl::StatusOr<LoadedSlice> LoadSlice(const MeshFile& mesh, FacetSlice slice);
+absl::StatusOr<LoadedSlice> LoadSlice(const mesh::MeshFile& mesh, FacetSlice slice);
 
 // Checks vertices [slice.begin, slice.end) are finite, streaming in bounded memory; the error
 // names the vertex, the axis and the file offset. Not collective.
-absl::Status CheckVerticesFinite(const MeshFile& mesh, FacetSlice vertices, uint64_t* bytes_read);
+absl::Status CheckVerticesFinite(const mesh::MeshFile& mesh, FacetSlice vertices, uint64_t* bytes_read);
 
 // Reads the vertices `ids` (sorted, unique) into out[3*i..]: runs of ids closer than a few KiB
 // apart are fetched in one read and the gaps discarded. `staging`, when given, holds the gapped
 // reads and keeps its memory for the next call.
-absl::Status FetchVertices(const MeshFile& mesh, const uint64_t* ids, uint64_t count, double* out,
+absl::Status FetchVertices(const mesh::MeshFile& mesh, const uint64_t* ids, uint64_t count, double* out,
                            uint64_t* bytes_read, BigVector<double>* staging = nullptr);
 
 }  // namespace mortar::partition

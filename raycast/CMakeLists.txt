@@ -11,7 +11,6 @@ add_library(mortar_raycast
   local_tracer.cc
   local_tracer_rank.cc
   rank_scene.cc
-  ray.cc
   ray_box.cc
   reference_bvh.cc
   reference_tracer.cc

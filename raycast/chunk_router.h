@@ -7,7 +7,7 @@
 #include <cstdint>
 #include <vector>
 
-#include "raycast/ray.h"
+#include "common/ray.h"
 #include "raycast/ray_box.h"
 
 namespace mortar::raycast {

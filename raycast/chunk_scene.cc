@@ -8,8 +8,8 @@
 #include <utility>
 
 #include "absl/strings/str_cat.h"
-#include "partition/status_macros.h"
-#include "raycast/ray.h"
+#include "common/ray.h"
+#include "common/status_macros.h"
 #include "raycast/triangle.h"
 
 namespace mortar::raycast {

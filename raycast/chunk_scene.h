@@ -13,10 +13,10 @@
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
+#include "common/ray.h"
 #include "partition/scene_chunk.h"
 #include "raycast/chunk_halo.h"
 #include "raycast/embree_device.h"
-#include "raycast/ray.h"
 #include "raycast/ray_box.h"
 #include "raycast/reference_tracer.h"
 

@@ -17,11 +17,11 @@
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
+#include "common/ray.h"
 #include "raycast/chunk_router.h"
 #include "raycast/chunk_scene.h"
 #include "raycast/embree_device.h"
 #include "raycast/rank_scene.h"
-#include "raycast/ray.h"
 
 namespace mortar::raycast {
 

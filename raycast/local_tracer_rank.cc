@@ -8,7 +8,7 @@
 #include <utility>
 
 #include "absl/strings/str_cat.h"
-#include "partition/status_macros.h"
+#include "common/status_macros.h"
 #include "raycast/local_tracer.h"
 
 namespace mortar::raycast {

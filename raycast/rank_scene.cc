@@ -10,7 +10,7 @@
 #include <utility>
 
 #include "absl/strings/str_cat.h"
-#include "partition/status_macros.h"
+#include "common/status_macros.h"
 
 namespace mortar::raycast {
 namespace {

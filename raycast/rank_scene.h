@@ -26,9 +26,9 @@
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
+#include "common/ray.h"
 #include "raycast/chunk_scene.h"
 #include "raycast/embree_device.h"
-#include "raycast/ray.h"
 #include "raycast/ray_box.h"
 
 namespace mortar::raycast {

@@ -13,7 +13,7 @@
 #include <optional>
 #include <utility>
 
-#include "raycast/ray.h"
+#include "common/ray.h"
 
 namespace mortar::raycast {
 
@@ -22,6 +22,13 @@ inline constexpr double Gamma(int n) {
   constexpr double u = std::numeric_limits<double>::epsilon() * 0.5;
   return (n * u) / (1 - n * u);
 }
+
+// A per-ray parametric window in units of the ray's direction, e.g. the part of the ray inside
+// one chunk's AABB as the router computed it.
+struct TWindow {
+  double tnear = 0;
+  double tfar = kInfinity;
+};
 
 // Axis-aligned box as SceneChunk stores it: min x, y, z, max x, y, z.
 using Box = std::array<double, 6>;

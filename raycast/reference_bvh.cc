@@ -7,7 +7,7 @@
 #include <numeric>
 
 #include "absl/strings/str_cat.h"
-#include "partition/status_macros.h"
+#include "common/status_macros.h"
 #include "raycast/reference_tracer.h"
 #include "raycast/triangle.h"
 
@@ -224,7 +224,7 @@ absl::StatusOr<ReferenceTracer> ReferenceTracer::Build(std::span<const double> x
   return tracer;
 }
 
-absl::StatusOr<ReferenceTracer> ReferenceTracer::Build(const partition::MeshData& mesh) {
+absl::StatusOr<ReferenceTracer> ReferenceTracer::Build(const mesh::MeshData& mesh) {
   return Build(mesh.xyz, mesh.facets);
 }
 
@@ -234,7 +234,7 @@ absl::StatusOr<ReferenceTracer> ReferenceTracer::Build(const partition::SceneChu
                {chunk.global_ids.data(), chunk.global_ids.size()});
 }
 
-absl::StatusOr<ReferenceTracer> ReferenceTracer::Build(const partition::MeshFile& mesh) {
+absl::StatusOr<ReferenceTracer> ReferenceTracer::Build(const mesh::MeshFile& mesh) {
   const uint64_t nv = mesh.header().vertex_count, nf = mesh.header().facet_count;
   std::vector<double> xyz(3 * nv);
   std::vector<uint64_t> facets(3 * nf);

@@ -9,10 +9,10 @@
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
-#include "partition/mesh_reader.h"
-#include "partition/mesh_writer.h"
+#include "common/ray.h"
+#include "mesh/mesh_reader.h"
+#include "mesh/mesh_writer.h"
 #include "partition/scene_chunk.h"
-#include "raycast/ray.h"
 
 namespace mortar::raycast {
 
@@ -24,11 +24,11 @@ class ReferenceTracer {
   static absl::StatusOr<ReferenceTracer> Build(std::span<const double> xyz,
                                                std::span<const uint64_t> facets,
                                                std::span<const uint64_t> ids = {});
-  static absl::StatusOr<ReferenceTracer> Build(const partition::MeshData& mesh);
+  static absl::StatusOr<ReferenceTracer> Build(const mesh::MeshData& mesh);
   // A chunk's facets, reporting its global ids.
   static absl::StatusOr<ReferenceTracer> Build(const partition::SceneChunk& chunk);
   // A whole .mesh file, read in blocks.
-  static absl::StatusOr<ReferenceTracer> Build(const partition::MeshFile& mesh);
+  static absl::StatusOr<ReferenceTracer> Build(const mesh::MeshFile& mesh);
 
   // Closest hit within [tnear, tfar] (f64 bounds, in units of the ray's direction). Backfaces
   // count; on a tie (a shared edge or vertex) either facet may be reported. The ray must be valid.

@@ -6,7 +6,7 @@
 
 namespace mortar::server {
 
-absl::StatusOr<std::vector<raycast::Ray>> DecodeRays(const v1::RayBatch& batch, uint64_t max_rays) {
+absl::StatusOr<std::vector<Ray>> DecodeRays(const v1::RayBatch& batch, uint64_t max_rays) {
   const uint64_t origins = batch.origins_size(), directions = batch.directions_size();
   if (origins % 3 != 0) {
     return absl::InvalidArgumentError(
@@ -30,22 +30,22 @@ absl::StatusOr<std::vector<raycast::Ray>> DecodeRays(const v1::RayBatch& batch, 
         absl::StrCat("batch of ", n, " rays is over the server's limit of ", max_rays,
                      " rays per message (--max-batch-rays); split it or use IntersectStream"));
   }
-  std::vector<raycast::Ray> rays(n);
+  std::vector<Ray> rays(n);
   const double* o = batch.origins().data();
   const float* d = batch.directions().data();
   for (uint64_t i = 0; i < n; ++i) {
-    raycast::Ray& r = rays[i];
+    Ray& r = rays[i];
     std::memcpy(r.origin, o + 3 * i, sizeof(r.origin));
     std::memcpy(r.dir, d + 3 * i, sizeof(r.dir));
     if (batch.tnear_size()) r.tnear = batch.tnear(static_cast<int>(i));
     if (batch.tfar_size()) r.tfar = batch.tfar(static_cast<int>(i));
   }
-  absl::Status valid = raycast::ValidateRays(rays);
+  absl::Status valid = ValidateRays(rays);
   if (!valid.ok()) return valid;
   return rays;
 }
 
-void EncodeHits(const std::vector<raycast::Hit>& hits, v1::HitBatch& out) {
+void EncodeHits(const std::vector<Hit>& hits, v1::HitBatch& out) {
   const int n = static_cast<int>(hits.size());
   out.mutable_t()->Resize(n, 0);
   out.mutable_facet()->Resize(n, 0);
@@ -58,10 +58,10 @@ void EncodeHits(const std::vector<raycast::Hit>& hits, v1::HitBatch& out) {
   float* v = out.mutable_v()->mutable_data();
   float* normal = out.mutable_normals()->mutable_data();
   for (int i = 0; i < n; ++i) {
-    const raycast::Hit& h = hits[i];
+    const Hit& h = hits[i];
     if (!h.hit) {
-      t[i] = raycast::kInfinity;
-      facet[i] = raycast::kNoFacet;
+      t[i] = kInfinity;
+      facet[i] = kNoFacet;
       continue;  // u, v and the normal stay 0
     }
     t[i] = h.t;

@@ -6,16 +6,16 @@
 #include <vector>
 
 #include "absl/status/statusor.h"
+#include "common/ray.h"
 #include "mortar/v1/mortar.pb.h"
-#include "raycast/ray.h"
 
 namespace mortar::server {
 
 // INVALID_ARGUMENT naming the first bad ray (or the mismatched array), RESOURCE_EXHAUSTED when
 // the batch holds more than `max_rays`. An empty batch gives no rays.
-absl::StatusOr<std::vector<raycast::Ray>> DecodeRays(const v1::RayBatch& batch, uint64_t max_rays);
+absl::StatusOr<std::vector<Ray>> DecodeRays(const v1::RayBatch& batch, uint64_t max_rays);
 
-void EncodeHits(const std::vector<raycast::Hit>& hits, v1::HitBatch& out);
+void EncodeHits(const std::vector<Hit>& hits, v1::HitBatch& out);
 void EncodeOcclusion(const std::vector<uint8_t>& occluded, v1::OcclusionBatch& out);
 
 }  // namespace mortar::server

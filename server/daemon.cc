@@ -17,9 +17,9 @@
 #include <thread>
 
 #include "absl/strings/str_cat.h"
-#include "partition/file_io.h"
-#include "partition/mpi_util.h"
-#include "partition/status_macros.h"
+#include "common/file_io.h"
+#include "common/mpi_util.h"
+#include "common/status_macros.h"
 #include "server/engine.h"
 #include "server/halo_exchange.h"
 #include "server/ray_service.h"
@@ -41,16 +41,16 @@ absl::StatusOr<int> DefaultThreads(MPI_Comm comm) {
   if (sched_getaffinity(0, sizeof(set), &set) == 0) cores = CPU_COUNT(&set);
   MPI_Comm node;
   MORTAR_RETURN_IF_ERROR(
-      partition::MpiStatus(MPI_Comm_split_type(comm, MPI_COMM_TYPE_SHARED, 0, MPI_INFO_NULL, &node),
+      MpiStatus(MPI_Comm_split_type(comm, MPI_COMM_TYPE_SHARED, 0, MPI_INFO_NULL, &node),
                            "MPI_Comm_split_type"));
-  const int local = partition::CommSize(node);
+  const int local = CommSize(node);
   MPI_Comm_free(&node);
   return std::max(1, cores / std::max(1, local));
 }
 
 absl::Status WritePidFile(const std::string& path) {
-  MORTAR_ASSIGN_OR_RETURN(partition::AtomicFileWriter writer,
-                          partition::AtomicFileWriter::Create(path, /*overwrite=*/true));
+  MORTAR_ASSIGN_OR_RETURN(AtomicFileWriter writer,
+                          AtomicFileWriter::Create(path, /*overwrite=*/true));
   const std::string text = absl::StrCat(getpid(), "\n");
   MORTAR_RETURN_IF_ERROR(writer.Write(text.data(), text.size()));
   return writer.Commit();
@@ -85,7 +85,7 @@ absl::StatusOr<std::unique_ptr<grpc::Server>> Listen(const ServerOptions& option
 }  // namespace
 
 absl::Status Serve(MPI_Comm comm, const ServerOptions& options) {
-  const int rank = partition::CommRank(comm);
+  const int rank = CommRank(comm);
   std::atomic<Engine*> engine_ptr{nullptr};
   std::atomic<bool> stop_early{false};
   SignalWatcher watcher([&](int signo) {
@@ -102,7 +102,7 @@ absl::Status Serve(MPI_Comm comm, const ServerOptions& options) {
     absl::Status pid = options.pid_file.empty() ? absl::OkStatus() : WritePidFile(options.pid_file);
     server = pid.ok() ? Listen(options, service, address) : pid;
   }
-  MORTAR_RETURN_IF_ERROR(partition::AgreeOnStatus(comm, server.status()));
+  MORTAR_RETURN_IF_ERROR(AgreeOnStatus(comm, server.status()));
 
   MORTAR_ASSIGN_OR_RETURN(int threads,
                           options.threads > 0 ? options.threads : DefaultThreads(comm));
@@ -131,7 +131,7 @@ absl::Status Serve(MPI_Comm comm, const ServerOptions& options) {
   }
   absl::StatusOr<std::unique_ptr<ResidentScene>> resident =
       ResidentScene::Build(std::move(loaded), std::move(halos), options, arena, threads);
-  MORTAR_RETURN_IF_ERROR(partition::AgreeOnStatus(comm, resident.status()));
+  MORTAR_RETURN_IF_ERROR(AgreeOnStatus(comm, resident.status()));
   MORTAR_ASSIGN_OR_RETURN(std::vector<RankFigures> figures,
                           GatherFigures(comm, (*resident)->figures()));
 
@@ -158,7 +158,7 @@ absl::Status Serve(MPI_Comm comm, const ServerOptions& options) {
     });
     grpc_server->GetHealthCheckService()->SetServingStatus(true);
     grpc_server->GetHealthCheckService()->SetServingStatus(kServiceName, true);
-    spdlog::info("serving  {} on {} ranks", address, partition::CommSize(comm));
+    spdlog::info("serving  {} on {} ranks", address, CommSize(comm));
   }
   engine_ptr.store(&engine);
   if (stop_early.load()) engine.RequestStop();

@@ -8,14 +8,13 @@
 #include <string>
 
 #include "absl/strings/str_cat.h"
-#include "partition/mpi_util.h"
-#include "partition/status_macros.h"
+#include "common/mpi_util.h"
+#include "common/status_macros.h"
 #include "spdlog/spdlog.h"
 
 namespace mortar::server {
 namespace {
 
-using partition::MpiStatus;
 using raycast::RouteEntry;
 using raycast::TraceItem;
 using raycast::TraceResult;
@@ -34,7 +33,7 @@ absl::Status Invariant(const std::string& what) {
   return absl::InternalError(absl::StrCat("internal error: ", what));
 }
 
-double BestT(const raycast::Hit& hit, const raycast::Ray& ray) {
+double BestT(const Hit& hit, const Ray& ray) {
   return hit.hit ? hit.t : double(ray.tfar);
 }
 
@@ -43,8 +42,8 @@ double BestT(const raycast::Hit& hit, const raycast::Ray& ray) {
 Engine::Engine(MPI_Comm comm, const raycast::ChunkRouter& router,
                const raycast::LocalTracer& tracer, std::vector<int> owners, tbb::task_arena& arena)
     : comm_(comm),
-      rank_(partition::CommRank(comm)),
-      ranks_(partition::CommSize(comm)),
+      rank_(CommRank(comm)),
+      ranks_(CommSize(comm)),
       router_(router),
       tracer_(tracer),
       owners_(std::move(owners)),
@@ -66,10 +65,10 @@ void Engine::Submit(std::shared_ptr<Job> job) {
 // Routes every ray (in parallel blocks) and buckets the first round by the owner of each ray's
 // first chunk. Rays that cross no chunk are finished misses.
 void Engine::Prepare(const std::shared_ptr<Job>& job) {
-  const std::vector<raycast::Ray>& rays = job->rays();
+  const std::vector<Ray>& rays = job->rays();
   const size_t n = rays.size(), blocks = (n + kRouteBlock - 1) / kRouteBlock;
   if (job->kind() == TraceKind::kIntersect) {
-    job->hits.assign(n, raycast::Hit{});
+    job->hits.assign(n, Hit{});
   } else {
     job->occluded.assign(n, 0);
   }
@@ -79,7 +78,7 @@ void Engine::Prepare(const std::shared_ptr<Job>& job) {
   job->next_entries.assign(ranks_, {});
   job->route_begin.assign(n + 1, 0);
   auto first_item = [&](size_t i) {
-    return TraceItem{rays[i], static_cast<uint32_t>(i), 0, double(rays[i].tfar), raycast::kNoFacet};
+    return TraceItem{rays[i], static_cast<uint32_t>(i), 0, double(rays[i].tfar), kNoFacet};
   };
   if (ranks_ == 1) {
     // Every chunk is here, so the tracer follows each route to its end: routing here as well
@@ -168,7 +167,7 @@ absl::Status Engine::StartRound(Job& job, std::vector<std::vector<TraceItem>>& b
 }
 
 void Engine::Merge(Job& job, const std::vector<TraceResult>& results) {
-  const std::vector<raycast::Ray>& rays = job.rays();
+  const std::vector<Ray>& rays = job.rays();
   const bool intersect = job.kind() == TraceKind::kIntersect;
   for (const TraceResult& r : results) {
     const uint32_t i = r.ray_index;
@@ -179,10 +178,10 @@ void Engine::Merge(Job& job, const std::vector<TraceResult>& results) {
     }
     job.stats.chunk_visits += r.visits;
     double best = 0;
-    uint64_t best_facet = raycast::kNoFacet;
+    uint64_t best_facet = kNoFacet;
     if (intersect) {
-      raycast::Hit& hit = job.hits[i];
-      if (r.improved && raycast::IsNearer(r.hit.t, r.hit.facet, hit.t, hit.facet)) hit = r.hit;
+      Hit& hit = job.hits[i];
+      if (r.improved && IsNearer(r.hit.t, r.hit.facet, hit.t, hit.facet)) hit = r.hit;
       best = BestT(hit, rays[i]);
       best_facet = hit.facet;
     } else {

@@ -4,12 +4,12 @@
 #include <utility>
 
 #include "absl/strings/str_cat.h"
-#include "partition/status_macros.h"
+#include "common/status_macros.h"
 
 namespace mortar::server {
 
 absl::StatusOr<FacetReader> FacetReader::Open(const std::string& mesh_path) {
-  MORTAR_ASSIGN_OR_RETURN(partition::MeshFile mesh, partition::MeshFile::Open(mesh_path));
+  MORTAR_ASSIGN_OR_RETURN(mesh::MeshFile mesh, mesh::MeshFile::Open(mesh_path));
   return FacetReader(std::move(mesh));
 }
 

@@ -8,7 +8,7 @@
 #include <vector>
 
 #include "absl/status/statusor.h"
-#include "partition/mesh_reader.h"
+#include "mesh/mesh_reader.h"
 
 namespace mortar::server {
 
@@ -26,10 +26,10 @@ class FacetReader {
   absl::Status ReadRange(uint64_t first, uint64_t count, std::vector<double>& xyz) const;
 
  private:
-  explicit FacetReader(partition::MeshFile mesh) : mesh_(std::move(mesh)) {}
+  explicit FacetReader(mesh::MeshFile mesh) : mesh_(std::move(mesh)) {}
   absl::Status Gather(std::span<const uint64_t> corners, std::vector<double>& xyz) const;
 
-  partition::MeshFile mesh_;
+  mesh::MeshFile mesh_;
 };
 
 }  // namespace mortar::server

@@ -5,9 +5,9 @@
 #include <algorithm>
 
 #include "absl/strings/str_cat.h"
+#include "common/mpi_util.h"
+#include "common/status_macros.h"
 #include "partition/exchange.h"
-#include "partition/mpi_util.h"
-#include "partition/status_macros.h"
 
 namespace mortar::server {
 
@@ -16,7 +16,7 @@ absl::StatusOr<HaloExchange> ExchangeHalos(MPI_Comm comm,
                                            const std::vector<partition::ChunkInfo>& all,
                                            uint64_t max_round_bytes, tbb::task_arena* arena) {
   using raycast::HaloFacet;
-  const int rank = partition::CommRank(comm), ranks = partition::CommSize(comm);
+  const int rank = CommRank(comm), ranks = CommSize(comm);
   HaloExchange out;
   // Each chunk's seam (an edge sort per chunk: the costly part, so in parallel).
   std::vector<raycast::ChunkSeam> seams(mine.size());
@@ -67,7 +67,7 @@ absl::StatusOr<HaloExchange> ExchangeHalos(MPI_Comm comm,
     }
     offers[i] = {};  // now in `to`
   }
-  MORTAR_RETURN_IF_ERROR(partition::AgreeOnStatus(comm, local));
+  MORTAR_RETURN_IF_ERROR(AgreeOnStatus(comm, local));
   std::vector<uint64_t> counts(ranks);
   std::vector<HaloFacet> send;
   for (int r = 0; r < ranks; ++r) {
@@ -80,7 +80,7 @@ absl::StatusOr<HaloExchange> ExchangeHalos(MPI_Comm comm,
   absl::StatusOr<partition::ExchangeResult> exchanged = partition::ExchangeRecords(
       comm, reinterpret_cast<const uint8_t*>(send.data()), counts, sizeof(HaloFacet),
       max_round_bytes, {}, reinterpret_cast<const uint8_t*>(to[rank].data()));
-  MORTAR_RETURN_IF_ERROR(partition::AgreeOnStatus(comm, exchanged.status()));
+  MORTAR_RETURN_IF_ERROR(AgreeOnStatus(comm, exchanged.status()));
   const partition::ExchangeResult& received = *exchanged;
   out.bytes_sent = received.stats.bytes_sent;
   out.rounds = received.stats.rounds;

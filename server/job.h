@@ -10,9 +10,9 @@
 #include <vector>
 
 #include "absl/status/status.h"
+#include "common/ray.h"
 #include "raycast/chunk_router.h"
 #include "raycast/local_tracer.h"
-#include "raycast/ray.h"
 #include "server/wire.h"
 
 namespace mortar::server {
@@ -26,12 +26,12 @@ struct JobStats {
 
 class Job {
  public:
-  Job(uint64_t id, TraceKind kind, std::vector<raycast::Ray> rays)
+  Job(uint64_t id, TraceKind kind, std::vector<Ray> rays)
       : id_(id), kind_(kind), rays_(std::move(rays)), start_(std::chrono::steady_clock::now()) {}
 
   uint64_t id() const { return id_; }
   TraceKind kind() const { return kind_; }
-  const std::vector<raycast::Ray>& rays() const { return rays_; }
+  const std::vector<Ray>& rays() const { return rays_; }
   std::chrono::steady_clock::time_point start() const { return start_; }
 
   // The waiting side gives up (deadline, cancellation): the engine stops issuing rounds for it
@@ -48,7 +48,7 @@ class Job {
   // Owned by the engine thread until Finish(); read by the waiting side after it.
   std::vector<uint32_t> route_begin;                        // rays + 1 offsets into routes
   std::vector<raycast::RouteEntry> routes;                  // every ray's chunks in entry order
-  std::vector<raycast::Hit> hits;                           // Intersect: best hit so far
+  std::vector<Hit> hits;                           // Intersect: best hit so far
   std::vector<uint8_t> occluded;                            // Occluded: 1 once any chunk occludes
   std::vector<std::vector<raycast::TraceItem>> next_round;  // per rank: the coming round's work
   // With more than one rank: each item's route from its cursor (LocalTracer's hints), per rank.
@@ -62,7 +62,7 @@ class Job {
  private:
   const uint64_t id_;
   const TraceKind kind_;
-  const std::vector<raycast::Ray> rays_;
+  const std::vector<Ray> rays_;
   const std::chrono::steady_clock::time_point start_;
   std::atomic<bool> abandoned_{false};
   std::mutex mu_;

@@ -75,7 +75,7 @@ absl::Status RayServiceImpl::Admit() const {
 
 absl::StatusOr<std::shared_ptr<Job>> RayServiceImpl::Start(TraceKind kind,
                                                            const v1::RayBatch& batch) {
-  absl::StatusOr<std::vector<raycast::Ray>> rays = DecodeRays(batch, options_.max_batch_rays);
+  absl::StatusOr<std::vector<Ray>> rays = DecodeRays(batch, options_.max_batch_rays);
   if (!rays.ok()) return rays.status();
   if (rays->empty()) return std::shared_ptr<Job>();
   auto job = std::make_shared<Job>(next_job_.fetch_add(1), kind, std::move(*rays));

@@ -3,8 +3,8 @@
 #include <chrono>
 
 #include "absl/strings/str_cat.h"
-#include "partition/mpi_util.h"
-#include "partition/status_macros.h"
+#include "common/mpi_util.h"
+#include "common/status_macros.h"
 
 namespace mortar::server {
 
@@ -82,10 +82,10 @@ absl::StatusOr<std::unique_ptr<ResidentScene>> ResidentScene::Build(
 }
 
 absl::StatusOr<std::vector<RankFigures>> GatherFigures(MPI_Comm comm, const RankFigures& mine) {
-  const int rank = partition::CommRank(comm), ranks = partition::CommSize(comm);
+  const int rank = CommRank(comm), ranks = CommSize(comm);
   std::vector<RankFigures> all(rank == 0 ? ranks : 0);
   MORTAR_RETURN_IF_ERROR(
-      partition::MpiStatus(MPI_Gather(&mine, sizeof(RankFigures), MPI_BYTE, all.data(),
+      MpiStatus(MPI_Gather(&mine, sizeof(RankFigures), MPI_BYTE, all.data(),
                                       sizeof(RankFigures), MPI_BYTE, 0, comm),
                            "MPI_Gather (rank figures)"));
   return all;

@@ -2,8 +2,8 @@
 
 #include <algorithm>
 
+#include "common/ray_offset.h"
 #include "raycast/chunk_scene.h"
-#include "raycast/ray_offset.h"
 #include "spdlog/spdlog.h"
 
 namespace mortar::server {
@@ -54,7 +54,7 @@ v1::SceneInfo MakeSceneInfo(const LoadedScene& scene, const std::vector<RankFigu
   for (const partition::ChunkInfo& c : scene.all_chunks) {
     if (c.facet_count > 0) reach = std::max(reach, raycast::FrameReach(c.aabb, frame));
   }
-  mode->set_self_hit_offset(raycast::SelfHitOffset(reach));
+  mode->set_self_hit_offset(SelfHitOffset(reach));
   info.set_max_batch_rays(options.max_batch_rays);
   info.set_max_message_bytes(options.max_message_bytes);
   uint64_t resident = 0, degenerate = 0;

@@ -4,11 +4,11 @@
 #include <filesystem>
 
 #include "absl/strings/str_cat.h"
+#include "common/file_io.h"
+#include "common/mpi_util.h"
+#include "common/status_macros.h"
 #include "partition/assign.h"
 #include "partition/chunk_directory.h"
-#include "partition/file_io.h"
-#include "partition/mpi_util.h"
-#include "partition/status_macros.h"
 #include "spdlog/spdlog.h"
 
 namespace mortar::server {
@@ -31,7 +31,7 @@ CacheState InspectCache(const ServerOptions& options, const MeshIdentity& mesh,
   const std::string path = (fs::path(options.cache_dir) / "manifest.json").string();
   std::error_code ec;
   if (!fs::exists(options.cache_dir, ec)) return CacheState::kCreate;
-  absl::StatusOr<std::string> text = partition::ReadWholeFile(path);
+  absl::StatusOr<std::string> text = ReadWholeFile(path);
   if (!text.ok()) {
     why = std::string(text.status().message());
     return CacheState::kRebuild;
@@ -50,7 +50,7 @@ CacheState InspectCache(const ServerOptions& options, const MeshIdentity& mesh,
 // Each rank reads its chunks from the cache and checks them against the manifest.
 absl::Status ReadOwnChunks(MPI_Comm comm, const ServerOptions& options, const Manifest& manifest,
                            LoadedScene& scene) {
-  const int rank = partition::CommRank(comm);
+  const int rank = CommRank(comm);
   for (const ChunkInfo& info : scene.all_chunks) {
     if (info.rank != rank) continue;
     const std::string path =
@@ -78,10 +78,10 @@ absl::StatusOr<LoadedScene> FromCache(MPI_Comm comm, const ServerOptions& option
   scene.bbox = manifest.bbox;
   scene.all_chunks = manifest.chunks;
   const std::vector<int> owners =
-      AssignChunks(scene.all_chunks, scene.header_bits, partition::CommSize(comm));
+      AssignChunks(scene.all_chunks, scene.header_bits, CommSize(comm));
   for (size_t i = 0; i < owners.size(); ++i) scene.all_chunks[i].rank = owners[i];
   MORTAR_RETURN_IF_ERROR(
-      partition::AgreeOnStatus(comm, ReadOwnChunks(comm, options, manifest, scene)));
+      AgreeOnStatus(comm, ReadOwnChunks(comm, options, manifest, scene)));
   return scene;
 }
 
@@ -99,7 +99,7 @@ absl::StatusOr<LoadedScene> Partition(MPI_Comm comm, const ServerOptions& option
         comm, options.cache_dir, /*force=*/cache == CacheState::kRebuild);
     absl::Status st = writer.status();
     if (st.ok()) st = writer->WriteResult(result, p, t0).status();
-    if (partition::CommRank(comm) == 0) {
+    if (CommRank(comm) == 0) {
       if (st.ok()) {
         spdlog::info("cache    wrote {} chunks to {}", result.all_chunks.size(), options.cache_dir);
       } else {
@@ -151,10 +151,10 @@ std::vector<int> AssignChunks(const std::vector<ChunkInfo>& chunks, int header_b
 
 absl::StatusOr<LoadedScene> LoadScene(MPI_Comm comm, const ServerOptions& options) {
   const auto t0 = std::chrono::steady_clock::now();
-  const int rank = partition::CommRank(comm);
+  const int rank = CommRank(comm);
   absl::StatusOr<MeshIdentity> mesh = MeshIdentity{};
   if (rank == 0) mesh = partition::IdentifyMesh(options.mesh_path);
-  MORTAR_RETURN_IF_ERROR(partition::AgreeOnStatus(comm, mesh.status()));
+  MORTAR_RETURN_IF_ERROR(AgreeOnStatus(comm, mesh.status()));
 
   CacheState state = CacheState::kNone;
   std::string manifest_json, why;
@@ -163,12 +163,12 @@ absl::StatusOr<LoadedScene> LoadScene(MPI_Comm comm, const ServerOptions& option
   }
   int state_int = static_cast<int>(state);
   MORTAR_RETURN_IF_ERROR(
-      partition::MpiStatus(MPI_Bcast(&state_int, 1, MPI_INT, 0, comm), "MPI_Bcast (cache)"));
+      MpiStatus(MPI_Bcast(&state_int, 1, MPI_INT, 0, comm), "MPI_Bcast (cache)"));
   state = static_cast<CacheState>(state_int);
 
   absl::StatusOr<LoadedScene> scene = absl::UnknownError("unset");
   if (state == CacheState::kReuse) {
-    MORTAR_RETURN_IF_ERROR(partition::BroadcastString(comm, manifest_json));
+    MORTAR_RETURN_IF_ERROR(BroadcastString(comm, manifest_json));
     scene = FromCache(comm, options, manifest_json);
     if (scene.ok()) {
       scene->source = absl::StrCat("cache ", options.cache_dir);

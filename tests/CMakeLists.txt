@@ -5,7 +5,7 @@ add_library(mortar_test_support STATIC
   common/test_support.cc
 )
 target_include_directories(mortar_test_support PUBLIC ${PROJECT_SOURCE_DIR})
-target_link_libraries(mortar_test_support PUBLIC mortar_partition GTest::gtest)
+target_link_libraries(mortar_test_support PUBLIC GTest::gtest)
 string(REPLACE ";" " " mortar_mpiexec_flags "${MORTAR_MPIEXEC_FLAGS}")
 target_compile_definitions(mortar_test_support PRIVATE
   MORTAR_TEST_BIN_DIR="${CMAKE_BINARY_DIR}/bin"
@@ -15,6 +15,12 @@ target_compile_definitions(mortar_test_support PRIVATE
   MORTAR_TEST_MPIEXEC="${MPIEXEC_EXECUTABLE}"
   MORTAR_TEST_MPIEXEC_FLAGS="${mortar_mpiexec_flags}")
 
+# The main of every MPI GoogleTest binary: all ranks run all tests, failures reduced over ranks.
+add_library(mortar_mpi_gtest_main STATIC common/mpi_gtest_main.cc)
+target_link_libraries(mortar_mpi_gtest_main PUBLIC GTest::gtest MPI::MPI_CXX)
+
+add_subdirectory(common)
+add_subdirectory(mesh)
 add_subdirectory(partition)
 add_subdirectory(raycast)
 add_subdirectory(accuracy)

@@ -40,7 +40,7 @@ def main():
               f"{stats.chunk_visits} chunk visits")
         # Shadow rays from the hit points towards the sun, stepped off their facet by the
         # server's self_hit_offset (plus 64 f64 ulps) on the side they leave by, as
-        # raycast/ray_offset.h does, so that they cannot find that facet again.
+        # common/ray_offset.h does, so that they cannot find that facet again.
         sun = np.array([0.5, 0.3, 0.6]) / np.linalg.norm([0.5, 0.3, 0.6])
         points = origins[hits.hit] + hits.t[hits.hit, None] * directions[hits.hit]
         normals = hits.normal[hits.hit]

@@ -13,8 +13,8 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_split.h"
 #include "client/camera.h"
-#include "client/tools/commands.h"
 #include "client/ray_files.h"
+#include "client/tools/commands.h"
 #include "client/tools/png_image.h"
 
 namespace mortar::client {

@@ -12,11 +12,11 @@
 #include <string>
 
 #include "CLI/CLI.hpp"
+#include "common/mpi_util.h"
+#include "common/status_macros.h"
 #include "partition/chunk_directory.h"
 #include "partition/manifest.h"
-#include "partition/mpi_util.h"
 #include "partition/partitioner.h"
-#include "partition/status_macros.h"
 #include "spdlog/spdlog.h"
 
 namespace mortar::partition {
@@ -71,6 +71,7 @@ absl::Status Run(MPI_Comm comm, const ToolOptions& options) {
 }  // namespace mortar::partition
 
 int main(int argc, char** argv) {
+  using namespace mortar;
   using namespace mortar::partition;
   if (absl::Status st = InitMpi(&argc, &argv, MPI_THREAD_FUNNELED); !st.ok()) {
     std::fprintf(stderr, "mortar-partition: %s\n", std::string(st.message()).c_str());

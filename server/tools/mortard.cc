@@ -11,7 +11,7 @@
 #include <string>
 
 #include "CLI/CLI.hpp"
-#include "partition/mpi_util.h"
+#include "common/mpi_util.h"
 #include "server/daemon.h"
 #include "server/server_options.h"
 #include "server/signal_watcher.h"
@@ -27,12 +27,12 @@ int main(int argc, char** argv) {
   // Before any thread exists (MPI's and gRPC's included), so that only the watcher takes them.
   server::BlockStopSignals();
   // Only the engine thread calls MPI; gRPC and tracing threads never do.
-  if (absl::Status st = partition::InitMpi(&argc, &argv, MPI_THREAD_FUNNELED); !st.ok()) {
+  if (absl::Status st = mortar::InitMpi(&argc, &argv, MPI_THREAD_FUNNELED); !st.ok()) {
     std::fprintf(stderr, "mortard: %s\n", std::string(st.message()).c_str());
     return 1;
   }
-  MPI_Comm comm = partition::DupWorldReturningErrors();
-  const int rank = partition::CommRank(comm);
+  MPI_Comm comm = mortar::DupWorldReturningErrors();
+  const int rank = mortar::CommRank(comm);
 
   server::ServerOptions options;
   CLI::App app{"Mortar ray service: Scene Chunks resident on MPI ranks, gRPC on rank 0"};

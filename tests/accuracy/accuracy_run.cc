@@ -10,10 +10,10 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
-#include "partition/status_macros.h"
+#include "common/ray_offset.h"
+#include "common/status_macros.h"
 #include "raycast/chunk_router.h"
 #include "raycast/local_tracer.h"
-#include "raycast/ray_offset.h"
 #include "raycast/triangle.h"
 #include "tests/raycast/raycast_test_util.h"
 
@@ -200,7 +200,7 @@ absl::StatusOr<Figures> Measure(const PreparedScene& prepared, const TracingMode
   count_degenerate(hits);
 
   std::vector<double> t_err, pos_err;
-  const partition::MeshData& mesh = scene.mesh;
+  const mesh::MeshData& mesh = scene.mesh;
   for (size_t i = 0; i < scene.random.size(); ++i) {
     const Ray& ray = scene.random[i];
     const Hit& h = hits[i];

@@ -5,7 +5,7 @@
 #include <numbers>
 #include <random>
 
-#include "partition/landscape.h"
+#include "mesh/landscape.h"
 #include "raycast/ray_box.h"
 #include "raycast/triangle.h"
 #include "tests/raycast/chunked_test_util.h"
@@ -57,9 +57,9 @@ void Direction(double elevation, double az, double* d) {
   d[2] = std::sin(elevation);
 }
 
-partition::MeshData Landscape(SceneSize size, double vegetation, uint64_t seed,
+mesh::MeshData Landscape(SceneSize size, double vegetation, uint64_t seed,
                               const std::string& dir) {
-  partition::LandscapeOptions o;
+  mesh::LandscapeOptions o;
   o.grid = Small(size) ? 96 : 512;
   o.cell_size = 2.0;
   o.vegetation = vegetation;
@@ -69,7 +69,7 @@ partition::MeshData Landscape(SceneSize size, double vegetation, uint64_t seed,
 }
 
 // A vertex of the mesh, for aiming at the surface or the vegetation.
-const double* RandomVertex(const partition::MeshData& mesh, Random& rnd) {
+const double* RandomVertex(const mesh::MeshData& mesh, Random& rnd) {
   const uint64_t v = std::min<uint64_t>(mesh.vertex_count() - 1,
                                         static_cast<uint64_t>(rnd.Unit() * mesh.vertex_count()));
   return &mesh.xyz[3 * v];
@@ -77,7 +77,7 @@ const double* RandomVertex(const partition::MeshData& mesh, Random& rnd) {
 
 // Rays from sensors 1–5 km from the scene's centre and 200–1500 m above its top at targets near
 // the mesh's vertices.
-std::vector<Ray> CameraRays(const partition::MeshData& mesh, size_t count, double jitter,
+std::vector<Ray> CameraRays(const mesh::MeshData& mesh, size_t count, double jitter,
                             uint64_t seed) {
   const Box b = testing::MeshBounds(mesh);
   Random rnd(seed);
@@ -105,7 +105,7 @@ std::vector<Ray> CameraRays(const partition::MeshData& mesh, size_t count, doubl
 }
 
 // Rays from above the mesh's top, down at up to 45° from the vertical.
-std::vector<Ray> FromAbove(const partition::MeshData& mesh, size_t count, uint64_t seed) {
+std::vector<Ray> FromAbove(const mesh::MeshData& mesh, size_t count, uint64_t seed) {
   const Box b = testing::MeshBounds(mesh);
   Random rnd(seed);
   std::vector<Ray> rays(count);
@@ -129,7 +129,7 @@ Ray AimFromAboveOrSlant(const double* target, size_t i, Random& rnd) {
 }
 
 // Boxes of each run's vertices.
-std::vector<Box> RunBoxes(const partition::MeshData& mesh,
+std::vector<Box> RunBoxes(const mesh::MeshData& mesh,
                           const std::vector<std::vector<uint64_t>>& runs) {
   std::vector<Box> boxes;
   for (const auto& run : runs) {
@@ -171,7 +171,7 @@ double Heights(int i, int j) {
 
 }  // namespace
 
-std::vector<std::vector<uint64_t>> PartitionerRuns(const partition::MeshData& mesh,
+std::vector<std::vector<uint64_t>> PartitionerRuns(const mesh::MeshData& mesh,
                                                    uint64_t min_facets) {
   const uint64_t n = mesh.facet_count();
   int bits = 0;
@@ -322,7 +322,7 @@ AccuracyScene Slivers(SceneSize size) {
   AccuracyScene s = Named("slivers", "6 slivers and degenerate facets");
   const int n = Small(size) ? 96 : 400;
   const double cell = 1.0;
-  partition::MeshData& m = s.mesh;
+  mesh::MeshData& m = s.mesh;
   auto grid_id = [n](int i, int j) { return static_cast<uint64_t>(j) * (n + 1) + i; };
   for (int j = 0; j <= n; ++j) {
     for (int i = 0; i <= n; ++i) {
@@ -387,7 +387,7 @@ AccuracyScene DenseVegetation(SceneSize size) {
   const double cell = 10000.0 / n;
   auto hills = [](int i, int j) { return 40.0 * std::sin(i / 9.0) * std::cos(j / 7.0); };
   s.mesh = testing::GridMesh(n, n, cell, kUtm, hills);
-  partition::MeshData& m = s.mesh;
+  mesh::MeshData& m = s.mesh;
   const int shrubs = Small(size) ? 40 : 500;
   const int leaves = Small(size) ? 500 : 1000;
   Random rnd(107);

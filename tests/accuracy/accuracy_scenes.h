@@ -8,8 +8,8 @@
 #include <string>
 #include <vector>
 
-#include "partition/mesh_writer.h"
-#include "raycast/ray.h"
+#include "common/ray.h"
+#include "mesh/mesh_writer.h"
 
 namespace mortar::raycast::accuracy {
 
@@ -21,7 +21,7 @@ enum class SceneSize {
 struct AccuracyScene {
   std::string name;   // a CSV key: utm_camera, shared_edges, ...
   std::string title;  // what the chart legend says
-  partition::MeshData mesh;
+  mesh::MeshData mesh;
   bool utm = false;  // at UTM-sized coordinates
   std::vector<std::vector<uint64_t>> runs;  // the chunks: mesh facet ids of each
   std::vector<Ray> random;  // hit/miss agreement, facet and position errors, speed
@@ -53,7 +53,7 @@ std::vector<AccuracyScene> AllScenes(SceneSize size, const std::string& dir);
 
 // The chunk cut of the partitioner for `min_facets` per chunk: 2^ceil(log2(N / min_facets))
 // runs of facets in 2D Morton order of their centroids.
-std::vector<std::vector<uint64_t>> PartitionerRuns(const partition::MeshData& mesh,
+std::vector<std::vector<uint64_t>> PartitionerRuns(const mesh::MeshData& mesh,
                                                    uint64_t min_facets);
 
 }  // namespace mortar::raycast::accuracy

@@ -4,16 +4,15 @@
 #include <cmath>
 #include <random>
 
-#include "partition/mesh_reader.h"
+#include "mesh/mesh_reader.h"
 
 namespace mortar::bench {
 
-using raycast::Ray;
 
-absl::StatusOr<partition::MeshData> ReadMesh(const std::string& path) {
-  absl::StatusOr<partition::MeshFile> file = partition::MeshFile::Open(path);
+absl::StatusOr<mesh::MeshData> ReadMesh(const std::string& path) {
+  absl::StatusOr<mesh::MeshFile> file = mesh::MeshFile::Open(path);
   if (!file.ok()) return file.status();
-  partition::MeshData mesh;
+  mesh::MeshData mesh;
   mesh.xyz.resize(3 * file->header().vertex_count);
   mesh.facets.resize(3 * file->header().facet_count);
   if (absl::Status st = file->ReadVertices(0, file->header().vertex_count, mesh.xyz.data());
@@ -70,7 +69,7 @@ std::vector<Ray> CameraRays(const std::array<double, 6>& b, size_t count, double
 
 // From the centroids of random facets, lifted 1 mm along the facet's normal (turned to face up),
 // in cosine-weighted directions about that normal: the rays a radiative-transfer solver sends.
-std::vector<Ray> HemisphereRays(const partition::MeshData& mesh, size_t count, uint64_t seed) {
+std::vector<Ray> HemisphereRays(const mesh::MeshData& mesh, size_t count, uint64_t seed) {
   std::mt19937_64 rng(seed);
   std::uniform_real_distribution<double> unit(0, 1);
   std::vector<Ray> rays;

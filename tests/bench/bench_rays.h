@@ -9,22 +9,22 @@
 #include <vector>
 
 #include "absl/status/statusor.h"
-#include "partition/mesh_writer.h"
-#include "raycast/ray.h"
+#include "common/ray.h"
+#include "mesh/mesh_writer.h"
 
 namespace mortar::bench {
 
 // The whole .mesh file in memory.
-absl::StatusOr<partition::MeshData> ReadMesh(const std::string& path);
+absl::StatusOr<mesh::MeshData> ReadMesh(const std::string& path);
 
 // A pinhole camera `distance` metres from the bounds' centre, 40 degrees above the horizon at
 // azimuth 30 degrees, looking at the centre; side x side pixels in scanline order, unit directions.
-std::vector<raycast::Ray> CameraRays(const std::array<double, 6>& bounds, size_t count,
+std::vector<Ray> CameraRays(const std::array<double, 6>& bounds, size_t count,
                                      double distance);
 
 // `count` rays from random facet centroids, lifted slightly along the upward-turned normal, in
 // cosine-weighted directions about it.
-std::vector<raycast::Ray> HemisphereRays(const partition::MeshData& mesh, size_t count,
+std::vector<Ray> HemisphereRays(const mesh::MeshData& mesh, size_t count,
                                          uint64_t seed);
 
 }  // namespace mortar::bench

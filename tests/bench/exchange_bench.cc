@@ -9,11 +9,12 @@
 #include <cstdio>
 #include <cstdlib>
 
-#include "partition/big_vector.h"
+#include "common/big_vector.h"
+#include "common/mpi_util.h"
 #include "partition/exchange.h"
 #include "partition/facet_record.h"
-#include "partition/mpi_util.h"
 
+using namespace mortar;
 using namespace mortar::partition;
 
 static uint64_t Word(uint64_t i) { return (i + 1) * 0x9E3779B97F4A7C15ull; }

@@ -62,7 +62,7 @@ std::vector<Ray> CameraRays(const std::array<double, 6>& b, size_t count) {
 
 // Cosine-weighted directions about +z from random facet centroids (lifted 1 mm): the rays a
 // radiative-transfer solver sends, each one going its own way.
-std::vector<Ray> HemisphereRays(const partition::MeshData& mesh, size_t count, uint64_t seed) {
+std::vector<Ray> HemisphereRays(const mesh::MeshData& mesh, size_t count, uint64_t seed) {
   std::mt19937_64 rng(seed);
   std::uniform_real_distribution<double> unit(0, 1);
   std::vector<Ray> rays(count);
@@ -82,7 +82,7 @@ std::vector<Ray> HemisphereRays(const partition::MeshData& mesh, size_t count, u
 }
 
 int Main(int argc, char** argv) {
-  partition::LandscapeOptions lo;
+  mesh::LandscapeOptions lo;
   lo.grid = argc > 1 ? std::strtoul(argv[1], nullptr, 10) : 600;
   lo.vegetation = argc > 2 ? std::atof(argv[2]) : 0.4;
   const size_t nrays = argc > 3 ? std::strtoul(argv[3], nullptr, 10) : 262144;
@@ -90,7 +90,7 @@ int Main(int argc, char** argv) {
   lo.origin = testing::kUtm;
   lo.seed = 5;
   mortar::testing::TempDir dir;
-  const partition::MeshData mesh = testing::LandscapeMesh(lo, dir.path());
+  const mesh::MeshData mesh = testing::LandscapeMesh(lo, dir.path());
   const std::array<double, 6> bounds = testing::MeshBounds(mesh);
   std::printf("landscape: %llu facets, %zu rays per set, %d threads\n",
               static_cast<unsigned long long>(mesh.facet_count()), nrays, threads);

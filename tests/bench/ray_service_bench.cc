@@ -30,7 +30,7 @@
 #include "CLI/CLI.hpp"
 #include "client/client.h"
 #include "client/rpc_messages.h"
-#include "partition/mesh_reader.h"
+#include "mesh/mesh_reader.h"
 #include "raycast/chunk_scene.h"
 #include "tests/bench/bench_rays.h"
 #include "tests/client/fake_ray_service.h"
@@ -41,8 +41,6 @@ namespace mortar::bench {
 namespace {
 
 using Clock = std::chrono::steady_clock;
-using raycast::Hit;
-using raycast::Ray;
 
 struct Options {
   std::string mesh;
@@ -88,37 +86,10 @@ std::string Uptime() {
 struct RaySet {
   const char* name;
   std::vector<Ray> rays;
-  std::vector<client::Ray> client_rays;
   std::vector<Hit> baseline;
   std::vector<uint8_t> baseline_occluded;
   double baseline_mrays = 0, baseline_occluded_mrays = 0;
 };
-
-std::vector<client::Ray> ToClient(const std::vector<Ray>& rays) {
-  std::vector<client::Ray> out(rays.size());
-  for (size_t i = 0; i < rays.size(); ++i) {
-    for (int k = 0; k < 3; ++k) {
-      out[i].origin[k] = rays[i].origin[k];
-      out[i].dir[k] = rays[i].dir[k];
-    }
-    out[i].tnear = rays[i].tnear;
-    out[i].tfar = rays[i].tfar;
-  }
-  return out;
-}
-
-std::vector<Hit> FromClient(const std::vector<client::Hit>& hits) {
-  std::vector<Hit> out(hits.size());
-  for (size_t i = 0; i < hits.size(); ++i) {
-    out[i].t = hits[i].t;
-    out[i].facet = hits[i].facet;
-    out[i].u = hits[i].u;
-    out[i].v = hits[i].v;
-    for (int k = 0; k < 3; ++k) out[i].normal[k] = hits[i].normal[k];
-    out[i].hit = hits[i].hit;
-  }
-  return out;
-}
 
 // The single-process baseline: blocks of 256 rays handed out to `threads` std::threads (not TBB:
 // the service's child process inherits the scene through fork, where TBB's workers do not
@@ -199,15 +170,15 @@ std::string WallList(const std::vector<double>& walls) {
 // Client-side cost of one set's messages without the network: RayBatch packing, its
 // serialisation (gRPC's send) and parsing (the server's receive), and the same for the answers
 // (HitBatch built from `hits` as the server encodes it) plus the client's DecodeHits.
-void Profile(const std::vector<client::Ray>& rays, const std::vector<client::Hit>& hits,
+void Profile(const std::vector<Ray>& rays, const std::vector<Hit>& hits,
              uint64_t per_message) {
   double encode = 0, serialize = 0, parse = 0, answer_serialize = 0, answer_decode = 0;
   uint64_t request_bytes = 0, answer_bytes = 0, messages = 0;
   bool given = false;
-  const client::RaySource next = [&]() -> absl::StatusOr<std::span<const client::Ray>> {
-    if (given) return std::span<const client::Ray>();
+  const client::RaySource next = [&]() -> absl::StatusOr<std::span<const Ray>> {
+    if (given) return std::span<const Ray>();
     given = true;
-    return std::span<const client::Ray>(rays);
+    return std::span<const Ray>(rays);
   };
   client::MessageSource source(next, per_message);
   uint64_t first = 0;
@@ -228,7 +199,7 @@ void Profile(const std::vector<client::Ray>& rays, const std::vector<client::Hit
 
     v1::HitBatch answer;
     for (uint64_t i = first; i < first + *n; ++i) {
-      const client::Hit& h = hits[i];
+      const Hit& h = hits[i];
       answer.add_t(h.t);
       answer.add_facet(h.facet);
       answer.add_u(h.u);
@@ -242,7 +213,7 @@ void Profile(const std::vector<client::Ray>& rays, const std::vector<client::Hit
     t0 = Clock::now();
     v1::HitBatch got;
     (void)got.ParseFromString(answer_wire);
-    absl::StatusOr<std::vector<client::Hit>> decoded =
+    absl::StatusOr<std::vector<Hit>> decoded =
         client::DecodeHits(got, client::MessageInfo{messages, first, *n});
     answer_decode += Seconds(t0);
     first += *n;
@@ -374,19 +345,19 @@ bool RunService(const Options& o, int np, int threads, const Baseline& baseline,
   std::vector<Hit> baseline_hits;
   std::vector<uint8_t> baseline_occluded;
   for (RaySet& set : sets) {
-    const size_t n = set.client_rays.size();
-    const std::span<const client::Ray> all(set.client_rays);
+    const size_t n = set.rays.size();
+    const std::span<const Ray> all(set.rays);
     if (!c.Intersect(all.first(std::min<size_t>(n, 20000))).ok()) return false;  // warm-up
     // One answer buffer for every run, as a caller tracing frame after frame keeps its own.
-    std::vector<client::Hit> hits(n);
+    std::vector<Hit> hits(n);
     const std::optional<std::vector<Run>> runs =
         time_pairs([&] { return baseline.Intersect(set.rays, baseline_hits); },
                    [&] { return c.IntersectInto(all, hits); }, set.name);
     if (!runs) return false;
     ServiceRow row = make_row(set.name, n, *runs);
-    row.agreement = AgreementText(set.rays, FromClient(hits), set.baseline);
+    row.agreement = AgreementText(set.rays, hits, set.baseline);
     rows.push_back(row);
-    if (o.profile) Profile(set.client_rays, hits, *per_message);
+    if (o.profile) Profile(set.rays, hits, *per_message);
 
     if (std::string(set.name) == "hemisphere") {
       std::vector<uint8_t> occluded(n);
@@ -504,8 +475,8 @@ void TransportFloor(const Options& o, const std::vector<RaySet>& sets) {
   std::printf("\ntransport floor (client -> gRPC -> a test server that traces nothing -> back, "
               "median of %d):\n", o.repeat);
   for (const RaySet& set : sets) {
-    const std::span<const client::Ray> all(set.client_rays);
-    std::vector<client::Hit> hits(all.size());
+    const std::span<const Ray> all(set.rays);
+    std::vector<Hit> hits(all.size());
     const double mrays = MedianMrays(all.size(), o.repeat, [&] {
       const auto t0 = Clock::now();
       return (**made).IntersectInto(all, hits).ok() ? Seconds(t0) : -1.0;
@@ -581,7 +552,7 @@ int Main(int argc, char** argv) {
   std::printf("load average at start: %s\n", Uptime().c_str());
 
   auto t0 = Clock::now();
-  absl::StatusOr<partition::MeshData> mesh = ReadMesh(o.mesh);
+  absl::StatusOr<mesh::MeshData> mesh = ReadMesh(o.mesh);
   if (!mesh.ok()) {
     std::fprintf(stderr, "%s\n", mesh.status().ToString().c_str());
     return 1;
@@ -604,7 +575,6 @@ int Main(int argc, char** argv) {
       s.rays = HemisphereRays(*mesh, o.rays, o.seed);
     }
   }
-  for (RaySet& s : sets) s.client_rays = ToClient(s.rays);
 
   // The baseline's scene stays for the service runs, whose child processes inherit it and trace
   // it beside each service call.

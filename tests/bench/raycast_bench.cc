@@ -111,7 +111,7 @@ int Main(int argc, char** argv) {
 
   // --- Reference tracer on a grid of 2·grid² facets ---
   auto start = std::chrono::steady_clock::now();
-  const partition::MeshData terrain = testing::GridMesh(grid, grid, 1.0, utm, [](int i, int j) {
+  const mesh::MeshData terrain = testing::GridMesh(grid, grid, 1.0, utm, [](int i, int j) {
     return 8 * std::sin(0.03 * i) * std::cos(0.041 * j) + 0.3 * std::sin(0.7 * i + 0.3 * j);
   });
   std::printf("grid mesh: %llu facets (%.2f s to make)\n",

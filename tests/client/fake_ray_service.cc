@@ -29,8 +29,8 @@ grpc::Status CheckShape(const mortar::v1::RayBatch& r) {
 
 }  // namespace
 
-mortar::client::Ray IndexRay(uint64_t index) {
-  mortar::client::Ray r;
+Ray IndexRay(uint64_t index) {
+  Ray r;
   r.origin[0] = static_cast<double>(index);
   r.origin[1] = 0.5;
   r.origin[2] = -3;
@@ -54,8 +54,8 @@ grpc::Status FakeRayService::Answer(const mortar::v1::RayBatch& r, mortar::v1::H
                           absl::StrCat("ray ", i, ": rejected by fake"));
     }
     const bool hit = r.origins(3 * i + 1) >= 0;
-    reply->add_t(hit ? ox : mortar::client::kInfinity);
-    reply->add_facet(hit ? static_cast<uint64_t>(ox) : mortar::client::kNoFacet);
+    reply->add_t(hit ? ox : kInfinity);
+    reply->add_facet(hit ? static_cast<uint64_t>(ox) : kNoFacet);
     reply->add_u(hit && r.tnear_size() ? r.tnear(i) : 0.f);
     reply->add_v(hit && r.tfar_size() ? std::min(r.tfar(i), 1e30f) : 0.f);
     for (int k = 0; k < 3; ++k) reply->add_normals(hit ? r.directions(3 * i + k) : 0.f);

@@ -14,7 +14,7 @@
 #include <string>
 #include <vector>
 
-#include "client/ray_types.h"
+#include "common/ray.h"
 #include "mortar/v1/mortar.grpc.pb.h"
 
 namespace mortar::testing {
@@ -83,6 +83,6 @@ class FakeServer {
 };
 
 // The ray the fake answers with a hit at t = index (ox = index, a +z direction).
-mortar::client::Ray IndexRay(uint64_t index);
+Ray IndexRay(uint64_t index);
 
 }  // namespace mortar::testing

@@ -137,13 +137,13 @@ TEST_F(MortarTomlServer, ServesWithFlagsOverridingTheFile) {
 
   absl::StatusOr<MeshReference> ref = LoadReference(mesh_);
   ASSERT_TRUE(ref.ok()) << ref.status();
-  const std::vector<raycast::Ray> rays = DownRays(ref->bounds, 2000, 7);
-  absl::StatusOr<std::vector<client::Hit>> hits = server.client().Intersect(ToClient(rays));
+  const std::vector<Ray> rays = DownRays(ref->bounds, 2000, 7);
+  absl::StatusOr<std::vector<Hit>> hits = server.client().Intersect(rays);
   ASSERT_TRUE(hits.ok()) << hits.status();
   ASSERT_EQ(hits->size(), rays.size());
   size_t agree = 0;
   for (size_t i = 0; i < rays.size(); ++i) {
-    const raycast::Hit want = ref->tracer->Intersect(rays[i]);
+    const Hit want = ref->tracer->Intersect(rays[i]);
     agree += want.hit == (*hits)[i].hit && (!want.hit || std::abs(want.t - (*hits)[i].t) < 1e-6);
   }
   EXPECT_GE(agree, rays.size() - rays.size() / 1000);

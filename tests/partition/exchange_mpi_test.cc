@@ -12,8 +12,8 @@
 #include <string>
 #include <vector>
 
+#include "common/mpi_util.h"
 #include "partition/exchange.h"
-#include "partition/mpi_util.h"
 
 namespace mortar::partition {
 namespace {

@@ -1,7 +1,8 @@
 // End-to-end tests of mortar-partition as real processes under mpiexec (a DRIVER test: CTest runs
-// this binary once per rank count, MORTAR_TEST_NP). Every partition made at np ranks must pass
-// the independent checker shared/tools/check_chunks.py and be byte-identical, chunk file for
-// chunk file, to the np=1 reference.
+// this binary once per rank count, MORTAR_TEST_NP). Every partition made at np ranks must conform
+// to FORMATS.md (the repository's own CheckChunkDirectory, and shared/tools/check_chunks.py in the
+// IndependentChecker tests, which skip when ../shared is not beside the checkout) and be
+// byte-identical, chunk file for chunk file, to the np=1 reference.
 //
 // The meshes and the np=1 references are made once by the fixture test E2eData.* (CTest test
 // partition_e2e_setup) into $MORTAR_E2E_DATA; run by hand without it, the binary makes its own
@@ -16,8 +17,9 @@
 #include <string>
 #include <vector>
 
-#include "partition/mesh_reader.h"
-#include "partition/mesh_writer.h"
+#include "mesh/mesh_reader.h"
+#include "mesh/mesh_writer.h"
+#include "tests/common/chunk_conformance.h"
 #include "tests/common/test_support.h"
 
 namespace mortar::partition {
@@ -93,11 +95,11 @@ const std::vector<GeneratedMesh>& GeneratedMeshes() {
   return meshes;
 }
 
-// Edge-case meshes written here with WriteMesh, each with what its partition must look like.
+// Edge-case meshes written here with mesh::WriteMesh, each with what its partition must look like.
 struct WrittenMesh {
   std::string name;
   uint64_t min_facets_per_chunk;
-  MeshData (*make)();
+  mesh::MeshData (*make)();
   void (*expect)(const json& manifest);
 };
 
@@ -105,8 +107,8 @@ void PrintTo(const WrittenMesh& w, std::ostream* os) { *os << w.name; }
 
 // A (g+1)² grid over the plane spanned by axes `a` and `b`, the third axis `c` held at `level`
 // (or a gentle height field when `flat` is false).
-MeshData Grid(int g, int a, int b, int c, double level, bool flat) {
-  MeshData m;
+mesh::MeshData Grid(int g, int a, int b, int c, double level, bool flat) {
+  mesh::MeshData m;
   for (int j = 0; j <= g; ++j) {
     for (int i = 0; i <= g; ++i) {
       double p[3];
@@ -125,32 +127,32 @@ MeshData Grid(int g, int a, int b, int c, double level, bool flat) {
   return m;
 }
 
-MeshData NoVerticesNoFacets() { return {}; }
+mesh::MeshData NoVerticesNoFacets() { return {}; }
 
-MeshData VerticesButNoFacets() {
-  MeshData m;
+mesh::MeshData VerticesButNoFacets() {
+  mesh::MeshData m;
   m.xyz = {0, 0, 0, 5, 5, 5, -3, 2, 1};
   return m;
 }
 
-MeshData OneFacet() {
-  MeshData m;
+mesh::MeshData OneFacet() {
+  mesh::MeshData m;
   m.xyz = {0, 0, 0, 1, 0, 0, 0, 1, 0};
   m.facets = {0, 1, 2};
   return m;
 }
 
 // Three facets in three Morton quadrants of [0, 10]²: headers 0, 2 and 3 at m = 1 (n = 2).
-MeshData ThreeFacets() {
-  MeshData m;
+mesh::MeshData ThreeFacets() {
+  mesh::MeshData m;
   m.xyz = {0, 0, 0, 2, 0, 0, 0, 2, 0, 10, 0, 0, 8, 0, 0, 10, 2, 0, 10, 10, 0, 8, 10, 0, 10, 8, 0};
   m.facets = {0, 1, 2, 3, 4, 5, 6, 7, 8};
   return m;
 }
 
 // 1000 identical tiny triangles: half share three vertices, half have their own copies.
-MeshData OneCell() {
-  MeshData m;
+mesh::MeshData OneCell() {
+  mesh::MeshData m;
   const double tri[9] = {0, 0, 0, 1e-3, 0, 0, 0, 1e-3, 0};
   m.xyz.assign(tri, tri + 9);
   for (int f = 0; f < 1000; ++f) {
@@ -165,13 +167,13 @@ MeshData OneCell() {
   return m;
 }
 
-MeshData FlatInX() { return Grid(30, 1, 2, 0, 7.5, true); }    // the plane x = 7.5
-MeshData FlatInY() { return Grid(30, 0, 2, 1, -3.25, true); }  // the plane y = -3.25
+mesh::MeshData FlatInX() { return Grid(30, 1, 2, 0, 7.5, true); }    // the plane x = 7.5
+mesh::MeshData FlatInY() { return Grid(30, 0, 2, 1, -3.25, true); }  // the plane y = -3.25
 
 // A terrain grid with far-away vertices no facet uses interleaved: they must not widen the box.
-MeshData Unreferenced() {
-  const MeshData grid = Grid(20, 0, 1, 2, 1.0, false);
-  MeshData m;
+mesh::MeshData Unreferenced() {
+  const mesh::MeshData grid = Grid(20, 0, 1, 2, 1.0, false);
+  mesh::MeshData m;
   std::vector<uint64_t> id(grid.vertex_count());
   for (uint64_t v = 0; v < grid.vertex_count(); ++v) {
     if (v % 3 == 0) m.xyz.insert(m.xyz.end(), {1e9, -1e9, 1e9});
@@ -271,7 +273,7 @@ void BuildData(const std::string& data) {
     all.emplace_back(g.name, g.min_facets_per_chunk);
   }
   for (const WrittenMesh& w : WrittenMeshes()) {
-    const absl::Status st = WriteMesh(MeshIn(data, w.name), w.make(), false);
+    const absl::Status st = mesh::WriteMesh(MeshIn(data, w.name), w.make(), false);
     ASSERT_TRUE(st.ok()) << w.name << ": " << st;
     all.emplace_back(w.name, w.min_facets_per_chunk);
   }
@@ -321,9 +323,13 @@ std::vector<std::string> Leftovers(const std::string& out) {
   return found;
 }
 
-void ExpectCheckerAccepts(const std::string& mesh, const std::string& dir) {
-  const CommandResult r = testing::RunCommand(
-      {testing::Python(), testing::SharedDir() + "/tools/check_chunks.py", mesh, dir}, 300);
+void ExpectConforms(const std::string& mesh, const std::string& dir) {
+  const absl::StatusOr<testing::ChunkConformance> c = testing::CheckChunkDirectory(mesh, dir);
+  EXPECT_TRUE(c.ok()) << mesh << " -> " << dir << ": " << c.status();
+}
+
+void ExpectIndependentCheckerAccepts(const std::string& mesh, const std::string& dir) {
+  const CommandResult r = testing::RunIndependentChecker(mesh, dir);
   EXPECT_FALSE(r.timed_out);
   EXPECT_EQ(r.exit_code, 0) << "check_chunks.py " << mesh << " " << dir << ":\n" << r.output;
   EXPECT_TRUE(Contains(r.output, "OK")) << r.output;
@@ -421,7 +427,7 @@ class GeneratedMeshE2e : public E2e, public ::testing::WithParamInterface<Genera
 TEST_P(GeneratedMeshE2e, ConformsAndMatchesTheNp1Reference) {
   const GeneratedMesh& g = GetParam();
   const std::string mesh = MeshIn(data_, g.name);
-  absl::StatusOr<MeshFile> file = MeshFile::Open(mesh);
+  absl::StatusOr<mesh::MeshFile> file = mesh::MeshFile::Open(mesh);
   ASSERT_TRUE(file.ok()) << file.status();
   const uint64_t facets = file->header().facet_count;
   // The generator did what the data set claims.
@@ -434,7 +440,7 @@ TEST_P(GeneratedMeshE2e, ConformsAndMatchesTheNp1Reference) {
 
   const std::string out = PartitionOk(mesh, g.min_facets_per_chunk);
   ASSERT_FALSE(out.empty());
-  ExpectCheckerAccepts(mesh, out);
+  ExpectConforms(mesh, out);
   ExpectManifest(out, np_, facets, g.min_facets_per_chunk);
   ExpectSameChunks(out, RefIn(data_, g.name));
   const json man = ReadManifest(out);
@@ -448,6 +454,15 @@ TEST_P(GeneratedMeshE2e, ConformsAndMatchesTheNp1Reference) {
   }
 }
 
+TEST_P(GeneratedMeshE2e, IndependentCheckerAccepts) {
+  if (const auto why = testing::IndependentCheckerMissing()) GTEST_SKIP() << *why;
+  const GeneratedMesh& g = GetParam();
+  const std::string mesh = MeshIn(data_, g.name);
+  const std::string out = PartitionOk(mesh, g.min_facets_per_chunk);
+  ASSERT_FALSE(out.empty());
+  ExpectIndependentCheckerAccepts(mesh, out);
+}
+
 // The large-count path: a tiny per-round limit forces hundreds of exchange rounds, and the
 // chunks must come out the same as with one round.
 class TinyExchangeE2e : public GeneratedMeshE2e {};
@@ -455,7 +470,7 @@ class TinyExchangeE2e : public GeneratedMeshE2e {};
 TEST_P(TinyExchangeE2e, GivesTheSameChunksInHundredsOfRounds) {
   const GeneratedMesh& g = GetParam();
   const std::string mesh = MeshIn(data_, g.name);
-  absl::StatusOr<MeshFile> file = MeshFile::Open(mesh);
+  absl::StatusOr<mesh::MeshFile> file = mesh::MeshFile::Open(mesh);
   ASSERT_TRUE(file.ok()) << file.status();
   const std::string out =
       PartitionOk(mesh, g.min_facets_per_chunk, {"--max-exchange-bytes", "1024"});
@@ -499,14 +514,23 @@ class EdgeCaseE2e : public E2e, public ::testing::WithParamInterface<WrittenMesh
 TEST_P(EdgeCaseE2e, ConformsAndMatchesTheNp1Reference) {
   const WrittenMesh& w = GetParam();
   const std::string mesh = MeshIn(data_, w.name);
-  absl::StatusOr<MeshFile> file = MeshFile::Open(mesh);
+  absl::StatusOr<mesh::MeshFile> file = mesh::MeshFile::Open(mesh);
   ASSERT_TRUE(file.ok()) << file.status();
   const std::string out = PartitionOk(mesh, w.min_facets_per_chunk);
   ASSERT_FALSE(out.empty());
-  ExpectCheckerAccepts(mesh, out);
+  ExpectConforms(mesh, out);
   ExpectManifest(out, np_, file->header().facet_count, w.min_facets_per_chunk);
   ExpectSameChunks(out, RefIn(data_, w.name));
   w.expect(ReadManifest(out));
+}
+
+TEST_P(EdgeCaseE2e, IndependentCheckerAccepts) {
+  if (const auto why = testing::IndependentCheckerMissing()) GTEST_SKIP() << *why;
+  const WrittenMesh& w = GetParam();
+  const std::string mesh = MeshIn(data_, w.name);
+  const std::string out = PartitionOk(mesh, w.min_facets_per_chunk);
+  ASSERT_FALSE(out.empty());
+  ExpectIndependentCheckerAccepts(mesh, out);
 }
 
 INSTANTIATE_TEST_SUITE_P(Meshes, EdgeCaseE2e, ::testing::ValuesIn(WrittenMeshes()),
@@ -557,7 +581,7 @@ TEST_F(E2e, ForceReplacesAnExistingOutputDirectory) {
   ASSERT_FALSE(r.timed_out);
   ASSERT_EQ(r.exit_code, 0) << r.output;
   EXPECT_FALSE(fs::exists(out + "/stale.txt")) << "the old directory must be replaced, not merged";
-  ExpectCheckerAccepts(mesh, out);
+  ExpectConforms(mesh, out);
   ExpectSameChunks(out, RefIn(data_, "veg_utm"));
   EXPECT_TRUE(Leftovers(out).empty());
 }

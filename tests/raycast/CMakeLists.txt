@@ -2,7 +2,6 @@
 add_library(mortar_raycast_test_util STATIC raycast_test_util.cc)
 target_link_libraries(mortar_raycast_test_util PUBLIC mortar_raycast mortar_test_support)
 
-mortar_add_gtest(NAME raycast_ray_test SOURCES ray_test.cc LIBS mortar_raycast)
 mortar_add_gtest(NAME raycast_ray_box_test SOURCES ray_box_test.cc LIBS mortar_raycast)
 mortar_add_gtest(NAME raycast_reference_tracer_test SOURCES reference_tracer_test.cc
                  LIBS mortar_raycast_test_util)

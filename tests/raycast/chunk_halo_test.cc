@@ -20,8 +20,8 @@ using testing::MakeChunk;
 
 // A grid of n × n unit squares, two triangles each, as a mesh; facet 2 (j n + i) and 2 (j n + i)
 // + 1 are square (i, j)'s.
-partition::MeshData Grid(int n, double z = 0) {
-  partition::MeshData mesh;
+mesh::MeshData Grid(int n, double z = 0) {
+  mesh::MeshData mesh;
   for (int j = 0; j <= n; ++j) {
     for (int i = 0; i <= n; ++i) mesh.xyz.insert(mesh.xyz.end(), {double(i), double(j), z});
   }
@@ -42,7 +42,7 @@ std::set<uint64_t> Ids(const std::vector<HaloFacet>& halo) {
 }
 
 // The brute-force halo: facets of other chunks sharing a mesh vertex with this chunk.
-std::set<uint64_t> SharingAVertex(const partition::MeshData& mesh,
+std::set<uint64_t> SharingAVertex(const mesh::MeshData& mesh,
                                   const std::vector<std::vector<uint64_t>>& runs, size_t chunk) {
   std::set<uint64_t> mine_v;
   for (uint64_t f : runs[chunk]) {
@@ -61,7 +61,7 @@ std::set<uint64_t> SharingAVertex(const partition::MeshData& mesh,
 }
 
 TEST(ChunkHalo, IsEveryFacetOfTheOthersThatSharesAVertex) {
-  const partition::MeshData mesh = Grid(12);
+  const mesh::MeshData mesh = Grid(12);
   const std::vector<std::vector<uint64_t>> runs = testing::GridRuns(mesh, 3, 2);
   std::vector<partition::SceneChunk> chunks;
   for (size_t c = 0; c < runs.size(); ++c) chunks.push_back(MakeChunk(mesh, runs[c], c, 3));
@@ -88,7 +88,7 @@ TEST(ChunkHalo, IsEveryFacetOfTheOthersThatSharesAVertex) {
 }
 
 TEST(ChunkHalo, DoesNotDependOnTheCandidatesOrderOrRepeats) {
-  const partition::MeshData mesh = Grid(10);
+  const mesh::MeshData mesh = Grid(10);
   const std::vector<std::vector<uint64_t>> runs = testing::GridRuns(mesh, 2, 2);
   std::vector<partition::SceneChunk> chunks;
   std::vector<ChunkSeam> seams;
@@ -115,7 +115,7 @@ TEST(ChunkHalo, DoesNotDependOnTheCandidatesOrderOrRepeats) {
 TEST(ChunkHalo, LoneFacetsAndTheRimAloneAreNoSeamForOthers) {
   // A leaf triangle of its own vertices is no seam; the rim of a square is a seam, but no other
   // chunk shares its vertices, so it brings no halo.
-  partition::MeshData mesh = Grid(2);
+  mesh::MeshData mesh = Grid(2);
   const uint64_t base = mesh.xyz.size() / 3;
   mesh.xyz.insert(mesh.xyz.end(), {5, 5, 1, 6, 5, 1, 5, 6, 1});
   mesh.facets.insert(mesh.facets.end(), {base, base + 1, base + 2});
@@ -132,7 +132,7 @@ TEST(ChunkHalo, ASceneReportsAHitOnAHaloFacetAsThatFacet) {
   // Chunk A: the left square of a 2 × 1 strip, and a far facet that stretches its box over the
   // right square. Chunk B: the right square. A ray down onto the right square meets B's facets in
   // A's scene through the halo, and A reports B's facet with its f64 t and normal.
-  partition::MeshData mesh;
+  mesh::MeshData mesh;
   mesh.xyz = {0, 0, 0, 1, 0, 0, 2, 0, 0, 0, 1, 0, 1, 1, 0, 2, 1, 0,
               3, 3, 5, 4, 3, 5, 3, 4, 5};
   mesh.facets = {0, 1, 4, 0, 4, 3, 1, 2, 5, 1, 5, 4, 6, 7, 8};
@@ -165,7 +165,7 @@ TEST(ChunkHalo, ASceneReportsAHitOnAHaloFacetAsThatFacet) {
 }
 
 TEST(ChunkHalo, ANonFiniteHaloVertexIsRefusedByFacet) {
-  const partition::MeshData mesh = Grid(2);
+  const mesh::MeshData mesh = Grid(2);
   const partition::SceneChunk chunk = MakeChunk(mesh, {0, 1}, 0, 1);
   HaloFacet bad{42, {0, 0, 0, 1, 0, 0, 1, NAN, 0}};
   ChunkSceneOptions options;

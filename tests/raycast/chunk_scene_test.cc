@@ -95,7 +95,7 @@ TEST(ChunkScene, BadChunkIsRejectedWithTheFacet) {
 // UTM where an f64-collinear facet is no longer collinear after rounding to f32 unrebased.
 TEST(ChunkScene, DegenerateFacetsAreNeverReported) {
   for (SceneFrame frame : {SceneFrame::kChunk, SceneFrame::kWorld}) {
-    partition::MeshData mesh;
+    mesh::MeshData mesh;
     const double x0 = kUtm[0] + 0.1, y0 = kUtm[1] + 0.1, z0 = kUtm[2];
     // Collinear in f64: (x0 + k·0.5, y0 + k·0.5, z0 + k·0.25) for k = 0, 1, 2, with 0.5 and
     // 0.25 exact, so the cross product is exactly zero.
@@ -172,7 +172,7 @@ TEST(ChunkScene, ChunkFileRoundTripAndAStaleAabb) {
 // every crack; the default mode's leaks are counted and must stay rare.
 TEST(ChunkScene, SharedEdgesAndVerticesDoNotLeak) {
   const int n = 40;
-  const partition::MeshData mesh = testing::GridMesh(
+  const mesh::MeshData mesh = testing::GridMesh(
       n, n, 0.75, kUtm, [](int i, int j) { return 0.25 * ((i * 7 + j * 3) % 5); });
   const partition::SceneChunk chunk = testing::WholeChunk(mesh);
   std::vector<Ray> rays;

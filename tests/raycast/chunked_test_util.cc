@@ -15,7 +15,7 @@ namespace mortar::raycast::testing {
 namespace {
 
 // Facet centroids, 2 per facet (x, y), summed in vertex order.
-std::vector<double> Centroids(const partition::MeshData& mesh) {
+std::vector<double> Centroids(const mesh::MeshData& mesh) {
   std::vector<double> c(2 * mesh.facet_count());
   for (uint64_t f = 0; f < mesh.facet_count(); ++f) {
     for (int a = 0; a < 2; ++a) {
@@ -35,7 +35,7 @@ uint64_t Spread(uint64_t v) {  // 21 low bits to the even bits of 42
 
 }  // namespace
 
-std::vector<std::vector<uint64_t>> MortonRuns(const partition::MeshData& mesh, size_t count) {
+std::vector<std::vector<uint64_t>> MortonRuns(const mesh::MeshData& mesh, size_t count) {
   const std::vector<double> c = Centroids(mesh);
   const std::array<double, 6> b = MeshBounds(mesh);
   const double scale = (1u << 21) - 1;
@@ -55,7 +55,7 @@ std::vector<std::vector<uint64_t>> MortonRuns(const partition::MeshData& mesh, s
   return runs;
 }
 
-std::vector<std::vector<uint64_t>> GridRuns(const partition::MeshData& mesh, int nx, int ny) {
+std::vector<std::vector<uint64_t>> GridRuns(const mesh::MeshData& mesh, int nx, int ny) {
   const std::vector<double> c = Centroids(mesh);
   const std::array<double, 6> b = MeshBounds(mesh);
   std::vector<std::vector<uint64_t>> runs(static_cast<size_t>(nx) * ny);
@@ -84,7 +84,7 @@ std::vector<const ChunkScene*> ChunkedScene::Resident(const std::vector<int>& ow
   return out;
 }
 
-std::unique_ptr<ChunkedScene> BuildChunked(const partition::MeshData& mesh,
+std::unique_ptr<ChunkedScene> BuildChunked(const mesh::MeshData& mesh,
                                            const std::vector<std::vector<uint64_t>>& runs,
                                            const ChunkSceneOptions& options) {
   auto out = std::make_unique<ChunkedScene>();

@@ -7,21 +7,21 @@
 #include <vector>
 
 #include "absl/status/status.h"
-#include "partition/mesh_writer.h"
+#include "common/ray.h"
+#include "mesh/mesh_writer.h"
 #include "partition/scene_chunk.h"
 #include "raycast/chunk_router.h"
 #include "raycast/chunk_scene.h"
 #include "raycast/local_tracer.h"
-#include "raycast/ray.h"
 
 namespace mortar::raycast::testing {
 
 // The facets of `mesh` in Morton order of their centroids (2D, as the partitioner orders them),
 // cut into `count` runs of equal size (the last ones may be empty when count > facets).
-std::vector<std::vector<uint64_t>> MortonRuns(const partition::MeshData& mesh, size_t count);
+std::vector<std::vector<uint64_t>> MortonRuns(const mesh::MeshData& mesh, size_t count);
 
 // One chunk per cell of an nx × ny grid over the mesh's x-y bounds, by facet centroid.
-std::vector<std::vector<uint64_t>> GridRuns(const partition::MeshData& mesh, int nx, int ny);
+std::vector<std::vector<uint64_t>> GridRuns(const mesh::MeshData& mesh, int nx, int ny);
 
 // Chunks, their scenes and the router over their boxes. Scenes of empty chunks are null.
 struct ChunkedScene {
@@ -35,7 +35,7 @@ struct ChunkedScene {
 };
 
 // Builds a chunk (MakeChunk) from each run, in order, and its scene.
-std::unique_ptr<ChunkedScene> BuildChunked(const partition::MeshData& mesh,
+std::unique_ptr<ChunkedScene> BuildChunked(const mesh::MeshData& mesh,
                                            const std::vector<std::vector<uint64_t>>& runs,
                                            const ChunkSceneOptions& options = {});
 

@@ -25,7 +25,7 @@ constexpr int kRow = 8;
 // (facets 2·kRow and 2·kRow + 1). Chunk kRow holds one degenerate facet inside chunk 2's box
 // and chunk kRow + 1 is empty.
 struct Row {
-  partition::MeshData mesh;
+  mesh::MeshData mesh;
   std::unique_ptr<ChunkedScene> scene;
 };
 
@@ -346,7 +346,7 @@ TEST(LocalTracer, AllEntryPointsRejectBadInputByIndex) {
 
 // A flat 8 x 8 grid of unit cells at z = 0 cut into 4 x 4 chunks of 2 x 2 cells. In cell (i, j)
 // the lower-right triangle is facet 2(8j + i), the upper-left 2(8j + i) + 1.
-std::unique_ptr<ChunkedScene> FlatGrid(const partition::MeshData& mesh, bool reversed) {
+std::unique_ptr<ChunkedScene> FlatGrid(const mesh::MeshData& mesh, bool reversed) {
   std::vector<std::vector<uint64_t>> runs = testing::GridRuns(mesh, 4, 4);
   if (reversed) std::reverse(runs.begin(), runs.end());
   return BuildChunked(mesh, runs);
@@ -354,7 +354,7 @@ std::unique_ptr<ChunkedScene> FlatGrid(const partition::MeshData& mesh, bool rev
 
 TEST(LocalTracer, SeamHitsAreFoundAndTiedTheSameWhicheverChunkIsTracedFirst) {
   for (const auto& at : {std::array<double, 3>{0, 0, 0}, testing::kUtm}) {
-    const partition::MeshData mesh = testing::GridMesh(8, 8, 1.0, at, [](int, int) { return 0.0; });
+    const mesh::MeshData mesh = testing::GridMesh(8, 8, 1.0, at, [](int, int) { return 0.0; });
     const auto forward = FlatGrid(mesh, false), reversed = FlatGrid(mesh, true);
     const LocalTracer a(*forward->router, forward->Resident());
     const LocalTracer b(*reversed->router, reversed->Resident());

@@ -187,7 +187,7 @@ TEST(RankScene, EmptyResidentSetMissesEverythingAndTracesNothing) {
 // triangle at z = 1 above x in [5, 6], all in one chunk, so that Embree's primitive ids are not
 // the local facets; a second chunk holds a square beside it.
 TEST(RankScene, DegenerateFacetsAreNeverHitAndPrimitiveIdsMapToFacets) {
-  partition::MeshData mesh;
+  mesh::MeshData mesh;
   mesh.xyz = {0, 0, 0, 1, 0, 0, 0, 1, 0, 5, 0, 1, 6, 0, 1, 5, 1, 1, 3, 0, 0, 3, 1, 0, 3, 2, 0};
   mesh.facets = {0, 0, 1, 0, 1, 2, 6, 7, 8, 3, 4, 5};
   std::vector<std::vector<uint64_t>> runs = {{0, 1, 2, 3}};
@@ -213,7 +213,7 @@ TEST(RankScene, DegenerateFacetsAreNeverHitAndPrimitiveIdsMapToFacets) {
 // vertex of four chunks, from either side, with the chunks on one rank or spread over two.
 TEST(RankScene, SeamAndSharedVertexRaysAllHit) {
   for (const auto& at : {std::array<double, 3>{0, 0, 0}, testing::kUtm}) {
-    const partition::MeshData mesh = testing::GridMesh(8, 8, 1.0, at, [](int, int) { return 0.0; });
+    const mesh::MeshData mesh = testing::GridMesh(8, 8, 1.0, at, [](int, int) { return 0.0; });
     const auto chunked = testing::BuildChunked(mesh, testing::GridRuns(mesh, 4, 4));
     std::vector<Ray> rays;
     const double seams[4][2] = {{2, 0.5}, {2, 2}, {4, 5}, {6, 6}};

@@ -6,14 +6,14 @@
 #include <cmath>
 
 #include "absl/strings/str_format.h"
-#include "partition/mesh_reader.h"
+#include "mesh/mesh_reader.h"
 #include "tests/common/test_support.h"
 
 namespace mortar::raycast::testing {
 
-partition::MeshData GridMesh(int nx, int ny, double cell, const std::array<double, 3>& origin,
+mesh::MeshData GridMesh(int nx, int ny, double cell, const std::array<double, 3>& origin,
                              const std::function<double(int, int)>& height) {
-  partition::MeshData mesh;
+  mesh::MeshData mesh;
   for (int j = 0; j <= ny; ++j) {
     for (int i = 0; i <= nx; ++i) {
       mesh.xyz.push_back(origin[0] + i * cell);
@@ -31,14 +31,14 @@ partition::MeshData GridMesh(int nx, int ny, double cell, const std::array<doubl
   return mesh;
 }
 
-partition::MeshData LandscapeMesh(const partition::LandscapeOptions& options,
+mesh::MeshData LandscapeMesh(const mesh::LandscapeOptions& options,
                                   const std::string& dir) {
   const std::string path = dir + "/landscape.mesh";
-  const absl::Status st = partition::GenerateLandscape(options, path, true);
+  const absl::Status st = mesh::GenerateLandscape(options, path, true);
   EXPECT_TRUE(st.ok()) << st;
-  auto file = partition::MeshFile::Open(path);
+  auto file = mesh::MeshFile::Open(path);
   EXPECT_TRUE(file.ok()) << file.status();
-  partition::MeshData mesh;
+  mesh::MeshData mesh;
   if (!file.ok()) return mesh;
   mesh.xyz.resize(3 * file->header().vertex_count);
   mesh.facets.resize(3 * file->header().facet_count);
@@ -47,7 +47,7 @@ partition::MeshData LandscapeMesh(const partition::LandscapeOptions& options,
   return mesh;
 }
 
-partition::SceneChunk MakeChunk(const partition::MeshData& mesh, std::vector<uint64_t> facets,
+partition::SceneChunk MakeChunk(const mesh::MeshData& mesh, std::vector<uint64_t> facets,
                                 uint64_t header, int header_bits) {
   std::sort(facets.begin(), facets.end());
   std::vector<uint64_t> used;
@@ -69,13 +69,13 @@ partition::SceneChunk MakeChunk(const partition::MeshData& mesh, std::vector<uin
   return chunk;
 }
 
-partition::SceneChunk WholeChunk(const partition::MeshData& mesh) {
+partition::SceneChunk WholeChunk(const mesh::MeshData& mesh) {
   std::vector<uint64_t> all(mesh.facet_count());
   for (uint64_t i = 0; i < all.size(); ++i) all[i] = i;
   return MakeChunk(mesh, std::move(all));
 }
 
-std::array<double, 6> MeshBounds(const partition::MeshData& mesh) {
+std::array<double, 6> MeshBounds(const mesh::MeshData& mesh) {
   std::array<double, 6> b = {kInfinity, kInfinity, kInfinity, -kInfinity, -kInfinity, -kInfinity};
   for (size_t i = 0; i < mesh.xyz.size(); ++i) {
     b[i % 3] = std::min(b[i % 3], mesh.xyz[i]);
@@ -213,7 +213,7 @@ std::vector<Hit> Trace(const ChunkScene& scene, const std::vector<Ray>& rays) {
 }
 
 partition::SceneChunk Square(const std::array<double, 3>& at) {
-  partition::MeshData mesh;
+  mesh::MeshData mesh;
   for (int j = 0; j < 2; ++j) {
     for (int i = 0; i < 2; ++i) mesh.xyz.insert(mesh.xyz.end(), {at[0] + i, at[1] + j, at[2]});
   }
@@ -232,7 +232,7 @@ const LandscapeCase& Landscape(bool utm) {
   LandscapeCase& c = cases[utm];
   if (!made[utm]) {
     mortar::testing::TempDir dir;
-    partition::LandscapeOptions o;
+    mesh::LandscapeOptions o;
     o.grid = 96;
     o.vegetation = 0.6;
     o.seed = 3;

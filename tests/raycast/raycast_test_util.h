@@ -9,11 +9,11 @@
 #include <string>
 #include <vector>
 
-#include "partition/landscape.h"
-#include "partition/mesh_writer.h"
+#include "common/ray.h"
+#include "mesh/landscape.h"
+#include "mesh/mesh_writer.h"
 #include "partition/scene_chunk.h"
 #include "raycast/chunk_scene.h"
-#include "raycast/ray.h"
 #include "raycast/reference_tracer.h"
 
 namespace mortar::raycast::testing {
@@ -25,23 +25,23 @@ Ray MakeRay(double ox, double oy, double oz, float dx, float dy, float dz);
 
 // An nx × ny cell heightfield, two triangles per cell, vertex (i, j) at
 // origin + (i·cell, j·cell, height(i, j)).
-partition::MeshData GridMesh(int nx, int ny, double cell, const std::array<double, 3>& origin,
+mesh::MeshData GridMesh(int nx, int ny, double cell, const std::array<double, 3>& origin,
                              const std::function<double(int, int)>& height);
 
-// A landscape from partition::GenerateLandscape, written under `dir` and read back whole.
-partition::MeshData LandscapeMesh(const partition::LandscapeOptions& options,
+// A landscape from mesh::GenerateLandscape, written under `dir` and read back whole.
+mesh::MeshData LandscapeMesh(const mesh::LandscapeOptions& options,
                                   const std::string& dir);
 
 // A Scene Chunk holding `facets` (mesh facet ids) of `mesh` with the FORMATS.md §3 invariants:
 // vertices sorted by mesh id without duplicates, local facets in mesh vertex order, global ids
 // ascending, AABB of its vertices.
-partition::SceneChunk MakeChunk(const partition::MeshData& mesh, std::vector<uint64_t> facets,
+partition::SceneChunk MakeChunk(const mesh::MeshData& mesh, std::vector<uint64_t> facets,
                                 uint64_t header = 0, int header_bits = 0);
 // The whole mesh as one chunk.
-partition::SceneChunk WholeChunk(const partition::MeshData& mesh);
+partition::SceneChunk WholeChunk(const mesh::MeshData& mesh);
 
 // Axis-aligned bounds of the mesh's vertices: min xyz, max xyz.
-std::array<double, 6> MeshBounds(const partition::MeshData& mesh);
+std::array<double, 6> MeshBounds(const mesh::MeshData& mesh);
 
 // A mix of rays at a mesh: steep and slanted from above, grazing from the sides, upwards from
 // below, from a far camera, each with an unnormalised direction of random length.
@@ -81,7 +81,7 @@ std::vector<Hit> Trace(const ChunkScene& scene, const std::vector<Ray>& rays);
 partition::SceneChunk Square(const std::array<double, 3>& at);
 
 struct LandscapeCase {
-  partition::MeshData mesh;
+  mesh::MeshData mesh;
   partition::SceneChunk chunk;  // the whole mesh
   std::vector<Ray> rays;        // 20k LandscapeRays
   std::vector<Hit> reference;   // their reference hits

@@ -6,8 +6,8 @@
 #include <cmath>
 #include <random>
 
-#include "partition/mesh_reader.h"
-#include "partition/mesh_writer.h"
+#include "mesh/mesh_reader.h"
+#include "mesh/mesh_writer.h"
 #include "tests/common/test_support.h"
 #include "tests/raycast/raycast_test_util.h"
 
@@ -17,14 +17,14 @@ namespace {
 using testing::GridMesh;
 using testing::MakeRay;
 
-ReferenceTracer Build(const partition::MeshData& mesh) {
+ReferenceTracer Build(const mesh::MeshData& mesh) {
   auto tracer = ReferenceTracer::Build(mesh);
   EXPECT_TRUE(tracer.ok()) << tracer.status();
   return *std::move(tracer);
 }
 
 // One triangle (0,0,0) (2,0,0) (0,2,0): normal +z.
-partition::MeshData OneTriangle(double z = 0) { return {{0, 0, z, 2, 0, z, 0, 2, z}, {0, 1, 2}}; }
+mesh::MeshData OneTriangle(double z = 0) { return {{0, 0, z, 2, 0, z, 0, 2, z}, {0, 1, 2}}; }
 
 TEST(ReferenceTracer, HitGivesTBarycentricsAndNormal) {
   const ReferenceTracer tracer = Build(OneTriangle(1));
@@ -64,7 +64,7 @@ TEST(ReferenceTracer, BackfacesAreHit) {
 }
 
 TEST(ReferenceTracer, ClosestOfStackedFacetsAndAnyHit) {
-  partition::MeshData mesh;
+  mesh::MeshData mesh;
   for (int k = 0; k < 5; ++k) {
     const double z = 10 - 2 * k;  // facet k at z = 10 - 2k: facet 0 is the top
     mesh.xyz.insert(mesh.xyz.end(), {0, 0, z, 2, 0, z, 0, 2, z});
@@ -84,7 +84,7 @@ TEST(ReferenceTracer, ClosestOfStackedFacetsAndAnyHit) {
 
 TEST(ReferenceTracer, DegenerateFacetsAreNeverHit) {
   // A collinear facet and a facet with a repeated vertex, both lying where the rays go.
-  const partition::MeshData mesh = {{0, 0, 0, 1, 1, 0, 2, 2, 0, 0, 2, 0}, {0, 1, 2, 0, 3, 3}};
+  const mesh::MeshData mesh = {{0, 0, 0, 1, 1, 0, 2, 2, 0, 0, 2, 0}, {0, 1, 2, 0, 3, 3}};
   const ReferenceTracer tracer = Build(mesh);
   EXPECT_EQ(tracer.degenerate_count(), 2u);
   EXPECT_EQ(tracer.facet_count(), 0u);
@@ -98,7 +98,7 @@ TEST(ReferenceTracer, DegenerateFacetsAreNeverHit) {
 void ExpectNoLeaks(const std::array<double, 3>& origin, float slant) {
   const int n = 24;
   const double cell = 0.75;  // exactly representable, so midpoints are exact
-  const partition::MeshData mesh =
+  const mesh::MeshData mesh =
       GridMesh(n, n, cell, origin, [](int i, int j) { return 0.25 * ((i * 7 + j * 3) % 5); });
   const ReferenceTracer tracer = Build(mesh);
   int rays = 0, misses = 0;
@@ -138,7 +138,7 @@ TEST(ReferenceTracer, NoLeaksAtSharedEdgesAndVerticesAtUtm) {
 TEST(ReferenceTracer, BvhAgreesWithBruteForce) {
   std::mt19937_64 rng(3);
   std::uniform_real_distribution<double> unit(0, 1);
-  partition::MeshData soup;
+  mesh::MeshData soup;
   for (int k = 0; k < 3000; ++k) {
     const double c[3] = {100 * unit(rng), 100 * unit(rng), 20 * unit(rng)};
     for (int v = 0; v < 3; ++v) {
@@ -149,7 +149,7 @@ TEST(ReferenceTracer, BvhAgreesWithBruteForce) {
   const ReferenceTracer tracer = Build(soup);
   std::vector<ReferenceTracer> singles;
   for (int k = 0; k < 3000; ++k) {
-    partition::MeshData one;
+    mesh::MeshData one;
     one.xyz.assign(&soup.xyz[9 * k], &soup.xyz[9 * k] + 9);
     one.facets = {0, 1, 2};
     auto t = ReferenceTracer::Build(one.xyz, one.facets, std::vector<uint64_t>{uint64_t(k)});
@@ -174,9 +174,9 @@ TEST(ReferenceTracer, BvhAgreesWithBruteForce) {
 
 TEST(ReferenceTracer, BuildsFromAMeshFileAndRejectsBadInput) {
   mortar::testing::TempDir dir;
-  const partition::MeshData mesh = GridMesh(8, 8, 1, {0, 0, 0}, [](int, int) { return 0.0; });
-  ASSERT_TRUE(partition::WriteMesh(dir.File("g.mesh"), mesh, false).ok());
-  auto file = partition::MeshFile::Open(dir.File("g.mesh"));
+  const mesh::MeshData mesh = GridMesh(8, 8, 1, {0, 0, 0}, [](int, int) { return 0.0; });
+  ASSERT_TRUE(mesh::WriteMesh(dir.File("g.mesh"), mesh, false).ok());
+  auto file = mesh::MeshFile::Open(dir.File("g.mesh"));
   ASSERT_TRUE(file.ok());
   auto tracer = ReferenceTracer::Build(*file);
   ASSERT_TRUE(tracer.ok()) << tracer.status();
@@ -201,7 +201,7 @@ TEST(ReferenceTracer, BuildsFromAMeshFileAndRejectsBadInput) {
 // 100k rays × 1M facets budget (see raycast_bench for the full figure).
 TEST(ReferenceTracer, IsFastEnoughForTests) {
   const int n = 200;  // 80k facets
-  const partition::MeshData mesh = GridMesh(
+  const mesh::MeshData mesh = GridMesh(
       n, n, 1, {0, 0, 0}, [](int i, int j) { return 3 * std::sin(0.1 * i) * std::cos(0.13 * j); });
   const ReferenceTracer tracer = Build(mesh);
   const std::vector<Ray> rays = testing::LandscapeRays(testing::MeshBounds(mesh), 20000, 5);

@@ -2,7 +2,7 @@
 # library, the generated stubs and mortar-query. Each binary is a DRIVER test run at np = 1, 2, 3.
 add_library(mortar_server_test_support STATIC server_process.cc server_test_util.cc)
 target_link_libraries(mortar_server_test_support
-  PUBLIC mortar_client mortar_raycast_test_util mortar_test_support)
+  PUBLIC mortar_client mortar_raycast_test_util mortar_chunk_conformance)
 
 foreach(name correctness api lifecycle)
   add_executable(server_${name}_test server_${name}_test.cc)

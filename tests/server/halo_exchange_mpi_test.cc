@@ -9,7 +9,7 @@
 #include <cstring>
 #include <vector>
 
-#include "partition/mpi_util.h"
+#include "common/mpi_util.h"
 #include "tests/raycast/chunked_test_util.h"
 #include "tests/raycast/raycast_test_util.h"
 
@@ -28,9 +28,9 @@ void ExpectSameHalo(const std::vector<raycast::HaloFacet>& got,
 class HaloExchangeTest : public ::testing::TestWithParam<uint64_t> {};
 
 TEST_P(HaloExchangeTest, GivesEveryRankTheHalosOfOneProcess) {
-  MPI_Comm comm = partition::DupWorldReturningErrors();
-  const int rank = partition::CommRank(comm), ranks = partition::CommSize(comm);
-  const partition::MeshData& mesh = raycast::testing::Landscape(true).mesh;
+  MPI_Comm comm = DupWorldReturningErrors();
+  const int rank = CommRank(comm), ranks = CommSize(comm);
+  const mesh::MeshData& mesh = raycast::testing::Landscape(true).mesh;
   const std::vector<std::vector<uint64_t>> runs = raycast::testing::MortonRuns(mesh, 13);
   std::vector<partition::SceneChunk> chunks;
   std::vector<partition::ChunkInfo> all;
@@ -61,7 +61,7 @@ TEST_P(HaloExchangeTest, GivesEveryRankTheHalosOfOneProcess) {
     kept += got->halos[i].size();
   }
   std::vector<uint64_t> totals = {kept, got->bytes_sent};
-  ASSERT_TRUE(partition::AllreduceSum(comm, totals).ok());
+  ASSERT_TRUE(AllreduceSum(comm, totals).ok());
   EXPECT_GT(totals[0], 0u) << "the cut has seams, so some chunk has a halo";
   if (ranks > 1) {
     EXPECT_GT(totals[1], 0u) << "some halo crossed ranks";

@@ -79,9 +79,9 @@ class ServerApi : public ::testing::Test {
   ServerProcess& server() { return *g_shared->server; }
   const MeshReference& reference() { return g_shared->reference; }
 
-  static v1::RayBatch Batch(const std::vector<raycast::Ray>& rays) {
+  static v1::RayBatch Batch(const std::vector<Ray>& rays) {
     v1::RayBatch b;
-    for (const raycast::Ray& r : rays) {
+    for (const Ray& r : rays) {
       b.add_origins(r.origin[0]);
       b.add_origins(r.origin[1]);
       b.add_origins(r.origin[2]);
@@ -108,12 +108,12 @@ class ServerApi : public ::testing::Test {
 
   // A good request after an error: the server still answers, and correctly.
   void ExpectServerStillAnswers() {
-    const std::vector<raycast::Ray> rays = DownRays(reference().bounds, 500, 99);
-    absl::StatusOr<std::vector<client::Hit>> hits = server().client().Intersect(ToClient(rays));
+    const std::vector<Ray> rays = DownRays(reference().bounds, 500, 99);
+    absl::StatusOr<std::vector<Hit>> hits = server().client().Intersect(rays);
     ASSERT_TRUE(hits.ok()) << hits.status() << "\n" << server().Logs();
     size_t agree = 0;
     for (size_t i = 0; i < rays.size(); ++i) {
-      const raycast::Hit ref = reference().tracer->Intersect(rays[i]);
+      const Hit ref = reference().tracer->Intersect(rays[i]);
       agree += ref.hit == (*hits)[i].hit && (!ref.hit || std::abs(ref.t - (*hits)[i].t) < 1e-6);
     }
     EXPECT_GE(agree, rays.size() - 1);
@@ -127,13 +127,13 @@ class ServerApi : public ::testing::Test {
 
 struct BadRayCase {
   const char* name;
-  void (*spoil)(raycast::Ray&);
+  void (*spoil)(Ray&);
 };
 
 class ServerBadRay : public ServerApi, public ::testing::WithParamInterface<BadRayCase> {};
 
 TEST_P(ServerBadRay, IsInvalidArgumentNamingTheRayThenServerAnswers) {
-  std::vector<raycast::Ray> rays = DownRays(reference().bounds, 100, 5);
+  std::vector<Ray> rays = DownRays(reference().bounds, 100, 5);
   GetParam().spoil(rays[37]);
   GetParam().spoil(rays[60]);  // a later bad ray must not be the one named
   v1::HitBatch hits;
@@ -146,7 +146,7 @@ TEST_P(ServerBadRay, IsInvalidArgumentNamingTheRayThenServerAnswers) {
   EXPECT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << st.error_message();
   EXPECT_NE(st.error_message().find("ray 37"), std::string::npos) << st.error_message();
   // Through the client library too (the same status, unchanged).
-  absl::StatusOr<std::vector<client::Hit>> c = server().client().Intersect(ToClient(rays));
+  absl::StatusOr<std::vector<Hit>> c = server().client().Intersect(rays);
   EXPECT_EQ(c.status().code(), absl::StatusCode::kInvalidArgument) << c.status();
   ExpectServerStillAnswers();
 }
@@ -154,15 +154,15 @@ TEST_P(ServerBadRay, IsInvalidArgumentNamingTheRayThenServerAnswers) {
 INSTANTIATE_TEST_SUITE_P(
     Cases, ServerBadRay,
     ::testing::Values(
-        BadRayCase{"NanOrigin", [](raycast::Ray& r) { r.origin[1] = std::nan(""); }},
-        BadRayCase{"InfOrigin", [](raycast::Ray& r) { r.origin[2] = -raycast::kInfinity; }},
-        BadRayCase{"NanDirection", [](raycast::Ray& r) { r.dir[0] = kNaN; }},
-        BadRayCase{"InfDirection", [](raycast::Ray& r) { r.dir[2] = kInf; }},
-        BadRayCase{"ZeroDirection", [](raycast::Ray& r) { r.dir[0] = r.dir[1] = r.dir[2] = 0; }},
-        BadRayCase{"NegativeTnear", [](raycast::Ray& r) { r.tnear = -1; }},
-        BadRayCase{"TnearAboveTfar", [](raycast::Ray& r) { r.tnear = 5, r.tfar = 4; }},
-        BadRayCase{"NanTfar", [](raycast::Ray& r) { r.tfar = kNaN; }},
-        BadRayCase{"InfTnear", [](raycast::Ray& r) { r.tnear = kInf; }}),
+        BadRayCase{"NanOrigin", [](Ray& r) { r.origin[1] = std::nan(""); }},
+        BadRayCase{"InfOrigin", [](Ray& r) { r.origin[2] = -kInfinity; }},
+        BadRayCase{"NanDirection", [](Ray& r) { r.dir[0] = kNaN; }},
+        BadRayCase{"InfDirection", [](Ray& r) { r.dir[2] = kInf; }},
+        BadRayCase{"ZeroDirection", [](Ray& r) { r.dir[0] = r.dir[1] = r.dir[2] = 0; }},
+        BadRayCase{"NegativeTnear", [](Ray& r) { r.tnear = -1; }},
+        BadRayCase{"TnearAboveTfar", [](Ray& r) { r.tnear = 5, r.tfar = 4; }},
+        BadRayCase{"NanTfar", [](Ray& r) { r.tfar = kNaN; }},
+        BadRayCase{"InfTnear", [](Ray& r) { r.tnear = kInf; }}),
     [](const ::testing::TestParamInfo<BadRayCase>& p) { return std::string(p.param.name); });
 
 // --- Malformed batches and limits ---
@@ -196,18 +196,18 @@ TEST_F(ServerApi, MismatchedArrayLengthsAreInvalidArgument) {
 }
 
 TEST_F(ServerApi, BatchOverMaxBatchRaysIsResourceExhaustedNamingTheLimit) {
-  const std::vector<raycast::Ray> rays = DownRays(reference().bounds, kMaxBatchRays + 1, 7);
+  const std::vector<Ray> rays = DownRays(reference().bounds, kMaxBatchRays + 1, 7);
   v1::HitBatch hits;
   grpc::Status st = RawIntersect(Batch(rays), hits);
   EXPECT_EQ(st.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED) << st.error_message();
   EXPECT_NE(st.error_message().find(std::to_string(kMaxBatchRays)), std::string::npos)
       << st.error_message();
   // Exactly the limit is fine, and the client library splits larger inputs on its own.
-  const std::vector<raycast::Ray> at_limit(rays.begin(), rays.begin() + kMaxBatchRays);
+  const std::vector<Ray> at_limit(rays.begin(), rays.begin() + kMaxBatchRays);
   st = RawIntersect(Batch(at_limit), hits);
   EXPECT_TRUE(st.ok()) << st.error_message();
   EXPECT_EQ(hits.t_size(), static_cast<int>(kMaxBatchRays));
-  absl::StatusOr<std::vector<client::Hit>> split = server().client().Intersect(ToClient(rays));
+  absl::StatusOr<std::vector<Hit>> split = server().client().Intersect(rays);
   ASSERT_TRUE(split.ok()) << split.status();
   EXPECT_EQ(split->size(), rays.size());
   ExpectServerStillAnswers();
@@ -281,7 +281,7 @@ TEST_F(ServerApi, EmptyBatchGetsAnEmptyAnswer) {
   st = RawOccluded(v1::RayBatch(), occluded);
   ASSERT_TRUE(st.ok()) << st.error_message();
   EXPECT_TRUE(occluded.occluded().empty());
-  absl::StatusOr<std::vector<client::Hit>> c = server().client().Intersect({});
+  absl::StatusOr<std::vector<Hit>> c = server().client().Intersect({});
   ASSERT_TRUE(c.ok()) << c.status();
   EXPECT_TRUE(c->empty());
   ExpectServerStillAnswers();
@@ -294,14 +294,14 @@ TEST_F(ServerApi, StreamPastItsDeadlineIsDeadlineExceeded) {
   std::unique_ptr<client::Client> c =
       server().Connect(/*deadline_seconds=*/0.001, /*max_rays_per_message=*/kMaxBatchRays);
   ASSERT_NE(c, nullptr);
-  const std::vector<client::Ray> block = ToClient(DownRays(reference().bounds, 1 << 16, 9));
+  const std::vector<Ray> block = DownRays(reference().bounds, 1 << 16, 9);
   size_t blocks = 0;  // 2M rays in all
   const absl::Status st = c->IntersectBlocks(
-      [&]() -> absl::StatusOr<std::span<const client::Ray>> {
-        if (blocks++ == 32) return std::span<const client::Ray>();
-        return std::span<const client::Ray>(block);
+      [&]() -> absl::StatusOr<std::span<const Ray>> {
+        if (blocks++ == 32) return std::span<const Ray>();
+        return std::span<const Ray>(block);
       },
-      [](std::span<const client::Hit>) { return absl::OkStatus(); });
+      [](std::span<const Hit>) { return absl::OkStatus(); });
   EXPECT_EQ(st.code(), absl::StatusCode::kDeadlineExceeded) << st;
   ExpectServerStillAnswers();
 }
@@ -329,17 +329,17 @@ TEST_F(ServerApi, CancelledStreamIsCancelledAndServerGoesOn) {
 
 TEST_F(ServerApi, ConcurrentClientsGetTheSameAnswersAsOneAtATime) {
   constexpr int kThreads = 6, kCalls = 3;
-  std::vector<std::vector<client::Ray>> rays(kThreads);
-  std::vector<std::vector<client::Hit>> expected_hits(kThreads);
+  std::vector<std::vector<Ray>> rays(kThreads);
+  std::vector<std::vector<Hit>> expected_hits(kThreads);
   std::vector<std::vector<uint8_t>> expected_occluded(kThreads);
   for (int t = 0; t < kThreads; ++t) {
-    rays[t] = ToClient(raycast::testing::LandscapeRays(reference().bounds, 2500, 100 + t));
-    absl::StatusOr<std::vector<client::Hit>> h = server().client().Intersect(rays[t]);
+    rays[t] = raycast::testing::LandscapeRays(reference().bounds, 2500, 100 + t);
+    absl::StatusOr<std::vector<Hit>> h = server().client().Intersect(rays[t]);
     absl::StatusOr<std::vector<uint8_t>> o = server().client().Occluded(rays[t]);
     ASSERT_TRUE(h.ok() && o.ok()) << h.status() << o.status();
     expected_hits[t] = std::move(*h);
     expected_occluded[t] = std::move(*o);
-    const std::vector<raycast::Hit> ref = raycast::testing::ReferenceHits(
+    const std::vector<Hit> ref = raycast::testing::ReferenceHits(
         *reference().tracer, raycast::testing::LandscapeRays(reference().bounds, 2500, 100 + t));
     size_t mismatch = 0;
     for (size_t i = 0; i < ref.size(); ++i) mismatch += ref[i].hit != expected_hits[t][i].hit;
@@ -352,8 +352,8 @@ TEST_F(ServerApi, ConcurrentClientsGetTheSameAnswersAsOneAtATime) {
       std::unique_ptr<client::Client> c = server().Connect(60);
       if (c == nullptr) return (void)failures.fetch_add(1);
       for (int k = 0; k < kCalls; ++k) {
-        absl::StatusOr<std::vector<client::Hit>> h = c->Intersect(rays[t]);
-        if (!h.ok() || FirstDifference(*h, ToRaycast(expected_hits[t])) != -1) failures++;
+        absl::StatusOr<std::vector<Hit>> h = c->Intersect(rays[t]);
+        if (!h.ok() || FirstDifference(*h, expected_hits[t]) != -1) failures++;
         absl::StatusOr<std::vector<uint8_t>> o = c->Occluded(rays[t]);
         if (!o.ok() || *o != expected_occluded[t]) failures++;
       }
@@ -383,9 +383,9 @@ std::vector<uint8_t> ReadOcclusionCsv(const std::string& path) {
 }
 
 TEST_F(ServerApi, MortarQueryIntersectCsvAndBinaryMatchTheClientLibrary) {
-  const std::vector<client::Ray> rays =
-      ToClient(raycast::testing::LandscapeRays(reference().bounds, 2500, 11));
-  absl::StatusOr<std::vector<client::Hit>> expected = server().client().Intersect(rays);
+  const std::vector<Ray> rays =
+      raycast::testing::LandscapeRays(reference().bounds, 2500, 11);
+  absl::StatusOr<std::vector<Hit>> expected = server().client().Intersect(rays);
   ASSERT_TRUE(expected.ok()) << expected.status();
   TempDir dir;
   for (const char* ext : {"csv", "rays"}) {
@@ -396,17 +396,17 @@ TEST_F(ServerApi, MortarQueryIntersectCsvAndBinaryMatchTheClientLibrary) {
     const CommandResult r =
         Query({"--server", server().address(), "intersect", "--rays", in, "--out", out});
     ASSERT_EQ(r.exit_code, 0) << r.output;
-    absl::StatusOr<std::vector<client::Hit>> got = client::ReadAllHits(out);
+    absl::StatusOr<std::vector<Hit>> got = client::ReadAllHits(out);
     ASSERT_TRUE(got.ok()) << got.status();
     // The text ray file round-trips exactly (%.17g / %.9g), so both match bit for bit.
-    const int64_t diff = FirstDifference(*got, ToRaycast(*expected));
+    const int64_t diff = FirstDifference(*got, *expected);
     EXPECT_EQ(diff, -1) << ext << " ray " << diff;
   }
 }
 
 TEST_F(ServerApi, MortarQueryOccludedMatchesTheClientLibrary) {
-  const std::vector<client::Ray> rays =
-      ToClient(raycast::testing::LandscapeRays(reference().bounds, 1500, 12));
+  const std::vector<Ray> rays =
+      raycast::testing::LandscapeRays(reference().bounds, 1500, 12);
   absl::StatusOr<std::vector<uint8_t>> expected = server().client().Occluded(rays);
   ASSERT_TRUE(expected.ok()) << expected.status();
   TempDir dir;
@@ -428,10 +428,10 @@ TEST_F(ServerApi, MortarQueryOneRayPrintsTheHit) {
   const std::array<double, 6>& b = reference().bounds;
   // Off the grid's vertices and edges: a ray through a shared vertex may leak in Embree's f32.
   const double x = 0.5 * (b[0] + b[3]) + 0.37, y = 0.5 * (b[1] + b[4]) + 0.21, z = b[5] + 10;
-  raycast::Ray ray;
+  Ray ray;
   ray.origin[0] = x, ray.origin[1] = y, ray.origin[2] = z, ray.dir[2] = -1;
-  absl::StatusOr<std::vector<client::Hit>> expected =
-      server().client().Intersect(std::vector<client::Ray>{ToClient(ray)});
+  absl::StatusOr<std::vector<Hit>> expected =
+      server().client().Intersect(std::vector<Ray>{ray});
   ASSERT_TRUE(expected.ok()) << expected.status();
   ASSERT_TRUE((*expected)[0].hit);
   char text[256];

@@ -8,6 +8,7 @@
 #include <string>
 #include <vector>
 
+#include "tests/common/chunk_conformance.h"
 #include "tests/common/test_support.h"
 #include "tests/raycast/raycast_test_util.h"
 #include "tests/server/server_process.h"
@@ -33,8 +34,8 @@ struct Served {
   std::string mesh, cache;
   std::unique_ptr<ServerProcess> server;
   MeshReference reference;
-  std::vector<raycast::Ray> rays;
-  std::vector<raycast::Hit> reference_hits;
+  std::vector<Ray> rays;
+  std::vector<Hit> reference_hits;
 };
 
 // One server per mesh for the whole binary: starting mortard is the slow part.
@@ -88,21 +89,21 @@ class ServerCorrectness : public ::testing::TestWithParam<size_t> {
 };
 
 TEST_P(ServerCorrectness, IntersectAgreesWithReferenceTracer) {
-  absl::StatusOr<std::vector<client::Hit>> hits = s().server->client().Intersect(
-      ToClient(s().rays));
+  absl::StatusOr<std::vector<Hit>> hits = s().server->client().Intersect(
+      s().rays);
   ASSERT_TRUE(hits.ok()) << hits.status();
   ASSERT_EQ(hits->size(), s().rays.size());
   const raycast::testing::Agreement a =
-      raycast::testing::Compare(s().rays, ToRaycast(*hits), s().reference_hits, 1e-3);
+      raycast::testing::Compare(s().rays, *hits, s().reference_hits, 1e-3);
   SCOPED_TRACE(raycast::testing::Describe(a));
   EXPECT_GT(a.both_hit, s().rays.size() / 3);  // the rays do reach the landscape
   EXPECT_LE(a.hit_mismatch, s().rays.size() / 1000);
   EXPECT_LE(a.facet_mismatch_far, s().rays.size() / 1000);
   EXPECT_LT(a.p99, 1e-4);
   for (size_t i = 0; i < hits->size(); ++i) {
-    const client::Hit& h = (*hits)[i];
+    const Hit& h = (*hits)[i];
     if (!h.hit) {
-      ASSERT_TRUE(std::isinf(h.t) && h.facet == client::kNoFacet && h.u == 0 && h.v == 0)
+      ASSERT_TRUE(std::isinf(h.t) && h.facet == kNoFacet && h.u == 0 && h.v == 0)
           << "ray " << i;
       continue;
     }
@@ -117,7 +118,7 @@ TEST_P(ServerCorrectness, IntersectAgreesWithReferenceTracer) {
 
 TEST_P(ServerCorrectness, OccludedAgreesWithReferenceTracer) {
   absl::StatusOr<std::vector<uint8_t>> occluded =
-      s().server->client().Occluded(ToClient(s().rays));
+      s().server->client().Occluded(s().rays);
   ASSERT_TRUE(occluded.ok()) << occluded.status();
   ASSERT_EQ(occluded->size(), s().rays.size());
   size_t mismatch = 0, blocked = 0;
@@ -136,10 +137,10 @@ TEST_P(ServerCorrectness, HitsEqualInProcessTracerOverTheServersChunks) {
   absl::StatusOr<std::unique_ptr<CacheTwin>> twin = CacheTwin::Load(s().cache);
   ASSERT_TRUE(twin.ok()) << twin.status();
   EXPECT_GT((*twin)->chunk_count(), 4u);
-  std::vector<raycast::Hit> expected;
+  std::vector<Hit> expected;
   ASSERT_TRUE((*twin)->Intersect(s().rays, expected).ok());
-  absl::StatusOr<std::vector<client::Hit>> hits =
-      s().server->client().Intersect(ToClient(s().rays));
+  absl::StatusOr<std::vector<Hit>> hits =
+      s().server->client().Intersect(s().rays);
   ASSERT_TRUE(hits.ok()) << hits.status();
   const int64_t diff = FirstDifference(*hits, expected);
   EXPECT_EQ(diff, -1) << "ray " << diff << ": server " << DescribeHit((*hits)[diff])
@@ -148,7 +149,7 @@ TEST_P(ServerCorrectness, HitsEqualInProcessTracerOverTheServersChunks) {
   std::vector<uint8_t> expected_occluded;
   ASSERT_TRUE((*twin)->Occluded(s().rays, expected_occluded).ok());
   absl::StatusOr<std::vector<uint8_t>> occluded =
-      s().server->client().Occluded(ToClient(s().rays));
+      s().server->client().Occluded(s().rays);
   ASSERT_TRUE(occluded.ok()) << occluded.status();
   EXPECT_EQ(*occluded, expected_occluded);
 }
@@ -176,9 +177,14 @@ TEST_P(ServerCorrectness, SceneInfoDescribesTheMeshAndRanks) {
   EXPECT_LT(info->mode().self_hit_offset(), 1e-2);
 }
 
+TEST_P(ServerCorrectness, CacheDirectoryConforms) {
+  const absl::StatusOr<ChunkConformance> c = CheckChunkDirectory(s().mesh, s().cache);
+  EXPECT_TRUE(c.ok()) << c.status();
+}
+
 TEST_P(ServerCorrectness, CacheDirectoryPassesCheckChunks) {
-  const CommandResult r = RunCommand(
-      {Python(), SharedDir() + "/tools/check_chunks.py", s().mesh, s().cache}, 120);
+  if (const auto why = IndependentCheckerMissing()) GTEST_SKIP() << *why;
+  const CommandResult r = RunIndependentChecker(s().mesh, s().cache);
   EXPECT_EQ(r.exit_code, 0) << r.output;
 }
 

@@ -20,6 +20,7 @@
 #include <vector>
 
 #include "grpc/health/v1/health.grpc.pb.h"
+#include "tests/common/chunk_conformance.h"
 #include "tests/common/test_support.h"
 #include "tests/raycast/raycast_test_util.h"
 #include "tests/server/server_process.h"
@@ -63,15 +64,15 @@ class ServerLifecycle : public ::testing::Test {
     ServerProcess server(Config(TestNp()), dir_.path());
     std::string error;
     ASSERT_TRUE(server.StartServing(error)) << error;
-    const std::vector<raycast::Ray> rays = DownRays(reference_.bounds, 200000, 31);
-    const std::vector<client::Ray> crays = ToClient(rays);
-    std::vector<raycast::Hit> expected;
-    for (const raycast::Ray& r : rays) expected.push_back(reference_.tracer->Intersect(r));
+    const std::vector<Ray> rays = DownRays(reference_.bounds, 200000, 31);
+    const std::vector<Ray> crays = rays;
+    std::vector<Hit> expected;
+    for (const Ray& r : rays) expected.push_back(reference_.tracer->Intersect(r));
 
     std::unique_ptr<client::Client> c = server.Connect(120, 2000);
     ASSERT_NE(c, nullptr);
     std::atomic<bool> signalled{false};
-    std::vector<client::Hit> hits;
+    std::vector<Hit> hits;
     const std::string address = server.address();
     auto channel = grpc::CreateChannel(address, grpc::InsecureChannelCredentials());
     auto health = grpc::health::v1::Health::NewStub(channel);
@@ -80,13 +81,13 @@ class ServerLifecycle : public ::testing::Test {
     bool after_done = false;
     size_t given = 0;
     const absl::Status st = c->IntersectBlocks(
-        [&]() -> absl::StatusOr<std::span<const client::Ray>> {
-          if (given >= crays.size()) return std::span<const client::Ray>();
+        [&]() -> absl::StatusOr<std::span<const Ray>> {
+          if (given >= crays.size()) return std::span<const Ray>();
           const size_t n = std::min<size_t>(2000, crays.size() - given);
           given += n;
-          return std::span<const client::Ray>(crays.data() + given - n, n);
+          return std::span<const Ray>(crays.data() + given - n, n);
         },
-        [&](std::span<const client::Hit> block) {
+        [&](std::span<const Hit> block) {
           hits.insert(hits.end(), block.begin(), block.end());
           if (!signalled.exchange(true)) {
             EXPECT_TRUE(all_ranks ? server.SignalAllRanks(SIGTERM) : server.SignalRank0(SIGTERM));
@@ -174,17 +175,17 @@ TEST_F(ServerLifecycle, SigintStopsGracefullyToo) {
 }
 
 // Answers of a server to a fixed ray set, through the client library.
-std::vector<client::Hit> Answers(ServerProcess& server, const std::vector<raycast::Ray>& rays) {
-  absl::StatusOr<std::vector<client::Hit>> hits = server.client().Intersect(ToClient(rays));
+std::vector<Hit> Answers(ServerProcess& server, const std::vector<Ray>& rays) {
+  absl::StatusOr<std::vector<Hit>> hits = server.client().Intersect(rays);
   EXPECT_TRUE(hits.ok()) << hits.status();
-  return hits.ok() ? *hits : std::vector<client::Hit>();
+  return hits.ok() ? *hits : std::vector<Hit>();
 }
 
 TEST_F(ServerLifecycle, CacheIsWrittenReusedAtAnotherNpAndRebuiltWhenTheMeshChanges) {
   const int np = TestNp(), other_np = np % 3 + 1;
   const std::string cache = dir_.File("cache");
-  const std::vector<raycast::Ray> rays = raycast::testing::LandscapeRays(reference_.bounds, 4000, 5);
-  std::vector<client::Hit> first;
+  const std::vector<Ray> rays = raycast::testing::LandscapeRays(reference_.bounds, 4000, 5);
+  std::vector<Hit> first;
   std::string error;
   {
     ServerConfig config = Config(np);
@@ -197,9 +198,7 @@ TEST_F(ServerLifecycle, CacheIsWrittenReusedAtAnotherNpAndRebuiltWhenTheMeshChan
     EXPECT_TRUE(Contains(server.Stdout() + server.Stderr(), "cache    wrote")) << server.Logs();
   }
   ASSERT_TRUE(fs::exists(cache + "/manifest.json"));
-  CommandResult check =
-      RunCommand({Python(), SharedDir() + "/tools/check_chunks.py", mesh_, cache}, 120);
-  EXPECT_EQ(check.exit_code, 0) << check.output;
+  ExpectChunksConform(mesh_, cache);
   const auto written = fs::last_write_time(cache + "/manifest.json");
   {
     ServerConfig config = Config(other_np);
@@ -209,8 +208,8 @@ TEST_F(ServerLifecycle, CacheIsWrittenReusedAtAnotherNpAndRebuiltWhenTheMeshChan
     const std::string log = server.Stdout() + server.Stderr();
     EXPECT_TRUE(Contains(log, "(cache " + cache + ")")) << server.Logs();
     EXPECT_FALSE(Contains(log, "partitioning again")) << server.Logs();
-    const std::vector<client::Hit> again = Answers(server, rays);
-    const int64_t diff = FirstDifference(again, ToRaycast(first));
+    const std::vector<Hit> again = Answers(server, rays);
+    const int64_t diff = FirstDifference(again, first);
     EXPECT_EQ(diff, -1) << "ray " << diff << " differs at np " << other_np << " from np " << np;
     ASSERT_TRUE(server.Stop(kStopTimeoutS, error)) << error;
   }
@@ -231,17 +230,16 @@ TEST_F(ServerLifecycle, CacheIsWrittenReusedAtAnotherNpAndRebuiltWhenTheMeshChan
     EXPECT_TRUE(Contains(log, "is not usable")) << server.Logs();
     EXPECT_TRUE(Contains(log, "differs")) << server.Logs();  // why: size or SHA-256
     EXPECT_TRUE(Contains(log, "cache    wrote")) << server.Logs();
-    const std::vector<client::Hit> rebuilt = Answers(server, rays);
-    const std::vector<raycast::Hit> ref = raycast::testing::ReferenceHits(*new_ref->tracer, rays);
+    const std::vector<Hit> rebuilt = Answers(server, rays);
+    const std::vector<Hit> ref = raycast::testing::ReferenceHits(*new_ref->tracer, rays);
     const raycast::testing::Agreement a =
-        raycast::testing::Compare(rays, ToRaycast(rebuilt), ref, 1e-3);
+        raycast::testing::Compare(rays, rebuilt, ref, 1e-3);
     EXPECT_LE(a.hit_mismatch, rays.size() / 1000) << raycast::testing::Describe(a);
     EXPECT_LE(a.facet_mismatch_far, rays.size() / 1000) << raycast::testing::Describe(a);
-    EXPECT_NE(FirstDifference(rebuilt, ToRaycast(first)), -1) << "answers of the old mesh";
+    EXPECT_NE(FirstDifference(rebuilt, first), -1) << "answers of the old mesh";
     ASSERT_TRUE(server.Stop(kStopTimeoutS, error)) << error;
   }
-  check = RunCommand({Python(), SharedDir() + "/tools/check_chunks.py", mesh_, cache}, 120);
-  EXPECT_EQ(check.exit_code, 0) << check.output;
+  ExpectChunksConform(mesh_, cache);
 }
 
 // --- Start-up failures: mpiexec ends non-zero, soon, with a message ---

@@ -14,7 +14,7 @@
 #include <sstream>
 #include <thread>
 
-#include "partition/landscape.h"
+#include "mesh/landscape.h"
 #include "tests/common/test_support.h"
 
 namespace mortar::testing {
@@ -54,14 +54,14 @@ std::string ToolPath(const std::string& name) {
 }
 
 bool WriteLandscape(const LandscapeSpec& spec, const std::string& path, std::string& error) {
-  partition::LandscapeOptions o;
+  mesh::LandscapeOptions o;
   o.grid = spec.grid;
   o.tiles_x = spec.tiles_x;
   o.tiles_y = spec.tiles_y;
   o.vegetation = spec.vegetation;
   o.origin = {spec.origin[0], spec.origin[1], spec.origin[2]};
   o.seed = spec.seed;
-  const absl::Status st = partition::GenerateLandscape(o, path, /*overwrite=*/true);
+  const absl::Status st = mesh::GenerateLandscape(o, path, /*overwrite=*/true);
   if (!st.ok()) error = st.ToString();
   return st.ok();
 }

@@ -29,7 +29,7 @@ constexpr size_t kOneMessageRays = 500;
 struct Shared {
   TempDir dir;
   std::unique_ptr<ServerProcess> server;
-  std::vector<client::Ray> rays;
+  std::vector<Ray> rays;
 };
 Shared* g_shared = nullptr;
 
@@ -50,7 +50,7 @@ class ServerEnvironment : public ::testing::Environment {
     ASSERT_TRUE(s->server->StartServing(error)) << error;
     absl::StatusOr<MeshReference> ref = LoadReference(mesh);
     ASSERT_TRUE(ref.ok()) << ref.status();
-    s->rays = ToClient(MixedRays(*ref, 1500, 21));
+    s->rays = MixedRays(*ref, 1500, 21);
     g_shared = s.release();
   }
   void TearDown() override {
@@ -63,7 +63,7 @@ class ServerEnvironment : public ::testing::Environment {
 const ::testing::Environment* const kEnv =
     ::testing::AddGlobalTestEnvironment(new ServerEnvironment);
 
-bool SameBits(const client::Hit& a, const client::Hit& b) {
+bool SameBits(const Hit& a, const Hit& b) {
   bool same = std::bit_cast<uint64_t>(a.t) == std::bit_cast<uint64_t>(b.t) &&
               a.facet == b.facet && a.hit == b.hit &&
               std::bit_cast<uint32_t>(a.u) == std::bit_cast<uint32_t>(b.u) &&
@@ -80,8 +80,8 @@ class PythonClient : public ::testing::Test {
     if (g_shared == nullptr) GTEST_FAIL() << "the server did not start";
   }
   ServerProcess& server() { return *g_shared->server; }
-  const std::vector<client::Ray>& rays() { return g_shared->rays; }
-  std::vector<client::Ray> FirstRays(size_t n) {
+  const std::vector<Ray>& rays() { return g_shared->rays; }
+  std::vector<Ray> FirstRays(size_t n) {
     return {rays().begin(), rays().begin() + static_cast<ptrdiff_t>(n)};
   }
 
@@ -92,7 +92,7 @@ class PythonClient : public ::testing::Test {
   }
 
   // tests/server/python_client_check.py on `rays`; writes its answer to `out`.
-  CommandResult RunCheck(const std::string& query, const std::vector<client::Ray>& rays,
+  CommandResult RunCheck(const std::string& query, const std::vector<Ray>& rays,
                          const std::string& out) {
     const std::string path = g_shared->dir.File(out + ".rays");
     const absl::Status st = client::WriteAllRays(path, rays);
@@ -107,13 +107,13 @@ class PythonClient : public ::testing::Test {
                         " messages of up to ", kRaysPerMessage, " rays");
   }
 
-  void ExpectSameHits(const std::vector<client::Ray>& rays, const std::string& out) {
-    absl::StatusOr<std::vector<client::Hit>> cpp = server().client().Intersect(rays);
+  void ExpectSameHits(const std::vector<Ray>& rays, const std::string& out) {
+    absl::StatusOr<std::vector<Hit>> cpp = server().client().Intersect(rays);
     ASSERT_TRUE(cpp.ok()) << cpp.status();
     const CommandResult r = RunCheck("intersect", rays, out);
     ASSERT_EQ(r.exit_code, 0) << r.output;
     EXPECT_NE(r.output.find(SplitLine(rays.size())), std::string::npos) << r.output;
-    absl::StatusOr<std::vector<client::Hit>> py = client::ReadAllHits(g_shared->dir.File(out));
+    absl::StatusOr<std::vector<Hit>> py = client::ReadAllHits(g_shared->dir.File(out));
     ASSERT_TRUE(py.ok()) << py.status();
     ASSERT_EQ(py->size(), cpp->size());
     size_t hits = 0;
@@ -128,7 +128,7 @@ class PythonClient : public ::testing::Test {
     EXPECT_LT(hits, rays.size() - rays.size() / 20);
   }
 
-  void ExpectSameOcclusion(const std::vector<client::Ray>& rays, const std::string& out) {
+  void ExpectSameOcclusion(const std::vector<Ray>& rays, const std::string& out) {
     absl::StatusOr<std::vector<uint8_t>> cpp = server().client().Occluded(rays);
     ASSERT_TRUE(cpp.ok()) << cpp.status();
     const CommandResult r = RunCheck("occluded", rays, out);
@@ -147,7 +147,7 @@ class PythonClient : public ::testing::Test {
 
   // A NaN direction at ray `bad`: both clients fail with the same INVALID_ARGUMENT text, which
   // contains `names`.
-  void ExpectSameNaNError(std::vector<client::Ray> rays, size_t bad, const std::string& names,
+  void ExpectSameNaNError(std::vector<Ray> rays, size_t bad, const std::string& names,
                           const std::string& out) {
     rays[bad].dir[1] = std::numeric_limits<float>::quiet_NaN();
     for (const std::string query : {"intersect", "occluded"}) {

@@ -15,7 +15,7 @@
 
 #include "absl/strings/str_format.h"
 #include "client/camera.h"
-#include "partition/mesh_writer.h"
+#include "mesh/mesh_writer.h"
 #include "tests/common/test_support.h"
 #include "tests/raycast/raycast_test_util.h"
 #include "tests/server/server_process.h"
@@ -41,9 +41,9 @@ CommandResult Query(const std::vector<std::string>& args) {
 }
 
 // A heightfield z(x) extruded along y: columns at the given x, rows every `dy`.
-partition::MeshData Extruded(const std::vector<double>& xs, const std::vector<double>& zs,
+mesh::MeshData Extruded(const std::vector<double>& xs, const std::vector<double>& zs,
                              double half_length, double dy) {
-  partition::MeshData m;
+  mesh::MeshData m;
   const int rows = static_cast<int>(2 * half_length / dy);
   const int cols = static_cast<int>(xs.size());
   for (int j = 0; j <= rows; ++j) {
@@ -60,7 +60,7 @@ partition::MeshData Extruded(const std::vector<double>& xs, const std::vector<do
   return m;
 }
 
-partition::MeshData Valley() {
+mesh::MeshData Valley() {
   std::vector<double> xs, zs;
   for (int k = 10; k > 0; --k) {  // the wall rising to -x at kAlpha1
     const double run = kWallRun * k / 10;
@@ -79,7 +79,7 @@ partition::MeshData Valley() {
   return Extruded(xs, zs, kHalfLength, 2.0);
 }
 
-partition::MeshData Plane() {
+mesh::MeshData Plane() {
   std::vector<double> xs, zs;
   for (int i = 0; i <= 20; ++i) {
     xs.push_back(-500 + 50 * i);
@@ -90,7 +90,7 @@ partition::MeshData Plane() {
 
 struct Served {
   std::string mesh;
-  partition::MeshData data;
+  mesh::MeshData data;
   std::unique_ptr<ServerProcess> server;
 };
 
@@ -109,16 +109,16 @@ class Queries : public ::testing::Test {
     s.mesh = dir_->File(name + ".mesh");
     std::string error;
     if (name == "land") {
-      partition::LandscapeOptions o;
+      mesh::LandscapeOptions o;
       o.grid = 64;
       o.vegetation = 0.5;
       o.origin = raycast::testing::kUtm;
       o.seed = 5;
       s.data = raycast::testing::LandscapeMesh(o, dir_->path());
-      EXPECT_TRUE(partition::WriteMesh(s.mesh, s.data, true).ok());
+      EXPECT_TRUE(mesh::WriteMesh(s.mesh, s.data, true).ok());
     } else {
       s.data = name == "valley" ? Valley() : Plane();
-      EXPECT_TRUE(partition::WriteMesh(s.mesh, s.data, true).ok());
+      EXPECT_TRUE(mesh::WriteMesh(s.mesh, s.data, true).ok());
     }
     ServerConfig config;
     config.np = TestNp();
@@ -153,7 +153,7 @@ std::map<uint64_t, double> ReadFacetCsv(const std::string& path) {
 }
 
 // Facet ids of the valley floor away from the valley's ends.
-std::vector<uint64_t> FloorFacets(const partition::MeshData& m) {
+std::vector<uint64_t> FloorFacets(const mesh::MeshData& m) {
   std::vector<uint64_t> ids;
   for (uint64_t f = 0; f < m.facet_count(); ++f) {
     double cx = 0, cy = 0, cz = 0;
@@ -207,10 +207,10 @@ TEST_F(Queries, RenderedFacetIdsMatchTheReferencePixelByPixel) {
   for (uint64_t p = 0; p < camera->pixels(); ++p) {
     uint64_t id = 0;
     std::memcpy(&id, bin.data() + 24 + 8 * p, 8);
-    const raycast::Ray ray = ToRaycast(camera->PixelRay(p));
-    const raycast::Hit want = ref->Intersect(ray);
+    const Ray ray = camera->PixelRay(p);
+    const Hit want = ref->Intersect(ray);
     hits += want.hit;
-    if (id == (want.hit ? want.facet : raycast::kNoFacet)) continue;
+    if (id == (want.hit ? want.facet : kNoFacet)) continue;
     // A tie: the server's facet is crossed by the same ray at the reference's distance.
     double v[9], t = 0;
     bool tie = false;
@@ -218,13 +218,13 @@ TEST_F(Queries, RenderedFacetIdsMatchTheReferencePixelByPixel) {
       for (int k = 0; k < 3; ++k) {
         std::memcpy(v + 3 * k, &s.data.xyz[3 * s.data.facets[3 * id + k]], 3 * sizeof(double));
       }
-      tie = raycast::ReferenceTracer::IntersectTriangle(ray, v, 0, raycast::kInfinity, &t) &&
+      tie = raycast::ReferenceTracer::IntersectTriangle(ray, v, 0, kInfinity, &t) &&
             std::abs(t - want.t) <= 1e-6 * want.t;
     }
     (tie ? ties : wrong) += 1;
     if (!tie && wrong <= 3) {
       ADD_FAILURE() << "pixel " << p << ": server " << id << ", reference "
-                    << (want.hit ? want.facet : raycast::kNoFacet) << " at t " << want.t
+                    << (want.hit ? want.facet : kNoFacet) << " at t " << want.t
                     << " for ray " << absl::StrFormat("%.17g,%.17g,%.17g,%.9g,%.9g,%.9g",
                                                        ray.origin[0], ray.origin[1], ray.origin[2],
                                                        ray.dir[0], ray.dir[1], ray.dir[2]);

@@ -7,59 +7,16 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
-#include "partition/file_io.h"
+#include "common/file_io.h"
+#include "common/status_macros.h"
+#include "mesh/mesh_reader.h"
 #include "partition/manifest.h"
-#include "partition/mesh_reader.h"
-#include "partition/status_macros.h"
 #include "tests/raycast/raycast_test_util.h"
 
 namespace mortar::testing {
 
-client::Ray ToClient(const raycast::Ray& r) {
-  client::Ray c;
-  std::memcpy(c.origin, r.origin, sizeof(c.origin));
-  std::memcpy(c.dir, r.dir, sizeof(c.dir));
-  c.tnear = r.tnear;
-  c.tfar = r.tfar;
-  return c;
-}
-
-raycast::Ray ToRaycast(const client::Ray& c) {
-  raycast::Ray r;
-  std::memcpy(r.origin, c.origin, sizeof(r.origin));
-  std::memcpy(r.dir, c.dir, sizeof(r.dir));
-  r.tnear = c.tnear;
-  r.tfar = c.tfar;
-  return r;
-}
-
-raycast::Hit ToRaycast(const client::Hit& c) {
-  raycast::Hit h;
-  h.t = c.t;
-  h.facet = c.facet;
-  h.u = c.u;
-  h.v = c.v;
-  std::memcpy(h.normal, c.normal, sizeof(h.normal));
-  h.hit = c.hit;
-  return h;
-}
-
-std::vector<client::Ray> ToClient(const std::vector<raycast::Ray>& rays) {
-  std::vector<client::Ray> out;
-  out.reserve(rays.size());
-  for (const raycast::Ray& r : rays) out.push_back(ToClient(r));
-  return out;
-}
-
-std::vector<raycast::Hit> ToRaycast(const std::vector<client::Hit>& hits) {
-  std::vector<raycast::Hit> out;
-  out.reserve(hits.size());
-  for (const client::Hit& h : hits) out.push_back(ToRaycast(h));
-  return out;
-}
-
 absl::StatusOr<MeshReference> LoadReference(const std::string& mesh_path) {
-  MORTAR_ASSIGN_OR_RETURN(partition::MeshFile file, partition::MeshFile::Open(mesh_path));
+  MORTAR_ASSIGN_OR_RETURN(mesh::MeshFile file, mesh::MeshFile::Open(mesh_path));
   MeshReference ref;
   MORTAR_ASSIGN_OR_RETURN(raycast::ReferenceTracer tracer, raycast::ReferenceTracer::Build(file));
   ref.tracer = std::make_unique<raycast::ReferenceTracer>(std::move(tracer));
@@ -67,8 +24,8 @@ absl::StatusOr<MeshReference> LoadReference(const std::string& mesh_path) {
   const uint64_t nv = file.header().vertex_count;
   std::vector<double> xyz(3 * nv);
   MORTAR_RETURN_IF_ERROR(file.ReadVertices(0, nv, xyz.data()));
-  ref.bounds = {raycast::kInfinity, raycast::kInfinity, raycast::kInfinity,
-                -raycast::kInfinity, -raycast::kInfinity, -raycast::kInfinity};
+  ref.bounds = {kInfinity, kInfinity, kInfinity,
+                -kInfinity, -kInfinity, -kInfinity};
   for (size_t i = 0; i < xyz.size(); ++i) {
     ref.bounds[i % 3] = std::min(ref.bounds[i % 3], xyz[i]);
     ref.bounds[3 + i % 3] = std::max(ref.bounds[3 + i % 3], xyz[i]);
@@ -78,8 +35,8 @@ absl::StatusOr<MeshReference> LoadReference(const std::string& mesh_path) {
 
 namespace {
 
-raycast::Ray RayTo(const double o[3], const double to[3], double length) {
-  raycast::Ray r;
+Ray RayTo(const double o[3], const double to[3], double length) {
+  Ray r;
   double d[3] = {to[0] - o[0], to[1] - o[1], to[2] - o[2]};
   const double n = std::sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
   for (int a = 0; a < 3; ++a) {
@@ -91,11 +48,11 @@ raycast::Ray RayTo(const double o[3], const double to[3], double length) {
 
 }  // namespace
 
-std::vector<raycast::Ray> DownRays(const std::array<double, 6>& b, size_t count, uint64_t seed) {
+std::vector<Ray> DownRays(const std::array<double, 6>& b, size_t count, uint64_t seed) {
   std::mt19937_64 rng(seed);
   std::uniform_real_distribution<double> unit(0.0, 1.0);
-  std::vector<raycast::Ray> rays(count);
-  for (raycast::Ray& r : rays) {
+  std::vector<Ray> rays(count);
+  for (Ray& r : rays) {
     r.origin[0] = b[0] + (b[3] - b[0]) * unit(rng);
     r.origin[1] = b[1] + (b[4] - b[1]) * unit(rng);
     r.origin[2] = b[5] + 10;
@@ -104,13 +61,13 @@ std::vector<raycast::Ray> DownRays(const std::array<double, 6>& b, size_t count,
   return rays;
 }
 
-std::vector<raycast::Ray> MixedRays(const MeshReference& ref, size_t per_kind, uint64_t seed) {
+std::vector<Ray> MixedRays(const MeshReference& ref, size_t per_kind, uint64_t seed) {
   const std::array<double, 6>& b = ref.bounds;
   std::mt19937_64 rng(seed);
   std::uniform_real_distribution<double> unit(0.0, 1.0);
   const double sx = b[3] - b[0], sy = b[4] - b[1], sz = std::max(b[5] - b[2], 1.0);
   const double cy = 0.5 * (b[1] + b[4]);
-  std::vector<raycast::Ray> rays;
+  std::vector<Ray> rays;
 
   // Camera rays: a pinhole sensor above and aside the scene, looking at its centre.
   const double eye[3] = {b[0] - 0.3 * sx, b[1] - 0.2 * sy, b[5] + 0.8 * sz};
@@ -128,9 +85,9 @@ std::vector<raycast::Ray> MixedRays(const MeshReference& ref, size_t per_kind, u
     rays.push_back(RayTo(o, to, std::pow(10.0, 2 * unit(rng) - 1)));
   }
   // From the surface upwards over the hemisphere: start just above a downward ray's hit.
-  const std::vector<raycast::Ray> down = DownRays(b, per_kind, seed + 1);
-  for (const raycast::Ray& d : down) {
-    const raycast::Hit h = ref.tracer->Intersect(d);
+  const std::vector<Ray> down = DownRays(b, per_kind, seed + 1);
+  for (const Ray& d : down) {
+    const Hit h = ref.tracer->Intersect(d);
     if (!h.hit) continue;
     const double o[3] = {d.origin[0], d.origin[1], d.origin[2] - h.t + 1e-3 * sz};
     const double z = unit(rng), phi = 2 * M_PI * unit(rng), s = std::sqrt(1 - z * z);
@@ -139,7 +96,7 @@ std::vector<raycast::Ray> MixedRays(const MeshReference& ref, size_t per_kind, u
   }
   // Misses: from above pointing up, and from outside a side pointing away.
   for (size_t i = 0; i < per_kind; ++i) {
-    raycast::Ray r;
+    Ray r;
     if (i % 2 == 0) {
       r.origin[0] = b[0] + sx * unit(rng);
       r.origin[1] = b[1] + sy * unit(rng);
@@ -158,23 +115,23 @@ std::vector<raycast::Ray> MixedRays(const MeshReference& ref, size_t per_kind, u
     rays.push_back(r);
   }
   // Finite tfar: straight down, stopping short of or past the surface.
-  const std::vector<raycast::Ray> finite = DownRays(b, per_kind, seed + 2);
+  const std::vector<Ray> finite = DownRays(b, per_kind, seed + 2);
   for (size_t i = 0; i < finite.size(); ++i) {
-    raycast::Ray r = finite[i];
-    const raycast::Hit h = ref.tracer->Intersect(r);
+    Ray r = finite[i];
+    const Hit h = ref.tracer->Intersect(r);
     if (!h.hit) continue;
     r.tfar = static_cast<float>(i % 2 == 0 ? 0.9 * h.t : 1.1 * h.t);
     r.tnear = static_cast<float>(i % 4 == 1 ? 0.5 * h.t : 0.0);
     rays.push_back(r);
   }
-  const std::vector<raycast::Ray> mix = raycast::testing::LandscapeRays(b, per_kind, seed + 3);
+  const std::vector<Ray> mix = raycast::testing::LandscapeRays(b, per_kind, seed + 3);
   rays.insert(rays.end(), mix.begin(), mix.end());
   return rays;
 }
 
 absl::StatusOr<std::unique_ptr<CacheTwin>> CacheTwin::Load(const std::string& cache_dir) {
   const std::string manifest_path = cache_dir + "/manifest.json";
-  MORTAR_ASSIGN_OR_RETURN(std::string text, partition::ReadWholeFile(manifest_path));
+  MORTAR_ASSIGN_OR_RETURN(std::string text, ReadWholeFile(manifest_path));
   MORTAR_ASSIGN_OR_RETURN(partition::Manifest manifest,
                           partition::ParseManifest(text, manifest_path));
   std::unique_ptr<CacheTwin> twin(new CacheTwin());
@@ -198,26 +155,26 @@ absl::StatusOr<std::unique_ptr<CacheTwin>> CacheTwin::Load(const std::string& ca
   return twin;
 }
 
-absl::Status CacheTwin::Intersect(const std::vector<raycast::Ray>& rays,
-                                  std::vector<raycast::Hit>& hits) {
-  hits.assign(rays.size(), raycast::Hit{});
+absl::Status CacheTwin::Intersect(const std::vector<Ray>& rays,
+                                  std::vector<Hit>& hits) {
+  hits.assign(rays.size(), Hit{});
   return tracer_->IntersectAll(rays, hits);
 }
 
-absl::Status CacheTwin::Occluded(const std::vector<raycast::Ray>& rays,
+absl::Status CacheTwin::Occluded(const std::vector<Ray>& rays,
                                  std::vector<uint8_t>& occluded) {
   occluded.assign(rays.size(), 0);
   return tracer_->OccludedAll(rays, occluded);
 }
 
-int64_t FirstDifference(const std::vector<client::Hit>& a, const std::vector<raycast::Hit>& b) {
+int64_t FirstDifference(const std::vector<Hit>& a, const std::vector<Hit>& b) {
   if (a.size() != b.size()) return 0;
   for (size_t i = 0; i < a.size(); ++i) {
-    const client::Hit& x = a[i];
-    const raycast::Hit& y = b[i];
+    const Hit& x = a[i];
+    const Hit& y = b[i];
     if (x.hit != y.hit) return static_cast<int64_t>(i);
     if (!x.hit) {
-      if (x.facet != client::kNoFacet || !std::isinf(x.t)) return static_cast<int64_t>(i);
+      if (x.facet != kNoFacet || !std::isinf(x.t)) return static_cast<int64_t>(i);
       continue;
     }
     if (std::memcmp(&x.t, &y.t, sizeof(double)) != 0 || x.facet != y.facet ||
@@ -230,9 +187,7 @@ int64_t FirstDifference(const std::vector<client::Hit>& a, const std::vector<ray
   return -1;
 }
 
-std::string DescribeHit(const client::Hit& h) { return DescribeHit(ToRaycast(h)); }
-
-std::string DescribeHit(const raycast::Hit& h) {
+std::string DescribeHit(const Hit& h) {
   if (!h.hit) return "miss";
   return absl::StrCat("hit t=", absl::StrFormat("%.17g", h.t), " facet=", h.facet,
                       " u=", h.u, " v=", h.v, " n=(", h.normal[0], ",", h.normal[1], ",",

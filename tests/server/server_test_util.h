@@ -9,21 +9,14 @@
 #include <vector>
 
 #include "absl/status/statusor.h"
-#include "client/ray_types.h"
+#include "common/ray.h"
 #include "partition/scene_chunk.h"
 #include "raycast/chunk_router.h"
 #include "raycast/chunk_scene.h"
 #include "raycast/local_tracer.h"
-#include "raycast/ray.h"
 #include "raycast/reference_tracer.h"
 
 namespace mortar::testing {
-
-client::Ray ToClient(const raycast::Ray& r);
-raycast::Ray ToRaycast(const client::Ray& r);
-raycast::Hit ToRaycast(const client::Hit& h);
-std::vector<client::Ray> ToClient(const std::vector<raycast::Ray>& rays);
-std::vector<raycast::Hit> ToRaycast(const std::vector<client::Hit>& hits);
 
 // The whole mesh file's reference tracer and its bounds.
 struct MeshReference {
@@ -36,10 +29,10 @@ absl::StatusOr<MeshReference> LoadReference(const std::string& mesh_path);
 // A mix of the rays a user sends: camera rays from a sensor above one side, random rays from
 // above, rays leaving the surface upwards, rays pointing away from everything, rays with a finite
 // tfar (half short of the surface), and raycast_test_util's LandscapeRays.
-std::vector<raycast::Ray> MixedRays(const MeshReference& ref, size_t per_kind, uint64_t seed);
+std::vector<Ray> MixedRays(const MeshReference& ref, size_t per_kind, uint64_t seed);
 
 // Rays from above the scene straight down onto it, on a jittered grid.
-std::vector<raycast::Ray> DownRays(const std::array<double, 6>& bounds, size_t count,
+std::vector<Ray> DownRays(const std::array<double, 6>& bounds, size_t count,
                                    uint64_t seed);
 
 // The server's scene rebuilt in this process from its chunk directory, as server/resident_scene.cc
@@ -47,8 +40,8 @@ std::vector<raycast::Ray> DownRays(const std::array<double, 6>& bounds, size_t c
 class CacheTwin {
  public:
   static absl::StatusOr<std::unique_ptr<CacheTwin>> Load(const std::string& cache_dir);
-  absl::Status Intersect(const std::vector<raycast::Ray>& rays, std::vector<raycast::Hit>& hits);
-  absl::Status Occluded(const std::vector<raycast::Ray>& rays, std::vector<uint8_t>& occluded);
+  absl::Status Intersect(const std::vector<Ray>& rays, std::vector<Hit>& hits);
+  absl::Status Occluded(const std::vector<Ray>& rays, std::vector<uint8_t>& occluded);
   size_t chunk_count() const { return chunks_.size(); }
 
  private:
@@ -60,9 +53,8 @@ class CacheTwin {
 };
 
 // Index of the first hit that differs bit for bit (t, facet, u, v, normal, hit), or -1.
-int64_t FirstDifference(const std::vector<client::Hit>& a, const std::vector<raycast::Hit>& b);
+int64_t FirstDifference(const std::vector<Hit>& a, const std::vector<Hit>& b);
 
-std::string DescribeHit(const client::Hit& h);
-std::string DescribeHit(const raycast::Hit& h);
+std::string DescribeHit(const Hit& h);
 
 }  // namespace mortar::testing

@@ -1,0 +1,17 @@
+# mortar_common: what every room shares. Status macros and debug checks, file I/O and atomic
+# writers, big vectors, and the ray and hit types of the service. No MPI, no Embree, no gRPC:
+# client/ links it.
+add_library(mortar_common
+  big_vector.cc
+  file_io.cc
+  ray.cc
+)
+target_include_directories(mortar_common PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(mortar_common
+  PUBLIC absl::status absl::statusor absl::strings
+  PRIVATE absl::str_format)
+
+# mortar_mpi: the MPI helpers the partitioner and the server share (return codes as statuses,
+# agreement on failure, 64-bit collectives).
+add_library(mortar_mpi mpi_util.cc)
+target_link_libraries(mortar_mpi PUBLIC mortar_common MPI::MPI_CXX)

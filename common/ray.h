@@ -1,0 +1,54 @@
+// Rays and hits as the ray service, its clients and its tracers all see them (FORMATS.md §4): f64
+// origins and t, f32 directions, t in units of the given (not normalised) direction.
+#pragma once
+
+#include <cstdint>
+#include <limits>
+#include <span>
+
+#include "absl/status/status.h"
+
+namespace mortar {
+
+inline constexpr double kInfinity = std::numeric_limits<double>::infinity();
+inline constexpr float kInfinityF = std::numeric_limits<float>::infinity();
+inline constexpr uint64_t kNoFacet = std::numeric_limits<uint64_t>::max();
+
+struct Ray {
+  double origin[3] = {0, 0, 0};
+  float dir[3] = {0, 0, 0};
+  float tnear = 0;
+  float tfar = kInfinityF;
+};
+
+struct Hit {
+  double t = kInfinity;         // +inf on a miss
+  uint64_t facet = kNoFacet;    // global facet id; UINT64_MAX on a miss
+  float u = 0;                  // barycentric weight of the facet's vertex 1
+  float v = 0;                  // barycentric weight of the facet's vertex 2
+  float normal[3] = {0, 0, 0};  // (v1-v0)x(v2-v0) of the facet as stored, normalised
+  bool hit = false;
+};
+
+// Checks every ray: finite origin and direction, non-zero direction, 0 <= tnear <= tfar, tnear
+// finite, tfar not NaN (+inf is valid). The error names the first bad ray's index. Debian's
+// Embree aborts the process on an invalid ray, so rays are checked once, where they enter (the
+// server's DecodeRays, the client's readers); the tracers only assert it in debug builds.
+absl::Status ValidateRays(std::span<const Ray> rays);
+
+// True when ValidateRay would accept the ray (the hot-loop form of it).
+bool IsValidRay(const Ray& ray);
+
+// Checks one ray; `index` only names it in the message.
+absl::Status ValidateRay(const Ray& ray, uint64_t index);
+
+// The tie rule used everywhere: (t, facet) is nearer than (t_best, facet_best) when t < t_best,
+// or t == t_best and facet < facet_best. A miss (t = +inf) is never nearer than a hit.
+inline bool IsNearer(double t, uint64_t facet, double t_best, uint64_t facet_best) {
+  return t < t_best || (t == t_best && facet < facet_best);
+}
+
+// Resets `hit` to the miss encoding.
+inline void SetMiss(Hit& hit) { hit = Hit{}; }
+
+}  // namespace mortar

@@ -1,0 +1,81 @@
+// The synthetic landscape generator: a mirrored-tile fractal terrain with patchy vegetation,
+// streamed to a .mesh file in bounded memory with its facets in a shuffled order, as real
+// landscape files are not spatially sorted.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <optional>
+#include <string>
+
+#include "absl/status/status.h"
+
+namespace mortar::mesh {
+
+struct LandscapeOptions {
+  uint64_t grid = 256;    // cells per tile side: a tile is a (grid+1)² vertex heightfield
+  uint64_t tiles_x = 1;   // A: tiles along x; odd columns are the base tile mirrored in x
+  uint64_t tiles_y = 1;   // B: tiles along y; odd rows are mirrored in y
+  double vegetation = 0;  // mean vegetation facets per terrain facet; 0 = bare soil
+  std::array<double, 3> origin = {0, 0, 0};  // world position of grid vertex (0, 0) at height 0
+  uint64_t seed = 1;
+  double cell_size = 1.0;        // metres between grid vertices
+  std::optional<double> relief;  // metres of peak-to-trough relief; default 0.15 × tile width
+  std::optional<uint32_t> index_bytes;  // 4 or 8; default MinimalIndexBytes(vertex count)
+};
+
+struct LandscapeCounts {
+  uint64_t vertices = 0;
+  uint64_t facets = 0;
+  uint64_t terrain_vertices = 0;
+  uint64_t terrain_facets = 0;
+  uint64_t vegetation_facets = 0;
+  uint64_t plants_per_tile = 0;
+  uint64_t plants = 0;
+  uint32_t index_bytes = 4;
+  uint64_t file_bytes = 0;
+};
+
+// Checks that the options describe a landscape that can be written: positive sizes, finite
+// values, counts that fit the format, and an index width that holds every vertex id.
+absl::Status CheckLandscapeOptions(const LandscapeOptions& options);
+
+// The counts and file size GenerateLandscape will produce, computed without generating anything.
+// Only meaningful for options CheckLandscapeOptions accepts.
+LandscapeCounts CountLandscape(const LandscapeOptions& options);
+
+// The relief the options imply (their own, or the default).
+double LandscapeRelief(const LandscapeOptions& options);
+
+// Writes the landscape to `out_path` (atomically; nothing appears on failure). Vertices are the
+// terrain grid (row-major) then each plant's triangles' own vertices; output facet i is logical
+// facet perm(i) for a keyed bijection perm, logical facets being the terrain cells' triangles
+// (row-major) then the plants'. Same options, same bytes. `progress`, if set, is called with the
+// fraction done after every block.
+absl::Status GenerateLandscape(const LandscapeOptions& options, const std::string& out_path,
+                               bool overwrite,
+                               std::function<void(double fraction)> progress = nullptr);
+
+// The generator's layout, for tests and tools that need to know which output facet is which
+// without reading the file back: logical facet `logical`'s vertex ids, and the output position's
+// logical facet.
+class LandscapeLayout {
+ public:
+  explicit LandscapeLayout(const LandscapeOptions& options);
+  ~LandscapeLayout();
+
+  const LandscapeCounts& counts() const { return counts_; }
+  void LogicalFacet(uint64_t logical, uint64_t* ids) const;
+  uint64_t LogicalOfOutput(uint64_t output) const;
+  // ids[0 .. 3·count) = the vertex ids of output facets [first, first + count), as written.
+  void OutputFacets(uint64_t first, uint64_t count, uint64_t* ids) const;
+
+ private:
+  struct Impl;
+  LandscapeCounts counts_;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace mortar::mesh

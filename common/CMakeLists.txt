@@ -15,3 +15,7 @@ target_link_libraries(mortar_common
 # agreement on failure, 64-bit collectives).
 add_library(mortar_mpi mpi_util.cc)
 target_link_libraries(mortar_mpi PUBLIC mortar_common MPI::MPI_CXX)
+
+# mortar_log: the log set-up of the MPI tools (pattern, level, colour only for a terminal).
+add_library(mortar_log log.cc)
+target_link_libraries(mortar_log PUBLIC mortar_common spdlog::spdlog)

@@ -17,4 +17,4 @@ target_link_libraries(mortar_partition
   PRIVATE nlohmann_json::nlohmann_json OpenSSL::Crypto Threads::Threads)
 
 add_executable(mortar-partition tools/mortar_partition.cc)
-target_link_libraries(mortar-partition PRIVATE mortar_partition CLI11::CLI11)
+target_link_libraries(mortar-partition PRIVATE mortar_log mortar_partition CLI11::CLI11)

@@ -2,6 +2,7 @@
 # raycast/ (scenes, router, tracer) and proto/ (the API).
 add_library(mortar_server
   batch_codec.cc
+  cpu_share.cc
   daemon.cc
   engine.cc
   wire.cc
@@ -23,4 +24,4 @@ target_link_libraries(mortar_server
   PRIVATE gRPC::grpc++_reflection spdlog::spdlog Threads::Threads)
 
 add_executable(mortard tools/mortard.cc)
-target_link_libraries(mortard PRIVATE mortar_server spdlog::spdlog)
+target_link_libraries(mortard PRIVATE mortar_log mortar_server spdlog::spdlog)

@@ -3,7 +3,6 @@
 #include <grpcpp/ext/proto_server_reflection_plugin.h>
 #include <grpcpp/grpcpp.h>
 #include <grpcpp/health_check_service_interface.h>
-#include <sched.h>
 #include <signal.h>
 #include <tbb/global_control.h>
 #include <tbb/task_arena.h>
@@ -20,6 +19,7 @@
 #include "common/file_io.h"
 #include "common/mpi_util.h"
 #include "common/status_macros.h"
+#include "server/cpu_share.h"
 #include "server/engine.h"
 #include "server/halo_exchange.h"
 #include "server/ray_service.h"
@@ -33,20 +33,6 @@ namespace mortar::server {
 namespace {
 
 constexpr const char* kServiceName = "mortar.v1.RayService";
-
-// Cores this process may run on, shared among the ranks on its node.
-absl::StatusOr<int> DefaultThreads(MPI_Comm comm) {
-  cpu_set_t set;
-  int cores = static_cast<int>(std::thread::hardware_concurrency());
-  if (sched_getaffinity(0, sizeof(set), &set) == 0) cores = CPU_COUNT(&set);
-  MPI_Comm node;
-  MORTAR_RETURN_IF_ERROR(
-      MpiStatus(MPI_Comm_split_type(comm, MPI_COMM_TYPE_SHARED, 0, MPI_INFO_NULL, &node),
-                           "MPI_Comm_split_type"));
-  const int local = CommSize(node);
-  MPI_Comm_free(&node);
-  return std::max(1, cores / std::max(1, local));
-}
 
 absl::Status WritePidFile(const std::string& path) {
   MORTAR_ASSIGN_OR_RETURN(AtomicFileWriter writer,
@@ -104,8 +90,11 @@ absl::Status Serve(MPI_Comm comm, const ServerOptions& options) {
   }
   MORTAR_RETURN_IF_ERROR(AgreeOnStatus(comm, server.status()));
 
-  MORTAR_ASSIGN_OR_RETURN(int threads,
-                          options.threads > 0 ? options.threads : DefaultThreads(comm));
+  MORTAR_ASSIGN_OR_RETURN(const CpuShare cpus, ReadCpuShare(comm));
+  if (const std::optional<std::string> warning = CpuShareWarning(cpus, rank)) {
+    spdlog::warn("{}", *warning);
+  }
+  const int threads = options.threads > 0 ? options.threads : DefaultTracingThreads(cpus);
   // The arena's threads trace; the engine thread only moves messages, so it is not counted.
   tbb::global_control parallelism(tbb::global_control::max_allowed_parallelism, threads + 1);
   tbb::task_arena arena(threads, /*reserved_for_masters=*/0);

@@ -83,6 +83,11 @@ void AddServerOptions(CLI::App& app, ServerOptions& o) {
                "scenes) in one traversal per ray, instead of chunk by chunk; exact ties may then "
                "depend on the rank count");
   app.add_flag("--quiet", o.quiet, "Only warnings and errors");
+  app.add_option("--log-color", o.log_color,
+                 "ANSI colours in log lines (auto: never under mpirun, whose ranks cannot tell a "
+                 "terminal from a file)")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"auto", "always", "never"}));
 }
 
 absl::Status Validate(const ServerOptions& o) {

@@ -31,6 +31,7 @@ struct ServerOptions {
   bool refine_hits = true;
   bool rank_scene = false;  // one two-level Embree scene per rank instead of chunk by chunk
   bool quiet = false;
+  std::string log_color = "auto";  // ANSI colours in log lines: auto, always, never
 
   // The Embree scene options these settings ask for (Validate() first).
   raycast::ChunkSceneOptions SceneOptions() const;

@@ -6,14 +6,13 @@ add_library(mortar_test_support STATIC
 )
 target_include_directories(mortar_test_support PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(mortar_test_support PUBLIC GTest::gtest)
-string(REPLACE ";" " " mortar_mpiexec_flags "${MORTAR_MPIEXEC_FLAGS}")
 target_compile_definitions(mortar_test_support PRIVATE
   MORTAR_TEST_BIN_DIR="${CMAKE_BINARY_DIR}/bin"
   MORTAR_TEST_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
   MORTAR_TEST_SHARED_DIR="${MORTAR_SHARED_DIR}"
   MORTAR_TEST_PYTHON="${MORTAR_PYTHON}"
   MORTAR_TEST_MPIEXEC="${MPIEXEC_EXECUTABLE}"
-  MORTAR_TEST_MPIEXEC_FLAGS="${mortar_mpiexec_flags}")
+  MORTAR_TEST_MPIEXEC_FLAGS="${mortar_mpiexec_flags_env}")
 
 # The main of every MPI GoogleTest binary: all ranks run all tests, failures reduced over ranks.
 add_library(mortar_mpi_gtest_main STATIC common/mpi_gtest_main.cc)

@@ -12,6 +12,7 @@
 #include <string>
 
 #include "CLI/CLI.hpp"
+#include "common/log.h"
 #include "common/mpi_util.h"
 #include "common/status_macros.h"
 #include "partition/chunk_directory.h"
@@ -98,6 +99,12 @@ int main(int argc, char** argv) {
                "Exchange 40-byte facet records even where 24-byte ones fit (tests, benchmarks)");
   app.add_flag("--force", options.force, "Replace the output directory if it exists");
   app.add_flag("--quiet", options.quiet, "Only warnings and errors");
+  std::string log_color = "auto";
+  app.add_option("--log-color", log_color,
+                 "ANSI colours in log lines (auto: never under mpirun, whose ranks cannot tell a "
+                 "terminal from a file)")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"auto", "always", "never"}));
   // Open MPI gives every rank a pty for stdout whatever mpirun's own is, and a pipe for stderr, so
   // only stderr tells: on by default when run alone on a terminal, --progress under mpirun.
   bool progress = isatty(2);
@@ -113,8 +120,8 @@ int main(int argc, char** argv) {
     return code == 0 ? 0 : 2;
   }
   options.partition.progress = progress ? stderr : nullptr;
-  spdlog::set_pattern("%H:%M:%S.%e %^%l%$ %v");
-  spdlog::set_level(options.quiet ? spdlog::level::warn : spdlog::level::info);
+  SetUpLogging("%H:%M:%S.%e %^%l%$ %v", ParseLogColor(log_color),
+               options.quiet ? spdlog::level::warn : spdlog::level::info);
 
   absl::Status st;
   try {

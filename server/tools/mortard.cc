@@ -11,6 +11,7 @@
 #include <string>
 
 #include "CLI/CLI.hpp"
+#include "common/log.h"
 #include "common/mpi_util.h"
 #include "server/daemon.h"
 #include "server/server_options.h"
@@ -51,10 +52,10 @@ int main(int argc, char** argv) {
     MPI_Finalize();
     return code == 0 ? 0 : 2;
   }
-  spdlog::set_pattern(std::string("%H:%M:%S.%e %^%l%$ ") +
-                      (rank == 0 ? "" : "[rank " + std::to_string(rank) + "] ") + "%v");
-  spdlog::set_level(options.quiet ? spdlog::level::warn : spdlog::level::info);
-  if (rank != 0) spdlog::set_level(spdlog::level::warn);
+  SetUpLogging(std::string("%H:%M:%S.%e %^%l%$ ") +
+                   (rank == 0 ? "" : "[rank " + std::to_string(rank) + "] ") + "%v",
+               ParseLogColor(options.log_color),
+               options.quiet || rank != 0 ? spdlog::level::warn : spdlog::level::info);
 
   absl::Status st;
   try {

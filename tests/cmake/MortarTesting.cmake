@@ -6,7 +6,10 @@ set(MORTAR_MPIEXEC_FLAGS --oversubscribe --bind-to none CACHE STRING "Extra mpie
 set(MORTAR_SHARED_DIR "${PROJECT_SOURCE_DIR}/../shared" CACHE PATH "The project's shared/ folder")
 set(MORTAR_PYTHON /usr/bin/python3 CACHE FILEPATH "Debian's python3 with numpy")
 
-# Environment every test gets: Open MPI may run as root in CI and oversubscribe two cores.
+# Environment every test gets: Open MPI may run as root in CI and oversubscribe two cores. The
+# mpiexec flags go space-separated: a ';' would split them into entries of the ENVIRONMENT list
+# (so that the tests' mpiexec once got --oversubscribe alone, and bound every rank to a core).
+string(REPLACE ";" " " mortar_mpiexec_flags_env "${MORTAR_MPIEXEC_FLAGS}")
 set(MORTAR_TEST_ENV
   OMPI_ALLOW_RUN_AS_ROOT=1
   OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1
@@ -16,7 +19,7 @@ set(MORTAR_TEST_ENV
   MORTAR_SHARED_DIR=${MORTAR_SHARED_DIR}
   MORTAR_PYTHON=${MORTAR_PYTHON}
   MORTAR_MPIEXEC=${MPIEXEC_EXECUTABLE}
-  "MORTAR_MPIEXEC_FLAGS=${MORTAR_MPIEXEC_FLAGS}")
+  "MORTAR_MPIEXEC_FLAGS=${mortar_mpiexec_flags_env}")
 
 # mortar_add_gtest(NAME name SOURCES ... [LIBS ...]): a plain GoogleTest binary, one CTest test
 # per test case.

@@ -596,6 +596,7 @@ TEST_F(E2e, SummaryLineReportsTheRun) {
   EXPECT_TRUE(Contains(r.output, "20000 facets")) << r.output;
   EXPECT_TRUE(Contains(r.output, "on " + std::to_string(np_) + " ranks")) << r.output;
   EXPECT_FALSE(Contains(r.output, "\r")) << "no progress line when stderr is not a terminal";
+  EXPECT_FALSE(Contains(r.output, "\x1b[")) << "no colour codes in a log that is not a terminal";
 }
 
 // --- The fixture (CTest test partition_e2e_setup, excluded from the np runs) ---

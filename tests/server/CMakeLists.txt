@@ -36,3 +36,7 @@ target_link_libraries(server_halo_exchange_mpi_test
                       PRIVATE mortar_server mortar_raycast_chunked_util mortar_mpi_gtest_main)
 mortar_add_mpi_test(NAME server_halo_exchange_mpi TARGET server_halo_exchange_mpi_test
                     NP 1 2 3 4 TIMEOUT 120)
+
+# mortard's CPU share: the binding warning and the default tracing threads (the warning at start-up
+# under a real --bind-to core is in server_lifecycle).
+mortar_add_gtest(NAME server_cpu_share_test SOURCES cpu_share_test.cc LIBS mortar_server)

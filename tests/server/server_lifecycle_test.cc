@@ -163,6 +163,29 @@ TEST_F(ServerLifecycle, PidFileHoldsRank0PidAndIsRemovedAfterExit) {
   EXPECT_EQ(server.exit_code(), 0) << server.Logs();
   EXPECT_FALSE(fs::exists(server.pid_file()));
   EXPECT_TRUE(Contains(server.Stderr() + server.Stdout(), "SIGTERM received")) << server.Logs();
+  // The test flags start mpiexec with --bind-to none: every rank may use every CPU.
+  EXPECT_FALSE(Contains(server.Stderr() + server.Stdout(), "stay idle")) << server.Logs();
+  // mpirun hands the rank a pseudo-terminal, but the log goes to a file here: no colour codes.
+  EXPECT_FALSE(Contains(server.Stderr() + server.Stdout(), "\x1b[")) << server.Logs();
+}
+
+// Open MPI's default binds a lone rank to one core: mortard says so, and how to fix it.
+TEST_F(ServerLifecycle, WarnsWhenMpirunBindsTheRankToOneCoreOfSeveral) {
+  if (std::thread::hardware_concurrency() < 2) {
+    GTEST_SKIP() << "this machine has one CPU: no binding can leave one idle";
+  }
+  ServerConfig config = Config(1);
+  config.bind_to = "core";
+  ServerProcess server(config, dir_.path());
+  std::string error;
+  ASSERT_TRUE(server.StartServing(error)) << error;
+  const std::string log = server.Stderr() + server.Stdout();
+  EXPECT_TRUE(Contains(log, "rank 0 may run on 1 of the")) << server.Logs();
+  EXPECT_TRUE(Contains(log, "traces with 1 thread and")) << server.Logs();
+  EXPECT_TRUE(Contains(log, "--bind-to none")) << server.Logs();
+  EXPECT_TRUE(Contains(log, "--map-by ppr:1:node:pe=")) << server.Logs();
+  ASSERT_TRUE(server.Stop(kStopTimeoutS, error)) << error;
+  EXPECT_EQ(server.exit_code(), 0) << server.Logs();
 }
 
 TEST_F(ServerLifecycle, SigintStopsGracefullyToo) {

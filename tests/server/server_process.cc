@@ -103,6 +103,14 @@ bool ServerProcess::Reap(bool block) {
 
 bool ServerProcess::Start(std::string& error) {
   std::vector<std::string> argv = MpiExec(config_.np);
+  if (!config_.bind_to.empty()) {
+    auto flag = std::find(argv.begin(), argv.end(), "--bind-to");
+    if (flag != argv.end() && flag + 1 != argv.end()) {
+      flag[1] = config_.bind_to;
+    } else {
+      argv.insert(argv.end(), {"--bind-to", config_.bind_to});
+    }
+  }
   argv.insert(argv.end(), {ToolPath("mortard"), "--mesh", config_.mesh, "--min-facets-per-chunk",
                            std::to_string(config_.min_facets_per_chunk), "--listen",
                            config_.listen, "--pid-file", pid_file_});

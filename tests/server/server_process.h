@@ -20,6 +20,7 @@ struct ServerConfig {
   std::string cache_dir;                 // empty: no --cache
   std::vector<std::string> extra_args;   // e.g. {"--max-batch-rays", "1000"}
   std::string listen = "127.0.0.1:0";
+  std::string bind_to;                   // mpiexec --bind-to (replacing the test flags' own)
   double start_timeout_s = 120;          // for the port line and for SERVING
 };
 

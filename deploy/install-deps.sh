@@ -3,7 +3,11 @@
 # apt-get when a package is missing. Run as root or with sudo available. `--tests` adds what only
 # the tests need (a one-node Slurm cluster for the batch script's test), which deploy/test.sh
 # passes and deploy/quickstart.sh does not.
+#
+# Prints one line per step; apt's own output goes to a log file (its path is printed, and its
+# last lines too when a step fails). MORTAR_DEPS_LOG overrides the path.
 set -euo pipefail
+root=$(cd "$(dirname "$0")/.." && pwd)
 
 PACKAGES=(
   build-essential cmake ninja-build pkg-config git
@@ -29,8 +33,29 @@ if [ ${#missing[@]} -eq 0 ]; then
   exit 0
 fi
 
+log=${MORTAR_DEPS_LOG:-${MORTAR_BUILD_DIR:-$root/build}/install-deps.log}
+mkdir -p "$(dirname "$log")"
+: > "$log"
 SUDO=""
 if [ "$(id -u)" -ne 0 ]; then SUDO="sudo"; fi
-echo "install-deps: installing ${missing[*]}"
-$SUDO apt-get update -q
-DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -q --no-install-recommends "${missing[@]}"
+
+# step NAME COMMAND...: one line for the step, its output appended to the log.
+step() {
+  local name=$1 start=$SECONDS status=0
+  shift
+  printf 'install-deps: %s ... ' "$name"
+  { echo "=== $name: $*"; } >> "$log"
+  "$@" >> "$log" 2>&1 || status=$?
+  if [ "$status" -ne 0 ]; then
+    echo "failed (exit $status)"
+    echo "install-deps: the last lines of $log:" >&2
+    tail -n 25 "$log" >&2
+    exit "$status"
+  fi
+  echo "done ($((SECONDS - start)) s)"
+}
+
+echo "install-deps: ${#missing[@]} of ${#PACKAGES[@]} packages missing; apt's output goes to $log"
+step "apt-get update" $SUDO apt-get update -q
+step "installing ${missing[*]}" \
+  $SUDO env DEBIAN_FRONTEND=noninteractive apt-get install -y -q --no-install-recommends "${missing[@]}"

@@ -4,13 +4,11 @@
 add_library(mortar_raycast
   chunk_halo.cc
   chunk_router.cc
-  chunk_seams.cc
+  chunk_slivers.cc
   chunk_scene.cc
   chunk_trace.cc
   embree_device.cc
   local_tracer.cc
-  local_tracer_rank.cc
-  rank_scene.cc
   ray_box.cc
   reference_bvh.cc
   reference_tracer.cc

@@ -19,6 +19,24 @@ namespace {
 // (2^-23 each), far more than the f32 rounding of the vertices and of the rebased origin.
 constexpr double kMarginPerLocalExtent = 0x1p-16;
 
+// One triangle geometry over shared f32 vertices (3 floats each, one more readable after the
+// last) and u32 index triples, committed and attached to `scene` as geometry `id`.
+absl::Status AttachTriangles(const EmbreeDevice& device, RTCScene scene, unsigned id,
+                             const float* vertices, size_t vertex_count, const uint32_t* indices,
+                             size_t triangles, RTCBuildQuality quality, const std::string& what) {
+  RTCGeometry geom = rtcNewGeometry(device.get(), RTC_GEOMETRY_TYPE_TRIANGLE);
+  MORTAR_RETURN_IF_ERROR(device.CheckError(absl::StrCat(what, ": rtcNewGeometry")));
+  rtcSetSharedGeometryBuffer(geom, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT3, vertices, 0,
+                             3 * sizeof(float), vertex_count);
+  rtcSetSharedGeometryBuffer(geom, RTC_BUFFER_TYPE_INDEX, 0, RTC_FORMAT_UINT3, indices, 0,
+                             3 * sizeof(uint32_t), triangles);
+  rtcSetGeometryBuildQuality(geom, quality);
+  rtcCommitGeometry(geom);
+  rtcAttachGeometryByID(scene, geom, id);
+  rtcReleaseGeometry(geom);
+  return device.CheckError(what);
+}
+
 }  // namespace
 
 std::array<double, 3> FrameOrigin(const Box& b) {
@@ -173,18 +191,10 @@ absl::Status ChunkScene::Build() {
   scene_ = rtcNewScene(dev);
   MORTAR_RETURN_IF_ERROR(device_->CheckError(absl::StrCat(where, ": rtcNewScene")));
   if (prims > 0) {
-    RTCGeometry geom = rtcNewGeometry(dev, RTC_GEOMETRY_TYPE_TRIANGLE);
-    MORTAR_RETURN_IF_ERROR(device_->CheckError(absl::StrCat(where, ": rtcNewGeometry")));
-    rtcSetSharedGeometryBuffer(geom, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT3, vertices_.data(),
-                               0, 3 * sizeof(float), nv);
-    rtcSetSharedGeometryBuffer(geom, RTC_BUFFER_TYPE_INDEX, 0, RTC_FORMAT_UINT3, index_data, 0,
-                               3 * sizeof(uint32_t), prims);
-    rtcSetGeometryBuildQuality(geom, ToRtc(options_.quality));
-    rtcCommitGeometry(geom);
-    rtcAttachGeometryByID(scene_, geom, 0);
-    rtcReleaseGeometry(geom);
-    MORTAR_RETURN_IF_ERROR(device_->CheckError(absl::StrCat(where, ": geometry")));
-    if (!halo_.empty()) MORTAR_RETURN_IF_ERROR(AttachHalo(dev, where));
+    MORTAR_RETURN_IF_ERROR(AttachTriangles(*device_, scene_, 0, vertices_.data(), nv, index_data,
+                                           prims, ToRtc(options_.quality),
+                                           absl::StrCat(where, ": geometry")));
+    if (!halo_.empty()) MORTAR_RETURN_IF_ERROR(AttachHalo(where));
   }
   int flags = RTC_SCENE_FLAG_NONE;
   if (options_.robust) flags |= RTC_SCENE_FLAG_ROBUST;
@@ -207,7 +217,7 @@ absl::Status ChunkScene::Build() {
   return absl::OkStatus();
 }
 
-absl::Status ChunkScene::AttachHalo(RTCDevice dev, const std::string& where) {
+absl::Status ChunkScene::AttachHalo(const std::string& where) {
   // The halo's vertices rounded in this chunk's frame, like its own: a seam vertex comes out as
   // the same f32 point in both of the facets that share it.
   halo_vertices_.assign(9 * halo_.size() + 1, 0.0f);
@@ -216,16 +226,9 @@ absl::Status ChunkScene::AttachHalo(RTCDevice dev, const std::string& where) {
     halo_vertices_[i] = static_cast<float>(halo_[i / 9].xyz[i % 9] - origin_[i % 3]);
   }
   for (size_t i = 0; i < halo_indices_.size(); ++i) halo_indices_[i] = static_cast<uint32_t>(i);
-  RTCGeometry geom = rtcNewGeometry(dev, RTC_GEOMETRY_TYPE_TRIANGLE);
-  rtcSetSharedGeometryBuffer(geom, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT3,
-                             halo_vertices_.data(), 0, 3 * sizeof(float), 3 * halo_.size());
-  rtcSetSharedGeometryBuffer(geom, RTC_BUFFER_TYPE_INDEX, 0, RTC_FORMAT_UINT3,
-                             halo_indices_.data(), 0, 3 * sizeof(uint32_t), halo_.size());
-  rtcSetGeometryBuildQuality(geom, ToRtc(options_.quality));
-  rtcCommitGeometry(geom);
-  rtcAttachGeometryByID(scene_, geom, kHaloGeometry);
-  rtcReleaseGeometry(geom);
-  return device_->CheckError(absl::StrCat(where, ": halo geometry"));
+  return AttachTriangles(*device_, scene_, kHaloGeometry, halo_vertices_.data(), 3 * halo_.size(),
+                         halo_indices_.data(), halo_.size(), ToRtc(options_.quality),
+                         absl::StrCat(where, ": halo geometry"));
 }
 
 double ChunkScene::BytesPerFacet() const {

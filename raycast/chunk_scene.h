@@ -56,7 +56,7 @@ struct ChunkSceneOptions {
   // Closes the cracks at chunk seams (chunk_halo.h): the halo facets given to Create, the
   // neighbours' facets around this chunk's seams, join the chunk's own in its Embree scene, so a
   // seam edge is an interior edge of one robust f32 scene. Slivers too thin for f32 are also
-  // tested in f64 (chunk_seams.cc). Pair it with `robust`, which closes the edges inside a scene.
+  // tested in f64 (chunk_slivers.cc). Pair it with `robust`, which closes the edges inside a scene.
   bool seam_test = false;
 };
 
@@ -92,24 +92,19 @@ class ChunkScene {
   ChunkScene(const ChunkScene&) = delete;
   ChunkScene& operator=(const ChunkScene&) = delete;
 
-  // Closest hit of each ray within its [tnear, tfar]. Rays are validated first (the error names
-  // the ray and nothing is traced). Thread-safe; single-threaded per call.
-  absl::Status Intersect(const Ray* rays, size_t n, Hit* hits) const;
+  // Closest hit of each ray within its [tnear, tfar]. The rays must be valid (IsValidRay): the
+  // server checks them where they enter, and debug builds check them here again. Thread-safe;
+  // single-threaded per call.
+  void Intersect(const Ray* rays, size_t n, Hit* hits) const;
   // Any hit within [tnear, tfar]: occluded[i] = 1 or 0.
-  absl::Status Occluded(const Ray* rays, size_t n, uint8_t* occluded) const;
+  void Occluded(const Ray* rays, size_t n, uint8_t* occluded) const;
 
-  // As above within windows[i] as well, e.g. the router's clip of each ray to this chunk's AABB.
-  // The window is widened by this scene's margin (since hits exactly at a clipped bound are not
-  // guaranteed in f32) but never past the ray's own [tnear, tfar].
-  absl::Status IntersectWindows(const Ray* rays, const TWindow* windows, size_t n, Hit* hits) const;
-  absl::Status OccludedWindows(const Ray* rays, const TWindow* windows, size_t n,
-                               uint8_t* occluded) const;
-
-  // As IntersectWindows (occluded == null) or OccludedWindows (hits == null) for a caller that
-  // has already checked every ray (IsValidRay) and every window (no NaN bound), as LocalTracer
-  // does once per call: nothing is checked again here.
-  void TraceChecked(const Ray* rays, const TWindow* windows, size_t n, Hit* hits,
-                    uint8_t* occluded) const;
+  // As above within windows[i] as well, e.g. the router's clip of each ray to this chunk's AABB
+  // (no NaN bound). The window is widened by this scene's margin (since hits exactly at a clipped
+  // bound are not guaranteed in f32) but never past the ray's own [tnear, tfar].
+  void IntersectWindows(const Ray* rays, const TWindow* windows, size_t n, Hit* hits) const;
+  void OccludedWindows(const Ray* rays, const TWindow* windows, size_t n,
+                       uint8_t* occluded) const;
 
   const Box& bounds() const { return bounds_; }  // of the chunk's vertices (world, f64)
   const std::array<double, 3>& frame_origin() const { return origin_; }
@@ -127,12 +122,11 @@ class ChunkScene {
   uint64_t seam_facet_count() const;                       // halo facets and slivers
   uint64_t halo_count() const { return halo_.size(); }     // 0 without seam_test
 
-  // For a scene that instances this one (RankScene), so that its hits are finished by the same
-  // code: the facet slot of an Embree hit (a local facet, or facet_count() + its halo index),
-  // two cache prefetches (the facet's indices and global id, then its f64 vertices) to issue over
-  // a block of hits before finishing them, and the f64 refinement and normal of one hit.
-  // `t_embree` is Embree's t mapped to world t, kept where the refinement is ill-conditioned;
-  // `ray` is the caller's world ray.
+  // The facet slot of an Embree hit (a local facet, or facet_count() + its halo index), two cache
+  // prefetches (the facet's indices and global id, then its f64 vertices) to issue over a block
+  // of hits before finishing them, and the f64 refinement and normal of one hit. `t_embree` is
+  // Embree's t mapped to world t, kept where the refinement is ill-conditioned; `ray` is the
+  // caller's world ray.
   uint32_t LocalFacet(unsigned geom, unsigned prim) const {
     if (geom == kHaloGeometry) return static_cast<uint32_t>(chunk_.facet_count()) + prim;
     return prim_to_local_.empty() ? prim : prim_to_local_[prim];
@@ -165,24 +159,31 @@ class ChunkScene {
   ChunkScene(std::shared_ptr<EmbreeDevice> device, const partition::SceneChunk& chunk,
              const ChunkSceneOptions& options, std::vector<HaloFacet> halo);
   absl::Status Build();
-  absl::Status AttachHalo(RTCDevice dev, const std::string& where);
+  absl::Status AttachHalo(const std::string& where);
   // The facet's three f64 vertices, for a local facet or a halo slot.
   void FacetVertices(uint32_t slot, const double* v[3]) const;
-  absl::Status Trace(const Ray* rays, const TWindow* windows, size_t n, Hit* hits,
-                     uint8_t* occluded) const;
+  // Debug builds: the rays are valid and no window bound is NaN.
+  void DebugCheck(const Ray* rays, const TWindow* windows, size_t n) const;
   bool Prepare(const Ray& ray, const TWindow* window, FrameRay& p) const;
-  PendingHit Pend(size_t ray, const FrameRay& p, float t_local, unsigned geom, unsigned prim,
-                  float u, float v) const;
+  PendingHit MakePending(size_t ray, const FrameRay& p, float t_local, unsigned geom,
+                         unsigned prim, float u, float v) const;
   void FinishHits(const Ray* rays, const PendingHit* pending, size_t count, Hit* hits) const;
-  void TraceSingle(const Ray* rays, const TWindow* windows, size_t n, Hit* hits,
-                   uint8_t* occluded) const;
-  void TracePacket16(const Ray* rays, const TWindow* windows, size_t n, Hit* hits,
-                     uint8_t* occluded) const;
-  // seam_test (chunk_seams.cc): finds the slivers and builds their f64 BVH; after Embree,
-  // replaces a hit (or a miss) by a nearer sliver hit within the same clipped window.
+  // Up to 16 rays from rays[next] on that reach the box, as a packet (inactive lanes benign);
+  // `reset(i)` marks ray i a miss first. Returns the active lanes; index[l] is lane l's ray.
+  template <typename Reset>
+  int FillPacket16(const Ray* rays, const TWindow* windows, size_t n, size_t& next, Reset reset,
+                   FrameRay* prepared, size_t* index, int* valid, RTCRay16& packet) const;
+  void IntersectSingle(const Ray* rays, const TWindow* windows, size_t n, Hit* hits) const;
+  void OccludedSingle(const Ray* rays, const TWindow* windows, size_t n, uint8_t* occluded) const;
+  void IntersectPacket16(const Ray* rays, const TWindow* windows, size_t n, Hit* hits) const;
+  void OccludedPacket16(const Ray* rays, const TWindow* windows, size_t n,
+                        uint8_t* occluded) const;
+  // seam_test (chunk_slivers.cc): finds the slivers and builds their f64 BVH; after Embree,
+  // replaces a hit (or a miss) by a nearer sliver hit within the same clipped window, or marks
+  // a ray occluded by a sliver.
   absl::Status BuildSlivers();
-  void SliverPass(const Ray* rays, const TWindow* windows, size_t n, Hit* hits,
-                  uint8_t* occluded) const;
+  void IntersectSlivers(const Ray* rays, const TWindow* windows, size_t n, Hit* hits) const;
+  void OccludedSlivers(const Ray* rays, const TWindow* windows, size_t n, uint8_t* occluded) const;
 
   std::shared_ptr<EmbreeDevice> device_;
   const partition::SceneChunk& chunk_;

@@ -1,11 +1,12 @@
 // Tracing a ChunkScene: each ray is clipped to the (widened) chunk box in f64, its origin moved
 // to the clipped entry and rebased to the chunk frame before the one rounding to f32, and each
-// Embree hit is mapped back to a global facet id and an f64 t.
+// Embree hit is mapped back to a global facet id and an f64 t. Closest-hit and any-hit queries
+// have paths of their own; they share the ray preparation and the Embree ray fill.
 #include <algorithm>
 #include <cmath>
 #include <limits>
 
-#include "absl/strings/str_cat.h"
+#include "common/check.h"
 #include "raycast/chunk_scene.h"
 #include "raycast/triangle.h"
 
@@ -21,6 +22,40 @@ constexpr double kRefineMinSine = 1e-9;
 // those reads miss the cache and cost as much as the Embree trace when taken one by one.
 constexpr size_t kFinishBlock = 64;
 
+// The Embree ray of a prepared ray (tnear 0: its origin is the clipped entry).
+void SetRtcRay(const FrameRay& p, RTCRay& r) {
+  r.org_x = p.org[0];
+  r.org_y = p.org[1];
+  r.org_z = p.org[2];
+  r.dir_x = p.dir[0];
+  r.dir_y = p.dir[1];
+  r.dir_z = p.dir[2];
+  r.tnear = 0;
+  r.tfar = p.tfar;
+  r.time = 0;
+  r.mask = 0xFFFFFFFFu;
+  r.id = 0;
+  r.flags = 0;
+}
+
+void SetRtcLane(const FrameRay& p, int lane, RTCRay16& r) {
+  r.org_x[lane] = p.org[0];
+  r.org_y[lane] = p.org[1];
+  r.org_z[lane] = p.org[2];
+  r.dir_x[lane] = p.dir[0];
+  r.dir_y[lane] = p.dir[1];
+  r.dir_z[lane] = p.dir[2];
+  r.tnear[lane] = 0;
+  r.tfar[lane] = p.tfar;
+  r.time[lane] = 0;
+  r.mask[lane] = 0xFFFFFFFFu;
+  r.id[lane] = static_cast<unsigned>(lane);
+  r.flags[lane] = 0;
+}
+
+// rtcOccluded sets tfar to -inf when it finds a hit.
+bool WasOccluded(float tfar) { return tfar == -kFloatInf; }
+
 }  // namespace
 
 struct ChunkScene::PendingHit {
@@ -30,12 +65,24 @@ struct ChunkScene::PendingHit {
   float u, v;
 };
 
+void ChunkScene::DebugCheck(const Ray* rays, const TWindow* windows, size_t n) const {
+  if (!MORTAR_DCHECK_IS_ON) return;
+  MORTAR_DCHECK(n == 0 || rays != nullptr);
+  for (size_t i = 0; i < n; ++i) {
+    MORTAR_DCHECK(IsValidRay(rays[i]));
+    if (windows != nullptr) {
+      MORTAR_DCHECK(!std::isnan(windows[i].tnear) && !std::isnan(windows[i].tfar));
+    }
+  }
+}
+
 bool ChunkScene::Prepare(const Ray& ray, const TWindow* window, FrameRay& p) const {
   return PrepareFrameRay(ray, window, widened_, origin_, margin_, p);
 }
 
-ChunkScene::PendingHit ChunkScene::Pend(size_t ray, const FrameRay& p, float t_local,
-                                        unsigned geom, unsigned prim, float u, float v) const {
+ChunkScene::PendingHit ChunkScene::MakePending(size_t ray, const FrameRay& p, float t_local,
+                                               unsigned geom, unsigned prim, float u,
+                                               float v) const {
   return {ray, p.shift + static_cast<double>(t_local) * p.t_scale, LocalFacet(geom, prim), u, v};
 }
 
@@ -105,84 +152,100 @@ void ChunkScene::FinishHit(const Ray& ray, double t_embree, uint32_t slot, float
   hit.hit = true;
 }
 
-absl::Status ChunkScene::Trace(const Ray* rays, const TWindow* windows, size_t n, Hit* hits,
-                               uint8_t* occluded) const {
-  if (n == 0) return absl::OkStatus();
-  if (rays == nullptr || (hits == nullptr && occluded == nullptr)) {
-    return absl::InvalidArgumentError("ChunkScene: null ray or result array");
-  }
-  if (absl::Status st = ValidateRays({rays, n}); !st.ok()) return st;
-  if (windows != nullptr) {
-    for (size_t i = 0; i < n; ++i) {
-      if (std::isnan(windows[i].tnear) || std::isnan(windows[i].tfar)) {
-        return absl::InvalidArgumentError(absl::StrCat("ray ", i, ": window bound is NaN"));
-      }
-    }
-  }
-  TraceChecked(rays, windows, n, hits, occluded);
-  return absl::OkStatus();
+void ChunkScene::Intersect(const Ray* rays, size_t n, Hit* hits) const {
+  IntersectWindows(rays, nullptr, n, hits);
 }
 
-void ChunkScene::TraceChecked(const Ray* rays, const TWindow* windows, size_t n, Hit* hits,
-                              uint8_t* occluded) const {
+void ChunkScene::Occluded(const Ray* rays, size_t n, uint8_t* occluded) const {
+  OccludedWindows(rays, nullptr, n, occluded);
+}
+
+void ChunkScene::IntersectWindows(const Ray* rays, const TWindow* windows, size_t n,
+                                  Hit* hits) const {
+  DebugCheck(rays, windows, n);
   if (prim_count_ == 0) {
-    for (size_t i = 0; i < n; ++i) {
-      if (hits) SetMiss(hits[i]);
-      if (occluded) occluded[i] = 0;
-    }
+    for (size_t i = 0; i < n; ++i) SetMiss(hits[i]);
   } else if (options_.mode == TraceMode::kPacket16) {
-    TracePacket16(rays, windows, n, hits, occluded);
+    IntersectPacket16(rays, windows, n, hits);
   } else {
-    TraceSingle(rays, windows, n, hits, occluded);
+    IntersectSingle(rays, windows, n, hits);
   }
-  if (slivers_ != nullptr) SliverPass(rays, windows, n, hits, occluded);
+  if (slivers_ != nullptr) IntersectSlivers(rays, windows, n, hits);
 }
 
-void ChunkScene::TraceSingle(const Ray* rays, const TWindow* windows, size_t n, Hit* hits,
-                             uint8_t* occluded) const {
+void ChunkScene::OccludedWindows(const Ray* rays, const TWindow* windows, size_t n,
+                                 uint8_t* occluded) const {
+  DebugCheck(rays, windows, n);
+  if (prim_count_ == 0) {
+    std::fill(occluded, occluded + n, uint8_t{0});
+  } else if (options_.mode == TraceMode::kPacket16) {
+    OccludedPacket16(rays, windows, n, occluded);
+  } else {
+    OccludedSingle(rays, windows, n, occluded);
+  }
+  if (slivers_ != nullptr) OccludedSlivers(rays, windows, n, occluded);
+}
+
+void ChunkScene::IntersectSingle(const Ray* rays, const TWindow* windows, size_t n,
+                                 Hit* hits) const {
   RTCIntersectContext context;
   rtcInitIntersectContext(&context);
   PendingHit pending[kFinishBlock];
   size_t count = 0;
   for (size_t i = 0; i < n; ++i) {
-    if (hits) SetMiss(hits[i]);
-    if (occluded) occluded[i] = 0;
+    SetMiss(hits[i]);
     FrameRay p;
     if (!Prepare(rays[i], windows ? windows + i : nullptr, p)) continue;
     RTCRayHit rh;
-    RTCRay& r = rh.ray;
-    r.org_x = p.org[0];
-    r.org_y = p.org[1];
-    r.org_z = p.org[2];
-    r.dir_x = p.dir[0];
-    r.dir_y = p.dir[1];
-    r.dir_z = p.dir[2];
-    r.tnear = 0;
-    r.tfar = p.tfar;
-    r.time = 0;
-    r.mask = 0xFFFFFFFFu;
-    r.id = 0;
-    r.flags = 0;
-    if (occluded) {
-      rtcOccluded1(scene_, &context, &r);
-      occluded[i] = r.tfar == -kFloatInf ? 1 : 0;
-      continue;
-    }
+    SetRtcRay(p, rh.ray);
     rh.hit.geomID = RTC_INVALID_GEOMETRY_ID;
     rh.hit.instID[0] = RTC_INVALID_GEOMETRY_ID;
     rtcIntersect1(scene_, &context, &rh);
     if (rh.hit.geomID == RTC_INVALID_GEOMETRY_ID) continue;
-    pending[count++] = Pend(i, p, r.tfar, rh.hit.geomID, rh.hit.primID, rh.hit.u, rh.hit.v);
+    pending[count++] =
+        MakePending(i, p, rh.ray.tfar, rh.hit.geomID, rh.hit.primID, rh.hit.u, rh.hit.v);
     if (count == kFinishBlock) {
       FinishHits(rays, pending, count, hits);
       count = 0;
     }
   }
-  if (hits) FinishHits(rays, pending, count, hits);
+  FinishHits(rays, pending, count, hits);
 }
 
-void ChunkScene::TracePacket16(const Ray* rays, const TWindow* windows, size_t n, Hit* hits,
-                               uint8_t* occluded) const {
+void ChunkScene::OccludedSingle(const Ray* rays, const TWindow* windows, size_t n,
+                                uint8_t* occluded) const {
+  RTCIntersectContext context;
+  rtcInitIntersectContext(&context);
+  for (size_t i = 0; i < n; ++i) {
+    occluded[i] = 0;
+    FrameRay p;
+    if (!Prepare(rays[i], windows ? windows + i : nullptr, p)) continue;
+    RTCRay r;
+    SetRtcRay(p, r);
+    rtcOccluded1(scene_, &context, &r);
+    occluded[i] = WasOccluded(r.tfar) ? 1 : 0;
+  }
+}
+
+template <typename Reset>
+int ChunkScene::FillPacket16(const Ray* rays, const TWindow* windows, size_t n, size_t& next,
+                             Reset reset, FrameRay* prepared, size_t* index, int* valid,
+                             RTCRay16& packet) const {
+  int lanes = 0;
+  while (next < n && lanes < 16) {
+    const size_t i = next++;
+    reset(i);
+    if (Prepare(rays[i], windows ? windows + i : nullptr, prepared[lanes])) index[lanes++] = i;
+  }
+  for (int l = 0; l < 16; ++l) {
+    valid[l] = l < lanes ? -1 : 0;
+    SetRtcLane(prepared[l < lanes ? l : 0], l, packet);
+  }
+  return lanes;
+}
+
+void ChunkScene::IntersectPacket16(const Ray* rays, const TWindow* windows, size_t n,
+                                   Hit* hits) const {
   RTCIntersectContext context;
   rtcInitIntersectContext(&context);
   context.flags = RTC_INTERSECT_CONTEXT_FLAG_COHERENT;
@@ -191,42 +254,15 @@ void ChunkScene::TracePacket16(const Ray* rays, const TWindow* windows, size_t n
   FrameRay prepared[16];
   size_t index[16];
   PendingHit pending[kFinishBlock];
-  size_t count = 0;
-  size_t next = 0;
+  size_t count = 0, next = 0;
   while (next < n) {
-    // Fill a packet with up to 16 rays that reach the box; inactive lanes stay benign.
-    int lanes = 0;
-    while (next < n && lanes < 16) {
-      const size_t i = next++;
-      if (hits) SetMiss(hits[i]);
-      if (occluded) occluded[i] = 0;
-      if (Prepare(rays[i], windows ? windows + i : nullptr, prepared[lanes])) index[lanes++] = i;
-    }
+    const int lanes = FillPacket16(
+        rays, windows, n, next, [&](size_t i) { SetMiss(hits[i]); }, prepared, index, valid,
+        rh.ray);
     if (lanes == 0) break;
-    RTCRay16& r = rh.ray;
     for (int l = 0; l < 16; ++l) {
-      const bool on = l < lanes;
-      const FrameRay& p = prepared[on ? l : 0];
-      valid[l] = on ? -1 : 0;
-      r.org_x[l] = p.org[0];
-      r.org_y[l] = p.org[1];
-      r.org_z[l] = p.org[2];
-      r.dir_x[l] = p.dir[0];
-      r.dir_y[l] = p.dir[1];
-      r.dir_z[l] = p.dir[2];
-      r.tnear[l] = 0;
-      r.tfar[l] = p.tfar;
-      r.time[l] = 0;
-      r.mask[l] = 0xFFFFFFFFu;
-      r.id[l] = static_cast<unsigned>(l);
-      r.flags[l] = 0;
       rh.hit.geomID[l] = RTC_INVALID_GEOMETRY_ID;
       rh.hit.instID[0][l] = RTC_INVALID_GEOMETRY_ID;
-    }
-    if (occluded) {
-      rtcOccluded16(valid, scene_, &context, &r);
-      for (int l = 0; l < lanes; ++l) occluded[index[l]] = r.tfar[l] == -kFloatInf ? 1 : 0;
-      continue;
     }
     rtcIntersect16(valid, scene_, &context, &rh);
     if (count + 16 > kFinishBlock) {
@@ -235,32 +271,31 @@ void ChunkScene::TracePacket16(const Ray* rays, const TWindow* windows, size_t n
     }
     for (int l = 0; l < lanes; ++l) {
       if (rh.hit.geomID[l] == RTC_INVALID_GEOMETRY_ID) continue;
-      pending[count++] =
-          Pend(index[l], prepared[l], r.tfar[l], rh.hit.geomID[l], rh.hit.primID[l], rh.hit.u[l],
-               rh.hit.v[l]);
+      pending[count++] = MakePending(index[l], prepared[l], rh.ray.tfar[l], rh.hit.geomID[l],
+                                     rh.hit.primID[l], rh.hit.u[l], rh.hit.v[l]);
     }
   }
-  if (hits) FinishHits(rays, pending, count, hits);
+  FinishHits(rays, pending, count, hits);
 }
 
-absl::Status ChunkScene::Intersect(const Ray* rays, size_t n, Hit* hits) const {
-  return Trace(rays, nullptr, n, hits, nullptr);
-}
-
-absl::Status ChunkScene::Occluded(const Ray* rays, size_t n, uint8_t* occluded) const {
-  return Trace(rays, nullptr, n, nullptr, occluded);
-}
-
-absl::Status ChunkScene::IntersectWindows(const Ray* rays, const TWindow* windows, size_t n,
-                                          Hit* hits) const {
-  if (n > 0 && windows == nullptr) return absl::InvalidArgumentError("ChunkScene: null windows");
-  return Trace(rays, windows, n, hits, nullptr);
-}
-
-absl::Status ChunkScene::OccludedWindows(const Ray* rays, const TWindow* windows, size_t n,
-                                         uint8_t* occluded) const {
-  if (n > 0 && windows == nullptr) return absl::InvalidArgumentError("ChunkScene: null windows");
-  return Trace(rays, windows, n, nullptr, occluded);
+void ChunkScene::OccludedPacket16(const Ray* rays, const TWindow* windows, size_t n,
+                                  uint8_t* occluded) const {
+  RTCIntersectContext context;
+  rtcInitIntersectContext(&context);
+  context.flags = RTC_INTERSECT_CONTEXT_FLAG_COHERENT;
+  alignas(64) RTCRay16 packet;
+  alignas(64) int valid[16];
+  FrameRay prepared[16];
+  size_t index[16];
+  size_t next = 0;
+  while (next < n) {
+    const int lanes = FillPacket16(
+        rays, windows, n, next, [&](size_t i) { occluded[i] = 0; }, prepared, index, valid,
+        packet);
+    if (lanes == 0) break;
+    rtcOccluded16(valid, scene_, &context, &packet);
+    for (int l = 0; l < lanes; ++l) occluded[index[l]] = WasOccluded(packet.tfar[l]) ? 1 : 0;
+  }
 }
 
 }  // namespace mortar::raycast

@@ -11,6 +11,7 @@
 #include <utility>
 
 #include "absl/strings/str_cat.h"
+#include "common/check.h"
 #include "common/status_macros.h"
 
 namespace mortar::raycast {
@@ -30,7 +31,7 @@ struct LocalTracer::State {
   double t_best = kInfinity;
   uint64_t facet_best = kNoFacet;
   uint32_t visits = 0;
-  bool improved = false;
+  bool found = false;
   bool done = false;
   uint32_t cursor = kRouteDone;  // the result's cursor, once done
   Hit best;
@@ -45,109 +46,68 @@ struct LocalTracer::Batch {
 LocalTracer::LocalTracer(const ChunkRouter& router, std::vector<const ChunkScene*> scenes,
                          LocalTracerOptions options)
     : router_(router), scenes_(std::move(scenes)), options_(options) {
+  MORTAR_CHECK(scenes_.size() == router_.chunk_count());
   options_.block_rays = std::max<size_t>(options_.block_rays, 1);
   options_.batch_items = std::clamp<size_t>(options_.batch_items, 1, size_t{1} << 30);
-  slot_.assign(scenes_.size(), kRouteDone);
+  resident_index_.assign(scenes_.size(), kNotResident);
   for (uint32_t c = 0; c < scenes_.size(); ++c) {
-    if (scenes_[c] != nullptr) slot_[c] = resident_count_++;
-  }
-  all_resident_ = scenes_.size() == router_.chunk_count();
-  for (uint32_t c = 0; all_resident_ && c < scenes_.size(); ++c) {
-    all_resident_ = scenes_[c] != nullptr || router_.empty(c);
+    if (scenes_[c] != nullptr) resident_index_[c] = resident_count_++;
   }
 }
 
-LocalTracer::~LocalTracer() = default;
-
-absl::Status LocalTracer::Check(std::span<const TraceItem> items, std::span<TraceResult> results,
-                                const Routed& routed) const {
-  if (scenes_.size() != router_.chunk_count()) {
-    return absl::FailedPreconditionError(absl::StrCat(
-        "LocalTracer: ", scenes_.size(), " scenes for ", router_.chunk_count(), " routed chunks"));
-  }
-  if (options_.rank_scene && rank_scene_ == nullptr && resident_count_ > 0) {
-    return absl::FailedPreconditionError(
-        "LocalTracer: rank_scene mode needs the RankScene that LocalTracer::Create builds");
-  }
-  if (items.size() != results.size()) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("LocalTracer: ", items.size(), " items but ", results.size(), " results"));
-  }
-  if (!routed.hints.empty() && routed.hints.size() != items.size()) {
-    return absl::InvalidArgumentError(absl::StrCat("LocalTracer: ", items.size(), " items but ",
-                                                   routed.hints.size(), " route hints"));
-  }
-  for (size_t i = 0; i < routed.hints.size(); ++i) {
-    const RouteHint& h = routed.hints[i];
-    if (uint64_t{h.first} + h.count > routed.entries.size()) {
-      return absl::InvalidArgumentError(
-          absl::StrCat("LocalTracer: route hint ", i, " leaves the ", routed.entries.size(),
-                       " route entries"));
-    }
+void LocalTracer::DebugCheck(std::span<const TraceItem> items, const Routed& routed) const {
+  if (!MORTAR_DCHECK_IS_ON) return;
+  for (const RouteHint& h : routed.hints) {
+    MORTAR_DCHECK(uint64_t{h.first} + h.count <= routed.entries.size());
   }
   // The windows given to the chunk scenes come from these (or from Route, never NaN).
-  for (size_t k = 0; k < routed.entries.size(); ++k) {
-    const RouteEntry& e = routed.entries[k];
-    if (std::isnan(e.t_enter) || std::isnan(e.t_exit) || e.chunk >= scenes_.size()) {
-      return absl::InvalidArgumentError(
-          absl::StrCat("LocalTracer: route entry ", k, " has a NaN bound or chunk ", e.chunk,
-                       " of ", scenes_.size()));
-    }
+  for (const RouteEntry& e : routed.entries) {
+    MORTAR_DCHECK(!std::isnan(e.t_enter) && !std::isnan(e.t_exit));
+    MORTAR_DCHECK(e.chunk < scenes_.size());
   }
-  for (size_t i = 0; i < items.size(); ++i) {
-    if (!IsValidRay(items[i].ray)) return ValidateRay(items[i].ray, i);
-    if (std::isnan(items[i].t_best)) {
-      return absl::InvalidArgumentError(absl::StrCat("ray ", i, ": t_best is NaN"));
-    }
+  for (const TraceItem& item : items) {
+    MORTAR_DCHECK(IsValidRay(item.ray));
+    MORTAR_DCHECK(!std::isnan(item.t_best));
   }
-  return absl::OkStatus();
-}
-
-absl::Status LocalTracer::Intersect(std::span<const TraceItem> items,
-                                    std::span<TraceResult> results) const {
-  return Trace(items, results, false);
-}
-
-absl::Status LocalTracer::Occluded(std::span<const TraceItem> items,
-                                   std::span<TraceResult> results) const {
-  return Trace(items, results, true);
 }
 
 absl::Status LocalTracer::Intersect(std::span<const TraceItem> items,
                                     std::span<const RouteHint> hints,
                                     std::span<const RouteEntry> entries,
                                     std::span<TraceResult> results) const {
-  return Trace(items, results, false, Routed{hints, entries});
+  Trace(items, results, Query::kIntersect, Routed{hints, entries});
+  return absl::OkStatus();
 }
 
 absl::Status LocalTracer::Occluded(std::span<const TraceItem> items,
                                    std::span<const RouteHint> hints,
                                    std::span<const RouteEntry> entries,
                                    std::span<TraceResult> results) const {
-  return Trace(items, results, true, Routed{hints, entries});
+  Trace(items, results, Query::kOccluded, Routed{hints, entries});
+  return absl::OkStatus();
 }
 
-absl::Status LocalTracer::Trace(std::span<const TraceItem> items, std::span<TraceResult> results,
-                                bool any_hit, const Routed& routed) const {
-  MORTAR_RETURN_IF_ERROR(Check(items, results, routed));
-  if (options_.rank_scene) return TraceRank(items, results, any_hit);
+void LocalTracer::Trace(std::span<const TraceItem> items, std::span<TraceResult> results,
+                        Query query, const Routed& routed) const {
+  MORTAR_CHECK(items.size() == results.size());
+  MORTAR_CHECK(routed.hints.empty() || routed.hints.size() == items.size());
+  DebugCheck(items, routed);
   for (size_t first = 0; first < items.size(); first += options_.batch_items) {
     const size_t n = std::min(options_.batch_items, items.size() - first);
     const Routed part{routed.hints.empty() ? routed.hints : routed.hints.subspan(first, n),
                       routed.entries};
-    TraceBatch(items.subspan(first, n), results.subspan(first, n), any_hit, part);
+    TraceBatch(items.subspan(first, n), results.subspan(first, n), query, part);
   }
-  return absl::OkStatus();
 }
 
 void LocalTracer::TraceBatch(std::span<const TraceItem> items, std::span<TraceResult> results,
-                             bool any_hit, const Routed& routed) const {
+                             Query query, const Routed& routed) const {
   Batch batch;
-  StartBatch(items, any_hit, routed, batch);
+  StartBatch(items, query, routed, batch);
   if (options_.waves) {
-    RunWaves(batch, any_hit);
+    RunWaves(batch, query);
   } else {
-    RunWalks(batch, any_hit);
+    RunWalks(batch, query);
   }
   for (size_t i = 0; i < items.size(); ++i) {
     const State& s = batch.states[i];
@@ -155,13 +115,12 @@ void LocalTracer::TraceBatch(std::span<const TraceItem> items, std::span<TraceRe
     r.ray_index = items[i].ray_index;
     r.cursor = s.cursor;
     r.visits = s.visits;
-    r.improved = s.improved ? 1 : 0;
-    r.hit = any_hit || !s.improved ? Hit{} : s.best;
-    if (any_hit) r.hit.hit = s.improved;
+    r.found = s.found ? 1 : 0;
+    r.hit = query == Query::kIntersect && s.found ? s.best : Hit{};
   }
 }
 
-void LocalTracer::StartBatch(std::span<const TraceItem> items, bool any_hit, const Routed& routed,
+void LocalTracer::StartBatch(std::span<const TraceItem> items, Query query, const Routed& routed,
                              Batch& batch) const {
   batch.items = items;
   batch.states.assign(items.size(), State{});
@@ -174,7 +133,7 @@ void LocalTracer::StartBatch(std::span<const TraceItem> items, bool any_hit, con
     for (size_t i = first; i < last; ++i) {
       const TraceItem& item = items[i];
       State& s = batch.states[i];
-      if (!any_hit) {
+      if (query == Query::kIntersect) {
         s.t_best = item.t_best;
         s.facet_best = item.facet_best;
       }
@@ -195,12 +154,12 @@ void LocalTracer::StartBatch(std::span<const TraceItem> items, bool any_hit, con
       // The run ends at the first entry that is not resident or cannot hold a nearer hit even
       // now; entries past one that cannot hold one cannot either (the route is sorted).
       const size_t start = k;
-      while (k < path.size() && slot_[path[k].chunk] != kRouteDone &&
+      while (k < path.size() && resident_index_[path[k].chunk] != kNotResident &&
              MayHoldNearer(path[k], s.t_best)) {
         arena.push_back(path[k++]);
       }
       s.run_len = static_cast<uint32_t>(k - std::min(start, k));
-      if (k < path.size() && slot_[path[k].chunk] == kRouteDone &&
+      if (k < path.size() && resident_index_[path[k].chunk] == kNotResident &&
           MayHoldNearer(path[k], s.t_best)) {
         s.after = static_cast<uint32_t>(base + k);
         s.after_t_enter = path[k].t_enter;
@@ -215,7 +174,7 @@ void LocalTracer::StartBatch(std::span<const TraceItem> items, bool any_hit, con
 }
 
 void LocalTracer::TraceBlock(Batch& batch, const uint32_t* states, size_t n, uint32_t chunk,
-                             bool any_hit) const {
+                             Query query) const {
   // Per-thread buffers, grown to the largest block and reused: a block costs no allocation.
   struct Scratch {
     std::vector<Ray> rays;
@@ -238,18 +197,20 @@ void LocalTracer::TraceBlock(Batch& batch, const uint32_t* states, size_t n, uin
     const State& s = batch.states[states[j]];
     const RouteEntry& e = s.run[s.pos];
     rays[j] = batch.items[states[j]].ray;
-    windows[j] = {e.t_enter, any_hit ? e.t_exit : std::min(e.t_exit, s.t_best)};
+    windows[j] = {e.t_enter, query == Query::kOccluded ? e.t_exit : std::min(e.t_exit, s.t_best)};
   }
-  // Check validated every ray and t_best; route windows are never NaN.
-  scenes_[chunk]->TraceChecked(rays, windows, n, any_hit ? nullptr : hits,
-                               any_hit ? occluded : nullptr);
+  if (query == Query::kOccluded) {
+    scenes_[chunk]->OccludedWindows(rays, windows, n, occluded);
+  } else {
+    scenes_[chunk]->IntersectWindows(rays, windows, n, hits);
+  }
   for (size_t j = 0; j < n; ++j) {
     State& s = batch.states[states[j]];
     ++s.visits;
     ++s.pos;
-    if (any_hit) {
+    if (query == Query::kOccluded) {
       if (occluded[j]) {
-        s.improved = true;
+        s.found = true;
         s.done = true;
         s.cursor = kRouteDone;
         continue;
@@ -258,7 +219,7 @@ void LocalTracer::TraceBlock(Batch& batch, const uint32_t* states, size_t n, uin
       s.best = hits[j];
       s.t_best = hits[j].t;
       s.facet_best = hits[j].facet;
-      s.improved = true;
+      s.found = true;
     }
     if (s.pos < s.run_len && MayHoldNearer(s.run[s.pos], s.t_best)) continue;
     s.done = true;
@@ -266,7 +227,7 @@ void LocalTracer::TraceBlock(Batch& batch, const uint32_t* states, size_t n, uin
   }
 }
 
-void LocalTracer::RunWaves(Batch& batch, bool any_hit) const {
+void LocalTracer::RunWaves(Batch& batch, Query query) const {
   std::vector<uint32_t> active, order, counts(resident_count_ + 1);
   for (uint32_t i = 0; i < batch.states.size(); ++i) {
     if (!batch.states[i].done) active.push_back(i);
@@ -281,14 +242,14 @@ void LocalTracer::RunWaves(Batch& batch, bool any_hit) const {
     std::fill(counts.begin(), counts.end(), 0);
     for (uint32_t i : active) {
       const State& s = batch.states[i];
-      ++counts[slot_[s.run[s.pos].chunk] + 1];
+      ++counts[resident_index_[s.run[s.pos].chunk] + 1];
     }
     for (size_t k = 1; k < counts.size(); ++k) counts[k] += counts[k - 1];
     order.resize(active.size());
     std::vector<uint32_t> fill(counts.begin(), counts.end() - 1);
     for (uint32_t i : active) {
       const State& s = batch.states[i];
-      order[fill[slot_[s.run[s.pos].chunk]]++] = i;
+      order[fill[resident_index_[s.run[s.pos].chunk]]++] = i;
     }
     tasks.clear();
     for (size_t g = 0; g + 1 < counts.size(); ++g) {
@@ -303,7 +264,7 @@ void LocalTracer::RunWaves(Batch& batch, bool any_hit) const {
         [&](const tbb::blocked_range<size_t>& range) {
           for (size_t t = range.begin(); t != range.end(); ++t) {
             const Task& task = tasks[t];
-            TraceBlock(batch, order.data() + task.begin, task.n, task.chunk, any_hit);
+            TraceBlock(batch, order.data() + task.begin, task.n, task.chunk, query);
           }
         });
     active.erase(std::remove_if(active.begin(), active.end(),
@@ -312,7 +273,7 @@ void LocalTracer::RunWaves(Batch& batch, bool any_hit) const {
   }
 }
 
-void LocalTracer::RunWalks(Batch& batch, bool any_hit) const {
+void LocalTracer::RunWalks(Batch& batch, Query query) const {
   const size_t n = batch.states.size(), block = options_.block_rays;
   tbb::parallel_for(
       tbb::blocked_range<size_t>(0, (n + block - 1) / block, 1),
@@ -320,15 +281,14 @@ void LocalTracer::RunWalks(Batch& batch, bool any_hit) const {
         for (size_t b = range.begin(); b != range.end(); ++b) {
           for (auto i = static_cast<uint32_t>(b * block); i < std::min(n, (b + 1) * block); ++i) {
             State& s = batch.states[i];
-            while (!s.done) TraceBlock(batch, &i, 1, s.run[s.pos].chunk, any_hit);
+            while (!s.done) TraceBlock(batch, &i, 1, s.run[s.pos].chunk, query);
           }
         }
       });
 }
 
-absl::Status LocalTracer::TraceAll(std::span<const Ray> rays, Hit* hits, uint8_t* occluded,
-                                   uint64_t* visits) const {
-  MORTAR_RETURN_IF_ERROR(ValidateRays(rays));
+absl::Status LocalTracer::TraceAll(std::span<const Ray> rays, Query query, Hit* hits,
+                                   uint8_t* occluded, uint64_t* visits) const {
   if (visits != nullptr) *visits = 0;
   std::vector<TraceItem> items;
   std::vector<TraceResult> results;
@@ -341,7 +301,7 @@ absl::Status LocalTracer::TraceAll(std::span<const Ray> rays, Hit* hits, uint8_t
       items[i].ray = rays[first + i];
       items[i].ray_index = static_cast<uint32_t>(first + i);
     }
-    MORTAR_RETURN_IF_ERROR(Trace(items, results, occluded != nullptr));
+    Trace(items, results, query, Routed{});
     for (size_t i = 0; i < n; ++i) {
       const TraceResult& r = results[i];
       if (r.cursor != kRouteDone) {
@@ -350,8 +310,8 @@ absl::Status LocalTracer::TraceAll(std::span<const Ray> rays, Hit* hits, uint8_t
             "ray ", first + i, " needs chunk ", route[r.cursor].chunk, ", not resident here"));
       }
       if (visits != nullptr) *visits += r.visits;
-      if (occluded != nullptr) {
-        occluded[first + i] = r.improved ? 1 : 0;
+      if (query == Query::kOccluded) {
+        occluded[first + i] = r.found ? 1 : 0;
       } else {
         hits[first + i] = r.hit;
       }
@@ -366,7 +326,7 @@ absl::Status LocalTracer::IntersectAll(std::span<const Ray> rays, std::span<Hit>
     return absl::InvalidArgumentError(absl::StrCat("LocalTracer::IntersectAll: ", rays.size(),
                                                    " rays but ", hits.size(), " hits"));
   }
-  return TraceAll(rays, hits.data(), nullptr, visits);
+  return TraceAll(rays, Query::kIntersect, hits.data(), nullptr, visits);
 }
 
 absl::Status LocalTracer::OccludedAll(std::span<const Ray> rays, std::span<uint8_t> occluded,
@@ -375,9 +335,7 @@ absl::Status LocalTracer::OccludedAll(std::span<const Ray> rays, std::span<uint8
     return absl::InvalidArgumentError(absl::StrCat("LocalTracer::OccludedAll: ", rays.size(),
                                                    " rays but ", occluded.size(), " flags"));
   }
-  // A non-null flag array selects the any-hit trace even when there are no rays.
-  uint8_t none = 0;
-  return TraceAll(rays, nullptr, occluded.empty() ? &none : occluded.data(), visits);
+  return TraceAll(rays, Query::kOccluded, nullptr, occluded.data(), visits);
 }
 
 }  // namespace mortar::raycast

@@ -103,8 +103,7 @@ inline float NonZeroDirection(float c) { return c == 0 ? FLT_MIN : c; }
 struct FrameRay {
   float org[3];
   float dir[3];
-  float tnear;
-  float tfar;
+  float tfar;  // the traced tnear is 0: the origin is the clipped entry
   double shift;    // world t of the traced origin
   double t_scale;  // world t per traced t
 };
@@ -112,7 +111,7 @@ struct FrameRay {
 // Clips the ray to `widened` (a scene's box grown by `margin` world units) within its own
 // [tnear, tfar] and, when given, `window` widened by the margin; moves the origin to the clipped
 // entry and rebases it to `frame` in f64 before the single rounding to f32. False when the ray
-// provably misses. The traced tnear is 0 (RankScene prepares its own, from the same parts).
+// provably misses.
 inline bool PrepareFrameRay(const Ray& ray, const TWindow* window, const Box& widened,
                             const std::array<double, 3>& frame, double margin, FrameRay& p) {
   const double d[3] = {ray.dir[0], ray.dir[1], ray.dir[2]};
@@ -135,7 +134,6 @@ inline bool PrepareFrameRay(const Ray& ray, const TWindow* window, const Box& wi
   }
   const double span = (clip->tfar - s) * Pow2(k);
   p.tfar = span > FLT_MAX ? std::numeric_limits<float>::infinity() : static_cast<float>(span);
-  p.tnear = 0;
   p.shift = s;
   p.t_scale = down;
   return true;

@@ -5,7 +5,7 @@ add_library(mortar_server
   cpu_share.cc
   daemon.cc
   engine.cc
-  wire.cc
+  rank_messages.cc
   grpc_status.cc
   job.cc
   facet_reader.cc

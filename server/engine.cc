@@ -40,7 +40,7 @@ double BestT(const Hit& hit, const Ray& ray) {
 }  // namespace
 
 Engine::Engine(MPI_Comm comm, const raycast::ChunkRouter& router,
-               const raycast::LocalTracer& tracer, std::vector<int> owners, tbb::task_arena& arena)
+               const raycast::ItemTracer& tracer, std::vector<int> owners, tbb::task_arena& arena)
     : comm_(comm),
       rank_(CommRank(comm)),
       ranks_(CommSize(comm)),
@@ -62,7 +62,7 @@ void Engine::Submit(std::shared_ptr<Job> job) {
   });
 }
 
-// Routes every ray (in parallel blocks) and buckets the first round by the owner of each ray's
+// Routes every ray (in parallel blocks) and queues the first round by the owner of each ray's
 // first chunk. Rays that cross no chunk are finished misses.
 void Engine::Prepare(const std::shared_ptr<Job>& job) {
   const std::vector<Ray>& rays = job->rays();
@@ -103,11 +103,11 @@ void Engine::Prepare(const std::shared_ptr<Job>& job) {
   job->stats.chunk_candidates = job->routes.size();
   for (size_t i = 0; i < n; ++i) {
     if (job->route_begin[i] == job->route_begin[i + 1]) continue;
-    Bucket(*job, first_item(i));
+    QueueForOwner(*job, first_item(i));
   }
 }
 
-void Engine::Bucket(Job& job, const TraceItem& item) {
+void Engine::QueueForOwner(Job& job, const TraceItem& item) {
   const uint32_t begin = job.route_begin[item.ray_index] + item.cursor;
   const uint32_t end = job.route_begin[item.ray_index + 1];
   const int owner = owners_[job.routes[begin].chunk];
@@ -143,22 +143,23 @@ void Engine::ScheduleTrace(int reply_to, uint64_t job, uint32_t round, TraceKind
   });
 }
 
-absl::Status Engine::StartRound(Job& job, std::vector<std::vector<TraceItem>>& buckets) {
+absl::Status Engine::StartRound(Job& job) {
   ++job.stats.rounds;
+  std::vector<std::vector<TraceItem>>& items = job.next_round;
   for (int r = 0; r < ranks_; ++r) {
-    if (buckets[r].empty()) continue;
+    if (items[r].empty()) continue;
     ++job.outstanding;
     job.rank_used[r] = 1;
     std::vector<raycast::RouteHint>& hints = job.next_hints[r];
     std::vector<RouteEntry>& entries = job.next_entries[r];
     if (r == rank_) {
-      ScheduleTrace(rank_, job.id(), job.stats.rounds, job.kind(), std::move(buckets[r]),
+      ScheduleTrace(rank_, job.id(), job.stats.rounds, job.kind(), std::move(items[r]),
                     std::move(hints), std::move(entries));
     } else {
-      WorkHeader header{job.id(), job.stats.rounds, job.kind(), buckets[r].size(), entries.size()};
-      MORTAR_RETURN_IF_ERROR(Send(r, kTagWork, PackWork(header, buckets[r], hints, entries)));
+      WorkHeader header{job.id(), job.stats.rounds, job.kind(), items[r].size(), entries.size()};
+      MORTAR_RETURN_IF_ERROR(Send(r, kTagWork, PackWork(header, items[r], hints, entries)));
     }
-    buckets[r] = {};
+    items[r] = {};
     hints = {};
     entries = {};
   }
@@ -181,18 +182,18 @@ void Engine::Merge(Job& job, const std::vector<TraceResult>& results) {
     uint64_t best_facet = kNoFacet;
     if (intersect) {
       Hit& hit = job.hits[i];
-      if (r.improved && IsNearer(r.hit.t, r.hit.facet, hit.t, hit.facet)) hit = r.hit;
+      if (r.found && IsNearer(r.hit.t, r.hit.facet, hit.t, hit.facet)) hit = r.hit;
       best = BestT(hit, rays[i]);
       best_facet = hit.facet;
     } else {
-      if (r.improved) job.occluded[i] = 1;
+      if (r.found) job.occluded[i] = 1;
       if (job.occluded[i]) continue;
       best = double(rays[i].tfar);
     }
     if (r.cursor == raycast::kRouteDone) continue;
     const RouteEntry& next = job.routes[job.route_begin[i] + r.cursor];
     if (!raycast::MayHoldNearer(next, best)) continue;
-    Bucket(job, TraceItem{rays[i], i, r.cursor, best, best_facet});
+    QueueForOwner(job, TraceItem{rays[i], i, r.cursor, best, best_facet});
   }
 }
 
@@ -213,7 +214,7 @@ absl::Status Engine::OnResults(uint64_t job_id, uint32_t round, const absl::Stat
     Complete(job);
     return absl::OkStatus();
   }
-  return StartRound(job, job.next_round);
+  return StartRound(job);
 }
 
 void Engine::Complete(Job& job) {
@@ -326,7 +327,7 @@ absl::StatusOr<bool> Engine::DrainLocal() {
   }
   for (std::shared_ptr<Job>& job : prepared) {
     jobs_.emplace(job->id(), job);
-    MORTAR_RETURN_IF_ERROR(StartRound(*job, job->next_round));
+    MORTAR_RETURN_IF_ERROR(StartRound(*job));
   }
   for (Completion& done : completions) {
     if (done.reply_to == rank_) {

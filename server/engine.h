@@ -20,17 +20,19 @@
 #include <vector>
 
 #include "absl/status/status.h"
+#include "absl/status/statusor.h"
 #include "raycast/chunk_router.h"
-#include "raycast/local_tracer.h"
+#include "raycast/trace_item.h"
 #include "server/job.h"
-#include "server/wire.h"
+#include "server/rank_messages.h"
 
 namespace mortar::server {
 
 class Engine {
  public:
-  // `router`, `tracer` and `arena` must outlive the engine; owners[c] is chunk c's rank.
-  Engine(MPI_Comm comm, const raycast::ChunkRouter& router, const raycast::LocalTracer& tracer,
+  // `router`, `tracer` and `arena` must outlive the engine; owners[c] is chunk c's rank. The
+  // tracer traces what rank 0 sends this rank (LocalTracer over its chunks, or a test's fake).
+  Engine(MPI_Comm comm, const raycast::ChunkRouter& router, const raycast::ItemTracer& tracer,
          std::vector<int> owners, tbb::task_arena& arena);
 
   // Rank 0, any thread: routes the job's rays (in the arena) and runs its rounds; the job
@@ -70,8 +72,9 @@ class Engine {
                      std::vector<raycast::RouteEntry> entries);
   // Puts `item` into the coming round of the owner of its cursor's chunk, with its route from
   // there up to the first chunk that owner does not hold, so the owner need not route it again.
-  void Bucket(Job& job, const raycast::TraceItem& item);
-  absl::Status StartRound(Job& job, std::vector<std::vector<raycast::TraceItem>>& buckets);
+  void QueueForOwner(Job& job, const raycast::TraceItem& item);
+  // Sends each rank its part of the job's next round (this rank's goes to the arena).
+  absl::Status StartRound(Job& job);
   absl::Status OnResults(uint64_t job_id, uint32_t round, const absl::Status& status,
                          const std::vector<raycast::TraceResult>& results);
   void Merge(Job& job, const std::vector<raycast::TraceResult>& results);
@@ -88,7 +91,7 @@ class Engine {
   const MPI_Comm comm_;
   const int rank_, ranks_;
   const raycast::ChunkRouter& router_;
-  const raycast::LocalTracer& tracer_;
+  const raycast::ItemTracer& tracer_;
   const std::vector<int> owners_;
   tbb::task_arena& arena_;
   std::function<void()> on_stop_;

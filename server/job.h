@@ -12,8 +12,8 @@
 #include "absl/status/status.h"
 #include "common/ray.h"
 #include "raycast/chunk_router.h"
-#include "raycast/local_tracer.h"
-#include "server/wire.h"
+#include "raycast/trace_item.h"
+#include "server/rank_messages.h"
 
 namespace mortar::server {
 

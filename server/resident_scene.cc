@@ -63,17 +63,8 @@ absl::StatusOr<std::unique_ptr<ResidentScene>> ResidentScene::Build(
   MORTAR_RETURN_IF_ERROR(status);
   raycast::LocalTracerOptions tracer_options;
   tracer_options.block_rays = options.block_rays;
-  tracer_options.rank_scene = options.rank_scene;
-  tracer_options.rank_scene_options.quality = scene_options.quality;
-  tracer_options.rank_scene_options.robust = scene_options.robust;
-  tracer_options.rank_scene_options.compact = scene_options.compact;
-  absl::StatusOr<std::unique_ptr<raycast::LocalTracer>> tracer;
-  arena.execute([&] {
-    tracer = raycast::LocalTracer::Create(*rs->router_, std::move(by_chunk), tracer_options,
-                                          rs->device_);
-  });
-  MORTAR_RETURN_IF_ERROR(tracer.status());
-  rs->tracer_ = std::move(*tracer);
+  rs->tracer_ =
+      std::make_unique<raycast::LocalTracer>(*rs->router_, std::move(by_chunk), tracer_options);
   rs->figures_.chunks = static_cast<uint32_t>(rs->scenes_.size());
   rs->figures_.threads = static_cast<uint32_t>(threads);
   rs->figures_.build_seconds =

@@ -47,7 +47,6 @@ v1::SceneInfo MakeSceneInfo(const LoadedScene& scene, const std::vector<RankFigu
   mode->set_compact(options.compact);
   mode->set_build_quality(options.build_quality);
   mode->set_refine_hits(options.refine_hits);
-  mode->set_rank_scene(options.rank_scene);
   mode->set_seam_test(options.seam_test);
   double reach = 0;
   const raycast::SceneFrame frame = options.SceneOptions().frame;

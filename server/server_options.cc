@@ -78,10 +78,6 @@ void AddServerOptions(CLI::App& app, ServerOptions& o) {
   app.add_flag("--refine-hits,!--no-refine-hits", o.refine_hits,
                "Recompute t, u, v of each hit in f64")
       ->capture_default_str();
-  app.add_flag("--rank-scene", o.rank_scene,
-               "Trace each rank's chunks as one two-level Embree scene (instances of the chunk "
-               "scenes) in one traversal per ray, instead of chunk by chunk; exact ties may then "
-               "depend on the rank count");
   app.add_flag("--quiet", o.quiet, "Only warnings and errors");
   app.add_option("--log-color", o.log_color,
                  "ANSI colours in log lines (auto: never under mpirun, whose ranks cannot tell a "

@@ -29,7 +29,6 @@ struct ServerOptions {
   bool seam_test = true;
   bool compact = false;
   bool refine_hits = true;
-  bool rank_scene = false;  // one two-level Embree scene per rank instead of chunk by chunk
   bool quiet = false;
   std::string log_color = "auto";  // ANSI colours in log lines: auto, always, never
 

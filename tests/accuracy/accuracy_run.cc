@@ -100,7 +100,6 @@ std::vector<TracingMode> AllModes() {
   add("quality-high", "--build-quality high",
       [](TracingMode& m) { m.scene.quality = BuildQuality::kHigh; });
   add("no-refine", "--no-refine-hits", [](TracingMode& m) { m.scene.refine_hits = false; });
-  add("rank-scene", "--rank-scene", [](TracingMode& m) { m.rank_scene = true; });
   add("naive", "--vertex-frame world-f32 --no-refine-hits", [](TracingMode& m) {
     m.scene.frame = SceneFrame::kWorld;
     m.scene.refine_hits = false;
@@ -171,11 +170,7 @@ absl::StatusOr<Figures> Measure(const PreparedScene& prepared, const TracingMode
     resident.push_back(scenes.back().get());
   }
   const ChunkRouter router(std::move(boxes));
-  LocalTracerOptions lt;
-  lt.rank_scene = mode.rank_scene;
-  MORTAR_ASSIGN_OR_RETURN(std::unique_ptr<LocalTracer> tracer,
-                   LocalTracer::Create(router, resident, lt, device));
-  if (const RankScene* rs = tracer->rank_scene()) bytes += rs->embree_bytes();
+  const auto tracer = std::make_unique<LocalTracer>(router, resident);
   f.bytes_per_facet = f.facets ? double(bytes) / f.facets : 0;
 
   // Speed and agreement on the random rays.

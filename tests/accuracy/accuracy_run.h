@@ -25,7 +25,6 @@ struct TracingMode {
   std::string name;   // a CSV key
   std::string flags;  // the mortard flags that select it
   ChunkSceneOptions scene;
-  bool rank_scene = false;
 };
 
 // The default (chunk-f32, medium BVH, f64-refined hits, a scene per chunk) first, then one

@@ -1,8 +1,7 @@
 // Benchmark, not a test: LocalTracer::IntersectAll over a landscape cut into Morton chunks
 // against one ChunkScene holding the whole mesh, for coherent camera rays and incoherent
-// hemisphere rays from the surface, per block size, with waves, with per-ray route walks, and
-// through one rank scene (a two-level Embree scene over every chunk, LocalTracerOptions::
-// rank_scene). Mrays/s, median of 3, in a task arena of `threads` threads.
+// hemisphere rays from the surface, per block size, with waves and with per-ray route walks.
+// Mrays/s, median of 3, in a task arena of `threads` threads.
 //
 //   local_tracer_bench [grid=600] [vegetation=0.4] [rays=262144] [threads=2]
 #include <tbb/parallel_for.h>
@@ -122,8 +121,8 @@ int Main(int argc, char** argv) {
                 whole_mrays(set));
   }
 
-  std::printf("\n%-10s %6s %7s %7s %12s %12s %12s %9s\n", "rays", "chunks", "visits", "block",
-              "waves", "route walks", "rank scene", "rank/whole");
+  std::printf("\n%-10s %6s %7s %7s %12s %12s %12s\n", "rays", "chunks", "visits", "block",
+              "waves", "route walks", "waves/whole");
   for (int chunks : {1, 16, 64}) {
     const auto chunked = testing::BuildChunked(mesh, testing::MortonRuns(mesh, chunks));
     for (size_t s = 0; s < sets.size(); ++s) {
@@ -131,33 +130,33 @@ int Main(int argc, char** argv) {
       // The machine may be shared: the baseline is measured again beside each group of rows.
       const double whole_rate = whole_mrays(set);
       for (size_t block : {64, 256, 1024}) {
-        double rate[3];
+        double rate[2];
         uint64_t visits = 0;
-        for (int mode = 0; mode < 3; ++mode) {  // waves, route walks, rank scene
+        for (int mode = 0; mode < 2; ++mode) {  // waves, route walks
           LocalTracerOptions o;
           o.block_rays = block;
           o.waves = mode == 0;
-          o.rank_scene = mode == 2;
-          auto tracer = LocalTracer::Create(*chunked->router, chunked->Resident(), o);
-          if (!tracer.ok()) {
-            std::fprintf(stderr, "%s\n", tracer.status().ToString().c_str());
-            return 1;
-          }
+          const LocalTracer tracer(*chunked->router, chunked->Resident(), o);
           std::vector<Hit> hits(set.rays.size());
           uint64_t mode_visits = 0;
+          absl::Status status;
           rate[mode] = MedianMrays(set.rays.size(), [&] {
-            arena.execute([&] { (void)(*tracer)->IntersectAll(set.rays, hits, &mode_visits); });
+            arena.execute([&] { status = tracer.IntersectAll(set.rays, hits, &mode_visits); });
           });
+          if (!status.ok()) {
+            std::fprintf(stderr, "%s\n", status.ToString().c_str());
+            return 1;
+          }
           if (mode == 0) visits = mode_visits;
         }
-        std::printf("%-10s %6d %7.2f %7zu %12.2f %12.2f %12.2f %9.2f\n", set.name, chunks,
+        std::printf("%-10s %6d %7.2f %7zu %12.2f %12.2f %12.2f\n", set.name, chunks,
                     static_cast<double>(visits) / set.rays.size(), block, rate[0], rate[1],
-                    rate[2], rate[2] / whole_rate);
+                    rate[0] / whole_rate);
       }
     }
   }
-  std::printf("(Mrays/s, median of 3; visits = chunks traced per ray by the per-chunk modes; "
-              "rank/whole = rank scene over the whole-mesh ChunkScene, measured beside each group)\n");
+  std::printf("(Mrays/s, median of 3; visits = chunks traced per ray; waves/whole = waves over "
+              "the whole-mesh ChunkScene, measured beside each group)\n");
   return 0;
 }
 

@@ -55,9 +55,9 @@ double Throughput(const ChunkScene& scene, const std::vector<Ray>& rays, int thr
     for (size_t first = t * block; first < rays.size(); first += threads * block) {
       const size_t n = std::min(block, rays.size() - first);
       if (occluded) {
-        (void)scene.Occluded(&rays[first], n, &occ[first]);
+        scene.Occluded(&rays[first], n, &occ[first]);
       } else {
-        (void)scene.Intersect(&rays[first], n, &hits[first]);
+        scene.Intersect(&rays[first], n, &hits[first]);
       }
     }
   };
@@ -183,7 +183,7 @@ int Main(int argc, char** argv) {
       auto scene = ChunkScene::Create(*device, chunk, o);
       if (!scene.ok()) return 1;
       std::vector<Hit> hits(rays.size());
-      (void)(*scene)->Intersect(rays.data(), rays.size(), hits.data());
+      (*scene)->Intersect(rays.data(), rays.size(), hits.data());
       const testing::Agreement a = testing::Compare(rays, hits, ref_hits, 1e-3);
       std::printf("  %s frame, %s: %s\n", frame == SceneFrame::kChunk ? "chunk" : "world",
                   refine ? "t refined in f64" : "Embree f32 t", testing::Describe(a).c_str());

@@ -130,7 +130,6 @@ TEST_F(MortarTomlServer, ServesWithFlagsOverridingTheFile) {
   // From the file.
   EXPECT_TRUE(info->mode().seam_test());
   EXPECT_TRUE(info->mode().refine_hits());
-  EXPECT_FALSE(info->mode().rank_scene());
   EXPECT_EQ(info->mode().vertex_frame(), "chunk-f32");
   EXPECT_EQ(info->mode().build_quality(), "medium");
   EXPECT_EQ(info->max_message_bytes(), uint64_t{64} << 20);

@@ -22,5 +22,17 @@ mortar_add_gtest(NAME raycast_local_tracer_landscape_test SOURCES local_tracer_l
                  LIBS mortar_raycast_chunked_util)
 mortar_add_gtest(NAME raycast_chunk_halo_test SOURCES chunk_halo_test.cc
                  LIBS mortar_raycast_chunked_util)
-mortar_add_gtest(NAME raycast_rank_scene_test SOURCES rank_scene_test.cc
-                 LIBS mortar_raycast_chunked_util)
+
+# --- the debug checks: raycast/ built again with MORTAR_DCHECK_ALWAYS_ON, so that a Release build
+# shows them fire too ---
+get_target_property(mortar_raycast_sources mortar_raycast SOURCES)
+list(TRANSFORM mortar_raycast_sources PREPEND ${PROJECT_SOURCE_DIR}/raycast/)
+add_library(mortar_raycast_dchecked STATIC ${mortar_raycast_sources})
+target_compile_definitions(mortar_raycast_dchecked PUBLIC MORTAR_DCHECK_ALWAYS_ON)
+target_link_libraries(mortar_raycast_dchecked
+  PUBLIC mortar_partition embree absl::status absl::statusor absl::strings
+  PRIVATE spdlog::spdlog TBB::tbb)
+set_source_files_properties(${PROJECT_SOURCE_DIR}/raycast/reference_tracer.cc
+                            PROPERTIES COMPILE_OPTIONS -ffp-contract=off)
+mortar_add_gtest(NAME raycast_debug_checks_test SOURCES debug_checks_test.cc
+                 LIBS mortar_raycast_dchecked)

@@ -29,7 +29,7 @@ TEST(ChunkScene, HitReportsGlobalIdTBarycentricsAndNormalInF64) {
     ASSERT_NE(scene, nullptr);
     const Ray r = MakeRay(at[0] + 0.75, at[1] + 0.25, at[2] + 4, 0, 0, -0.5f);
     Hit h;
-    ASSERT_TRUE(scene->Intersect(&r, 1, &h).ok());
+    scene->Intersect(&r, 1, &h);
     ASSERT_TRUE(h.hit);
     EXPECT_EQ(h.facet, 5u);  // below the diagonal: the lower triangle (0, 1, 3)
     EXPECT_DOUBLE_EQ(h.t, 8);
@@ -37,7 +37,7 @@ TEST(ChunkScene, HitReportsGlobalIdTBarycentricsAndNormalInF64) {
     EXPECT_NEAR(h.v, 0.25, 1e-6);  // weight of vertex 2 = (1, 1)
     EXPECT_FLOAT_EQ(h.normal[2], 1);
     const Ray upper = MakeRay(at[0] + 0.25, at[1] + 0.75, at[2] - 1, 0, 0, 1);  // from below
-    ASSERT_TRUE(scene->Intersect(&upper, 1, &h).ok());
+    scene->Intersect(&upper, 1, &h);
     EXPECT_EQ(h.facet, 17u);
     EXPECT_DOUBLE_EQ(h.t, 1);
   }
@@ -57,28 +57,6 @@ TEST(ChunkScene, MissesAndHonoursTnearTfar) {
     EXPECT_EQ(h.facet, kNoFacet);
     EXPECT_EQ(h.t, kInfinity);
   }
-}
-
-TEST(ChunkScene, InvalidRaysAreRejectedByIndexBeforeEmbreeSeesThem) {
-  const partition::SceneChunk chunk = Square({0, 0, 0});
-  const auto scene = Scene(chunk);
-  ASSERT_NE(scene, nullptr);
-  std::vector<Ray> rays(3, MakeRay(0.5, 0.5, 1, 0, 0, -1));
-  rays[2].dir[2] = std::nanf("");
-  std::vector<Hit> hits(3);
-  std::vector<uint8_t> occluded(3);
-  const absl::Status st = scene->Intersect(rays.data(), 3, hits.data());
-  EXPECT_EQ(st.code(), absl::StatusCode::kInvalidArgument);
-  EXPECT_NE(st.message().find("ray 2"), absl::string_view::npos) << st;
-  EXPECT_NE(scene->Occluded(rays.data(), 3, occluded.data()).message().find("ray 2"),
-            absl::string_view::npos);
-  rays[2] = rays[0];
-  std::vector<TWindow> windows(3);
-  windows[1].tfar = std::nan("");
-  EXPECT_NE(scene->IntersectWindows(rays.data(), windows.data(), 3, hits.data())
-                .message()
-                .find("ray 1: window"),
-            absl::string_view::npos);
 }
 
 TEST(ChunkScene, BadChunkIsRejectedWithTheFacet) {
@@ -141,8 +119,8 @@ TEST(ChunkScene, EmptyOrAllDegenerateChunksMissEverything) {
     const Ray r = MakeRay(0.5, 0, 1, 0, 0, -1);
     Hit h;
     uint8_t occluded = 1;
-    ASSERT_TRUE(scene->Intersect(&r, 1, &h).ok());
-    ASSERT_TRUE(scene->Occluded(&r, 1, &occluded).ok());
+    scene->Intersect(&r, 1, &h);
+    scene->Occluded(&r, 1, &occluded);
     EXPECT_FALSE(h.hit);
     EXPECT_EQ(occluded, 0);
   }
@@ -163,7 +141,7 @@ TEST(ChunkScene, ChunkFileRoundTripAndAStaleAabb) {
   EXPECT_EQ(scene->bounds()[3], kUtm[0] + 1);
   const Ray r = MakeRay(kUtm[0] + 0.9, kUtm[1] + 0.1, kUtm[2] + 1, 0, 0, -1);
   Hit h;
-  ASSERT_TRUE(scene->Intersect(&r, 1, &h).ok());
+  scene->Intersect(&r, 1, &h);
   EXPECT_TRUE(h.hit);
   EXPECT_EQ(h.facet, 5u);
 }
@@ -218,7 +196,7 @@ TEST(ChunkScene, HugeAndTinyDirectionsGiveExactT) {
   for (float len : {1e-30f, 1e-8f, 1.0f, 1e8f, 1e30f}) {
     const Ray r = MakeRay(kUtm[0] + 0.5, kUtm[1] + 0.3, kUtm[2] + 2, 0, 0, -len);
     Hit h;
-    ASSERT_TRUE(scene->Intersect(&r, 1, &h).ok());
+    scene->Intersect(&r, 1, &h);
     ASSERT_TRUE(h.hit) << len;
     EXPECT_NEAR(h.t * len, 2.0, 1e-12) << len;
   }
@@ -253,8 +231,8 @@ TEST(ChunkScene, ConcurrentCallersGetTheSameHits) {
   ASSERT_NE(scene, nullptr);
   const std::vector<Hit> expected = Trace(*scene, c.rays);
   std::vector<Hit> x(c.rays.size()), y(c.rays.size());
-  std::thread tx([&] { (void)scene->Intersect(c.rays.data(), c.rays.size(), x.data()); });
-  std::thread ty([&] { (void)scene->Intersect(c.rays.data(), c.rays.size(), y.data()); });
+  std::thread tx([&] { scene->Intersect(c.rays.data(), c.rays.size(), x.data()); });
+  std::thread ty([&] { scene->Intersect(c.rays.data(), c.rays.size(), y.data()); });
   tx.join();
   ty.join();
   for (size_t i = 0; i < c.rays.size(); ++i) {

@@ -137,8 +137,8 @@ absl::Status RankSimulation::Run(const std::vector<Ray>& rays, std::vector<Hit>*
     for (size_t r = 0; r < tracers.size(); ++r) {
       if (outbox[r].empty()) continue;
       results.assign(outbox[r].size(), TraceResult{});
-      const absl::Status st = occluded ? tracers[r]->Occluded(outbox[r], results)
-                                       : tracers[r]->Intersect(outbox[r], results);
+      const absl::Status st = occluded ? tracers[r]->Occluded(outbox[r], {}, {}, results)
+                                       : tracers[r]->Intersect(outbox[r], {}, {}, results);
       if (!st.ok()) return st;
       for (const TraceResult& res : results) {
         TraceItem& item = items[res.ray_index];
@@ -147,8 +147,8 @@ absl::Status RankSimulation::Run(const std::vector<Ray>& rays, std::vector<Hit>*
                                                   res.ray_index, " at cursor ", item.cursor));
         }
         if (visits) *visits += res.visits;
-        if (res.improved && occluded) (*occluded)[res.ray_index] = 1;
-        if (res.improved && hits) {
+        if (res.found && occluded) (*occluded)[res.ray_index] = 1;
+        if (res.found && hits) {
           (*hits)[res.ray_index] = res.hit;
           item.t_best = res.hit.t;
           item.facet_best = res.hit.facet;
@@ -165,14 +165,8 @@ RankSimulation SimulateRanks(const ChunkedScene& scene, std::vector<int> owner, 
   RankSimulation sim;
   sim.router = scene.router.get();
   for (int r = 0; r < ranks; ++r) {
-    // Create builds the rank scene when options.rank_scene asks for one.
-    absl::StatusOr<std::unique_ptr<LocalTracer>> tracer =
-        LocalTracer::Create(*scene.router, scene.Resident(owner, r), options, SharedDevice());
-    EXPECT_TRUE(tracer.ok()) << tracer.status();
-    if (!tracer.ok()) {
-      tracer = std::make_unique<LocalTracer>(*scene.router, scene.Resident(owner, r), options);
-    }
-    sim.tracers.push_back(*std::move(tracer));
+    sim.tracers.push_back(
+        std::make_unique<LocalTracer>(*scene.router, scene.Resident(owner, r), options));
   }
   sim.owner = std::move(owner);
   return sim;

@@ -67,8 +67,8 @@ TraceItem Item(const Ray& ray, uint32_t cursor = 0) {
 
 TraceResult TraceOne(const LocalTracer& tracer, const TraceItem& item, bool occluded = false) {
   TraceResult result;
-  const absl::Status st = occluded ? tracer.Occluded({&item, 1}, {&result, 1})
-                                   : tracer.Intersect({&item, 1}, {&result, 1});
+  const absl::Status st = occluded ? tracer.Occluded({&item, 1}, {}, {}, {&result, 1})
+                                   : tracer.Intersect({&item, 1}, {}, {}, {&result, 1});
   EXPECT_TRUE(st.ok()) << st;
   EXPECT_EQ(result.ray_index, item.ray_index);
   return result;
@@ -89,7 +89,7 @@ TEST(LocalTracer, AllResidentFindsTheWallAndStopsWhereNoChunkCanBeNearer) {
   TraceResult r = TraceOne(tracer, Item(Forward()));
   EXPECT_EQ(r.cursor, kRouteDone);
   EXPECT_EQ(r.visits, kRow + 1u);  // the degenerate chunk is traced and misses
-  EXPECT_EQ(r.improved, 1u);
+  EXPECT_EQ(r.found, 1u);
   EXPECT_TRUE(r.hit.hit);
   EXPECT_EQ(r.hit.t, kRow + 0.5);
   EXPECT_TRUE(r.hit.facet == 2 * kRow || r.hit.facet == 2 * kRow + 1);
@@ -104,7 +104,7 @@ TEST(LocalTracer, AllResidentFindsTheWallAndStopsWhereNoChunkCanBeNearer) {
   r = TraceOne(tracer, Item(short_ray));
   EXPECT_EQ(r.cursor, kRouteDone);
   EXPECT_EQ(r.visits, 6u);  // chunks 0, 1, 2, kRow, 3, 4 (entered at t = 5)
-  EXPECT_EQ(r.improved, 0u);
+  EXPECT_EQ(r.found, 0u);
   EXPECT_FALSE(r.hit.hit);
   EXPECT_EQ(r.hit.facet, kNoFacet);
 }
@@ -125,13 +125,13 @@ TEST(LocalTracer, AlternatingOwnersHandTheRayOnAtEveryNonResidentEntry) {
     const TraceResult skipped = TraceOne(step % 2 == 0 ? odd : even, item);
     EXPECT_EQ(skipped.cursor, item.cursor);
     EXPECT_EQ(skipped.visits, 0u);
-    EXPECT_EQ(skipped.improved, 0u);
+    EXPECT_EQ(skipped.found, 0u);
     const TraceResult r = TraceOne(tracer, item);
     EXPECT_EQ(r.cursor, expected_cursor[step]) << "step " << step;
     EXPECT_EQ(r.visits, expected_visits[step]) << "step " << step;
-    EXPECT_EQ(r.improved, step + 1 == expected_cursor.size() ? 1u : 0u);
+    EXPECT_EQ(r.found, step + 1 == expected_cursor.size() ? 1u : 0u);
     item.cursor = r.cursor;
-    if (r.improved) {
+    if (r.found) {
       item.t_best = r.hit.t;
       item.facet_best = r.hit.facet;
     }
@@ -141,7 +141,7 @@ TEST(LocalTracer, AlternatingOwnersHandTheRayOnAtEveryNonResidentEntry) {
 
 // Route hints (what rank 0 sends with each item at np >= 2) stand for the tracer's own routing:
 // the hinted walk of the alternating owners gives the same result at every step, for both kinds
-// of trace, and a hint that leaves its entries is refused by index.
+// of trace. (A hint that leaves its entries is a caller's bug: raycast_debug_checks_test.)
 TEST(LocalTracer, RouteHintsGiveTheSameResultsAsRoutingHere) {
   const Row& row = TheRow();
   std::vector<int> owner(kRow + 2);
@@ -170,28 +170,26 @@ TEST(LocalTracer, RouteHintsGiveTheSameResultsAsRoutingHere) {
       ASSERT_TRUE(st.ok()) << st;
       EXPECT_EQ(hinted.cursor, routed.cursor) << "step " << step;
       EXPECT_EQ(hinted.visits, routed.visits) << "step " << step;
-      EXPECT_EQ(hinted.improved, routed.improved) << "step " << step;
+      EXPECT_EQ(hinted.found, routed.found) << "step " << step;
       EXPECT_EQ(hinted.hit.hit, routed.hit.hit) << "step " << step;
       EXPECT_EQ(hinted.hit.t, routed.hit.t) << "step " << step;
       EXPECT_EQ(hinted.hit.facet, routed.hit.facet) << "step " << step;
-      if (occluded && routed.improved) break;
+      if (occluded && routed.found) break;
       item.cursor = routed.cursor;
-      if (routed.improved) {
+      if (routed.found) {
         item.t_best = routed.hit.t;
         item.facet_best = routed.hit.facet;
       }
     }
   }
+  // No hints: the tracer routes the item itself, whatever `entries` holds.
   const TraceItem item = Item(Forward());
   const std::vector<RouteEntry> one(1, route[0]);
-  const RouteHint past{0, 2};
-  TraceResult result;
-  const absl::Status bad = even.Intersect({&item, 1}, {&past, 1}, one, {&result, 1});
-  EXPECT_EQ(bad.code(), absl::StatusCode::kInvalidArgument);
-  EXPECT_NE(std::string(bad.message()).find("route hint 0 leaves the 1"), std::string::npos)
-      << bad;
-  const absl::Status count = even.Intersect({&item, 1}, {}, one, {&result, 1});
-  EXPECT_TRUE(count.ok()) << "no hints: the tracer routes the item itself";
+  TraceResult with_entries, without;
+  ASSERT_TRUE(even.Intersect({&item, 1}, {}, one, {&with_entries, 1}).ok());
+  ASSERT_TRUE(even.Intersect({&item, 1}, {}, {}, {&without, 1}).ok());
+  EXPECT_EQ(with_entries.cursor, without.cursor);
+  EXPECT_EQ(with_entries.visits, without.visits);
 }
 
 TEST(LocalTracer, CarriedBestLimitsTheChunksAndWinsTies) {
@@ -203,7 +201,7 @@ TEST(LocalTracer, CarriedBestLimitsTheChunksAndWinsTies) {
   TraceResult r = TraceOne(tracer, item);
   EXPECT_EQ(r.cursor, kRouteDone);
   EXPECT_EQ(r.visits, 6u);  // 0, 1, 2, kRow, 3, 4
-  EXPECT_EQ(r.improved, 0u);
+  EXPECT_EQ(r.found, 0u);
   EXPECT_FALSE(r.hit.hit);
   // Resuming past a best that starts beyond the cursor entry: nothing left to trace.
   item.cursor = 6;
@@ -216,10 +214,10 @@ TEST(LocalTracer, CarriedBestLimitsTheChunksAndWinsTies) {
   item.t_best = free_run.hit.t;
   item.facet_best = free_run.hit.facet + 1;
   r = TraceOne(tracer, item);
-  EXPECT_EQ(r.improved, 1u);
+  EXPECT_EQ(r.found, 1u);
   EXPECT_TRUE(SameBits(r.hit, free_run.hit));
   item.facet_best = free_run.hit.facet;
-  EXPECT_EQ(TraceOne(tracer, item).improved, 0u);
+  EXPECT_EQ(TraceOne(tracer, item).found, 0u);
   // A cursor past the end of the route is done.
   item.cursor = 100;
   EXPECT_EQ(TraceOne(tracer, item).cursor, kRouteDone);
@@ -230,12 +228,12 @@ TEST(LocalTracer, OccludedStopsAtTheFirstOccludingChunk) {
   const LocalTracer tracer(*row.scene->router, row.scene->Resident());
   TraceResult r = TraceOne(tracer, Item(Forward()), true);
   EXPECT_EQ(r.cursor, kRouteDone);
-  EXPECT_EQ(r.improved, 1u);
-  EXPECT_TRUE(r.hit.hit);
+  EXPECT_EQ(r.found, 1u);
+  EXPECT_FALSE(r.hit.hit) << "an occlusion answer carries no hit";
   EXPECT_EQ(r.visits, kRow + 1u);
   r = TraceOne(tracer, Item(Backward()), true);
   EXPECT_EQ(r.visits, 1u);
-  EXPECT_EQ(r.improved, 1u);
+  EXPECT_EQ(r.found, 1u);
   std::vector<Ray> rays = {Forward(), Backward(), Forward()};
   rays[2].tfar = kRow;  // stops short of the wall
   std::vector<uint8_t> occluded(3);
@@ -245,103 +243,29 @@ TEST(LocalTracer, OccludedStopsAtTheFirstOccludingChunk) {
   EXPECT_EQ(visits, (kRow + 1u) + 1u + (kRow + 1u));
 }
 
-TEST(LocalTracer, RankSceneModeTracesTheResidentChunksOnceAndHandsOnAtTheNextForeignOne) {
-  const Row& row = TheRow();
-  LocalTracerOptions o;
-  o.rank_scene = true;
-  auto all = LocalTracer::Create(*row.scene->router, row.scene->Resident(), o);
-  ASSERT_TRUE(all.ok()) << all.status();
-  TraceResult r = TraceOne(**all, Item(Forward()));
-  EXPECT_EQ(r.cursor, kRouteDone);
-  EXPECT_EQ(r.visits, 1u);
-  EXPECT_EQ(r.improved, 1u);
-  EXPECT_EQ(r.hit.t, kRow + 0.5);
-  EXPECT_TRUE(r.hit.facet == 2 * kRow || r.hit.facet == 2 * kRow + 1);
-  const TraceResult free_run = r;
-  r = TraceOne(**all, Item(Forward()), true);
-  EXPECT_EQ(r.cursor, kRouteDone);
-  EXPECT_EQ(r.improved, 1u);
-  Ray short_ray = Forward();
-  short_ray.tfar = 5.5f;
-  r = TraceOne(**all, Item(short_ray));
-  EXPECT_EQ(r.improved, 0u);
-  EXPECT_FALSE(r.hit.hit);
-  // A carried best: the tie rule on the wall, and nothing left past the best.
-  TraceItem item = Item(Forward());
-  item.t_best = free_run.hit.t;
-  item.facet_best = free_run.hit.facet + 1;
-  r = TraceOne(**all, item);
-  EXPECT_EQ(r.improved, 1u);
-  EXPECT_TRUE(SameBits(r.hit, free_run.hit));
-  item.facet_best = free_run.hit.facet;
-  EXPECT_EQ(TraceOne(**all, item).improved, 0u);
-  item.t_best = 5;
-  item.cursor = 6;  // chunk 5, entered at t = 6
-  r = TraceOne(**all, item);
-  EXPECT_EQ(r.cursor, kRouteDone);
-  EXPECT_EQ(r.visits, 0u);
-  // Route 0 1 2 8 3 4 5 6 7 owned E O E E O E O E O: the odd rank finds the wall on its first
-  // visit, and the ray still calls at every rank whose entry may hold a nearer hit.
-  std::vector<int> owner(kRow + 2);
-  for (int c = 0; c < kRow + 2; ++c) owner[c] = c % 2;
-  auto even = LocalTracer::Create(*row.scene->router, row.scene->Resident(owner, 0), o);
-  auto odd = LocalTracer::Create(*row.scene->router, row.scene->Resident(owner, 1), o);
-  ASSERT_TRUE(even.ok() && odd.ok());
-  const std::vector<uint32_t> expected_cursor = {1, 2, 4, 5, 6, 7, 8, kRouteDone};
-  item = Item(Forward());
-  for (size_t step = 0; step < expected_cursor.size(); ++step) {
-    const LocalTracer& tracer = step % 2 == 0 ? **even : **odd;
-    const TraceResult skipped = TraceOne(step % 2 == 0 ? **odd : **even, item);
-    EXPECT_EQ(skipped.cursor, item.cursor);
-    EXPECT_EQ(skipped.visits, 0u);
-    r = TraceOne(tracer, item);
-    EXPECT_EQ(r.cursor, expected_cursor[step]) << "step " << step;
-    EXPECT_EQ(r.visits, 1u) << "step " << step;
-    EXPECT_EQ(r.improved, step == 1 ? 1u : 0u) << "step " << step;
-    item.cursor = r.cursor;
-    if (r.improved) {
-      item.t_best = r.hit.t;
-      item.facet_best = r.hit.facet;
-    }
-  }
-  EXPECT_EQ(item.t_best, kRow + 0.5);
-  // Through the degenerate facet of chunk kRow (a segment inside chunk 2's box) at t = 1: it is
-  // never hit, and the ray goes on to chunk 2's floor.
-  const Ray at_degenerate = MakeRay(2.3, 0.8, 1.0, 0.2f, -0.3f, -0.5f);
-  r = TraceOne(**all, Item(at_degenerate));
-  EXPECT_TRUE(r.hit.hit);
-  EXPECT_EQ(r.hit.facet, 4u);  // chunk 2's floor below it
-}
-
-TEST(LocalTracer, AllEntryPointsRejectBadInputByIndex) {
+// What one process answers alone: sizes that disagree are refused, and a ray that needs a chunk
+// that is not resident is named with the chunk. (Bad rays and hints are the callers' bugs, which
+// debug builds catch: raycast_debug_checks_test.)
+TEST(LocalTracer, TraceAllRefusesMismatchedSizesAndNamesAChunkThatIsNotResident) {
   const Row& row = TheRow();
   const LocalTracer tracer(*row.scene->router, row.scene->Resident());
-  std::vector<TraceItem> items(3, Item(Forward()));
-  items[1].ray.dir[0] = 0;  // zero direction
-  std::vector<TraceResult> results(3);
-  absl::Status st = tracer.Intersect(items, results);
-  EXPECT_EQ(st.code(), absl::StatusCode::kInvalidArgument);
-  EXPECT_NE(st.message().find("ray 1"), absl::string_view::npos) << st;
-  EXPECT_NE(tracer.Occluded(items, results).message().find("ray 1"), absl::string_view::npos);
-  items[1] = items[0];
-  items[2].t_best = std::nan("");
-  EXPECT_NE(tracer.Intersect(items, results).message().find("ray 2"), absl::string_view::npos);
-  results.resize(2);
-  EXPECT_EQ(tracer.Intersect(items, results).code(), absl::StatusCode::kInvalidArgument);
   std::vector<Ray> rays(2, Forward());
   std::vector<Hit> hits(1);
   EXPECT_EQ(tracer.IntersectAll(rays, hits).code(), absl::StatusCode::kInvalidArgument);
-  const LocalTracer wrong(*row.scene->router, {nullptr});
-  EXPECT_EQ(wrong.IntersectAll({}, {}).code(), absl::StatusCode::kOk);  // nothing to trace
+  std::vector<uint8_t> flags(3);
+  EXPECT_EQ(tracer.OccludedAll(rays, flags).code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_TRUE(tracer.IntersectAll({}, {}).ok()) << "nothing to trace";
   hits.resize(2);
-  EXPECT_EQ(wrong.IntersectAll(rays, hits).code(), absl::StatusCode::kFailedPrecondition);
-  // One process missing a chunk the ray needs cannot answer alone.
   std::vector<const ChunkScene*> some = row.scene->Resident();
   some[3] = nullptr;
   const LocalTracer partial(*row.scene->router, some);
-  st = partial.IntersectAll(rays, hits);
+  const absl::Status st = partial.IntersectAll(rays, hits);
   EXPECT_EQ(st.code(), absl::StatusCode::kFailedPrecondition);
-  EXPECT_NE(st.message().find("chunk 3"), absl::string_view::npos) << st;
+  EXPECT_NE(st.message().find("ray 0 needs chunk 3"), absl::string_view::npos) << st;
+  const std::vector<const ChunkScene*> none(row.scene->Resident().size(), nullptr);
+  const LocalTracer empty(*row.scene->router, none);
+  EXPECT_EQ(empty.OccludedAll(rays, {flags.data(), 2}).code(),
+            absl::StatusCode::kFailedPrecondition);
 }
 
 // A flat 8 x 8 grid of unit cells at z = 0 cut into 4 x 4 chunks of 2 x 2 cells. In cell (i, j)

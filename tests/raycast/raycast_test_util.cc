@@ -207,8 +207,7 @@ std::unique_ptr<ChunkScene> Scene(const partition::SceneChunk& chunk,
 
 std::vector<Hit> Trace(const ChunkScene& scene, const std::vector<Ray>& rays) {
   std::vector<Hit> hits(rays.size());
-  const absl::Status st = scene.Intersect(rays.data(), rays.size(), hits.data());
-  EXPECT_TRUE(st.ok()) << st;
+  scene.Intersect(rays.data(), rays.size(), hits.data());
   return hits;
 }
 

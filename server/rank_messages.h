@@ -9,7 +9,7 @@
 #include <type_traits>
 #include <vector>
 
-#include "raycast/local_tracer.h"
+#include "raycast/trace_item.h"
 
 namespace mortar::server {
 

@@ -65,26 +65,31 @@ absl::Status ChunkScene::BuildSlivers() {
 
 uint64_t ChunkScene::seam_facet_count() const { return halo_.size() + sliver_count_; }
 
-void ChunkScene::SliverPass(const Ray* rays, const TWindow* windows, size_t n, Hit* hits,
-                            uint8_t* occluded) const {
+// The world window Embree was given for a prepared ray: from the clipped entry to its tfar.
+void ChunkScene::IntersectSlivers(const Ray* rays, const TWindow* windows, size_t n,
+                                  Hit* hits) const {
   for (size_t i = 0; i < n; ++i) {
-    if (occluded != nullptr && occluded[i]) continue;
     FrameRay p;
     if (!Prepare(rays[i], windows ? windows + i : nullptr, p)) continue;
-    // The world window Embree was given: from the clipped entry to its tfar.
-    const double lo = p.shift;
     double hi = std::isinf(p.tfar) ? kInfinity : p.shift + static_cast<double>(p.tfar) * p.t_scale;
-    if (hits != nullptr && hits[i].hit) hi = std::min(hi, hits[i].t);
-    const Ray& ray = rays[i];
-    if (occluded != nullptr) {
-      occluded[i] = slivers_->Occluded(ray, lo, hi) ? 1 : 0;
-      continue;
-    }
-    const Hit sliver = slivers_->Intersect(ray, lo, hi);
+    if (hits[i].hit) hi = std::min(hi, hits[i].t);
+    const Hit sliver = slivers_->Intersect(rays[i], p.shift, hi);
     if (!sliver.hit) continue;
     const auto local = static_cast<uint32_t>(sliver.facet);
     if (!IsNearer(sliver.t, chunk_.global_ids[local], hits[i].t, hits[i].facet)) continue;
-    FinishHit(ray, sliver.t, local, sliver.u, sliver.v, hits[i]);
+    FinishHit(rays[i], sliver.t, local, sliver.u, sliver.v, hits[i]);
+  }
+}
+
+void ChunkScene::OccludedSlivers(const Ray* rays, const TWindow* windows, size_t n,
+                                 uint8_t* occluded) const {
+  for (size_t i = 0; i < n; ++i) {
+    if (occluded[i]) continue;
+    FrameRay p;
+    if (!Prepare(rays[i], windows ? windows + i : nullptr, p)) continue;
+    const double hi =
+        std::isinf(p.tfar) ? kInfinity : p.shift + static_cast<double>(p.tfar) * p.t_scale;
+    occluded[i] = slivers_->Occluded(rays[i], p.shift, hi) ? 1 : 0;
   }
 }
 

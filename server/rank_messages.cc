@@ -1,4 +1,4 @@
-#include "server/wire.h"
+#include "server/rank_messages.h"
 
 namespace mortar::server {
 namespace {

@@ -40,3 +40,14 @@ mortar_add_mpi_test(NAME server_halo_exchange_mpi TARGET server_halo_exchange_mp
 # mortard's CPU share: the binding warning and the default tracing threads (the warning at start-up
 # under a real --bind-to core is in server_lifecycle).
 mortar_add_gtest(NAME server_cpu_share_test SOURCES cpu_share_test.cc LIBS mortar_server)
+
+# The serving engine with a fake tracer (no Embree): rounds, forwarding, merge, cancel, errors.
+add_executable(server_engine_mpi_test engine_mpi_test.cc)
+target_link_libraries(server_engine_mpi_test PRIVATE mortar_server mortar_mpi_gtest_main)
+mortar_add_mpi_test(NAME server_engine_mpi TARGET server_engine_mpi_test NP 1 2 3 TIMEOUT 120)
+
+# Unit tests of the server's parts: the RayBatch codec (the one place rays are checked), the
+# rank-to-rank messages, a job's handshake.
+mortar_add_gtest(NAME server_batch_codec_test SOURCES batch_codec_test.cc LIBS mortar_server)
+mortar_add_gtest(NAME server_rank_messages_test SOURCES rank_messages_test.cc LIBS mortar_server)
+mortar_add_gtest(NAME server_job_test SOURCES job_test.cc LIBS mortar_server)

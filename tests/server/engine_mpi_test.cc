@@ -1,0 +1,349 @@
+// The serving engine under mpiexec at np 1-3 with a fake tracer, so that its own logic is tested
+// apart from Embree: routing on rank 0, rounds and forwarding between the owners of the chunks a
+// ray crosses, the merge of the nearest hit, occlusion, an abandoned job, and a rank's error.
+//
+// The scene is a row of unit chunks along x; chunk c may hold a "wall", the plane x = c + 0.5,
+// as facet 100 + c. Rays run along ±x at y = z = 0.5, so the nearest wall is known exactly.
+#include "server/engine.h"
+
+#include <gtest/gtest.h>
+#include <mpi.h>
+#include <tbb/task_arena.h>
+
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <functional>
+#include <memory>
+#include <optional>
+#include <random>
+#include <set>
+#include <thread>
+#include <vector>
+
+#include "absl/strings/str_cat.h"
+#include "common/mpi_util.h"
+#include "raycast/chunk_router.h"
+#include "raycast/trace_item.h"
+#include "server/job.h"
+
+namespace mortar::server {
+namespace {
+
+using raycast::RouteEntry;
+using raycast::RouteHint;
+using raycast::TraceItem;
+using raycast::TraceResult;
+
+constexpr uint32_t kChunks = 8;
+constexpr auto kWait = std::chrono::seconds(60);
+
+std::vector<raycast::Box> RowBoxes() {
+  std::vector<raycast::Box> boxes;
+  for (uint32_t c = 0; c < kChunks; ++c) boxes.push_back({double(c), 0, 0, c + 1.0, 1, 1});
+  return boxes;
+}
+
+double WallX(uint32_t chunk) { return chunk + 0.5; }
+uint64_t WallFacet(uint32_t chunk) { return 100 + chunk; }
+
+// What LocalTracer does, over walls instead of Embree scenes: the run of this rank's chunks on
+// each item's route (its hint, or routed here), the nearest wall by IsNearer, and where the ray
+// goes next.
+class WallTracer final : public raycast::ItemTracer {
+ public:
+  WallTracer(const raycast::ChunkRouter& router, std::vector<int> owners, int rank,
+             std::set<uint32_t> walls)
+      : router_(router), owners_(std::move(owners)), rank_(rank), walls_(std::move(walls)) {}
+
+  std::optional<uint32_t> fail_in_chunk;    // a trace that reaches it fails
+  std::chrono::milliseconds delay{0};       // each call sleeps first
+  bool answer_for_a_stranger = false;       // results name a ray that was never sent
+  mutable std::atomic<int> calls{0};
+  mutable std::atomic<int> hinted_calls{0};
+
+  absl::Status Intersect(std::span<const TraceItem> items, std::span<const RouteHint> hints,
+                         std::span<const RouteEntry> entries,
+                         std::span<TraceResult> results) const override {
+    return Trace(items, hints, entries, results, false);
+  }
+  absl::Status Occluded(std::span<const TraceItem> items, std::span<const RouteHint> hints,
+                        std::span<const RouteEntry> entries,
+                        std::span<TraceResult> results) const override {
+    return Trace(items, hints, entries, results, true);
+  }
+
+ private:
+  absl::Status Trace(std::span<const TraceItem> items, std::span<const RouteHint> hints,
+                     std::span<const RouteEntry> entries, std::span<TraceResult> results,
+                     bool occluded) const {
+    ++calls;
+    if (!hints.empty()) ++hinted_calls;
+    std::this_thread::sleep_for(delay);
+    std::vector<RouteEntry> route;
+    for (size_t i = 0; i < items.size(); ++i) {
+      const TraceItem& item = items[i];
+      std::span<const RouteEntry> path;
+      size_t base = 0;
+      if (hints.empty()) {
+        router_.Route(item.ray, route);
+        path = std::span<const RouteEntry>(route).subspan(std::min<size_t>(item.cursor,
+                                                                            route.size()));
+      } else {
+        path = entries.subspan(hints[i].first, hints[i].count);
+      }
+      base = item.cursor;
+      TraceResult& r = results[i];
+      r = TraceResult{};
+      r.ray_index = answer_for_a_stranger ? 1u << 30 : item.ray_index;
+      double t_best = occluded ? double(item.ray.tfar) : item.t_best;
+      uint64_t facet_best = occluded ? kNoFacet : item.facet_best;
+      for (size_t k = 0; k < path.size(); ++k) {
+        const RouteEntry& e = path[k];
+        if (!raycast::MayHoldNearer(e, t_best)) break;
+        if (owners_[e.chunk] != rank_) {
+          r.cursor = static_cast<uint32_t>(base + k);
+          break;
+        }
+        if (fail_in_chunk == e.chunk) {
+          return absl::InternalError(absl::StrCat("fake failure in chunk ", e.chunk));
+        }
+        ++r.visits;
+        if (!walls_.count(e.chunk)) continue;
+        const double t = (WallX(e.chunk) - item.ray.origin[0]) / item.ray.dir[0];
+        if (t < item.ray.tnear || t < e.t_enter || t > e.t_exit || t > t_best) continue;
+        if (occluded) {
+          r.found = 1;
+          break;
+        }
+        if (!IsNearer(t, WallFacet(e.chunk), t_best, facet_best)) continue;
+        r.found = 1;
+        r.hit.hit = true;
+        r.hit.t = t;
+        r.hit.facet = WallFacet(e.chunk);
+        t_best = t;
+        facet_best = r.hit.facet;
+      }
+    }
+    return absl::OkStatus();
+  }
+
+  const raycast::ChunkRouter& router_;
+  const std::vector<int> owners_;
+  const int rank_;
+  const std::set<uint32_t> walls_;
+};
+
+Ray AlongX(double x, float dir, float tfar = kInfinityF) {
+  Ray r;
+  r.origin[0] = x;
+  r.origin[1] = r.origin[2] = 0.5;
+  r.dir[0] = dir;
+  r.tfar = tfar;
+  return r;
+}
+
+// The nearest wall of `walls` on the ray, or a miss.
+Hit Expected(const Ray& ray, const std::set<uint32_t>& walls) {
+  Hit best;
+  for (uint32_t c : walls) {
+    const double t = (WallX(c) - ray.origin[0]) / ray.dir[0];
+    if (t < ray.tnear || t > ray.tfar) continue;
+    if (!IsNearer(t, WallFacet(c), best.t, best.facet)) continue;
+    best.hit = true;
+    best.t = t;
+    best.facet = WallFacet(c);
+  }
+  return best;
+}
+
+// Chunk c on rank c % ranks: a ray along the row changes owner at every chunk.
+std::vector<int> Alternating(int ranks) {
+  std::vector<int> owners(kChunks);
+  for (uint32_t c = 0; c < kChunks; ++c) owners[c] = static_cast<int>(c % ranks);
+  return owners;
+}
+
+// Every rank runs an engine over `owners` with a WallTracer; on rank 0, `drive` submits jobs
+// from a thread of its own, as the gRPC threads do, and then the engine is finished. `tune`
+// adjusts this rank's tracer before, `inspect` looks at it after.
+void RunEngine(const std::vector<int>& owners, const std::set<uint32_t>& walls,
+               const std::function<void(Engine&)>& drive,
+               const std::function<void(WallTracer&, int rank)>& tune = {},
+               const std::function<void(const WallTracer&, int rank)>& inspect = {}) {
+  MPI_Comm comm = DupWorldReturningErrors();
+  const int rank = CommRank(comm);
+  const raycast::ChunkRouter router(RowBoxes());
+  WallTracer tracer(router, owners, rank, walls);
+  if (tune) tune(tracer, rank);
+  tbb::task_arena arena(2);
+  {
+    Engine engine(comm, router, tracer, owners, arena);
+    std::thread driver;
+    if (rank == 0) {
+      driver = std::thread([&] {
+        drive(engine);
+        engine.Finish();
+      });
+    }
+    const absl::Status run = engine.Run();
+    EXPECT_TRUE(run.ok()) << run;
+    if (driver.joinable()) driver.join();
+  }
+  if (inspect) inspect(tracer, rank);
+  MPI_Comm_free(&comm);
+}
+
+std::shared_ptr<Job> Traced(Engine& engine, uint64_t id, TraceKind kind, std::vector<Ray> rays) {
+  auto job = std::make_shared<Job>(id, kind, std::move(rays));
+  engine.Submit(job);
+  EXPECT_TRUE(job->WaitUntil(std::chrono::steady_clock::now() + kWait)) << "job " << id;
+  return job;
+}
+
+int Ranks() {
+  int ranks = 1;
+  MPI_Comm_size(MPI_COMM_WORLD, &ranks);
+  return ranks;
+}
+
+TEST(EngineMpi, ARayAlongTheRowVisitsEachOwnerInTurnUntilTheNearestWall) {
+  const int ranks = Ranks();
+  const std::set<uint32_t> walls = {6, 7};
+  RunEngine(Alternating(ranks), walls, [&](Engine& engine) {
+    const auto job = Traced(engine, 1, TraceKind::kIntersect, {AlongX(-1, 1)});
+    ASSERT_TRUE(job->status().ok()) << job->status();
+    const Hit& h = job->hits[0];
+    EXPECT_TRUE(h.hit);
+    EXPECT_EQ(h.t, 7.5);
+    EXPECT_EQ(h.facet, WallFacet(6));
+    // Chunks 0-6 are traced; chunk 7 starts past the wall. Each owner change is a round.
+    EXPECT_EQ(job->stats.chunk_visits, 7u);
+    EXPECT_EQ(job->stats.rounds, ranks == 1 ? 1u : 7u);
+    EXPECT_EQ(job->stats.ranks_used, static_cast<uint32_t>(ranks));
+    // One rank is not routed on rank 0 at all: its tracer follows every route to the end.
+    EXPECT_EQ(job->stats.chunk_candidates, ranks == 1 ? 0u : kChunks);
+  });
+}
+
+TEST(EngineMpi, ManyRaysEachGetTheirNearestHitWhateverTheOwnersAndRounds) {
+  const int ranks = Ranks();
+  const std::set<uint32_t> walls = {1, 2, 5};
+  for (const std::vector<int>& owners :
+       {Alternating(ranks), std::vector<int>(kChunks, ranks - 1),
+        std::vector<int>{0, 0, 0, ranks - 1, ranks - 1, 0, ranks > 2 ? 2 : 0, 0}}) {
+    std::mt19937 rng(7);
+    std::uniform_real_distribution<double> x(-1, kChunks + 1);
+    std::uniform_real_distribution<float> len(0.5f, 12);
+    std::vector<Ray> rays;
+    for (int i = 0; i < 3000; ++i) {
+      rays.push_back(AlongX(x(rng), i % 2 ? 1.0f : -1.0f, i % 3 ? kInfinityF : len(rng)));
+    }
+    rays.push_back(AlongX(WallX(2), 1));  // starts on a wall: hits it at t = 0
+    rays.push_back(AlongX(-5, -1));       // crosses no chunk
+    RunEngine(owners, walls, [&](Engine& engine) {
+      const auto job = Traced(engine, 2, TraceKind::kIntersect, rays);
+      ASSERT_TRUE(job->status().ok()) << job->status();
+      ASSERT_EQ(job->hits.size(), rays.size());
+      for (size_t i = 0; i < rays.size(); ++i) {
+        const Hit want = Expected(rays[i], walls);
+        EXPECT_EQ(job->hits[i].hit, want.hit) << "ray " << i;
+        EXPECT_EQ(job->hits[i].t, want.t) << "ray " << i;
+        EXPECT_EQ(job->hits[i].facet, want.facet) << "ray " << i;
+      }
+      EXPECT_EQ(job->hits[rays.size() - 2].t, 0);
+      EXPECT_FALSE(job->hits.back().hit);
+    });
+  }
+}
+
+TEST(EngineMpi, OccludedIsAnyWallWithinTfar) {
+  const int ranks = Ranks();
+  const std::set<uint32_t> walls = {3};
+  RunEngine(Alternating(ranks), walls, [&](Engine& engine) {
+    const std::vector<Ray> rays = {AlongX(-1, 1), AlongX(-1, 1, 4.4f), AlongX(9, -1),
+                                   AlongX(4, 1), AlongX(3.4, 1, 0.2f)};
+    const auto job = Traced(engine, 3, TraceKind::kOccluded, rays);
+    ASSERT_TRUE(job->status().ok()) << job->status();
+    EXPECT_EQ(job->occluded, (std::vector<uint8_t>{1, 0, 1, 0, 1}));
+  });
+}
+
+TEST(EngineMpi, WithSeveralRanksEveryTraceGetsItsRoutesFromRank0) {
+  const int ranks = Ranks();
+  RunEngine(
+      Alternating(ranks), {7},
+      [&](Engine& engine) {
+        const auto job = Traced(engine, 4, TraceKind::kIntersect, {AlongX(-1, 1)});
+        ASSERT_TRUE(job->status().ok()) << job->status();
+        EXPECT_EQ(job->hits[0].facet, WallFacet(7));
+      },
+      {},
+      [&](const WallTracer& tracer, int rank) {
+        // Every rank traces part of the row. One rank alone is not routed on rank 0 (its tracer
+        // follows every route to the end); with more, every call carries its routes.
+        EXPECT_GT(tracer.calls.load(), 0) << "rank " << rank;
+        EXPECT_EQ(tracer.hinted_calls.load(), ranks == 1 ? 0 : tracer.calls.load())
+            << "rank " << rank;
+      });
+}
+
+TEST(EngineMpi, AnAbandonedJobFinishesCancelledOnceItsAnswersAreBack) {
+  const int ranks = Ranks();
+  RunEngine(
+      Alternating(ranks), {7},
+      [&](Engine& engine) {
+        auto job = std::make_shared<Job>(5, TraceKind::kIntersect, std::vector<Ray>{AlongX(-1, 1)});
+        engine.Submit(job);
+        job->Abandon();
+        ASSERT_TRUE(job->WaitUntil(std::chrono::steady_clock::now() + kWait));
+        EXPECT_EQ(job->status().code(), absl::StatusCode::kCancelled) << job->status();
+        // The engine serves on.
+        const auto next = Traced(engine, 6, TraceKind::kIntersect, {AlongX(-1, 1)});
+        EXPECT_TRUE(next->status().ok()) << next->status();
+        EXPECT_EQ(next->hits[0].facet, WallFacet(7));
+      },
+      [](WallTracer& tracer, int) { tracer.delay = std::chrono::milliseconds(50); });
+}
+
+TEST(EngineMpi, ARanksErrorFailsTheJobWithItsMessageAndTheEngineServesOn) {
+  const int ranks = Ranks();
+  const int failing = static_cast<int>(5 % ranks);
+  RunEngine(
+      Alternating(ranks), {7},
+      [&](Engine& engine) {
+        const auto job = Traced(engine, 7, TraceKind::kIntersect, {AlongX(-1, 1)});
+        EXPECT_EQ(job->status().code(), absl::StatusCode::kInternal) << job->status();
+        EXPECT_NE(job->status().message().find("fake failure in chunk 5"), std::string::npos)
+            << job->status();
+        if (failing != 0) {
+          EXPECT_NE(job->status().message().find(absl::StrCat("rank ", failing, ": ")),
+                    std::string::npos)
+              << job->status();
+        }
+        // Rays that never reach chunk 5 are still answered.
+        const auto next = Traced(engine, 8, TraceKind::kIntersect, {AlongX(9, -1)});
+        EXPECT_TRUE(next->status().ok()) << next->status();
+        EXPECT_EQ(next->hits[0].facet, WallFacet(7));
+      },
+      [&](WallTracer& tracer, int rank) {
+        if (rank == failing) tracer.fail_in_chunk = 5;
+      });
+}
+
+TEST(EngineMpi, AnAnswerForARayThatWasNotSentIsAnInternalError) {
+  const int ranks = Ranks();
+  RunEngine(
+      Alternating(ranks), {7},
+      [&](Engine& engine) {
+        const auto job = Traced(engine, 9, TraceKind::kIntersect, {AlongX(-1, 1)});
+        EXPECT_EQ(job->status().code(), absl::StatusCode::kInternal) << job->status();
+        EXPECT_NE(job->status().message().find("a rank answered for a ray it was not sent"),
+                  std::string::npos)
+            << job->status();
+      },
+      [&](WallTracer& tracer, int rank) { tracer.answer_for_a_stranger = rank == ranks - 1; });
+}
+
+}  // namespace
+}  // namespace mortar::server

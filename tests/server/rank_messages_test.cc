@@ -1,0 +1,111 @@
+#include "server/rank_messages.h"
+
+#include <gtest/gtest.h>
+
+#include <cstring>
+#include <vector>
+
+namespace mortar::server {
+namespace {
+
+using raycast::RouteEntry;
+using raycast::RouteHint;
+using raycast::TraceItem;
+using raycast::TraceResult;
+
+std::vector<TraceItem> Items(size_t n) {
+  std::vector<TraceItem> items(n);
+  for (size_t i = 0; i < n; ++i) {
+    items[i].ray.origin[0] = 5e5 + i;
+    items[i].ray.dir[2] = -1;
+    items[i].ray_index = static_cast<uint32_t>(7 * i);
+    items[i].cursor = static_cast<uint32_t>(i % 3);
+    items[i].t_best = 0.5 * i;
+    items[i].facet_best = 1000 + i;
+  }
+  return items;
+}
+
+TEST(RankMessages, AWorkMessageRoundTripsItsHeaderItemsHintsAndEntries) {
+  const std::vector<TraceItem> items = Items(5);
+  const std::vector<RouteHint> hints = {{0, 2}, {2, 1}, {3, 1}, {4, 2}, {6, 1}};
+  std::vector<RouteEntry> entries;
+  for (uint32_t k = 0; k < 7; ++k) entries.push_back({k, 1.0 * k, 1.0 * k + 0.5});
+  const WorkHeader header{42, 3, TraceKind::kOccluded, items.size(), entries.size()};
+  const std::vector<char> buffer = PackWork(header, items, hints, entries);
+  EXPECT_EQ(buffer.size(), sizeof(WorkHeader) + 5 * sizeof(TraceItem) + 5 * sizeof(RouteHint) +
+                               7 * sizeof(RouteEntry));
+  WorkHeader h;
+  std::vector<TraceItem> got_items;
+  std::vector<RouteHint> got_hints;
+  std::vector<RouteEntry> got_entries;
+  ASSERT_TRUE(UnpackWork(buffer, h, got_items, got_hints, got_entries));
+  EXPECT_EQ(h.job, 42u);
+  EXPECT_EQ(h.round, 3u);
+  EXPECT_EQ(h.kind, TraceKind::kOccluded);
+  ASSERT_EQ(got_items.size(), items.size());
+  EXPECT_EQ(std::memcmp(got_items.data(), items.data(), items.size() * sizeof(TraceItem)), 0);
+  ASSERT_EQ(got_hints.size(), hints.size());
+  for (size_t i = 0; i < hints.size(); ++i) {
+    EXPECT_EQ(got_hints[i].first, hints[i].first);
+    EXPECT_EQ(got_hints[i].count, hints[i].count);
+  }
+  ASSERT_EQ(got_entries.size(), entries.size());
+  for (size_t k = 0; k < entries.size(); ++k) {
+    EXPECT_EQ(got_entries[k].chunk, entries[k].chunk);
+    EXPECT_EQ(got_entries[k].t_exit, entries[k].t_exit);
+  }
+}
+
+TEST(RankMessages, AWorkMessageOfTheWrongSizeIsRefused) {
+  const std::vector<TraceItem> items = Items(2);
+  const std::vector<RouteHint> hints = {{0, 1}, {1, 1}};
+  const std::vector<RouteEntry> entries = {{0, 0, 1}, {1, 1, 2}};
+  const std::vector<char> good =
+      PackWork({1, 1, TraceKind::kIntersect, 2, 2}, items, hints, entries);
+  WorkHeader h;
+  std::vector<TraceItem> i;
+  std::vector<RouteHint> r;
+  std::vector<RouteEntry> e;
+  std::vector<char> shorter(good.begin(), good.end() - 1), longer = good;
+  longer.push_back(0);
+  EXPECT_FALSE(UnpackWork(shorter, h, i, r, e));
+  EXPECT_FALSE(UnpackWork(longer, h, i, r, e));
+  EXPECT_FALSE(UnpackWork(std::vector<char>(sizeof(WorkHeader) - 1), h, i, r, e));
+  // Counts too large to be real are refused before anything is allocated for them.
+  std::vector<char> huge = good;
+  WorkHeader lie{1, 1, TraceKind::kIntersect, uint64_t{1} << 62, 2};
+  std::memcpy(huge.data(), &lie, sizeof lie);
+  EXPECT_FALSE(UnpackWork(huge, h, i, r, e));
+  lie = {1, 1, TraceKind::kIntersect, 2, uint64_t{1} << 62};
+  std::memcpy(huge.data(), &lie, sizeof lie);
+  EXPECT_FALSE(UnpackWork(huge, h, i, r, e));
+}
+
+TEST(RankMessages, AResultMessageRoundTripsAndAShortOneIsRefused) {
+  std::vector<TraceResult> results(3);
+  for (uint32_t k = 0; k < 3; ++k) {
+    results[k].ray_index = 10 + k;
+    results[k].cursor = k == 2 ? raycast::kRouteDone : k;
+    results[k].visits = k + 1;
+    results[k].found = k % 2;
+    results[k].hit.t = 1.25 * k;
+    results[k].hit.facet = 99 + k;
+  }
+  const ResultHeader header{5, 2, 0, results.size()};
+  const std::vector<char> buffer = Pack(header, std::span<const TraceResult>(results));
+  ResultHeader h;
+  ASSERT_TRUE(UnpackHeader(buffer, h));
+  EXPECT_EQ(h.job, 5u);
+  EXPECT_EQ(h.round, 2u);
+  EXPECT_EQ(h.count, 3u);
+  std::vector<TraceResult> got;
+  ASSERT_TRUE(UnpackBody<ResultHeader>(buffer, h.count, got));
+  ASSERT_EQ(got.size(), 3u);
+  EXPECT_EQ(std::memcmp(got.data(), results.data(), sizeof(TraceResult) * 3), 0);
+  EXPECT_FALSE(UnpackBody<ResultHeader>(buffer, h.count + 1, got));
+  EXPECT_FALSE(UnpackHeader(std::vector<char>(sizeof(ResultHeader) - 1), h));
+}
+
+}  // namespace
+}  // namespace mortar::server

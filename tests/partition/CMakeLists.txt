@@ -1,5 +1,8 @@
 # --- Partition pipeline (unit and MPI) ---
-mortar_add_gtest(NAME partition_unit_test SOURCES partition_unit_test.cc LIBS mortar_partition)
+# Unit tests of the pure parts, one binary per module.
+foreach(module morton slice_load remap assign scene_chunk)
+  mortar_add_gtest(NAME partition_${module}_test SOURCES ${module}_test.cc LIBS mortar_partition)
+endforeach()
 
 add_executable(exchange_mpi_test exchange_mpi_test.cc)
 target_link_libraries(exchange_mpi_test PRIVATE mortar_partition mortar_mpi_gtest_main)

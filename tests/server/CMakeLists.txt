@@ -1,6 +1,9 @@
 # End-to-end tests of mortard: real servers under mpiexec on localhost, driven through the client
 # library, the generated stubs and mortar-query. Each binary is a DRIVER test run at np = 1, 2, 3.
-add_library(mortar_server_test_support STATIC server_process.cc server_test_util.cc)
+add_library(mortar_server_test_support STATIC
+  server_process.cc
+  server_test_util.cc
+  shared_server.cc)
 target_link_libraries(mortar_server_test_support
   PUBLIC mortar_client mortar_raycast_test_util mortar_chunk_conformance)
 

@@ -22,6 +22,7 @@
 #include "tests/raycast/raycast_test_util.h"
 #include "tests/server/server_process.h"
 #include "tests/server/server_test_util.h"
+#include "tests/server/shared_server.h"
 
 namespace mortar::testing {
 namespace {
@@ -31,53 +32,21 @@ constexpr uint64_t kMaxMessageBytes = 1 << 20;
 constexpr float kNaN = std::numeric_limits<float>::quiet_NaN();
 constexpr float kInf = std::numeric_limits<float>::infinity();
 
-struct Shared {
-  TempDir dir;
-  std::string mesh;
-  std::unique_ptr<ServerProcess> server;
-  MeshReference reference;
-};
-Shared* g_shared = nullptr;
-
-class ServerEnvironment : public ::testing::Environment {
- public:
-  void SetUp() override {
-    auto s = std::make_unique<Shared>();
-    s->mesh = s->dir.File("land.mesh");
-    std::string error;
-    ASSERT_TRUE(WriteLandscape({40, 1, 1, 1.0, {0, 0, 0}, 3}, s->mesh, error)) << error;
-    ServerConfig config;
-    config.np = TestNp();
-    config.mesh = s->mesh;
-    config.min_facets_per_chunk = 800;
-    config.extra_args = {"--max-batch-rays", std::to_string(kMaxBatchRays), "--max-message-bytes",
-                         std::to_string(kMaxMessageBytes)};
-    s->server = std::make_unique<ServerProcess>(config, s->dir.path());
-    ASSERT_TRUE(s->server->StartServing(error)) << error;
-    absl::StatusOr<MeshReference> ref = LoadReference(s->mesh);
-    ASSERT_TRUE(ref.ok()) << ref.status();
-    s->reference = std::move(*ref);
-    g_shared = s.release();
-  }
-  void TearDown() override {
-    if (g_shared == nullptr) return;
-    ExpectCleanStop(*g_shared->server);
-    delete g_shared;
-    g_shared = nullptr;
-  }
-};
-const ::testing::Environment* const kEnv =
-    ::testing::AddGlobalTestEnvironment(new ServerEnvironment);
+SharedServerEnvironment* const kEnv = AddSharedServer(
+    new SharedServerEnvironment({{40, 1, 1, 1.0, {0, 0, 0}, 3},
+                                 800,
+                                 {"--max-batch-rays", std::to_string(kMaxBatchRays),
+                                  "--max-message-bytes", std::to_string(kMaxMessageBytes)}}));
 
 class ServerApi : public ::testing::Test {
  protected:
   void SetUp() override {
-    if (g_shared == nullptr) GTEST_FAIL() << "the server did not start";
+    if (kEnv->shared() == nullptr) GTEST_FAIL() << "the server did not start";
     channel_ = grpc::CreateChannel(server().address(), grpc::InsecureChannelCredentials());
     stub_ = v1::RayService::NewStub(channel_);
   }
-  ServerProcess& server() { return *g_shared->server; }
-  const MeshReference& reference() { return g_shared->reference; }
+  ServerProcess& server() { return *kEnv->shared()->server; }
+  const MeshReference& reference() { return kEnv->shared()->reference; }
 
   static v1::RayBatch Batch(const std::vector<Ray>& rays) {
     v1::RayBatch b;

@@ -8,7 +8,6 @@
 #include <bit>
 #include <cmath>
 #include <limits>
-#include <memory>
 #include <string>
 #include <vector>
 
@@ -17,6 +16,7 @@
 #include "tests/common/test_support.h"
 #include "tests/server/server_process.h"
 #include "tests/server/server_test_util.h"
+#include "tests/server/shared_server.h"
 
 namespace mortar::testing {
 namespace {
@@ -26,42 +26,23 @@ constexpr uint64_t kMaxMessageBytes = 128 << 10;
 constexpr uint64_t kRaysPerMessage = 2645;
 constexpr size_t kOneMessageRays = 500;
 
-struct Shared {
-  TempDir dir;
-  std::unique_ptr<ServerProcess> server;
-  std::vector<Ray> rays;
-};
-Shared* g_shared = nullptr;
-
-class ServerEnvironment : public ::testing::Environment {
+// The shared server, and the rays every test sends, made once from its mesh.
+class PythonClientEnvironment : public SharedServerEnvironment {
  public:
-  void SetUp() override {
-    auto s = std::make_unique<Shared>();
-    const std::string mesh = s->dir.File("land.mesh");
-    std::string error;
-    // At UTM coordinates, where the f64 origins matter.
-    ASSERT_TRUE(WriteLandscape({48, 1, 1, 1.0, {500000, 4500000, 100}, 11}, mesh, error)) << error;
-    ServerConfig config;
-    config.np = TestNp();
-    config.mesh = mesh;
-    config.min_facets_per_chunk = 1000;
-    config.extra_args = {"--max-message-bytes", std::to_string(kMaxMessageBytes)};
-    s->server = std::make_unique<ServerProcess>(config, s->dir.path());
-    ASSERT_TRUE(s->server->StartServing(error)) << error;
-    absl::StatusOr<MeshReference> ref = LoadReference(mesh);
-    ASSERT_TRUE(ref.ok()) << ref.status();
-    s->rays = MixedRays(*ref, 1500, 21);
-    g_shared = s.release();
-  }
-  void TearDown() override {
-    if (g_shared == nullptr) return;
-    ExpectCleanStop(*g_shared->server);
-    delete g_shared;
-    g_shared = nullptr;
-  }
+  PythonClientEnvironment()
+      : SharedServerEnvironment({// At UTM coordinates, where the f64 origins matter.
+                                 {48, 1, 1, 1.0, {500000, 4500000, 100}, 11},
+                                 1000,
+                                 {"--max-message-bytes", std::to_string(kMaxMessageBytes)}}) {}
+  const std::vector<Ray>& rays() const { return rays_; }
+
+ protected:
+  void Prepare(const SharedServer& s) override { rays_ = MixedRays(s.reference, 1500, 21); }
+
+ private:
+  std::vector<Ray> rays_;
 };
-const ::testing::Environment* const kEnv =
-    ::testing::AddGlobalTestEnvironment(new ServerEnvironment);
+PythonClientEnvironment* const kEnv = AddSharedServer(new PythonClientEnvironment);
 
 bool SameBits(const Hit& a, const Hit& b) {
   bool same = std::bit_cast<uint64_t>(a.t) == std::bit_cast<uint64_t>(b.t) &&
@@ -77,10 +58,10 @@ bool SameBits(const Hit& a, const Hit& b) {
 class PythonClient : public ::testing::Test {
  protected:
   void SetUp() override {
-    if (g_shared == nullptr) GTEST_FAIL() << "the server did not start";
+    if (kEnv->shared() == nullptr) GTEST_FAIL() << "the server did not start";
   }
-  ServerProcess& server() { return *g_shared->server; }
-  const std::vector<Ray>& rays() { return g_shared->rays; }
+  ServerProcess& server() { return *kEnv->shared()->server; }
+  const std::vector<Ray>& rays() { return kEnv->rays(); }
   std::vector<Ray> FirstRays(size_t n) {
     return {rays().begin(), rays().begin() + static_cast<ptrdiff_t>(n)};
   }
@@ -94,11 +75,11 @@ class PythonClient : public ::testing::Test {
   // tests/server/python_client_check.py on `rays`; writes its answer to `out`.
   CommandResult RunCheck(const std::string& query, const std::vector<Ray>& rays,
                          const std::string& out) {
-    const std::string path = g_shared->dir.File(out + ".rays");
+    const std::string path = kEnv->shared()->dir.File(out + ".rays");
     const absl::Status st = client::WriteAllRays(path, rays);
     EXPECT_TRUE(st.ok()) << st;
     return RunPython({SourceDir() + "/tests/server/python_client_check.py", "--server",
-                      server().address(), query, path, g_shared->dir.File(out)});
+                      server().address(), query, path, kEnv->shared()->dir.File(out)});
   }
 
   // The split the Python client reports: the same as the C++ client's.
@@ -113,7 +94,7 @@ class PythonClient : public ::testing::Test {
     const CommandResult r = RunCheck("intersect", rays, out);
     ASSERT_EQ(r.exit_code, 0) << r.output;
     EXPECT_NE(r.output.find(SplitLine(rays.size())), std::string::npos) << r.output;
-    absl::StatusOr<std::vector<Hit>> py = client::ReadAllHits(g_shared->dir.File(out));
+    absl::StatusOr<std::vector<Hit>> py = client::ReadAllHits(kEnv->shared()->dir.File(out));
     ASSERT_TRUE(py.ok()) << py.status();
     ASSERT_EQ(py->size(), cpp->size());
     size_t hits = 0;
@@ -134,7 +115,7 @@ class PythonClient : public ::testing::Test {
     const CommandResult r = RunCheck("occluded", rays, out);
     ASSERT_EQ(r.exit_code, 0) << r.output;
     EXPECT_NE(r.output.find(SplitLine(rays.size())), std::string::npos) << r.output;
-    const std::string py = ReadFileBytes(g_shared->dir.File(out));
+    const std::string py = ReadFileBytes(kEnv->shared()->dir.File(out));
     ASSERT_EQ(py.size(), cpp->size());
     size_t blocked = 0;
     for (size_t i = 0; i < cpp->size(); ++i) {

@@ -8,6 +8,7 @@
 #include "absl/strings/str_format.h"
 #include "client/facet_rays.h"
 #include "client/ray_files.h"
+#include "client/tools/cli_options.h"
 #include "client/tools/commands.h"
 #include "client/tools/facet_query.h"
 
@@ -22,6 +23,15 @@ struct FacetArgs {
   std::vector<double> sun;
   bool two_sided = false;
 };
+
+constexpr char kSkyviewHelp[] =
+    "Sky-view factor of each facet: the fraction of cosine-weighted hemisphere rays about the "
+    "facet normal, from its centroid, that nothing blocks (CSV facet,skyview; degenerate "
+    "facets get nan)";
+constexpr char kSunHelp[] =
+    "Whether each facet is lit (1) or shadowed (0) by a sun in direction --dir: lit when the "
+    "facet faces the sun (its stored normal, unless --two-sided) and nothing blocks the ray "
+    "from its centroid towards the sun (CSV facet,lit; degenerate facets get 0)";
 
 void AddCommon(CLI::App& sub, FacetArgs& args) {
   sub.add_option("--facets", args.facets, "A file of facet ids (one per line), or 'all'")
@@ -71,11 +81,7 @@ int Run(Client& client, ProgressBar& bar, const FacetArgs& args, const MakeFacet
 
 CommandRunner AddSkyviewCommand(CLI::App& app, CLI::App*& sub) {
   auto args = std::make_shared<FacetArgs>();
-  sub = app.add_subcommand(
-      "skyview",
-      "Sky-view factor of each facet: the fraction of cosine-weighted hemisphere rays about the "
-      "facet normal, from its centroid, that nothing blocks (CSV facet,skyview; degenerate "
-      "facets get nan)");
+  sub = app.add_subcommand("skyview", kSkyviewHelp);
   AddCommon(*sub, *args);
   sub->add_option("--rays-per-facet", args->rays_per_facet, "Hemisphere rays per facet")
       ->capture_default_str()
@@ -111,16 +117,9 @@ CommandRunner AddSkyviewCommand(CLI::App& app, CLI::App*& sub) {
 
 CommandRunner AddSunCommand(CLI::App& app, CLI::App*& sub) {
   auto args = std::make_shared<FacetArgs>();
-  sub = app.add_subcommand(
-      "sun",
-      "Whether each facet is lit (1) or shadowed (0) by a sun in direction --dir: lit when the "
-      "facet faces the sun (its stored normal, unless --two-sided) and nothing blocks the ray "
-      "from its centroid towards the sun (CSV facet,lit; degenerate facets get 0)");
+  sub = app.add_subcommand("sun", kSunHelp);
   AddCommon(*sub, *args);
-  sub->add_option("--dir", args->sun, "Direction towards the sun X,Y,Z")
-      ->required()
-      ->delimiter(',')
-      ->expected(3);
+  AddXyzOption(*sub, "--dir", args->sun, "Direction towards the sun X,Y,Z")->required();
   sub->add_flag("--two-sided", args->two_sided,
                 "Facets are lit from either side (leaves), not only their normal's side");
   return [args](Client& client, ProgressBar& bar) {

@@ -14,6 +14,7 @@
 #include "absl/strings/str_split.h"
 #include "client/camera.h"
 #include "client/ray_files.h"
+#include "client/tools/cli_options.h"
 #include "client/tools/commands.h"
 #include "client/tools/png_image.h"
 
@@ -23,6 +24,10 @@ namespace {
 constexpr size_t kBlockPixels = 1 << 16;
 constexpr char kIdsMagic[8] = {'M', 'O', 'R', 'T', 'P', 'I', 'D', 'S'};
 constexpr double kAmbient = 0.15;
+constexpr char kRenderHelp[] =
+    "Render a pinhole-camera view to PNG. --ids writes the facet id of every pixel: magic "
+    "MORTPIDS, u32 version 1, u32 width, u32 height, u32 0, then width*height u64 ids "
+    "row-major from the top-left (2^64-1 = sky), little-endian";
 
 struct RenderArgs {
   std::vector<double> eye, look_at, up = {0, 0, 1}, sun = {0.4, 0.3, 0.85};
@@ -78,17 +83,10 @@ absl::Status WriteIds(const std::string& path, uint32_t width, uint32_t height,
 
 CommandRunner AddRenderCommand(CLI::App& app, CLI::App*& sub) {
   auto args = std::make_shared<RenderArgs>();
-  sub = app.add_subcommand(
-      "render",
-      "Render a pinhole-camera view to PNG. --ids writes the facet id of every pixel: magic "
-      "MORTPIDS, u32 version 1, u32 width, u32 height, u32 0, then width*height u64 ids "
-      "row-major from the top-left (2^64-1 = sky), little-endian");
-  sub->add_option("--eye", args->eye, "Camera position X,Y,Z (world)")
-      ->required()->delimiter(',')->expected(3);
-  sub->add_option("--look-at", args->look_at, "Point the camera looks at X,Y,Z")
-      ->required()->delimiter(',')->expected(3);
-  sub->add_option("--up", args->up, "Up direction X,Y,Z")->delimiter(',')->expected(3)
-      ->capture_default_str();
+  sub = app.add_subcommand("render", kRenderHelp);
+  AddXyzOption(*sub, "--eye", args->eye, "Camera position X,Y,Z (world)")->required();
+  AddXyzOption(*sub, "--look-at", args->look_at, "Point the camera looks at X,Y,Z")->required();
+  AddXyzOption(*sub, "--up", args->up, "Up direction X,Y,Z")->capture_default_str();
   sub->add_option("--fov", args->fov, "Horizontal field of view, degrees")->capture_default_str();
   sub->add_option("--size", args->size, "Image size WxH")->capture_default_str();
   sub->add_option("--out", args->out, "Output PNG")->required();
@@ -97,8 +95,8 @@ CommandRunner AddRenderCommand(CLI::App& app, CLI::App*& sub) {
                   "(the scale is printed); facet: a stable false colour per facet id")
       ->check(CLI::IsMember({"shade", "depth", "facet"}))
       ->capture_default_str();
-  sub->add_option("--sun", args->sun, "Direction towards the sun X,Y,Z (shade mode)")
-      ->delimiter(',')->expected(3)->capture_default_str();
+  AddXyzOption(*sub, "--sun", args->sun, "Direction towards the sun X,Y,Z (shade mode)")
+      ->capture_default_str();
   sub->add_option("--ids", args->ids, "Also write every pixel's facet id to this file");
   return [args](Client& client, ProgressBar&) {
     absl::StatusOr<std::pair<uint32_t, uint32_t>> size = ParseSize(args->size);

@@ -11,6 +11,7 @@ add_library(mortar_server
   facet_reader.cc
   halo_exchange.cc
   ray_service.cc
+  ray_stream.cc
   resident_scene.cc
   scene_info.cc
   scene_loader.cc

@@ -367,6 +367,21 @@ absl::Status Engine::StopAll() {
   return absl::OkStatus();
 }
 
+std::chrono::steady_clock::time_point Engine::ExpireLateJobs() {
+  const auto now = std::chrono::steady_clock::now();
+  auto next = std::chrono::steady_clock::time_point::max();
+  for (auto& [id, job] : jobs_) {
+    if (job->abandoned()) continue;
+    if (now < job->deadline()) {
+      next = std::min(next, job->deadline());
+      continue;
+    }
+    job->Abandon();
+    job->Finish(absl::DeadlineExceededError(job->deadline_reason()));
+  }
+  return next;
+}
+
 bool Engine::Idle() const {
   return jobs_.empty() && preparing_.load() == 0 && tasks_in_flight_.load() == 0 && sends_.empty();
 }
@@ -393,11 +408,17 @@ absl::Status Engine::Run() {
       std::lock_guard<std::mutex> lock(mu_);
       if (completions_.empty()) return absl::OkStatus();
     }
+    const auto next_deadline = ExpireLateJobs();
     if (mpi || local || sent) {
       sleep = std::chrono::microseconds(10);
       continue;
     }
     std::unique_lock<std::mutex> lock(mu_);
+    const auto until_deadline = next_deadline - std::chrono::steady_clock::now();
+    if (until_deadline < sleep) {
+      sleep = std::max(std::chrono::duration_cast<std::chrono::microseconds>(until_deadline),
+                       std::chrono::microseconds(0));
+    }
     wake_.wait_for(lock, sleep, [this] {
       return !prepared_.empty() || !completions_.empty() ||
              (stop_requested_.load() && !stop_handled_) || (finish_.load() && Idle());

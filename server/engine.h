@@ -9,6 +9,7 @@
 #include <tbb/task_arena.h>
 
 #include <atomic>
+#include <chrono>
 #include <condition_variable>
 #include <cstdint>
 #include <deque>
@@ -87,6 +88,9 @@ class Engine {
   absl::Status HandleResult(const std::vector<char>& buffer);
   absl::Status StopAll();
   bool Idle() const;
+  // Finishes every job in flight past its deadline as DEADLINE_EXCEEDED (its late answers are
+  // dropped when they come); returns the nearest deadline still to come.
+  std::chrono::steady_clock::time_point ExpireLateJobs();
 
   const MPI_Comm comm_;
   const int rank_, ranks_;

@@ -6,7 +6,9 @@
 #include <chrono>
 #include <condition_variable>
 #include <cstdint>
+#include <functional>
 #include <mutex>
+#include <string>
 #include <vector>
 
 #include "absl/status/status.h"
@@ -34,15 +36,28 @@ class Job {
   const std::vector<Ray>& rays() const { return rays_; }
   std::chrono::steady_clock::time_point start() const { return start_; }
 
+  // Set before Submit: past `deadline` the engine finishes the job as DEADLINE_EXCEEDED with
+  // `reason` (the call's deadline, or the server's --request-timeout) and abandons it.
+  void SetDeadline(std::chrono::steady_clock::time_point deadline, std::string reason) {
+    deadline_ = deadline;
+    deadline_reason_ = std::move(reason);
+  }
+  std::chrono::steady_clock::time_point deadline() const { return deadline_; }
+  const std::string& deadline_reason() const { return deadline_reason_; }
+
   // The waiting side gives up (deadline, cancellation): the engine stops issuing rounds for it
   // and drops it once the ranks' answers already in flight are back.
   void Abandon() { abandoned_.store(true, std::memory_order_relaxed); }
   bool abandoned() const { return abandoned_.load(std::memory_order_relaxed); }
 
-  // Engine side, once: the answer is final.
+  // Engine side, once: the answer is final. Runs the OnFinish callbacks.
   void Finish(absl::Status status);
   // Waiting side: true when finished by `until` (then status() is final).
   bool WaitUntil(std::chrono::steady_clock::time_point until);
+  // Waiting side: runs `callback` once the job is finished, at once on this thread when it
+  // already is, else on the thread that finishes it (the engine's: hand real work elsewhere).
+  void OnFinish(std::function<void()> callback);
+  bool finished() const;
   const absl::Status& status() const { return status_; }
 
   // Owned by the engine thread until Finish(); read by the waiting side after it.
@@ -64,11 +79,14 @@ class Job {
   const TraceKind kind_;
   const std::vector<Ray> rays_;
   const std::chrono::steady_clock::time_point start_;
+  std::chrono::steady_clock::time_point deadline_ = std::chrono::steady_clock::time_point::max();
+  std::string deadline_reason_;
   std::atomic<bool> abandoned_{false};
-  std::mutex mu_;
+  mutable std::mutex mu_;
   std::condition_variable cv_;
   bool finished_ = false;
   absl::Status status_;
+  std::vector<std::function<void()>> on_finish_;
 };
 
 }  // namespace mortar::server

@@ -1,8 +1,6 @@
 #include "server/ray_service.h"
 
 #include <chrono>
-#include <condition_variable>
-#include <deque>
 #include <thread>
 
 #include "absl/strings/str_cat.h"
@@ -14,12 +12,8 @@ namespace mortar::server {
 namespace {
 
 using Clock = std::chrono::steady_clock;
-// How often a waiting handler looks at its call's cancellation flag.
+// How often a waiting unary handler looks at its call's cancellation flag.
 constexpr auto kPollCancel = std::chrono::milliseconds(20);
-// How long a stream past its client's deadline waits for gRPC to end the call itself.
-constexpr auto kDeadlineGrace = std::chrono::seconds(2);
-// Batches a stream may have submitted ahead of the answer being written.
-constexpr size_t kStreamAhead = 4;
 
 // Counts a handler as in flight for as long as it runs.
 class ActiveCall {
@@ -33,26 +27,40 @@ class ActiveCall {
   std::atomic<int>& count_;
 };
 
-void FillStats(const Job& job, v1::TraceStats& stats) {
-  stats.set_rays(job.rays().size());
-  stats.set_chunk_candidates(job.stats.chunk_candidates);
-  stats.set_chunk_visits(job.stats.chunk_visits);
-  stats.set_rounds(job.stats.rounds);
-  stats.set_ranks_used(job.stats.ranks_used);
-  stats.set_server_seconds(std::chrono::duration<double>(Clock::now() - job.start()).count());
-}
-
-void Answer(const Job& job, v1::HitBatch& out) {
-  EncodeHits(job.hits, out);
-  FillStats(job, *out.mutable_stats());
-}
-
-void Answer(const Job& job, v1::OcclusionBatch& out) {
-  EncodeOcclusion(job.occluded, out);
-  FillStats(job, *out.mutable_stats());
-}
-
 }  // namespace
+
+RayServiceImpl::RayServiceImpl(const ServerOptions& options)
+    : options_(options), posted_thread_([this] { RunPosted(); }) {}
+
+RayServiceImpl::~RayServiceImpl() {
+  {
+    std::lock_guard<std::mutex> lock(posted_mu_);
+    posted_stop_ = true;
+  }
+  posted_cv_.notify_one();
+  posted_thread_.join();
+}
+
+void RayServiceImpl::Post(std::function<void()> work) {
+  {
+    std::lock_guard<std::mutex> lock(posted_mu_);
+    posted_.push_back(std::move(work));
+  }
+  posted_cv_.notify_one();
+}
+
+void RayServiceImpl::RunPosted() {
+  std::unique_lock<std::mutex> lock(posted_mu_);
+  for (;;) {
+    posted_cv_.wait(lock, [this] { return !posted_.empty() || posted_stop_; });
+    if (posted_.empty()) return;  // stopping, and nothing left to run
+    std::function<void()> work = std::move(posted_.front());
+    posted_.pop_front();
+    lock.unlock();
+    work();
+    lock.lock();
+  }
+}
 
 bool RayServiceImpl::WaitIdle(Clock::time_point until) const {
   while (active_calls_.load() > 0) {
@@ -73,40 +81,36 @@ absl::Status RayServiceImpl::Admit() const {
   return absl::OkStatus();
 }
 
-absl::StatusOr<std::shared_ptr<Job>> RayServiceImpl::Start(TraceKind kind,
-                                                           const v1::RayBatch& batch) {
+absl::StatusOr<std::shared_ptr<Job>> RayServiceImpl::Start(
+    TraceKind kind, const v1::RayBatch& batch, const grpc::ServerContextBase& context) {
   absl::StatusOr<std::vector<Ray>> rays = DecodeRays(batch, options_.max_batch_rays);
   if (!rays.ok()) return rays.status();
   if (rays->empty()) return std::shared_ptr<Job>();
   auto job = std::make_shared<Job>(next_job_.fetch_add(1), kind, std::move(*rays));
+  // The call's deadline, or the server's own limit when that comes sooner (or there is none).
+  const auto client_left = context.deadline() - std::chrono::system_clock::now();
+  const auto server_limit = std::chrono::duration_cast<Clock::duration>(
+      std::chrono::duration<double>(options_.request_timeout_seconds));
+  if (client_left < server_limit) {
+    job->SetDeadline(job->start() + std::chrono::duration_cast<Clock::duration>(client_left),
+                     "the call's deadline passed before the batch was traced");
+  } else {
+    job->SetDeadline(job->start() + server_limit,
+                     absl::StrCat("the batch took longer than the server's --request-timeout of ",
+                                  options_.request_timeout_seconds, " s"));
+  }
   engine_.load()->Submit(job);
   return job;
 }
 
 absl::Status RayServiceImpl::Await(grpc::ServerContext* context, Job& job) const {
-  const auto now_sys = std::chrono::system_clock::now();
-  const auto client_left = context->deadline() - now_sys;
-  const auto server_limit = std::chrono::duration_cast<Clock::duration>(
-      std::chrono::duration<double>(options_.request_timeout_seconds));
-  const bool client_sooner = client_left < server_limit;
-  const Clock::time_point deadline =
-      Clock::now() +
-      (client_sooner ? std::chrono::duration_cast<Clock::duration>(client_left) : server_limit);
-  for (;;) {
-    if (job.WaitUntil(std::min(Clock::now() + kPollCancel, deadline))) return job.status();
-    if (Clock::now() >= deadline) {
-      job.Abandon();
-      return absl::DeadlineExceededError(
-          client_sooner ? std::string("the call's deadline passed before the batch was traced")
-                        : absl::StrCat("the batch took longer than the server's --request-timeout"
-                                       " of ",
-                                       options_.request_timeout_seconds, " s"));
-    }
+  while (!job.WaitUntil(Clock::now() + kPollCancel)) {
     if (context->IsCancelled()) {
       job.Abandon();
       return absl::CancelledError("the call was cancelled");
     }
   }
+  return job.status();
 }
 
 template <typename AnswerT>
@@ -114,107 +118,12 @@ grpc::Status RayServiceImpl::Unary(grpc::ServerContext* context, TraceKind kind,
                                    const v1::RayBatch& batch, AnswerT* answer) {
   ActiveCall active(active_calls_);
   if (absl::Status st = Admit(); !st.ok()) return ToGrpcStatus(st);
-  absl::StatusOr<std::shared_ptr<Job>> job = Start(kind, batch);
+  absl::StatusOr<std::shared_ptr<Job>> job = Start(kind, batch, *context);
   if (!job.ok()) return ToGrpcStatus(job.status());
   if (*job == nullptr) return grpc::Status::OK;  // an empty batch: an empty answer
   if (absl::Status st = Await(context, **job); !st.ok()) return ToGrpcStatus(st);
-  Answer(**job, *answer);
+  EncodeAnswer(**job, *answer);
   return grpc::Status::OK;
-}
-
-// A reader thread decodes and submits up to kStreamAhead batches ahead, so the ranks trace the
-// next batch while this one's answer is written; answers go out in order.
-template <typename AnswerT>
-grpc::Status RayServiceImpl::Stream(grpc::ServerContext* context, TraceKind kind,
-                                    grpc::ServerReaderWriter<AnswerT, v1::RayBatch>* stream) {
-  ActiveCall active(active_calls_);
-  if (absl::Status st = Admit(); !st.ok()) return ToGrpcStatus(st);
-  struct Entry {
-    std::shared_ptr<Job> job;  // null: an empty batch, or the end when `last`
-    absl::Status error;
-    bool last = false;
-  };
-  std::mutex mu;
-  std::condition_variable cv;
-  std::deque<Entry> queue;
-  bool reader_done = false, stop = false;
-  std::thread reader([&] {
-    v1::RayBatch batch;
-    for (;;) {
-      Entry entry;
-      if (!stream->Read(&batch)) {
-        entry.last = true;
-      } else if (absl::StatusOr<std::shared_ptr<Job>> job = Start(kind, batch); !job.ok()) {
-        entry.error = job.status();
-      } else {
-        entry.job = *job;
-      }
-      const bool end = entry.last || !entry.error.ok();
-      std::unique_lock<std::mutex> lock(mu);
-      cv.wait(lock, [&] { return queue.size() < kStreamAhead || stop; });
-      if (stop) {
-        if (entry.job) entry.job->Abandon();
-        break;
-      }
-      queue.push_back(std::move(entry));
-      cv.notify_all();
-      if (end) break;
-    }
-    std::lock_guard<std::mutex> lock(mu);
-    reader_done = true;
-  });
-
-  absl::Status status;
-  for (;;) {
-    Entry entry;
-    {
-      std::unique_lock<std::mutex> lock(mu);
-      cv.wait(lock, [&] { return !queue.empty(); });
-      entry = std::move(queue.front());
-      queue.pop_front();
-      cv.notify_all();
-    }
-    if (entry.last) break;
-    if (!entry.error.ok()) {
-      status = entry.error;
-      break;
-    }
-    AnswerT answer;
-    if (entry.job) {
-      status = Await(context, *entry.job);
-      if (!status.ok()) break;
-      Answer(*entry.job, answer);
-    }
-    if (!stream->Write(answer)) {
-      status = absl::CancelledError("the client went away");
-      break;
-    }
-  }
-  bool release_reader = false;
-  {
-    std::lock_guard<std::mutex> lock(mu);
-    stop = true;
-    for (Entry& e : queue) {
-      if (e.job) e.job->Abandon();
-    }
-    cv.notify_all();
-    release_reader = !reader_done && !status.ok();
-  }
-  if (release_reader) {
-    // A reader still blocked in Read() is released only by the call ending, and a cancel from
-    // here reaches the client as CANCELLED whatever we return. Past the client's own deadline
-    // gRPC ends the call as DEADLINE_EXCEEDED by itself within moments, so let it.
-    if (absl::IsDeadlineExceeded(status) &&
-        std::chrono::system_clock::now() >= context->deadline() - kPollCancel) {
-      const Clock::time_point until = Clock::now() + kDeadlineGrace;
-      while (!context->IsCancelled() && Clock::now() < until) {
-        std::this_thread::sleep_for(std::chrono::milliseconds(1));
-      }
-    }
-    if (!context->IsCancelled()) context->TryCancel();
-  }
-  reader.join();
-  return ToGrpcStatus(status);
 }
 
 grpc::Status RayServiceImpl::Intersect(grpc::ServerContext* context, const v1::RayBatch* request,
@@ -227,15 +136,14 @@ grpc::Status RayServiceImpl::Occluded(grpc::ServerContext* context, const v1::Ra
   return Unary(context, TraceKind::kOccluded, *request, response);
 }
 
-grpc::Status RayServiceImpl::IntersectStream(
-    grpc::ServerContext* context, grpc::ServerReaderWriter<v1::HitBatch, v1::RayBatch>* stream) {
-  return Stream(context, TraceKind::kIntersect, stream);
+grpc::ServerBidiReactor<v1::RayBatch, v1::HitBatch>* RayServiceImpl::IntersectStream(
+    grpc::CallbackServerContext* context) {
+  return new RayStream<v1::HitBatch>(*this, *context, TraceKind::kIntersect);
 }
 
-grpc::Status RayServiceImpl::OccludedStream(
-    grpc::ServerContext* context,
-    grpc::ServerReaderWriter<v1::OcclusionBatch, v1::RayBatch>* stream) {
-  return Stream(context, TraceKind::kOccluded, stream);
+grpc::ServerBidiReactor<v1::RayBatch, v1::OcclusionBatch>* RayServiceImpl::OccludedStream(
+    grpc::CallbackServerContext* context) {
+  return new RayStream<v1::OcclusionBatch>(*this, *context, TraceKind::kOccluded);
 }
 
 grpc::Status RayServiceImpl::GetSceneInfo(grpc::ServerContext*, const v1::SceneInfoRequest*,

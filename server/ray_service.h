@@ -1,5 +1,5 @@
-// mortar.v1.RayService on rank 0: decodes and checks each batch, hands it to the engine as a job,
-// waits for it within the call's deadline (or the server's own), and encodes the answer. No
+// mortar.v1.RayService on rank 0: decodes and checks each batch, hands it to the engine as a job
+// with the call's deadline (or the server's own --request-timeout), and encodes the answer. No
 // exception leaves a handler; every failure is a grpc::Status.
 #pragma once
 
@@ -7,21 +7,33 @@
 
 #include <atomic>
 #include <chrono>
+#include <condition_variable>
 #include <cstdint>
+#include <deque>
+#include <functional>
 #include <memory>
 #include <mutex>
+#include <thread>
 
 #include "absl/status/statusor.h"
 #include "mortar/v1/mortar.grpc.pb.h"
 #include "server/engine.h"
 #include "server/job.h"
+#include "server/ray_stream.h"
 #include "server/server_options.h"
 
 namespace mortar::server {
 
-class RayServiceImpl final : public v1::RayService::Service {
+// The streams use gRPC's callback API (server/ray_stream.h); the unary calls, the scene info and
+// GetFacets are synchronous handlers.
+using RayServiceBase = v1::RayService::WithCallbackMethod_IntersectStream<
+    v1::RayService::WithCallbackMethod_OccludedStream<v1::RayService::Service>>;
+
+class RayServiceImpl final : public RayServiceBase, private StreamHost {
  public:
-  explicit RayServiceImpl(const ServerOptions& options) : options_(options) {}
+  explicit RayServiceImpl(const ServerOptions& options);
+  // Runs what the streams posted, then stops their thread.
+  ~RayServiceImpl() override;
 
   // Calls are answered UNAVAILABLE until the scene is resident on every rank.
   void SetReady(Engine* engine, v1::SceneInfo info);
@@ -37,12 +49,10 @@ class RayServiceImpl final : public v1::RayService::Service {
                          v1::HitBatch* response) override;
   grpc::Status Occluded(grpc::ServerContext* context, const v1::RayBatch* request,
                         v1::OcclusionBatch* response) override;
-  grpc::Status IntersectStream(
-      grpc::ServerContext* context,
-      grpc::ServerReaderWriter<v1::HitBatch, v1::RayBatch>* stream) override;
-  grpc::Status OccludedStream(
-      grpc::ServerContext* context,
-      grpc::ServerReaderWriter<v1::OcclusionBatch, v1::RayBatch>* stream) override;
+  grpc::ServerBidiReactor<v1::RayBatch, v1::HitBatch>* IntersectStream(
+      grpc::CallbackServerContext* context) override;
+  grpc::ServerBidiReactor<v1::RayBatch, v1::OcclusionBatch>* OccludedStream(
+      grpc::CallbackServerContext* context) override;
   grpc::Status GetSceneInfo(grpc::ServerContext* context, const v1::SceneInfoRequest* request,
                             v1::SceneInfo* response) override;
   // Read from the mesh file by rank 0 alone, in blocks of kFacetsPerBatch.
@@ -51,19 +61,20 @@ class RayServiceImpl final : public v1::RayService::Service {
   static constexpr uint64_t kFacetsPerBatch = 65536;
 
  private:
-  // OK when the server takes calls now.
-  absl::Status Admit() const;
-  // Decodes and submits one batch: a job, or null for an empty batch.
-  absl::StatusOr<std::shared_ptr<Job>> Start(TraceKind kind, const v1::RayBatch& batch);
-  // Waits for the job within the call's deadline and the server's --request-timeout; abandons it
-  // on deadline or cancellation.
+  // StreamHost, and the unary calls' own steps.
+  absl::Status Admit() const override;
+  absl::StatusOr<std::shared_ptr<Job>> Start(TraceKind kind, const v1::RayBatch& batch,
+                                             const grpc::ServerContextBase& context) override;
+  void Post(std::function<void()> work) override;
+  void CallStarted() override { active_calls_.fetch_add(1); }
+  void CallEnded() override { active_calls_.fetch_sub(1); }
+  // Waits for a unary call's job (the engine ends it at its deadline); abandons it when the call
+  // is cancelled.
   absl::Status Await(grpc::ServerContext* context, Job& job) const;
   template <typename Answer>
   grpc::Status Unary(grpc::ServerContext* context, TraceKind kind, const v1::RayBatch& batch,
                      Answer* answer);
-  template <typename Answer>
-  grpc::Status Stream(grpc::ServerContext* context, TraceKind kind,
-                      grpc::ServerReaderWriter<Answer, v1::RayBatch>* stream);
+  void RunPosted();
 
   const ServerOptions options_;
   std::atomic<Engine*> engine_{nullptr};
@@ -71,6 +82,14 @@ class RayServiceImpl final : public v1::RayService::Service {
   std::atomic<uint64_t> next_job_{1};
   mutable std::atomic<int> active_calls_{0};
   v1::SceneInfo info_;  // written once, before engine_ is set
+
+  // What the streams post (answers to encode and write once a job is done), run in order by one
+  // thread of its own: a job finishes on the engine thread, which only moves messages.
+  std::mutex posted_mu_;
+  std::condition_variable posted_cv_;
+  std::deque<std::function<void()>> posted_;
+  bool posted_stop_ = false;
+  std::thread posted_thread_;
 };
 
 }  // namespace mortar::server

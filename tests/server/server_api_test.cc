@@ -296,6 +296,44 @@ TEST_F(ServerApi, CancelledStreamIsCancelledAndServerGoesOn) {
   ExpectServerStillAnswers();
 }
 
+// A refused batch ends the stream with its own status, naming the ray, even while the client
+// is still writing (a handler blocked in Read could only cancel the call), after the answers of
+// the batches before it, in order.
+TEST_F(ServerApi, ABadBatchEndsAStreamWithItsStatusWhileTheClientStillWrites) {
+  for (bool occluded : {false, true}) {
+    grpc::ClientContext context;
+    context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(60));
+    const v1::RayBatch good = Batch(DownRays(reference().bounds, 1000, 11));
+    v1::RayBatch bad = good;
+    bad.set_directions(3 * 17 + 2, std::nanf(""));
+    std::atomic<bool> stop{false};
+    int answers = 0;
+    grpc::Status st;
+    auto run = [&](auto& stream, auto answer) {
+      std::thread writer([&] {
+        for (int k = 0; !stop.load() && stream->Write(k == 3 ? bad : good); ++k) {
+        }
+      });
+      while (stream->Read(&answer)) ++answers;
+      stop.store(true);
+      writer.join();
+      st = stream->Finish();
+    };
+    if (occluded) {
+      auto stream = stub_->OccludedStream(&context);
+      run(stream, v1::OcclusionBatch());
+    } else {
+      auto stream = stub_->IntersectStream(&context);
+      run(stream, v1::HitBatch());
+    }
+    EXPECT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << st.error_message();
+    EXPECT_NE(st.error_message().find("ray 17: dir[2] = nan"), std::string::npos)
+        << st.error_message();
+    EXPECT_EQ(answers, 3) << "the answers of the three good batches before it";
+  }
+  ExpectServerStillAnswers();
+}
+
 TEST_F(ServerApi, ConcurrentClientsGetTheSameAnswersAsOneAtATime) {
   constexpr int kThreads = 6, kCalls = 3;
   std::vector<std::vector<Ray>> rays(kThreads);

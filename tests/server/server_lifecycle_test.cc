@@ -197,6 +197,32 @@ TEST_F(ServerLifecycle, SigintStopsGracefullyToo) {
   EXPECT_EQ(server.exit_code(), 0) << server.Logs();
 }
 
+// --request-timeout bounds each batch, unary or streamed, and the answer says so: a stream ends
+// DEADLINE_EXCEEDED with the server's reason even while its client is still writing.
+TEST_F(ServerLifecycle, RequestTimeoutEndsUnaryCallsAndStreamsWithTheReason) {
+  ServerConfig config = Config(TestNp());
+  config.extra_args = {"--request-timeout", "0.0001"};
+  ServerProcess server(config, dir_.path());
+  std::string error;
+  ASSERT_TRUE(server.StartServing(error)) << error;
+  const std::vector<Ray> rays = raycast::testing::LandscapeRays(reference_.bounds, 60000, 8);
+  const absl::Status unary = server.client().Intersect(rays).status();
+  EXPECT_EQ(unary.code(), absl::StatusCode::kDeadlineExceeded) << unary;
+  EXPECT_NE(unary.message().find("--request-timeout of 0.0001 s"), std::string::npos) << unary;
+  size_t blocks = 0;
+  const absl::Status streamed = server.client().IntersectBlocks(
+      [&]() -> absl::StatusOr<std::span<const Ray>> {
+        if (blocks++ == 200) return std::span<const Ray>();
+        return std::span<const Ray>(rays);
+      },
+      [](std::span<const Hit>) { return absl::OkStatus(); });
+  EXPECT_EQ(streamed.code(), absl::StatusCode::kDeadlineExceeded) << streamed;
+  EXPECT_NE(streamed.message().find("--request-timeout of 0.0001 s"), std::string::npos)
+      << streamed;
+  ASSERT_TRUE(server.Stop(kStopTimeoutS, error)) << error;
+  EXPECT_EQ(server.exit_code(), 0) << server.Logs();
+}
+
 // Answers of a server to a fixed ray set, through the client library.
 std::vector<Hit> Answers(ServerProcess& server, const std::vector<Ray>& rays) {
   absl::StatusOr<std::vector<Hit>> hits = server.client().Intersect(rays);

@@ -1,0 +1,171 @@
+#include "server/ray_stream.h"
+
+#include <chrono>
+
+#include "server/batch_codec.h"
+#include "server/grpc_status.h"
+
+namespace mortar::server {
+namespace {
+
+void FillStats(const Job& job, v1::TraceStats& stats) {
+  stats.set_rays(job.rays().size());
+  stats.set_chunk_candidates(job.stats.chunk_candidates);
+  stats.set_chunk_visits(job.stats.chunk_visits);
+  stats.set_rounds(job.stats.rounds);
+  stats.set_ranks_used(job.stats.ranks_used);
+  stats.set_server_seconds(
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - job.start()).count());
+}
+
+}  // namespace
+
+void EncodeAnswer(const Job& job, v1::HitBatch& out) {
+  EncodeHits(job.hits, out);
+  FillStats(job, *out.mutable_stats());
+}
+
+void EncodeAnswer(const Job& job, v1::OcclusionBatch& out) {
+  EncodeOcclusion(job.occluded, out);
+  FillStats(job, *out.mutable_stats());
+}
+
+template <typename Answer>
+RayStream<Answer>::RayStream(StreamHost& host, grpc::CallbackServerContext& context,
+                             TraceKind kind)
+    : host_(host), context_(context), kind_(kind) {
+  host_.CallStarted();
+  std::lock_guard<std::mutex> lock(mu_);
+  if (absl::Status admitted = host_.Admit(); !admitted.ok()) {
+    End(admitted);
+    return;
+  }
+  ReadMore();
+}
+
+template <typename Answer>
+void RayStream<Answer>::ReadMore() {
+  if (reading_ || closed_ || ended_ || queue_.size() >= kStreamAhead) return;
+  reading_ = true;
+  this->StartRead(&batch_);
+}
+
+template <typename Answer>
+void RayStream<Answer>::OnReadDone(bool ok) {
+  Entry entry;
+  if (ok) {
+    // Decoded outside the lock: no other read is in flight to touch batch_, and the job
+    // callbacks need the lock meanwhile.
+    absl::StatusOr<std::shared_ptr<Job>> job = host_.Start(kind_, batch_, context_);
+    if (job.ok()) {
+      entry.job = *std::move(job);
+    } else {
+      entry.error = job.status();
+    }
+  }
+  std::lock_guard<std::mutex> lock(mu_);
+  reading_ = false;
+  if (!ok) {
+    closed_ = true;  // the client has sent its last batch (or gone)
+    Advance();
+    return;
+  }
+  if (ended_) {
+    if (entry.job) entry.job->Abandon();
+    return;
+  }
+  if (!entry.error.ok()) closed_ = true;  // nothing after a refused batch is read
+  if (entry.job) {
+    ++holds_;
+    entry.job->OnFinish([this] { host_.Post([this] { JobFinished(); }); });
+  }
+  queue_.push_back(std::move(entry));
+  ReadMore();
+  Advance();
+}
+
+template <typename Answer>
+void RayStream<Answer>::Advance() {
+  if (ended_) return;
+  while (!writing_) {
+    if (queue_.empty()) {
+      if (closed_) End(absl::OkStatus());
+      return;
+    }
+    const Entry& front = queue_.front();
+    if (!front.error.ok()) {
+      End(front.error);
+      return;
+    }
+    if (front.job != nullptr) {
+      if (!front.job->finished()) return;  // JobFinished comes back here
+      if (!front.job->status().ok()) {
+        End(front.job->status());
+        return;
+      }
+    }
+    answer_.Clear();
+    if (front.job != nullptr) EncodeAnswer(*front.job, answer_);
+    queue_.pop_front();
+    writing_ = true;
+    this->StartWrite(&answer_);
+    ReadMore();
+  }
+}
+
+template <typename Answer>
+void RayStream<Answer>::OnWriteDone(bool ok) {
+  std::lock_guard<std::mutex> lock(mu_);
+  writing_ = false;
+  if (!ok) {
+    End(absl::CancelledError("the client went away"));
+    return;
+  }
+  Advance();
+}
+
+template <typename Answer>
+void RayStream<Answer>::JobFinished() {
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    Advance();
+  }
+  Release();
+}
+
+template <typename Answer>
+void RayStream<Answer>::OnCancel() {
+  std::lock_guard<std::mutex> lock(mu_);
+  End(absl::CancelledError("the call was cancelled"));
+}
+
+template <typename Answer>
+void RayStream<Answer>::End(const absl::Status& status) {
+  if (ended_) return;
+  ended_ = true;
+  for (Entry& entry : queue_) {
+    if (entry.job) entry.job->Abandon();
+  }
+  this->Finish(ToGrpcStatus(status));
+}
+
+template <typename Answer>
+void RayStream<Answer>::OnDone() {
+  host_.CallEnded();
+  Release();
+}
+
+template <typename Answer>
+void RayStream<Answer>::Release() {
+  bool last = false;
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    last = --holds_ == 0;
+  }
+  if (last) delete this;
+}
+
+template class RayStream<v1::HitBatch>;
+template class RayStream<v1::OcclusionBatch>;
+
+}  // namespace mortar::server

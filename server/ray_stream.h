@@ -1,0 +1,87 @@
+// IntersectStream and OccludedStream through gRPC's callback API: one reactor per call reads
+// batches, submits up to kStreamAhead of them to the engine ahead of the answer being written,
+// and writes the answers in order. Unlike a handler thread blocked in Read, a reactor can end the
+// call with the batch's own status (INVALID_ARGUMENT, --request-timeout's DEADLINE_EXCEEDED, a
+// rank's error) while the client is still writing, instead of cancelling it. Deadlines are the
+// engine's to enforce (it finishes a late job), so a reactor needs no timer.
+#pragma once
+
+#include <grpcpp/grpcpp.h>
+
+#include <deque>
+#include <functional>
+#include <memory>
+#include <mutex>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "mortar/v1/mortar.pb.h"
+#include "server/job.h"
+
+namespace mortar::server {
+
+// What a stream needs of the service that opened it.
+class StreamHost {
+ public:
+  virtual ~StreamHost() = default;
+  // OK when the server takes calls now.
+  virtual absl::Status Admit() const = 0;
+  // Decodes and submits one batch of a call with `context`'s deadline: a job, or null for an
+  // empty batch. The engine finishes a job past its deadline as DEADLINE_EXCEEDED.
+  virtual absl::StatusOr<std::shared_ptr<Job>> Start(TraceKind kind, const v1::RayBatch& batch,
+                                                     const grpc::ServerContextBase& context) = 0;
+  // Runs `work` soon on a thread of the host's, never the caller's: a job finishes on the engine
+  // thread, which must not encode answers.
+  virtual void Post(std::function<void()> work) = 0;
+  // A call is in flight from CallStarted to CallEnded (the graceful stop waits for none).
+  virtual void CallStarted() = 0;
+  virtual void CallEnded() = 0;
+};
+
+// Batches a stream may have submitted ahead of the answer being written.
+inline constexpr size_t kStreamAhead = 4;
+
+// One call; deletes itself once gRPC is done with it and no job callback still refers to it.
+template <typename Answer>
+class RayStream final : public grpc::ServerBidiReactor<v1::RayBatch, Answer> {
+ public:
+  RayStream(StreamHost& host, grpc::CallbackServerContext& context, TraceKind kind);
+
+  void OnReadDone(bool ok) override;
+  void OnWriteDone(bool ok) override;
+  void OnCancel() override;
+  void OnDone() override;
+
+ private:
+  struct Entry {
+    std::shared_ptr<Job> job;  // null: an empty batch (an empty answer) or a refused one
+    absl::Status error;        // the batch was refused: the call ends with this, in its turn
+  };
+
+  ~RayStream() override = default;
+  // Under mu_: reads the next batch when the window has room.
+  void ReadMore();
+  // Under mu_: writes the front answer once its job is done, or ends the call.
+  void Advance();
+  // Under mu_: ends the call once (abandoning the jobs still in flight).
+  void End(const absl::Status& status);
+  void JobFinished();
+  // Drops one hold on this reactor; the last deletes it.
+  void Release();
+
+  StreamHost& host_;
+  grpc::CallbackServerContext& context_;
+  const TraceKind kind_;
+  std::mutex mu_;
+  v1::RayBatch batch_;  // the read in flight fills it
+  Answer answer_;       // the write in flight sends it
+  std::deque<Entry> queue_;
+  int holds_ = 1;  // gRPC's (until OnDone) and each job callback's still to run
+  bool reading_ = false, writing_ = false, closed_ = false, ended_ = false;
+};
+
+// The answer of a finished job, as Intersect / Occluded send it (FORMATS.md §5), with its stats.
+void EncodeAnswer(const Job& job, v1::HitBatch& out);
+void EncodeAnswer(const Job& job, v1::OcclusionBatch& out);
+
+}  // namespace mortar::server

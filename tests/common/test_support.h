@@ -43,6 +43,11 @@ class TempDir {
   std::string path_;
 };
 
+// True when `text` holds `part` (for assertions on logs and messages).
+inline bool Contains(const std::string& text, const std::string& part) {
+  return text.find(part) != std::string::npos;
+}
+
 std::string ReadFileBytes(const std::string& path);
 void WriteFileBytes(const std::string& path, const std::string& bytes);
 // Names of the entries of a directory, sorted.

@@ -29,10 +29,6 @@ constexpr const char* kExampleMesh = "/srv/mortar/landscape.mesh";
 
 std::string ShippedConfig() { return SourceDir() + "/deploy/mortar.toml"; }
 
-bool Contains(const std::string& s, const std::string& part) {
-  return s.find(part) != std::string::npos;
-}
-
 // Each key of the file with the comment lines just above it.
 std::map<std::string, std::string> KeysWithComments(const std::string& path) {
   static const std::regex kKey(R"(^([a-z][a-z0-9-]*)\s*=)");

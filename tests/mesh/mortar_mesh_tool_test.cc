@@ -17,6 +17,7 @@ namespace mortar::mesh {
 namespace {
 
 using testing::CommandResult;
+using testing::Contains;
 
 // build/bin/mortar-mesh: from MORTAR_BIN_DIR, else beside this test binary (both build into bin/).
 std::string ToolPath() {
@@ -32,10 +33,6 @@ std::string ToolPath() {
 CommandResult Tool(std::vector<std::string> args) {
   args.insert(args.begin(), ToolPath());
   return testing::RunCommand(args, 120);
-}
-
-bool Contains(const std::string& haystack, const std::string& needle) {
-  return haystack.find(needle) != std::string::npos;
 }
 
 TEST(MortarMeshTool, GenerateWritesTheCountsItPrints) {

@@ -20,13 +20,10 @@ namespace {
 
 namespace fs = std::filesystem;
 using testing::CommandResult;
+using testing::Contains;
 
 // No case may take more than this: the tool must fail fast, never wait in a collective.
 constexpr double kTimeoutS = 60;
-
-bool Contains(const std::string& haystack, const std::string& needle) {
-  return haystack.find(needle) != std::string::npos;
-}
 
 size_t Count(const std::string& haystack, const std::string& needle) {
   size_t n = 0;

@@ -28,12 +28,9 @@ namespace {
 namespace fs = std::filesystem;
 using nlohmann::json;
 using testing::CommandResult;
+using testing::Contains;
 
 constexpr double kRunTimeoutS = 120;
-
-bool Contains(const std::string& haystack, const std::string& needle) {
-  return haystack.find(needle) != std::string::npos;
-}
 
 // A tool from MORTAR_BIN_DIR, else from beside this binary (both build into bin/).
 std::string ToolPath(const std::string& name) {

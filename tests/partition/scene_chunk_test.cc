@@ -16,9 +16,7 @@
 namespace mortar::partition {
 namespace {
 
-bool Contains(const std::string& haystack, const std::string& needle) {
-  return haystack.find(needle) != std::string::npos;
-}
+using testing::Contains;
 
 SceneChunk MakeChunk(uint32_t seed) {
   std::mt19937_64 rng(seed);

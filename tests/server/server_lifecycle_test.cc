@@ -34,10 +34,6 @@ namespace fs = std::filesystem;
 constexpr double kStopTimeoutS = 60;
 const LandscapeSpec kSmall = {30, 1, 1, 1.0, {0, 0, 0}, 21};
 
-bool Contains(const std::string& s, const std::string& part) {
-  return s.find(part) != std::string::npos;
-}
-
 class ServerLifecycle : public ::testing::Test {
  protected:
   void SetUp() override {

@@ -65,7 +65,8 @@ absl::Status ChunkScene::BuildSlivers() {
 
 uint64_t ChunkScene::seam_facet_count() const { return halo_.size() + sliver_count_; }
 
-// The world window Embree was given for a prepared ray: from the clipped entry to its tfar.
+// Each ray meets the slivers within the world window Embree was given (from its clipped entry
+// to its tfar), and for a closest hit no farther than the hit Embree found.
 void ChunkScene::IntersectSlivers(const Ray* rays, const TWindow* windows, size_t n,
                                   Hit* hits) const {
   for (size_t i = 0; i < n; ++i) {

@@ -4,6 +4,7 @@
 add_library(mortar_common
   big_vector.cc
   file_io.cc
+  process_memory.cc
   ray.cc
 )
 target_include_directories(mortar_common PUBLIC ${PROJECT_SOURCE_DIR})

@@ -53,4 +53,15 @@ void CacheBlock(void* p, size_t bytes) {
   Cache().push_back({bytes, p});
 }
 
+uint64_t ReleaseCachedBlocks() {
+  std::lock_guard<std::mutex> lock(CacheMutex());
+  uint64_t released = 0;
+  for (const Block& b : Cache()) {
+    // Carved pieces are whole multiples of the mapping granule, so each unmaps on its own.
+    if (::munmap(b.p, b.bytes) == 0) released += b.bytes;
+  }
+  Cache().clear();
+  return released;
+}
+
 }  // namespace mortar

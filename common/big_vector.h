@@ -11,6 +11,7 @@
 #include <sys/mman.h>
 
 #include <cstddef>
+#include <cstdint>
 #include <new>
 #include <vector>
 
@@ -20,6 +21,9 @@ namespace mortar {
 void* TakeCachedBlock(size_t bytes);
 // Keeps the block for reuse.
 void CacheBlock(void* p, size_t bytes);
+// Unmaps every cached block (once the big arrays' work is done, e.g. the partition before
+// serving); returns the bytes given back.
+uint64_t ReleaseCachedBlocks();
 
 template <class T>
 class BigAllocator {

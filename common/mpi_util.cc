@@ -1,6 +1,5 @@
 #include "common/mpi_util.h"
 
-#include <sys/resource.h>
 
 #include <climits>
 
@@ -86,12 +85,6 @@ absl::Status AllreduceMin(MPI_Comm comm, double* values, int count) {
 absl::Status AllreduceMax(MPI_Comm comm, double* values, int count) {
   return MpiStatus(MPI_Allreduce(MPI_IN_PLACE, values, count, MPI_DOUBLE, MPI_MAX, comm),
                    "MPI_Allreduce (max)");
-}
-
-uint64_t PeakRssBytes() {
-  rusage usage{};
-  getrusage(RUSAGE_SELF, &usage);
-  return static_cast<uint64_t>(usage.ru_maxrss) * 1024;
 }
 
 absl::Status BroadcastString(MPI_Comm comm, std::string& s) {

@@ -37,7 +37,4 @@ absl::Status AllreduceSum(MPI_Comm comm, std::vector<uint64_t>& values);
 absl::Status AllreduceMin(MPI_Comm comm, double* values, int count);
 absl::Status AllreduceMax(MPI_Comm comm, double* values, int count);
 
-// Peak resident set size of this process in bytes (getrusage).
-uint64_t PeakRssBytes();
-
 }  // namespace mortar

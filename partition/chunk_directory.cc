@@ -11,6 +11,7 @@
 #include "absl/strings/str_cat.h"
 #include "common/file_io.h"
 #include "common/mpi_util.h"
+#include "common/process_memory.h"
 #include "common/status_macros.h"
 
 namespace mortar::partition {

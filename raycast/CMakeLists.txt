@@ -7,8 +7,11 @@ add_library(mortar_raycast
   chunk_slivers.cc
   chunk_scene.cc
   chunk_trace.cc
+  edge_index.cc
   embree_device.cc
+  facet_ids.cc
   local_tracer.cc
+  quad_pairs.cc
   ray_box.cc
   reference_bvh.cc
   reference_tracer.cc

@@ -5,6 +5,7 @@
 #include <bit>
 #include <cstring>
 
+#include "raycast/edge_index.h"
 #include "raycast/triangle.h"
 
 namespace mortar::raycast {
@@ -24,36 +25,23 @@ ChunkSeam FindSeam(const partition::SceneChunk& chunk) {
   const uint64_t nf = chunk.facet_count();
   const uint32_t* f = chunk.facets.data();
   const double* xyz = chunk.xyz.data();
-  // Each undirected edge as (low << 32 | high), sorted, so that runs give its use count.
-  std::vector<uint64_t> edges;
-  edges.reserve(3 * nf);
   std::vector<uint32_t> uses(chunk.vertex_count(), 0);
-  auto key = [](uint32_t a, uint32_t b) {
-    return (static_cast<uint64_t>(std::min(a, b)) << 32) | std::max(a, b);
-  };
   // Degenerate facets are never traced, so they neither share nor end an edge.
   std::vector<uint8_t> degenerate(nf, 0);
   for (uint64_t i = 0; i < nf; ++i) {
     const uint32_t* v = f + 3 * i;
     degenerate[i] = IsDegenerateFacet(xyz + 3 * v[0], xyz + 3 * v[1], xyz + 3 * v[2]) ? 1 : 0;
     if (degenerate[i]) continue;
-    for (int k = 0; k < 3; ++k) {
-      edges.push_back(key(v[k], v[(k + 1) % 3]));
-      ++uses[v[k]];
-    }
+    for (int k = 0; k < 3; ++k) ++uses[v[k]];
   }
-  std::sort(edges.begin(), edges.end());
-  auto once = [&](uint64_t e) {
-    const auto [lo, hi] = std::equal_range(edges.begin(), edges.end(), e);
-    return hi - lo == 1;
-  };
+  const EdgeIndex edges(std::span<const uint32_t>(f, 3 * nf), chunk.vertex_count(), degenerate);
   std::vector<uint8_t> on_seam(uses.size(), 0);
   for (uint64_t i = 0; i < nf; ++i) {
     const uint32_t* v = f + 3 * i;
     if (degenerate[i] || (uses[v[0]] == 1 && uses[v[1]] == 1 && uses[v[2]] == 1)) continue;
     for (int k = 0; k < 3; ++k) {
       const uint32_t a = v[k], b = v[(k + 1) % 3];
-      if (once(key(a, b))) on_seam[a] = on_seam[b] = 1;
+      if (edges.Count(a, b) + edges.Count(b, a) == 1) on_seam[a] = on_seam[b] = 1;
     }
   }
   for (uint32_t v = 0; v < on_seam.size(); ++v) {

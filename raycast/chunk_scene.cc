@@ -2,14 +2,18 @@
 // the Embree geometry and scene, and the resident-bytes account.
 #include "raycast/chunk_scene.h"
 
+#include <bit>
 #include <cmath>
+#include <functional>
 #include <limits>
 #include <mutex>
+#include <unordered_map>
 #include <utility>
 
 #include "absl/strings/str_cat.h"
 #include "common/ray.h"
 #include "common/status_macros.h"
+#include "raycast/quad_pairs.h"
 #include "raycast/triangle.h"
 
 namespace mortar::raycast {
@@ -19,17 +23,20 @@ namespace {
 // (2^-23 each), far more than the f32 rounding of the vertices and of the rebased origin.
 constexpr double kMarginPerLocalExtent = 0x1p-16;
 
-// One triangle geometry over shared f32 vertices (3 floats each, one more readable after the
-// last) and u32 index triples, committed and attached to `scene` as geometry `id`.
-absl::Status AttachTriangles(const EmbreeDevice& device, RTCScene scene, unsigned id,
-                             const float* vertices, size_t vertex_count, const uint32_t* indices,
-                             size_t triangles, RTCBuildQuality quality, const std::string& what) {
-  RTCGeometry geom = rtcNewGeometry(device.get(), RTC_GEOMETRY_TYPE_TRIANGLE);
+// One geometry of `type` (triangles or quads) over shared f32 vertices (3 floats each, one more
+// readable after the last) and u32 index tuples, committed and attached to `scene` as `id`.
+absl::Status AttachGeometry(const EmbreeDevice& device, RTCScene scene, unsigned id,
+                            RTCGeometryType type, const float* vertices, size_t vertex_count,
+                            const uint32_t* indices, size_t prims, RTCBuildQuality quality,
+                            const std::string& what) {
+  const bool quads = type == RTC_GEOMETRY_TYPE_QUAD;
+  RTCGeometry geom = rtcNewGeometry(device.get(), type);
   MORTAR_RETURN_IF_ERROR(device.CheckError(absl::StrCat(what, ": rtcNewGeometry")));
   rtcSetSharedGeometryBuffer(geom, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT3, vertices, 0,
                              3 * sizeof(float), vertex_count);
-  rtcSetSharedGeometryBuffer(geom, RTC_BUFFER_TYPE_INDEX, 0, RTC_FORMAT_UINT3, indices, 0,
-                             3 * sizeof(uint32_t), triangles);
+  rtcSetSharedGeometryBuffer(geom, RTC_BUFFER_TYPE_INDEX, 0,
+                             quads ? RTC_FORMAT_UINT4 : RTC_FORMAT_UINT3, indices, 0,
+                             (quads ? 4 : 3) * sizeof(uint32_t), prims);
   rtcSetGeometryBuildQuality(geom, quality);
   rtcCommitGeometry(geom);
   rtcAttachGeometryByID(scene, geom, id);
@@ -80,11 +87,8 @@ RTCBuildQuality ToRtc(BuildQuality q) {
   return RTC_BUILD_QUALITY_MEDIUM;
 }
 
-ChunkScene::ChunkScene(std::shared_ptr<EmbreeDevice> device, const partition::SceneChunk& chunk,
-                       const ChunkSceneOptions& options, std::vector<HaloFacet> halo)
-    : device_(std::move(device)), chunk_(chunk), options_(options) {
-  if (options_.seam_test) halo_ = std::move(halo);
-}
+ChunkScene::ChunkScene(std::shared_ptr<EmbreeDevice> device, const ChunkSceneOptions& options)
+    : device_(std::move(device)), options_(options) {}
 
 ChunkScene::~ChunkScene() {
   if (scene_ != nullptr) rtcReleaseScene(scene_);
@@ -93,43 +97,43 @@ ChunkScene::~ChunkScene() {
 absl::StatusOr<std::unique_ptr<ChunkScene>> ChunkScene::Create(std::shared_ptr<EmbreeDevice> device,
                                                                const partition::SceneChunk& chunk,
                                                                const ChunkSceneOptions& options,
-                                                               std::vector<HaloFacet> halo) {
+                                                               std::span<const HaloFacet> halo) {
   if (device == nullptr) return absl::InvalidArgumentError("ChunkScene::Create: no device");
-  std::unique_ptr<ChunkScene> scene(
-      new ChunkScene(std::move(device), chunk, options, std::move(halo)));
-  MORTAR_RETURN_IF_ERROR(scene->Build());
+  std::unique_ptr<ChunkScene> scene(new ChunkScene(std::move(device), options));
+  MORTAR_RETURN_IF_ERROR(scene->Build(chunk, options.seam_test ? halo : std::span<const HaloFacet>()));
   return scene;
 }
 
-absl::Status ChunkScene::Build() {
-  const std::string where =
-      absl::StrCat("chunk ", chunk_.header, " (", chunk_.header_bits, " bits)");
-  const uint64_t nv = chunk_.vertex_count(), nf = chunk_.facet_count();
-  if (chunk_.xyz.size() != 3 * nv || chunk_.facets.size() != 3 * nf) {
-    return absl::InvalidArgumentError(absl::StrCat(where, ": ", chunk_.xyz.size(),
-                                                   " coordinates and ", chunk_.facets.size(),
+absl::Status ChunkScene::Build(const partition::SceneChunk& chunk,
+                               std::span<const HaloFacet> halo) {
+  name_ = absl::StrCat("chunk ", chunk.header, " (", chunk.header_bits, " bits)");
+  const uint64_t nv = chunk.vertex_count(), nf = chunk.facet_count();
+  facet_count_ = nf;
+  if (chunk.xyz.size() != 3 * nv || chunk.facets.size() != 3 * nf) {
+    return absl::InvalidArgumentError(absl::StrCat(name_, ": ", chunk.xyz.size(),
+                                                   " coordinates and ", chunk.facets.size(),
                                                    " indices for ", nf, " facets"));
   }
-  if (nv >= std::numeric_limits<uint32_t>::max() ||
-      nf + halo_.size() >= std::numeric_limits<uint32_t>::max()) {
-    return absl::InvalidArgumentError(absl::StrCat(where, ": too large for one Embree geometry"));
+  if (nv + 3 * halo.size() >= std::numeric_limits<uint32_t>::max() ||
+      nf + halo.size() >= std::numeric_limits<uint32_t>::max()) {
+    return absl::InvalidArgumentError(absl::StrCat(name_, ": too large for one Embree geometry"));
   }
-  for (size_t h = 0; h < halo_.size(); ++h) {
-    for (double c : halo_[h].xyz) {
+  for (const HaloFacet& h : halo) {
+    for (double c : h.xyz) {
       if (!std::isfinite(c)) {
-        return absl::InvalidArgumentError(absl::StrCat(where, ": halo facet ", halo_[h].id,
-                                                       " has a vertex that is not finite"));
+        return absl::InvalidArgumentError(
+            absl::StrCat(name_, ": halo facet ", h.id, " has a vertex that is not finite"));
       }
     }
   }
   // The box is recomputed from the vertices rather than trusted: rays are clipped to it, and a
   // box smaller than the geometry would lose hits silently.
-  const double* xyz = chunk_.xyz.data();
+  const double* xyz = chunk.xyz.data();
   bounds_ = {kInfinity, kInfinity, kInfinity, -kInfinity, -kInfinity, -kInfinity};
   for (uint64_t i = 0; i < 3 * nv; ++i) {
     if (!std::isfinite(xyz[i])) {
       return absl::InvalidArgumentError(
-          absl::StrCat(where, ": local vertex ", i / 3, " is not finite"));
+          absl::StrCat(name_, ": local vertex ", i / 3, " is not finite"));
     }
     bounds_[i % 3] = std::min(bounds_[i % 3], xyz[i]);
     bounds_[3 + i % 3] = std::max(bounds_[3 + i % 3], xyz[i]);
@@ -145,42 +149,79 @@ absl::Status ChunkScene::Build() {
 
   // Rebase in f64, then round once to f32; the extra float lets Embree load the last vertex
   // with one 16-byte SSE load.
-  vertices_.assign(3 * nv + 1, 0.0f);
+  // Room for the halo's new vertices (at most three a facet) and the pad; trimmed once known.
+  vertices_.reserve(3 * (nv + 3 * halo.size()) + 1);
+  vertices_.resize(3 * nv);
   for (uint64_t i = 0; i < 3 * nv; ++i) {
     vertices_[i] = static_cast<float>(xyz[i] - origin_[i % 3]);
   }
 
-  const uint32_t* f = chunk_.facets.data();
+  // Embree skips exactly degenerate f32 triangles, but f64-degenerate facets need not stay
+  // degenerate once rounded to f32, so they are left out of the primitives altogether.
+  const uint32_t* f = chunk.facets.data();
+  std::vector<uint32_t> triangles;          // own facets, then the halo's, 3 indices each
+  std::vector<uint64_t> triangle_ids;       // their global ids
+  std::vector<uint64_t> triangle_of_facet(nf, kNoFacet);
+  triangle_ids.reserve(nf + halo.size());
+  triangles.reserve(3 * (nf + halo.size()));
   for (uint64_t i = 0; i < nf; ++i) {
     for (int k = 0; k < 3; ++k) {
       if (f[3 * i + k] >= nv) {
         return absl::InvalidArgumentError(absl::StrCat(
-            where, ": local facet ", i, " (global id ", chunk_.global_ids[i], ") index ", k, " = ",
+            name_, ": local facet ", i, " (global id ", chunk.global_ids[i], ") index ", k, " = ",
             f[3 * i + k], " is not below the vertex count ", nv));
       }
     }
     if (IsDegenerateFacet(xyz + 3 * f[3 * i], xyz + 3 * f[3 * i + 1], xyz + 3 * f[3 * i + 2])) {
       ++degenerate_count_;
+      continue;
     }
+    triangle_of_facet[i] = triangle_ids.size();
+    triangle_ids.push_back(chunk.global_ids[i]);
+    triangles.insert(triangles.end(), f + 3 * i, f + 3 * i + 3);
   }
-  // Embree skips exactly degenerate f32 triangles, but f64-degenerate facets need not stay
-  // degenerate once rounded to f32, so they are left out of the index buffer altogether.
-  const uint32_t* index_data = f;
-  uint64_t prims = nf;
-  if (degenerate_count_ > 0) {
-    prims = nf - degenerate_count_;
-    indices_.reserve(3 * prims);
-    prim_to_local_.reserve(prims);
-    for (uint64_t i = 0; i < nf; ++i) {
-      if (IsDegenerateFacet(xyz + 3 * f[3 * i], xyz + 3 * f[3 * i + 1], xyz + 3 * f[3 * i + 2])) {
-        continue;
-      }
-      indices_.insert(indices_.end(), f + 3 * i, f + 3 * i + 3);
-      prim_to_local_.push_back(static_cast<uint32_t>(i));
+  const uint64_t own_triangles = triangle_ids.size(), own_vertices = nv;
+  if (!halo.empty()) {
+    const std::vector<uint64_t> halo_ids = AddHalo(chunk, halo, triangles);
+    triangle_ids.insert(triangle_ids.end(), halo_ids.begin(), halo_ids.end());
+  }
+  halo_count_ = triangle_ids.size() - own_triangles;
+  vertices_.push_back(0.0f);
+  vertices_.shrink_to_fit();
+
+  // Slots: the halves of the quads, then the triangles left single.
+  std::vector<uint32_t> triangle_of_slot;
+  if (options_.quads) {
+    QuadPairing pairing = PairTriangles(triangles, vertices_);
+    quads_ = std::move(pairing.quads);
+    quad_rotations_ = std::move(pairing.rotations);
+    triangle_of_slot = std::move(pairing.triangle_of_slot);
+    triangles_.reserve(3 * pairing.singles.size());
+    for (uint32_t t : pairing.singles) {
+      triangles_.insert(triangles_.end(), triangles.begin() + 3 * t, triangles.begin() + 3 * t + 3);
     }
-    index_data = indices_.data();
+  } else {
+    triangles_ = std::move(triangles);
+    triangle_of_slot.resize(triangle_ids.size());
+    for (uint32_t t = 0; t < triangle_of_slot.size(); ++t) triangle_of_slot[t] = t;
   }
-  prim_count_ = prims;
+  triangles = {};
+  quads_.shrink_to_fit();
+  quad_rotations_.shrink_to_fit();
+  triangles_.shrink_to_fit();
+  quad_slots_ = static_cast<uint32_t>(2 * quad_rotations_.size());
+  const uint64_t slots = triangle_of_slot.size();
+  std::vector<uint64_t> slot_ids(slots);
+  std::vector<uint64_t> slot_of_facet(nf, kNoFacet);
+  std::vector<uint64_t> slot_of_triangle(slots);
+  for (uint64_t s = 0; s < slots; ++s) {
+    slot_ids[s] = triangle_ids[triangle_of_slot[s]];
+    slot_of_triangle[triangle_of_slot[s]] = s;
+  }
+  for (uint64_t i = 0; i < nf; ++i) {
+    if (triangle_of_facet[i] != kNoFacet) slot_of_facet[i] = slot_of_triangle[triangle_of_facet[i]];
+  }
+  ids_ = FacetIds(slot_ids);
 
   // The device's monitor delta is this scene's only while no other build runs on the device.
   std::lock_guard<std::mutex> lock(device_->build_mutex());
@@ -189,12 +230,18 @@ absl::Status ChunkScene::Build() {
   // A code left pending by an earlier, unchecked call on this thread is not this build's error.
   (void)rtcGetDeviceError(dev);
   scene_ = rtcNewScene(dev);
-  MORTAR_RETURN_IF_ERROR(device_->CheckError(absl::StrCat(where, ": rtcNewScene")));
-  if (prims > 0) {
-    MORTAR_RETURN_IF_ERROR(AttachTriangles(*device_, scene_, 0, vertices_.data(), nv, index_data,
-                                           prims, ToRtc(options_.quality),
-                                           absl::StrCat(where, ": geometry")));
-    if (!halo_.empty()) MORTAR_RETURN_IF_ERROR(AttachHalo(where));
+  MORTAR_RETURN_IF_ERROR(device_->CheckError(absl::StrCat(name_, ": rtcNewScene")));
+  if (!quad_rotations_.empty()) {
+    MORTAR_RETURN_IF_ERROR(AttachGeometry(*device_, scene_, kQuadGeometry, RTC_GEOMETRY_TYPE_QUAD,
+                                          vertices_.data(), vertices_.size() / 3, quads_.data(),
+                                          quad_rotations_.size(), ToRtc(options_.quality),
+                                          absl::StrCat(name_, ": quads")));
+  }
+  if (!triangles_.empty()) {
+    MORTAR_RETURN_IF_ERROR(AttachGeometry(
+        *device_, scene_, kTriangleGeometry, RTC_GEOMETRY_TYPE_TRIANGLE, vertices_.data(),
+        vertices_.size() / 3, triangles_.data(), triangles_.size() / 3, ToRtc(options_.quality),
+        absl::StrCat(name_, ": triangles")));
   }
   int flags = RTC_SCENE_FLAG_NONE;
   if (options_.robust) flags |= RTC_SCENE_FLAG_ROBUST;
@@ -202,33 +249,70 @@ absl::Status ChunkScene::Build() {
   rtcSetSceneFlags(scene_, static_cast<RTCSceneFlags>(flags));
   rtcSetSceneBuildQuality(scene_, ToRtc(options_.quality));
   rtcCommitScene(scene_);
-  MORTAR_RETURN_IF_ERROR(device_->CheckError(absl::StrCat(where, ": rtcCommitScene")));
+  MORTAR_RETURN_IF_ERROR(device_->CheckError(absl::StrCat(name_, ": rtcCommitScene")));
 
   resident_.embree = static_cast<uint64_t>(std::max<int64_t>(0, device_->bytes_in_use() - before));
-  resident_.vertices_f32 = vertices_.capacity() * sizeof(float);
-  resident_.indices = indices_.capacity() * sizeof(uint32_t);
-  resident_.facet_map = prim_to_local_.capacity() * sizeof(uint32_t);
-  resident_.chunk = chunk_.xyz.size() * sizeof(double) + chunk_.facets.size() * sizeof(uint32_t) +
-                    chunk_.global_ids.size() * sizeof(uint64_t);
-  resident_.seams = halo_.capacity() * sizeof(HaloFacet) +
-                    halo_vertices_.capacity() * sizeof(float) +
-                    halo_indices_.capacity() * sizeof(uint32_t);
-  if (options_.seam_test) MORTAR_RETURN_IF_ERROR(BuildSlivers());
+  // Buffers by owner: the halo's share is its new vertices and, per halo facet, its slot's index
+  // bytes (half a quad's, or a triangle's) and id.
+  const uint64_t halo_vertices = vertices_.size() / 3 - own_vertices;
+  const double id_bytes = slots ? double(ids_.bytes()) / double(slots) : 0.0;
+  uint64_t halo_index_bytes = 0;
+  for (uint64_t s = 0; s < slots; ++s) {
+    if (triangle_of_slot[s] >= own_triangles) halo_index_bytes += s < quad_slots_ ? 8 : 12;
+  }
+  resident_.halo = halo_vertices * 3 * sizeof(float) + halo_index_bytes +
+                   static_cast<uint64_t>(double(halo_count_) * id_bytes);
+  resident_.vertices = vertices_.capacity() * sizeof(float) - halo_vertices * 3 * sizeof(float);
+  resident_.indices = quads_.capacity() * sizeof(uint32_t) + quad_rotations_.capacity() +
+                      triangles_.capacity() * sizeof(uint32_t) - halo_index_bytes;
+  resident_.ids = ids_.bytes() - static_cast<uint64_t>(double(halo_count_) * id_bytes);
+  if (options_.seam_test) MORTAR_RETURN_IF_ERROR(BuildSlivers(chunk, slot_of_facet));
   return absl::OkStatus();
 }
 
-absl::Status ChunkScene::AttachHalo(const std::string& where) {
-  // The halo's vertices rounded in this chunk's frame, like its own: a seam vertex comes out as
-  // the same f32 point in both of the facets that share it.
-  halo_vertices_.assign(9 * halo_.size() + 1, 0.0f);
-  halo_indices_.resize(3 * halo_.size());
-  for (size_t i = 0; i < 9 * halo_.size(); ++i) {
-    halo_vertices_[i] = static_cast<float>(halo_[i / 9].xyz[i % 9] - origin_[i % 3]);
+std::vector<uint64_t> ChunkScene::AddHalo(const partition::SceneChunk& chunk,
+                                          std::span<const HaloFacet> halo,
+                                          std::vector<uint32_t>& triangles) {
+  // A halo vertex is the chunk's own where their f64 coordinates coincide (a seam vertex), else a
+  // new vertex, shared by the halo facets that share it; either way one f32 point per position.
+  using Key = std::array<uint64_t, 3>;
+  struct KeyHash {
+    size_t operator()(const Key& k) const {
+      return std::hash<uint64_t>()(k[0] * 0x9E3779B97F4A7C15ull ^ k[1] * 0xC2B2AE3D27D4EB4Full ^
+                                   k[2]);
+    }
+  };
+  auto key_of = [](const double* p) {
+    return Key{std::bit_cast<uint64_t>(p[0]), std::bit_cast<uint64_t>(p[1]),
+               std::bit_cast<uint64_t>(p[2])};
+  };
+  std::unordered_map<Key, uint32_t, KeyHash> index;  // halo position -> vertex, or kUnset
+  constexpr uint32_t kUnset = std::numeric_limits<uint32_t>::max();
+  index.reserve(3 * halo.size());
+  for (const HaloFacet& h : halo) {
+    for (int k = 0; k < 3; ++k) index.emplace(key_of(h.xyz + 3 * k), kUnset);
   }
-  for (size_t i = 0; i < halo_indices_.size(); ++i) halo_indices_[i] = static_cast<uint32_t>(i);
-  return AttachTriangles(*device_, scene_, kHaloGeometry, halo_vertices_.data(), 3 * halo_.size(),
-                         halo_indices_.data(), halo_.size(), ToRtc(options_.quality),
-                         absl::StrCat(where, ": halo geometry"));
+  const double* xyz = chunk.xyz.data();
+  for (uint64_t v = 0; v < chunk.vertex_count(); ++v) {
+    auto it = index.find(key_of(xyz + 3 * v));
+    if (it != index.end() && it->second == kUnset) it->second = static_cast<uint32_t>(v);
+  }
+  std::vector<uint64_t> ids;
+  ids.reserve(halo.size());
+  for (const HaloFacet& h : halo) {
+    for (int k = 0; k < 3; ++k) {
+      uint32_t& vertex = index[key_of(h.xyz + 3 * k)];
+      if (vertex == kUnset) {
+        vertex = static_cast<uint32_t>(vertices_.size() / 3);
+        for (int a = 0; a < 3; ++a) {
+          vertices_.push_back(static_cast<float>(h.xyz[3 * k + a] - origin_[a]));
+        }
+      }
+      triangles.push_back(vertex);
+    }
+    ids.push_back(h.id);
+  }
+  return ids;
 }
 
 double ChunkScene::BytesPerFacet() const {

@@ -8,6 +8,7 @@
 #include <cstddef>
 #include <cstdint>
 #include <memory>
+#include <span>
 #include <string>
 #include <vector>
 
@@ -17,6 +18,7 @@
 #include "partition/scene_chunk.h"
 #include "raycast/chunk_halo.h"
 #include "raycast/embree_device.h"
+#include "raycast/facet_ids.h"
 #include "raycast/ray_box.h"
 #include "raycast/reference_tracer.h"
 
@@ -48,7 +50,7 @@ struct ChunkSceneOptions {
   BuildQuality quality = BuildQuality::kMedium;
   bool robust = false;   // RTC_SCENE_FLAG_ROBUST: no cracks on shared edges, a little slower
   bool compact = false;  // RTC_SCENE_FLAG_COMPACT: about half the BVH memory, a little slower
-  // Recomputes t, u, v of each Embree hit in f64 against the hit facet's f64 vertices, so that t
+  // Recomputes t, u, v of each Embree hit in f64 against the hit facet's vertices, so that t
   // carries f64 accuracy; Embree's f32 values are kept where the refinement is ill-conditioned.
   bool refine_hits = true;
   SceneFrame frame = SceneFrame::kChunk;
@@ -58,17 +60,30 @@ struct ChunkSceneOptions {
   // seam edge is an interior edge of one robust f32 scene. Slivers too thin for f32 are also
   // tested in f64 (chunk_slivers.cc). Pair it with `robust`, which closes the edges inside a scene.
   bool seam_test = false;
+  // Triangles that share an edge go to Embree as quads (raycast/quad_pairs.h): half the
+  // primitives of a terrain grid, a smaller BVH, 8 B of indices a facet instead of 12.
+  bool quads = true;
 };
 
-// Memory a scene keeps resident, by owner.
+// Memory a scene keeps resident, by owner. The chunk's f64 data is not among it: a scene copies
+// what it needs, and the f64 vertices stay on disk (the chunk cache) or go with the SceneChunk.
 struct ResidentBytes {
-  uint64_t embree = 0;        // BVH and Embree's own allocations, from the device's monitor
-  uint64_t vertices_f32 = 0;  // the rebased f32 vertex buffer (with its 16-byte load padding)
-  uint64_t indices = 0;       // an index buffer copy; 0 when the chunk's facets are shared
-  uint64_t facet_map = 0;  // Embree primitive → local facet, only when degenerates were skipped
-  uint64_t chunk = 0;      // the SceneChunk itself: f64 vertices, facets, global ids
-  uint64_t seams = 0;      // the halo's f64 and f32 facets and the f64 slivers (seam_test)
-  uint64_t total() const { return embree + vertices_f32 + indices + facet_map + chunk + seams; }
+  uint64_t embree = 0;    // BVH and Embree's own allocations, from the device's monitor
+  uint64_t vertices = 0;  // the chunk's f32 vertices in its frame (with a float of load padding)
+  uint64_t indices = 0;   // Embree's index buffers (4 u32 a quad, 3 a triangle), quad rotations
+  uint64_t ids = 0;       // the global facet id of each facet Embree holds (FacetIds)
+  uint64_t halo = 0;      // the halo's share of the three above: its new vertices, indices, ids
+  uint64_t slivers = 0;   // the f64 sliver BVH and the slivers' f64 normals (seam_test)
+  uint64_t total() const { return embree + vertices + indices + ids + halo + slivers; }
+  ResidentBytes& operator+=(const ResidentBytes& o) {
+    embree += o.embree;
+    vertices += o.vertices;
+    indices += o.indices;
+    ids += o.ids;
+    halo += o.halo;
+    slivers += o.slivers;
+    return *this;
+  }
 };
 
 // Each ray is clipped in f64 to the chunk's box (grown by a margin of a few hundred f32 ulps),
@@ -77,16 +92,18 @@ struct ResidentBytes {
 // ids and f64 normals, so neither the distance a ray travelled nor the UTM offset costs accuracy.
 class ChunkScene {
  public:
-  // Builds and commits the scene. `chunk` must outlive the scene: its local facets are shared
-  // with Embree as the index buffer (unless degenerate facets had to be skipped) and its f64
-  // vertices give the normals and refined hits. Degenerate facets (zero f64 cross product) are
-  // left out, so they are never reported. Errors name the chunk header and the bad facet.
-  // `halo` (SelectHalo / BuildHalos) joins the scene with options.seam_test, and is dropped
-  // otherwise; its hits report the halo facet's global id, as its own chunk would.
+  // Builds and commits the scene from `chunk`, which may go after the call: the scene keeps its
+  // own f32 vertices (rebased in f64 to the chunk's frame, then rounded once), index buffer and
+  // compact ids, and refines hits in f64 against those f32 vertices (exact to half an f32 ulp of
+  // the chunk's reach, a few µm for a 100 m chunk). Degenerate facets (zero f64 cross product)
+  // are left out, so they are never reported. Errors name the chunk header and the bad facet.
+  // `halo` (SelectHalo / BuildHalos) joins the scene with options.seam_test, and is ignored
+  // otherwise; its vertices that coincide with the chunk's own (exact f64 coordinates) are the
+  // chunk's, and its hits report the halo facet's global id.
   static absl::StatusOr<std::unique_ptr<ChunkScene>> Create(std::shared_ptr<EmbreeDevice> device,
                                                             const partition::SceneChunk& chunk,
                                                             const ChunkSceneOptions& options = {},
-                                                            std::vector<HaloFacet> halo = {});
+                                                            std::span<const HaloFacet> halo = {});
 
   ~ChunkScene();
   ChunkScene(const ChunkScene&) = delete;
@@ -110,7 +127,7 @@ class ChunkScene {
   const std::array<double, 3>& frame_origin() const { return origin_; }
   double margin() const { return margin_; }  // world units each box side grew
   double frame_reach() const { return reach_; }  // FrameReach(bounds(), options().frame)
-  uint64_t facet_count() const { return chunk_.facet_count(); }
+  uint64_t facet_count() const { return facet_count_; }  // the chunk's own facets
   uint64_t degenerate_count() const { return degenerate_count_; }  // facets left out
   const ChunkSceneOptions& options() const { return options_; }
   ResidentBytes resident_bytes() const { return resident_; }
@@ -118,50 +135,51 @@ class ChunkScene {
   RTCScene rtc_scene() const { return scene_; }
   const std::shared_ptr<EmbreeDevice>& device() const { return device_; }
   const Box& widened_bounds() const { return widened_; }  // bounds() grown by margin()
-  uint64_t prim_count() const { return prim_count_; }      // facets Embree holds
-  uint64_t seam_facet_count() const;                       // halo facets and slivers
-  uint64_t halo_count() const { return halo_.size(); }     // 0 without seam_test
-
-  // The facet slot of an Embree hit (a local facet, or facet_count() + its halo index), two cache
-  // prefetches (the facet's indices and global id, then its f64 vertices) to issue over a block
-  // of hits before finishing them, and the f64 refinement and normal of one hit. `t_embree` is
-  // Embree's t mapped to world t, kept where the refinement is ill-conditioned; `ray` is the
-  // caller's world ray.
-  uint32_t LocalFacet(unsigned geom, unsigned prim) const {
-    if (geom == kHaloGeometry) return static_cast<uint32_t>(chunk_.facet_count()) + prim;
-    return prim_to_local_.empty() ? prim : prim_to_local_[prim];
-  }
-  // Inline on purpose: out of line, GCC judges a function of prefetches alone pure and deletes
-  // the calls (measured: FinishHit then stalled on every facet, 15 % of a camera run).
-  [[gnu::always_inline]] void PrefetchFacet(uint32_t slot) const {
-    const uint64_t nf = chunk_.facet_count();
-    if (slot < nf) {
-      __builtin_prefetch(chunk_.facets.data() + 3 * static_cast<uint64_t>(slot));
-      __builtin_prefetch(chunk_.global_ids.data() + slot);
-    } else {
-      __builtin_prefetch(halo_.data() + (slot - nf));
-    }
-  }
-  [[gnu::always_inline]] void PrefetchVertices(uint32_t slot) const {
-    if (slot >= chunk_.facet_count()) return;  // the halo facet's own lines hold them
-    const uint32_t* f = chunk_.facets.data() + 3 * static_cast<uint64_t>(slot);
-    for (int k = 0; k < 3; ++k) {
-      __builtin_prefetch(chunk_.xyz.data() + 3 * static_cast<uint64_t>(f[k]));
-    }
-  }
-  void FinishHit(const Ray& ray, double t_embree, uint32_t slot, float u, float v,
-                 Hit& hit) const;
+  uint64_t prim_count() const { return ids_.size(); }     // facets Embree holds, halo included
+  uint64_t quad_count() const { return quad_rotations_.size(); }  // pairs of them as quads
+  uint64_t seam_facet_count() const { return halo_count_ + sliver_count_; }
+  uint64_t halo_count() const { return halo_count_; }     // 0 without seam_test
 
  private:
-  static constexpr unsigned kHaloGeometry = 1;  // the own facets are geometry 0
-  struct PendingHit;  // an Embree hit waiting for its f64 facet data (chunk_trace.cc)
+  struct PendingHit;  // an Embree hit waiting for its facet data (chunk_trace.cc)
+  struct SliverNormal {
+    uint32_t prim;
+    float normal[3];
+  };
 
-  ChunkScene(std::shared_ptr<EmbreeDevice> device, const partition::SceneChunk& chunk,
-             const ChunkSceneOptions& options, std::vector<HaloFacet> halo);
-  absl::Status Build();
-  absl::Status AttachHalo(const std::string& where);
-  // The facet's three f64 vertices, for a local facet or a halo slot.
-  void FacetVertices(uint32_t slot, const double* v[3]) const;
+  ChunkScene(std::shared_ptr<EmbreeDevice> device, const ChunkSceneOptions& options);
+  absl::Status Build(const partition::SceneChunk& chunk, std::span<const HaloFacet> halo);
+  // Appends the halo's facets to `triangles` (3 vertex indices each), its vertices rounded in
+  // this chunk's frame (the chunk's own where the f64 coordinates coincide); returns their ids.
+  std::vector<uint64_t> AddHalo(const partition::SceneChunk& chunk, std::span<const HaloFacet> halo,
+                                std::vector<uint32_t>& triangles);
+  // Two cache prefetches to issue over a block of hits before finishing them: the primitive's
+  // indices and id, then its vertices. Inline on purpose: out of line, GCC judges a function of
+  // prefetches alone pure and deletes the calls (measured: FinishHit then stalled on every facet,
+  // 15 % of a camera run).
+  // A facet Embree holds is a slot: the halves of the quads (2q, 2q + 1), then the single
+  // triangles. Its indices start here (a quad's four, or a triangle's three).
+  const uint32_t* SlotIndices(uint32_t slot) const {
+    return slot < quad_slots_ ? quads_.data() + 4 * static_cast<uint64_t>(slot / 2)
+                              : triangles_.data() + 3 * static_cast<uint64_t>(slot - quad_slots_);
+  }
+  // The slot's three vertex indices in the facet's stored order.
+  void SlotVertices(uint32_t slot, uint32_t out[3]) const;
+  [[gnu::always_inline]] void PrefetchFacet(uint32_t slot) const {
+    __builtin_prefetch(SlotIndices(slot));
+    __builtin_prefetch(ids_.address(slot));
+  }
+  [[gnu::always_inline]] void PrefetchVertices(uint32_t slot) const {
+    const uint32_t* f = SlotIndices(slot);
+    for (int k = 0; k < (slot < quad_slots_ ? 4 : 3); ++k) {
+      __builtin_prefetch(vertices_.data() + 3 * static_cast<uint64_t>(f[k]));
+    }
+  }
+  // The f64 refinement and normal of the hit of `ray` (the caller's world ray) on `slot`;
+  // `t_embree` is Embree's t mapped to world t and (u, v) its barycentrics in the facet's stored
+  // vertex order, kept where the refinement is ill-conditioned.
+  void FinishHit(const Ray& ray, double t_embree, uint32_t slot, float u, float v,
+                 Hit& hit) const;
   // Debug builds: the rays are valid and no window bound is NaN.
   void DebugCheck(const Ray* rays, const TWindow* windows, size_t n) const;
   bool Prepare(const Ray& ray, const TWindow* window, FrameRay& p) const;
@@ -178,32 +196,38 @@ class ChunkScene {
   void IntersectPacket16(const Ray* rays, const TWindow* windows, size_t n, Hit* hits) const;
   void OccludedPacket16(const Ray* rays, const TWindow* windows, size_t n,
                         uint8_t* occluded) const;
-  // seam_test (chunk_slivers.cc): finds the slivers and builds their f64 BVH; after Embree,
-  // replaces a hit (or a miss) by a nearer sliver hit within the same clipped window, or marks
-  // a ray occluded by a sliver.
-  absl::Status BuildSlivers();
+  // seam_test (chunk_slivers.cc): finds the slivers among the chunk's facets (f64) and builds
+  // their f64 BVH; after Embree, replaces a hit (or a miss) by a nearer sliver hit within the
+  // same clipped window, or marks a ray occluded by a sliver.
+  absl::Status BuildSlivers(const partition::SceneChunk& chunk,
+                            std::span<const uint64_t> prim_of_facet);
   void IntersectSlivers(const Ray* rays, const TWindow* windows, size_t n, Hit* hits) const;
   void OccludedSlivers(const Ray* rays, const TWindow* windows, size_t n, uint8_t* occluded) const;
+  // The f64 normal of a sliver primitive (its f32 vertices may fold over), or null.
+  const float* SliverNormalOf(uint32_t prim) const;
 
   std::shared_ptr<EmbreeDevice> device_;
-  const partition::SceneChunk& chunk_;
   const ChunkSceneOptions options_;
+  std::string name_;  // "chunk <header> (<bits> bits)", for messages
+  uint64_t facet_count_ = 0;
   Box bounds_{};
   Box widened_{};  // bounds_ grown by margin_: rays are clipped to it before tracing
   std::array<double, 3> origin_{};
   double reach_ = 0;
   double margin_ = 0;
-  std::vector<float> vertices_;          // 3 per vertex relative to origin_, plus one pad float
-  std::vector<uint32_t> indices_;        // only when degenerate facets were skipped
-  std::vector<uint32_t> prim_to_local_;  // likewise; empty means primID == local facet
+  static constexpr unsigned kQuadGeometry = 0, kTriangleGeometry = 1;
+  std::vector<float> vertices_;         // 3 per vertex relative to origin_, plus one pad float
+  std::vector<uint32_t> quads_;         // 4 per quad (quad_pairs.h)
+  std::vector<uint8_t> quad_rotations_;  // 1 per quad (QuadPairing::rotations)
+  std::vector<uint32_t> triangles_;     // 3 per single triangle
+  uint32_t quad_slots_ = 0;             // 2 per quad
+  FacetIds ids_;                        // global facet id of each slot
   uint64_t degenerate_count_ = 0;
-  uint64_t prim_count_ = 0;  // facets Embree holds; none means every ray misses
+  uint64_t halo_count_ = 0;
   RTCScene scene_ = nullptr;
   // seam_test only.
-  std::vector<HaloFacet> halo_;            // neighbours' facets around the seams, by id
-  std::vector<float> halo_vertices_;       // their f32 vertices relative to origin_, 9 per facet
-  std::vector<uint32_t> halo_indices_;     // 0, 1, 2, ...: Embree needs an index buffer
-  std::unique_ptr<ReferenceTracer> slivers_;  // f64 slivers; reports local facet indices
+  std::unique_ptr<ReferenceTracer> slivers_;  // f64 slivers; reports primitive indices
+  std::vector<SliverNormal> sliver_normals_;  // by prim, ascending
   uint64_t sliver_count_ = 0;
   ResidentBytes resident_;
 };

@@ -38,32 +38,45 @@ bool IsThin(const double* a, const double* b, const double* c, double h) {
 
 }  // namespace
 
-absl::Status ChunkScene::BuildSlivers() {
-  const uint64_t nf = chunk_.facet_count();
-  const uint32_t* f = chunk_.facets.data();
-  const double* xyz = chunk_.xyz.data();
+absl::Status ChunkScene::BuildSlivers(const partition::SceneChunk& chunk,
+                                      std::span<const uint64_t> prim_of_facet) {
+  const uint64_t nf = chunk.facet_count();
+  const uint32_t* f = chunk.facets.data();
+  const double* xyz = chunk.xyz.data();
   const double thin = kSliverUlps * std::ldexp(reach_, -23);
-  std::vector<uint64_t> slivers, sliver_ids;
+  std::vector<uint64_t> slivers, sliver_prims;
   for (uint64_t i = 0; i < nf; ++i) {
+    if (prim_of_facet[i] == kNoFacet) continue;  // degenerate: never traced
     const double *a = xyz + 3 * f[3 * i], *b = xyz + 3 * f[3 * i + 1], *c = xyz + 3 * f[3 * i + 2];
-    if (!IsDegenerateFacet(a, b, c) && IsThin(a, b, c, thin)) {
-      slivers.insert(slivers.end(), {f[3 * i], f[3 * i + 1], f[3 * i + 2]});
-      sliver_ids.push_back(i);
-    }
+    if (!IsThin(a, b, c, thin)) continue;
+    slivers.insert(slivers.end(), {f[3 * i], f[3 * i + 1], f[3 * i + 2]});
+    sliver_prims.push_back(prim_of_facet[i]);
+    // Its f32 vertices may fold the sliver over: its hits keep the f64 normal.
+    SliverNormal normal{static_cast<uint32_t>(prim_of_facet[i]), {}};
+    double n[3];
+    FacetNormal(a, b, c, n);
+    StoreUnitNormal(n, normal.normal);
+    sliver_normals_.push_back(normal);
   }
-  sliver_count_ = sliver_ids.size();
-  if (sliver_ids.empty()) return absl::OkStatus();
-  auto built = ReferenceTracer::Build(chunk_.xyz, slivers, sliver_ids);
+  sliver_count_ = sliver_prims.size();
+  if (sliver_prims.empty()) return absl::OkStatus();
+  auto built = ReferenceTracer::Build(std::span<const double>(chunk.xyz.data(), chunk.xyz.size()),
+                                      slivers, sliver_prims);
   if (!built.ok()) {
-    return absl::Status(built.status().code(), absl::StrCat("chunk ", chunk_.header,
-                                                            " slivers: ", built.status().message()));
+    return absl::Status(built.status().code(),
+                        absl::StrCat(name_, " slivers: ", built.status().message()));
   }
   slivers_ = std::make_unique<ReferenceTracer>(std::move(*built));
-  resident_.seams += slivers_->bytes();
+  resident_.slivers = slivers_->bytes() + sliver_normals_.capacity() * sizeof(SliverNormal);
   return absl::OkStatus();
 }
 
-uint64_t ChunkScene::seam_facet_count() const { return halo_.size() + sliver_count_; }
+const float* ChunkScene::SliverNormalOf(uint32_t prim) const {
+  const auto it = std::lower_bound(
+      sliver_normals_.begin(), sliver_normals_.end(), prim,
+      [](const SliverNormal& s, uint32_t p) { return s.prim < p; });
+  return it != sliver_normals_.end() && it->prim == prim ? it->normal : nullptr;
+}
 
 // Each ray meets the slivers within the world window Embree was given (from its clipped entry
 // to its tfar), and for a closest hit no farther than the hit Embree found.
@@ -74,11 +87,11 @@ void ChunkScene::IntersectSlivers(const Ray* rays, const TWindow* windows, size_
     if (!Prepare(rays[i], windows ? windows + i : nullptr, p)) continue;
     double hi = std::isinf(p.tfar) ? kInfinity : p.shift + static_cast<double>(p.tfar) * p.t_scale;
     if (hits[i].hit) hi = std::min(hi, hits[i].t);
-    const Hit sliver = slivers_->Intersect(rays[i], p.shift, hi);
+    Hit sliver = slivers_->Intersect(rays[i], p.shift, hi);
     if (!sliver.hit) continue;
-    const auto local = static_cast<uint32_t>(sliver.facet);
-    if (!IsNearer(sliver.t, chunk_.global_ids[local], hits[i].t, hits[i].facet)) continue;
-    FinishHit(rays[i], sliver.t, local, sliver.u, sliver.v, hits[i]);
+    // The f64 hit on the f64 sliver as it is: t, u, v and the normal, under its global id.
+    sliver.facet = ids_[static_cast<uint32_t>(sliver.facet)];
+    if (IsNearer(sliver.t, sliver.facet, hits[i].t, hits[i].facet)) hits[i] = sliver;
   }
 }
 

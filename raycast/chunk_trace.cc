@@ -8,6 +8,7 @@
 
 #include "common/check.h"
 #include "raycast/chunk_scene.h"
+#include "raycast/quad_pairs.h"
 #include "raycast/triangle.h"
 
 namespace mortar::raycast {
@@ -61,8 +62,8 @@ bool WasOccluded(float tfar) { return tfar == -kFloatInf; }
 struct ChunkScene::PendingHit {
   size_t ray;
   double t;  // world t from Embree's f32 t
-  uint32_t local;
-  float u, v;
+  uint32_t slot;
+  float u, v;  // Embree's barycentrics in the facet's stored vertex order
 };
 
 void ChunkScene::DebugCheck(const Ray* rays, const TWindow* windows, size_t n) const {
@@ -83,49 +84,65 @@ bool ChunkScene::Prepare(const Ray& ray, const TWindow* window, FrameRay& p) con
 ChunkScene::PendingHit ChunkScene::MakePending(size_t ray, const FrameRay& p, float t_local,
                                                unsigned geom, unsigned prim, float u,
                                                float v) const {
-  return {ray, p.shift + static_cast<double>(t_local) * p.t_scale, LocalFacet(geom, prim), u, v};
+  const double t = p.shift + static_cast<double>(t_local) * p.t_scale;
+  if (geom == kTriangleGeometry) return {ray, t, quad_slots_ + prim, u, v};
+  // Embree's quad parametrisation: u + v <= 1 on the first triangle (v0, v1, v3) with weights
+  // (1 - u - v, u, v), else on the second (v2, v3, v1) with weights (u + v - 1, 1 - u, 1 - v);
+  // the facet's stored vertices are that half's, rotated.
+  const int half = u + v > 1 ? 1 : 0;
+  const float w[3] = {half ? u + v - 1 : 1 - u - v, half ? 1 - u : u, half ? 1 - v : v};
+  const int r = (quad_rotations_[prim] >> (2 * half)) & 3;
+  return {ray, t, 2 * prim + half, w[(1 - r + 3) % 3], w[(2 - r + 3) % 3]};
 }
 
-inline void ChunkScene::FacetVertices(uint32_t slot, const double* v[3]) const {
-  if (slot >= chunk_.facet_count()) {
-    const HaloFacet& h = halo_[slot - chunk_.facet_count()];
-    for (int k = 0; k < 3; ++k) v[k] = h.xyz + 3 * k;
+void ChunkScene::SlotVertices(uint32_t slot, uint32_t out[3]) const {
+  if (slot < quad_slots_) {
+    HalfVertices(SlotIndices(slot), quad_rotations_[slot / 2], static_cast<int>(slot % 2), out);
     return;
   }
-  const uint32_t* f = chunk_.facets.data() + 3 * static_cast<uint64_t>(slot);
-  for (int k = 0; k < 3; ++k) v[k] = chunk_.xyz.data() + 3 * static_cast<uint64_t>(f[k]);
+  const uint32_t* f = SlotIndices(slot);
+  for (int k = 0; k < 3; ++k) out[k] = f[k];
 }
 
 void ChunkScene::FinishHits(const Ray* rays, const PendingHit* pending, size_t count,
                             Hit* hits) const {
-  for (size_t i = 0; i < count; ++i) PrefetchFacet(pending[i].local);
-  for (size_t i = 0; i < count; ++i) PrefetchVertices(pending[i].local);
+  for (size_t i = 0; i < count; ++i) PrefetchFacet(pending[i].slot);
+  for (size_t i = 0; i < count; ++i) PrefetchVertices(pending[i].slot);
   for (size_t i = 0; i < count; ++i) {
     const PendingHit& h = pending[i];
-    FinishHit(rays[h.ray], h.t, h.local, h.u, h.v, hits[h.ray]);
+    FinishHit(rays[h.ray], h.t, h.slot, h.u, h.v, hits[h.ray]);
   }
 }
 
 void ChunkScene::FinishHit(const Ray& ray, double t_embree, uint32_t slot, float u, float v,
                            Hit& hit) const {
-  const double* vertex[3];
-  FacetVertices(slot, vertex);
-  const double *a = vertex[0], *b = vertex[1], *c = vertex[2];
+  // The facet in the chunk's frame, its f32 vertices exact in f64; the ray's origin rebased in
+  // f64 (t does not change with the frame).
+  uint32_t f[3];
+  SlotVertices(slot, f);
+  double a[3], b[3], c[3];
+  for (int k = 0; k < 3; ++k) {
+    a[k] = vertices_[3 * static_cast<uint64_t>(f[0]) + k];
+    b[k] = vertices_[3 * static_cast<uint64_t>(f[1]) + k];
+    c[k] = vertices_[3 * static_cast<uint64_t>(f[2]) + k];
+  }
   double e1[3], e2[3], n[3];
   Sub3(b, a, e1);
   Sub3(c, a, e2);
   Cross3(e1, e2, n);
   double t = t_embree, uu = u, vv = v;
   if (options_.refine_hits) {
-    // Möller–Trumbore in f64 on the facet Embree found, from the f64 world origin.
+    // Möller–Trumbore in f64 on the facet Embree found.
     const double d[3] = {ray.dir[0], ray.dir[1], ray.dir[2]};
+    const double o[3] = {ray.origin[0] - origin_[0], ray.origin[1] - origin_[1],
+                         ray.origin[2] - origin_[2]};
     double pv[3], tv[3], qv[3];
     Cross3(d, e2, pv);
     const double det = Dot3(e1, pv);
     const double scale = std::sqrt(Dot3(e1, e1) * Dot3(e2, e2) * Dot3(d, d));
     if (std::abs(det) > kRefineMinSine * scale) {
       const double inv = 1.0 / det;
-      Sub3(ray.origin, a, tv);
+      Sub3(o, a, tv);
       Cross3(tv, e1, qv);
       const double ru = Dot3(tv, pv) * inv, rv = Dot3(d, qv) * inv, rt = Dot3(e2, qv) * inv;
       if (ru >= -kRefineSlack && rv >= -kRefineSlack && ru + rv <= 1 + kRefineSlack &&
@@ -144,11 +161,14 @@ void ChunkScene::FinishHit(const Ray& ray, double t_embree, uint32_t slot, float
     vv /= sum;
   }
   hit.t = t;
-  hit.facet = slot < chunk_.facet_count() ? chunk_.global_ids[slot]
-                                          : halo_[slot - chunk_.facet_count()].id;
+  hit.facet = ids_[slot];
   hit.u = static_cast<float>(uu);
   hit.v = static_cast<float>(vv);
-  StoreUnitNormal(n, hit.normal);
+  if (const float* sliver = sliver_normals_.empty() ? nullptr : SliverNormalOf(slot)) {
+    std::copy(sliver, sliver + 3, hit.normal);
+  } else {
+    StoreUnitNormal(n, hit.normal);
+  }
   hit.hit = true;
 }
 
@@ -163,7 +183,7 @@ void ChunkScene::Occluded(const Ray* rays, size_t n, uint8_t* occluded) const {
 void ChunkScene::IntersectWindows(const Ray* rays, const TWindow* windows, size_t n,
                                   Hit* hits) const {
   DebugCheck(rays, windows, n);
-  if (prim_count_ == 0) {
+  if (ids_.size() == 0) {
     for (size_t i = 0; i < n; ++i) SetMiss(hits[i]);
   } else if (options_.mode == TraceMode::kPacket16) {
     IntersectPacket16(rays, windows, n, hits);
@@ -176,7 +196,7 @@ void ChunkScene::IntersectWindows(const Ray* rays, const TWindow* windows, size_
 void ChunkScene::OccludedWindows(const Ray* rays, const TWindow* windows, size_t n,
                                  uint8_t* occluded) const {
   DebugCheck(rays, windows, n);
-  if (prim_count_ == 0) {
+  if (ids_.size() == 0) {
     std::fill(occluded, occluded + n, uint8_t{0});
   } else if (options_.mode == TraceMode::kPacket16) {
     OccludedPacket16(rays, windows, n, occluded);

@@ -4,6 +4,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "common/mpi_util.h"
+#include "common/process_memory.h"
 #include "common/status_macros.h"
 
 namespace mortar::server {
@@ -38,25 +39,27 @@ absl::StatusOr<std::unique_ptr<ResidentScene>> ResidentScene::Build(
   absl::Status status;
   arena.execute([&] {
     for (size_t i = 0; i < rs->scene_.chunks.size(); ++i) {
-      const partition::SceneChunk& chunk = rs->scene_.chunks[i];
+      partition::SceneChunk& chunk = rs->scene_.chunks[i];
       while (next < all.size() && all[next].header != chunk.header) ++next;
       if (next == all.size()) {
         status = absl::InternalError(absl::StrCat("chunk ", chunk.header, " is not in the list"));
         return;
       }
-      absl::StatusOr<std::unique_ptr<raycast::ChunkScene>> built =
-          raycast::ChunkScene::Create(rs->device_, chunk, scene_options,
-                                      halos.empty() ? std::vector<raycast::HaloFacet>{}
-                                                    : std::move(halos[i]));
+      absl::StatusOr<std::unique_ptr<raycast::ChunkScene>> built = raycast::ChunkScene::Create(
+          rs->device_, chunk, scene_options,
+          halos.empty() ? std::span<const raycast::HaloFacet>() : halos[i]);
       if (!built.ok()) {
         status = built.status();
         return;
       }
+      // The scene holds its own copies: the f64 chunk and its halo can go.
+      chunk = partition::SceneChunk{};
+      if (!halos.empty()) std::vector<raycast::HaloFacet>().swap(halos[i]);
       by_chunk[next] = built->get();
-      rs->figures_.facets += chunk.facet_count();
+      rs->figures_.facets += (*built)->facet_count();
       rs->figures_.degenerate += (*built)->degenerate_count();
       rs->figures_.seam_facets += (*built)->seam_facet_count();
-      rs->figures_.resident_bytes += (*built)->resident_bytes().total();
+      rs->figures_.resident += (*built)->resident_bytes();
       rs->scenes_.push_back(std::move(*built));
     }
   });
@@ -65,6 +68,10 @@ absl::StatusOr<std::unique_ptr<ResidentScene>> ResidentScene::Build(
   tracer_options.block_rays = options.block_rays;
   rs->tracer_ =
       std::make_unique<raycast::LocalTracer>(*rs->router_, std::move(by_chunk), tracer_options);
+  // What loading freed goes back to the kernel before the rank's RSS is taken.
+  rs->scene_.chunks = {};
+  ReleaseFreedMemory();
+  rs->figures_.rss_bytes = CurrentRssBytes();
   rs->figures_.chunks = static_cast<uint32_t>(rs->scenes_.size());
   rs->figures_.threads = static_cast<uint32_t>(threads);
   rs->figures_.build_seconds =

@@ -26,15 +26,17 @@ struct RankFigures {
   uint64_t facets = 0;
   uint64_t degenerate = 0;
   uint64_t seam_facets = 0;  // halo facets held beside the chunks' own, and f64 slivers
-  uint64_t resident_bytes = 0;
+  raycast::ResidentBytes resident;  // the scenes' structures, by owner
+  uint64_t rss_bytes = 0;           // the rank's resident set once loaded
   double build_seconds = 0;
 };
 
 class ResidentScene {
  public:
   // Builds the Embree scenes of this rank's chunks (one at a time, each with the arena's threads)
-  // and the router over every chunk. `halos`: one per chunk of scene.chunks (ExchangeHalos), or
-  // empty without seam_test. Not collective.
+  // and the router over every chunk, then lets the chunks go (the scenes keep what they need)
+  // and gives the memory of loading back to the kernel. `halos`: one per chunk of scene.chunks
+  // (ExchangeHalos), or empty without seam_test. Not collective.
   static absl::StatusOr<std::unique_ptr<ResidentScene>> Build(
       LoadedScene scene, std::vector<std::vector<raycast::HaloFacet>> halos,
       const ServerOptions& options, tbb::task_arena& arena, int threads);

@@ -48,6 +48,7 @@ v1::SceneInfo MakeSceneInfo(const LoadedScene& scene, const std::vector<RankFigu
   mode->set_build_quality(options.build_quality);
   mode->set_refine_hits(options.refine_hits);
   mode->set_seam_test(options.seam_test);
+  mode->set_quads(options.quads);
   double reach = 0;
   const raycast::SceneFrame frame = options.SceneOptions().frame;
   for (const partition::ChunkInfo& c : scene.all_chunks) {
@@ -62,11 +63,20 @@ v1::SceneInfo MakeSceneInfo(const LoadedScene& scene, const std::vector<RankFigu
     s->set_rank(static_cast<uint32_t>(r));
     s->set_chunks(ranks[r].chunks);
     s->set_facets(ranks[r].facets);
-    s->set_resident_bytes(ranks[r].resident_bytes);
+    const raycast::ResidentBytes& m = ranks[r].resident;
+    s->set_resident_bytes(m.total());
+    v1::MemoryBreakdown* memory = s->mutable_memory();
+    memory->set_embree(m.embree);
+    memory->set_vertices(m.vertices);
+    memory->set_indices(m.indices);
+    memory->set_ids(m.ids);
+    memory->set_halo(m.halo);
+    memory->set_slivers(m.slivers);
+    s->set_rss_bytes(ranks[r].rss_bytes);
     s->set_bvh_build_seconds(ranks[r].build_seconds);
     s->set_threads(ranks[r].threads);
     s->set_seam_facets(ranks[r].seam_facets);
-    resident += ranks[r].resident_bytes;
+    resident += m.total();
     degenerate += ranks[r].degenerate;
   }
   info.set_resident_bytes(resident);
@@ -78,11 +88,20 @@ v1::SceneInfo MakeSceneInfo(const LoadedScene& scene, const std::vector<RankFigu
 
 void LogSceneInfo(const v1::SceneInfo& info) {
   for (const v1::RankSummary& r : info.rank_summaries()) {
+    const double per = r.facets() ? 1.0 / double(r.facets()) : 0.0;
     spdlog::info(
         "rank {:>3}  {:>6} chunks {:>12} facets  BVH build {:>7.3f} s  {:>6.1f} B/facet "
         "resident  {} threads  {} seam facets",
-        r.rank(), r.chunks(), r.facets(), r.bvh_build_seconds(),
-        r.facets() ? double(r.resident_bytes()) / r.facets() : 0.0, r.threads(), r.seam_facets());
+        r.rank(), r.chunks(), r.facets(), r.bvh_build_seconds(), double(r.resident_bytes()) * per,
+        r.threads(), r.seam_facets());
+    const v1::MemoryBreakdown& m = r.memory();
+    spdlog::info(
+        "memory   rank {}: B/facet Embree {:.1f}, vertices {:.1f}, indices {:.1f}, ids {:.1f}, "
+        "halo {:.1f}, slivers {:.1f}; the rank's RSS {:.1f} B/facet ({:.0f} MiB)",
+        r.rank(), double(m.embree()) * per, double(m.vertices()) * per,
+        double(m.indices()) * per, double(m.ids()) * per, double(m.halo()) * per,
+        double(m.slivers()) * per, double(r.rss_bytes()) * per,
+        double(r.rss_bytes()) / (1 << 20));
   }
   spdlog::info(
       "scene    {} facets, {} vertices, {} chunks (header bits {}), {:.1f} MiB resident "

@@ -22,7 +22,7 @@ struct LoadedScene {
   int header_bits = 0;
   std::array<double, 6> bbox{};
   std::vector<partition::ChunkInfo> all_chunks;  // every chunk, header order; rank = owner now
-  std::vector<partition::SceneChunk> chunks;     // this rank's, header order
+  std::vector<partition::SceneChunk> chunks;     // this rank's, header order (empty once served)
   partition::MeshIdentity mesh;                  // rank 0 only
   std::string source;                            // how the chunks were obtained, for the log
   double seconds = 0;

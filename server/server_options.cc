@@ -16,6 +16,7 @@ raycast::ChunkSceneOptions ServerOptions::SceneOptions() const {
   o.seam_test = seam_test;
   o.compact = compact;
   o.refine_hits = refine_hits;
+  o.quads = quads;
   return o;
 }
 
@@ -77,6 +78,10 @@ void AddServerOptions(CLI::App& app, ServerOptions& o) {
   app.add_flag("--compact", o.compact, "Embree RTC_SCENE_FLAG_COMPACT (less BVH memory)");
   app.add_flag("--refine-hits,!--no-refine-hits", o.refine_hits,
                "Recompute t, u, v of each hit in f64")
+      ->capture_default_str();
+  app.add_flag("--quads,!--no-quads", o.quads,
+               "Give Embree the triangles that share an edge as quads (half the primitives of a "
+               "terrain grid, a smaller BVH)")
       ->capture_default_str();
   app.add_flag("--quiet", o.quiet, "Only warnings and errors");
   app.add_option("--log-color", o.log_color,

@@ -29,6 +29,7 @@ struct ServerOptions {
   bool seam_test = true;
   bool compact = false;
   bool refine_hits = true;
+  bool quads = true;  // triangles that share an edge as Embree quads
   bool quiet = false;
   std::string log_color = "auto";  // ANSI colours in log lines: auto, always, never
 

@@ -6,6 +6,9 @@ mortar_add_gtest(NAME raycast_ray_box_test SOURCES ray_box_test.cc LIBS mortar_r
 mortar_add_gtest(NAME raycast_reference_tracer_test SOURCES reference_tracer_test.cc
                  LIBS mortar_raycast_test_util)
 mortar_add_gtest(NAME raycast_embree_device_test SOURCES embree_device_test.cc LIBS mortar_raycast)
+mortar_add_gtest(NAME raycast_facet_ids_test SOURCES facet_ids_test.cc LIBS mortar_raycast)
+mortar_add_gtest(NAME raycast_quad_pairs_test SOURCES quad_pairs_test.cc
+                 LIBS mortar_raycast_test_util)
 mortar_add_gtest(NAME raycast_chunk_scene_test SOURCES chunk_scene_test.cc
                  LIBS mortar_raycast_test_util)
 mortar_add_gtest(NAME raycast_chunk_scene_accuracy_test SOURCES chunk_scene_accuracy_test.cc

@@ -170,7 +170,8 @@ TEST(ChunkHalo, ANonFiniteHaloVertexIsRefusedByFacet) {
   HaloFacet bad{42, {0, 0, 0, 1, 0, 0, 1, NAN, 0}};
   ChunkSceneOptions options;
   options.seam_test = true;
-  auto scene = ChunkScene::Create(testing::SharedDevice(), chunk, options, {bad});
+  const std::vector<HaloFacet> halo = {bad};
+  auto scene = ChunkScene::Create(testing::SharedDevice(), chunk, options, halo);
   ASSERT_FALSE(scene.ok());
   EXPECT_NE(scene.status().message().find("halo facet 42"), std::string::npos)
       << scene.status();

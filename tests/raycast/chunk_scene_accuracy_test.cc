@@ -24,10 +24,11 @@ using testing::MakeRay;
 using testing::Scene;
 using testing::Trace;
 
-Agreement RunLandscape(bool utm, const ChunkSceneOptions& options) {
+Agreement RunLandscape(bool utm, const ChunkSceneOptions& options, double* bound = nullptr) {
   const LandscapeCase& c = Landscape(utm);
   const auto scene = Scene(c.chunk, options);
   if (scene == nullptr) return {};
+  if (bound != nullptr) *bound = testing::F32VertexBound(scene->frame_reach());
   return Compare(c.rays, Trace(*scene, c.rays), c.reference, 1e-3);
 }
 
@@ -40,9 +41,10 @@ void ExpectAgrees(const Agreement& a, double p99_limit) {
 }
 
 TEST(ChunkScene, LandscapeAtTheOriginMatchesTheReference) {
-  const Agreement a = RunLandscape(false, {});
-  ExpectAgrees(a, 1e-9);
-  std::cout << "origin, chunk frame, refined: " << Describe(a) << "\n";
+  double bound = 0;
+  const Agreement a = RunLandscape(false, {}, &bound);
+  ExpectAgrees(a, bound);
+  std::cout << "origin, chunk frame, refined: " << Describe(a) << " (bound " << bound << ")\n";
 }
 
 TEST(ChunkScene, LandscapeAtUtmMatchesTheReferenceToAMillimetre) {
@@ -51,9 +53,13 @@ TEST(ChunkScene, LandscapeAtUtmMatchesTheReferenceToAMillimetre) {
   const Agreement unrefined = RunLandscape(true, raw);
   std::cout << "UTM, chunk frame, Embree f32 t: " << Describe(unrefined) << "\n";
   ExpectAgrees(unrefined, 1e-3);
-  const Agreement refined = RunLandscape(true, {});
-  std::cout << "UTM, chunk frame, refined in f64: " << Describe(refined) << "\n";
-  ExpectAgrees(refined, 1e-6);
+  double bound = 0;
+  const Agreement refined = RunLandscape(true, {}, &bound);
+  std::cout << "UTM, chunk frame, refined in f64: " << Describe(refined) << " (bound " << bound
+            << ")\n";
+  ExpectAgrees(refined, bound);
+  // The f64 refinement on the f32 vertices is what brings the error down to the vertices' own.
+  EXPECT_LT(refined.p99, 0.5 * unrefined.p99) << Describe(refined) << " vs " << Describe(unrefined);
 }
 
 TEST(ChunkScene, WorldFrameF32IsMeasurablyWorseAtUtm) {
@@ -93,7 +99,9 @@ TEST(ChunkScene, EveryBuildOptionAgreesWithTheReference) {
   variants[5].second.seam_test = true;
   for (const auto& [name, options] : variants) {
     SCOPED_TRACE(name);
-    ExpectAgrees(RunLandscape(true, options), 1e-6);
+    double bound = 0;
+    const Agreement a = RunLandscape(true, options, &bound);
+    ExpectAgrees(a, bound);
   }
 }
 
@@ -186,7 +194,7 @@ TEST(ChunkScene, PartOfALandscapeReportsItsGlobalIds) {
   EXPECT_LT(a.both_hit, c.rays.size() * 3 / 4) << Describe(a);
   EXPECT_EQ(a.hit_mismatch, 0u) << Describe(a);
   EXPECT_EQ(a.facet_mismatch_far, 0u) << Describe(a);
-  EXPECT_LE(a.p99, 1e-6) << Describe(a);
+  EXPECT_LE(a.p99, testing::F32VertexBound(scene->frame_reach())) << Describe(a);
   for (const Hit& h : hits) {
     if (h.hit) {
       EXPECT_TRUE(std::binary_search(west.begin(), west.end(), h.facet)) << h.facet;

@@ -90,7 +90,7 @@ TEST(ChunkScene, DegenerateFacetsAreNeverReported) {
     const auto scene = Scene(chunk, options);
     ASSERT_NE(scene, nullptr);
     EXPECT_EQ(scene->degenerate_count(), 3u);
-    EXPECT_GT(scene->resident_bytes().facet_map, 0u);
+    EXPECT_EQ(scene->prim_count(), 1u) << "only the proper facet is a primitive";
     std::vector<Ray> rays;
     for (int k = 0; k <= 40; ++k) {
       const double s = k / 20.0;  // along the degenerate line and onto vertex 3's spike
@@ -170,19 +170,24 @@ TEST(ChunkScene, SharedEdgesAndVerticesDoNotLeak) {
       }
     }
   }
-  for (bool robust : {true, false}) {
-    ChunkSceneOptions options;
-    options.robust = robust;
-    const auto scene = Scene(chunk, options);
-    ASSERT_NE(scene, nullptr);
-    size_t misses = 0;
-    for (const Hit& h : Trace(*scene, rays)) misses += !h.hit;
-    std::cout << (robust ? "robust" : "default") << ": " << misses << " of " << rays.size()
-              << " edge/vertex rays leaked\n";
-    if (robust) {
-      EXPECT_EQ(misses, 0u);
-    } else {
-      EXPECT_LE(misses, rays.size() / 100);  // measured: 81 of 18252 (0.44%)
+  for (bool quads : {true, false}) {
+    for (bool robust : {true, false}) {
+      ChunkSceneOptions options;
+      options.robust = robust;
+      options.quads = quads;
+      const auto scene = Scene(chunk, options);
+      ASSERT_NE(scene, nullptr);
+      size_t misses = 0;
+      for (const Hit& h : Trace(*scene, rays)) misses += !h.hit;
+      std::cout << (robust ? "robust" : "default") << (quads ? ", quads" : ", triangles") << ": "
+                << misses << " of " << rays.size() << " edge/vertex rays leaked\n";
+      if (robust) {
+        EXPECT_EQ(misses, 0u);
+      } else if (quads) {
+        EXPECT_LE(misses, rays.size() / 50);  // measured: 207 of 18252 (1.1%)
+      } else {
+        EXPECT_LE(misses, rays.size() / 100);  // measured: 81 of 18252 (0.44%)
+      }
     }
   }
 }
@@ -211,11 +216,22 @@ TEST(ChunkScene, ResidentBytesAccountForEveryBuffer) {
   ASSERT_NE(normal, nullptr);
   ASSERT_NE(small, nullptr);
   const ResidentBytes r = normal->resident_bytes();
-  EXPECT_EQ(r.indices, 0u);  // the chunk's facets are shared with Embree
-  EXPECT_EQ(r.facet_map, 0u);
-  EXPECT_EQ(r.vertices_f32, (3 * c.chunk.vertex_count() + 1) * sizeof(float));
-  EXPECT_EQ(r.chunk, 24 * c.chunk.vertex_count() + 20 * c.chunk.facet_count());
-  EXPECT_GT(r.embree, 16 * c.chunk.facet_count());  // a BVH costs more than 16 B a facet
+  const uint64_t nf = c.chunk.facet_count(), nv = c.chunk.vertex_count();
+  ASSERT_EQ(normal->prim_count(), nf) << "no degenerate facets in the landscape";
+  // Every buffer, and no f64 copy of the chunk: 12 B a vertex; 17 B a quad (two facets of the
+  // terrain grid) and 12 B a single triangle; 4 B an id; the BVH.
+  const uint64_t quads = normal->quad_count();
+  const uint64_t terrain = 2 * 96 * 96;  // the landscape's 96² grid, besides its plants
+  EXPECT_GE(2 * quads, terrain * 99 / 100) << "the grid's cells pair into quads";
+  EXPECT_LE(2 * quads, terrain) << "leaves of their own vertices share no edge";
+  EXPECT_EQ(r.vertices, (3 * nv + 1) * sizeof(float));
+  EXPECT_EQ(r.indices, 17 * quads + 12 * (nf - 2 * quads));
+  EXPECT_GE(r.ids, 4 * nf);
+  EXPECT_LE(r.ids, 4 * nf + 8 * (nf / FacetIds::kBlock + 1));
+  EXPECT_EQ(r.halo, 0u);
+  EXPECT_EQ(r.slivers, 0u);
+  EXPECT_GT(r.embree, 16 * nf);  // a BVH costs more than 16 B a facet
+  EXPECT_EQ(r.total(), r.embree + r.vertices + r.indices + r.ids);
   EXPECT_LT(small->resident_bytes().embree, r.embree);
   EXPECT_DOUBLE_EQ(normal->BytesPerFacet(),
                    static_cast<double>(r.total()) / static_cast<double>(c.chunk.facet_count()));

@@ -2,6 +2,8 @@
 // results that do not depend on how the chunks are spread over (simulated) ranks.
 #include <gtest/gtest.h>
 
+#include <algorithm>
+
 #include <iostream>
 #include <map>
 #include <memory>
@@ -40,7 +42,11 @@ TEST_P(LocalTracerLandscape, AgreesWithTheReferenceAndTheWholeScene) {
             << static_cast<double>(visits) / c.rays.size() << " chunk visits per ray\n";
   EXPECT_LE(ref.hit_mismatch, c.rays.size() / 10000);  // >= 99.99% hit/miss agreement
   EXPECT_LE(ref.facet_mismatch_far, c.rays.size() / 1000);
-  EXPECT_LT(ref.p99, 1e-6);
+  double reach = 0;
+  for (const auto& scene : chunked.scenes) {
+    if (scene != nullptr) reach = std::max(reach, scene->frame_reach());
+  }
+  EXPECT_LT(ref.p99, testing::F32VertexBound(reach)) << testing::Describe(ref);
   const auto whole_scene = testing::Scene(c.chunk);
   ASSERT_NE(whole_scene, nullptr);
   const testing::Agreement whole =

@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "common/ray.h"
+#include "common/ray_offset.h"
 #include "mesh/landscape.h"
 #include "mesh/mesh_writer.h"
 #include "partition/scene_chunk.h"
@@ -63,6 +64,10 @@ Agreement Compare(const std::vector<Ray>& rays, const std::vector<Hit>& hits,
                   const std::vector<Hit>& reference, double tie_tolerance);
 
 std::string Describe(const Agreement& a);
+
+// The hit-point error that a scene's f32 vertices allow: one f32 ulp of its frame reach (each
+// vertex is rounded to within half of one; the hit is refined exactly in f64 on those vertices).
+inline double F32VertexBound(double frame_reach) { return UlpOf(frame_reach, 24); }
 
 // Reference hits of every ray.
 std::vector<Hit> ReferenceHits(const ReferenceTracer& tracer, const std::vector<Ray>& rays);

@@ -137,18 +137,27 @@ absl::StatusOr<std::unique_ptr<CacheTwin>> CacheTwin::Load(const std::string& ca
   std::unique_ptr<CacheTwin> twin(new CacheTwin());
   MORTAR_ASSIGN_OR_RETURN(twin->device_, raycast::EmbreeDevice::Create());
   std::vector<raycast::Box> boxes;
-  std::vector<const raycast::ChunkScene*> scenes;
+  std::vector<partition::SceneChunk> chunks;
   for (const partition::ChunkInfo& info : manifest.chunks) {
     const std::string path =
         cache_dir + "/" + partition::ChunkFileName(info.header, manifest.header_bits);
     MORTAR_ASSIGN_OR_RETURN(partition::SceneChunk chunk, partition::ReadChunkFile(path));
-    twin->chunks_.push_back(std::make_unique<partition::SceneChunk>(std::move(chunk)));
+    chunks.push_back(std::move(chunk));
+    boxes.push_back(info.aabb);
+  }
+  // mortard's default mode, with the halos one process computes for every chunk (the server
+  // exchanges the same ones between its ranks).
+  raycast::ChunkSceneOptions options;
+  options.robust = true;
+  options.seam_test = true;
+  const std::vector<std::vector<raycast::HaloFacet>> halos = raycast::BuildHalos(chunks);
+  std::vector<const raycast::ChunkScene*> scenes;
+  for (size_t c = 0; c < chunks.size(); ++c) {
     MORTAR_ASSIGN_OR_RETURN(std::unique_ptr<raycast::ChunkScene> scene,
-                            raycast::ChunkScene::Create(twin->device_, *twin->chunks_.back(),
-                                                        raycast::ChunkSceneOptions{}));
+                            raycast::ChunkScene::Create(twin->device_, chunks[c], options,
+                                                        halos[c]));
     scenes.push_back(scene.get());
     twin->scenes_.push_back(std::move(scene));
-    boxes.push_back(info.aabb);
   }
   twin->router_ = std::make_unique<raycast::ChunkRouter>(std::move(boxes));
   twin->tracer_ = std::make_unique<raycast::LocalTracer>(*twin->router_, std::move(scenes));

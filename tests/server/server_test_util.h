@@ -36,17 +36,17 @@ std::vector<Ray> DownRays(const std::array<double, 6>& bounds, size_t count,
                                    uint64_t seed);
 
 // The server's scene rebuilt in this process from its chunk directory, as server/resident_scene.cc
-// builds it (default ChunkSceneOptions, router over the manifest's chunks in header order).
+// builds it (mortard's default watertight mode with BuildHalos' halos, router over the manifest's
+// chunks in header order).
 class CacheTwin {
  public:
   static absl::StatusOr<std::unique_ptr<CacheTwin>> Load(const std::string& cache_dir);
   absl::Status Intersect(const std::vector<Ray>& rays, std::vector<Hit>& hits);
   absl::Status Occluded(const std::vector<Ray>& rays, std::vector<uint8_t>& occluded);
-  size_t chunk_count() const { return chunks_.size(); }
+  size_t chunk_count() const { return scenes_.size(); }
 
  private:
   std::shared_ptr<raycast::EmbreeDevice> device_;
-  std::vector<std::unique_ptr<partition::SceneChunk>> chunks_;  // scenes point into these
   std::vector<std::unique_ptr<raycast::ChunkScene>> scenes_;
   std::unique_ptr<raycast::ChunkRouter> router_;
   std::unique_ptr<raycast::LocalTracer> tracer_;

@@ -1,7 +1,8 @@
-// The global facet id of each primitive of a scene, in 4 bytes a primitive instead of 8: ids are
-// grouped in blocks of kBlock primitives, each block keeps the smallest of its ids and every id
-// as a u32 offset from it. The ids of a chunk ascend (its own facets, then its halo's), so a
-// block spans far less than 2^32 ids; a scene whose block would not fit keeps them as u64.
+// The global facet id of each primitive of a scene, in 2 or 4 bytes a primitive instead of 8:
+// ids are grouped in blocks of kBlock primitives; each block keeps the smallest of its ids and
+// every id as an offset from it, a u16 where the block spans fewer than 2^16 ids (a run of a
+// chunk's facets in mesh order, such as the leaves of its plants), else a u32 (a grid patch spans
+// its rows). A scene whose block would span 2^32 ids or more keeps them all as u64.
 #pragma once
 
 #include <cstddef>
@@ -20,24 +21,39 @@ class FacetIds {
   explicit FacetIds(std::span<const uint64_t> ids);
 
   uint64_t operator[](size_t i) const {
-    return wide_.empty() ? base_[i >> kBlockBits] + offset_[i] : wide_[i];
+    if (!wide_.empty()) return wide_[i];
+    const Block& b = blocks_[i >> kBlockBits];
+    const size_t k = b.start + (i & (kBlock - 1));
+    return b.base + (b.narrow ? offset16_[k] : offset32_[k]);
   }
   // The address holding entry i, for a cache prefetch.
   const void* address(size_t i) const {
-    return wide_.empty() ? static_cast<const void*>(offset_.data() + i)
-                         : static_cast<const void*>(wide_.data() + i);
+    if (!wide_.empty()) return wide_.data() + i;
+    const Block& b = blocks_[i >> kBlockBits];
+    const size_t k = b.start + (i & (kBlock - 1));
+    return b.narrow ? static_cast<const void*>(offset16_.data() + k)
+                    : static_cast<const void*>(offset32_.data() + k);
   }
-  size_t size() const { return wide_.empty() ? offset_.size() : wide_.size(); }
-  bool narrow() const { return wide_.empty(); }
+  size_t size() const { return size_; }
+  bool narrow() const { return wide_.empty(); }  // offsets, not u64 ids
+  uint64_t blocks_of_u16() const { return blocks16_; }
   uint64_t bytes() const {
-    return base_.capacity() * sizeof(uint64_t) + offset_.capacity() * sizeof(uint32_t) +
-           wide_.capacity() * sizeof(uint64_t);
+    return blocks_.capacity() * sizeof(Block) + offset16_.capacity() * sizeof(uint16_t) +
+           offset32_.capacity() * sizeof(uint32_t) + wide_.capacity() * sizeof(uint64_t);
   }
 
  private:
-  std::vector<uint64_t> base_;    // per block: its smallest id
-  std::vector<uint32_t> offset_;  // per id: id - base of its block
-  std::vector<uint64_t> wide_;    // every id, when some block spans 2^32 ids or more
+  struct Block {
+    uint64_t base;    // its smallest id
+    uint32_t start;   // its first offset in offset16_ or offset32_
+    uint32_t narrow;  // 1: its offsets are u16
+  };
+  size_t size_ = 0;
+  uint64_t blocks16_ = 0;
+  std::vector<Block> blocks_;
+  std::vector<uint16_t> offset16_;
+  std::vector<uint32_t> offset32_;
+  std::vector<uint64_t> wide_;  // every id, when some block spans 2^32 ids or more
 };
 
 }  // namespace mortar::raycast

@@ -21,6 +21,7 @@
 #include "common/status_macros.h"
 #include "server/cpu_share.h"
 #include "server/engine.h"
+#include "server/halo_cache.h"
 #include "server/halo_exchange.h"
 #include "server/ray_service.h"
 #include "server/resident_scene.h"
@@ -107,16 +108,22 @@ absl::Status Serve(MPI_Comm comm, const ServerOptions& options) {
   std::vector<std::vector<raycast::HaloFacet>> halos;
   if (options.seam_test) {
     const auto t0 = std::chrono::steady_clock::now();
-    MORTAR_ASSIGN_OR_RETURN(HaloExchange exchange,
-                            ExchangeHalos(comm, loaded.chunks, loaded.all_chunks,
-                                          options.max_exchange_bytes, &arena));
+    MORTAR_ASSIGN_OR_RETURN(Halos got, LoadOrExchangeHalos(comm, loaded, options, &arena));
     uint64_t kept = 0;
-    for (const auto& h : exchange.halos) kept += h.size();
-    spdlog::info("halo     rank {}: offered {} seam facets, keeps {} halo facets, sent {} bytes in "
-                 "{} rounds, {:.3f} s", rank, exchange.offered, kept, exchange.bytes_sent,
-                 exchange.rounds,
-                 std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
-    halos = std::move(exchange.halos);
+    for (const auto& h : got.halos) kept += h.size();
+    const double seconds =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    if (got.from_cache) {
+      spdlog::info("halo     rank {}: read {} halo facets of {} chunks from the cache, {:.3f} s",
+                   rank, kept, got.halos.size(), seconds);
+    } else {
+      spdlog::info("halo     rank {}: offered {} seam facets, keeps {} halo facets, sent {} bytes "
+                   "in {} rounds{}, {:.3f} s", rank, got.exchange.offered, kept,
+                   got.exchange.bytes_sent, got.exchange.rounds,
+                   got.written ? absl::StrCat(", cached for ", got.written, " chunks") : "",
+                   seconds);
+    }
+    halos = std::move(got.halos);
   }
   absl::StatusOr<std::unique_ptr<ResidentScene>> resident =
       ResidentScene::Build(std::move(loaded), std::move(halos), options, arena, threads);

@@ -87,6 +87,7 @@ absl::StatusOr<LoadedScene> FromCache(MPI_Comm comm, const ServerOptions& option
 
 absl::StatusOr<LoadedScene> Partition(MPI_Comm comm, const ServerOptions& options,
                                       CacheState cache) {
+  bool cached = false;
   const auto t0 = std::chrono::steady_clock::now();
   partition::PartitionOptions p;
   p.mesh_path = options.mesh_path;
@@ -99,6 +100,7 @@ absl::StatusOr<LoadedScene> Partition(MPI_Comm comm, const ServerOptions& option
         comm, options.cache_dir, /*force=*/cache == CacheState::kRebuild);
     absl::Status st = writer.status();
     if (st.ok()) st = writer->WriteResult(result, p, t0).status();
+    cached = st.ok();
     if (CommRank(comm) == 0) {
       if (st.ok()) {
         spdlog::info("cache    wrote {} chunks to {}", result.all_chunks.size(), options.cache_dir);
@@ -114,6 +116,7 @@ absl::StatusOr<LoadedScene> Partition(MPI_Comm comm, const ServerOptions& option
   scene.bbox = result.bbox;
   scene.all_chunks = std::move(result.all_chunks);
   scene.chunks = std::move(result.chunks);
+  scene.cached = cached;
   return scene;
 }
 
@@ -172,6 +175,7 @@ absl::StatusOr<LoadedScene> LoadScene(MPI_Comm comm, const ServerOptions& option
     scene = FromCache(comm, options, manifest_json);
     if (scene.ok()) {
       scene->source = absl::StrCat("cache ", options.cache_dir);
+      scene->cached = true;
     } else {
       why = std::string(scene.status().message());
       state = CacheState::kRebuild;

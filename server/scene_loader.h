@@ -25,6 +25,7 @@ struct LoadedScene {
   std::vector<partition::SceneChunk> chunks;     // this rank's, header order (empty once served)
   partition::MeshIdentity mesh;                  // rank 0 only
   std::string source;                            // how the chunks were obtained, for the log
+  bool cached = false;  // the chunks are the --cache directory's: read from it, or written now
   double seconds = 0;
 };
 

@@ -240,7 +240,9 @@ TEST_F(ServerLifecycle, CacheIsWrittenReusedAtAnotherNpAndRebuiltWhenTheMeshChan
     first = Answers(server, rays);
     ASSERT_TRUE(server.Stop(kStopTimeoutS, error)) << error;
     EXPECT_EQ(server.exit_code(), 0);
-    EXPECT_TRUE(Contains(server.Stdout() + server.Stderr(), "cache    wrote")) << server.Logs();
+    const std::string log = server.Stdout() + server.Stderr();
+    EXPECT_TRUE(Contains(log, "cache    wrote")) << server.Logs();
+    EXPECT_TRUE(Contains(log, "cached for")) << server.Logs();  // the halos, beside the chunks
   }
   ASSERT_TRUE(fs::exists(cache + "/manifest.json"));
   ExpectChunksConform(mesh_, cache);
@@ -253,12 +255,34 @@ TEST_F(ServerLifecycle, CacheIsWrittenReusedAtAnotherNpAndRebuiltWhenTheMeshChan
     const std::string log = server.Stdout() + server.Stderr();
     EXPECT_TRUE(Contains(log, "(cache " + cache + ")")) << server.Logs();
     EXPECT_FALSE(Contains(log, "partitioning again")) << server.Logs();
+    EXPECT_TRUE(Contains(log, "chunks from the cache")) << server.Logs();
+    EXPECT_FALSE(Contains(log, "offered")) << "the halos were exchanged again: " << server.Logs();
     const std::vector<Hit> again = Answers(server, rays);
     const int64_t diff = FirstDifference(again, first);
     EXPECT_EQ(diff, -1) << "ray " << diff << " differs at np " << other_np << " from np " << np;
     ASSERT_TRUE(server.Stop(kStopTimeoutS, error)) << error;
   }
   EXPECT_EQ(fs::last_write_time(cache + "/manifest.json"), written) << "the cache was rewritten";
+
+  // A damaged halo file is not used: the ranks exchange the halos again, with the same answers.
+  {
+    std::vector<fs::path> halos;
+    for (const auto& e : fs::directory_iterator(cache + "/halos")) halos.push_back(e.path());
+    ASSERT_FALSE(halos.empty());
+    std::sort(halos.begin(), halos.end());
+    fs::resize_file(halos[halos.size() / 2], fs::file_size(halos[halos.size() / 2]) - 1);
+    ServerConfig config = Config(np);
+    config.cache_dir = cache;
+    ServerProcess server(config, dir_.path());
+    ASSERT_TRUE(server.StartServing(error)) << error;
+    const std::string log = server.Stdout() + server.Stderr();
+    EXPECT_TRUE(Contains(log, halos[halos.size() / 2].string())) << server.Logs();
+    EXPECT_TRUE(Contains(log, "exchanging the halos again")) << server.Logs();
+    EXPECT_TRUE(Contains(log, "cached for")) << server.Logs();
+    const int64_t diff = FirstDifference(Answers(server, rays), first);
+    EXPECT_EQ(diff, -1) << "ray " << diff << " differs after the halo exchange ran again";
+    ASSERT_TRUE(server.Stop(kStopTimeoutS, error)) << error;
+  }
 
   // Same path, another landscape: the cache no longer matches and is rebuilt.
   LandscapeSpec changed = kSmall;

@@ -1,0 +1,56 @@
+// The halos of a chunk cache (--cache with the seam test): each chunk's halo (raycast/chunk_halo.h)
+// depends only on the chunks, not on the rank count, so mortard stores it beside the chunks the
+// first time it exchanges them and reads it back on a restart instead of exchanging again.
+//
+// Mortar's own files, not part of the chunk directory format: DIR/halos/<chunk file name>.halo,
+// little-endian: "MRTHALO1", u64 fingerprint of DIR/manifest.json (FNV-1a of its bytes), u64
+// chunk header, u32 header bits, u32 zero, u64 count, then count records of u64 global facet id
+// and nine f64 vertex coordinates. A file whose fingerprint is not the manifest's is stale.
+#pragma once
+
+#include <mpi.h>
+#include <tbb/task_arena.h>
+
+#include <cstdint>
+#include <span>
+#include <string>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "raycast/chunk_halo.h"
+#include "server/halo_exchange.h"
+#include "server/scene_loader.h"
+#include "server/server_options.h"
+
+namespace mortar::server {
+
+// FNV-1a, 64 bits.
+uint64_t Fingerprint(std::span<const char> bytes);
+
+std::string HaloFilePath(const std::string& cache_dir, uint64_t header, int header_bits);
+
+absl::Status WriteHaloFile(const std::string& path, uint64_t fingerprint,
+                           const partition::SceneChunk& chunk,
+                           std::span<const raycast::HaloFacet> halo);
+
+// The halo of `chunk`, checked: size, magic, fingerprint, header and bits, finite coordinates
+// and ids below `facet_count`. NotFound when there is no file; errors name the path and offset.
+absl::StatusOr<std::vector<raycast::HaloFacet>> ReadHaloFile(const std::string& path,
+                                                             uint64_t fingerprint,
+                                                             const partition::SceneChunk& chunk,
+                                                             uint64_t facet_count);
+
+struct Halos {
+  std::vector<std::vector<raycast::HaloFacet>> halos;  // one per chunk of the scene, in order
+  bool from_cache = false;
+  HaloExchange exchange;  // its counts, when exchanged
+  uint64_t written = 0;   // halo files this rank wrote to the cache
+};
+
+// Collective. With a cache directory whose chunks this scene came from, every rank reads its
+// chunks' halos from it; if any rank lacks one (or finds one stale or damaged, which it logs),
+// the ranks exchange them (ExchangeHalos) and, with a cache directory, write them there.
+absl::StatusOr<Halos> LoadOrExchangeHalos(MPI_Comm comm, const LoadedScene& scene,
+                                          const ServerOptions& options, tbb::task_arena* arena);
+
+}  // namespace mortar::server

@@ -11,6 +11,7 @@ add_library(mortar_raycast
   embree_device.cc
   facet_ids.cc
   local_tracer.cc
+  grid_patches.cc
   quad_pairs.cc
   ray_box.cc
   reference_bvh.cc

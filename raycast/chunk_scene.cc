@@ -13,6 +13,7 @@
 #include "absl/strings/str_cat.h"
 #include "common/ray.h"
 #include "common/status_macros.h"
+#include "raycast/grid_patches.h"
 #include "raycast/quad_pairs.h"
 #include "raycast/triangle.h"
 
@@ -23,25 +24,42 @@ namespace {
 // (2^-23 each), far more than the f32 rounding of the vertices and of the rebased origin.
 constexpr double kMarginPerLocalExtent = 0x1p-16;
 
-// One geometry of `type` (triangles or quads) over shared f32 vertices (3 floats each, one more
-// readable after the last) and u32 index tuples, committed and attached to `scene` as `id`.
+// One geometry of `type` (triangles, quads or grids) over shared f32 vertices (3 floats each,
+// one more readable after the last) and its u32 index tuples or RTCGrid records, committed and
+// attached to `scene` as `id`.
 absl::Status AttachGeometry(const EmbreeDevice& device, RTCScene scene, unsigned id,
                             RTCGeometryType type, const float* vertices, size_t vertex_count,
-                            const uint32_t* indices, size_t prims, RTCBuildQuality quality,
+                            const void* prims, size_t prim_count, RTCBuildQuality quality,
                             const std::string& what) {
-  const bool quads = type == RTC_GEOMETRY_TYPE_QUAD;
   RTCGeometry geom = rtcNewGeometry(device.get(), type);
   MORTAR_RETURN_IF_ERROR(device.CheckError(absl::StrCat(what, ": rtcNewGeometry")));
   rtcSetSharedGeometryBuffer(geom, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT3, vertices, 0,
                              3 * sizeof(float), vertex_count);
-  rtcSetSharedGeometryBuffer(geom, RTC_BUFFER_TYPE_INDEX, 0,
-                             quads ? RTC_FORMAT_UINT4 : RTC_FORMAT_UINT3, indices, 0,
-                             (quads ? 4 : 3) * sizeof(uint32_t), prims);
+  switch (type) {
+    case RTC_GEOMETRY_TYPE_GRID:
+      rtcSetSharedGeometryBuffer(geom, RTC_BUFFER_TYPE_GRID, 0, RTC_FORMAT_GRID, prims, 0,
+                                 sizeof(RTCGrid), prim_count);
+      break;
+    case RTC_GEOMETRY_TYPE_QUAD:
+      rtcSetSharedGeometryBuffer(geom, RTC_BUFFER_TYPE_INDEX, 0, RTC_FORMAT_UINT4, prims, 0,
+                                 4 * sizeof(uint32_t), prim_count);
+      break;
+    default:
+      rtcSetSharedGeometryBuffer(geom, RTC_BUFFER_TYPE_INDEX, 0, RTC_FORMAT_UINT3, prims, 0,
+                                 3 * sizeof(uint32_t), prim_count);
+      break;
+  }
   rtcSetGeometryBuildQuality(geom, quality);
   rtcCommitGeometry(geom);
   rtcAttachGeometryByID(scene, geom, id);
   rtcReleaseGeometry(geom);
   return device.CheckError(what);
+}
+
+// A quad's rotations (QuadPairing::rotations) with its halves swapped: the cell of a quad taken
+// turned by 180 degrees has the quad's second triangle as its first half.
+uint8_t SwapHalves(uint8_t rotations) {
+  return static_cast<uint8_t>(((rotations & 3) << 2) | ((rotations >> 2) & 3));
 }
 
 }  // namespace
@@ -180,7 +198,7 @@ absl::Status ChunkScene::Build(const partition::SceneChunk& chunk,
     triangle_ids.push_back(chunk.global_ids[i]);
     triangles.insert(triangles.end(), f + 3 * i, f + 3 * i + 3);
   }
-  const uint64_t own_triangles = triangle_ids.size(), own_vertices = nv;
+  const uint64_t own_triangles = triangle_ids.size();
   if (!halo.empty()) {
     const std::vector<uint64_t> halo_ids = AddHalo(chunk, halo, triangles);
     triangle_ids.insert(triangle_ids.end(), halo_ids.begin(), halo_ids.end());
@@ -206,10 +224,12 @@ absl::Status ChunkScene::Build(const partition::SceneChunk& chunk,
     for (uint32_t t = 0; t < triangle_of_slot.size(); ++t) triangle_of_slot[t] = t;
   }
   triangles = {};
+  if (options_.quads && options_.grids && !quad_rotations_.empty()) LayOutGrids(triangle_of_slot);
   quads_.shrink_to_fit();
   quad_rotations_.shrink_to_fit();
   triangles_.shrink_to_fit();
-  quad_slots_ = static_cast<uint32_t>(2 * quad_rotations_.size());
+  quad_begin_ = static_cast<uint32_t>(2 * cell_rotations_.size());
+  triangle_begin_ = quad_begin_ + static_cast<uint32_t>(2 * quad_rotations_.size());
   const uint64_t slots = triangle_of_slot.size();
   std::vector<uint64_t> slot_ids(slots);
   std::vector<uint64_t> slot_of_facet(nf, kNoFacet);
@@ -231,6 +251,12 @@ absl::Status ChunkScene::Build(const partition::SceneChunk& chunk,
   (void)rtcGetDeviceError(dev);
   scene_ = rtcNewScene(dev);
   MORTAR_RETURN_IF_ERROR(device_->CheckError(absl::StrCat(name_, ": rtcNewScene")));
+  if (!grids_.empty()) {
+    MORTAR_RETURN_IF_ERROR(AttachGeometry(*device_, scene_, kGridGeometry, RTC_GEOMETRY_TYPE_GRID,
+                                          vertices_.data(), vertices_.size() / 3, grids_.data(),
+                                          grids_.size(), ToRtc(options_.quality),
+                                          absl::StrCat(name_, ": grids")));
+  }
   if (!quad_rotations_.empty()) {
     MORTAR_RETURN_IF_ERROR(AttachGeometry(*device_, scene_, kQuadGeometry, RTC_GEOMETRY_TYPE_QUAD,
                                           vertices_.data(), vertices_.size() / 3, quads_.data(),
@@ -252,22 +278,91 @@ absl::Status ChunkScene::Build(const partition::SceneChunk& chunk,
   MORTAR_RETURN_IF_ERROR(device_->CheckError(absl::StrCat(name_, ": rtcCommitScene")));
 
   resident_.embree = static_cast<uint64_t>(std::max<int64_t>(0, device_->bytes_in_use() - before));
-  // Buffers by owner: the halo's share is its new vertices and, per halo facet, its slot's index
-  // bytes (half a quad's, or a triangle's) and id.
-  const uint64_t halo_vertices = vertices_.size() / 3 - own_vertices;
-  const double id_bytes = slots ? double(ids_.bytes()) / double(slots) : 0.0;
+  // Buffers by owner: the halo's share is the vertices only halo facets use and, per halo facet,
+  // its slot's index bytes (half a quad's, or a triangle's; a grid cell has none) and id.
+  const uint64_t vertex_count = vertices_.size() / 3;
+  std::vector<uint8_t> use(vertex_count, 0);  // bit 0: an own facet's, bit 1: a halo facet's
   uint64_t halo_index_bytes = 0;
-  for (uint64_t s = 0; s < slots; ++s) {
-    if (triangle_of_slot[s] >= own_triangles) halo_index_bytes += s < quad_slots_ ? 8 : 12;
+  for (uint32_t s = 0; s < slots; ++s) {
+    const bool own = triangle_of_slot[s] < own_triangles;
+    uint32_t v[3];
+    SlotVertices(s, v);
+    for (uint32_t k : v) use[k] |= own ? 1 : 2;
+    if (!own) halo_index_bytes += s < quad_begin_ ? 0 : s < triangle_begin_ ? 8 : 12;
   }
+  const uint64_t halo_vertices = static_cast<uint64_t>(std::count(use.begin(), use.end(), 2));
+  const double id_bytes = slots ? double(ids_.bytes()) / double(slots) : 0.0;
   resident_.halo = halo_vertices * 3 * sizeof(float) + halo_index_bytes +
                    static_cast<uint64_t>(double(halo_count_) * id_bytes);
   resident_.vertices = vertices_.capacity() * sizeof(float) - halo_vertices * 3 * sizeof(float);
   resident_.indices = quads_.capacity() * sizeof(uint32_t) + quad_rotations_.capacity() +
-                      triangles_.capacity() * sizeof(uint32_t) - halo_index_bytes;
+                      triangles_.capacity() * sizeof(uint32_t) + cell_rotations_.capacity() +
+                      grids_.capacity() * sizeof(RTCGrid) +
+                      grid_first_cell_.capacity() * sizeof(uint32_t) - halo_index_bytes;
   resident_.ids = ids_.bytes() - static_cast<uint64_t>(double(halo_count_) * id_bytes);
   if (options_.seam_test) MORTAR_RETURN_IF_ERROR(BuildSlivers(chunk, slot_of_facet));
   return absl::OkStatus();
+}
+
+void ChunkScene::LayOutGrids(std::vector<uint32_t>& triangle_of_slot) {
+  const GridPatches g = FindGridPatches(quads_);
+  if (g.patches.empty()) return;
+  constexpr uint32_t kUnset = std::numeric_limits<uint32_t>::max();
+  const std::vector<float> old = std::move(vertices_);  // with its pad float
+  vertices_.clear();
+  vertices_.reserve(3 * g.corners.size() + old.size());
+  for (uint32_t v : g.corners) vertices_.insert(vertices_.end(), &old[3 * uint64_t{v}], &old[3 * uint64_t{v} + 3]);
+  grids_.reserve(g.patches.size());
+  grid_first_cell_.reserve(g.patches.size());
+  uint32_t start = 0;
+  for (const GridPatch& p : g.patches) {
+    RTCGrid grid;
+    grid.startVertexID = start;
+    grid.stride = p.width + 1u;
+    grid.width = static_cast<unsigned short>(p.width + 1);
+    grid.height = static_cast<unsigned short>(p.height + 1);
+    grids_.push_back(grid);
+    grid_first_cell_.push_back(p.first_cell);
+    start += (p.width + 1u) * (p.height + 1u);
+  }
+  // Slots: the cells' halves (a turned cell's first half is its quad's second triangle), then
+  // the remaining quads' and the triangles', their vertices renumbered in first-use order.
+  std::vector<uint32_t> slots;
+  slots.reserve(triangle_of_slot.size());
+  cell_rotations_.resize(g.cell_count());
+  for (uint64_t c = 0; c < g.cell_count(); ++c) {
+    const uint32_t q = g.quad_of_cell[c];
+    const bool turned = g.turned[c] != 0;
+    cell_rotations_[c] = turned ? SwapHalves(quad_rotations_[q]) : quad_rotations_[q];
+    slots.push_back(triangle_of_slot[2 * q + (turned ? 1 : 0)]);
+    slots.push_back(triangle_of_slot[2 * q + (turned ? 0 : 1)]);
+  }
+  std::vector<uint32_t> renumbered(old.size() / 3, kUnset);
+  auto vertex = [&](uint32_t v) {
+    if (renumbered[v] == kUnset) {
+      renumbered[v] = static_cast<uint32_t>(vertices_.size() / 3);
+      vertices_.insert(vertices_.end(), &old[3 * uint64_t{v}], &old[3 * uint64_t{v} + 3]);
+    }
+    return renumbered[v];
+  };
+  std::vector<uint32_t> quads;
+  std::vector<uint8_t> rotations;
+  const uint64_t quad_count = quad_rotations_.size();
+  for (uint64_t q = 0; q < quad_count; ++q) {
+    if (g.in_patch[q]) continue;
+    for (int k = 0; k < 4; ++k) quads.push_back(vertex(quads_[4 * q + k]));
+    rotations.push_back(quad_rotations_[q]);
+    slots.push_back(triangle_of_slot[2 * q]);
+    slots.push_back(triangle_of_slot[2 * q + 1]);
+  }
+  for (uint32_t& v : triangles_) v = vertex(v);
+  slots.insert(slots.end(), triangle_of_slot.begin() + 2 * static_cast<int64_t>(quad_count),
+               triangle_of_slot.end());
+  vertices_.push_back(0.0f);
+  vertices_.shrink_to_fit();
+  quads_ = std::move(quads);
+  quad_rotations_ = std::move(rotations);
+  triangle_of_slot = std::move(slots);
 }
 
 std::vector<uint64_t> ChunkScene::AddHalo(const partition::SceneChunk& chunk,

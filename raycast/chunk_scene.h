@@ -14,6 +14,7 @@
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
+#include "common/check.h"
 #include "common/ray.h"
 #include "partition/scene_chunk.h"
 #include "raycast/chunk_halo.h"
@@ -63,6 +64,10 @@ struct ChunkSceneOptions {
   // Triangles that share an edge go to Embree as quads (raycast/quad_pairs.h): half the
   // primitives of a terrain grid, a smaller BVH, 8 B of indices a facet instead of 12.
   bool quads = true;
+  // Quads that tile a regular grid (terrain cells) go to Embree as grid patches
+  // (raycast/grid_patches.h): no index buffer, and a BVH over blocks of cells that costs about a
+  // third of indexed quads' (the README's Memory table), but traces slower. Needs `quads`.
+  bool grids = false;
 };
 
 // Memory a scene keeps resident, by owner. The chunk's f64 data is not among it: a scene copies
@@ -136,7 +141,9 @@ class ChunkScene {
   const std::shared_ptr<EmbreeDevice>& device() const { return device_; }
   const Box& widened_bounds() const { return widened_; }  // bounds() grown by margin()
   uint64_t prim_count() const { return ids_.size(); }     // facets Embree holds, halo included
-  uint64_t quad_count() const { return quad_rotations_.size(); }  // pairs of them as quads
+  uint64_t quad_count() const { return quad_rotations_.size(); }  // pairs as quads, not in grids
+  uint64_t grid_cell_count() const { return cell_rotations_.size(); }  // pairs as grid cells
+  uint64_t grid_patch_count() const { return grids_.size(); }
   uint64_t seam_facet_count() const { return halo_count_ + sliver_count_; }
   uint64_t halo_count() const { return halo_count_; }     // 0 without seam_test
 
@@ -149,29 +156,48 @@ class ChunkScene {
 
   ChunkScene(std::shared_ptr<EmbreeDevice> device, const ChunkSceneOptions& options);
   absl::Status Build(const partition::SceneChunk& chunk, std::span<const HaloFacet> halo);
+  // Moves the quads that tile grids into patches (FindGridPatches) and rebuilds vertices_ as
+  // the patches' corners, then the vertices the remaining quads and triangles use; reorders
+  // `triangle_of_slot` (the input triangle of each slot) to the new slots.
+  void LayOutGrids(std::vector<uint32_t>& triangle_of_slot);
   // Appends the halo's facets to `triangles` (3 vertex indices each), its vertices rounded in
   // this chunk's frame (the chunk's own where the f64 coordinates coincide); returns their ids.
   std::vector<uint64_t> AddHalo(const partition::SceneChunk& chunk, std::span<const HaloFacet> halo,
                                 std::vector<uint32_t>& triangles);
+  // A facet Embree holds is a slot: the halves of the grid cells (2c, 2c + 1), then those of the
+  // quads (from quad_begin_), then the single triangles (from triangle_begin_).
+  // A quad's four indices, or a triangle's three (not for grid slots).
+  const uint32_t* SlotIndices(uint32_t slot) const {
+    MORTAR_DCHECK(slot >= quad_begin_);
+    return slot < triangle_begin_
+               ? quads_.data() + 4 * static_cast<uint64_t>((slot - quad_begin_) / 2)
+               : triangles_.data() + 3 * static_cast<uint64_t>(slot - triangle_begin_);
+  }
+  // The four corners of grid cell `cell`, as a quad (v0, v1, v2, v3).
+  void CellCorners(uint32_t cell, uint32_t out[4]) const;
+  // The slot's three vertex indices in the facet's stored order.
+  void SlotVertices(uint32_t slot, uint32_t out[3]) const;
   // Two cache prefetches to issue over a block of hits before finishing them: the primitive's
   // indices and id, then its vertices. Inline on purpose: out of line, GCC judges a function of
   // prefetches alone pure and deletes the calls (measured: FinishHit then stalled on every facet,
   // 15 % of a camera run).
-  // A facet Embree holds is a slot: the halves of the quads (2q, 2q + 1), then the single
-  // triangles. Its indices start here (a quad's four, or a triangle's three).
-  const uint32_t* SlotIndices(uint32_t slot) const {
-    return slot < quad_slots_ ? quads_.data() + 4 * static_cast<uint64_t>(slot / 2)
-                              : triangles_.data() + 3 * static_cast<uint64_t>(slot - quad_slots_);
-  }
-  // The slot's three vertex indices in the facet's stored order.
-  void SlotVertices(uint32_t slot, uint32_t out[3]) const;
   [[gnu::always_inline]] void PrefetchFacet(uint32_t slot) const {
-    __builtin_prefetch(SlotIndices(slot));
+    if (slot < quad_begin_) {
+      __builtin_prefetch(cell_rotations_.data() + slot / 2);
+    } else {
+      __builtin_prefetch(SlotIndices(slot));
+    }
     __builtin_prefetch(ids_.address(slot));
   }
   [[gnu::always_inline]] void PrefetchVertices(uint32_t slot) const {
-    const uint32_t* f = SlotIndices(slot);
-    for (int k = 0; k < (slot < quad_slots_ ? 4 : 3); ++k) {
+    uint32_t corners[4];
+    const uint32_t* f = corners;
+    if (slot < quad_begin_) {
+      CellCorners(slot / 2, corners);
+    } else {
+      f = SlotIndices(slot);
+    }
+    for (int k = 0; k < (slot < triangle_begin_ ? 4 : 3); ++k) {
       __builtin_prefetch(vertices_.data() + 3 * static_cast<uint64_t>(f[k]));
     }
   }
@@ -215,12 +241,18 @@ class ChunkScene {
   std::array<double, 3> origin_{};
   double reach_ = 0;
   double margin_ = 0;
-  static constexpr unsigned kQuadGeometry = 0, kTriangleGeometry = 1;
-  std::vector<float> vertices_;         // 3 per vertex relative to origin_, plus one pad float
-  std::vector<uint32_t> quads_;         // 4 per quad (quad_pairs.h)
-  std::vector<uint8_t> quad_rotations_;  // 1 per quad (QuadPairing::rotations)
-  std::vector<uint32_t> triangles_;     // 3 per single triangle
-  uint32_t quad_slots_ = 0;             // 2 per quad
+  static constexpr unsigned kQuadGeometry = 0, kTriangleGeometry = 1, kGridGeometry = 2;
+  // 3 per vertex relative to origin_, plus one pad float: the grid patches' corners first, each
+  // patch's row by row, then the vertices of the quads and triangles.
+  std::vector<float> vertices_;
+  std::vector<RTCGrid> grids_;             // per patch: its corners in vertices_ and its size
+  std::vector<uint32_t> grid_first_cell_;  // per patch: its first cell, ascending
+  std::vector<uint8_t> cell_rotations_;    // per grid cell, as QuadPairing::rotations
+  std::vector<uint32_t> quads_;            // 4 per quad (quad_pairs.h)
+  std::vector<uint8_t> quad_rotations_;    // 1 per quad (QuadPairing::rotations)
+  std::vector<uint32_t> triangles_;        // 3 per single triangle
+  uint32_t quad_begin_ = 0;                // the first quad slot: 2 per grid cell before it
+  uint32_t triangle_begin_ = 0;            // the first triangle slot: 2 per quad before it
   FacetIds ids_;                        // global facet id of each slot
   uint64_t degenerate_count_ = 0;
   uint64_t halo_count_ = 0;

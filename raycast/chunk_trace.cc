@@ -85,19 +85,58 @@ ChunkScene::PendingHit ChunkScene::MakePending(size_t ray, const FrameRay& p, fl
                                                unsigned geom, unsigned prim, float u,
                                                float v) const {
   const double t = p.shift + static_cast<double>(t_local) * p.t_scale;
-  if (geom == kTriangleGeometry) return {ray, t, quad_slots_ + prim, u, v};
+  if (geom == kTriangleGeometry) return {ray, t, triangle_begin_ + prim, u, v};
+  // A grid reports (u, v) across the whole patch: the cell is their integer part in cells, and
+  // the fractions are the cell's (u, v) as a quad's.
+  uint32_t cell = 0;
+  uint8_t rotations = 0;
+  if (geom == kGridGeometry) {
+    const RTCGrid& grid = grids_[prim];
+    const uint32_t w = grid.width - 1u, h = grid.height - 1u;
+    const float su = u * static_cast<float>(w), sv = v * static_cast<float>(h);
+    const uint32_t i = std::min(static_cast<uint32_t>(std::max(su, 0.0f)), w - 1);
+    const uint32_t j = std::min(static_cast<uint32_t>(std::max(sv, 0.0f)), h - 1);
+    u = std::clamp(su - static_cast<float>(i), 0.0f, 1.0f);
+    v = std::clamp(sv - static_cast<float>(j), 0.0f, 1.0f);
+    cell = grid_first_cell_[prim] + j * w + i;
+    rotations = cell_rotations_[cell];
+  } else {
+    cell = prim;
+    rotations = quad_rotations_[prim];
+  }
   // Embree's quad parametrisation: u + v <= 1 on the first triangle (v0, v1, v3) with weights
   // (1 - u - v, u, v), else on the second (v2, v3, v1) with weights (u + v - 1, 1 - u, 1 - v);
   // the facet's stored vertices are that half's, rotated.
   const int half = u + v > 1 ? 1 : 0;
   const float w[3] = {half ? u + v - 1 : 1 - u - v, half ? 1 - u : u, half ? 1 - v : v};
-  const int r = (quad_rotations_[prim] >> (2 * half)) & 3;
-  return {ray, t, 2 * prim + half, w[(1 - r + 3) % 3], w[(2 - r + 3) % 3]};
+  const int r = (rotations >> (2 * half)) & 3;
+  const uint32_t first = geom == kGridGeometry ? 0 : quad_begin_;
+  return {ray, t, first + 2 * cell + half, w[(1 - r + 3) % 3], w[(2 - r + 3) % 3]};
+}
+
+void ChunkScene::CellCorners(uint32_t cell, uint32_t out[4]) const {
+  const size_t p = static_cast<size_t>(
+      std::upper_bound(grid_first_cell_.begin(), grid_first_cell_.end(), cell) -
+      grid_first_cell_.begin() - 1);
+  const RTCGrid& grid = grids_[p];
+  const uint32_t w = grid.width - 1u, local = cell - grid_first_cell_[p];
+  const uint32_t base = grid.startVertexID + (local / w) * grid.stride + local % w;
+  out[0] = base;
+  out[1] = base + 1;
+  out[2] = base + grid.stride + 1;
+  out[3] = base + grid.stride;
 }
 
 void ChunkScene::SlotVertices(uint32_t slot, uint32_t out[3]) const {
-  if (slot < quad_slots_) {
-    HalfVertices(SlotIndices(slot), quad_rotations_[slot / 2], static_cast<int>(slot % 2), out);
+  if (slot < quad_begin_) {
+    uint32_t corners[4];
+    CellCorners(slot / 2, corners);
+    HalfVertices(corners, cell_rotations_[slot / 2], static_cast<int>(slot % 2), out);
+    return;
+  }
+  if (slot < triangle_begin_) {
+    HalfVertices(SlotIndices(slot), quad_rotations_[(slot - quad_begin_) / 2],
+                 static_cast<int>(slot % 2), out);
     return;
   }
   const uint32_t* f = SlotIndices(slot);

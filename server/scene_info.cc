@@ -49,6 +49,7 @@ v1::SceneInfo MakeSceneInfo(const LoadedScene& scene, const std::vector<RankFigu
   mode->set_refine_hits(options.refine_hits);
   mode->set_seam_test(options.seam_test);
   mode->set_quads(options.quads);
+  mode->set_grids(options.quads && options.grids);
   double reach = 0;
   const raycast::SceneFrame frame = options.SceneOptions().frame;
   for (const partition::ChunkInfo& c : scene.all_chunks) {

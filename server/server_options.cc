@@ -17,6 +17,7 @@ raycast::ChunkSceneOptions ServerOptions::SceneOptions() const {
   o.compact = compact;
   o.refine_hits = refine_hits;
   o.quads = quads;
+  o.grids = grids;
   return o;
 }
 
@@ -82,6 +83,11 @@ void AddServerOptions(CLI::App& app, ServerOptions& o) {
   app.add_flag("--quads,!--no-quads", o.quads,
                "Give Embree the triangles that share an edge as quads (half the primitives of a "
                "terrain grid, a smaller BVH)")
+      ->capture_default_str();
+  app.add_flag("--grids,!--no-grids", o.grids,
+               "Give Embree the quads that tile a grid (terrain cells) as grid patches: no index "
+               "buffer and a third of the indexed quads' BVH memory, slower to trace (needs "
+               "--quads)")
       ->capture_default_str();
   app.add_flag("--quiet", o.quiet, "Only warnings and errors");
   app.add_option("--log-color", o.log_color,

@@ -30,6 +30,7 @@ struct ServerOptions {
   bool compact = false;
   bool refine_hits = true;
   bool quads = true;  // triangles that share an edge as Embree quads
+  bool grids = false;  // quads that tile a grid as Embree grid patches (with quads)
   bool quiet = false;
   std::string log_color = "auto";  // ANSI colours in log lines: auto, always, never
 

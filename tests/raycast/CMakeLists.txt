@@ -7,6 +7,8 @@ mortar_add_gtest(NAME raycast_reference_tracer_test SOURCES reference_tracer_tes
                  LIBS mortar_raycast_test_util)
 mortar_add_gtest(NAME raycast_embree_device_test SOURCES embree_device_test.cc LIBS mortar_raycast)
 mortar_add_gtest(NAME raycast_facet_ids_test SOURCES facet_ids_test.cc LIBS mortar_raycast)
+mortar_add_gtest(NAME raycast_grid_patches_test SOURCES grid_patches_test.cc
+                 LIBS mortar_raycast_test_util)
 mortar_add_gtest(NAME raycast_quad_pairs_test SOURCES quad_pairs_test.cc
                  LIBS mortar_raycast_test_util)
 mortar_add_gtest(NAME raycast_chunk_scene_test SOURCES chunk_scene_test.cc

@@ -170,23 +170,28 @@ TEST(ChunkScene, SharedEdgesAndVerticesDoNotLeak) {
       }
     }
   }
-  for (bool quads : {true, false}) {
-    for (bool robust : {true, false}) {
-      ChunkSceneOptions options;
-      options.robust = robust;
-      options.quads = quads;
-      const auto scene = Scene(chunk, options);
-      ASSERT_NE(scene, nullptr);
-      size_t misses = 0;
-      for (const Hit& h : Trace(*scene, rays)) misses += !h.hit;
-      std::cout << (robust ? "robust" : "default") << (quads ? ", quads" : ", triangles") << ": "
-                << misses << " of " << rays.size() << " edge/vertex rays leaked\n";
-      if (robust) {
-        EXPECT_EQ(misses, 0u);
-      } else if (quads) {
-        EXPECT_LE(misses, rays.size() / 50);  // measured: 207 of 18252 (1.1%)
-      } else {
-        EXPECT_LE(misses, rays.size() / 100);  // measured: 81 of 18252 (0.44%)
+  // Embree's leaves of vertex copies, and of vertex indices (compact).
+  for (bool compact : {false, true}) {
+    for (const char* layout : {"grids", "quads", "triangles"}) {
+      for (bool robust : {true, false}) {
+        ChunkSceneOptions options;
+        options.robust = robust;
+        options.compact = compact;
+        options.quads = layout[0] != 't';
+        options.grids = layout[0] == 'g';
+        const auto scene = Scene(chunk, options);
+        ASSERT_NE(scene, nullptr);
+        size_t misses = 0;
+        for (const Hit& h : Trace(*scene, rays)) misses += !h.hit;
+        std::cout << (compact ? "compact, " : "") << (robust ? "robust, " : "default, ") << layout
+                  << ": " << misses << " of " << rays.size() << " edge/vertex rays leaked\n";
+        if (robust) {
+          EXPECT_EQ(misses, 0u) << layout << (compact ? ", compact" : "");
+        } else if (layout[0] != 't') {
+          EXPECT_LE(misses, rays.size() / 50) << layout;  // measured: quads 207 of 18252 (1.1%)
+        } else {
+          EXPECT_LE(misses, rays.size() / 100);  // measured: 81 of 18252 (0.44%)
+        }
       }
     }
   }
@@ -209,36 +214,52 @@ TEST(ChunkScene, HugeAndTinyDirectionsGiveExactT) {
 
 TEST(ChunkScene, ResidentBytesAccountForEveryBuffer) {
   const LandscapeCase& c = Landscape(false);
-  ChunkSceneOptions compact;
+  ChunkSceneOptions compact, grids;
   compact.compact = true;
-  const auto normal = Scene(c.chunk);
+  grids.grids = true;
+  const auto normal = Scene(c.chunk, grids);
   const auto small = Scene(c.chunk, compact);
+  const auto quads = Scene(c.chunk);
   ASSERT_NE(normal, nullptr);
   ASSERT_NE(small, nullptr);
-  const ResidentBytes r = normal->resident_bytes();
+  ASSERT_NE(quads, nullptr);
   const uint64_t nf = c.chunk.facet_count(), nv = c.chunk.vertex_count();
-  ASSERT_EQ(normal->prim_count(), nf) << "no degenerate facets in the landscape";
-  // Every buffer, and no f64 copy of the chunk: 12 B a vertex; 17 B a quad (two facets of the
-  // terrain grid) and 12 B a single triangle; 4 B an id; the BVH.
-  const uint64_t quads = normal->quad_count();
   const uint64_t terrain = 2 * 96 * 96;  // the landscape's 96² grid, besides its plants
-  EXPECT_GE(2 * quads, terrain * 99 / 100) << "the grid's cells pair into quads";
-  EXPECT_LE(2 * quads, terrain) << "leaves of their own vertices share no edge";
-  EXPECT_EQ(r.vertices, (3 * nv + 1) * sizeof(float));
-  EXPECT_EQ(r.indices, 17 * quads + 12 * (nf - 2 * quads));
-  EXPECT_GE(r.ids, 4 * nf);
-  EXPECT_LE(r.ids, 4 * nf + 8 * (nf / FacetIds::kBlock + 1));
-  EXPECT_EQ(r.halo, 0u);
-  EXPECT_EQ(r.slivers, 0u);
-  EXPECT_GT(r.embree, 16 * nf);  // a BVH costs more than 16 B a facet
-  EXPECT_EQ(r.total(), r.embree + r.vertices + r.indices + r.ids);
-  EXPECT_LT(small->resident_bytes().embree, r.embree);
-  EXPECT_DOUBLE_EQ(normal->BytesPerFacet(),
-                   static_cast<double>(r.total()) / static_cast<double>(c.chunk.facet_count()));
-  std::cout << "bytes/facet: default " << normal->BytesPerFacet() << " (Embree "
-            << static_cast<double>(r.embree) / c.chunk.facet_count() << "), compact "
+  for (const ChunkScene* scene : {normal.get(), small.get(), quads.get()}) {
+    const ResidentBytes r = scene->resident_bytes();
+    ASSERT_EQ(scene->prim_count(), nf) << "no degenerate facets in the landscape";
+    EXPECT_GE(r.ids, 2 * nf);  // u16 or u32 offsets, and 16 B a block
+    EXPECT_LE(r.ids, 4 * nf + 16 * (nf / FacetIds::kBlock + 1));
+    EXPECT_EQ(r.halo, 0u);
+    EXPECT_EQ(r.slivers, 0u);
+    EXPECT_GT(r.embree, 4 * nf);  // a BVH costs more than 4 B a facet
+    EXPECT_EQ(r.total(), r.embree + r.vertices + r.indices + r.ids);
+    EXPECT_DOUBLE_EQ(scene->BytesPerFacet(),
+                     static_cast<double>(r.total()) / static_cast<double>(nf));
+  }
+  // Quads: 12 B a vertex; 17 B a quad (two facets of the terrain grid), 12 B a single triangle.
+  const ResidentBytes q = quads->resident_bytes();
+  const uint64_t quad_count = quads->quad_count();
+  EXPECT_GE(2 * quad_count, terrain * 99 / 100) << "the grid's cells pair into quads";
+  EXPECT_LE(2 * quad_count, terrain) << "leaves of their own vertices share no edge";
+  EXPECT_EQ(q.vertices, (3 * nv + 1) * sizeof(float));
+  EXPECT_EQ(q.indices, 17 * quad_count + 12 * (nf - 2 * quad_count));
+  // Grids: the cells' 1-byte rotations and 16 B a patch instead of the quads' indices; the patch
+  // corners that two patches share are stored twice.
+  const ResidentBytes r = normal->resident_bytes();
+  const uint64_t cells = normal->grid_cell_count(), patches = normal->grid_patch_count();
+  EXPECT_GE(2 * cells, terrain * 95 / 100) << "the grid's cells in patches";
+  EXPECT_EQ(r.indices, cells + 16 * patches + 17 * normal->quad_count() +
+                           12 * (nf - 2 * cells - 2 * normal->quad_count()));
+  EXPECT_GE(r.vertices, (3 * nv + 1) * sizeof(float));
+  EXPECT_LE(r.vertices, (3 * nv + 1) * sizeof(float) + 12 * (2 * 33 * patches));
+  EXPECT_LT(r.embree, q.embree) << "a grid's BVH costs less than the quads'";
+  EXPECT_LT(small->resident_bytes().embree, q.embree);
+  std::cout << "bytes/facet: grids " << normal->BytesPerFacet() << " (Embree "
+            << static_cast<double>(r.embree) / nf << "), quads (default) " << quads->BytesPerFacet()
+            << " (Embree " << static_cast<double>(q.embree) / nf << "), compact "
             << small->BytesPerFacet() << " (Embree "
-            << static_cast<double>(small->resident_bytes().embree) / c.chunk.facet_count() << ")\n";
+            << static_cast<double>(small->resident_bytes().embree) / nf << ")\n";
 }
 
 TEST(ChunkScene, ConcurrentCallersGetTheSameHits) {

@@ -90,6 +90,24 @@ std::vector<TracingMode> AllModes() {
     m.scene.robust = true;
     m.scene.seam_test = true;
   });
+  // The watertight mode's memory layouts (README, Memory): BVH leaves of vertex indices
+  // (Embree's compact layout, robust), grid patches, every facet a triangle.
+  auto watertight = [](TracingMode& m) {
+    m.scene.robust = true;
+    m.scene.seam_test = true;
+  };
+  add("wt-compact", "--robust --seam-test --compact", [&](TracingMode& m) {
+    watertight(m);
+    m.scene.compact = true;
+  });
+  add("wt-grids", "--robust --seam-test --grids", [&](TracingMode& m) {
+    watertight(m);
+    m.scene.grids = true;
+  });
+  add("wt-triangles", "--robust --seam-test --no-quads", [&](TracingMode& m) {
+    watertight(m);
+    m.scene.quads = false;
+  });
   add("seam-test", "--seam-test", [](TracingMode& m) { m.scene.seam_test = true; });
   add("chunk-f32", "(default)", [](TracingMode&) {});
   add("world-f32", "--vertex-frame world-f32", [](TracingMode& m) { m.scene.frame = SceneFrame::kWorld; });

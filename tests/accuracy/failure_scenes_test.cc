@@ -75,6 +75,23 @@ INSTANTIATE_TEST_SUITE_P(Scenes, FailureScene,
                                            "secondary", "slivers", "dense_vegetation"),
                          [](const auto& param_info) { return param_info.param; });
 
+// The memory layouts a user may pick for the watertight mode keep its guarantees: no leaks of
+// aimed rays, the same agreement, the same UTM accuracy.
+TEST(FailureScenes, EveryWatertightLayoutMeetsTheTargets) {
+  for (const char* layout : {"wt-compact", "wt-grids", "wt-triangles"}) {
+    for (const char* scene : {"shared_edges", "slivers", "utm_camera", "dense_vegetation"}) {
+      const Figures f = MeasureMode(scene, ModeNamed(layout));
+      SCOPED_TRACE(Describe(f));
+      EXPECT_EQ(f.leaks, 0u) << layout << " on " << scene;
+      EXPECT_LE(f.disagreement_rate(), kMaxDisagreement) << layout << " on " << scene;
+      if (Scene(scene).scene->utm) {
+        EXPECT_LE(f.position_error.p99, kMaxUtmP99Metres) << layout << " on " << scene;
+      }
+      EXPECT_EQ(f.self_hits_offset, 0u) << layout << " on " << scene;
+    }
+  }
+}
+
 TEST(FailureScenes, ScenesWithAimedRaysAndDegenerateFacetsHaveThem) {
   EXPECT_GT(Scene("shared_edges").scene->aimed.size(), 1000u);
   EXPECT_GT(Scene("slivers").scene->aimed.size(), 1000u);

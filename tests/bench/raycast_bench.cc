@@ -2,7 +2,9 @@
 // reference tracer's speed on a 1M-facet mesh, and hit accuracy at UTM coordinates for the chunk
 // frame against a world f32 frame, all on the same rays.
 //
-//   raycast_bench [grid=708] [rays=100000] [threads=2]
+//   raycast_bench [grid=708] [rays=100000] [threads=2] [MESH: a .mesh file instead of the grid]
+// MORTAR_EMBREE_CONFIG, if set, is the Embree device configuration (e.g. "quad_accel=bvh8.quad4i");
+// beware: a named accel structure gets Embree's fast intersectors even in a robust scene.
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -12,6 +14,7 @@
 #include <thread>
 #include <vector>
 
+#include "mesh/mesh_reader.h"
 #include "raycast/chunk_scene.h"
 #include "raycast/reference_tracer.h"
 #include "tests/common/test_support.h"
@@ -111,9 +114,21 @@ int Main(int argc, char** argv) {
 
   // --- Reference tracer on a grid of 2·grid² facets ---
   auto start = std::chrono::steady_clock::now();
-  const mesh::MeshData terrain = testing::GridMesh(grid, grid, 1.0, utm, [](int i, int j) {
-    return 8 * std::sin(0.03 * i) * std::cos(0.041 * j) + 0.3 * std::sin(0.7 * i + 0.3 * j);
-  });
+  mesh::MeshData terrain;
+  if (argc > 4) {  // a .mesh file instead of the grid
+    auto file = mesh::MeshFile::Open(argv[4]);
+    if (!file.ok()) return std::printf("%s\n", file.status().ToString().c_str()), 1;
+    terrain.xyz.resize(3 * file->header().vertex_count);
+    terrain.facets.resize(3 * file->header().facet_count);
+    if (!file->ReadVertices(0, file->header().vertex_count, terrain.xyz.data()).ok() ||
+        !file->ReadFacets(0, file->header().facet_count, terrain.facets.data()).ok()) {
+      return std::printf("cannot read %s\n", argv[4]), 1;
+    }
+  } else {
+    terrain = testing::GridMesh(grid, grid, 1.0, utm, [](int i, int j) {
+      return 8 * std::sin(0.03 * i) * std::cos(0.041 * j) + 0.3 * std::sin(0.7 * i + 0.3 * j);
+    });
+  }
   std::printf("grid mesh: %llu facets (%.2f s to make)\n",
               static_cast<unsigned long long>(terrain.facet_count()), Seconds(start));
   start = std::chrono::steady_clock::now();
@@ -130,15 +145,17 @@ int Main(int argc, char** argv) {
 
   // --- Embree chunk scenes of the same mesh, per option ---
   const partition::SceneChunk chunk = testing::WholeChunk(terrain);
-  auto device = EmbreeDevice::Create();
+  DeviceOptions device_options;
+  if (const char* config = std::getenv("MORTAR_EMBREE_CONFIG")) device_options.config = config;
+  auto device = EmbreeDevice::Create(device_options);
   if (!device.ok()) return 1;
   const std::vector<Ray> camera = CameraRays(chunk.aabb, nrays);
   struct Variant {
     const char* name;
     ChunkSceneOptions options;
   };
-  std::vector<Variant> variants(7);
-  variants[0].name = "default (medium)";
+  std::vector<Variant> variants(12);
+  variants[0].name = "default (grids)";
   variants[1].name = "packet16";
   variants[1].options.mode = TraceMode::kPacket16;
   variants[2].name = "robust";
@@ -151,6 +168,19 @@ int Main(int argc, char** argv) {
   variants[5].options.quality = BuildQuality::kHigh;
   variants[6].name = "no f64 refine";
   variants[6].options.refine_hits = false;
+  variants[7].name = "quads, no grids";
+  variants[7].options.grids = false;
+  variants[8].name = "triangles";
+  variants[8].options.quads = false;
+  variants[9].name = "robust quads";
+  variants[9].options.robust = true;
+  variants[9].options.grids = false;
+  variants[10].name = "robust triangles";
+  variants[10].options.robust = true;
+  variants[10].options.quads = false;
+  variants[11].name = "robust compact";
+  variants[11].options.robust = true;
+  variants[11].options.compact = true;
   std::printf("\n%-18s %8s %9s %9s %9s %9s %9s %9s\n", "option", "build s", "B/facet", "Embree B",
               "mixed 1T", "mixed NT", "camera1T", "occl 1T");
   for (const Variant& v : variants) {

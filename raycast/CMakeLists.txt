@@ -6,6 +6,7 @@ add_library(mortar_raycast
   chunk_router.cc
   chunk_slivers.cc
   chunk_scene.cc
+  chunk_scene_file.cc
   chunk_trace.cc
   edge_index.cc
   embree_device.cc

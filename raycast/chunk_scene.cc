@@ -3,6 +3,7 @@
 #include "raycast/chunk_scene.h"
 
 #include <bit>
+#include <chrono>
 #include <cmath>
 #include <functional>
 #include <limits>
@@ -116,6 +117,15 @@ absl::StatusOr<std::unique_ptr<ChunkScene>> ChunkScene::Create(std::shared_ptr<E
                                                                const partition::SceneChunk& chunk,
                                                                const ChunkSceneOptions& options,
                                                                std::span<const HaloFacet> halo) {
+  MORTAR_ASSIGN_OR_RETURN(std::unique_ptr<ChunkScene> scene,
+                          Prepare(std::move(device), chunk, options, halo));
+  MORTAR_RETURN_IF_ERROR(scene->Commit());
+  return scene;
+}
+
+absl::StatusOr<std::unique_ptr<ChunkScene>> ChunkScene::Prepare(
+    std::shared_ptr<EmbreeDevice> device, const partition::SceneChunk& chunk,
+    const ChunkSceneOptions& options, std::span<const HaloFacet> halo) {
   if (device == nullptr) return absl::InvalidArgumentError("ChunkScene::Create: no device");
   std::unique_ptr<ChunkScene> scene(new ChunkScene(std::move(device), options));
   MORTAR_RETURN_IF_ERROR(scene->Build(chunk, options.seam_test ? halo : std::span<const HaloFacet>()));
@@ -125,6 +135,8 @@ absl::StatusOr<std::unique_ptr<ChunkScene>> ChunkScene::Create(std::shared_ptr<E
 absl::Status ChunkScene::Build(const partition::SceneChunk& chunk,
                                std::span<const HaloFacet> halo) {
   name_ = absl::StrCat("chunk ", chunk.header, " (", chunk.header_bits, " bits)");
+  header_ = chunk.header;
+  header_bits_ = chunk.header_bits;
   const uint64_t nv = chunk.vertex_count(), nf = chunk.facet_count();
   facet_count_ = nf;
   if (chunk.xyz.size() != 3 * nv || chunk.facets.size() != 3 * nf) {
@@ -180,6 +192,8 @@ absl::Status ChunkScene::Build(const partition::SceneChunk& chunk,
   std::vector<uint32_t> triangles;          // own facets, then the halo's, 3 indices each
   std::vector<uint64_t> triangle_ids;       // their global ids
   std::vector<uint64_t> triangle_of_facet(nf, kNoFacet);
+  std::vector<uint64_t> thin_facets;        // own facets that are slivers (seam_test)
+  const double sliver_height = SliverHeight();
   triangle_ids.reserve(nf + halo.size());
   triangles.reserve(3 * (nf + halo.size()));
   for (uint64_t i = 0; i < nf; ++i) {
@@ -190,10 +204,14 @@ absl::Status ChunkScene::Build(const partition::SceneChunk& chunk,
             f[3 * i + k], " is not below the vertex count ", nv));
       }
     }
-    if (IsDegenerateFacet(xyz + 3 * f[3 * i], xyz + 3 * f[3 * i + 1], xyz + 3 * f[3 * i + 2])) {
+    const double *a = xyz + 3 * f[3 * i], *b = xyz + 3 * f[3 * i + 1], *c = xyz + 3 * f[3 * i + 2];
+    double n[3];
+    FacetNormal(a, b, c, n);
+    if (IsDegenerateNormal(n)) {
       ++degenerate_count_;
       continue;
     }
+    if (options_.seam_test && IsThinFacet(a, b, c, n, sliver_height)) thin_facets.push_back(i);
     triangle_of_facet[i] = triangle_ids.size();
     triangle_ids.push_back(chunk.global_ids[i]);
     triangles.insert(triangles.end(), f + 3 * i, f + 3 * i + 3);
@@ -243,6 +261,36 @@ absl::Status ChunkScene::Build(const partition::SceneChunk& chunk,
   }
   ids_ = FacetIds(slot_ids);
 
+  // Buffers by owner: the halo's share is the vertices only halo facets use and, per halo facet,
+  // its slot's index bytes (half a quad's, or a triangle's; a grid cell has none) and id.
+  const uint64_t vertex_count = vertices_.size() / 3;
+  std::vector<uint8_t> use(vertex_count, 0);  // bit 0: an own facet's, bit 1: a halo facet's
+  uint64_t halo_index_bytes = 0;
+  for (uint32_t s = 0; s < slots; ++s) {
+    const bool own = triangle_of_slot[s] < own_triangles;
+    uint32_t v[3];
+    SlotVertices(s, v);
+    for (uint32_t k : v) use[k] |= own ? 1 : 2;
+    if (!own) halo_index_bytes += s < quad_begin_ ? 0 : s < triangle_begin_ ? 8 : 12;
+  }
+  const uint64_t halo_vertices = static_cast<uint64_t>(std::count(use.begin(), use.end(), 2));
+  const double id_bytes = slots ? double(ids_.bytes()) / double(slots) : 0.0;
+  resident_.halo = halo_vertices * 3 * sizeof(float) + halo_index_bytes +
+                   static_cast<uint64_t>(double(halo_count_) * id_bytes);
+  resident_.vertices = vertices_.capacity() * sizeof(float) - halo_vertices * 3 * sizeof(float);
+  resident_.indices = quads_.capacity() * sizeof(uint32_t) + quad_rotations_.capacity() +
+                      triangles_.capacity() * sizeof(uint32_t) + cell_rotations_.capacity() +
+                      grids_.capacity() * sizeof(RTCGrid) +
+                      grid_first_cell_.capacity() * sizeof(uint32_t) - halo_index_bytes;
+  resident_.ids = ids_.bytes() - static_cast<uint64_t>(double(halo_count_) * id_bytes);
+  if (options_.seam_test) {
+    MORTAR_RETURN_IF_ERROR(BuildSlivers(chunk, thin_facets, slot_of_facet));
+  }
+  return absl::OkStatus();
+}
+
+absl::Status ChunkScene::Commit() {
+  MORTAR_DCHECK(scene_ == nullptr);
   // The device's monitor delta is this scene's only while no other build runs on the device.
   std::lock_guard<std::mutex> lock(device_->build_mutex());
   const int64_t before = device_->bytes_in_use();
@@ -274,33 +322,13 @@ absl::Status ChunkScene::Build(const partition::SceneChunk& chunk,
   if (options_.compact) flags |= RTC_SCENE_FLAG_COMPACT;
   rtcSetSceneFlags(scene_, static_cast<RTCSceneFlags>(flags));
   rtcSetSceneBuildQuality(scene_, ToRtc(options_.quality));
+  const auto commit_start = std::chrono::steady_clock::now();
   rtcCommitScene(scene_);
+  commit_seconds_ =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - commit_start).count();
   MORTAR_RETURN_IF_ERROR(device_->CheckError(absl::StrCat(name_, ": rtcCommitScene")));
 
   resident_.embree = static_cast<uint64_t>(std::max<int64_t>(0, device_->bytes_in_use() - before));
-  // Buffers by owner: the halo's share is the vertices only halo facets use and, per halo facet,
-  // its slot's index bytes (half a quad's, or a triangle's; a grid cell has none) and id.
-  const uint64_t vertex_count = vertices_.size() / 3;
-  std::vector<uint8_t> use(vertex_count, 0);  // bit 0: an own facet's, bit 1: a halo facet's
-  uint64_t halo_index_bytes = 0;
-  for (uint32_t s = 0; s < slots; ++s) {
-    const bool own = triangle_of_slot[s] < own_triangles;
-    uint32_t v[3];
-    SlotVertices(s, v);
-    for (uint32_t k : v) use[k] |= own ? 1 : 2;
-    if (!own) halo_index_bytes += s < quad_begin_ ? 0 : s < triangle_begin_ ? 8 : 12;
-  }
-  const uint64_t halo_vertices = static_cast<uint64_t>(std::count(use.begin(), use.end(), 2));
-  const double id_bytes = slots ? double(ids_.bytes()) / double(slots) : 0.0;
-  resident_.halo = halo_vertices * 3 * sizeof(float) + halo_index_bytes +
-                   static_cast<uint64_t>(double(halo_count_) * id_bytes);
-  resident_.vertices = vertices_.capacity() * sizeof(float) - halo_vertices * 3 * sizeof(float);
-  resident_.indices = quads_.capacity() * sizeof(uint32_t) + quad_rotations_.capacity() +
-                      triangles_.capacity() * sizeof(uint32_t) + cell_rotations_.capacity() +
-                      grids_.capacity() * sizeof(RTCGrid) +
-                      grid_first_cell_.capacity() * sizeof(uint32_t) - halo_index_bytes;
-  resident_.ids = ids_.bytes() - static_cast<uint64_t>(double(halo_count_) * id_bytes);
-  if (options_.seam_test) MORTAR_RETURN_IF_ERROR(BuildSlivers(chunk, slot_of_facet));
   return absl::OkStatus();
 }
 

@@ -109,6 +109,32 @@ class ChunkScene {
                                                             const partition::SceneChunk& chunk,
                                                             const ChunkSceneOptions& options = {},
                                                             std::span<const HaloFacet> halo = {});
+  // Create in two steps, for building many chunks side by side: Prepare does everything but
+  // Embree's part (it needs `chunk` and `halo` no longer, and may run on any thread beside
+  // other Prepares); Commit, once, builds the Embree scene, with the calling arena's threads.
+  // Commits run one at a time on a device (they hold its build lock). Which of two facets at
+  // exactly the same t Embree reports follows its BVH, and so how its build was scheduled
+  // (measured: a commit under tbb::this_task_arena::isolate turned a shared-edge tie around), so
+  // commits are left to Embree's own scheduling from the calling thread.
+  static absl::StatusOr<std::unique_ptr<ChunkScene>> Prepare(
+      std::shared_ptr<EmbreeDevice> device, const partition::SceneChunk& chunk,
+      const ChunkSceneOptions& options = {}, std::span<const HaloFacet> halo = {});
+  absl::Status Commit();
+
+  // A prepared scene (all that Prepare makes; before or after Commit) as a file of Mortar's own
+  // (chunk_scene_file.cc), so that a restart from the chunk cache skips Prepare. `key` ties the
+  // file to the chunk data it was made from and to LayoutKey(options); Load refuses a file with
+  // another key as stale (FailedPrecondition), a missing one as NotFound, and a damaged one
+  // (DataLoss) naming the path and offset; its scene is Prepare's, bit for bit, and still needs
+  // Commit.
+  absl::Status Save(const std::string& path, uint64_t key) const;
+  static absl::StatusOr<std::unique_ptr<ChunkScene>> Load(std::shared_ptr<EmbreeDevice> device,
+                                                          const std::string& path, uint64_t key,
+                                                          uint64_t header, int header_bits,
+                                                          const ChunkSceneOptions& options,
+                                                          uint64_t mesh_facets);
+  // The options a prepared scene depends on (frame, quads, grids, seam_test), as text.
+  static std::string LayoutKey(const ChunkSceneOptions& options);
 
   ~ChunkScene();
   ChunkScene(const ChunkScene&) = delete;
@@ -146,6 +172,7 @@ class ChunkScene {
   uint64_t grid_patch_count() const { return grids_.size(); }
   uint64_t seam_facet_count() const { return halo_count_ + sliver_count_; }
   uint64_t halo_count() const { return halo_count_; }     // 0 without seam_test
+  double commit_seconds() const { return commit_seconds_; }  // Embree's part of the build
 
  private:
   struct PendingHit;  // an Embree hit waiting for its facet data (chunk_trace.cc)
@@ -222,11 +249,16 @@ class ChunkScene {
   void IntersectPacket16(const Ray* rays, const TWindow* windows, size_t n, Hit* hits) const;
   void OccludedPacket16(const Ray* rays, const TWindow* windows, size_t n,
                         uint8_t* occluded) const;
-  // seam_test (chunk_slivers.cc): finds the slivers among the chunk's facets (f64) and builds
-  // their f64 BVH; after Embree, replaces a hit (or a miss) by a nearer sliver hit within the
-  // same clipped window, or marks a ray occluded by a sliver.
+  // seam_test (chunk_slivers.cc): a facet is a sliver when IsThinFacet by SliverHeight() (a few
+  // f32 ulps of the frame); BuildSlivers builds the f64 BVH of `thin_facets` (local facets, found
+  // by Build); after Embree, replaces a hit (or a miss) by a nearer sliver hit within the same
+  // clipped window, or marks a ray occluded by a sliver.
+  double SliverHeight() const;
   absl::Status BuildSlivers(const partition::SceneChunk& chunk,
+                            std::span<const uint64_t> thin_facets,
                             std::span<const uint64_t> prim_of_facet);
+  // The f64 BVH over sliver_xyz_ (BuildSlivers, or a scene file).
+  absl::Status BuildSliverTracer();
   void IntersectSlivers(const Ray* rays, const TWindow* windows, size_t n, Hit* hits) const;
   void OccludedSlivers(const Ray* rays, const TWindow* windows, size_t n, uint8_t* occluded) const;
   // The f64 normal of a sliver primitive (its f32 vertices may fold over), or null.
@@ -235,6 +267,8 @@ class ChunkScene {
   std::shared_ptr<EmbreeDevice> device_;
   const ChunkSceneOptions options_;
   std::string name_;  // "chunk <header> (<bits> bits)", for messages
+  uint64_t header_ = 0;
+  int header_bits_ = 0;
   uint64_t facet_count_ = 0;
   Box bounds_{};
   Box widened_{};  // bounds_ grown by margin_: rays are clipped to it before tracing
@@ -255,10 +289,13 @@ class ChunkScene {
   uint32_t triangle_begin_ = 0;            // the first triangle slot: 2 per quad before it
   FacetIds ids_;                        // global facet id of each slot
   uint64_t degenerate_count_ = 0;
+  double commit_seconds_ = 0;
   uint64_t halo_count_ = 0;
   RTCScene scene_ = nullptr;
   // seam_test only.
   std::unique_ptr<ReferenceTracer> slivers_;  // f64 slivers; reports primitive indices
+  std::vector<double> sliver_xyz_;            // 9 per sliver: its f64 world vertices
+  std::vector<uint64_t> sliver_prims_;        // per sliver, its slot
   std::vector<SliverNormal> sliver_normals_;  // by prim, ascending
   uint64_t sliver_count_ = 0;
   ResidentBytes resident_;

@@ -23,51 +23,50 @@ namespace {
 
 constexpr double kSliverUlps = 4;
 
-// True when the facet's smallest altitude (twice its area over its longest edge) is below `h`.
-bool IsThin(const double* a, const double* b, const double* c, double h) {
-  double n[3], e[3];
-  FacetNormal(a, b, c, n);
-  double longest = 0;
-  const double* v[3] = {a, b, c};
-  for (int k = 0; k < 3; ++k) {
-    Sub3(v[(k + 1) % 3], v[k], e);
-    longest = std::max(longest, Dot3(e, e));
-  }
-  return std::sqrt(Dot3(n, n)) < h * std::sqrt(longest);
-}
-
 }  // namespace
 
+double ChunkScene::SliverHeight() const { return kSliverUlps * std::ldexp(reach_, -23); }
+
 absl::Status ChunkScene::BuildSlivers(const partition::SceneChunk& chunk,
+                                      std::span<const uint64_t> thin_facets,
                                       std::span<const uint64_t> prim_of_facet) {
-  const uint64_t nf = chunk.facet_count();
   const uint32_t* f = chunk.facets.data();
   const double* xyz = chunk.xyz.data();
-  const double thin = kSliverUlps * std::ldexp(reach_, -23);
-  std::vector<uint64_t> slivers, sliver_prims;
-  for (uint64_t i = 0; i < nf; ++i) {
-    if (prim_of_facet[i] == kNoFacet) continue;  // degenerate: never traced
-    const double *a = xyz + 3 * f[3 * i], *b = xyz + 3 * f[3 * i + 1], *c = xyz + 3 * f[3 * i + 2];
-    if (!IsThin(a, b, c, thin)) continue;
-    slivers.insert(slivers.end(), {f[3 * i], f[3 * i + 1], f[3 * i + 2]});
-    sliver_prims.push_back(prim_of_facet[i]);
+  for (uint64_t i : thin_facets) {
+    MORTAR_DCHECK(prim_of_facet[i] != kNoFacet);  // a degenerate facet is never thin
+    const double* v[3] = {xyz + 3 * f[3 * i], xyz + 3 * f[3 * i + 1], xyz + 3 * f[3 * i + 2]};
+    for (const double* p : v) sliver_xyz_.insert(sliver_xyz_.end(), p, p + 3);
+    sliver_prims_.push_back(prim_of_facet[i]);
     // Its f32 vertices may fold the sliver over: its hits keep the f64 normal.
     SliverNormal normal{static_cast<uint32_t>(prim_of_facet[i]), {}};
     double n[3];
-    FacetNormal(a, b, c, n);
+    FacetNormal(v[0], v[1], v[2], n);
     StoreUnitNormal(n, normal.normal);
     sliver_normals_.push_back(normal);
   }
-  sliver_count_ = sliver_prims.size();
-  if (sliver_prims.empty()) return absl::OkStatus();
-  auto built = ReferenceTracer::Build(std::span<const double>(chunk.xyz.data(), chunk.xyz.size()),
-                                      slivers, sliver_prims);
+  return BuildSliverTracer();
+}
+
+absl::Status ChunkScene::BuildSliverTracer() {
+  sliver_count_ = sliver_prims_.size();
+  if (sliver_prims_.empty()) return absl::OkStatus();
+  sliver_xyz_.shrink_to_fit();
+  sliver_prims_.shrink_to_fit();
+  sliver_normals_.shrink_to_fit();
+  // Slots follow the quads, not the facet order: SliverNormalOf searches them sorted.
+  std::sort(sliver_normals_.begin(), sliver_normals_.end(),
+            [](const SliverNormal& a, const SliverNormal& b) { return a.prim < b.prim; });
+  std::vector<uint64_t> corners(3 * sliver_prims_.size());
+  for (uint64_t k = 0; k < corners.size(); ++k) corners[k] = k;
+  auto built = ReferenceTracer::Build(sliver_xyz_, corners, sliver_prims_);
   if (!built.ok()) {
     return absl::Status(built.status().code(),
                         absl::StrCat(name_, " slivers: ", built.status().message()));
   }
   slivers_ = std::make_unique<ReferenceTracer>(std::move(*built));
-  resident_.slivers = slivers_->bytes() + sliver_normals_.capacity() * sizeof(SliverNormal);
+  resident_.slivers = slivers_->bytes() + sliver_normals_.capacity() * sizeof(SliverNormal) +
+                      sliver_xyz_.capacity() * sizeof(double) +
+                      sliver_prims_.capacity() * sizeof(uint64_t);
   return absl::OkStatus();
 }
 

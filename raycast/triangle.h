@@ -2,6 +2,7 @@
 // must agree on.
 #pragma once
 
+#include <algorithm>
 #include <cmath>
 
 namespace mortar::raycast {
@@ -32,11 +33,27 @@ inline void FacetNormal(const double* v0, const double* v1, const double* v2, do
 
 // A facet is degenerate when its f64 normal is zero or not finite: it has no normal to report,
 // so neither tracer ever hits it.
+inline bool IsDegenerateNormal(const double* n) {
+  const bool finite = std::isfinite(n[0]) && std::isfinite(n[1]) && std::isfinite(n[2]);
+  return !finite || (n[0] == 0 && n[1] == 0 && n[2] == 0);
+}
 inline bool IsDegenerateFacet(const double* v0, const double* v1, const double* v2) {
   double n[3];
   FacetNormal(v0, v1, v2, n);
-  const bool finite = std::isfinite(n[0]) && std::isfinite(n[1]) && std::isfinite(n[2]);
-  return !finite || (n[0] == 0 && n[1] == 0 && n[2] == 0);
+  return IsDegenerateNormal(n);
+}
+
+// True when the facet (a, b, c) with normal n = FacetNormal(a, b, c) has a smallest altitude
+// (twice its area over its longest edge) below `h`.
+inline bool IsThinFacet(const double* a, const double* b, const double* c, const double* n,
+                        double h) {
+  double e[3], longest = 0;
+  const double* v[3] = {a, b, c};
+  for (int k = 0; k < 3; ++k) {
+    Sub3(v[(k + 1) % 3], v[k], e);
+    longest = std::max(longest, Dot3(e, e));
+  }
+  return std::sqrt(Dot3(n, n)) < h * std::sqrt(longest);
 }
 
 // Writes n / |n| as f32 (n must not be zero).

@@ -75,6 +75,7 @@ v1::SceneInfo MakeSceneInfo(const LoadedScene& scene, const std::vector<RankFigu
     memory->set_slivers(m.slivers);
     s->set_rss_bytes(ranks[r].rss_bytes);
     s->set_bvh_build_seconds(ranks[r].build_seconds);
+    s->set_bvh_commit_seconds(ranks[r].commit_seconds);
     s->set_threads(ranks[r].threads);
     s->set_seam_facets(ranks[r].seam_facets);
     resident += m.total();
@@ -91,10 +92,10 @@ void LogSceneInfo(const v1::SceneInfo& info) {
   for (const v1::RankSummary& r : info.rank_summaries()) {
     const double per = r.facets() ? 1.0 / double(r.facets()) : 0.0;
     spdlog::info(
-        "rank {:>3}  {:>6} chunks {:>12} facets  BVH build {:>7.3f} s  {:>6.1f} B/facet "
-        "resident  {} threads  {} seam facets",
-        r.rank(), r.chunks(), r.facets(), r.bvh_build_seconds(), double(r.resident_bytes()) * per,
-        r.threads(), r.seam_facets());
+        "rank {:>3}  {:>6} chunks {:>12} facets  BVH build {:>7.3f} s (Embree commits {:.3f} s)  "
+        "{:>6.1f} B/facet resident  {} threads  {} seam facets",
+        r.rank(), r.chunks(), r.facets(), r.bvh_build_seconds(), r.bvh_commit_seconds(),
+        double(r.resident_bytes()) * per, r.threads(), r.seam_facets());
     const v1::MemoryBreakdown& m = r.memory();
     spdlog::info(
         "memory   rank {}: B/facet Embree {:.1f}, vertices {:.1f}, indices {:.1f}, ids {:.1f}, "

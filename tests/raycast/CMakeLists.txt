@@ -41,3 +41,6 @@ set_source_files_properties(${PROJECT_SOURCE_DIR}/raycast/reference_tracer.cc
                             PROPERTIES COMPILE_OPTIONS -ffp-contract=off)
 mortar_add_gtest(NAME raycast_debug_checks_test SOURCES debug_checks_test.cc
                  LIBS mortar_raycast_dchecked)
+# Prepared scenes as files (the chunk cache's scenes/): read back bit for bit, damaged ones refused.
+mortar_add_gtest(NAME raycast_chunk_scene_file_test SOURCES chunk_scene_file_test.cc
+                 LIBS mortar_raycast_chunked_util)

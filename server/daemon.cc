@@ -11,6 +11,7 @@
 #include <algorithm>
 #include <atomic>
 #include <chrono>
+#include <optional>
 #include <cstdio>
 #include <memory>
 #include <thread>
@@ -105,10 +106,13 @@ absl::Status Serve(MPI_Comm comm, const ServerOptions& options) {
     spdlog::info("load     {} chunks, {} s ({})", loaded.all_chunks.size(), loaded.seconds,
                  loaded.source);
   }
+  MORTAR_ASSIGN_OR_RETURN(const std::optional<uint64_t> fingerprint,
+                          CacheFingerprint(comm, loaded, options));
   std::vector<std::vector<raycast::HaloFacet>> halos;
   if (options.seam_test) {
     const auto t0 = std::chrono::steady_clock::now();
-    MORTAR_ASSIGN_OR_RETURN(Halos got, LoadOrExchangeHalos(comm, loaded, options, &arena));
+    MORTAR_ASSIGN_OR_RETURN(Halos got,
+                            LoadOrExchangeHalos(comm, loaded, options, fingerprint, &arena));
     uint64_t kept = 0;
     for (const auto& h : got.halos) kept += h.size();
     const double seconds =
@@ -126,8 +130,14 @@ absl::Status Serve(MPI_Comm comm, const ServerOptions& options) {
     halos = std::move(got.halos);
   }
   absl::StatusOr<std::unique_ptr<ResidentScene>> resident =
-      ResidentScene::Build(std::move(loaded), std::move(halos), options, arena, threads);
+      ResidentScene::Build(std::move(loaded), std::move(halos), options, fingerprint, arena,
+                           threads, rank);
   MORTAR_RETURN_IF_ERROR(AgreeOnStatus(comm, resident.status()));
+  if (fingerprint.has_value()) {
+    const RankFigures& f = (*resident)->figures();
+    spdlog::info("scenes   rank {}: read {} of {} prepared scenes from the cache, wrote {}", rank,
+                 f.scenes_read, f.chunks, f.scenes_written);
+  }
   MORTAR_ASSIGN_OR_RETURN(std::vector<RankFigures> figures,
                           GatherFigures(comm, (*resident)->figures()));
 

@@ -111,14 +111,12 @@ absl::StatusOr<std::vector<HaloFacet>> ReadHaloFile(const std::string& path, uin
   return halo;
 }
 
-absl::StatusOr<Halos> LoadOrExchangeHalos(MPI_Comm comm, const LoadedScene& scene,
-                                          const ServerOptions& options, tbb::task_arena* arena) {
-  const int rank = CommRank(comm);
-  // The manifest's fingerprint, from rank 0; none when the chunks are not the cache's.
+absl::StatusOr<std::optional<uint64_t>> CacheFingerprint(MPI_Comm comm, const LoadedScene& scene,
+                                                         const ServerOptions& options) {
+  if (options.cache_dir.empty() || !scene.cached) return std::optional<uint64_t>();
   std::string manifest;
   absl::Status read = absl::OkStatus();
-  const bool use_cache = !options.cache_dir.empty() && scene.cached;
-  if (use_cache && rank == 0) {
+  if (CommRank(comm) == 0) {
     absl::StatusOr<std::string> text =
         ReadWholeFile((fs::path(options.cache_dir) / "manifest.json").string());
     if (text.ok()) {
@@ -129,7 +127,16 @@ absl::StatusOr<Halos> LoadOrExchangeHalos(MPI_Comm comm, const LoadedScene& scen
   }
   MORTAR_RETURN_IF_ERROR(AgreeOnStatus(comm, read));
   MORTAR_RETURN_IF_ERROR(BroadcastString(comm, manifest));
-  const uint64_t fingerprint = Fingerprint(manifest);
+  return std::optional<uint64_t>(Fingerprint(manifest));
+}
+
+absl::StatusOr<Halos> LoadOrExchangeHalos(MPI_Comm comm, const LoadedScene& scene,
+                                          const ServerOptions& options,
+                                          std::optional<uint64_t> cache_fingerprint,
+                                          tbb::task_arena* arena) {
+  const int rank = CommRank(comm);
+  const bool use_cache = cache_fingerprint.has_value();
+  const uint64_t fingerprint = cache_fingerprint.value_or(0);
 
   Halos out;
   if (use_cache) {

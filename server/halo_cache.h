@@ -12,6 +12,7 @@
 #include <tbb/task_arena.h>
 
 #include <cstdint>
+#include <optional>
 #include <span>
 #include <string>
 #include <vector>
@@ -47,10 +48,18 @@ struct Halos {
   uint64_t written = 0;   // halo files this rank wrote to the cache
 };
 
-// Collective. With a cache directory whose chunks this scene came from, every rank reads its
-// chunks' halos from it; if any rank lacks one (or finds one stale or damaged, which it logs),
-// the ranks exchange them (ExchangeHalos) and, with a cache directory, write them there.
+// Collective: the fingerprint of the cache's manifest.json (rank 0 reads it, every rank gets
+// it), or none when there is no cache directory or this scene's chunks are not the cache's.
+// What Mortar stores beside the chunks (halos, prepared scenes) carries it.
+absl::StatusOr<std::optional<uint64_t>> CacheFingerprint(MPI_Comm comm, const LoadedScene& scene,
+                                                         const ServerOptions& options);
+
+// Collective. With a fingerprint (the scene's chunks are the cache's), every rank reads its
+// chunks' halos from the cache; if any rank lacks one (or finds one stale or damaged, which it
+// logs), the ranks exchange them (ExchangeHalos) and, with a fingerprint, write them there.
 absl::StatusOr<Halos> LoadOrExchangeHalos(MPI_Comm comm, const LoadedScene& scene,
-                                          const ServerOptions& options, tbb::task_arena* arena);
+                                          const ServerOptions& options,
+                                          std::optional<uint64_t> fingerprint,
+                                          tbb::task_arena* arena);
 
 }  // namespace mortar::server

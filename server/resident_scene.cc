@@ -1,17 +1,38 @@
 #include "server/resident_scene.h"
 
+#include <tbb/parallel_for.h>
+
+#include <algorithm>
 #include <chrono>
+#include <filesystem>
+#include <string>
+#include <span>
 
 #include "absl/strings/str_cat.h"
 #include "common/mpi_util.h"
 #include "common/process_memory.h"
 #include "common/status_macros.h"
+#include "server/halo_cache.h"
+#include "spdlog/spdlog.h"
 
 namespace mortar::server {
 
+std::string SceneFilePath(const std::string& cache_dir, uint64_t header, int header_bits) {
+  return (std::filesystem::path(cache_dir) / "scenes" /
+          absl::StrCat(partition::ChunkFileName(header, header_bits), ".scene"))
+      .string();
+}
+
+uint64_t SceneFileKey(uint64_t cache_fingerprint, const raycast::ChunkSceneOptions& options) {
+  const std::string text = absl::StrCat(cache_fingerprint, " ",
+                                        raycast::ChunkScene::LayoutKey(options));
+  return Fingerprint(text);
+}
+
 absl::StatusOr<std::unique_ptr<ResidentScene>> ResidentScene::Build(
     LoadedScene scene, std::vector<std::vector<raycast::HaloFacet>> halos,
-    const ServerOptions& options, tbb::task_arena& arena, int threads) {
+    const ServerOptions& options, std::optional<uint64_t> cache_fingerprint,
+    tbb::task_arena& arena, int threads, int rank) {
   const auto t0 = std::chrono::steady_clock::now();
   std::unique_ptr<ResidentScene> rs(new ResidentScene());
   rs->scene_ = std::move(scene);
@@ -34,36 +55,102 @@ absl::StatusOr<std::unique_ptr<ResidentScene>> ResidentScene::Build(
   rs->router_ = std::make_unique<raycast::ChunkRouter>(std::move(boxes));
 
   // Chunks are in header order on every rank, so this rank's follow each other in `all`.
-  std::vector<const raycast::ChunkScene*> by_chunk(all.size(), nullptr);
-  size_t next = 0;
-  absl::Status status;
+  std::vector<partition::SceneChunk>& chunks = rs->scene_.chunks;
+  std::vector<size_t> position(chunks.size());
+  for (size_t i = 0, next = 0; i < chunks.size(); ++i) {
+    while (next < all.size() && all[next].header != chunks[i].header) ++next;
+    if (next == all.size()) {
+      return absl::InternalError(absl::StrCat("chunk ", chunks[i].header, " is not in the list"));
+    }
+    position[i] = next;
+  }
+  // The chunks are prepared side by side on the arena's threads (quads, halo, slivers: one
+  // thread's work each), or read from the cache's prepared scenes, then committed to Embree one
+  // after the other, each commit with all of the arena's threads.
+  const bool use_cache = cache_fingerprint.has_value();
+  const uint64_t key = use_cache ? SceneFileKey(*cache_fingerprint, scene_options) : 0;
+  std::vector<std::unique_ptr<raycast::ChunkScene>> built(chunks.size());
+  std::vector<absl::Status> errors(chunks.size());
+  std::vector<uint8_t> read(chunks.size(), 0), written(chunks.size(), 0), stale(chunks.size(), 0);
+  std::vector<std::string> warnings(chunks.size());
+  bool may_write = use_cache;
+  if (use_cache) {
+    std::error_code ec;
+    const std::filesystem::path dir = std::filesystem::path(options.cache_dir) / "scenes";
+    std::filesystem::create_directories(dir, ec);
+    if (ec) {
+      spdlog::warn("scenes   rank {}: not cached: cannot create {}: {}", rank, dir.string(),
+                   ec.message());
+      may_write = false;
+    }
+  }
   arena.execute([&] {
-    for (size_t i = 0; i < rs->scene_.chunks.size(); ++i) {
-      partition::SceneChunk& chunk = rs->scene_.chunks[i];
-      while (next < all.size() && all[next].header != chunk.header) ++next;
-      if (next == all.size()) {
-        status = absl::InternalError(absl::StrCat("chunk ", chunk.header, " is not in the list"));
-        return;
+    tbb::parallel_for(size_t{0}, chunks.size(), [&](size_t i) {
+      const partition::SceneChunk& chunk = chunks[i];
+      const std::string path =
+          use_cache ? SceneFilePath(options.cache_dir, chunk.header, chunk.header_bits) : "";
+      absl::StatusOr<std::unique_ptr<raycast::ChunkScene>> made =
+          absl::NotFoundError("no cache");
+      if (use_cache) {
+        made = raycast::ChunkScene::Load(rs->device_, path, key, chunk.header, chunk.header_bits,
+                                         scene_options, rs->scene_.facet_count);
+        if (made.ok()) {
+          read[i] = 1;
+        } else if (absl::IsFailedPrecondition(made.status())) {
+          stale[i] = 1;  // another layout (or chunks): expected after a change of options
+        } else if (!absl::IsNotFound(made.status())) {
+          warnings[i] = absl::StrCat(made.status().message(), "; preparing it again");
+        }
       }
-      absl::StatusOr<std::unique_ptr<raycast::ChunkScene>> built = raycast::ChunkScene::Create(
-          rs->device_, chunk, scene_options,
-          halos.empty() ? std::span<const raycast::HaloFacet>() : halos[i]);
-      if (!built.ok()) {
-        status = built.status();
-        return;
+      if (!made.ok()) {
+        made = raycast::ChunkScene::Prepare(
+            rs->device_, chunk, scene_options,
+            halos.empty() ? std::span<const raycast::HaloFacet>() : halos[i]);
+        if (made.ok() && may_write) {
+          // Serving does not need the file: one that can't be written is only a warning.
+          const absl::Status saved = (*made)->Save(path, key);
+          if (saved.ok()) {
+            written[i] = 1;
+          } else {
+            warnings[i] = absl::StrCat("not cached: ", saved.message());
+          }
+        }
       }
       // The scene holds its own copies: the f64 chunk and its halo can go.
-      chunk = partition::SceneChunk{};
+      chunks[i] = partition::SceneChunk{};
       if (!halos.empty()) std::vector<raycast::HaloFacet>().swap(halos[i]);
-      by_chunk[next] = built->get();
-      rs->figures_.facets += (*built)->facet_count();
-      rs->figures_.degenerate += (*built)->degenerate_count();
-      rs->figures_.seam_facets += (*built)->seam_facet_count();
-      rs->figures_.resident += (*built)->resident_bytes();
-      rs->scenes_.push_back(std::move(*built));
+      if (made.ok()) {
+        built[i] = std::move(*made);
+      } else {
+        errors[i] = made.status();
+      }
+    });
+    for (size_t i = 0; i < built.size(); ++i) {
+      if (built[i] != nullptr) errors[i] = built[i]->Commit();
     }
   });
-  MORTAR_RETURN_IF_ERROR(status);
+  for (const std::string& w : warnings) {
+    if (!w.empty()) spdlog::warn("scenes   rank {}: {}", rank, w);
+  }
+  if (const auto n = std::count(stale.begin(), stale.end(), 1); n > 0) {
+    spdlog::info("scenes   rank {}: {} prepared scenes in the cache are of another layout or "
+                 "other chunks; prepared again", rank, n);
+  }
+  rs->figures_.scenes_read = static_cast<uint32_t>(std::count(read.begin(), read.end(), 1));
+  rs->figures_.scenes_written =
+      static_cast<uint32_t>(std::count(written.begin(), written.end(), 1));
+  for (const absl::Status& e : errors) MORTAR_RETURN_IF_ERROR(e);  // the first in chunk order
+  std::vector<const raycast::ChunkScene*> by_chunk(all.size(), nullptr);
+  for (size_t i = 0; i < built.size(); ++i) {
+    const raycast::ChunkScene& cs = *built[i];
+    by_chunk[position[i]] = &cs;
+    rs->figures_.facets += cs.facet_count();
+    rs->figures_.degenerate += cs.degenerate_count();
+    rs->figures_.seam_facets += cs.seam_facet_count();
+    rs->figures_.resident += cs.resident_bytes();
+    rs->figures_.commit_seconds += cs.commit_seconds();
+    rs->scenes_.push_back(std::move(built[i]));
+  }
   raycast::LocalTracerOptions tracer_options;
   tracer_options.block_rays = options.block_rays;
   rs->tracer_ =

@@ -7,6 +7,8 @@
 
 #include <cstdint>
 #include <memory>
+#include <optional>
+#include <string>
 #include <vector>
 
 #include "absl/status/statusor.h"
@@ -28,18 +30,30 @@ struct RankFigures {
   uint64_t seam_facets = 0;  // halo facets held beside the chunks' own, and f64 slivers
   raycast::ResidentBytes resident;  // the scenes' structures, by owner
   uint64_t rss_bytes = 0;           // the rank's resident set once loaded
-  double build_seconds = 0;
+  double build_seconds = 0;   // wall seconds of Build
+  double commit_seconds = 0;  // of those, the scenes' Embree commits (they run one at a time)
+  uint32_t scenes_read = 0;     // prepared scenes read from the cache
+  uint32_t scenes_written = 0;  // and written to it
 };
+
+// A chunk's prepared scene in a chunk cache (Mortar's own file, raycast/chunk_scene_file.cc):
+// DIR/scenes/<chunk file name>.scene, keyed by the cache's fingerprint and the scene layout.
+std::string SceneFilePath(const std::string& cache_dir, uint64_t header, int header_bits);
+uint64_t SceneFileKey(uint64_t cache_fingerprint, const raycast::ChunkSceneOptions& options);
 
 class ResidentScene {
  public:
-  // Builds the Embree scenes of this rank's chunks (one at a time, each with the arena's threads)
-  // and the router over every chunk, then lets the chunks go (the scenes keep what they need)
-  // and gives the memory of loading back to the kernel. `halos`: one per chunk of scene.chunks
+  // Builds the Embree scenes of this rank's chunks (prepared side by side on the arena's threads,
+  // committed to Embree one by one) and the router over every chunk, then lets the chunks go
+  // (the scenes keep what they need) and gives the memory of loading back to the kernel. `halos`: one per chunk of scene.chunks
   // (ExchangeHalos), or empty without seam_test. Not collective.
+  // With `cache_fingerprint` (CacheFingerprint: the chunks are the cache's), each chunk's
+  // prepared scene is read from the cache (SceneFilePath) where a file of this layout is there,
+  // and written there where not; a stale or damaged one is logged and prepared again.
   static absl::StatusOr<std::unique_ptr<ResidentScene>> Build(
       LoadedScene scene, std::vector<std::vector<raycast::HaloFacet>> halos,
-      const ServerOptions& options, tbb::task_arena& arena, int threads);
+      const ServerOptions& options, std::optional<uint64_t> cache_fingerprint,
+      tbb::task_arena& arena, int threads, int rank);
 
   const LoadedScene& scene() const { return scene_; }
   const raycast::ChunkRouter& router() const { return *router_; }

@@ -13,7 +13,8 @@
 # restart interleaved. A run's time is from mpirun's launch to the "serving" log line (polled
 # every 10 ms), so mpirun's own start is in both. Each row gives the medians, the restart/cold
 # ratio, and each phase's median seconds from the runs' own logs (load: partition or cache
-# read; halo: seam exchange; build: the slowest rank's BVH builds).
+# read; halo: seam exchange; build: the slowest rank's BVH builds; embree: the slowest rank's
+# Embree commits within them, which a restart cannot skip: Embree 3 cannot store a BVH).
 set -euo pipefail
 root=$(cd "$(dirname "$0")/../.." && pwd)
 build=${MORTAR_BUILD_DIR:-$root/build}
@@ -41,6 +42,7 @@ start_once() {
   local mesh=$1 np=$2 log=$3; shift 3
   local pidfile=$work/mortard.pid
   rm -f "$pidfile"
+  : > "$log"  # emptied here: the launch's own redirection may come after the first poll
   local t0 t1
   t0=$(date +%s.%N)
   mpirun -np "$np" --oversubscribe --bind-to none "$bin/mortard" --mesh "$mesh" \
@@ -66,14 +68,15 @@ def last(pattern, default=0.0):
 load = last(r"load +\d+ chunks, ([0-9.]+) s")
 halo = last(r"halo +rank \d+:.* ([0-9.]+) s")
 build = last(r"BVH build +([0-9.]+) s")
-print(f"{float(sys.argv[3]) - float(sys.argv[2]):.3f} {load:.3f} {halo:.3f} {build:.3f}")
+commit = last(r"Embree commits ([0-9.]+) s")
+print(f"{float(sys.argv[3]) - float(sys.argv[2]):.3f} {load:.3f} {halo:.3f} {build:.3f} {commit:.3f}")
 EOF
 }
 
 echo "host: $(nproc) cores; $(uptime)"
 echo "mortard options: ${extra[*]:-(defaults)}"
-printf '%-11s %3s %9s %9s %7s   %-26s %-26s\n' scene np cold_s restart_s ratio \
-  "cold: load/halo/build s" "restart: load/halo/build s"
+printf '%-11s %3s %9s %9s %7s   %-28s %-28s\n' scene np cold_s restart_s ratio \
+  "cold: load/halo/build/embree" "restart: load/halo/build/embree"
 for scene in $scenes; do
   case "$scene" in
     terrain) vegetation=0.08 ;;
@@ -104,7 +107,7 @@ cold, cold_runs = columns(sys.argv[3])
 warm, warm_runs = columns(sys.argv[4])
 phases = lambda m: "/".join(f"{x:.2f}" for x in m[1:])
 print(f"{sys.argv[1]:<11} {sys.argv[2]:>3} {cold[0]:9.2f} {warm[0]:9.2f} {warm[0] / cold[0]:7.2f}"
-      f"   {phases(cold):<26} {phases(warm):<26}")
+      f"   {phases(cold):<28} {phases(warm):<28}")
 print("  runs, cold:    " + " ".join(f"{x:.2f}" for x in cold_runs))
 print("  runs, restart: " + " ".join(f"{x:.2f}" for x in warm_runs))
 EOF

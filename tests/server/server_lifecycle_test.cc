@@ -243,6 +243,8 @@ TEST_F(ServerLifecycle, CacheIsWrittenReusedAtAnotherNpAndRebuiltWhenTheMeshChan
     const std::string log = server.Stdout() + server.Stderr();
     EXPECT_TRUE(Contains(log, "cache    wrote")) << server.Logs();
     EXPECT_TRUE(Contains(log, "cached for")) << server.Logs();  // the halos, beside the chunks
+    EXPECT_TRUE(Contains(log, "prepared scenes from the cache, wrote")) << server.Logs();
+    EXPECT_FALSE(Contains(log, "cache, wrote 0")) << server.Logs();
   }
   ASSERT_TRUE(fs::exists(cache + "/manifest.json"));
   ExpectChunksConform(mesh_, cache);
@@ -257,6 +259,8 @@ TEST_F(ServerLifecycle, CacheIsWrittenReusedAtAnotherNpAndRebuiltWhenTheMeshChan
     EXPECT_FALSE(Contains(log, "partitioning again")) << server.Logs();
     EXPECT_TRUE(Contains(log, "chunks from the cache")) << server.Logs();
     EXPECT_FALSE(Contains(log, "offered")) << "the halos were exchanged again: " << server.Logs();
+    EXPECT_TRUE(Contains(log, "prepared scenes from the cache, wrote 0")) << server.Logs();
+    EXPECT_FALSE(Contains(log, "again")) << server.Logs();
     const std::vector<Hit> again = Answers(server, rays);
     const int64_t diff = FirstDifference(again, first);
     EXPECT_EQ(diff, -1) << "ray " << diff << " differs at np " << other_np << " from np " << np;
@@ -264,13 +268,18 @@ TEST_F(ServerLifecycle, CacheIsWrittenReusedAtAnotherNpAndRebuiltWhenTheMeshChan
   }
   EXPECT_EQ(fs::last_write_time(cache + "/manifest.json"), written) << "the cache was rewritten";
 
-  // A damaged halo file is not used: the ranks exchange the halos again, with the same answers.
+  // A damaged halo file or prepared scene is not used: the ranks exchange the halos again and
+  // prepare that scene again, with the same answers.
   {
-    std::vector<fs::path> halos;
+    std::vector<fs::path> halos, scenes;
     for (const auto& e : fs::directory_iterator(cache + "/halos")) halos.push_back(e.path());
+    for (const auto& e : fs::directory_iterator(cache + "/scenes")) scenes.push_back(e.path());
     ASSERT_FALSE(halos.empty());
+    ASSERT_EQ(scenes.size(), halos.size());
     std::sort(halos.begin(), halos.end());
+    std::sort(scenes.begin(), scenes.end());
     fs::resize_file(halos[halos.size() / 2], fs::file_size(halos[halos.size() / 2]) - 1);
+    fs::resize_file(scenes[0], fs::file_size(scenes[0]) - 8);
     ServerConfig config = Config(np);
     config.cache_dir = cache;
     ServerProcess server(config, dir_.path());
@@ -278,6 +287,8 @@ TEST_F(ServerLifecycle, CacheIsWrittenReusedAtAnotherNpAndRebuiltWhenTheMeshChan
     const std::string log = server.Stdout() + server.Stderr();
     EXPECT_TRUE(Contains(log, halos[halos.size() / 2].string())) << server.Logs();
     EXPECT_TRUE(Contains(log, "exchanging the halos again")) << server.Logs();
+    EXPECT_TRUE(Contains(log, scenes[0].string() + ": offset")) << server.Logs();
+    EXPECT_TRUE(Contains(log, "preparing it again")) << server.Logs();
     EXPECT_TRUE(Contains(log, "cached for")) << server.Logs();
     const int64_t diff = FirstDifference(Answers(server, rays), first);
     EXPECT_EQ(diff, -1) << "ray " << diff << " differs after the halo exchange ran again";

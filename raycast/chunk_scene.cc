@@ -339,7 +339,9 @@ void ChunkScene::LayOutGrids(std::vector<uint32_t>& triangle_of_slot) {
   const std::vector<float> old = std::move(vertices_);  // with its pad float
   vertices_.clear();
   vertices_.reserve(3 * g.corners.size() + old.size());
-  for (uint32_t v : g.corners) vertices_.insert(vertices_.end(), &old[3 * uint64_t{v}], &old[3 * uint64_t{v} + 3]);
+  for (uint32_t v : g.corners) {
+    vertices_.insert(vertices_.end(), &old[3 * uint64_t{v}], &old[3 * uint64_t{v} + 3]);
+  }
   grids_.reserve(g.patches.size());
   grid_first_cell_.reserve(g.patches.size());
   uint32_t start = 0;

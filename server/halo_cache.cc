@@ -40,9 +40,10 @@ uint64_t Fingerprint(std::span<const char> bytes) {
   return h;
 }
 
-std::string HaloFilePath(const std::string& cache_dir, uint64_t header, int header_bits) {
-  return (fs::path(cache_dir) / "halos" /
-          absl::StrCat(partition::ChunkFileName(header, header_bits), ".halo"))
+std::string CacheFilePath(const std::string& cache_dir, const char* folder, uint64_t header,
+                          int header_bits, const char* suffix) {
+  return (fs::path(cache_dir) / folder /
+          absl::StrCat(partition::ChunkFileName(header, header_bits), suffix))
       .string();
 }
 
@@ -93,8 +94,8 @@ absl::StatusOr<std::vector<HaloFacet>> ReadHaloFile(const std::string& path, uin
   }
   if (h.count > (in.size() - kHeaderBytes) / sizeof(HaloFacet) ||
       kHeaderBytes + h.count * sizeof(HaloFacet) != in.size()) {
-    return absl::DataLossError(absl::StrCat(path, ": offset 32: ", h.count, " halo facets in a file of ",
-                                            in.size(), " bytes"));
+    return absl::DataLossError(absl::StrCat(path, ": offset 32: ", h.count,
+                                            " halo facets in a file of ", in.size(), " bytes"));
   }
   std::vector<HaloFacet> halo(h.count);
   MORTAR_RETURN_IF_ERROR(in.ReadAt(kHeaderBytes, halo.data(), h.count * sizeof(HaloFacet)));
@@ -102,10 +103,10 @@ absl::StatusOr<std::vector<HaloFacet>> ReadHaloFile(const std::string& path, uin
     bool finite = true;
     for (double c : halo[i].xyz) finite = finite && std::isfinite(c);
     if (!finite || halo[i].id >= facet_count) {
-      return absl::DataLossError(absl::StrCat(path, ": offset ", kHeaderBytes + i * sizeof(HaloFacet),
-                                              ": halo facet ", i, " (id ", halo[i].id, ") ",
-                                              finite ? "is not a facet of the mesh"
-                                                     : "has a coordinate that is not finite"));
+      return absl::DataLossError(
+          absl::StrCat(path, ": offset ", kHeaderBytes + i * sizeof(HaloFacet), ": halo facet ", i,
+                       " (id ", halo[i].id, ") ",
+                       finite ? "is not a facet of the mesh" : "has a coordinate that is not finite"));
     }
   }
   return halo;
@@ -172,8 +173,9 @@ absl::StatusOr<Halos> LoadOrExchangeHalos(MPI_Comm comm, const LoadedScene& scen
     // Serving does not need the halo files: one that can't be written is only a warning.
     for (size_t i = 0; i < scene.chunks.size(); ++i) {
       const partition::SceneChunk& chunk = scene.chunks[i];
-      absl::Status st = WriteHaloFile(HaloFilePath(options.cache_dir, chunk.header, chunk.header_bits),
-                                      fingerprint, chunk, out.halos[i]);
+      const absl::Status st =
+          WriteHaloFile(HaloFilePath(options.cache_dir, chunk.header, chunk.header_bits),
+                        fingerprint, chunk, out.halos[i]);
       if (!st.ok()) {
         spdlog::warn("halo     rank {}: not cached: {}", rank, std::string(st.message()));
         break;

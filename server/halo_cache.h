@@ -28,7 +28,13 @@ namespace mortar::server {
 // FNV-1a, 64 bits.
 uint64_t Fingerprint(std::span<const char> bytes);
 
-std::string HaloFilePath(const std::string& cache_dir, uint64_t header, int header_bits);
+// DIR/<folder>/<chunk file name><suffix>: where Mortar keeps a file of its own for a chunk of
+// the cache (halos here, prepared scenes in resident_scene.h).
+std::string CacheFilePath(const std::string& cache_dir, const char* folder, uint64_t header,
+                          int header_bits, const char* suffix);
+inline std::string HaloFilePath(const std::string& cache_dir, uint64_t header, int header_bits) {
+  return CacheFilePath(cache_dir, "halos", header, header_bits, ".halo");
+}
 
 absl::Status WriteHaloFile(const std::string& path, uint64_t fingerprint,
                            const partition::SceneChunk& chunk,

@@ -5,8 +5,8 @@
 #include <algorithm>
 #include <chrono>
 #include <filesystem>
-#include <string>
 #include <span>
+#include <string>
 
 #include "absl/strings/str_cat.h"
 #include "common/mpi_util.h"
@@ -18,9 +18,7 @@
 namespace mortar::server {
 
 std::string SceneFilePath(const std::string& cache_dir, uint64_t header, int header_bits) {
-  return (std::filesystem::path(cache_dir) / "scenes" /
-          absl::StrCat(partition::ChunkFileName(header, header_bits), ".scene"))
-      .string();
+  return CacheFilePath(cache_dir, "scenes", header, header_bits, ".scene");
 }
 
 uint64_t SceneFileKey(uint64_t cache_fingerprint, const raycast::ChunkSceneOptions& options) {
@@ -125,9 +123,8 @@ absl::StatusOr<std::unique_ptr<ResidentScene>> ResidentScene::Build(
         errors[i] = made.status();
       }
     });
-    for (size_t i = 0; i < built.size(); ++i) {
-      if (built[i] != nullptr) errors[i] = built[i]->Commit();
-    }
+    // Up to the first failure: a rank that cannot serve builds no more BVHs.
+    for (size_t i = 0; i < built.size() && errors[i].ok(); ++i) errors[i] = built[i]->Commit();
   });
   for (const std::string& w : warnings) {
     if (!w.empty()) spdlog::warn("scenes   rank {}: {}", rank, w);

@@ -86,16 +86,13 @@ std::vector<TracingMode> AllModes() {
     change(m);
     modes.push_back(std::move(m));
   };
-  add("watertight", "--robust --seam-test", [](TracingMode& m) {
-    m.scene.robust = true;
-    m.scene.seam_test = true;
-  });
-  // The watertight mode's memory layouts (README, Memory): BVH leaves of vertex indices
-  // (Embree's compact layout, robust), grid patches, every facet a triangle.
   auto watertight = [](TracingMode& m) {
     m.scene.robust = true;
     m.scene.seam_test = true;
   };
+  add("watertight", "--robust --seam-test", watertight);
+  // The watertight mode's memory layouts (README, Memory): BVH leaves of vertex indices
+  // (Embree's compact layout, robust), grid patches, every facet a triangle.
   add("wt-compact", "--robust --seam-test --compact", [&](TracingMode& m) {
     watertight(m);
     m.scene.compact = true;

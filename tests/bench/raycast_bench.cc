@@ -155,7 +155,7 @@ int Main(int argc, char** argv) {
     ChunkSceneOptions options;
   };
   std::vector<Variant> variants(12);
-  variants[0].name = "default (grids)";
+  variants[0].name = "default (quads)";
   variants[1].name = "packet16";
   variants[1].options.mode = TraceMode::kPacket16;
   variants[2].name = "robust";
@@ -168,13 +168,13 @@ int Main(int argc, char** argv) {
   variants[5].options.quality = BuildQuality::kHigh;
   variants[6].name = "no f64 refine";
   variants[6].options.refine_hits = false;
-  variants[7].name = "quads, no grids";
-  variants[7].options.grids = false;
+  variants[7].name = "grids";
+  variants[7].options.grids = true;
   variants[8].name = "triangles";
   variants[8].options.quads = false;
-  variants[9].name = "robust quads";
+  variants[9].name = "robust grids";
   variants[9].options.robust = true;
-  variants[9].options.grids = false;
+  variants[9].options.grids = true;
   variants[10].name = "robust triangles";
   variants[10].options.robust = true;
   variants[10].options.quads = false;

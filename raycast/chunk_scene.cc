@@ -106,6 +106,10 @@ RTCBuildQuality ToRtc(BuildQuality q) {
   return RTC_BUILD_QUALITY_MEDIUM;
 }
 
+bool KeepsGeometry(const ChunkSceneOptions& options) {
+  return options.refine_hits || options.compact || options.grids;
+}
+
 ChunkScene::ChunkScene(std::shared_ptr<EmbreeDevice> device, const ChunkSceneOptions& options)
     : device_(std::move(device)), options_(options) {}
 
@@ -329,7 +333,27 @@ absl::Status ChunkScene::Commit() {
   MORTAR_RETURN_IF_ERROR(device_->CheckError(absl::StrCat(name_, ": rtcCommitScene")));
 
   resident_.embree = static_cast<uint64_t>(std::max<int64_t>(0, device_->bytes_in_use() - before));
+  if (!KeepsGeometry(options_)) ReleaseGeometry();
   return absl::OkStatus();
+}
+
+void ChunkScene::ReleaseGeometry() {
+  // Embree's shared buffers still point here, and its Triangle4v and Quad4v leaves never read
+  // them after the build; debug builds overwrite them first, so that a read would show as NaN
+  // hits or far indices in the tests rather than as stale, plausible geometry.
+  if (MORTAR_DCHECK_IS_ON) {
+    std::fill(vertices_.begin(), vertices_.end(), std::numeric_limits<float>::quiet_NaN());
+    std::fill(quads_.begin(), quads_.end(), std::numeric_limits<uint32_t>::max());
+    std::fill(triangles_.begin(), triangles_.end(), std::numeric_limits<uint32_t>::max());
+  }
+  std::vector<float>().swap(vertices_);
+  std::vector<uint32_t>().swap(quads_);
+  std::vector<uint32_t>().swap(triangles_);
+  // What stays: the quad rotations (under indices) and the ids, of which the halo's share.
+  resident_.vertices = 0;
+  resident_.indices = quad_rotations_.capacity() + cell_rotations_.capacity();
+  resident_.halo = ids_.bytes() - resident_.ids;
+  geometry_resident_ = false;
 }
 
 void ChunkScene::LayOutGrids(std::vector<uint32_t>& triangle_of_slot) {

@@ -51,9 +51,12 @@ struct ChunkSceneOptions {
   BuildQuality quality = BuildQuality::kMedium;
   bool robust = false;   // RTC_SCENE_FLAG_ROBUST: no cracks on shared edges, a little slower
   bool compact = false;  // RTC_SCENE_FLAG_COMPACT: about half the BVH memory, a little slower
-  // Recomputes t, u, v of each Embree hit in f64 against the hit facet's vertices, so that t
-  // carries f64 accuracy; Embree's f32 values are kept where the refinement is ill-conditioned.
-  bool refine_hits = true;
+  // Recomputes t, u, v of each Embree hit in f64 against the hit facet's f32 vertices (hit-point
+  // p99 about 8 µm at UTM instead of Embree's 32 µm); Embree's f32 values are kept where the
+  // refinement is ill-conditioned. It needs the f32 vertices and indices resident beside Embree's
+  // leaves (KeepsGeometry), which the compact and grid layouts keep anyway: elsewhere it costs
+  // 12–24 B/facet (the README's Memory table).
+  bool refine_hits = false;
   SceneFrame frame = SceneFrame::kChunk;
   TraceMode mode = TraceMode::kSingle;
   // Closes the cracks at chunk seams (chunk_halo.h): the halo facets given to Create, the
@@ -69,6 +72,13 @@ struct ChunkSceneOptions {
   // third of indexed quads' (the README's Memory table), but traces slower. Needs `quads`.
   bool grids = false;
 };
+
+// Whether a committed scene keeps its f32 vertices and index buffers: Embree's compact leaves and
+// grid patches read them while tracing, and the f64 refinement and f64 normals read them. In
+// the other layouts Embree's leaves (Triangle4v, Quad4v) hold their own copy of every vertex, and
+// the scene lets go of its buffers once committed: hits then take Embree's t, (u, v) and
+// geometric normal.
+bool KeepsGeometry(const ChunkSceneOptions& options);
 
 // Memory a scene keeps resident, by owner. The chunk's f64 data is not among it: a scene copies
 // what it needs, and the f64 vertices stay on disk (the chunk cache) or go with the SceneChunk.
@@ -121,7 +131,7 @@ class ChunkScene {
       const ChunkSceneOptions& options = {}, std::span<const HaloFacet> halo = {});
   absl::Status Commit();
 
-  // A prepared scene (all that Prepare makes; before or after Commit) as a file of Mortar's own
+  // A prepared scene (all that Prepare makes; before Commit, or after it when KeepsGeometry) as a file of Mortar's own
   // (chunk_scene_file.cc), so that a restart from the chunk cache skips Prepare. `key` ties the
   // file to the chunk data it was made from and to LayoutKey(options); Load refuses a file with
   // another key as stale (FailedPrecondition), a missing one as NotFound, and a damaged one
@@ -183,6 +193,8 @@ class ChunkScene {
 
   ChunkScene(std::shared_ptr<EmbreeDevice> device, const ChunkSceneOptions& options);
   absl::Status Build(const partition::SceneChunk& chunk, std::span<const HaloFacet> halo);
+  // After Commit, where !KeepsGeometry: frees vertices_, quads_ and triangles_.
+  void ReleaseGeometry();
   // Moves the quads that tile grids into patches (FindGridPatches) and rebuilds vertices_ as
   // the patches' corners, then the vertices the remaining quads and triangles use; reorders
   // `triangle_of_slot` (the input triangle of each slot) to the new slots.
@@ -211,6 +223,8 @@ class ChunkScene {
   [[gnu::always_inline]] void PrefetchFacet(uint32_t slot) const {
     if (slot < quad_begin_) {
       __builtin_prefetch(cell_rotations_.data() + slot / 2);
+    } else if (!geometry_resident_) {
+      if (slot < triangle_begin_) __builtin_prefetch(quad_rotations_.data() + (slot - quad_begin_) / 2);
     } else {
       __builtin_prefetch(SlotIndices(slot));
     }
@@ -231,13 +245,17 @@ class ChunkScene {
   // The f64 refinement and normal of the hit of `ray` (the caller's world ray) on `slot`;
   // `t_embree` is Embree's t mapped to world t and (u, v) its barycentrics in the facet's stored
   // vertex order, kept where the refinement is ill-conditioned.
+  // `ng` is Embree's geometric normal, the normal where the scene let go of its geometry.
   void FinishHit(const Ray& ray, double t_embree, uint32_t slot, float u, float v,
-                 Hit& hit) const;
+                 const float ng[3], Hit& hit) const;
+  // The hit from its t, barycentrics (clamped into the facet here) and unnormalised normal `n`.
+  void FinishUnrefined(double t, uint32_t slot, double u, double v, const double n[3],
+                       Hit& hit) const;
   // Debug builds: the rays are valid and no window bound is NaN.
   void DebugCheck(const Ray* rays, const TWindow* windows, size_t n) const;
   bool Prepare(const Ray& ray, const TWindow* window, FrameRay& p) const;
   PendingHit MakePending(size_t ray, const FrameRay& p, float t_local, unsigned geom,
-                         unsigned prim, float u, float v) const;
+                         unsigned prim, float u, float v, const float ng[3]) const;
   void FinishHits(const Ray* rays, const PendingHit* pending, size_t count, Hit* hits) const;
   // Up to 16 rays from rays[next] on that reach the box, as a packet (inactive lanes benign);
   // `reset(i)` marks ray i a miss first. Returns the active lanes; index[l] is lane l's ray.
@@ -288,6 +306,9 @@ class ChunkScene {
   uint32_t quad_begin_ = 0;                // the first quad slot: 2 per grid cell before it
   uint32_t triangle_begin_ = 0;            // the first triangle slot: 2 per quad before it
   FacetIds ids_;                        // global facet id of each slot
+  // False once Commit has let go of vertices_, quads_ and triangles_ (KeepsGeometry): only
+  // Embree's leaves hold the geometry then.
+  bool geometry_resident_ = true;
   uint64_t degenerate_count_ = 0;
   double commit_seconds_ = 0;
   uint64_t halo_count_ = 0;

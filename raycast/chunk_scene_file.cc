@@ -102,6 +102,10 @@ std::string ChunkScene::LayoutKey(const ChunkSceneOptions& o) {
 }
 
 absl::Status ChunkScene::Save(const std::string& path, uint64_t key) const {
+  if (!geometry_resident_) {
+    return absl::FailedPreconditionError(absl::StrCat(
+        name_, ": committed without its own geometry (Embree's leaves hold it); save before Commit"));
+  }
   MORTAR_ASSIGN_OR_RETURN(AtomicFileWriter out, AtomicFileWriter::Create(path, /*overwrite=*/true));
   FixedPart h{};
   std::memcpy(h.magic, kMagic, sizeof(kMagic));

@@ -63,7 +63,8 @@ struct ChunkScene::PendingHit {
   size_t ray;
   double t;  // world t from Embree's f32 t
   uint32_t slot;
-  float u, v;  // Embree's barycentrics in the facet's stored vertex order
+  float u, v;   // Embree's barycentrics in the facet's stored vertex order
+  float ng[3];  // Embree's geometric normal (unnormalised), for scenes without their geometry
 };
 
 void ChunkScene::DebugCheck(const Ray* rays, const TWindow* windows, size_t n) const {
@@ -82,10 +83,12 @@ bool ChunkScene::Prepare(const Ray& ray, const TWindow* window, FrameRay& p) con
 }
 
 ChunkScene::PendingHit ChunkScene::MakePending(size_t ray, const FrameRay& p, float t_local,
-                                               unsigned geom, unsigned prim, float u,
-                                               float v) const {
+                                               unsigned geom, unsigned prim, float u, float v,
+                                               const float ng[3]) const {
   const double t = p.shift + static_cast<double>(t_local) * p.t_scale;
-  if (geom == kTriangleGeometry) return {ray, t, triangle_begin_ + prim, u, v};
+  if (geom == kTriangleGeometry) {
+    return {ray, t, triangle_begin_ + prim, u, v, {ng[0], ng[1], ng[2]}};
+  }
   // A grid reports (u, v) across the whole patch: the cell is their integer part in cells, and
   // the fractions are the cell's (u, v) as a quad's.
   uint32_t cell = 0;
@@ -111,7 +114,12 @@ ChunkScene::PendingHit ChunkScene::MakePending(size_t ray, const FrameRay& p, fl
   const float w[3] = {half ? u + v - 1 : 1 - u - v, half ? 1 - u : u, half ? 1 - v : v};
   const int r = (rotations >> (2 * half)) & 3;
   const uint32_t first = geom == kGridGeometry ? 0 : quad_begin_;
-  return {ray, t, first + 2 * cell + half, w[(1 - r + 3) % 3], w[(2 - r + 3) % 3]};
+  return {ray,
+          t,
+          first + 2 * cell + half,
+          w[(1 - r + 3) % 3],
+          w[(2 - r + 3) % 3],
+          {ng[0], ng[1], ng[2]}};
 }
 
 void ChunkScene::CellCorners(uint32_t cell, uint32_t out[4]) const {
@@ -146,15 +154,25 @@ void ChunkScene::SlotVertices(uint32_t slot, uint32_t out[3]) const {
 void ChunkScene::FinishHits(const Ray* rays, const PendingHit* pending, size_t count,
                             Hit* hits) const {
   for (size_t i = 0; i < count; ++i) PrefetchFacet(pending[i].slot);
-  for (size_t i = 0; i < count; ++i) PrefetchVertices(pending[i].slot);
+  if (geometry_resident_) {
+    for (size_t i = 0; i < count; ++i) PrefetchVertices(pending[i].slot);
+  }
   for (size_t i = 0; i < count; ++i) {
     const PendingHit& h = pending[i];
-    FinishHit(rays[h.ray], h.t, h.slot, h.u, h.v, hits[h.ray]);
+    FinishHit(rays[h.ray], h.t, h.slot, h.u, h.v, h.ng, hits[h.ray]);
   }
 }
 
 void ChunkScene::FinishHit(const Ray& ray, double t_embree, uint32_t slot, float u, float v,
-                           Hit& hit) const {
+                           const float ng[3], Hit& hit) const {
+  if (!geometry_resident_) {
+    // Embree's leaves hold the only copy of the geometry: its t, (u, v) and normal as they are.
+    // Its Ng of a triangle (v0, v1, v2) points as (v1 - v0) x (v2 - v0) does (a test checks),
+    // and a quad half's vertices are its facet's rotated, so Ng is the stored order's normal.
+    const double n[3] = {ng[0], ng[1], ng[2]};
+    FinishUnrefined(t_embree, slot, u, v, n, hit);
+    return;
+  }
   // The facet in the chunk's frame, its f32 vertices exact in f64; the ray's origin rebased in
   // f64 (t does not change with the frame).
   uint32_t f[3];
@@ -192,6 +210,11 @@ void ChunkScene::FinishHit(const Ray& ray, double t_embree, uint32_t slot, float
       }
     }
   }
+  FinishUnrefined(t, slot, uu, vv, n, hit);
+}
+
+void ChunkScene::FinishUnrefined(double t, uint32_t slot, double uu, double vv, const double n[3],
+                                 Hit& hit) const {
   uu = std::clamp(uu, 0.0, 1.0);
   vv = std::clamp(vv, 0.0, 1.0);
   if (uu + vv > 1) {
@@ -261,8 +284,9 @@ void ChunkScene::IntersectSingle(const Ray* rays, const TWindow* windows, size_t
     rh.hit.instID[0] = RTC_INVALID_GEOMETRY_ID;
     rtcIntersect1(scene_, &context, &rh);
     if (rh.hit.geomID == RTC_INVALID_GEOMETRY_ID) continue;
+    const float ng[3] = {rh.hit.Ng_x, rh.hit.Ng_y, rh.hit.Ng_z};
     pending[count++] =
-        MakePending(i, p, rh.ray.tfar, rh.hit.geomID, rh.hit.primID, rh.hit.u, rh.hit.v);
+        MakePending(i, p, rh.ray.tfar, rh.hit.geomID, rh.hit.primID, rh.hit.u, rh.hit.v, ng);
     if (count == kFinishBlock) {
       FinishHits(rays, pending, count, hits);
       count = 0;
@@ -330,8 +354,9 @@ void ChunkScene::IntersectPacket16(const Ray* rays, const TWindow* windows, size
     }
     for (int l = 0; l < lanes; ++l) {
       if (rh.hit.geomID[l] == RTC_INVALID_GEOMETRY_ID) continue;
+      const float ng[3] = {rh.hit.Ng_x[l], rh.hit.Ng_y[l], rh.hit.Ng_z[l]};
       pending[count++] = MakePending(index[l], prepared[l], rh.ray.tfar[l], rh.hit.geomID[l],
-                                     rh.hit.primID[l], rh.hit.u[l], rh.hit.v[l]);
+                                     rh.hit.primID[l], rh.hit.u[l], rh.hit.v[l], ng);
     }
   }
   FinishHits(rays, pending, count, hits);

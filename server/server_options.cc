@@ -78,7 +78,9 @@ void AddServerOptions(CLI::App& app, ServerOptions& o) {
       ->capture_default_str();
   app.add_flag("--compact", o.compact, "Embree RTC_SCENE_FLAG_COMPACT (less BVH memory)");
   app.add_flag("--refine-hits,!--no-refine-hits", o.refine_hits,
-               "Recompute t, u, v of each hit in f64")
+               "Recompute t, u, v of each hit in f64 against the f32 facet (hit points about 4x "
+               "closer; keeps the f32 vertices and indices resident beside Embree's leaves, "
+               "12-24 B/facet, except with --compact or --grids, which keep them anyway)")
       ->capture_default_str();
   app.add_flag("--quads,!--no-quads", o.quads,
                "Give Embree the triangles that share an edge as quads (half the primitives of a "

@@ -28,7 +28,7 @@ struct ServerOptions {
   bool robust = true;     // with seam_test: watertight (tests/accuracy, README)
   bool seam_test = true;
   bool compact = false;
-  bool refine_hits = true;
+  bool refine_hits = false;
   bool quads = true;  // triangles that share an edge as Embree quads
   bool grids = false;  // quads that tile a grid as Embree grid patches (with quads)
   bool quiet = false;

@@ -125,7 +125,7 @@ TEST_F(MortarTomlServer, ServesWithFlagsOverridingTheFile) {
   EXPECT_EQ(info->ranks(), static_cast<uint32_t>(config.np));
   // From the file.
   EXPECT_TRUE(info->mode().seam_test());
-  EXPECT_TRUE(info->mode().refine_hits());
+  EXPECT_FALSE(info->mode().refine_hits());
   EXPECT_EQ(info->mode().vertex_frame(), "chunk-f32");
   EXPECT_EQ(info->mode().build_quality(), "medium");
   EXPECT_EQ(info->max_message_bytes(), uint64_t{64} << 20);
@@ -139,7 +139,7 @@ TEST_F(MortarTomlServer, ServesWithFlagsOverridingTheFile) {
   size_t agree = 0;
   for (size_t i = 0; i < rays.size(); ++i) {
     const Hit want = ref->tracer->Intersect(rays[i]);
-    agree += want.hit == (*hits)[i].hit && (!want.hit || std::abs(want.t - (*hits)[i].t) < 1e-6);
+    agree += want.hit == (*hits)[i].hit && (!want.hit || std::abs(want.t - (*hits)[i].t) < kServedTTolerance);
   }
   EXPECT_GE(agree, rays.size() - rays.size() / 1000);
 

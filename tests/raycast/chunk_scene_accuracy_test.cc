@@ -42,9 +42,12 @@ void ExpectAgrees(const Agreement& a, double p99_limit) {
 
 TEST(ChunkScene, LandscapeAtTheOriginMatchesTheReference) {
   double bound = 0;
-  const Agreement a = RunLandscape(false, {}, &bound);
+  const Agreement a = RunLandscape(false, testing::Refined(), &bound);
   ExpectAgrees(a, bound);
   std::cout << "origin, chunk frame, refined: " << Describe(a) << " (bound " << bound << ")\n";
+  const Agreement raw = RunLandscape(false, {}, &bound);
+  ExpectAgrees(raw, testing::kUnrefinedUlps * bound);
+  std::cout << "origin, chunk frame, Embree f32 t: " << Describe(raw) << "\n";
 }
 
 TEST(ChunkScene, LandscapeAtUtmMatchesTheReferenceToAMillimetre) {
@@ -54,7 +57,7 @@ TEST(ChunkScene, LandscapeAtUtmMatchesTheReferenceToAMillimetre) {
   std::cout << "UTM, chunk frame, Embree f32 t: " << Describe(unrefined) << "\n";
   ExpectAgrees(unrefined, 1e-3);
   double bound = 0;
-  const Agreement refined = RunLandscape(true, {}, &bound);
+  const Agreement refined = RunLandscape(true, testing::Refined(), &bound);
   std::cout << "UTM, chunk frame, refined in f64: " << Describe(refined) << " (bound " << bound
             << ")\n";
   ExpectAgrees(refined, bound);
@@ -100,8 +103,10 @@ TEST(ChunkScene, EveryBuildOptionAgreesWithTheReference) {
   for (const auto& [name, options] : variants) {
     SCOPED_TRACE(name);
     double bound = 0;
-    const Agreement a = RunLandscape(true, options, &bound);
+    const Agreement a = RunLandscape(true, testing::Refined(options), &bound);
     ExpectAgrees(a, bound);
+    const Agreement raw = RunLandscape(true, options, &bound);
+    ExpectAgrees(raw, testing::kUnrefinedUlps * bound);
   }
 }
 
@@ -184,7 +189,7 @@ TEST(ChunkScene, PartOfALandscapeReportsItsGlobalIds) {
     if (c.mesh.xyz[3 * c.mesh.facets[3 * f]] < mid_x) west.push_back(f);
   }
   const partition::SceneChunk part = testing::MakeChunk(c.mesh, west, 3, 2);
-  const auto scene = Scene(part);
+  const auto scene = Scene(part, testing::Refined());
   ASSERT_NE(scene, nullptr);
   auto reference = ReferenceTracer::Build(part);
   ASSERT_TRUE(reference.ok());

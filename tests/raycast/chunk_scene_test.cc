@@ -22,24 +22,34 @@ using testing::Scene;
 using testing::Square;
 using testing::Trace;
 
+// Refined: t exact in f64. Unrefined, in every layout that lets go of its geometry (quads,
+// triangles): Embree's t, (u, v) and geometric normal, which points the stored order's way.
 TEST(ChunkScene, HitReportsGlobalIdTBarycentricsAndNormalInF64) {
+  ChunkSceneOptions triangles;
+  triangles.quads = false;
   for (const auto& at : {std::array<double, 3>{0, 0, 0}, kUtm}) {
     const partition::SceneChunk chunk = Square(at);
-    const auto scene = Scene(chunk);
-    ASSERT_NE(scene, nullptr);
-    const Ray r = MakeRay(at[0] + 0.75, at[1] + 0.25, at[2] + 4, 0, 0, -0.5f);
-    Hit h;
-    scene->Intersect(&r, 1, &h);
-    ASSERT_TRUE(h.hit);
-    EXPECT_EQ(h.facet, 5u);  // below the diagonal: the lower triangle (0, 1, 3)
-    EXPECT_DOUBLE_EQ(h.t, 8);
-    EXPECT_NEAR(h.u, 0.5, 1e-6);   // weight of vertex 1 = (1, 0)
-    EXPECT_NEAR(h.v, 0.25, 1e-6);  // weight of vertex 2 = (1, 1)
-    EXPECT_FLOAT_EQ(h.normal[2], 1);
-    const Ray upper = MakeRay(at[0] + 0.25, at[1] + 0.75, at[2] - 1, 0, 0, 1);  // from below
-    scene->Intersect(&upper, 1, &h);
-    EXPECT_EQ(h.facet, 17u);
-    EXPECT_DOUBLE_EQ(h.t, 1);
+    for (const ChunkSceneOptions& options : {testing::Refined(), ChunkSceneOptions{}, triangles}) {
+      SCOPED_TRACE(options.refine_hits ? "refined" : options.quads ? "quads" : "triangles");
+      const auto scene = Scene(chunk, options);
+      ASSERT_NE(scene, nullptr);
+      const double tol = options.refine_hits ? 0.0 : 1e-5;
+      EXPECT_EQ(scene->resident_bytes().vertices == 0, !KeepsGeometry(options));
+      const Ray r = MakeRay(at[0] + 0.75, at[1] + 0.25, at[2] + 4, 0, 0, -0.5f);
+      Hit h;
+      scene->Intersect(&r, 1, &h);
+      ASSERT_TRUE(h.hit);
+      EXPECT_EQ(h.facet, 5u);  // below the diagonal: the lower triangle (0, 1, 3)
+      EXPECT_NEAR(h.t, 8, 8 * tol);
+      EXPECT_NEAR(h.u, 0.5, 1e-6);   // weight of vertex 1 = (1, 0)
+      EXPECT_NEAR(h.v, 0.25, 1e-6);  // weight of vertex 2 = (1, 1)
+      EXPECT_FLOAT_EQ(h.normal[2], 1);
+      const Ray upper = MakeRay(at[0] + 0.25, at[1] + 0.75, at[2] - 1, 0, 0, 1);  // from below
+      scene->Intersect(&upper, 1, &h);
+      EXPECT_EQ(h.facet, 17u);
+      EXPECT_NEAR(h.t, 1, tol);
+      EXPECT_FLOAT_EQ(h.normal[2], 1);
+    }
   }
 }
 
@@ -219,13 +229,15 @@ TEST(ChunkScene, ResidentBytesAccountForEveryBuffer) {
   grids.grids = true;
   const auto normal = Scene(c.chunk, grids);
   const auto small = Scene(c.chunk, compact);
-  const auto quads = Scene(c.chunk);
+  const auto quads = Scene(c.chunk, testing::Refined());
+  const auto leaves = Scene(c.chunk);  // Embree's leaves hold the only copy of the geometry
   ASSERT_NE(normal, nullptr);
   ASSERT_NE(small, nullptr);
   ASSERT_NE(quads, nullptr);
+  ASSERT_NE(leaves, nullptr);
   const uint64_t nf = c.chunk.facet_count(), nv = c.chunk.vertex_count();
   const uint64_t terrain = 2 * 96 * 96;  // the landscape's 96² grid, besides its plants
-  for (const ChunkScene* scene : {normal.get(), small.get(), quads.get()}) {
+  for (const ChunkScene* scene : {normal.get(), small.get(), quads.get(), leaves.get()}) {
     const ResidentBytes r = scene->resident_bytes();
     ASSERT_EQ(scene->prim_count(), nf) << "no degenerate facets in the landscape";
     EXPECT_GE(r.ids, 2 * nf);  // u16 or u32 offsets, and 16 B a block
@@ -244,6 +256,14 @@ TEST(ChunkScene, ResidentBytesAccountForEveryBuffer) {
   EXPECT_LE(2 * quad_count, terrain) << "leaves of their own vertices share no edge";
   EXPECT_EQ(q.vertices, (3 * nv + 1) * sizeof(float));
   EXPECT_EQ(q.indices, 17 * quad_count + 12 * (nf - 2 * quad_count));
+  // Committed without its geometry: the quads' rotations and the ids stay, and Embree's bytes
+  // are the refined scene's.
+  const ResidentBytes l = leaves->resident_bytes();
+  EXPECT_EQ(l.vertices, 0u);
+  EXPECT_EQ(l.indices, quad_count);
+  EXPECT_EQ(l.ids, q.ids);
+  EXPECT_EQ(leaves->quad_count(), quad_count);
+  EXPECT_LT(l.total(), q.total() - 12 * nv);
   // Grids: the cells' 1-byte rotations and 16 B a patch instead of the quads' indices; the patch
   // corners that two patches share are stored twice.
   const ResidentBytes r = normal->resident_bytes();

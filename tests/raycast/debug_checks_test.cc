@@ -7,6 +7,7 @@
 
 #include <cmath>
 #include <memory>
+#include <random>
 #include <vector>
 
 #include "common/check.h"
@@ -60,7 +61,7 @@ TEST_F(DebugChecks, AValidRayIsTracedAsInRelease) {
   Hit h;
   scene_->Intersect(&r, 1, &h);
   EXPECT_TRUE(h.hit);
-  EXPECT_EQ(h.t, 1);
+  EXPECT_NEAR(h.t, 1, 1e-6);  // Embree's f32 t
 }
 
 TEST_F(DebugChecks, ChunkSceneAssertsEveryRayIsValid) {
@@ -120,6 +121,84 @@ TEST_F(DebugChecks, LocalTracerChecksSizesInEveryBuild) {
   EXPECT_DEATH((void)tracer.Intersect(items, {}, {}, results),
                "check failed: items.size\\(\\) == results.size\\(\\)");
   EXPECT_DEATH(LocalTracer(*router_, {}), "check failed: scenes_.size\\(\\) == router_");
+}
+
+// A scene whose layout lets go of its geometry once committed (quads or triangles, neither
+// compact nor refined: KeepsGeometry) overwrites its buffers with NaN vertices and out-of-range
+// indices first in this build, and then frees them, while Embree's shared buffers still point
+// there. It still answers as the same scene that keeps them: Embree's Triangle4v and Quad4v
+// leaves hold their own copy, and nothing reads the buffers after the build.
+TEST(DebugChecksReleasedGeometry, TracesAsTheSceneThatKeepsIt) {
+  // A 48 x 48 heightfield at UTM with a shuffled id per facet, and 20 single triangles above it.
+  constexpr int kCells = 48;
+  partition::SceneChunk chunk;
+  std::mt19937_64 rng(5);
+  std::uniform_real_distribution<double> height(0, 2), unit(0, 1);
+  for (int j = 0; j <= kCells; ++j) {
+    for (int i = 0; i <= kCells; ++i) {
+      chunk.xyz.insert(chunk.xyz.end(), {500000.0 + i, 4500000.0 + j, 120 + height(rng)});
+    }
+  }
+  for (int j = 0; j < kCells; ++j) {
+    for (int i = 0; i < kCells; ++i) {
+      const uint32_t a = j * (kCells + 1) + i, b = a + 1, c = a + kCells + 1, d = c + 1;
+      chunk.facets.insert(chunk.facets.end(), {a, b, d, a, d, c});
+    }
+  }
+  for (int k = 0; k < 20; ++k) {
+    const uint32_t v = static_cast<uint32_t>(chunk.xyz.size() / 3);
+    const double x = 500000.0 + 48 * unit(rng), y = 4500000.0 + 48 * unit(rng);
+    chunk.xyz.insert(chunk.xyz.end(), {x, y, 125.0, x + 1, y, 125.5, x, y + 1, 125.2});
+    chunk.facets.insert(chunk.facets.end(), {v, v + 1, v + 2});
+  }
+  const uint64_t nf = chunk.facets.size() / 3;
+  for (uint64_t f = 0; f < nf; ++f) chunk.global_ids.push_back(3 * f + 1);
+  partition::ComputeAabb(chunk);
+
+  auto device = EmbreeDevice::Create();
+  ASSERT_TRUE(device.ok()) << device.status();
+  for (bool quads : {true, false}) {
+    SCOPED_TRACE(quads ? "quads" : "triangles");
+    ChunkSceneOptions keeps, lets_go;
+    keeps.quads = lets_go.quads = quads;
+    keeps.robust = lets_go.robust = true;
+    keeps.refine_hits = true;
+    ASSERT_TRUE(KeepsGeometry(keeps));
+    ASSERT_FALSE(KeepsGeometry(lets_go));
+    auto kept = ChunkScene::Create(*device, chunk, keeps);
+    auto released = ChunkScene::Create(*device, chunk, lets_go);
+    ASSERT_TRUE(kept.ok()) << kept.status();
+    ASSERT_TRUE(released.ok()) << released.status();
+    EXPECT_EQ((*released)->resident_bytes().vertices, 0u);
+    EXPECT_GT((*kept)->resident_bytes().vertices, 12 * chunk.xyz.size() / 3 - 1);
+    std::vector<Ray> rays(4000);
+    for (Ray& r : rays) {
+      r.origin[0] = 500000.0 + 48 * unit(rng);
+      r.origin[1] = 4500000.0 + 48 * unit(rng);
+      r.origin[2] = 200;
+      r.dir[0] = static_cast<float>(0.3 * (unit(rng) - 0.5));
+      r.dir[1] = static_cast<float>(0.3 * (unit(rng) - 0.5));
+      r.dir[2] = -1;
+    }
+    std::vector<Hit> a(rays.size()), b(rays.size());
+    (*kept)->Intersect(rays.data(), rays.size(), a.data());
+    (*released)->Intersect(rays.data(), rays.size(), b.data());
+    size_t hits = 0;
+    for (size_t i = 0; i < rays.size(); ++i) {
+      ASSERT_EQ(a[i].hit, b[i].hit) << "ray " << i;
+      if (!a[i].hit) continue;
+      ++hits;
+      EXPECT_EQ(a[i].facet, b[i].facet) << "ray " << i;
+      EXPECT_NEAR(a[i].t, b[i].t, 1e-4) << "ray " << i;
+      const double dot = a[i].normal[0] * b[i].normal[0] + a[i].normal[1] * b[i].normal[1] +
+                         a[i].normal[2] * b[i].normal[2];
+      EXPECT_GT(dot, 1 - 1e-6) << "ray " << i;
+    }
+    EXPECT_GT(hits, rays.size() * 3 / 4);  // the rest leave the grid sideways
+    // The released scene cannot be saved: what it would save is gone.
+    EXPECT_EQ((*released)->Save(::testing::TempDir() + "/released.scene", 1).code(),
+              absl::StatusCode::kFailedPrecondition);
+  }
 }
 
 }  // namespace

@@ -46,7 +46,8 @@ TEST_P(LocalTracerLandscape, AgreesWithTheReferenceAndTheWholeScene) {
   for (const auto& scene : chunked.scenes) {
     if (scene != nullptr) reach = std::max(reach, scene->frame_reach());
   }
-  EXPECT_LT(ref.p99, testing::F32VertexBound(reach)) << testing::Describe(ref);
+  EXPECT_LT(ref.p99, testing::kUnrefinedUlps * testing::F32VertexBound(reach))
+      << testing::Describe(ref);
   const auto whole_scene = testing::Scene(c.chunk);
   ASSERT_NE(whole_scene, nullptr);
   const testing::Agreement whole =

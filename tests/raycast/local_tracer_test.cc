@@ -12,6 +12,9 @@
 namespace mortar::raycast {
 namespace {
 
+// Embree's f32 t of the wall (the scenes keep no geometry of their own to refine it against).
+constexpr double kWallTolerance = 1e-5;
+
 using testing::BuildChunked;
 using testing::ChunkedScene;
 using testing::MakeRay;
@@ -91,13 +94,13 @@ TEST(LocalTracer, AllResidentFindsTheWallAndStopsWhereNoChunkCanBeNearer) {
   EXPECT_EQ(r.visits, kRow + 1u);  // the degenerate chunk is traced and misses
   EXPECT_EQ(r.found, 1u);
   EXPECT_TRUE(r.hit.hit);
-  EXPECT_EQ(r.hit.t, kRow + 0.5);
+  EXPECT_NEAR(r.hit.t, kRow + 0.5, kWallTolerance);
   EXPECT_TRUE(r.hit.facet == 2 * kRow || r.hit.facet == 2 * kRow + 1);
   // Backwards the wall is hit in the first chunk, and chunk kRow - 2 starts beyond it.
   r = TraceOne(tracer, Item(Backward()));
   EXPECT_EQ(r.cursor, kRouteDone);
   EXPECT_EQ(r.visits, 1u);
-  EXPECT_EQ(r.hit.t, 1.5);
+  EXPECT_NEAR(r.hit.t, 1.5, kWallTolerance);
   // A finite tfar that ends before the wall: a miss after every chunk the segment reaches.
   Ray short_ray = Forward();
   short_ray.tfar = 5.5f;
@@ -136,7 +139,7 @@ TEST(LocalTracer, AlternatingOwnersHandTheRayOnAtEveryNonResidentEntry) {
       item.facet_best = r.hit.facet;
     }
   }
-  EXPECT_EQ(item.t_best, kRow + 0.5);
+  EXPECT_NEAR(item.t_best, kRow + 0.5, kWallTolerance);
 }
 
 // Route hints (what rank 0 sends with each item at np >= 2) stand for the tracer's own routing:

@@ -68,6 +68,14 @@ std::string Describe(const Agreement& a);
 // The hit-point error that a scene's f32 vertices allow: one f32 ulp of its frame reach (each
 // vertex is rounded to within half of one; the hit is refined exactly in f64 on those vertices).
 inline double F32VertexBound(double frame_reach) { return UlpOf(frame_reach, 24); }
+// Without the refinement (Embree's f32 t within the clipped window, whose length is at most the
+// chunk's diagonal), the bound is a few such ulps: F32VertexBound times this.
+constexpr double kUnrefinedUlps = 4;
+// `options` with the f64 refinement on.
+inline ChunkSceneOptions Refined(ChunkSceneOptions options = {}) {
+  options.refine_hits = true;
+  return options;
+}
 
 // Reference hits of every ray.
 std::vector<Hit> ReferenceHits(const ReferenceTracer& tracer, const std::vector<Ray>& rays);

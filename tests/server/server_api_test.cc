@@ -83,7 +83,7 @@ class ServerApi : public ::testing::Test {
     size_t agree = 0;
     for (size_t i = 0; i < rays.size(); ++i) {
       const Hit ref = reference().tracer->Intersect(rays[i]);
-      agree += ref.hit == (*hits)[i].hit && (!ref.hit || std::abs(ref.t - (*hits)[i].t) < 1e-6);
+      agree += ref.hit == (*hits)[i].hit && (!ref.hit || std::abs(ref.t - (*hits)[i].t) < kServedTTolerance);
     }
     EXPECT_GE(agree, rays.size() - 1);
   }

@@ -172,7 +172,7 @@ TEST_P(ServerCorrectness, SceneInfoDescribesTheMeshAndRanks) {
   EXPECT_EQ(info->mode().vertex_frame(), "chunk-f32");
   EXPECT_TRUE(info->mode().robust());
   EXPECT_TRUE(info->mode().seam_test());
-  EXPECT_TRUE(info->mode().refine_hits());
+  EXPECT_FALSE(info->mode().refine_hits());
   EXPECT_GT(info->mode().self_hit_offset(), 0.0);
   EXPECT_LT(info->mode().self_hit_offset(), 1e-2);
 }

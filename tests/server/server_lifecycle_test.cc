@@ -117,7 +117,7 @@ class ServerLifecycle : public ::testing::Test {
     size_t agree = 0;
     for (size_t i = 0; i < expected.size(); ++i) {
       agree += expected[i].hit == hits[i].hit &&
-               (!hits[i].hit || std::abs(expected[i].t - hits[i].t) < 1e-6);
+               (!hits[i].hit || std::abs(expected[i].t - hits[i].t) < kServedTTolerance);
     }
     // Every answer, in order, before and after the signal.
     EXPECT_GE(agree, expected.size() - expected.size() / 1000);

@@ -106,10 +106,33 @@ absl::Status Serve(MPI_Comm comm, const ServerOptions& options) {
     spdlog::info("load     {} chunks, {} s ({})", loaded.all_chunks.size(), loaded.seconds,
                  loaded.source);
   }
-  MORTAR_ASSIGN_OR_RETURN(const std::optional<uint64_t> fingerprint,
+  MORTAR_ASSIGN_OR_RETURN(std::optional<uint64_t> fingerprint,
                           CacheFingerprint(comm, loaded, options));
+  // A restart whose prepared scenes are all in the cache, on every rank, needs neither the chunk
+  // files nor the halos: it only commits the scenes to Embree.
+  MORTAR_ASSIGN_OR_RETURN(CachedScenes cached, ResidentScene::ReadCachedScenes(
+                                                   loaded, options, fingerprint, arena, rank));
+  std::vector<uint64_t> missing = {cached.missing};
+  MORTAR_RETURN_IF_ERROR(AllreduceSum(comm, missing));
+  if (missing[0] > 0 && loaded.chunks_deferred) {
+    const auto t0 = std::chrono::steady_clock::now();
+    const absl::Status read = ReadDeferredChunks(comm, options, loaded);
+    if (!read.ok()) {
+      // As a manifest that does not match: the cache is rebuilt, and nothing of it is used.
+      MORTAR_ASSIGN_OR_RETURN(loaded, LoadScene(comm, options, std::string(read.message())));
+      MORTAR_ASSIGN_OR_RETURN(fingerprint, CacheFingerprint(comm, loaded, options));
+      MORTAR_ASSIGN_OR_RETURN(cached, ResidentScene::ReadCachedScenes(loaded, options,
+                                                                      fingerprint, arena, rank));
+    } else {
+      spdlog::info("chunks   rank {}: read {} chunk files for {} prepared scenes missing on "
+                   "{} ranks, {:.3f} s", rank, loaded.chunks.size(), missing[0], CommSize(comm),
+                   std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+    }
+  } else if (missing[0] == 0 && rank == 0 && loaded.chunks_deferred) {
+    spdlog::info("scenes   every prepared scene is in the cache: no chunk file or halo read");
+  }
   std::vector<std::vector<raycast::HaloFacet>> halos;
-  if (options.seam_test) {
+  if (options.seam_test && missing[0] > 0) {
     const auto t0 = std::chrono::steady_clock::now();
     MORTAR_ASSIGN_OR_RETURN(Halos got,
                             LoadOrExchangeHalos(comm, loaded, options, fingerprint, &arena));
@@ -130,8 +153,8 @@ absl::Status Serve(MPI_Comm comm, const ServerOptions& options) {
     halos = std::move(got.halos);
   }
   absl::StatusOr<std::unique_ptr<ResidentScene>> resident =
-      ResidentScene::Build(std::move(loaded), std::move(halos), options, fingerprint, arena,
-                           threads, rank);
+      ResidentScene::Build(std::move(loaded), std::move(halos), std::move(cached), options,
+                           fingerprint, arena, threads, rank);
   MORTAR_RETURN_IF_ERROR(AgreeOnStatus(comm, resident.status()));
   if (fingerprint.has_value()) {
     const RankFigures& f = (*resident)->figures();

@@ -27,16 +27,67 @@ uint64_t SceneFileKey(uint64_t cache_fingerprint, const raycast::ChunkSceneOptio
   return Fingerprint(text);
 }
 
+namespace {
+
+// Positions in `all` (header order) of the chunks `rank` owns.
+std::vector<size_t> OwnPositions(const std::vector<partition::ChunkInfo>& all, int rank) {
+  std::vector<size_t> own;
+  for (size_t j = 0; j < all.size(); ++j) {
+    if (all[j].rank == rank) own.push_back(j);
+  }
+  return own;
+}
+
+}  // namespace
+
+absl::StatusOr<CachedScenes> ResidentScene::ReadCachedScenes(
+    const LoadedScene& scene, const ServerOptions& options,
+    std::optional<uint64_t> cache_fingerprint, tbb::task_arena& arena, int rank) {
+  CachedScenes out;
+  // No "threads=" for Embree: with TBB it becomes one more global_control, and TBB obeys the
+  // smallest, which left the arena one worker short. The daemon's own limit covers Embree too.
+  MORTAR_ASSIGN_OR_RETURN(out.device, raycast::EmbreeDevice::Create());
+  const std::vector<size_t> own = OwnPositions(scene.all_chunks, rank);
+  out.scenes.resize(own.size());
+  out.missing = own.size();
+  if (!cache_fingerprint.has_value()) return out;
+  const raycast::ChunkSceneOptions scene_options = options.SceneOptions();
+  const uint64_t key = SceneFileKey(*cache_fingerprint, scene_options);
+  std::vector<uint8_t> stale(own.size(), 0);
+  std::vector<std::string> warnings(own.size());
+  arena.execute([&] {
+    tbb::parallel_for(size_t{0}, own.size(), [&](size_t i) {
+      const partition::ChunkInfo& info = scene.all_chunks[own[i]];
+      const std::string path = SceneFilePath(options.cache_dir, info.header, scene.header_bits);
+      absl::StatusOr<std::unique_ptr<raycast::ChunkScene>> made =
+          raycast::ChunkScene::Load(out.device, path, key, info.header, scene.header_bits,
+                                    scene_options, scene.facet_count);
+      if (made.ok()) {
+        out.scenes[i] = std::move(*made);
+      } else if (absl::IsFailedPrecondition(made.status())) {
+        stale[i] = 1;  // another layout (or chunks): expected after a change of options
+      } else if (!absl::IsNotFound(made.status())) {
+        warnings[i] = absl::StrCat(made.status().message(), "; preparing it again");
+      }
+    });
+  });
+  for (const std::string& w : warnings) {
+    if (!w.empty()) spdlog::warn("scenes   rank {}: {}", rank, w);
+  }
+  out.missing = static_cast<uint64_t>(
+      std::count(out.scenes.begin(), out.scenes.end(), nullptr));
+  return out;
+}
+
 absl::StatusOr<std::unique_ptr<ResidentScene>> ResidentScene::Build(
-    LoadedScene scene, std::vector<std::vector<raycast::HaloFacet>> halos,
+    LoadedScene scene, std::vector<std::vector<raycast::HaloFacet>> halos, CachedScenes cached,
     const ServerOptions& options, std::optional<uint64_t> cache_fingerprint,
     tbb::task_arena& arena, int threads, int rank) {
   const auto t0 = std::chrono::steady_clock::now();
   std::unique_ptr<ResidentScene> rs(new ResidentScene());
   rs->scene_ = std::move(scene);
-  // No "threads=" for Embree: with TBB it becomes one more global_control, and TBB obeys the
-  // smallest, which left the arena one worker short. The daemon's own limit covers Embree too.
-  MORTAR_ASSIGN_OR_RETURN(rs->device_, raycast::EmbreeDevice::Create());
+  rs->device_ = std::move(cached.device);
+  if (rs->device_ == nullptr) return absl::InternalError("ResidentScene::Build: no device");
 
   const std::vector<partition::ChunkInfo>& all = rs->scene_.all_chunks;
   std::vector<raycast::Box> boxes;
@@ -45,34 +96,41 @@ absl::StatusOr<std::unique_ptr<ResidentScene>> ResidentScene::Build(
     boxes.push_back(c.aabb);
     rs->owners_.push_back(c.rank);
   }
-  const raycast::ChunkSceneOptions scene_options = options.SceneOptions();
-  if (!halos.empty() && halos.size() != rs->scene_.chunks.size()) {
-    return absl::InternalError(absl::StrCat(halos.size(), " halos for ",
-                                            rs->scene_.chunks.size(), " chunks"));
-  }
   rs->router_ = std::make_unique<raycast::ChunkRouter>(std::move(boxes));
+  const raycast::ChunkSceneOptions scene_options = options.SceneOptions();
 
   // Chunks are in header order on every rank, so this rank's follow each other in `all`.
+  const std::vector<size_t> position = OwnPositions(all, rank);
   std::vector<partition::SceneChunk>& chunks = rs->scene_.chunks;
-  std::vector<size_t> position(chunks.size());
-  for (size_t i = 0, next = 0; i < chunks.size(); ++i) {
-    while (next < all.size() && all[next].header != chunks[i].header) ++next;
-    if (next == all.size()) {
+  if (cached.scenes.size() != position.size()) {
+    return absl::InternalError(absl::StrCat(cached.scenes.size(), " cached scene slots for ",
+                                            position.size(), " chunks"));
+  }
+  if (cached.missing > 0 && chunks.size() != position.size()) {
+    return absl::InternalError(absl::StrCat(cached.missing, " scenes to prepare from ",
+                                            chunks.size(), " chunks of ", position.size()));
+  }
+  for (size_t i = 0; i < chunks.size(); ++i) {
+    if (chunks[i].header != all[position[i]].header) {
       return absl::InternalError(absl::StrCat("chunk ", chunks[i].header, " is not in the list"));
     }
-    position[i] = next;
   }
-  // The chunks are prepared side by side on the arena's threads (quads, halo, slivers: one
-  // thread's work each), or read from the cache's prepared scenes, then committed to Embree one
-  // after the other, each commit with all of the arena's threads.
+  if (!halos.empty() && halos.size() != chunks.size()) {
+    return absl::InternalError(absl::StrCat(halos.size(), " halos for ", chunks.size(),
+                                            " chunks"));
+  }
+  // The chunks not read from the cache are prepared side by side on the arena's threads (quads,
+  // halo, slivers: one thread's work each), then all are committed to Embree one after the
+  // other, each commit with all of the arena's threads.
   const bool use_cache = cache_fingerprint.has_value();
   const uint64_t key = use_cache ? SceneFileKey(*cache_fingerprint, scene_options) : 0;
-  std::vector<std::unique_ptr<raycast::ChunkScene>> built(chunks.size());
-  std::vector<absl::Status> errors(chunks.size());
-  std::vector<uint8_t> read(chunks.size(), 0), written(chunks.size(), 0), stale(chunks.size(), 0);
-  std::vector<std::string> warnings(chunks.size());
-  bool may_write = use_cache;
-  if (use_cache) {
+  std::vector<std::unique_ptr<raycast::ChunkScene>> built = std::move(cached.scenes);
+  std::vector<absl::Status> errors(built.size());
+  std::vector<uint8_t> read(built.size(), 0), written(built.size(), 0);
+  std::vector<std::string> warnings(built.size());
+  for (size_t i = 0; i < built.size(); ++i) read[i] = built[i] != nullptr;
+  bool may_write = use_cache && cached.missing > 0;
+  if (may_write) {
     std::error_code ec;
     const std::filesystem::path dir = std::filesystem::path(options.cache_dir) / "scenes";
     std::filesystem::create_directories(dir, ec);
@@ -83,55 +141,37 @@ absl::StatusOr<std::unique_ptr<ResidentScene>> ResidentScene::Build(
     }
   }
   arena.execute([&] {
-    tbb::parallel_for(size_t{0}, chunks.size(), [&](size_t i) {
-      const partition::SceneChunk& chunk = chunks[i];
-      const std::string path =
-          use_cache ? SceneFilePath(options.cache_dir, chunk.header, chunk.header_bits) : "";
-      absl::StatusOr<std::unique_ptr<raycast::ChunkScene>> made =
-          absl::NotFoundError("no cache");
-      if (use_cache) {
-        made = raycast::ChunkScene::Load(rs->device_, path, key, chunk.header, chunk.header_bits,
-                                         scene_options, rs->scene_.facet_count);
-        if (made.ok()) {
-          read[i] = 1;
-        } else if (absl::IsFailedPrecondition(made.status())) {
-          stale[i] = 1;  // another layout (or chunks): expected after a change of options
-        } else if (!absl::IsNotFound(made.status())) {
-          warnings[i] = absl::StrCat(made.status().message(), "; preparing it again");
-        }
-      }
-      if (!made.ok()) {
-        made = raycast::ChunkScene::Prepare(
+    tbb::parallel_for(size_t{0}, built.size(), [&](size_t i) {
+      if (built[i] == nullptr) {
+        const partition::SceneChunk& chunk = chunks[i];
+        absl::StatusOr<std::unique_ptr<raycast::ChunkScene>> made = raycast::ChunkScene::Prepare(
             rs->device_, chunk, scene_options,
             halos.empty() ? std::span<const raycast::HaloFacet>() : halos[i]);
         if (made.ok() && may_write) {
           // Serving does not need the file: one that can't be written is only a warning.
-          const absl::Status saved = (*made)->Save(path, key);
+          const absl::Status saved = (*made)->Save(
+              SceneFilePath(options.cache_dir, chunk.header, chunk.header_bits), key);
           if (saved.ok()) {
             written[i] = 1;
           } else {
             warnings[i] = absl::StrCat("not cached: ", saved.message());
           }
         }
+        if (made.ok()) {
+          built[i] = std::move(*made);
+        } else {
+          errors[i] = made.status();
+        }
       }
       // The scene holds its own copies: the f64 chunk and its halo can go.
-      chunks[i] = partition::SceneChunk{};
+      if (i < chunks.size()) chunks[i] = partition::SceneChunk{};
       if (!halos.empty()) std::vector<raycast::HaloFacet>().swap(halos[i]);
-      if (made.ok()) {
-        built[i] = std::move(*made);
-      } else {
-        errors[i] = made.status();
-      }
     });
     // Up to the first failure: a rank that cannot serve builds no more BVHs.
     for (size_t i = 0; i < built.size() && errors[i].ok(); ++i) errors[i] = built[i]->Commit();
   });
   for (const std::string& w : warnings) {
     if (!w.empty()) spdlog::warn("scenes   rank {}: {}", rank, w);
-  }
-  if (const auto n = std::count(stale.begin(), stale.end(), 1); n > 0) {
-    spdlog::info("scenes   rank {}: {} prepared scenes in the cache are of another layout or "
-                 "other chunks; prepared again", rank, n);
   }
   rs->figures_.scenes_read = static_cast<uint32_t>(std::count(read.begin(), read.end(), 1));
   rs->figures_.scenes_written =

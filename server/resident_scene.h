@@ -41,17 +41,32 @@ struct RankFigures {
 std::string SceneFilePath(const std::string& cache_dir, uint64_t header, int header_bits);
 uint64_t SceneFileKey(uint64_t cache_fingerprint, const raycast::ChunkSceneOptions& options);
 
+// A rank's prepared scenes as read from the chunk cache, one per chunk the rank owns (header
+// order), null where there is none of this layout (ReadCachedScenes), on the device they are for.
+struct CachedScenes {
+  std::shared_ptr<raycast::EmbreeDevice> device;
+  std::vector<std::unique_ptr<raycast::ChunkScene>> scenes;
+  uint64_t missing = 0;  // null entries: those chunks need their chunk files, and halos
+};
+
 class ResidentScene {
  public:
-  // Builds the Embree scenes of this rank's chunks (prepared side by side on the arena's threads,
-  // committed to Embree one by one) and the router over every chunk, then lets the chunks go
-  // (the scenes keep what they need) and gives the memory of loading back to the kernel. `halos`: one per chunk of scene.chunks
-  // (ExchangeHalos), or empty without seam_test. Not collective.
-  // With `cache_fingerprint` (CacheFingerprint: the chunks are the cache's), each chunk's
-  // prepared scene is read from the cache (SceneFilePath) where a file of this layout is there,
-  // and written there where not; a stale or damaged one is logged and prepared again.
+  // Creates the rank's Embree device and, with `cache_fingerprint` (CacheFingerprint: the chunks
+  // are the cache's), reads each owned chunk's prepared scene from the cache (SceneFilePath) side
+  // by side on the arena's threads; a file of another layout is counted and logged, a damaged one
+  // logged with its path and offset, and both left null. Needs no chunk data. Not collective.
+  static absl::StatusOr<CachedScenes> ReadCachedScenes(const LoadedScene& scene,
+                                                       const ServerOptions& options,
+                                                       std::optional<uint64_t> cache_fingerprint,
+                                                       tbb::task_arena& arena, int rank);
+  // Builds the Embree scenes of this rank's chunks and the router over every chunk: the cached
+  // scenes as they are, the others prepared side by side on the arena's threads from
+  // scene.chunks (which must then hold every owned chunk) and `halos` (one per chunk of
+  // scene.chunks, or empty without seam_test), and written to the cache with a fingerprint;
+  // then committed to Embree one by one. Lets the chunks go (the scenes keep what they need) and
+  // gives the memory of loading back to the kernel. Not collective.
   static absl::StatusOr<std::unique_ptr<ResidentScene>> Build(
-      LoadedScene scene, std::vector<std::vector<raycast::HaloFacet>> halos,
+      LoadedScene scene, std::vector<std::vector<raycast::HaloFacet>> halos, CachedScenes cached,
       const ServerOptions& options, std::optional<uint64_t> cache_fingerprint,
       tbb::task_arena& arena, int threads, int rank);
 

@@ -47,18 +47,16 @@ CacheState InspectCache(const ServerOptions& options, const MeshIdentity& mesh,
   return CacheState::kReuse;
 }
 
-// Each rank reads its chunks from the cache and checks them against the manifest.
-absl::Status ReadOwnChunks(MPI_Comm comm, const ServerOptions& options, const Manifest& manifest,
-                           LoadedScene& scene) {
-  const int rank = CommRank(comm);
+// This rank's chunks from the cache, checked against the manifest.
+absl::Status ReadOwnChunks(int rank, const ServerOptions& options, LoadedScene& scene) {
   for (const ChunkInfo& info : scene.all_chunks) {
     if (info.rank != rank) continue;
     const std::string path =
-        (fs::path(options.cache_dir) / partition::ChunkFileName(info.header, manifest.header_bits))
+        (fs::path(options.cache_dir) / partition::ChunkFileName(info.header, scene.header_bits))
             .string();
     MORTAR_ASSIGN_OR_RETURN(partition::SceneChunk chunk, partition::ReadChunkFile(path));
     if (chunk.header != info.header || chunk.facet_count() != info.facet_count ||
-        chunk.vertex_count() != info.vertex_count || chunk.header_bits != manifest.header_bits) {
+        chunk.vertex_count() != info.vertex_count || chunk.header_bits != scene.header_bits) {
       return absl::DataLossError(absl::StrCat(path, ": does not match manifest.json (header ",
                                               info.header, ", ", info.facet_count, " facets)"));
     }
@@ -80,8 +78,7 @@ absl::StatusOr<LoadedScene> FromCache(MPI_Comm comm, const ServerOptions& option
   const std::vector<int> owners =
       AssignChunks(scene.all_chunks, scene.header_bits, CommSize(comm));
   for (size_t i = 0; i < owners.size(); ++i) scene.all_chunks[i].rank = owners[i];
-  MORTAR_RETURN_IF_ERROR(
-      AgreeOnStatus(comm, ReadOwnChunks(comm, options, manifest, scene)));
+  scene.chunks_deferred = true;
   return scene;
 }
 
@@ -152,7 +149,20 @@ std::vector<int> AssignChunks(const std::vector<ChunkInfo>& chunks, int header_b
   return owners;
 }
 
-absl::StatusOr<LoadedScene> LoadScene(MPI_Comm comm, const ServerOptions& options) {
+absl::Status ReadDeferredChunks(MPI_Comm comm, const ServerOptions& options, LoadedScene& scene) {
+  if (!scene.chunks_deferred) return absl::OkStatus();
+  scene.chunks.clear();
+  const absl::Status st = AgreeOnStatus(comm, ReadOwnChunks(CommRank(comm), options, scene));
+  if (!st.ok()) {
+    scene.chunks.clear();
+    return st;
+  }
+  scene.chunks_deferred = false;
+  return absl::OkStatus();
+}
+
+absl::StatusOr<LoadedScene> LoadScene(MPI_Comm comm, const ServerOptions& options,
+                                      const std::string& rebuild_reason) {
   const auto t0 = std::chrono::steady_clock::now();
   const int rank = CommRank(comm);
   absl::StatusOr<MeshIdentity> mesh = MeshIdentity{};
@@ -162,7 +172,12 @@ absl::StatusOr<LoadedScene> LoadScene(MPI_Comm comm, const ServerOptions& option
   CacheState state = CacheState::kNone;
   std::string manifest_json, why;
   if (rank == 0 && !options.cache_dir.empty()) {
-    state = InspectCache(options, *mesh, manifest_json, why);
+    if (rebuild_reason.empty()) {
+      state = InspectCache(options, *mesh, manifest_json, why);
+    } else {
+      state = CacheState::kRebuild;
+      why = rebuild_reason;
+    }
   }
   int state_int = static_cast<int>(state);
   MORTAR_RETURN_IF_ERROR(

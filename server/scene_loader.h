@@ -22,18 +22,29 @@ struct LoadedScene {
   int header_bits = 0;
   std::array<double, 6> bbox{};
   std::vector<partition::ChunkInfo> all_chunks;  // every chunk, header order; rank = owner now
-  std::vector<partition::SceneChunk> chunks;     // this rank's, header order (empty once served)
+  // This rank's, header order (empty once served, and while chunks_deferred).
+  std::vector<partition::SceneChunk> chunks;
   partition::MeshIdentity mesh;                  // rank 0 only
   std::string source;                            // how the chunks were obtained, for the log
   bool cached = false;  // the chunks are the --cache directory's: read from it, or written now
+  // Reused from the cache, the chunk files are not read yet: a restart whose prepared scenes are
+  // all in the cache needs none of them (ReadDeferredChunks reads them where it does).
+  bool chunks_deferred = false;
   double seconds = 0;
 };
 
 // Collective. With a cache directory: reuses it when its manifest matches the mesh (size, counts,
-// SHA-256 of the first MiB, min facets per chunk), each rank reading only the chunks the
-// equal-weight cut gives it at this rank count; otherwise partitions and writes the cache,
-// logging why an existing one was not reused. Every rank returns the same status.
-absl::StatusOr<LoadedScene> LoadScene(MPI_Comm comm, const ServerOptions& options);
+// SHA-256 of the first MiB, min facets per chunk), each rank owning the chunks the equal-weight
+// cut gives it at this rank count (their files read by ReadDeferredChunks, when needed);
+// otherwise partitions and writes the cache, logging why an existing one was not reused, as it
+// does when `rebuild_reason` says why the cache is not usable after all. Every rank returns the
+// same status.
+absl::StatusOr<LoadedScene> LoadScene(MPI_Comm comm, const ServerOptions& options,
+                                      const std::string& rebuild_reason = "");
+
+// Collective: each rank reads its chunks' files from the cache (LoadScene deferred them) and
+// checks them against the manifest. A damaged or missing file fails every rank, naming it.
+absl::Status ReadDeferredChunks(MPI_Comm comm, const ServerOptions& options, LoadedScene& scene);
 
 // Why `manifest` can't serve `mesh` with this min facets per chunk, or "" when it can.
 std::string CacheMismatch(const partition::Manifest& manifest, const partition::MeshIdentity& mesh,

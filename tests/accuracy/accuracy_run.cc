@@ -105,19 +105,26 @@ std::vector<TracingMode> AllModes() {
     watertight(m);
     m.scene.quads = false;
   });
+  // The watertight mode refined in f64 against f32 vertices kept resident beside Embree's leaves.
+  add("wt-refined", "--robust --seam-test --refine-hits", [&](TracingMode& m) {
+    watertight(m);
+    m.scene.refine_hits = true;
+  });
   add("seam-test", "--seam-test", [](TracingMode& m) { m.scene.seam_test = true; });
   add("chunk-f32", "(default)", [](TracingMode&) {});
-  add("world-f32", "--vertex-frame world-f32", [](TracingMode& m) { m.scene.frame = SceneFrame::kWorld; });
+  add("world-f32", "--vertex-frame world-f32 --refine-hits", [](TracingMode& m) {
+    m.scene.frame = SceneFrame::kWorld;
+    m.scene.refine_hits = true;
+  });
   add("robust", "--robust", [](TracingMode& m) { m.scene.robust = true; });
   add("compact", "--compact", [](TracingMode& m) { m.scene.compact = true; });
   add("quality-low", "--build-quality low",
       [](TracingMode& m) { m.scene.quality = BuildQuality::kLow; });
   add("quality-high", "--build-quality high",
       [](TracingMode& m) { m.scene.quality = BuildQuality::kHigh; });
-  add("no-refine", "--no-refine-hits", [](TracingMode& m) { m.scene.refine_hits = false; });
-  add("naive", "--vertex-frame world-f32 --no-refine-hits", [](TracingMode& m) {
+  add("refined", "--refine-hits", [](TracingMode& m) { m.scene.refine_hits = true; });
+  add("naive", "--vertex-frame world-f32", [](TracingMode& m) {
     m.scene.frame = SceneFrame::kWorld;
-    m.scene.refine_hits = false;
   });
   return modes;
 }

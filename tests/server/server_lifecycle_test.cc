@@ -257,7 +257,9 @@ TEST_F(ServerLifecycle, CacheIsWrittenReusedAtAnotherNpAndRebuiltWhenTheMeshChan
     const std::string log = server.Stdout() + server.Stderr();
     EXPECT_TRUE(Contains(log, "(cache " + cache + ")")) << server.Logs();
     EXPECT_FALSE(Contains(log, "partitioning again")) << server.Logs();
-    EXPECT_TRUE(Contains(log, "chunks from the cache")) << server.Logs();
+    // Every prepared scene is there: neither chunk files nor halos are read, let alone exchanged.
+    EXPECT_TRUE(Contains(log, "no chunk file or halo read")) << server.Logs();
+    EXPECT_FALSE(Contains(log, "halo facets")) << server.Logs();
     EXPECT_FALSE(Contains(log, "offered")) << "the halos were exchanged again: " << server.Logs();
     EXPECT_TRUE(Contains(log, "prepared scenes from the cache, wrote 0")) << server.Logs();
     EXPECT_FALSE(Contains(log, "again")) << server.Logs();
@@ -290,8 +292,34 @@ TEST_F(ServerLifecycle, CacheIsWrittenReusedAtAnotherNpAndRebuiltWhenTheMeshChan
     EXPECT_TRUE(Contains(log, scenes[0].string() + ": offset")) << server.Logs();
     EXPECT_TRUE(Contains(log, "preparing it again")) << server.Logs();
     EXPECT_TRUE(Contains(log, "cached for")) << server.Logs();
+    EXPECT_TRUE(Contains(log, "chunk files for 1 prepared scenes missing")) << server.Logs();
     const int64_t diff = FirstDifference(Answers(server, rays), first);
     EXPECT_EQ(diff, -1) << "ray " << diff << " differs after the halo exchange ran again";
+    ASSERT_TRUE(server.Stop(kStopTimeoutS, error)) << error;
+  }
+
+  // A prepared scene missing and a chunk file damaged: the cache is not usable after all, and is
+  // partitioned and written again, with the same answers.
+  {
+    std::vector<fs::path> chunk_files;
+    for (const auto& e : fs::directory_iterator(cache)) {
+      if (e.path().extension() == ".mchunk") chunk_files.push_back(e.path());
+    }
+    ASSERT_FALSE(chunk_files.empty());
+    std::sort(chunk_files.begin(), chunk_files.end());
+    const fs::path damaged = chunk_files.back();
+    fs::resize_file(damaged, fs::file_size(damaged) - 4);
+    fs::remove(fs::path(cache) / "scenes" / (damaged.filename().string() + ".scene"));
+    ServerConfig config = Config(np);
+    config.cache_dir = cache;
+    ServerProcess server(config, dir_.path());
+    ASSERT_TRUE(server.StartServing(error)) << error;
+    const std::string log = server.Stdout() + server.Stderr();
+    EXPECT_TRUE(Contains(log, damaged.string())) << server.Logs();
+    EXPECT_TRUE(Contains(log, "partitioning again")) << server.Logs();
+    EXPECT_TRUE(Contains(log, "cache    wrote")) << server.Logs();
+    const int64_t diff = FirstDifference(Answers(server, rays), first);
+    EXPECT_EQ(diff, -1) << "ray " << diff << " differs after the cache was written again";
     ASSERT_TRUE(server.Stop(kStopTimeoutS, error)) << error;
   }
 

@@ -19,6 +19,11 @@ fi
 if [ "$(id -u)" -eq 0 ]; then
   export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1
 fi
+# One host: Open MPI's ob1 point-to-point layer over shared memory. Naming it skips opening the
+# cm layer and its PSM/PSM2 (Omni-Path) components, which Debian's Open MPI otherwise probes on
+# every start: 0.22 s of each launch on a 2-core VM, and a faster partition at np 2 (README,
+# Memory). An OMPI_MCA_pml of the caller's own wins.
+export OMPI_MCA_pml=${OMPI_MCA_pml:-ob1}
 listen=${MORTAR_LISTEN:-127.0.0.1:50051}
 cat <<EOF
 Starting mortard on $listen (2 ranks). Once it logs "serving", try in another terminal:

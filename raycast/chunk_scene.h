@@ -107,10 +107,11 @@ struct ResidentBytes {
 // ids and f64 normals, so neither the distance a ray travelled nor the UTM offset costs accuracy.
 class ChunkScene {
  public:
-  // Builds and commits the scene from `chunk`, which may go after the call: the scene keeps its
-  // own f32 vertices (rebased in f64 to the chunk's frame, then rounded once), index buffer and
-  // compact ids, and refines hits in f64 against those f32 vertices (exact to half an f32 ulp of
-  // the chunk's reach, a few µm for a 100 m chunk). Degenerate facets (zero f64 cross product)
+  // Builds and commits the scene from `chunk`, which may go after the call: the scene makes its
+  // own f32 vertices (rebased in f64 to the chunk's frame, then rounded once: exact to half an f32
+  // ulp of the chunk's reach, a few µm for a 100 m chunk), index buffers and compact ids; it
+  // keeps the vertices and indices only where KeepsGeometry (refine_hits refines hits in f64
+  // against them), else Embree's leaves hold the only copy. Degenerate facets (zero f64 cross product)
   // are left out, so they are never reported. Errors name the chunk header and the bad facet.
   // `halo` (SelectHalo / BuildHalos) joins the scene with options.seam_test, and is ignored
   // otherwise; its vertices that coincide with the chunk's own (exact f64 coordinates) are the

@@ -75,6 +75,7 @@ EOF
 
 echo "host: $(nproc) cores; $(uptime)"
 echo "mortard options: ${extra[*]:-(defaults)}"
+echo "Open MPI pml: ${OMPI_MCA_pml:-(the default choice; OMPI_MCA_pml=ob1 names the shared-memory one)}"
 printf '%-11s %3s %9s %9s %7s   %-28s %-28s\n' scene np cold_s restart_s ratio \
   "cold: load/halo/build/embree" "restart: load/halo/build/embree"
 for scene in $scenes; do

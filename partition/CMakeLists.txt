@@ -1,6 +1,7 @@
 # mortar_partition: the MPI partitioner (load, Morton codes, assign, exchange, chunk building) and
 # the chunk directory it writes. Builds on mesh/; raycast/ and server/ build on it.
 add_library(mortar_partition
+  adaptive_cells.cc
   assign.cc
   chunk_builder.cc
   chunk_directory.cc
@@ -10,6 +11,7 @@ add_library(mortar_partition
   partitioner.cc
   remap.cc
   scene_chunk.cc
+  sha256.cc
   slice_load.cc
 )
 target_link_libraries(mortar_partition

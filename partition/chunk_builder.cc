@@ -13,20 +13,19 @@ template <class Record>
 absl::StatusOr<std::vector<SceneChunk>> BuildChunks(const mesh::MeshFile& mesh,
                                                     const std::vector<const Record*>& from,
                                                     const std::vector<uint64_t>& counts,
-                                                    const std::vector<uint64_t>& histogram,
+                                                    const std::vector<Cell>& cells,
                                                     uint64_t first_header, uint64_t end_header,
-                                                    int header_bits, uint64_t* bytes_read,
-                                                    FILE* progress) {
-  // Start of each header's group in `order`, from the global histogram.
+                                                    uint64_t* bytes_read, FILE* progress) {
+  // Start of each cell's group in `order`, from the cells' global counts.
   std::vector<uint64_t> cursor(end_header - first_header + 1, 0);
   for (uint64_t h = first_header; h < end_header; ++h) {
-    cursor[h - first_header + 1] = cursor[h - first_header] + histogram[h];
+    cursor[h - first_header + 1] = cursor[h - first_header] + cells[h].count;
   }
   uint64_t count = 0;
   for (uint64_t c : counts) count += c;
   if (cursor.back() != count) {
-    return absl::InternalError(absl::StrCat("received ", count, " facets but the histogram says ",
-                                            cursor.back(), " for this rank's headers"));
+    return absl::InternalError(absl::StrCat("received ", count, " facets but the cells say ",
+                                            cursor.back(), " for this rank's"));
   }
   BigVector<const Record*> order(count);
   std::vector<uint64_t> fill(cursor.begin(), cursor.end() - 1);
@@ -34,7 +33,7 @@ absl::StatusOr<std::vector<SceneChunk>> BuildChunks(const mesh::MeshFile& mesh,
     for (const Record* r = from[src]; r != from[src] + counts[src]; ++r) {
       const uint64_t h = r->header;
       if (h < first_header || h >= end_header) {
-        return absl::InternalError(absl::StrCat("facet ", r->global_id, " with header ", h,
+        return absl::InternalError(absl::StrCat("facet ", r->global_id, " of cell ", h,
                                                 " arrived at the wrong rank"));
       }
       order[fill[h - first_header]++] = r;
@@ -51,8 +50,8 @@ absl::StatusOr<std::vector<SceneChunk>> BuildChunks(const mesh::MeshFile& mesh,
     const uint64_t begin = cursor[h - first_header], end = cursor[h - first_header + 1];
     if (begin == end) continue;
     SceneChunk& chunk = chunks.emplace_back();
-    chunk.header_bits = header_bits;
-    chunk.header = h;
+    chunk.header_bits = cells[h].bits;
+    chunk.header = cells[h].prefix;
     const uint64_t n = end - begin;
     chunk.global_ids.resize(n);
     // References packed with their slot (RemapPackedRefs) as they are gathered; the plain ids
@@ -96,9 +95,9 @@ absl::StatusOr<std::vector<SceneChunk>> BuildChunks(const mesh::MeshFile& mesh,
 
 template absl::StatusOr<std::vector<SceneChunk>> BuildChunks<FacetRecord>(
     const mesh::MeshFile&, const std::vector<const FacetRecord*>&, const std::vector<uint64_t>&,
-    const std::vector<uint64_t>&, uint64_t, uint64_t, int, uint64_t*, FILE*);
+    const std::vector<Cell>&, uint64_t, uint64_t, uint64_t*, FILE*);
 template absl::StatusOr<std::vector<SceneChunk>> BuildChunks<CompactFacetRecord>(
     const mesh::MeshFile&, const std::vector<const CompactFacetRecord*>&, const std::vector<uint64_t>&,
-    const std::vector<uint64_t>&, uint64_t, uint64_t, int, uint64_t*, FILE*);
+    const std::vector<Cell>&, uint64_t, uint64_t, uint64_t*, FILE*);
 
 }  // namespace mortar::partition

@@ -75,13 +75,34 @@ ChunkDirectoryWriter::~ChunkDirectoryWriter() {
   fs::remove_all(temp_dir_, ec);
 }
 
-absl::Status ChunkDirectoryWriter::WriteChunks(const std::vector<SceneChunk>& chunks) {
+absl::StatusOr<std::vector<std::string>> ChunkDirectoryWriter::WriteChunks(
+    const std::vector<SceneChunk>& chunks) {
   absl::Status local;
+  std::string digests;  // 64 hex digits a chunk
   for (const SceneChunk& c : chunks) {
-    local = WriteChunkFile(temp_dir_ + "/" + ChunkFileName(c.header, c.header_bits), c);
+    std::string sha256;
+    local = WriteChunkFile(temp_dir_ + "/" + ChunkFileName(c.header, c.header_bits), c, &sha256);
     if (!local.ok()) break;
+    digests += sha256;
   }
-  return AgreeOnStatus(comm_, local);
+  MORTAR_RETURN_IF_ERROR(AgreeOnStatus(comm_, local));
+  const int ranks = CommSize(comm_);
+  int bytes = static_cast<int>(digests.size());
+  std::vector<int> counts(ranks), displs(ranks, 0);
+  MORTAR_RETURN_IF_ERROR(MpiStatus(
+      MPI_Gather(&bytes, 1, MPI_INT, counts.data(), 1, MPI_INT, 0, comm_), "MPI_Gather"));
+  uint64_t total = 0;
+  for (int r = 0; r < ranks; ++r) {
+    displs[r] = static_cast<int>(total);
+    total += static_cast<uint64_t>(counts[r]);
+  }
+  std::string all(CommRank(comm_) == 0 ? total : 0, '\0');
+  MORTAR_RETURN_IF_ERROR(MpiStatus(MPI_Gatherv(digests.data(), bytes, MPI_CHAR, all.data(),
+                                               counts.data(), displs.data(), MPI_CHAR, 0, comm_),
+                                   "MPI_Gatherv (chunk SHA-256)"));
+  std::vector<std::string> out;
+  for (uint64_t at = 0; at + 64 <= all.size(); at += 64) out.push_back(all.substr(at, 64));
+  return out;
 }
 
 absl::Status ChunkDirectoryWriter::Commit(const Manifest& manifest) {
@@ -125,7 +146,7 @@ absl::StatusOr<ChunkDirectoryWriter::Written> ChunkDirectoryWriter::WriteResult(
   const int rank = CommRank(comm_), ranks = CommSize(comm_);
   Written out;
   const auto t_write = std::chrono::steady_clock::now();
-  MORTAR_RETURN_IF_ERROR(WriteChunks(result.chunks));
+  MORTAR_ASSIGN_OR_RETURN(std::vector<std::string> digests, WriteChunks(result.chunks));
   uint64_t chunk_bytes = 0;
   for (const SceneChunk& c : result.chunks) chunk_bytes += c.FileBytes();
   out.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_write).count();
@@ -138,9 +159,12 @@ absl::StatusOr<ChunkDirectoryWriter::Written> ChunkDirectoryWriter::WriteResult(
   manifest.mesh = *identity;
   manifest.bbox = result.bbox;
   manifest.min_facets_per_chunk = options.min_facets_per_chunk;
+  manifest.max_facets_per_chunk = result.max_facets_per_chunk;
   manifest.header_bits = result.header_bits;
   manifest.ranks = ranks;
   manifest.chunks = result.all_chunks;
+  manifest.chunk_sha256 = std::move(digests);
+  if (rank != 0) manifest.chunk_sha256.assign(manifest.chunks.size(), "");  // rank 0 writes it
   manifest.times = result.times;
   manifest.times.write = out.seconds;
   manifest.times.total =

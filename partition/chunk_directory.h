@@ -28,8 +28,9 @@ class ChunkDirectoryWriter {
   // reach it after a failure every rank agreed on, so no rank is still writing.
   ~ChunkDirectoryWriter();
 
-  // Collective: each rank writes its own chunks; returns the agreed status.
-  absl::Status WriteChunks(const std::vector<SceneChunk>& chunks);
+  // Collective: each rank writes its own chunks; returns the agreed status, and the SHA-256 of
+  // every chunk file (all ranks', in rank order, so in curve order) on rank 0.
+  absl::StatusOr<std::vector<std::string>> WriteChunks(const std::vector<SceneChunk>& chunks);
   // Collective: rank 0 writes manifest.json and renames the directory into place (replacing the
   // old one when forced).
   absl::Status Commit(const Manifest& manifest);

@@ -17,13 +17,22 @@ struct MeshIdentity {
   std::string sha256_first_mib;  // lowercase hex of the SHA-256 of the file's first MiB
 };
 
+inline constexpr int kManifestVersion = 2;  // written; version 1 manifests are read too
+
 struct Manifest {
+  int version = kManifestVersion;
   MeshIdentity mesh;
   std::array<double, 6> bbox{};
   uint64_t min_facets_per_chunk = 0;
-  int header_bits = 0;
+  uint64_t max_facets_per_chunk = 0;  // M (version 2; 0: no splitting, as version 1)
+  int header_bits = 0;                // the base n; each chunk has its own bits
   int ranks = 0;
-  std::vector<ChunkInfo> chunks;
+  uint32_t material_bytes = 0;         // version 2: 0 or 2
+  std::vector<std::string> materials;  // version 2: the names, empty without materials
+  std::vector<ChunkInfo> chunks;       // in curve order
+  std::vector<std::string> chunk_sha256;  // version 2: per chunk, the SHA-256 of its file
+  // The file of chunks[i] in the directory, by this manifest's version.
+  std::string ChunkFile(size_t i) const;
   PhaseTimes times;
   std::vector<uint64_t> peak_rss_bytes_per_rank;
   uint64_t max_exchange_bytes = 0;

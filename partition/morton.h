@@ -25,6 +25,20 @@ inline uint64_t MortonHeader(MortonCode code, int header_bits) {
   return header_bits == 0 ? 0 : static_cast<uint64_t>(code >> (kMortonCodeBits - header_bits));
 }
 
+// The top 64 bits of an 84-bit code: every cell prefix up to 64 bits (FORMATS.md §2.1) is a
+// prefix of it.
+inline uint64_t Code64(MortonCode code) {
+  return static_cast<uint64_t>(code >> (kMortonCodeBits - 64));
+}
+// The `bits`-bit prefix of a code's top 64 bits, and where a cell of `bits` bits and prefix
+// `prefix` starts on the 64-bit curve (cells in curve order are cells in order of their start).
+inline uint64_t CellPrefix(uint64_t code64, int bits) {
+  return bits == 0 ? 0 : code64 >> (64 - bits);
+}
+inline uint64_t CellStart(uint64_t prefix, int bits) {
+  return bits == 0 ? 0 : prefix << (64 - bits);
+}
+
 // n = ceil(log2(N / m)) clamped to [0, 84]; 0 when N <= m. Exact integer arithmetic; m >= 1.
 // N < 2^64 keeps n <= 64, so a header always fits in a u64.
 int HeaderBits(uint64_t facet_count, uint64_t min_facets_per_chunk);
@@ -42,6 +56,11 @@ struct MortonFrame {
     return MortonHeader(
         InterleaveBits(QuantizeAxis(cx, lo_x, extent_x), QuantizeAxis(cy, lo_y, extent_y)),
         header_bits);
+  }
+  // The top 64 bits of a centroid's code (Code64).
+  uint64_t CentroidCode64(double cx, double cy) const {
+    return Code64(
+        InterleaveBits(QuantizeAxis(cx, lo_x, extent_x), QuantizeAxis(cy, lo_y, extent_y)));
   }
   // Header of the facet with vertices a, b, c (xyz each).
   uint64_t FacetHeader(const double* a, const double* b, const double* c, int header_bits) const {

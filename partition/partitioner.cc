@@ -8,6 +8,7 @@
 #include "common/mpi_util.h"
 #include "common/status_macros.h"
 #include "mesh/mesh_reader.h"
+#include "partition/adaptive_cells.h"
 #include "partition/chunk_builder.h"
 #include "partition/exchange.h"
 #include "partition/facet_record.h"
@@ -53,15 +54,16 @@ absl::StatusOr<LoadedSlice> LoadPhase(const mesh::MeshFile& mesh, int rank, int 
   return slice;
 }
 
-// Morton header of every facet of the slice; the centroid sums the vertices in facet order.
-BigVector<uint64_t> FacetHeaders(const LoadedSlice& slice, const MortonFrame& frame, int bits) {
+// The top 64 bits of the Morton code of every facet of the slice; the centroid sums the
+// vertices in facet order.
+BigVector<uint64_t> FacetCodes(const LoadedSlice& slice, const MortonFrame& frame) {
   const uint64_t n = slice.facets.size();
   const double* c = slice.corner_xy.data();
-  BigVector<uint64_t> headers(n);
+  BigVector<uint64_t> codes(n);
   for (uint64_t f = 0; f < n; ++f, c += 6) {
-    headers[f] = frame.CentroidHeader((c[0] + c[2] + c[4]) / 3.0, (c[1] + c[3] + c[5]) / 3.0, bits);
+    codes[f] = frame.CentroidCode64((c[0] + c[2] + c[4]) / 3.0, (c[1] + c[3] + c[5]) / 3.0);
   }
-  return headers;
+  return codes;
 }
 
 // Global box of the referenced vertices (FORMATS.md §2).
@@ -128,7 +130,7 @@ absl::StatusOr<std::vector<ChunkInfo>> GatherChunkInfo(MPI_Comm comm,
   const int ranks = CommSize(comm), rank = CommRank(comm);
   std::vector<ChunkInfo> mine;
   for (const SceneChunk& c : chunks) {
-    mine.push_back({c.header, rank, 0, c.facet_count(), c.vertex_count(), c.aabb});
+    mine.push_back({c.header, rank, c.header_bits, c.facet_count(), c.vertex_count(), c.aabb});
   }
   static_assert(sizeof(ChunkInfo) == 80);
   int bytes = static_cast<int>(mine.size() * sizeof(ChunkInfo));
@@ -145,7 +147,7 @@ absl::StatusOr<std::vector<ChunkInfo>> GatherChunkInfo(MPI_Comm comm,
   MORTAR_RETURN_IF_ERROR(MpiStatus(MPI_Allgatherv(mine.data(), bytes, MPI_BYTE, all.data(),
                                                   counts.data(), displs.data(), MPI_BYTE, comm),
                                    "MPI_Allgatherv (chunk summaries)"));
-  return all;  // ranks own increasing header runs, so rank order is header order
+  return all;  // ranks own increasing runs of cells, so rank order is curve order
 }
 
 }  // namespace
@@ -155,7 +157,7 @@ absl::StatusOr<std::vector<ChunkInfo>> GatherChunkInfo(MPI_Comm comm,
 template <class Record>
 absl::Status ExchangeAndBuild(MPI_Comm comm, const PartitionOptions& options, const mesh::MeshFile& mesh,
                               FacetSlice facets, BigVector<uint64_t>& headers,
-                              const std::vector<uint64_t>& histogram, Clock::time_point t,
+                              const std::vector<Cell>& cells, Clock::time_point t,
                               PartitionResult& result) {
   const int rank = CommRank(comm), ranks = CommSize(comm);
   FILE* progress = rank == 0 ? options.progress : nullptr;
@@ -188,14 +190,14 @@ absl::Status ExchangeAndBuild(MPI_Comm comm, const PartitionOptions& options, co
   LogPhase(rank, "exchange", mesh.header().facet_count, moved, result.times.exchange);
   if (rank == 0) spdlog::info("exchange: {} rounds", result.exchange_rounds);
 
-  // 5. Chunks: group by header, remap to local vertices.
+  // 5. Chunks: group by cell, remap to local vertices.
   t = Clock::now();
   const uint64_t first = result.ranges.first[rank], end = result.ranges.first[rank + 1];
   std::vector<const Record*> from;
   for (const uint8_t* p : received->from) from.push_back(reinterpret_cast<const Record*>(p));
   absl::StatusOr<std::vector<SceneChunk>> chunks =
-      BuildChunks(mesh, from, received->recv_counts, histogram, first, end, result.header_bits,
-                  &result.bytes_read, progress);
+      BuildChunks(mesh, from, received->recv_counts, cells, first, end, &result.bytes_read,
+                  progress);
   received = ExchangeResult{};
   own = {};
   MORTAR_RETURN_IF_ERROR(AgreeOnStatus(comm, chunks.status()));
@@ -206,12 +208,21 @@ absl::Status ExchangeAndBuild(MPI_Comm comm, const PartitionOptions& options, co
   return absl::OkStatus();
 }
 
+uint64_t MaxFacetsPerChunk(const PartitionOptions& options) {
+  return options.max_facets_per_chunk.value_or(4 * options.min_facets_per_chunk);
+}
+
 absl::StatusOr<PartitionResult> PartitionMesh(MPI_Comm comm, const PartitionOptions& options) {
   const int rank = CommRank(comm), ranks = CommSize(comm);
   const auto t_start = Clock::now();
   PartitionResult result;
   if (options.min_facets_per_chunk == 0) {
     return absl::InvalidArgumentError("--min-facets-per-chunk must be at least 1");
+  }
+  if (const uint64_t m = MaxFacetsPerChunk(options); m != 0 && m < options.min_facets_per_chunk) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "--max-facets-per-chunk ", m, " is below --min-facets-per-chunk ",
+        options.min_facets_per_chunk, " (0 turns splitting off)"));
   }
   auto max_of = [&](double t) -> absl::StatusOr<double> {
     MORTAR_RETURN_IF_ERROR(AllreduceMax(comm, &t, 1));
@@ -240,22 +251,35 @@ absl::StatusOr<PartitionResult> PartitionMesh(MPI_Comm comm, const PartitionOpti
   MORTAR_ASSIGN_OR_RETURN(result.times.load, max_of(Since(t)));
   LogPhase(rank, "load", header.facet_count, header.FileBytes(), result.times.load);
 
-  // 2. Morton headers of the facet centroids in the global box.
+  // 2. Morton codes of the facet centroids in the global box.
   t = Clock::now();
   MORTAR_RETURN_IF_ERROR(AgreeOnStatus(comm, GlobalBox(comm, *slice, result.bbox)));
   const MortonFrame frame = MortonFrame::FromBox(result.bbox.data());
-  BigVector<uint64_t> headers = FacetHeaders(*slice, frame, result.header_bits);
+  BigVector<uint64_t> headers = FacetCodes(*slice, frame);
   MORTAR_ASSIGN_OR_RETURN(result.times.morton, max_of(Since(t)));
   LogPhase(rank, "morton", header.facet_count, 0, result.times.morton);
 
-  // 3. Assign: global histogram of headers, cut at equal weight.
+  // 3. Assign: the cells (base n bits, split above M by collective histograms), then an
+  // equal-weight cut of the curve of cells.
   t = Clock::now();
-  std::vector<uint64_t> histogram(uint64_t{1} << result.header_bits, 0);
-  for (uint64_t h : headers) ++histogram[h];
-  MORTAR_RETURN_IF_ERROR(AgreeOnStatus(comm, AllreduceSum(comm, histogram)));
+  result.max_facets_per_chunk = MaxFacetsPerChunk(options);
+  absl::StatusOr<AdaptiveCells> cells =
+      MakeAdaptiveCells(comm, headers, result.header_bits, result.max_facets_per_chunk);
+  MORTAR_RETURN_IF_ERROR(AgreeOnStatus(comm, cells.status()));
+  result.split_cells = cells->split_cells;
+  result.split_rounds = cells->rounds;
+  for (uint64_t& h : headers) h = cells->CellOf(h);  // from now on, each facet's cell index
+  std::vector<uint64_t> histogram(cells->cells.size());
+  for (size_t i = 0; i < histogram.size(); ++i) histogram[i] = cells->cells[i].count;
   result.ranges = CutByWeight(histogram, ranks);
   MORTAR_ASSIGN_OR_RETURN(result.times.assign, max_of(Since(t)));
   LogPhase(rank, "assign", header.facet_count, histogram.size() * 8, result.times.assign);
+  if (rank == 0) {
+    spdlog::info("cells    {} chunks: {} base cells of {} bits, {} cells split above {} facets "
+                 "in {} rounds", cells->cells.size(), uint64_t{1} << result.header_bits,
+                 result.header_bits, result.split_cells, result.max_facets_per_chunk,
+                 result.split_rounds);
+  }
 
   // 4. Exchange.
   t = Clock::now();
@@ -264,9 +288,9 @@ absl::StatusOr<PartitionResult> PartitionMesh(MPI_Comm comm, const PartitionOpti
   MORTAR_RETURN_IF_ERROR(
       CompactRecordsFit(header.facet_count, header.vertex_count) && !options.wide_records
           ? ExchangeAndBuild<CompactFacetRecord>(comm, options, *mesh, facets, headers,
-                                                 histogram, t, result)
-          : ExchangeAndBuild<FacetRecord>(comm, options, *mesh, facets, headers, histogram, t,
-                                          result));
+                                                 cells->cells, t, result)
+          : ExchangeAndBuild<FacetRecord>(comm, options, *mesh, facets, headers, cells->cells,
+                                          t, result));
   MORTAR_ASSIGN_OR_RETURN(result.times.total, max_of(Since(t_start)));
   return result;
 }

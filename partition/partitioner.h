@@ -7,6 +7,7 @@
 #include <array>
 #include <cstdint>
 #include <cstdio>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -19,6 +20,9 @@ namespace mortar::partition {
 struct PartitionOptions {
   std::string mesh_path;
   uint64_t min_facets_per_chunk = 100000;
+  // M of FORMATS.md §2.1: cells above it split into their four children, recursively; 0 keeps
+  // the version 1 chunks (no splitting). Unset: 4 × min_facets_per_chunk.
+  std::optional<uint64_t> max_facets_per_chunk;
   uint64_t max_exchange_bytes = uint64_t{512} << 20;
   // Where rank 0 redraws a progress line during the exchange and chunk phases, or null for none.
   FILE* progress = nullptr;
@@ -28,9 +32,9 @@ struct PartitionOptions {
 
 // Everything every rank knows about a chunk, its own or not (what the router will need).
 struct ChunkInfo {
-  uint64_t header = 0;
+  uint64_t header = 0;     // the cell's prefix h
   int32_t rank = 0;
-  int32_t reserved = 0;
+  int32_t header_bits = 0;  // the cell's bits b
   uint64_t facet_count = 0;
   uint64_t vertex_count = 0;
   std::array<double, 6> aabb{};
@@ -40,13 +44,18 @@ struct PhaseTimes {  // seconds, the slowest rank's
   double load = 0, morton = 0, assign = 0, exchange = 0, remap = 0, write = 0, total = 0;
 };
 
+// M as the options ask for it: 4 × m when unset.
+uint64_t MaxFacetsPerChunk(const PartitionOptions& options);
+
 struct PartitionResult {
   uint64_t facet_count = 0, vertex_count = 0;
-  int header_bits = 0;
+  int header_bits = 0;              // the base n
+  uint64_t max_facets_per_chunk = 0;  // M
+  uint64_t split_cells = 0, split_rounds = 0;  // MakeAdaptiveCells
   std::array<double, 6> bbox{};     // of all referenced vertices; zeros for an empty mesh
-  HeaderRanges ranges;              // headers owned by each rank
-  std::vector<SceneChunk> chunks;   // this rank's, in header order
-  std::vector<ChunkInfo> all_chunks;  // every rank's, in header order (same on all ranks)
+  HeaderRanges ranges;              // indices in all_chunks owned by each rank
+  std::vector<SceneChunk> chunks;   // this rank's, in curve order
+  std::vector<ChunkInfo> all_chunks;  // every rank's, in curve order (same on all ranks)
   PhaseTimes times;
   uint64_t exchange_rounds = 0;
   uint64_t bytes_read = 0;          // by this rank

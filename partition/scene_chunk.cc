@@ -6,7 +6,9 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "common/file_io.h"
+#include "common/check.h"
 #include "common/status_macros.h"
+#include "partition/sha256.h"
 
 namespace mortar::partition {
 namespace {
@@ -24,16 +26,23 @@ std::array<uint8_t, kChunkHeaderBytes> EncodeChunkHeader(const SceneChunk& c) {
   std::memcpy(b.data() + 24, &nv, 8);
   std::memcpy(b.data() + 32, &nf, 8);
   std::memcpy(b.data() + 40, c.aabb.data(), 48);
+  const uint32_t material_bytes = c.materials.empty() ? 0 : 2;
+  std::memcpy(b.data() + 88, &material_bytes, 4);
   return b;
 }
 
 }  // namespace
 
 uint64_t SceneChunk::FileBytes() const {
-  return kChunkHeaderBytes + 24 * vertex_count() + 20 * facet_count();
+  return kChunkHeaderBytes + 24 * vertex_count() + 20 * facet_count() + 2 * materials.size();
 }
 
 std::string ChunkFileName(uint64_t header, int header_bits) {
+  const int digits = std::max(1, (header_bits + 3) / 4);
+  return absl::StrFormat("chunk-%d-%0*x.mchunk", header_bits, digits, header);
+}
+
+std::string ChunkFileNameV1(uint64_t header, int header_bits) {
   const int digits = std::max(1, (header_bits + 3) / 4);
   return absl::StrFormat("chunk-%0*x.mchunk", digits, header);
 }
@@ -51,12 +60,19 @@ void ComputeAabb(SceneChunk& chunk) {
   chunk.aabb = {lo[0], lo[1], lo[2], hi[0], hi[1], hi[2]};
 }
 
-absl::Status WriteChunkFile(const std::string& path, const SceneChunk& chunk) {
+absl::Status WriteChunkFile(const std::string& path, const SceneChunk& chunk,
+                            std::string* sha256) {
+  MORTAR_DCHECK(chunk.materials.empty() || chunk.materials.size() == chunk.facet_count());
   const auto header = EncodeChunkHeader(chunk);
-  return WriteNewFile(path, {{header.data(), header.size()},
-                             {chunk.xyz.data(), chunk.xyz.size() * sizeof(double)},
-                             {chunk.facets.data(), chunk.facets.size() * sizeof(uint32_t)},
-                             {chunk.global_ids.data(), chunk.global_ids.size() * sizeof(uint64_t)}});
+  const std::vector<ConstBytes> parts = {
+      {header.data(), header.size()},
+      {chunk.xyz.data(), chunk.xyz.size() * sizeof(double)},
+      {chunk.facets.data(), chunk.facets.size() * sizeof(uint32_t)},
+      {chunk.global_ids.data(), chunk.global_ids.size() * sizeof(uint64_t)},
+      {chunk.materials.data(), chunk.materials.size() * sizeof(uint16_t)}};
+  MORTAR_RETURN_IF_ERROR(WriteNewFile(path, parts));
+  if (sha256 != nullptr) *sha256 = Sha256Hex(parts);
+  return absl::OkStatus();
 }
 
 absl::StatusOr<SceneChunk> ReadChunkFile(const std::string& path) {
@@ -78,14 +94,31 @@ absl::StatusOr<SceneChunk> ReadChunkFile(const std::string& path) {
   std::memcpy(&nv, b.data() + 24, 8);
   std::memcpy(&nf, b.data() + 32, 8);
   std::memcpy(c.aabb.data(), b.data() + 40, 48);
-  if (version != kChunkVersion || bits > 64) {
+  if (version != 1 && version != 2) {
     return absl::InvalidArgumentError(
-        absl::StrCat(path, ": offset 8: version ", version, ", header_bits ", bits));
+        absl::StrCat(path, ": offset 8: version ", version, " (1 or 2 expected)"));
+  }
+  if (bits > 64 || (bits < 64 && (c.header >> bits) != 0)) {
+    return absl::InvalidArgumentError(absl::StrCat(path, ": offset 12: header_bits ", bits,
+                                                   " with header ", c.header));
   }
   c.header_bits = static_cast<int>(bits);
+  uint32_t material_bytes = 0;
+  if (version == 2) std::memcpy(&material_bytes, b.data() + 88, 4);
+  if (material_bytes != 0 && material_bytes != 2) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(path, ": offset 88: material_bytes ", material_bytes, " (0 or 2 expected)"));
+  }
+  for (size_t at = version == 2 ? 92 : 88; at < kChunkHeaderBytes; ++at) {
+    if (b[at] != 0) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(path, ": offset ", at, ": reserved bytes are not zero"));
+    }
+  }
   // Sizes are checked before allocating, so a corrupt count cannot ask for petabytes.
   const unsigned __int128 want = static_cast<unsigned __int128>(nv) * 24 +
-                                 static_cast<unsigned __int128>(nf) * 20 + kChunkHeaderBytes;
+                                 static_cast<unsigned __int128>(nf) * (20 + material_bytes) +
+                                 kChunkHeaderBytes;
   if (want != file.size()) {
     return absl::InvalidArgumentError(absl::StrCat(path, ": file is ", file.size(),
                                                    " bytes, header implies ",
@@ -101,6 +134,10 @@ absl::StatusOr<SceneChunk> ReadChunkFile(const std::string& path) {
   const uint64_t facets_at = at;
   at += 12 * nf;
   MORTAR_RETURN_IF_ERROR(file.ReadAt(at, c.global_ids.data(), 8 * nf));
+  if (material_bytes == 2) {
+    c.materials.resize(nf);
+    MORTAR_RETURN_IF_ERROR(file.ReadAt(at + 8 * nf, c.materials.data(), 2 * nf));
+  }
   for (size_t i = 0; i < c.facets.size(); ++i) {
     if (c.facets[i] >= nv) {
       return absl::InvalidArgumentError(absl::StrCat(path, ": offset ", facets_at + 4 * i,

@@ -49,7 +49,10 @@ absl::StatusOr<HaloExchange> ExchangeHalos(MPI_Comm comm,
     out.offered += offers[i].size();
     std::vector<const partition::ChunkInfo*> near;
     for (const partition::ChunkInfo& d : all) {
-      if (d.header != c.header && raycast::BoxesTouch(c.aabb, d.aabb)) near.push_back(&d);
+      if ((d.header != c.header || d.header_bits != c.header_bits) &&
+          raycast::BoxesTouch(c.aabb, d.aabb)) {
+        near.push_back(&d);
+      }
     }
     std::vector<uint8_t> sent(ranks);
     for (const HaloFacet& f : offers[i]) {

@@ -58,9 +58,9 @@ absl::StatusOr<CachedScenes> ResidentScene::ReadCachedScenes(
   arena.execute([&] {
     tbb::parallel_for(size_t{0}, own.size(), [&](size_t i) {
       const partition::ChunkInfo& info = scene.all_chunks[own[i]];
-      const std::string path = SceneFilePath(options.cache_dir, info.header, scene.header_bits);
+      const std::string path = SceneFilePath(options.cache_dir, info.header, info.header_bits);
       absl::StatusOr<std::unique_ptr<raycast::ChunkScene>> made =
-          raycast::ChunkScene::Load(out.device, path, key, info.header, scene.header_bits,
+          raycast::ChunkScene::Load(out.device, path, key, info.header, info.header_bits,
                                     scene_options, scene.facet_count);
       if (made.ok()) {
         out.scenes[i] = std::move(*made);
@@ -111,7 +111,8 @@ absl::StatusOr<std::unique_ptr<ResidentScene>> ResidentScene::Build(
                                             chunks.size(), " chunks of ", position.size()));
   }
   for (size_t i = 0; i < chunks.size(); ++i) {
-    if (chunks[i].header != all[position[i]].header) {
+    if (chunks[i].header != all[position[i]].header ||
+        chunks[i].header_bits != all[position[i]].header_bits) {
       return absl::InternalError(absl::StrCat("chunk ", chunks[i].header, " is not in the list"));
     }
   }

@@ -32,12 +32,14 @@ v1::SceneInfo MakeSceneInfo(const LoadedScene& scene, const std::vector<RankFigu
   for (const partition::ChunkInfo& c : scene.all_chunks) {
     v1::ChunkSummary* s = info.add_chunks();
     s->set_header(c.header);
+    s->set_header_bits(static_cast<uint32_t>(c.header_bits));
     s->set_rank(static_cast<uint32_t>(c.rank));
     s->set_facet_count(c.facet_count);
     s->set_vertex_count(c.vertex_count);
     SetBox(c.aabb, *s->mutable_aabb());
   }
   info.set_mesh_path(options.mesh_path);
+  info.set_max_facets_per_chunk(options.MaxFacetsPerChunk());
   info.set_mesh_sha256(scene.mesh.sha256_first_mib);
   info.set_mesh_bytes(scene.mesh.bytes);
   info.set_min_facets_per_chunk(options.min_facets_per_chunk);

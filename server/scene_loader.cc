@@ -41,7 +41,7 @@ CacheState InspectCache(const ServerOptions& options, const MeshIdentity& mesh,
     why = std::string(manifest.status().message());
     return CacheState::kRebuild;
   }
-  why = CacheMismatch(*manifest, mesh, options.min_facets_per_chunk);
+  why = CacheMismatch(*manifest, mesh, options);
   if (!why.empty()) return CacheState::kRebuild;
   manifest_json = std::move(*text);
   return CacheState::kReuse;
@@ -52,11 +52,11 @@ absl::Status ReadOwnChunks(int rank, const ServerOptions& options, LoadedScene& 
   for (const ChunkInfo& info : scene.all_chunks) {
     if (info.rank != rank) continue;
     const std::string path =
-        (fs::path(options.cache_dir) / partition::ChunkFileName(info.header, scene.header_bits))
+        (fs::path(options.cache_dir) / partition::ChunkFileName(info.header, info.header_bits))
             .string();
     MORTAR_ASSIGN_OR_RETURN(partition::SceneChunk chunk, partition::ReadChunkFile(path));
     if (chunk.header != info.header || chunk.facet_count() != info.facet_count ||
-        chunk.vertex_count() != info.vertex_count || chunk.header_bits != scene.header_bits) {
+        chunk.vertex_count() != info.vertex_count || chunk.header_bits != info.header_bits) {
       return absl::DataLossError(absl::StrCat(path, ": does not match manifest.json (header ",
                                               info.header, ", ", info.facet_count, " facets)"));
     }
@@ -75,8 +75,7 @@ absl::StatusOr<LoadedScene> FromCache(MPI_Comm comm, const ServerOptions& option
   scene.header_bits = manifest.header_bits;
   scene.bbox = manifest.bbox;
   scene.all_chunks = manifest.chunks;
-  const std::vector<int> owners =
-      AssignChunks(scene.all_chunks, scene.header_bits, CommSize(comm));
+  const std::vector<int> owners = AssignChunks(scene.all_chunks, CommSize(comm));
   for (size_t i = 0; i < owners.size(); ++i) scene.all_chunks[i].rank = owners[i];
   scene.chunks_deferred = true;
   return scene;
@@ -89,6 +88,7 @@ absl::StatusOr<LoadedScene> Partition(MPI_Comm comm, const ServerOptions& option
   partition::PartitionOptions p;
   p.mesh_path = options.mesh_path;
   p.min_facets_per_chunk = options.min_facets_per_chunk;
+  p.max_facets_per_chunk = options.MaxFacetsPerChunk();
   p.max_exchange_bytes = options.max_exchange_bytes;
   MORTAR_ASSIGN_OR_RETURN(partition::PartitionResult result, partition::PartitionMesh(comm, p));
   if (cache != CacheState::kNone) {
@@ -120,7 +120,12 @@ absl::StatusOr<LoadedScene> Partition(MPI_Comm comm, const ServerOptions& option
 }  // namespace
 
 std::string CacheMismatch(const Manifest& manifest, const MeshIdentity& mesh,
-                          uint64_t min_facets_per_chunk) {
+                          const ServerOptions& options) {
+  const uint64_t min_facets_per_chunk = options.min_facets_per_chunk;
+  if (manifest.version != partition::kManifestVersion) {
+    return absl::StrCat("a version ", manifest.version, " chunk directory (the server keeps "
+                        "version ", partition::kManifestVersion, ": adaptive headers)");
+  }
   if (manifest.mesh.bytes != mesh.bytes) {
     return absl::StrCat("mesh size differs (cache ", manifest.mesh.bytes, " bytes, mesh ",
                         mesh.bytes, ")");
@@ -136,16 +141,21 @@ std::string CacheMismatch(const Manifest& manifest, const MeshIdentity& mesh,
     return absl::StrCat("made with --min-facets-per-chunk ", manifest.min_facets_per_chunk,
                         ", asked for ", min_facets_per_chunk);
   }
+  if (manifest.max_facets_per_chunk != options.MaxFacetsPerChunk()) {
+    return absl::StrCat("made with --max-facets-per-chunk ", manifest.max_facets_per_chunk,
+                        ", asked for ", options.MaxFacetsPerChunk());
+  }
   return "";
 }
 
-std::vector<int> AssignChunks(const std::vector<ChunkInfo>& chunks, int header_bits, int ranks) {
-  std::vector<uint64_t> histogram(uint64_t{1} << header_bits, 0);
-  for (const ChunkInfo& c : chunks) histogram[c.header] = c.facet_count;
-  const partition::HeaderRanges ranges = partition::CutByWeight(histogram, ranks);
+std::vector<int> AssignChunks(const std::vector<ChunkInfo>& chunks, int ranks) {
+  std::vector<uint64_t> weights;
+  weights.reserve(chunks.size());
+  for (const ChunkInfo& c : chunks) weights.push_back(c.facet_count);
+  const partition::HeaderRanges ranges = partition::CutByWeight(weights, ranks);
   std::vector<int> owners;
   owners.reserve(chunks.size());
-  for (const ChunkInfo& c : chunks) owners.push_back(ranges.OwnerOf(c.header));
+  for (uint64_t i = 0; i < chunks.size(); ++i) owners.push_back(ranges.OwnerOf(i));
   return owners;
 }
 

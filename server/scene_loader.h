@@ -46,13 +46,13 @@ absl::StatusOr<LoadedScene> LoadScene(MPI_Comm comm, const ServerOptions& option
 // checks them against the manifest. A damaged or missing file fails every rank, naming it.
 absl::Status ReadDeferredChunks(MPI_Comm comm, const ServerOptions& options, LoadedScene& scene);
 
-// Why `manifest` can't serve `mesh` with this min facets per chunk, or "" when it can.
+// Why `manifest` can't serve `mesh` with these options (its version, m and M), or "" when it
+// can.
 std::string CacheMismatch(const partition::Manifest& manifest, const partition::MeshIdentity& mesh,
-                          uint64_t min_facets_per_chunk);
+                          const ServerOptions& options);
 
-// Owner of each chunk (header order) when `ranks` ranks share them by the partitioner's
-// equal-weight cut of the Morton curve.
-std::vector<int> AssignChunks(const std::vector<partition::ChunkInfo>& chunks, int header_bits,
-                              int ranks);
+// Owner of each chunk (curve order) when `ranks` ranks share them by the partitioner's
+// equal-weight cut of the curve of chunks.
+std::vector<int> AssignChunks(const std::vector<partition::ChunkInfo>& chunks, int ranks);
 
 }  // namespace mortar::server

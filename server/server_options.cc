@@ -29,6 +29,11 @@ void AddServerOptions(CLI::App& app, ServerOptions& o) {
                  "m: header bits n = ceil(log2(N/m))")
       ->capture_default_str()
       ->check(CLI::Range(uint64_t{1}, kMax));
+  app.add_option("--max-facets-per-chunk", o.max_facets_per_chunk,
+                 "M: a Morton cell of more facets splits into its four children, recursively "
+                 "(adaptive headers); 0: no splitting; -1: 4 x --min-facets-per-chunk")
+      ->capture_default_str()
+      ->check(CLI::Range(int64_t{-1}, std::numeric_limits<int64_t>::max()));
   app.add_option("--max-exchange-bytes", o.max_exchange_bytes,
                  "Bytes each rank sends per partition exchange round (KiB, MiB, GiB allowed)")
       ->capture_default_str()

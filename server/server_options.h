@@ -13,6 +13,13 @@ namespace mortar::server {
 struct ServerOptions {
   std::string mesh_path;
   uint64_t min_facets_per_chunk = 100000;
+  // M (FORMATS.md §2.1): cells above it split; 0: no splitting; -1: 4 × min_facets_per_chunk.
+  int64_t max_facets_per_chunk = -1;
+  // M as a number.
+  uint64_t MaxFacetsPerChunk() const {
+    return max_facets_per_chunk < 0 ? 4 * min_facets_per_chunk
+                                    : static_cast<uint64_t>(max_facets_per_chunk);
+  }
   uint64_t max_exchange_bytes = uint64_t{512} << 20;
   std::string cache_dir;  // empty: partition in memory only
   std::string listen = "127.0.0.1:50051";

@@ -50,7 +50,8 @@ absl::Status Run(MPI_Comm comm, const ToolOptions& options) {
     spdlog::info("write    {:>12} files  {:>10.1f} MiB {:>8.3f} s", result.all_chunks.size(),
                  double(written.bytes) / (1 << 20), written.seconds);
     std::printf(
-        "partitioned %s: %llu facets, %llu vertices -> %zu chunks (header_bits %d) on %d ranks\n"
+        "partitioned %s: %llu facets, %llu vertices -> %zu chunks (header_bits %d, %llu cells split "
+        "above %llu facets) on %d ranks\n"
         "  per-rank facets: max %llu, mean %.0f, imbalance %.3f\n"
         "  seconds: load %.3f morton %.3f assign %.3f exchange %.3f (%llu rounds) remap %.3f "
         "write %.3f total %.3f\n"
@@ -58,6 +59,7 @@ absl::Status Run(MPI_Comm comm, const ToolOptions& options) {
         "  output: %s\n",
         options.partition.mesh_path.c_str(), (unsigned long long)result.facet_count,
         (unsigned long long)result.vertex_count, result.all_chunks.size(), result.header_bits,
+        (unsigned long long)result.split_cells, (unsigned long long)result.max_facets_per_chunk,
         ranks, (unsigned long long)worst, mean, mean > 0 ? worst / mean : 1.0,
         manifest.times.load, manifest.times.morton, manifest.times.assign,
         manifest.times.exchange, (unsigned long long)result.exchange_rounds, manifest.times.remap,
@@ -95,6 +97,12 @@ int main(int argc, char** argv) {
       ->capture_default_str()
       ->transform(CLI::AsSizeValue(false))
       ->check(CLI::Range(uint64_t{1}, std::numeric_limits<uint64_t>::max()));
+  int64_t max_facets = -1;
+  app.add_option("--max-facets-per-chunk", max_facets,
+                 "M: a Morton cell of more facets splits into its four children, recursively "
+                 "(adaptive headers, FORMATS.md 2.1); 0: no splitting; -1: 4 x m")
+      ->capture_default_str()
+      ->check(CLI::Range(int64_t{-1}, std::numeric_limits<int64_t>::max()));
   app.add_flag("--wide-records", options.partition.wide_records,
                "Exchange 40-byte facet records even where 24-byte ones fit (tests, benchmarks)");
   app.add_flag("--force", options.force, "Replace the output directory if it exists");
@@ -120,6 +128,7 @@ int main(int argc, char** argv) {
     return code == 0 ? 0 : 2;
   }
   options.partition.progress = progress ? stderr : nullptr;
+  if (max_facets >= 0) options.partition.max_facets_per_chunk = static_cast<uint64_t>(max_facets);
   SetUpLogging("%H:%M:%S.%e %^%l%$ %v", ParseLogColor(log_color),
                options.quiet ? spdlog::level::warn : spdlog::level::info);
 

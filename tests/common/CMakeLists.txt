@@ -6,4 +6,4 @@ mortar_add_gtest(NAME common_ray_test SOURCES ray_test.cc LIBS mortar_common)
 add_library(mortar_chunk_conformance STATIC chunk_conformance.cc)
 target_link_libraries(mortar_chunk_conformance
   PUBLIC mortar_test_support absl::statusor
-  PRIVATE nlohmann_json::nlohmann_json absl::strings absl::str_format)
+  PRIVATE nlohmann_json::nlohmann_json absl::strings absl::str_format OpenSSL::Crypto)

@@ -12,6 +12,8 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 
+#include <openssl/evp.h>
+
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 
@@ -92,10 +94,27 @@ uint64_t MortonHeader(const double c[3], const double lo[3], const double hi[3],
   return h;
 }
 
-std::string ChunkName(uint64_t header, int n) {
-  const int digits = std::max(1, (n + 3) / 4);
-  return absl::StrFormat("chunk-%0*x.mchunk", digits, header);
+// Version 1: chunk-<h>.mchunk; version 2: chunk-<b>-<h>.mchunk (FORMATS.md §3, §3.1).
+std::string ChunkName(uint64_t header, int bits, int version) {
+  const int digits = std::max(1, (bits + 3) / 4);
+  return version == 1 ? absl::StrFormat("chunk-%0*x.mchunk", digits, header)
+                      : absl::StrFormat("chunk-%d-%0*x.mchunk", bits, digits, header);
 }
+
+std::string Sha256(const std::string& bytes) {
+  unsigned char digest[EVP_MAX_MD_SIZE];
+  unsigned int len = 0;
+  EVP_Digest(bytes.data(), bytes.size(), digest, &len, EVP_sha256(), nullptr);
+  std::string out;
+  for (unsigned int i = 0; i < len; ++i) out += absl::StrFormat("%02x", digest[i]);
+  return out;
+}
+
+// Where a cell of `bits` bits and prefix `h` starts on the 64-bit curve, and how long it is.
+unsigned __int128 CellStart(uint64_t h, int bits) {
+  return bits == 0 ? 0 : static_cast<unsigned __int128>(h) << (64 - bits);
+}
+unsigned __int128 CellLength(int bits) { return static_cast<unsigned __int128>(1) << (64 - bits); }
 
 bool ExactBox(const json& j, const double box[6]) {
   if (!j.is_array() || j.size() != 6) return false;
@@ -123,9 +142,15 @@ absl::StatusOr<ChunkConformance> CheckChunkDirectory(const std::string& mesh_pat
   ChunkConformance out;
   out.facets = nf;
   try {
-    if (man.at("format") != "mortar-chunks" || man.at("version") != 1) {
+    if (man.at("format") != "mortar-chunks" || (man.at("version") != 1 && man.at("version") != 2)) {
       return Fail(absl::StrCat("manifest format ", man.at("format").dump(), " version ",
-                               man.at("version").dump(), " (this checker reads version 1)"));
+                               man.at("version").dump(), " (this checker reads versions 1, 2)"));
+    }
+    const int version = man.at("version");
+    const uint64_t max_facets = version == 2 ? man.at("max_facets_per_chunk").get<uint64_t>() : 0;
+    const uint32_t material_bytes = version == 2 ? man.at("material_bytes").get<uint32_t>() : 0;
+    if (material_bytes != 0 && material_bytes != 2) {
+      return Fail(absl::StrCat("manifest material_bytes ", material_bytes));
     }
     const json& mj = man.at("mesh");
     if (mj.at("facet_count") != nf || mj.at("vertex_count") != nv || mj.at("bytes") != mesh.bytes) {
@@ -187,31 +212,51 @@ absl::StatusOr<ChunkConformance> CheckChunkDirectory(const std::string& mesh_pat
     };
 
     std::vector<uint32_t> seen(nf, 0);
-    std::vector<std::pair<uint64_t, int>> curve;  // (header, rank) of each chunk
+    struct OnCurve {
+      unsigned __int128 start;
+      int bits;
+      uint64_t header, facets;
+      int rank;
+    };
+    std::vector<OnCurve> curve;
     for (const std::string& name : files) {
       const std::string b = Slurp(dir + "/" + name);
       const std::string where = dir + "/" + name;
       if (b.size() < 128 || b.compare(0, 8, "MORTCHNK") != 0) return Fail(where + ": bad magic");
-      const auto version = Le<uint32_t>(b, 8), bits = Le<uint32_t>(b, 12);
+      const auto file_version = Le<uint32_t>(b, 8);
+      const int bits = static_cast<int>(Le<uint32_t>(b, 12));
       const auto header = Le<uint64_t>(b, 16), cnv = Le<uint64_t>(b, 24), cnf = Le<uint64_t>(b, 32);
-      if (version != 1 || static_cast<int>(bits) != n) {
-        return Fail(absl::StrCat(where, ": version ", version, ", header_bits ", bits));
+      if (static_cast<int>(file_version) != version ||
+          (version == 1 ? bits != n : (bits < n || bits > 64))) {
+        return Fail(absl::StrCat(where, ": version ", file_version, ", header_bits ", bits,
+                                 " in a version ", version, " directory of base ", n, " bits"));
       }
-      for (size_t i = 88; i < 128; ++i) {
+      if (bits < 64 && (header >> bits) != 0) {
+        return Fail(absl::StrCat(where, ": header ", header, " has more than ", bits, " bits"));
+      }
+      const uint32_t chunk_material_bytes = version == 2 ? Le<uint32_t>(b, 88) : 0;
+      if (chunk_material_bytes != material_bytes) {
+        return Fail(absl::StrCat(where, ": material_bytes ", chunk_material_bytes,
+                                 ", the manifest's ", material_bytes));
+      }
+      for (size_t i = version == 2 ? 92 : 88; i < 128; ++i) {
         if (b[i] != 0) return Fail(absl::StrCat(where, ": reserved byte ", i, " is not zero"));
       }
-      if (cnv > b.size() / 24 || cnf > b.size() / 20 || b.size() != 128 + 24 * cnv + 20 * cnf) {
+      const uint64_t per_facet = 20 + chunk_material_bytes;
+      if (cnv > b.size() / 24 || cnf > b.size() / per_facet ||
+          b.size() != 128 + 24 * cnv + per_facet * cnf) {
         return Fail(absl::StrCat(where, ": ", b.size(), " bytes for ", cnv, " vertices and ", cnf,
                                  " facets"));
       }
       if (cnf == 0) return Fail(where + ": an empty chunk was written");
-      if (name != ChunkName(header, n)) {
+      if (name != ChunkName(header, bits, version)) {
         return Fail(absl::StrCat(where, ": the name does not match header ", header, " (want ",
-                                 ChunkName(header, n), ")"));
+                                 ChunkName(header, bits, version), ")"));
       }
       const json& entry = *listed.at(name);
       if (entry.at("header") != header || entry.at("facet_count") != cnf ||
-          entry.at("vertex_count") != cnv) {
+          entry.at("vertex_count") != cnv ||
+          (version == 2 && entry.at("header_bits") != bits)) {
         return Fail(where + ": manifest entry " + entry.dump() + " disagrees with the file");
       }
       const int rank = entry.at("rank");
@@ -264,36 +309,73 @@ absl::StatusOr<ChunkConformance> CheckChunkDirectory(const std::string& mesh_pat
         }
         double c[3];
         centroid(f, c);
-        if (MortonHeader(c, lo, hi, n) != header) {
+        if (MortonHeader(c, lo, hi, bits) != header) {
           bool near = false;
           for (double d : {-1e-12, 1e-12}) {
             for (int a = 0; a < 2 && !near; ++a) {
               double c2[3] = {c[0], c[1], c[2]};
               c2[a] += d * (hi[a] - lo[a]);
-              near = MortonHeader(c2, lo, hi, n) == header;
+              near = MortonHeader(c2, lo, hi, bits) == header;
             }
           }
           if (!near) {
             return Fail(absl::StrCat(where, ": facet ", f, " has Morton header ",
-                                     MortonHeader(c, lo, hi, n), ", not ", header));
+                                     MortonHeader(c, lo, hi, bits), " at ", bits, " bits, not ",
+                                     header));
           }
           ++out.boundary_tolerated;
         }
         ++seen[f];
       }
       out.facets_per_rank[rank] += cnf;
-      curve.emplace_back(header, rank);
+      // Last, so that a damaged field is named above rather than as a checksum mismatch.
+      if (version == 2 && entry.at("sha256") != Sha256(b)) {
+        return Fail(absl::StrCat(where, ": SHA-256 ", Sha256(b), ", the manifest says ",
+                                 entry.at("sha256").dump()));
+      }
+      curve.push_back({CellStart(header, bits), bits, header, cnf, rank});
       ++out.chunks;
     }
     for (uint64_t f = 0; f < nf; ++f) {
       if (seen[f] != 1) return Fail(absl::StrCat("facet ", f, " is in ", seen[f], " chunks"));
     }
-    std::sort(curve.begin(), curve.end());
-    for (size_t i = 1; i < curve.size(); ++i) {
-      if (curve[i].second < curve[i - 1].second) {
+    std::sort(curve.begin(), curve.end(),
+              [](const OnCurve& a, const OnCurve& b) { return a.start < b.start; });
+    const json& listed_order = man.at("chunks");  // version 2: the curve's order
+    for (size_t i = 0; i < curve.size(); ++i) {
+      if (version == 2 && (listed_order[i].at("header") != curve[i].header ||
+                           listed_order[i].at("header_bits") != curve[i].bits)) {
+        return Fail(absl::StrCat("manifest chunk ", i, " is not in curve order"));
+      }
+      if (i > 0 && curve[i].rank < curve[i - 1].rank) {
         return Fail(absl::StrCat("ranks do not hold contiguous runs along the curve: header ",
-                                 curve[i].first, " is on rank ", curve[i].second, " after rank ",
-                                 curve[i - 1].second));
+                                 curve[i].header, " is on rank ", curve[i].rank, " after rank ",
+                                 curve[i - 1].rank));
+      }
+      if (i > 0 && curve[i - 1].start + CellLength(curve[i - 1].bits) > curve[i].start) {
+        return Fail(absl::StrCat("cells overlap: header ", curve[i - 1].header, " (",
+                                 curve[i - 1].bits, " bits) and ", curve[i].header, " (",
+                                 curve[i].bits, " bits)"));
+      }
+      // FORMATS.md §2.1: a cell above M has split (unless it reached 64 bits), and a split cell's
+      // parent held more than M facets.
+      if (max_facets > 0 && curve[i].facets > max_facets && curve[i].bits + 2 <= 64) {
+        return Fail(absl::StrCat("chunk ", curve[i].header, " (", curve[i].bits, " bits) holds ",
+                                 curve[i].facets, " facets, above M = ", max_facets,
+                                 ", and did not split"));
+      }
+      if (curve[i].bits > n) {
+        const unsigned __int128 parent = CellStart(curve[i].header >> 2, curve[i].bits - 2);
+        const unsigned __int128 end = parent + CellLength(curve[i].bits - 2);
+        uint64_t in_parent = 0;
+        for (const OnCurve& o : curve) {
+          if (o.start >= parent && o.start < end) in_parent += o.facets;
+        }
+        if (in_parent <= max_facets) {
+          return Fail(absl::StrCat("chunk ", curve[i].header, " (", curve[i].bits,
+                                   " bits): its parent holds ", in_parent,
+                                   " facets, not above M = ", max_facets, ", yet split"));
+        }
       }
     }
   } catch (const json::exception& e) {

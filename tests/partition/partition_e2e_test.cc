@@ -190,7 +190,7 @@ void ExpectNoChunks(const json& man) {
 void ExpectOneChunkOfOneFacet(const json& man) {
   ASSERT_EQ(man.at("chunks").size(), 1u);
   EXPECT_EQ(man["chunks"][0]["facet_count"], 1);
-  EXPECT_EQ(man["chunks"][0]["file"], "chunk-0.mchunk");
+  EXPECT_EQ(man["chunks"][0]["file"], "chunk-0-0.mchunk");
 }
 
 void ExpectThreeQuadrants(const json& man) {
@@ -337,7 +337,7 @@ void ExpectIndependentCheckerAccepts(const std::string& mesh, const std::string&
 void ExpectManifest(const std::string& dir, int np, uint64_t facets, uint64_t m) {
   const json man = ReadManifest(dir);
   EXPECT_EQ(man.at("format"), "mortar-chunks");
-  EXPECT_EQ(man.at("version"), 1);
+  EXPECT_EQ(man.at("version"), 2);
   EXPECT_EQ(man.at("ranks"), np);
   EXPECT_EQ(man.at("mesh").at("facet_count"), facets);
   EXPECT_EQ(man.at("min_facets_per_chunk"), m);

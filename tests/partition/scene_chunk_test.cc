@@ -44,14 +44,19 @@ std::vector<typename V::value_type> Plain(const V& v) {
   return {v.begin(), v.end()};
 }
 
+// Version 2 (FORMATS.md §3.1): chunk-<b in decimal>-<h in hex, max(1, ceil(b/4)) digits>; version
+// 1 (read only): chunk-<h>.
 TEST(ChunkFile, NamesAreLowercaseHexPaddedToCeilNOverFour) {
-  EXPECT_EQ(ChunkFileName(0, 0), "chunk-0.mchunk");
-  EXPECT_EQ(ChunkFileName(1, 1), "chunk-1.mchunk");
-  EXPECT_EQ(ChunkFileName(5, 6), "chunk-05.mchunk");
-  EXPECT_EQ(ChunkFileName(0xab, 8), "chunk-ab.mchunk");
-  EXPECT_EQ(ChunkFileName(0x1ab, 9), "chunk-1ab.mchunk");
-  EXPECT_EQ(ChunkFileName(3, 9), "chunk-003.mchunk");
-  EXPECT_EQ(ChunkFileName(~uint64_t{0}, 64), "chunk-ffffffffffffffff.mchunk");
+  EXPECT_EQ(ChunkFileName(0, 0), "chunk-0-0.mchunk");
+  EXPECT_EQ(ChunkFileName(1, 1), "chunk-1-1.mchunk");
+  EXPECT_EQ(ChunkFileName(5, 6), "chunk-6-05.mchunk");
+  EXPECT_EQ(ChunkFileName(0xab, 8), "chunk-8-ab.mchunk");
+  EXPECT_EQ(ChunkFileName(0x1ab, 9), "chunk-9-1ab.mchunk");
+  EXPECT_EQ(ChunkFileName(3, 9), "chunk-9-003.mchunk");
+  EXPECT_EQ(ChunkFileName(~uint64_t{0}, 64), "chunk-64-ffffffffffffffff.mchunk");
+  EXPECT_EQ(ChunkFileNameV1(0, 0), "chunk-0.mchunk");
+  EXPECT_EQ(ChunkFileNameV1(5, 6), "chunk-05.mchunk");
+  EXPECT_EQ(ChunkFileNameV1(3, 9), "chunk-003.mchunk");
 }
 
 TEST(ChunkFile, AabbBoundsTheVerticesExactly) {
@@ -77,7 +82,7 @@ TEST(ChunkFile, RoundTripsExactlyAndHasTheFormatsLayout) {
   uint32_t u32;
   uint64_t u64;
   std::memcpy(&u32, bytes.data() + 8, 4);
-  EXPECT_EQ(u32, 1u);
+  EXPECT_EQ(u32, 2u);
   std::memcpy(&u32, bytes.data() + 12, 4);
   EXPECT_EQ(u32, 6u);
   std::memcpy(&u64, bytes.data() + 16, 8);
@@ -86,7 +91,8 @@ TEST(ChunkFile, RoundTripsExactlyAndHasTheFormatsLayout) {
   EXPECT_EQ(u64, c.vertex_count());
   std::memcpy(&u64, bytes.data() + 32, 8);
   EXPECT_EQ(u64, c.facet_count());
-  EXPECT_EQ(bytes.substr(88, 40), std::string(40, '\0')) << "reserved bytes must be zero";
+  EXPECT_EQ(bytes.substr(88, 40), std::string(40, '\0'))
+      << "material_bytes 0 and reserved bytes zero";
   EXPECT_EQ(std::memcmp(bytes.data() + 40, c.aabb.data(), 48), 0);
   EXPECT_EQ(std::memcmp(bytes.data() + 128, c.xyz.data(), 24 * c.vertex_count()), 0);
 
@@ -146,8 +152,19 @@ TEST_F(CorruptChunk, WrongMagic) {
 }
 
 TEST_F(CorruptChunk, WrongVersionAndHeaderBits) {
-  EXPECT_TRUE(Contains(ReadBack(With<uint32_t>(8, 2)), "version 2"));
+  EXPECT_TRUE(Contains(ReadBack(With<uint32_t>(8, 3)), "version 3"));
+  EXPECT_TRUE(Contains(ReadBack(With<uint32_t>(8, 0)), "offset 8: version 0"));
   EXPECT_TRUE(Contains(ReadBack(With<uint32_t>(12, 65)), "header_bits 65"));
+  EXPECT_TRUE(Contains(ReadBack(With<uint32_t>(12, 2)), "offset 12: header_bits 2"));  // h = 37
+  EXPECT_TRUE(Contains(ReadBack(With<uint32_t>(88, 4)), "offset 88: material_bytes 4"));
+  EXPECT_TRUE(Contains(ReadBack(With<uint32_t>(100, 1)), "offset 100: reserved"));
+  // material_bytes 2 without the ids: the size no longer agrees.
+  EXPECT_TRUE(Contains(ReadBack(With<uint32_t>(88, 2)), "header implies"));
+}
+
+// A version 1 file (the same bytes but for the version) still reads, and has no materials.
+TEST_F(CorruptChunk, VersionOneFilesStillRead) {
+  EXPECT_EQ(ReadBack(With<uint32_t>(8, 1)), "");
 }
 
 TEST_F(CorruptChunk, SizesThatDisagreeWithTheHeader) {

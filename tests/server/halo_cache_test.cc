@@ -69,7 +69,7 @@ class HaloCache : public ::testing::Test {
 };
 
 TEST(HaloCacheNames, PathIsBesideTheChunksAndFingerprintIsFnv1a) {
-  EXPECT_EQ(HaloFilePath("/c", 0x2b, 6), "/c/halos/chunk-2b.mchunk.halo");
+  EXPECT_EQ(HaloFilePath("/c", 0x2b, 6), "/c/halos/chunk-6-2b.mchunk.halo");
   EXPECT_EQ(Fingerprint(std::string_view("")), 0xcbf29ce484222325ull);
   EXPECT_EQ(Fingerprint(std::string_view("a")), 0xaf63dc4c8601ec8cull);  // FNV-1a 64 test vector
 }

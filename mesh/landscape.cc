@@ -105,6 +105,10 @@ absl::Status CheckLandscapeOptions(const LandscapeOptions& o) {
     return absl::InvalidArgumentError(absl::StrCat("vegetation density must be between 0 and ",
                                                    kMaxVegetation, ", not ", o.vegetation));
   }
+  if (!(o.forest_cover > 0 && o.forest_cover <= 1)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("forest cover must be a fraction in (0, 1], not ", o.forest_cover));
+  }
   if (!std::isfinite(o.cell_size) || o.cell_size <= 0) {
     return absl::InvalidArgumentError(
         absl::StrCat("cell size must be a positive number of metres, not ", o.cell_size));
@@ -255,7 +259,7 @@ absl::Status GenerateLandscape(const LandscapeOptions& options, const std::strin
                             LandscapeRelief(options));
   MORTAR_RETURN_IF_ERROR(WriteTerrainVertices(options, terrain, writer, tracker));
   if (counts.plants > 0) {
-    const VegetationTile vegetation(terrain, options.seed);
+    const VegetationTile vegetation(terrain, options.seed, options.forest_cover);
     MORTAR_RETURN_IF_ERROR(WriteVegetationVertices(options, counts, vegetation, writer, tracker));
   }
 

@@ -19,6 +19,7 @@ struct LandscapeOptions {
   uint64_t tiles_x = 1;   // A: tiles along x; odd columns are the base tile mirrored in x
   uint64_t tiles_y = 1;   // B: tiles along y; odd rows are mirrored in y
   double vegetation = 0;  // mean vegetation facets per terrain facet; 0 = bare soil
+  double forest_cover = 0.35;  // fraction of the area in forest (VegetationTile), in (0, 1]
   std::array<double, 3> origin = {0, 0, 0};  // world position of grid vertex (0, 0) at height 0
   uint64_t seed = 1;
   double cell_size = 1.0;        // metres between grid vertices

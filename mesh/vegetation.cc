@@ -13,7 +13,6 @@ constexpr int kMaskOctaves = 4;
 // small ones so every tile shows both forest and clearing.
 constexpr double kMaxMaskWavelength = 256.0;
 constexpr int kThresholdSamples = 64;  // per side of the tile
-constexpr int kPositionAttempts = 32;  // a miss has probability 0.65^32 ≈ 1e-6
 constexpr double kTrunkSink = 0.1;     // trunks start below ground so no gap shows on slopes
 
 struct PlantShape {
@@ -104,13 +103,18 @@ double* Leaf(double* out, SplitMix64& rng, const double* c) {
 
 }  // namespace
 
-VegetationTile::VegetationTile(const TerrainTile& terrain, uint64_t seed)
+VegetationTile::VegetationTile(const TerrainTile& terrain, uint64_t seed, double forest_cover)
     : terrain_(terrain),
       seed_(Hash3(seed, 0x706c616e74ull, 0)),
       mask_(Hash3(seed, 0x666f72657374ull, 0), kMaskOctaves),
       mask_scale_(1.0 / std::min(terrain.width() / 2, kMaxMaskWavelength)) {
-  // The threshold is the mask's (1 - kForestFraction) quantile over a fixed sample grid, so the
-  // forest covers about kForestFraction of every tile whatever the seed.
+  // The threshold is the mask's (1 - forest_cover) quantile over a fixed sample grid, so the
+  // forest covers about that fraction of every tile whatever the seed. 32 candidates miss with
+  // probability 0.65^32 ≈ 1e-6 at the default cover; a smaller cover takes more.
+  if (forest_cover < kForestFraction) {
+    attempts_ = static_cast<int>(std::min(
+        4096.0, std::ceil(std::log(1e-6) / std::log1p(-std::max(forest_cover, 1e-6)))));
+  }
   std::vector<double> samples;
   samples.reserve(kThresholdSamples * kThresholdSamples);
   const double step = terrain.width() / kThresholdSamples;
@@ -119,8 +123,9 @@ VegetationTile::VegetationTile(const TerrainTile& terrain, uint64_t seed)
       samples.push_back(Mask((i + 0.5) * step, (j + 0.5) * step));
     }
   }
-  auto nth = samples.begin() + static_cast<std::ptrdiff_t>((1 - kForestFraction) *
-                                                           static_cast<double>(samples.size()));
+  auto nth = samples.begin() + static_cast<std::ptrdiff_t>(
+                                  std::min(1 - forest_cover, 1.0 - 1e-9) *
+                                  static_cast<double>(samples.size()));
   std::nth_element(samples.begin(), nth, samples.end());
   threshold_ = *nth;
 }
@@ -132,7 +137,7 @@ double VegetationTile::Mask(double u, double v) const {
 void VegetationTile::PlantPosition(uint64_t p, double* u, double* v) const {
   const double width = terrain_.width();
   double best = -1e300;
-  for (int a = 0; a < kPositionAttempts; ++a) {
+  for (int a = 0; a < attempts_; ++a) {
     const uint64_t h = Hash3(seed_, p, static_cast<uint64_t>(a));
     const double cu = width * UnitDouble(h);
     const double cv = width * UnitDouble(Mix64(h ^ 0x5bd1e995ull));

@@ -19,10 +19,12 @@ inline constexpr uint64_t kVerticesPerPlant = 3 * kFacetsPerPlant;
 
 class VegetationTile {
  public:
-  // Fraction of the tile's area the forest mask covers.
+  // Fraction of the tile's area the forest mask covers by default.
   static constexpr double kForestFraction = 0.35;
 
-  VegetationTile(const TerrainTile& terrain, uint64_t seed);
+  // `forest_cover` in (0, 1]: the fraction of the tile the forest covers; small values pack the
+  // same plants into a few dense stands (the clustered scenes of adaptive headers).
+  VegetationTile(const TerrainTile& terrain, uint64_t seed, double forest_cover = kForestFraction);
 
   // The forest mask at (u, v) metres from the base tile's corner; forest where it exceeds
   // threshold().
@@ -44,6 +46,7 @@ class VegetationTile {
   Fbm mask_;
   double mask_scale_;  // lattice units per metre
   double threshold_ = 0;
+  int attempts_ = 32;  // position candidates per plant: a miss has probability about 1e-6
 };
 
 }  // namespace mortar::mesh

@@ -244,6 +244,11 @@ int Main(int argc, char** argv) {
                    "Mean vegetation facets per terrain facet (0 = none)")
       ->check(Number(0, true))
       ->capture_default_str();
+  generate
+      ->add_option("--forest-cover", gen.options.forest_cover,
+                   "Fraction of the area in forest, in (0, 1]; small values pack the plants into "
+                   "a few dense stands (clustered vegetation)")
+      ->capture_default_str();
   generate->add_option("--origin", gen.origin, "World offset X,Y,Z in metres")
       ->capture_default_str();
   generate->add_option("--seed", gen.options.seed, "Random seed")

@@ -3,9 +3,11 @@
 #include <algorithm>
 #include <cmath>
 #include <numbers>
+#include <map>
 #include <random>
 
 #include "mesh/landscape.h"
+#include "partition/morton.h"
 #include "raycast/ray_box.h"
 #include "raycast/triangle.h"
 #include "tests/raycast/chunked_test_util.h"
@@ -442,6 +444,134 @@ AccuracyScene DenseVegetation(SceneSize size) {
   return s;
 }
 
+std::vector<std::vector<uint64_t>> AdaptiveRuns(const mesh::MeshData& mesh, uint64_t min_facets,
+                                                uint64_t max_facets) {
+  const uint64_t n = mesh.facet_count();
+  int base = 0;
+  while (min_facets > 0 && (min_facets << base) < n) ++base;
+  const std::array<double, 6> box = testing::MeshBounds(mesh);
+  const partition::MortonFrame frame = partition::MortonFrame::FromBox(box.data());
+  std::vector<uint64_t> code(n);
+  for (uint64_t f = 0; f < n; ++f) {
+    const uint64_t* v = &mesh.facets[3 * f];
+    double c[2];
+    for (int a = 0; a < 2; ++a) {
+      c[a] = (mesh.xyz[3 * v[0] + a] + mesh.xyz[3 * v[1] + a] + mesh.xyz[3 * v[2] + a]) / 3.0;
+    }
+    code[f] = frame.CentroidCode64(c[0], c[1]);
+  }
+  // Cells keyed by their start on the curve; a cell above M is replaced by its children.
+  std::map<uint64_t, std::pair<int, std::vector<uint64_t>>> cells;
+  std::vector<std::pair<int, std::vector<uint64_t>>> todo;
+  {
+    std::map<uint64_t, std::vector<uint64_t>> by_prefix;
+    for (uint64_t f = 0; f < n; ++f) by_prefix[partition::CellPrefix(code[f], base)].push_back(f);
+    for (auto& [h, facets] : by_prefix) todo.emplace_back(base, std::move(facets));
+  }
+  while (!todo.empty()) {
+    auto [bits, facets] = std::move(todo.back());
+    todo.pop_back();
+    const uint64_t h = partition::CellPrefix(code[facets[0]], bits);
+    if (max_facets == 0 || facets.size() <= max_facets || bits + 2 > 64) {
+      cells[partition::CellStart(h, bits)] = {bits, std::move(facets)};
+      continue;
+    }
+    std::vector<uint64_t> child[4];
+    for (uint64_t f : facets) child[partition::CellPrefix(code[f], bits + 2) & 3].push_back(f);
+    for (auto& c : child) {
+      if (!c.empty()) todo.emplace_back(bits + 2, std::move(c));
+    }
+  }
+  std::vector<std::vector<uint64_t>> runs;
+  for (auto& [start, cell] : cells) runs.push_back(std::move(cell.second));
+  return runs;
+}
+
+AccuracyScene ClusteredVegetation(SceneSize size) {
+  AccuracyScene s = Named("clustered", "8 dense stands, adaptive headers");
+  const int n = Small(size) ? 128 : 600;
+  s.mesh = testing::GridMesh(n, n, 1.0, kUtm, Heights);
+  mesh::MeshData& m = s.mesh;
+  auto vertex = [&](int i, int j) { return &m.xyz[3 * (static_cast<size_t>(j) * (n + 1) + i)]; };
+  const int stands = 3, shrubs = Small(size) ? 12 : 60, leaves = 400;
+  Random rnd(108);
+  std::vector<double> centres;  // x, y, z, radius of every shrub
+  std::vector<std::array<int, 2>> stand_at;
+  for (int k = 0; k < stands; ++k) {
+    const std::array<int, 2> at = {rnd.Int(n / 6, 5 * n / 6), rnd.Int(n / 6, 5 * n / 6)};
+    stand_at.push_back(at);
+    for (int p = 0; p < shrubs; ++p) {
+      const int i = std::clamp(at[0] + rnd.Int(-4, 5), 1, n - 1);
+      const int j = std::clamp(at[1] + rnd.Int(-4, 5), 1, n - 1);
+      const double* g = vertex(i, j);
+      const double radius = rnd.Uniform(0.5, 1.5);
+      const double c[3] = {g[0], g[1], g[2] + radius};
+      centres.insert(centres.end(), {c[0], c[1], c[2], radius});
+      for (int l = 0; l < leaves; ++l) {
+        double q[3];
+        do {
+          for (double& x : q) x = rnd.Uniform(-1, 1);
+        } while (Dot3(q, q) > 1);
+        const double edge = rnd.Uniform(0.05, 0.2);
+        const uint64_t v = m.vertex_count();
+        for (int k3 = 0; k3 < 3; ++k3) {
+          for (int a = 0; a < 3; ++a) {
+            m.xyz.push_back(c[a] + radius * q[a] + edge * rnd.Uniform(-1, 1));
+          }
+        }
+        m.facets.insert(m.facets.end(), {v, v + 1, v + 2});
+      }
+    }
+  }
+  const uint64_t min_facets = Small(size) ? 1024 : 20000;
+  s.runs = AdaptiveRuns(s.mesh, min_facets, 4 * min_facets);
+  // Camera rays: half at the stands, half anywhere.
+  const Box b = testing::MeshBounds(m);
+  for (size_t k = 0; k < RandomRays(size); ++k) {
+    double target[3];
+    if (k % 2 == 0) {
+      target[0] = rnd.Uniform(b[0], b[3]);
+      target[1] = rnd.Uniform(b[1], b[4]);
+      target[2] = kUtm[2];
+    } else {
+      const double* c = &centres[4 * static_cast<size_t>(rnd.Int(0, stands * shrubs))];
+      for (int a = 0; a < 3; ++a) target[a] = c[a] + c[3] * rnd.Uniform(-1, 1);
+    }
+    const double range = rnd.Uniform(300, 2000), az = rnd.Uniform(0, 2 * std::numbers::pi);
+    const double eye[3] = {target[0] + range * std::cos(az), target[1] + range * std::sin(az),
+                           target[2] + rnd.Uniform(50, 500)};
+    double d[3] = {target[0] - eye[0], target[1] - eye[1], target[2] - eye[2]};
+    const double len = std::sqrt(Dot3(d, d));
+    Ray r;
+    for (int a = 0; a < 3; ++a) {
+      r.origin[a] = eye[a];
+      r.dir[a] = static_cast<float>(d[a] / len);
+    }
+    s.random.push_back(r);
+  }
+  // Aimed rays at ground vertices and edges; a third within 40 cells of a stand, where the
+  // small cells and their seams are.
+  for (size_t k = 0; k < AimedRays(size); ++k) {
+    int i = rnd.Int(1, n - 1), j = rnd.Int(1, n - 1);
+    if (k % 3 == 0) {
+      const std::array<int, 2>& at = stand_at[static_cast<size_t>(rnd.Int(0, stands))];
+      i = at[0] + rnd.Int(-40, 41);
+      j = at[1] + rnd.Int(-40, 41);
+    }
+    i = std::clamp(i, 1, n - 2);
+    j = std::clamp(j, 1, n - 2);
+    const double* a = vertex(i, j);
+    const double* c = k % 4 == 0 ? a : k % 4 == 1 ? vertex(i + 1, j)
+                                   : k % 4 == 2   ? vertex(i, j + 1)
+                                                  : vertex(i + 1, j + 1);
+    const double u = c == a ? 0.0 : rnd.Unit();
+    const double target[3] = {a[0] + u * (c[0] - a[0]), a[1] + u * (c[1] - a[1]),
+                              a[2] + u * (c[2] - a[2])};
+    s.aimed.push_back(AimFromAboveOrSlant(target, k / 4, rnd));
+  }
+  return s;
+}
+
 std::vector<AccuracyScene> AllScenes(SceneSize size, const std::string& dir) {
   std::vector<AccuracyScene> scenes;
   scenes.push_back(UtmCamera(size, dir));
@@ -451,6 +581,7 @@ std::vector<AccuracyScene> AllScenes(SceneSize size, const std::string& dir) {
   scenes.push_back(Secondary(size, dir));
   scenes.push_back(Slivers(size));
   scenes.push_back(DenseVegetation(size));
+  scenes.push_back(ClusteredVegetation(size));
   return scenes;
 }
 

@@ -47,9 +47,19 @@ AccuracyScene Secondary(SceneSize size, const std::string& dir);
 AccuracyScene Slivers(SceneSize size);
 // 7. Centimetre leaves in shrubs scattered over a 10 km landscape at UTM, seen from 1–5 km.
 AccuracyScene DenseVegetation(SceneSize size);
+// 8. Dense stands of leaves on a UTM heightfield, cut by adaptive headers (AdaptiveRuns): the
+//    stands' cells split, so seams run between cells of different sizes; rays aimed at vertices
+//    and edges of the ground, a third of them around the stands, and camera rays at the stands.
+AccuracyScene ClusteredVegetation(SceneSize size);
 
 // Every scene above, in that order. `dir` holds generated mesh files while they are read.
 std::vector<AccuracyScene> AllScenes(SceneSize size, const std::string& dir);
+
+// The chunks of the partitioner's adaptive headers (FORMATS.md §2.1) for m = `min_facets` and
+// M = `max_facets`, written here afresh from the rule (not with the partitioner's code): the
+// facets of each cell, in curve order.
+std::vector<std::vector<uint64_t>> AdaptiveRuns(const mesh::MeshData& mesh, uint64_t min_facets,
+                                                uint64_t max_facets);
 
 // The chunk cut of the partitioner for `min_facets` per chunk: 2^ceil(log2(N / min_facets))
 // runs of facets in 2D Morton order of their centroids.

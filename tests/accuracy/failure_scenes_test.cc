@@ -34,6 +34,7 @@ const PreparedScene& Scene(const std::string& name) {
     if (name == "secondary") *slot.first = Secondary(SceneSize::kTest, dir.path());
     if (name == "slivers") *slot.first = Slivers(SceneSize::kTest);
     if (name == "dense_vegetation") *slot.first = DenseVegetation(SceneSize::kTest);
+    if (name == "clustered") *slot.first = ClusteredVegetation(SceneSize::kTest);
     auto prepared = Prepare(*slot.first);
     EXPECT_TRUE(prepared.ok()) << prepared.status();
     if (prepared.ok()) slot.second = std::move(*prepared);
@@ -72,14 +73,16 @@ TEST_P(FailureScene, DefaultModeMeetsTheAccuracyTargets) {
 
 INSTANTIATE_TEST_SUITE_P(Scenes, FailureScene,
                          ::testing::Values("utm_camera", "shared_edges", "grazing", "chunk_faces",
-                                           "secondary", "slivers", "dense_vegetation"),
+                                           "secondary", "slivers", "dense_vegetation",
+                                           "clustered"),
                          [](const auto& param_info) { return param_info.param; });
 
 // The memory layouts a user may pick for the watertight mode keep its guarantees: no leaks of
 // aimed rays, the same agreement, the same UTM accuracy.
 TEST(FailureScenes, EveryWatertightLayoutMeetsTheTargets) {
   for (const char* layout : {"wt-compact", "wt-grids", "wt-triangles"}) {
-    for (const char* scene : {"shared_edges", "slivers", "utm_camera", "dense_vegetation"}) {
+    for (const char* scene :
+         {"shared_edges", "slivers", "utm_camera", "dense_vegetation", "clustered"}) {
       const Figures f = MeasureMode(scene, ModeNamed(layout));
       SCOPED_TRACE(Describe(f));
       EXPECT_EQ(f.leaks, 0u) << layout << " on " << scene;
@@ -92,12 +95,25 @@ TEST(FailureScenes, EveryWatertightLayoutMeetsTheTargets) {
   }
 }
 
+// The clustered scene is cut as the partitioner cuts it, with cells of several sizes: the dense
+// stands' cells split (FORMATS.md §2.1), so seams run between cells of different sizes.
+TEST(FailureScenes, TheClusteredSceneHasSplitCells) {
+  const AccuracyScene& s = *Scene("clustered").scene;
+  const std::vector<std::vector<uint64_t>> flat = AdaptiveRuns(s.mesh, 1024, 0);
+  EXPECT_GT(s.runs.size(), flat.size()) << "no cell split";
+  size_t largest = 0, flat_largest = 0;
+  for (const auto& r : s.runs) largest = std::max(largest, r.size());
+  for (const auto& r : flat) flat_largest = std::max(flat_largest, r.size());
+  EXPECT_LE(largest, 4096u);
+  EXPECT_GT(flat_largest, 4096u) << "unsplit, a stand's cell holds more than M";
+}
+
 TEST(FailureScenes, ScenesWithAimedRaysAndDegenerateFacetsHaveThem) {
   EXPECT_GT(Scene("shared_edges").scene->aimed.size(), 1000u);
   EXPECT_GT(Scene("slivers").scene->aimed.size(), 1000u);
   EXPECT_GT(Scene("slivers").scene->degenerate.size(), 100u);
   // Every aimed ray hits in the reference: the aiming itself is right.
-  for (const char* name : {"shared_edges", "slivers"}) {
+  for (const char* name : {"shared_edges", "slivers", "clustered"}) {
     size_t misses = 0;
     for (const Hit& h : Scene(name).aimed_reference) misses += !h.hit;
     EXPECT_EQ(misses, 0u) << name;

@@ -66,6 +66,8 @@ int main(int argc, char** argv) {
       {"slivers", [](acc::SceneSize s, const std::string&) { return acc::Slivers(s); }},
       {"dense_vegetation",
        [](acc::SceneSize s, const std::string&) { return acc::DenseVegetation(s); }},
+      {"clustered",
+       [](acc::SceneSize s, const std::string&) { return acc::ClusteredVegetation(s); }},
   };
   for (const auto& [name, make] : makers) {
     if (!wanted(only_scenes, name)) continue;

@@ -88,6 +88,14 @@ const std::vector<GeneratedMesh>& GeneratedMeshes() {
        true,
        false,
        14400},
+      // Dense stands on 1 % of the area: cells above M = 4m split (adaptive headers).
+      {"clustered",
+       {"--grid", "60", "--vegetation", "4", "--forest-cover", "0.01", "--seed", "3"},
+       300,
+       4,
+       false,
+       true,
+       7200},
   };
   return meshes;
 }
@@ -347,16 +355,20 @@ void ExpectManifest(const std::string& dir, int np, uint64_t facets, uint64_t m)
   }
   uint64_t sum = 0;
   int last_rank = 0;
-  int64_t last_header = -1;
+  unsigned __int128 last_start = 0;  // on the 64-bit curve (FORMATS.md §2.1)
   std::vector<std::string> listed;
   for (const json& c : man.at("chunks")) {
     const int rank = c.at("rank");
     EXPECT_GE(rank, 0) << c.at("file");
     EXPECT_LT(rank, np) << c.at("file");
     EXPECT_GE(rank, last_rank) << c.at("file") << ": ranks must own contiguous header runs";
-    EXPECT_GT(c.at("header").get<int64_t>(), last_header) << "chunks must be in header order";
+    const int bits = c.at("header_bits");
+    const unsigned __int128 start =
+        bits == 0 ? 0
+                  : static_cast<unsigned __int128>(c.at("header").get<uint64_t>()) << (64 - bits);
+    EXPECT_TRUE(listed.empty() || start > last_start) << c.at("file") << ": not in curve order";
     last_rank = rank;
-    last_header = c.at("header").get<int64_t>();
+    last_start = start;
     sum += c.at("facet_count").get<uint64_t>();
     listed.push_back(c.at("file"));
   }
@@ -401,7 +413,7 @@ class E2e : public ::testing::Test {
   // Partitions `mesh` at np ranks into a fresh directory and checks what every run must give.
   std::string PartitionOk(const std::string& mesh, uint64_t m,
                           const std::vector<std::string>& extra = {}) {
-    const std::string out = tmp_.File("chunks");
+    const std::string out = tmp_.File(runs_++ == 0 ? "chunks" : "chunks-" + std::to_string(runs_));
     std::vector<std::string> args = {
         "--mesh", mesh, "--out", out, "--min-facets-per-chunk", std::to_string(m), "--quiet"};
     args.insert(args.end(), extra.begin(), extra.end());
@@ -413,6 +425,7 @@ class E2e : public ::testing::Test {
     return out;
   }
   int np_ = 1;
+  int runs_ = 0;
   std::string data_;
   testing::TempDir tmp_;
 };
@@ -534,6 +547,57 @@ INSTANTIATE_TEST_SUITE_P(Meshes, EdgeCaseE2e, ::testing::ValuesIn(WrittenMeshes(
                          NameOf<WrittenMesh>);
 
 // Three facets in three cells: on np < 3 ranks every rank has work, on np > 3 some ranks idle.
+// Adaptive headers (FORMATS.md §2.1) on the clustered scene: the stands' cells split, no chunk
+// holds more than M, and the rank loads stay within 1 + (largest chunk) / (N / P); with
+// --max-facets-per-chunk 0 the chunks are the n-bit cells, the largest far above M.
+TEST_F(E2e, ClusteredVegetationSplitsItsDenseCellsAndBalancesTheRanks) {
+  const GeneratedMesh& g = GeneratedMeshes().back();
+  ASSERT_EQ(g.name, "clustered");
+  const std::string mesh = MeshIn(data_, g.name);
+  const uint64_t m = g.min_facets_per_chunk, max_facets = 4 * m;
+  const std::string out = PartitionOk(mesh, m);
+  ASSERT_FALSE(out.empty());
+  const json man = ReadManifest(out);
+  EXPECT_EQ(man.at("max_facets_per_chunk"), max_facets);
+  const int n = man.at("header_bits");
+  uint64_t facets = 0, largest = 0, split = 0;
+  std::vector<uint64_t> load(np_, 0);
+  for (const json& c : man.at("chunks")) {
+    const uint64_t f = c.at("facet_count");
+    facets += f;
+    largest = std::max(largest, f);
+    load[c.at("rank").get<int>()] += f;
+    split += c.at("header_bits").get<int>() > n;
+  }
+  EXPECT_GT(split, 0u) << "no cell split";
+  EXPECT_LE(largest, max_facets);
+  const double mean = double(facets) / np_;
+  const double imbalance = double(*std::max_element(load.begin(), load.end())) / mean;
+  EXPECT_LE(imbalance, 1 + double(largest) / mean) << "rank loads " << ::testing::PrintToString(load);
+
+  const std::string flat = PartitionOk(mesh, m, {"--max-facets-per-chunk", "0"});
+  ASSERT_FALSE(flat.empty());
+  ExpectConforms(mesh, flat);
+  uint64_t flat_largest = 0;
+  const json flat_man = ReadManifest(flat);
+  for (const json& c : flat_man.at("chunks")) {
+    EXPECT_EQ(c.at("header_bits"), n);
+    flat_largest = std::max(flat_largest, c.at("facet_count").get<uint64_t>());
+  }
+  EXPECT_GT(flat_largest, 2 * max_facets) << "the scene is not clustered enough to test splits";
+}
+
+TEST_F(E2e, MaxFacetsBelowMinFacetsIsRefused) {
+  const std::string out = tmp_.File("refused");
+  const CommandResult r =
+      Partition(np_, {"--mesh", MeshIn(data_, "terrain"), "--out", out, "--min-facets-per-chunk",
+                      "500", "--max-facets-per-chunk", "499", "--quiet"});
+  EXPECT_NE(r.exit_code, 0);
+  EXPECT_TRUE(Contains(r.output, "--max-facets-per-chunk 499 is below --min-facets-per-chunk 500"))
+      << r.output;
+  EXPECT_FALSE(fs::exists(out));
+}
+
 TEST_F(E2e, ThreeSmallChunksGoToMinOfNpAndThreeRanks) {
   const std::string out = PartitionOk(MeshIn(data_, "three_facets"), 1);
   ASSERT_FALSE(out.empty());

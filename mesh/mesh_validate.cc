@@ -166,6 +166,18 @@ absl::StatusOr<MeshStats> CheckMesh(const std::string& path, const MeshCheckOpti
   Progress progress(options.progress, stats.vertex_count + stats.facet_count);
   MORTAR_RETURN_IF_ERROR(CheckVertices(mesh, stats, progress));
   MORTAR_RETURN_IF_ERROR(CheckFacets(mesh, options, stats, progress));
+  stats.version = mesh.header().version();
+  if (mesh.has_materials()) {
+    stats.material_names = mesh.material_names();
+    stats.facets_per_material.assign(stats.material_names.size(), 0);
+    constexpr uint64_t kBlock = 1 << 16;
+    std::vector<uint16_t> ids(kBlock);
+    for (uint64_t f = 0; f < stats.facet_count; f += kBlock) {
+      const uint64_t n = std::min(kBlock, stats.facet_count - f);
+      MORTAR_RETURN_IF_ERROR(mesh.ReadMaterials(f, n, ids.data()));
+      for (uint64_t i = 0; i < n; ++i) ++stats.facets_per_material[ids[i]];
+    }
+  }
   return stats;
 }
 

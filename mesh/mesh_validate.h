@@ -41,6 +41,10 @@ struct MeshStats {
   std::optional<BoundingBox> referenced_bbox;
   std::optional<uint64_t> unreferenced_vertices;
   std::optional<uint64_t> degenerate_facets;  // zero area, computed in f64
+  uint32_t version = 1;
+  // Version 2 with materials: the names, and how many facets use each.
+  std::vector<std::string> material_names;
+  std::vector<uint64_t> facets_per_material;
 
   // File bytes per facet, the figure that says what a landscape costs on disk; 0 with no facets.
   double bytes_per_facet() const {
@@ -59,7 +63,8 @@ struct MeshCheckOptions {
 };
 
 // Reads the whole file and checks everything FORMATS.md §1 requires: the header and file size,
-// every coordinate finite, every index < vertex_count. The first failure in file order is an
+// every coordinate finite, every index < vertex_count, and for version 2 (§1.1) the material
+// names (UTF-8, newline-terminated) and every material id below their count. The first failure in file order is an
 // InvalidArgumentError naming the path, byte offset and the vertex or facet, e.g.
 // "m.mesh: offset 1444: facet 41 vertex 2 is 99, but the mesh has 37 vertices".
 absl::StatusOr<MeshStats> CheckMesh(const std::string& path, const MeshCheckOptions& options = {});

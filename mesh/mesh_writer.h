@@ -18,6 +18,10 @@ namespace mortar::mesh {
 struct MeshData {
   std::vector<double> xyz;
   std::vector<uint64_t> facets;
+  // Per facet, a material id < material_names.size(); both empty for a mesh without materials
+  // (written as version 1).
+  std::vector<uint16_t> materials = {};  // (initialised, so that {xyz, facets} stays enough)
+  std::vector<std::string> material_names = {};
   uint64_t vertex_count() const { return xyz.size() / 3; }
   uint64_t facet_count() const { return facets.size() / 3; }
 };
@@ -32,6 +36,10 @@ class MeshWriter {
 
   absl::Status AppendVertices(const double* xyz, uint64_t count);
   absl::Status AppendFacets(const uint64_t* ids, uint64_t count);
+  // Version 2 only, after every facet: the material ids (each < the names' count), then the
+  // names, each of them UTF-8 without '\n' (their bytes are header.names_bytes, MaterialNamesBytes).
+  absl::Status AppendMaterials(const uint16_t* ids, uint64_t count);
+  absl::Status AppendMaterialNames(const std::vector<std::string>& names);
   absl::Status Commit();
 
   uint64_t vertices_written() const { return vertices_written_; }
@@ -44,8 +52,13 @@ class MeshWriter {
   MeshHeader header_;
   uint64_t vertices_written_ = 0;
   uint64_t facets_written_ = 0;
+  uint64_t materials_written_ = 0;
+  bool names_written_ = false;
   std::vector<uint32_t> narrow_;
 };
+
+// The names section's bytes for `names` (each name and its '\n').
+uint64_t MaterialNamesBytes(const std::vector<std::string>& names);
 
 // Writes `mesh` to `path` with the narrowest index width (or `index_bytes` when given).
 absl::Status WriteMesh(const std::string& path, const MeshData& mesh, bool overwrite,

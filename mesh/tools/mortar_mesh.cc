@@ -201,7 +201,14 @@ int RunInfo(const std::string& path, bool json) {
                         {"bbox", BoxJson(s.bbox)},
                         {"referenced_bbox", BoxJson(s.referenced_bbox)},
                         {"unreferenced_vertices", OptJson(s.unreferenced_vertices)},
-                        {"degenerate_facets", OptJson(s.degenerate_facets)}};
+                        {"degenerate_facets", OptJson(s.degenerate_facets)},
+                        {"version", s.version}};
+    nlohmann::json materials = nlohmann::json::array();
+    for (size_t k = 0; k < s.material_names.size(); ++k) {
+      materials.push_back({{"id", k}, {"name", s.material_names[k]},
+                           {"facets", s.facets_per_material[k]}});
+    }
+    j["materials"] = materials;
     std::cout << j.dump(2) << "\n";
     return 0;
   }
@@ -214,7 +221,17 @@ int RunInfo(const std::string& path, bool json) {
             << "  facets           " << s.facet_count << " (" << OptText(s.degenerate_facets)
             << " degenerate)\n"
             << "  bbox             " << BoxText(s.bbox) << "\n"
-            << "  referenced bbox  " << BoxText(s.referenced_bbox) << "\n";
+            << "  referenced bbox  " << BoxText(s.referenced_bbox) << "\n"
+            << "  version          " << s.version << "\n";
+  if (s.material_names.empty()) {
+    std::cout << "  materials        none\n";
+  } else {
+    std::cout << "  materials        " << s.material_names.size() << " (id name: facets)\n";
+    for (size_t k = 0; k < s.material_names.size(); ++k) {
+      std::cout << "    " << k << " " << s.material_names[k] << ": " << s.facets_per_material[k]
+                << "\n";
+    }
+  }
   return 0;
 }
 

@@ -219,9 +219,9 @@ TEST_F(BadInput, WrongMagic) {
 
 TEST_F(BadInput, WrongVersion) {
   std::string b = good_;
-  Patch<uint32_t>(b, 8, 2);
+  Patch<uint32_t>(b, 8, 3);
   const std::string mesh = WriteMeshFile(b);
-  ExpectCleanFailure(RunOn(mesh, out_), out_, {mesh + ": offset 8: unsupported version 2"});
+  ExpectCleanFailure(RunOn(mesh, out_), out_, {mesh + ": offset 8: unsupported version 3"});
 }
 
 TEST_F(BadInput, WrongIndexWidth) {

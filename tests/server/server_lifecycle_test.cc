@@ -323,6 +323,28 @@ TEST_F(ServerLifecycle, CacheIsWrittenReusedAtAnotherNpAndRebuiltWhenTheMeshChan
     ASSERT_TRUE(server.Stop(kStopTimeoutS, error)) << error;
   }
 
+  // A version 1 chunk directory (the manifest says so; its chunk files are not even read) is
+  // rebuilt as version 2, with a log line saying why.
+  {
+    std::string manifest = ReadFileBytes(cache + "/manifest.json");
+    const size_t at = manifest.find("\"version\": 2");
+    ASSERT_NE(at, std::string::npos) << manifest.substr(0, 400);
+    manifest.replace(at, 12, "\"version\": 1");
+    WriteFileBytes(cache + "/manifest.json", manifest);
+    ServerConfig config = Config(np);
+    config.cache_dir = cache;
+    ServerProcess server(config, dir_.path());
+    ASSERT_TRUE(server.StartServing(error)) << error;
+    const std::string log = server.Stdout() + server.Stderr();
+    EXPECT_TRUE(Contains(log, "a version 1 chunk directory")) << server.Logs();
+    EXPECT_TRUE(Contains(log, "partitioning again")) << server.Logs();
+    EXPECT_TRUE(Contains(log, "cache    wrote")) << server.Logs();
+    const int64_t diff = FirstDifference(Answers(server, rays), first);
+    EXPECT_EQ(diff, -1) << "ray " << diff << " differs after the version 1 cache was rebuilt";
+    ASSERT_TRUE(server.Stop(kStopTimeoutS, error)) << error;
+  }
+  ExpectChunksConform(mesh_, cache);
+
   // Same path, another landscape: the cache no longer matches and is rebuilt.
   LandscapeSpec changed = kSmall;
   changed.seed = 99;

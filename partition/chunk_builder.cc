@@ -54,6 +54,7 @@ absl::StatusOr<std::vector<SceneChunk>> BuildChunks(const mesh::MeshFile& mesh,
     chunk.header = cells[h].prefix;
     const uint64_t n = end - begin;
     chunk.global_ids.resize(n);
+    if constexpr (kRecordHasMaterial<Record>) chunk.materials.resize(n);
     // References packed with their slot (RemapPackedRefs) as they are gathered; the plain ids
     // when id and slot do not fit in 64 bits together.
     const bool fit = PackedRefsFit(3 * n, id_limit);
@@ -66,6 +67,7 @@ absl::StatusOr<std::vector<SceneChunk>> BuildChunks(const mesh::MeshFile& mesh,
       if (k + kAhead < n) __builtin_prefetch(order[begin + k + kAhead]);
       const Record& r = *order[begin + k];
       chunk.global_ids[k] = r.global_id;
+      if constexpr (kRecordHasMaterial<Record>) chunk.materials[k] = r.material;
       for (uint64_t j = 0; j < 3; ++j) {
         const uint64_t id = r.vertex[j];
         packed[3 * k + j] = fit ? (id << slot_bits) | (3 * k + j) : id;
@@ -96,6 +98,12 @@ absl::StatusOr<std::vector<SceneChunk>> BuildChunks(const mesh::MeshFile& mesh,
 template absl::StatusOr<std::vector<SceneChunk>> BuildChunks<FacetRecord>(
     const mesh::MeshFile&, const std::vector<const FacetRecord*>&, const std::vector<uint64_t>&,
     const std::vector<Cell>&, uint64_t, uint64_t, uint64_t*, FILE*);
+template absl::StatusOr<std::vector<SceneChunk>> BuildChunks<MaterialFacetRecord>(
+    const mesh::MeshFile&, const std::vector<const MaterialFacetRecord*>&,
+    const std::vector<uint64_t>&, const std::vector<Cell>&, uint64_t, uint64_t, uint64_t*, FILE*);
+template absl::StatusOr<std::vector<SceneChunk>> BuildChunks<CompactMaterialFacetRecord>(
+    const mesh::MeshFile&, const std::vector<const CompactMaterialFacetRecord*>&,
+    const std::vector<uint64_t>&, const std::vector<Cell>&, uint64_t, uint64_t, uint64_t*, FILE*);
 template absl::StatusOr<std::vector<SceneChunk>> BuildChunks<CompactFacetRecord>(
     const mesh::MeshFile&, const std::vector<const CompactFacetRecord*>&, const std::vector<uint64_t>&,
     const std::vector<Cell>&, uint64_t, uint64_t, uint64_t*, FILE*);

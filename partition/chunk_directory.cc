@@ -164,6 +164,8 @@ absl::StatusOr<ChunkDirectoryWriter::Written> ChunkDirectoryWriter::WriteResult(
   manifest.ranks = ranks;
   manifest.chunks = result.all_chunks;
   manifest.chunk_sha256 = std::move(digests);
+  manifest.materials = result.material_names;
+  manifest.material_bytes = result.material_names.empty() ? 0 : 2;
   if (rank != 0) manifest.chunk_sha256.assign(manifest.chunks.size(), "");  // rank 0 writes it
   manifest.times = result.times;
   manifest.times.write = out.seconds;

@@ -27,6 +27,31 @@ struct CompactFacetRecord {
 static_assert(sizeof(CompactFacetRecord) == 24 &&
               std::is_trivially_copyable_v<CompactFacetRecord>);
 
+// The same with the facet's u16 material id (FORMATS.md §1.1), for meshes that have materials:
+// a mesh without them pays nothing.
+struct MaterialFacetRecord {
+  uint64_t header;
+  uint64_t global_id;
+  uint64_t vertex[3];
+  uint16_t material;
+  uint16_t pad[3];
+};
+static_assert(sizeof(MaterialFacetRecord) == 48 &&
+              std::is_trivially_copyable_v<MaterialFacetRecord>);
+
+struct CompactMaterialFacetRecord {
+  uint64_t header;
+  uint32_t global_id;
+  uint32_t vertex[3];
+  uint16_t material;
+  uint16_t pad[3];
+};
+static_assert(sizeof(CompactMaterialFacetRecord) == 32 &&
+              std::is_trivially_copyable_v<CompactMaterialFacetRecord>);
+
+template <class Record>
+inline constexpr bool kRecordHasMaterial = requires(Record r) { r.material; };
+
 // Whether a mesh of these counts may use CompactFacetRecord.
 inline bool CompactRecordsFit(uint64_t facet_count, uint64_t vertex_count) {
   return facet_count <= (uint64_t{1} << 32) && vertex_count <= (uint64_t{1} << 32);

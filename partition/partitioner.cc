@@ -108,9 +108,14 @@ absl::StatusOr<PackedRecords<Record>> PackRecords(const mesh::MeshFile& mesh, Fa
   uint64_t own_at = 0;
   constexpr uint64_t kBlock = 1 << 16;
   std::vector<uint64_t> ids(3 * std::min(n, kBlock));
+  std::vector<uint16_t> materials(kRecordHasMaterial<Record> ? std::min(n, kBlock) : 0);
   for (uint64_t b = 0; b < n; b += kBlock) {
     const uint64_t m = std::min(kBlock, n - b);
     MORTAR_RETURN_IF_ERROR(mesh.ReadFacets(slice.begin + b, m, ids.data()));
+    if constexpr (kRecordHasMaterial<Record>) {
+      // Each id checked against the names here, where it enters, naming the facet and offset.
+      MORTAR_RETURN_IF_ERROR(mesh.ReadMaterials(slice.begin + b, m, materials.data()));
+    }
     for (uint64_t i = 0; i < m; ++i) {
       const uint64_t f = b + i;
       const int owner = ranges.OwnerOf(headers[f]);
@@ -118,6 +123,10 @@ absl::StatusOr<PackedRecords<Record>> PackRecords(const mesh::MeshFile& mesh, Fa
       r.header = headers[f];
       r.global_id = static_cast<Id>(slice.begin + f);  // fits: CompactRecordsFit
       for (int k = 0; k < 3; ++k) r.vertex[k] = static_cast<Id>(ids[3 * i + k]);
+      if constexpr (kRecordHasMaterial<Record>) {
+        r.material = materials[i];
+        r.pad[0] = r.pad[1] = r.pad[2] = 0;
+      }
     }
   }
   out.send_counts = std::move(counts);
@@ -285,12 +294,22 @@ absl::StatusOr<PartitionResult> PartitionMesh(MPI_Comm comm, const PartitionOpti
   t = Clock::now();
   const FacetSlice facets = slice->facets;
   slice = LoadedSlice{};
-  MORTAR_RETURN_IF_ERROR(
-      CompactRecordsFit(header.facet_count, header.vertex_count) && !options.wide_records
-          ? ExchangeAndBuild<CompactFacetRecord>(comm, options, *mesh, facets, headers,
-                                                 cells->cells, t, result)
-          : ExchangeAndBuild<FacetRecord>(comm, options, *mesh, facets, headers, cells->cells,
-                                          t, result));
+  const bool compact =
+      CompactRecordsFit(header.facet_count, header.vertex_count) && !options.wide_records;
+  if (mesh->has_materials()) result.material_names = mesh->material_names();
+  if (mesh->has_materials()) {
+    MORTAR_RETURN_IF_ERROR(
+        compact ? ExchangeAndBuild<CompactMaterialFacetRecord>(comm, options, *mesh, facets,
+                                                               headers, cells->cells, t, result)
+                : ExchangeAndBuild<MaterialFacetRecord>(comm, options, *mesh, facets, headers,
+                                                        cells->cells, t, result));
+  } else {
+    MORTAR_RETURN_IF_ERROR(
+        compact ? ExchangeAndBuild<CompactFacetRecord>(comm, options, *mesh, facets, headers,
+                                                       cells->cells, t, result)
+                : ExchangeAndBuild<FacetRecord>(comm, options, *mesh, facets, headers,
+                                                cells->cells, t, result));
+  }
   MORTAR_ASSIGN_OR_RETURN(result.times.total, max_of(Since(t_start)));
   return result;
 }

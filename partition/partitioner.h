@@ -52,6 +52,7 @@ struct PartitionResult {
   int header_bits = 0;              // the base n
   uint64_t max_facets_per_chunk = 0;  // M
   uint64_t split_cells = 0, split_rounds = 0;  // MakeAdaptiveCells
+  std::vector<std::string> material_names;  // the mesh's (FORMATS.md §1.1); empty: none
   std::array<double, 6> bbox{};     // of all referenced vertices; zeros for an empty mesh
   HeaderRanges ranges;              // indices in all_chunks owned by each rank
   std::vector<SceneChunk> chunks;   // this rank's, in curve order

@@ -42,6 +42,8 @@ T Le(const std::string& bytes, size_t at) {
 struct Mesh {
   std::vector<double> xyz;        // 3 per vertex
   std::vector<uint64_t> facets;   // 3 per facet
+  std::vector<uint16_t> materials;  // per facet (version 2), or empty
+  std::vector<std::string> names;
   uint64_t bytes = 0;
 };
 
@@ -50,15 +52,19 @@ absl::StatusOr<Mesh> ReadMesh(const std::string& path) {
   if (b.size() < 64 || b.compare(0, 8, "MORTMESH") != 0) return Fail(path + ": not a MORTMESH file");
   const auto version = Le<uint32_t>(b, 8), ib = Le<uint32_t>(b, 12);
   const auto nv = Le<uint64_t>(b, 16), nf = Le<uint64_t>(b, 24);
-  if (version != 1 || (ib != 4 && ib != 8)) {
+  if ((version != 1 && version != 2) || (ib != 4 && ib != 8)) {
     return Fail(absl::StrCat(path, ": version ", version, ", index_bytes ", ib,
-                             " (this checker reads version 1)"));
+                             " (this checker reads versions 1 and 2)"));
   }
-  for (size_t i = 32; i < 64; ++i) {
+  const uint32_t mb = version == 2 ? Le<uint32_t>(b, 32) : 0;
+  const uint64_t names_bytes = version == 2 ? Le<uint64_t>(b, 40) : 0;
+  for (size_t i = version == 2 ? 36 : 32; i < 64; ++i) {
+    if (version == 2 && i >= 40 && i < 48) continue;
     if (b[i] != 0) return Fail(absl::StrCat(path, ": reserved header byte ", i, " is not zero"));
   }
-  if (nv > b.size() / 24 || nf > b.size() / (3 * ib) ||
-      b.size() != 64 + 24 * nv + 3 * ib * nf) {
+  if ((mb != 0 && mb != 2) || nv > b.size() / 24 || nf > b.size() / (3 * ib) ||
+      names_bytes > b.size() ||
+      b.size() != 64 + 24 * nv + (3 * ib + mb) * nf + names_bytes) {
     return Fail(absl::StrCat(path, ": ", b.size(), " bytes for ", nv, " vertices and ", nf,
                              " facets"));
   }
@@ -72,6 +78,23 @@ absl::StatusOr<Mesh> ReadMesh(const std::string& path) {
     m.facets[i] = ib == 4 ? Le<uint32_t>(b, at + 4 * i) : Le<uint64_t>(b, at + 8 * i);
     if (m.facets[i] >= nv) {
       return Fail(absl::StrCat(path, ": facet ", i / 3, " index ", m.facets[i], " >= ", nv));
+    }
+  }
+  const size_t materials_at = at + 3 * ib * nf;
+  if (mb == 2) {
+    m.materials.resize(nf);
+    std::memcpy(m.materials.data(), b.data() + materials_at, 2 * nf);
+  }
+  const std::string names = b.substr(materials_at + mb * nf);
+  for (size_t begin = 0; begin < names.size();) {
+    const size_t end = names.find('\n', begin);
+    if (end == std::string::npos) return Fail(path + ": material names not newline-terminated");
+    m.names.push_back(names.substr(begin, end - begin));
+    begin = end + 1;
+  }
+  for (uint64_t f = 0; f < m.materials.size(); ++f) {
+    if (m.materials[f] >= m.names.size()) {
+      return Fail(absl::StrCat(path, ": facet ", f, " material ", m.materials[f], " has no name"));
     }
   }
   return m;
@@ -149,8 +172,13 @@ absl::StatusOr<ChunkConformance> CheckChunkDirectory(const std::string& mesh_pat
     const int version = man.at("version");
     const uint64_t max_facets = version == 2 ? man.at("max_facets_per_chunk").get<uint64_t>() : 0;
     const uint32_t material_bytes = version == 2 ? man.at("material_bytes").get<uint32_t>() : 0;
-    if (material_bytes != 0 && material_bytes != 2) {
-      return Fail(absl::StrCat("manifest material_bytes ", material_bytes));
+    if (material_bytes != (mesh.materials.empty() ? 0u : 2u)) {
+      return Fail(absl::StrCat("manifest material_bytes ", material_bytes, " for a mesh ",
+                               mesh.materials.empty() ? "without" : "with", " materials"));
+    }
+    if (version == 2 && man.at("materials").get<std::vector<std::string>>() !=
+                            (mesh.materials.empty() ? std::vector<std::string>() : mesh.names)) {
+      return Fail("manifest materials " + man.at("materials").dump() + " are not the mesh's");
     }
     const json& mj = man.at("mesh");
     if (mj.at("facet_count") != nf || mj.at("vertex_count") != nv || mj.at("bytes") != mesh.bytes) {
@@ -266,6 +294,13 @@ absl::StatusOr<ChunkConformance> CheckChunkDirectory(const std::string& mesh_pat
       const size_t facets_at = 128 + 24 * cnv, ids_at = facets_at + 12 * cnf;
       std::vector<uint64_t> gid(cnf);
       std::memcpy(gid.data(), b.data() + ids_at, 8 * cnf);
+      for (uint64_t i = 0; i < cnf && chunk_material_bytes == 2; ++i) {
+        const auto material = Le<uint16_t>(b, ids_at + 8 * cnf + 2 * i);
+        if (gid[i] < nf && material != mesh.materials[gid[i]]) {
+          return Fail(absl::StrCat(where, ": local facet ", i, " (facet ", gid[i], ") material ",
+                                   material, ", the mesh's ", mesh.materials[gid[i]]));
+        }
+      }
       // Local vertices: the sorted unique vertices of the chunk's facets, exact copies.
       std::vector<uint64_t> want_vertices;
       for (uint64_t i = 0; i < cnf; ++i) {

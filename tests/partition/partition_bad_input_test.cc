@@ -224,6 +224,30 @@ TEST_F(BadInput, WrongVersion) {
   ExpectCleanFailure(RunOn(mesh, out_), out_, {mesh + ": offset 8: unsupported version 3"});
 }
 
+// Version 2 (FORMATS.md §1.1): a material id past the names is refused by the rank that reads
+// that facet, naming the facet and its offset; nothing is written.
+TEST_F(BadInput, AMaterialIdWithoutANameNamesTheFacetAndOffset) {
+  const uint64_t nv = GridVertices().size() / 3, nf = GridFacets().size() / 3;
+  std::string b = good_;
+  const uint32_t version = 2, material_bytes = 2;
+  const std::string names = "soil\nrock\n";
+  const uint64_t names_bytes = names.size();
+  std::memcpy(b.data() + 8, &version, 4);
+  std::memcpy(b.data() + 32, &material_bytes, 4);
+  std::memcpy(b.data() + 40, &names_bytes, 8);
+  std::string ids(2 * nf, '\0');
+  const uint64_t bad = nf - 3;
+  const uint16_t two = 2;
+  std::memcpy(ids.data() + 2 * bad, &two, 2);
+  b += ids + names;
+  const std::string mesh = WriteMeshFile(b);
+  const uint64_t offset = FacetOffset(nv, nf, 4) + 2 * bad;
+  ExpectCleanFailure(RunOn(mesh, out_), out_,
+                     {RankPrefix(SliceOwner(bad, nf, np_)) + mesh + ": offset " +
+                          std::to_string(offset) + ": facet " + std::to_string(bad) +
+                          " has material id 2 but there are 2 material names"});
+}
+
 TEST_F(BadInput, WrongIndexWidth) {
   std::string b = good_;
   Patch<uint32_t>(b, 12, 3);

@@ -241,6 +241,22 @@ void ExpectGridBox(const json& man) {
   EXPECT_EQ(man.at("bbox")[4], 10.0);
 }
 
+// A 40² heightfield whose facets have materials (mesh version 2): soil, rock where x > 25, and a
+// name no facet uses.
+mesh::MeshData WithMaterials() {
+  mesh::MeshData m = Grid(40, 0, 1, 2, 0, false);
+  m.material_names = {"soil", "rock", "unused"};
+  for (uint64_t f = 0; f < m.facet_count(); ++f) {
+    m.materials.push_back(m.xyz[3 * m.facets[3 * f]] > 25 ? 1 : 0);
+  }
+  return m;
+}
+
+void ExpectMaterials(const json& man) {
+  EXPECT_EQ(man.at("material_bytes"), 2);
+  EXPECT_EQ(man.at("materials"), json::array({"soil", "rock", "unused"}));
+}
+
 const std::vector<WrittenMesh>& WrittenMeshes() {
   static const std::vector<WrittenMesh> meshes = {
       {"no_vertices", 100, NoVerticesNoFacets, ExpectNoChunks},
@@ -251,6 +267,7 @@ const std::vector<WrittenMesh>& WrittenMeshes() {
       {"flat_x", 50, FlatInX, ExpectFlatX},
       {"flat_y", 50, FlatInY, ExpectFlatY},
       {"unreferenced", 50, Unreferenced, ExpectGridBox},
+      {"materials", 100, WithMaterials, ExpectMaterials},
   };
   return meshes;
 }

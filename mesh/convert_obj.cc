@@ -1,9 +1,13 @@
-// Wavefront OBJ -> MeshData: `v` and `f` statements only; everything else a modeller writes
-// (texture coordinates, normals, groups, materials, lines, points) is skipped.
+// Wavefront OBJ -> MeshData: `v`, `f` and `usemtl` statements; everything else a modeller writes
+// (texture coordinates, normals, groups, material libraries, lines, points) is skipped.
+// Materials (FORMATS.md §1.1): a file with a `usemtl` gives every facet the id of the material in
+// force, ids numbered by first use in facet order, facets before any `usemtl` in `default`; a
+// file without one gives none, and is written as mesh version 1.
 #include <cmath>
 #include <cstdint>
 #include <cstring>
 #include <string>
+#include <unordered_map>
 #include <vector>
 
 #include "absl/strings/str_cat.h"
@@ -11,6 +15,7 @@
 #include "common/status_macros.h"
 #include "mesh/convert.h"
 #include "mesh/convert_io.h"
+#include "mesh/mesh_reader.h"
 
 namespace mortar::mesh {
 namespace {
@@ -73,6 +78,10 @@ class ObjParser {
       MORTAR_RETURN_IF_ERROR(ParseStatement(line));
     }
     MORTAR_RETURN_IF_ERROR(reader_.io_status());
+    if (!saw_usemtl_) {
+      mesh_.materials.clear();
+      mesh_.material_names.clear();
+    }
     return std::move(mesh_);
   }
 
@@ -101,6 +110,7 @@ class ObjParser {
     if (keyword.empty()) return absl::OkStatus();
     if (keyword == "v") return ParseVertex(rest);
     if (keyword == "f" || keyword == "fo") return ParseFace(rest);
+    if (keyword == "usemtl") return ParseUseMaterial(rest);
     if (LooksLikeKeyword(keyword)) return absl::OkStatus();
     return Error(absl::StrCat("unknown statement ", Quoted(keyword)));
   }
@@ -142,6 +152,30 @@ class ObjParser {
       return Error(absl::StrCat("face has ", poly_.size(), " vertices, at least 3 needed"));
     }
     AppendFan(poly_, &mesh_.facets);
+    if (material_ < 0) {
+      // First use in facet order numbers a material (FORMATS.md §1.1).
+      auto [it, added] = ids_.try_emplace(current_, mesh_.material_names.size());
+      if (added) {
+        if (mesh_.material_names.size() == kMaxMaterials) {
+          return Error(absl::StrCat("more than ", kMaxMaterials, " materials"));
+        }
+        mesh_.material_names.push_back(current_);
+      }
+      material_ = static_cast<int32_t>(it->second);
+    }
+    mesh_.materials.resize(mesh_.facet_count(), static_cast<uint16_t>(material_));
+    return absl::OkStatus();
+  }
+
+  absl::Status ParseUseMaterial(absl::string_view rest) {
+    while (!rest.empty() && IsBlank(rest.front())) rest.remove_prefix(1);
+    if (rest.empty()) return Error("usemtl without a material name");
+    if (FirstInvalidUtf8(std::string_view(rest.data(), rest.size())).has_value()) {
+      return Error(absl::StrCat("material name ", Quoted(rest), " is not UTF-8"));
+    }
+    saw_usemtl_ = true;
+    current_.assign(rest.data(), rest.size());
+    material_ = -1;  // numbered when a facet first uses it
     return absl::OkStatus();
   }
 
@@ -189,6 +223,10 @@ class ObjParser {
   uint64_t line_ = 0;  // first line of the statement being parsed
   MeshData mesh_;
   std::vector<uint64_t> poly_;  // the current face's vertex ids, reused across faces
+  bool saw_usemtl_ = false;
+  std::string current_ = "default";  // the material in force
+  int32_t material_ = -1;            // its id, or -1 until a facet uses it
+  std::unordered_map<std::string, uint64_t> ids_;
   std::string joined_;          // a statement continued over several lines
 };
 

@@ -7,6 +7,8 @@
 #include <string>
 
 #include "mesh/convert.h"
+#include "mesh/mesh_reader.h"
+#include "mesh/mesh_writer.h"
 #include "tests/mesh/convert_test_util.h"
 
 namespace mortar::mesh {
@@ -45,6 +47,43 @@ TEST(ConvertObj, ReadsVerticesAndFacesAndSkipsEverythingElse) {
   ASSERT_TRUE(mesh.ok()) << mesh.status();
   EXPECT_EQ(mesh->xyz, Coords({0, 0, 0, 1.5, 0, 0, 0, 2, 0}));
   EXPECT_EQ(mesh->facets, Ids({0, 1, 2}));
+}
+
+// FORMATS.md §1.1: ids by first use in facet order, `default` for facets before any usemtl, a
+// material named but never used gets no id; each polygon's fan triangles share its material.
+TEST(ConvertObj, UsemtlGivesEveryFacetTheMaterialInForce) {
+  auto mesh = Obj("v 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0\n"
+                  "f 1 2 3\n"           // before any usemtl: default
+                  "usemtl bark\n"
+                  "usemtl leaf\n"       // bark is never used
+                  "f 1 2 3 4\n"         // a quad: two facets of leaf
+                  "usemtl  soil  \n"    // blanks around the name
+                  "f 2 4 3\n"
+                  "usemtl leaf\n"
+                  "f 1 3 4\n");
+  ASSERT_TRUE(mesh.ok()) << mesh.status();
+  EXPECT_EQ(mesh->material_names, (std::vector<std::string>{"default", "leaf", "soil"}));
+  EXPECT_EQ(mesh->materials, (std::vector<uint16_t>{0, 1, 1, 2, 1}));
+  testing::TempDir dir;
+  ASSERT_TRUE(WriteMesh(dir.File("m.mesh"), *mesh, false).ok());
+  auto file = MeshFile::Open(dir.File("m.mesh"));
+  ASSERT_TRUE(file.ok()) << file.status();
+  EXPECT_EQ(file->header().version(), 2u);
+  EXPECT_EQ(file->material_names(), mesh->material_names);
+}
+
+TEST(ConvertObj, NoUsemtlMeansNoMaterialsAndVersionOne) {
+  auto mesh = Obj("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n");
+  ASSERT_TRUE(mesh.ok()) << mesh.status();
+  EXPECT_TRUE(mesh->materials.empty());
+  EXPECT_TRUE(mesh->material_names.empty());
+}
+
+TEST(ConvertObj, UsemtlWithoutANameIsAnErrorNamingTheLine) {
+  auto mesh = Obj("v 0 0 0\nusemtl\n");
+  ASSERT_FALSE(mesh.ok());
+  EXPECT_NE(mesh.status().message().find(":2:"), std::string::npos) << mesh.status();
+  EXPECT_NE(mesh.status().message().find("usemtl without a material name"), std::string::npos);
 }
 
 TEST(ConvertObj, AcceptsAllFaceIndexForms) {

@@ -171,6 +171,58 @@ double Heights(int i, int j) {
   return 3.0 * std::sin(i / 17.0) * std::cos(j / 23.0) + 0.02 * i;
 }
 
+// Ray k of a set aimed at grid point (i, j) of a heightfield whose vertex(i, j) gives its
+// vertices: by k % 4 at the vertex itself, or at a random point of the edge along x, the edge
+// along y or the cell diagonal from it; from above or at a slant (AimFromAboveOrSlant).
+template <class Vertex>
+Ray AimAtGridFeature(Vertex vertex, int i, int j, size_t k, Random& rnd) {
+  const double* a = vertex(i, j);
+  const double* b = nullptr;
+  switch (k % 4) {
+    case 0: b = a; break;                      // the vertex itself
+    case 1: b = vertex(i + 1, j); break;       // an edge along x
+    case 2: b = vertex(i, j + 1); break;       // an edge along y
+    default: b = vertex(i + 1, j + 1); break;  // a cell diagonal
+  }
+  const double u = b == a ? 0.0 : rnd.Unit();
+  const double target[3] = {a[0] + u * (b[0] - a[0]), a[1] + u * (b[1] - a[1]),
+                            a[2] + u * (b[2] - a[2])};
+  return AimFromAboveOrSlant(target, k / 4, rnd);
+}
+
+// A shrub of `leaves` leaf triangles (edges edge_lo..edge_hi) in the ball of `radius` about c.
+void AddShrub(mesh::MeshData& m, const double c[3], double radius, int leaves, double edge_lo,
+              double edge_hi, Random& rnd) {
+  for (int l = 0; l < leaves; ++l) {
+    double q[3];
+    do {
+      for (double& x : q) x = rnd.Uniform(-1, 1);
+    } while (Dot3(q, q) > 1);
+    const double edge = rnd.Uniform(edge_lo, edge_hi);
+    const uint64_t v = m.vertex_count();
+    for (int k = 0; k < 3; ++k) {
+      for (int a = 0; a < 3; ++a) m.xyz.push_back(c[a] + radius * q[a] + edge * rnd.Uniform(-1, 1));
+    }
+    m.facets.insert(m.facets.end(), {v, v + 1, v + 2});
+  }
+}
+
+// A camera ray at `target` from range_lo..range_hi away horizontally, rise_lo..rise_hi above it.
+Ray RayFromAfar(const double target[3], double range_lo, double range_hi, double rise_lo,
+                double rise_hi, Random& rnd) {
+  const double range = rnd.Uniform(range_lo, range_hi), az = rnd.Uniform(0, 2 * std::numbers::pi);
+  const double eye[3] = {target[0] + range * std::cos(az), target[1] + range * std::sin(az),
+                         target[2] + rnd.Uniform(rise_lo, rise_hi)};
+  double d[3] = {target[0] - eye[0], target[1] - eye[1], target[2] - eye[2]};
+  const double len = std::sqrt(Dot3(d, d));
+  Ray r;
+  for (int a = 0; a < 3; ++a) {
+    r.origin[a] = eye[a];
+    r.dir[a] = static_cast<float>(d[a] / len);
+  }
+  return r;
+}
+
 }  // namespace
 
 std::vector<std::vector<uint64_t>> PartitionerRuns(const mesh::MeshData& mesh,
@@ -208,18 +260,7 @@ AccuracyScene SharedEdges(SceneSize size) {
     if (k % 3 == 1) j = n * rnd.Int(1, cut) / cut;
     i = std::clamp(i, 1, n - 2);
     j = std::clamp(j, 1, n - 2);
-    const double* a = vertex(i, j);
-    const double* b = nullptr;
-    switch (k % 4) {
-      case 0: b = a; break;                      // the vertex itself
-      case 1: b = vertex(i + 1, j); break;       // an edge along x
-      case 2: b = vertex(i, j + 1); break;       // an edge along y
-      default: b = vertex(i + 1, j + 1); break;  // a cell diagonal
-    }
-    const double u = b == a ? 0.0 : rnd.Unit();
-    const double target[3] = {a[0] + u * (b[0] - a[0]), a[1] + u * (b[1] - a[1]),
-                              a[2] + u * (b[2] - a[2])};
-    s.aimed.push_back(AimFromAboveOrSlant(target, k / 4, rnd));
+    s.aimed.push_back(AimAtGridFeature(vertex, i, j, k, rnd));
   }
   return s;
 }
@@ -401,18 +442,7 @@ AccuracyScene DenseVegetation(SceneSize size) {
     const double radius = rnd.Uniform(0.5, 1.5);
     const double c[3] = {g[0], g[1], g[2] + radius};
     centres.insert(centres.end(), {c[0], c[1], c[2], radius});
-    for (int l = 0; l < leaves; ++l) {
-      double q[3];
-      do {
-        for (double& x : q) x = rnd.Uniform(-1, 1);
-      } while (Dot3(q, q) > 1);
-      const double edge = rnd.Uniform(0.01, 0.03);
-      const uint64_t v = m.vertex_count();
-      for (int k = 0; k < 3; ++k) {
-        for (int a = 0; a < 3; ++a) m.xyz.push_back(c[a] + radius * q[a] + edge * rnd.Uniform(-1, 1));
-      }
-      m.facets.insert(m.facets.end(), {v, v + 1, v + 2});
-    }
+    AddShrub(m, c, radius, leaves, 0.01, 0.03, rnd);
   }
   s.runs = PartitionerRuns(s.mesh, MinFacets(size));
   // Camera rays at the shrubs (most hit leaves, some pass through to the ground), and one in
@@ -429,17 +459,7 @@ AccuracyScene DenseVegetation(SceneSize size) {
       const double* c = &centres[4 * static_cast<size_t>(rnd.Int(0, shrubs))];
       for (int a = 0; a < 3; ++a) target[a] = c[a] + c[3] * rnd.Uniform(-1, 1);
     }
-    const double range = rnd.Uniform(1000, 5000), az = rnd.Uniform(0, 2 * std::numbers::pi);
-    const double eye[3] = {target[0] + range * std::cos(az), target[1] + range * std::sin(az),
-                           target[2] + rnd.Uniform(100, 800)};
-    double d[3] = {target[0] - eye[0], target[1] - eye[1], target[2] - eye[2]};
-    const double len = std::sqrt(Dot3(d, d));
-    Ray r;
-    for (int a = 0; a < 3; ++a) {
-      r.origin[a] = eye[a];
-      r.dir[a] = static_cast<float>(d[a] / len);
-    }
-    s.random.push_back(r);
+    s.random.push_back(RayFromAfar(target, 1000, 5000, 100, 800, rnd));
   }
   return s;
 }
@@ -507,20 +527,7 @@ AccuracyScene ClusteredVegetation(SceneSize size) {
       const double radius = rnd.Uniform(0.5, 1.5);
       const double c[3] = {g[0], g[1], g[2] + radius};
       centres.insert(centres.end(), {c[0], c[1], c[2], radius});
-      for (int l = 0; l < leaves; ++l) {
-        double q[3];
-        do {
-          for (double& x : q) x = rnd.Uniform(-1, 1);
-        } while (Dot3(q, q) > 1);
-        const double edge = rnd.Uniform(0.05, 0.2);
-        const uint64_t v = m.vertex_count();
-        for (int k3 = 0; k3 < 3; ++k3) {
-          for (int a = 0; a < 3; ++a) {
-            m.xyz.push_back(c[a] + radius * q[a] + edge * rnd.Uniform(-1, 1));
-          }
-        }
-        m.facets.insert(m.facets.end(), {v, v + 1, v + 2});
-      }
+      AddShrub(m, c, radius, leaves, 0.05, 0.2, rnd);
     }
   }
   const uint64_t min_facets = Small(size) ? 1024 : 20000;
@@ -537,17 +544,7 @@ AccuracyScene ClusteredVegetation(SceneSize size) {
       const double* c = &centres[4 * static_cast<size_t>(rnd.Int(0, stands * shrubs))];
       for (int a = 0; a < 3; ++a) target[a] = c[a] + c[3] * rnd.Uniform(-1, 1);
     }
-    const double range = rnd.Uniform(300, 2000), az = rnd.Uniform(0, 2 * std::numbers::pi);
-    const double eye[3] = {target[0] + range * std::cos(az), target[1] + range * std::sin(az),
-                           target[2] + rnd.Uniform(50, 500)};
-    double d[3] = {target[0] - eye[0], target[1] - eye[1], target[2] - eye[2]};
-    const double len = std::sqrt(Dot3(d, d));
-    Ray r;
-    for (int a = 0; a < 3; ++a) {
-      r.origin[a] = eye[a];
-      r.dir[a] = static_cast<float>(d[a] / len);
-    }
-    s.random.push_back(r);
+    s.random.push_back(RayFromAfar(target, 300, 2000, 50, 500, rnd));
   }
   // Aimed rays at ground vertices and edges; a third within 40 cells of a stand, where the
   // small cells and their seams are.
@@ -560,14 +557,7 @@ AccuracyScene ClusteredVegetation(SceneSize size) {
     }
     i = std::clamp(i, 1, n - 2);
     j = std::clamp(j, 1, n - 2);
-    const double* a = vertex(i, j);
-    const double* c = k % 4 == 0 ? a : k % 4 == 1 ? vertex(i + 1, j)
-                                   : k % 4 == 2   ? vertex(i, j + 1)
-                                                  : vertex(i + 1, j + 1);
-    const double u = c == a ? 0.0 : rnd.Unit();
-    const double target[3] = {a[0] + u * (c[0] - a[0]), a[1] + u * (c[1] - a[1]),
-                              a[2] + u * (c[2] - a[2])};
-    s.aimed.push_back(AimFromAboveOrSlant(target, k / 4, rnd));
+    s.aimed.push_back(AimAtGridFeature(vertex, i, j, k, rnd));
   }
   return s;
 }

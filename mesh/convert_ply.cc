@@ -1,11 +1,14 @@
-// PLY (ascii, binary little and big endian) -> MeshData. Only vertex x, y, z and the face
-// vertex_indices list are kept; every other element and property is decoded just far enough to
-// skip it, which in binary means honouring each list's own count.
+// PLY (ascii, binary little and big endian) -> MeshData. Only vertex x, y, z, the face
+// vertex_indices list and a face material_index (or material) are kept; every other element and
+// property is decoded just far enough to skip it, which in binary means honouring each list's own
+// count. A face material (any integer type; FORMATS.md §1.1) gives every facet of the face the id
+// of material_<k>, ids numbered by first use in facet order.
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <cstring>
 #include <string>
+#include <unordered_map>
 #include <vector>
 
 #include "absl/strings/str_cat.h"
@@ -13,6 +16,7 @@
 #include "common/status_macros.h"
 #include "mesh/convert.h"
 #include "mesh/convert_io.h"
+#include "mesh/mesh_format.h"
 
 namespace mortar::mesh {
 namespace {
@@ -63,6 +67,7 @@ bool IsInteger(Scalar type) { return type != Scalar::kFloat32 && type != Scalar:
 // What the reader does with a property's value: roles 0, 1, 2 are x, y, z.
 constexpr int kIgnore = -1;
 constexpr int kFaceList = 3;
+constexpr int kMaterial = 4;
 
 struct Property {
   std::string name;
@@ -271,10 +276,19 @@ class PlyReader {
           role = prop.name[0] - 'x';
         } else if (is_face && (prop.name == "vertex_indices" || prop.name == "vertex_index")) {
           role = kFaceList;
+        } else if (is_face && (prop.name == "material_index" || prop.name == "material")) {
+          role = kMaterial;
         }
         if (role == kIgnore) continue;
         if (std::find(roles.begin(), roles.end(), role) != roles.end()) {
           return Header(prop.line, absl::StrCat("duplicate property ", prop.name));
+        }
+        if (role == kMaterial && std::find(roles.begin(), roles.end(), kMaterial) != roles.end()) {
+          return Header(prop.line, "face has both material_index and material");
+        }
+        if (role == kMaterial && (prop.is_list || !IsInteger(prop.type))) {
+          return Header(prop.line, absl::StrCat("face property ", prop.name,
+                                                " must be a single integer"));
         }
         if (role != kFaceList && prop.is_list) {
           return Header(prop.line, absl::StrCat("vertex property ", prop.name, " is a list"));
@@ -287,7 +301,11 @@ class PlyReader {
         roles.push_back(role);
       }
       element.is_vertex = is_vertex;
-      element.is_face = is_face && !roles.empty();
+      element.is_face =
+          is_face && std::find(roles.begin(), roles.end(), kFaceList) != roles.end();
+      has_material_ = has_material_ ||
+                      (element.is_face &&
+                       std::find(roles.begin(), roles.end(), kMaterial) != roles.end());
       face_list = face_list || element.is_face;
       if (!is_vertex) continue;
       for (int axis = 0; axis < 3; ++axis) {
@@ -339,7 +357,11 @@ class PlyReader {
       if (!prop.is_list) {
         const uint64_t size = SizeOf(prop.type);
         if (!reader_.Fill(size)) return Truncated(element, index, prop, size);
-        if (role != kIgnore) xyz_[role] = LoadDouble(reader_.data(), prop.type, swap_);
+        if (role == kMaterial) {
+          material_ = LoadInt(reader_.data(), prop.type, swap_);
+        } else if (role != kIgnore) {
+          xyz_[role] = LoadDouble(reader_.data(), prop.type, swap_);
+        }
         reader_.Consume(size);
         continue;
       }
@@ -379,7 +401,11 @@ class PlyReader {
       if (!NextAscii(&token)) return EndsEarly(element, index);
       if (p == 0) start = reader_.line_number();
       if (!prop.is_list) {
-        if (role != kIgnore && !ParseDouble(token, &xyz_[role])) {
+        if (role == kMaterial) {
+          if (!ParseInt(token, &material_)) {
+            return At(absl::StrCat("malformed material ", Quoted(token), " in face ", index));
+          }
+        } else if (role != kIgnore && !ParseDouble(token, &xyz_[role])) {
           return At(absl::StrCat("malformed number ", Quoted(token), " in ", element.name, " ",
                                  index, ", property ", prop.name));
         }
@@ -431,7 +457,26 @@ class PlyReader {
                                            " vertices, at least 3 needed"));
       }
       AppendFan(poly_, &mesh_.facets);
+      if (has_material_) MORTAR_RETURN_IF_ERROR(AddMaterial(index, start));
     }
+    return absl::OkStatus();
+  }
+
+  // The face's material (its PLY integer k, named material_<k>) for the facets just appended.
+  absl::Status AddMaterial(uint64_t face, uint64_t start) {
+    if (material_ < 0 || material_ > int64_t{1} << 32) {
+      return Located(start, absl::StrCat("face ", face, ": material ", material_,
+                                         " is not an index (0 or more)"));
+    }
+    auto [it, added] = ids_.try_emplace(material_, mesh_.material_names.size());
+    if (added) {
+      if (mesh_.material_names.size() == kMaxMaterials) {
+        return Located(start, absl::StrCat("face ", face, ": more than ", kMaxMaterials,
+                                           " materials"));
+      }
+      mesh_.material_names.push_back(absl::StrCat("material_", material_));
+    }
+    mesh_.materials.resize(mesh_.facet_count(), static_cast<uint16_t>(it->second));
     return absl::OkStatus();
   }
 
@@ -481,6 +526,9 @@ class PlyReader {
   uint64_t vertex_count_ = 0;  // from the header, so faces may come before vertices
   MeshData mesh_;
   double xyz_[3] = {0, 0, 0};
+  bool has_material_ = false;  // the face element has material_index or material
+  int64_t material_ = 0;       // the current face's
+  std::unordered_map<int64_t, uint64_t> ids_;  // PLY material -> id by first use
   std::vector<uint64_t> poly_;   // the current face's vertex ids
   absl::string_view line_rest_;  // ascii: the unread part of the current line
 };

@@ -393,3 +393,46 @@ TEST(ConvertPly, MissingFileIsNotFound) {
 
 }  // namespace
 }  // namespace mortar::mesh
+
+// FORMATS.md §1.1: a face material_index (or material) of any integer type, in every format,
+// gives each facet of the face the id of material_<k>, ids by first use in facet order.
+namespace mortar::mesh {
+namespace {
+
+TEST_P(ConvertPlyFormatTest, FaceMaterialIndexGivesEveryFacetItsMaterial) {
+  const std::string format = GetParam();
+  for (const char* name : {"material_index", "material"}) {
+    for (const char* type : {"uchar", "int", "ushort"}) {
+      SCOPED_TRACE(std::string(name) + " " + type);
+      Elem faces = {"face",
+                    {{"int", "vertex_indices", "uchar"}, {type, name, ""}},
+                    {{4, 0, 1, 2, 3, 7}, {3, 0, 2, 3, 2}, {3, 1, 2, 3, 7}}};
+      const std::vector<Elem> elems = {Vertices("float", kSquare), faces};
+      auto mesh = Ply(MakeHeader(format, elems) + MakeBody(format, elems));
+      ASSERT_TRUE(mesh.ok()) << mesh.status();
+      EXPECT_EQ(mesh->material_names, (std::vector<std::string>{"material_7", "material_2"}));
+      EXPECT_EQ(mesh->materials, (std::vector<uint16_t>{0, 0, 1, 0}));
+    }
+  }
+}
+
+TEST(ConvertPly, AFloatMaterialIsRefusedNamingTheLine) {
+  Elem faces = {"face", {{"int", "vertex_indices", "uchar"}, {"float", "material_index", ""}},
+                {{3, 0, 1, 2, 1}}};
+  const std::vector<Elem> elems = {Vertices("float", kSquare), faces};
+  auto mesh = Ply(MakeHeader("ascii", elems) + MakeBody("ascii", elems));
+  ASSERT_FALSE(mesh.ok());
+  EXPECT_NE(mesh.status().message().find("material_index must be a single integer"),
+            std::string::npos)
+      << mesh.status();
+}
+
+TEST(ConvertPly, NoMaterialPropertyMeansNoMaterials) {
+  const std::vector<Elem> elems = {Vertices("float", kSquare), Faces({{3, 0, 1, 2}})};
+  auto mesh = Ply(MakeHeader("ascii", elems) + MakeBody("ascii", elems));
+  ASSERT_TRUE(mesh.ok()) << mesh.status();
+  EXPECT_TRUE(mesh->materials.empty());
+}
+
+}  // namespace
+}  // namespace mortar::mesh

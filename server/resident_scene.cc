@@ -74,6 +74,10 @@ absl::StatusOr<CachedScenes> ResidentScene::ReadCachedScenes(
   for (const std::string& w : warnings) {
     if (!w.empty()) spdlog::warn("scenes   rank {}: {}", rank, w);
   }
+  if (const auto n = std::count(stale.begin(), stale.end(), 1); n > 0) {
+    spdlog::info("scenes   rank {}: {} prepared scenes in the cache are of another layout or "
+                 "other chunks; prepared again", rank, n);
+  }
   out.missing = static_cast<uint64_t>(
       std::count(out.scenes.begin(), out.scenes.end(), nullptr));
   return out;

@@ -50,17 +50,15 @@ struct MortonFrame {
   static MortonFrame FromBox(const double box[6]) {
     return {box[0], box[1], box[3] - box[0], box[4] - box[1]};
   }
-  // Header of a centroid (cx, cy); a facet's centroid is (a + b + c) / 3 in f64, summed in
-  // vertex order, as FacetHeader does.
-  uint64_t CentroidHeader(double cx, double cy, int header_bits) const {
-    return MortonHeader(
-        InterleaveBits(QuantizeAxis(cx, lo_x, extent_x), QuantizeAxis(cy, lo_y, extent_y)),
-        header_bits);
-  }
-  // The top 64 bits of a centroid's code (Code64).
+  // The top 64 bits of a centroid's code (Code64); a facet's centroid is (a + b + c) / 3 in f64,
+  // summed in vertex order, as FacetHeader does.
   uint64_t CentroidCode64(double cx, double cy) const {
     return Code64(
         InterleaveBits(QuantizeAxis(cx, lo_x, extent_x), QuantizeAxis(cy, lo_y, extent_y)));
+  }
+  // Header of `header_bits` <= 64 bits of a centroid (cx, cy): its code's prefix.
+  uint64_t CentroidHeader(double cx, double cy, int header_bits) const {
+    return CellPrefix(CentroidCode64(cx, cy), header_bits);
   }
   // Header of the facet with vertices a, b, c (xyz each).
   uint64_t FacetHeader(const double* a, const double* b, const double* c, int header_bits) const {

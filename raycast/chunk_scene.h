@@ -250,7 +250,7 @@ class ChunkScene {
   void FinishHit(const Ray& ray, double t_embree, uint32_t slot, float u, float v,
                  const float ng[3], Hit& hit) const;
   // The hit from its t, barycentrics (clamped into the facet here) and unnormalised normal `n`.
-  void FinishUnrefined(double t, uint32_t slot, double u, double v, const double n[3],
+  void StoreHit(double t, uint32_t slot, double u, double v, const double n[3],
                        Hit& hit) const;
   // Debug builds: the rays are valid and no window bound is NaN.
   void DebugCheck(const Ray* rays, const TWindow* windows, size_t n) const;

@@ -170,7 +170,7 @@ void ChunkScene::FinishHit(const Ray& ray, double t_embree, uint32_t slot, float
     // Its Ng of a triangle (v0, v1, v2) points as (v1 - v0) x (v2 - v0) does (a test checks),
     // and a quad half's vertices are its facet's rotated, so Ng is the stored order's normal.
     const double n[3] = {ng[0], ng[1], ng[2]};
-    FinishUnrefined(t_embree, slot, u, v, n, hit);
+    StoreHit(t_embree, slot, u, v, n, hit);
     return;
   }
   // The facet in the chunk's frame, its f32 vertices exact in f64; the ray's origin rebased in
@@ -210,10 +210,10 @@ void ChunkScene::FinishHit(const Ray& ray, double t_embree, uint32_t slot, float
       }
     }
   }
-  FinishUnrefined(t, slot, uu, vv, n, hit);
+  StoreHit(t, slot, uu, vv, n, hit);
 }
 
-void ChunkScene::FinishUnrefined(double t, uint32_t slot, double uu, double vv, const double n[3],
+void ChunkScene::StoreHit(double t, uint32_t slot, double uu, double vv, const double n[3],
                                  Hit& hit) const {
   uu = std::clamp(uu, 0.0, 1.0);
   vv = std::clamp(vv, 0.0, 1.0);

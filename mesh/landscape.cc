@@ -55,6 +55,9 @@ class ProgressTracker {
 struct LandscapeLayout::Impl {
   Impl(const LandscapeOptions& o, const LandscapeCounts& c)
       : grid(o.grid, o.tiles_x, o.tiles_y),
+        terrain(o.seed, o.grid, o.cell_size, LandscapeRelief(o)),
+        tile_grid(o.grid),
+        cell_size(o.cell_size),
         perm(c.facets, Hash3(o.seed, 0x73687566666c65ull, 0)),
         terrain_facets(c.terrain_facets),
         terrain_vertices(c.terrain_vertices) {}
@@ -71,7 +74,33 @@ struct LandscapeLayout::Impl {
     ids[2] = first + 2;
   }
 
+  uint16_t LogicalMaterial(uint64_t logical) const {
+    if (logical >= terrain_facets) {
+      return (logical - terrain_facets) % kFacetsPerPlant < kTrunkFacets ? kBark : kLeaf;
+    }
+    // The facet's slope from its three vertices' heights (mirroring keeps it).
+    uint64_t ids[3];
+    grid.Facet(logical, ids);
+    double p[3][3];
+    for (int k = 0; k < 3; ++k) {
+      const uint64_t gy = ids[k] / grid.vertices_x(), gx = ids[k] - gy * grid.vertices_x();
+      p[k][0] = static_cast<double>(gx) * cell_size;
+      p[k][1] = static_cast<double>(gy) * cell_size;
+      p[k][2] = terrain.Height(MirroredIndex(gx, tile_grid), MirroredIndex(gy, tile_grid));
+    }
+    const double a[3] = {p[1][0] - p[0][0], p[1][1] - p[0][1], p[1][2] - p[0][2]};
+    const double b[3] = {p[2][0] - p[0][0], p[2][1] - p[0][1], p[2][2] - p[0][2]};
+    const double n[3] = {a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
+                         a[0] * b[1] - a[1] * b[0]};
+    const double horizontal = std::sqrt(n[0] * n[0] + n[1] * n[1]);
+    return horizontal > kRockSlopeTan * std::abs(n[2]) ? kRock : kSoil;
+  }
+
+  static inline const double kRockSlopeTan = std::tan(kRockSlopeDegrees * M_PI / 180);
   TerrainGrid grid;
+  TerrainTile terrain;
+  uint64_t tile_grid;
+  double cell_size;
   FeistelPermutation perm;
   uint64_t terrain_facets;
   uint64_t terrain_vertices;
@@ -83,6 +112,15 @@ LandscapeLayout::~LandscapeLayout() = default;
 
 void LandscapeLayout::LogicalFacet(uint64_t logical, uint64_t* ids) const {
   impl_->LogicalFacet(logical, ids);
+}
+
+uint16_t LandscapeLayout::LogicalMaterial(uint64_t logical) const {
+  return impl_->LogicalMaterial(logical);
+}
+
+void LandscapeLayout::OutputMaterials(uint64_t first, uint64_t count, uint16_t* out) const {
+  const Impl& impl = *impl_;
+  for (uint64_t i = 0; i < count; ++i) out[i] = impl.LogicalMaterial(impl.perm(first + i));
 }
 
 uint64_t LandscapeLayout::LogicalOfOutput(uint64_t output) const { return impl_->perm(output); }
@@ -156,6 +194,19 @@ double LandscapeRelief(const LandscapeOptions& o) {
   return o.relief.value_or(kDefaultReliefPerTileWidth * static_cast<double>(o.grid) * o.cell_size);
 }
 
+MeshHeader LandscapeHeader(const LandscapeOptions& o, const LandscapeCounts& c) {
+  MeshHeader header{c.index_bytes, c.vertices, c.facets};
+  if (o.materials) {
+    header.material_bytes = 2;
+    header.names_bytes = MaterialNamesBytes(LandscapeMaterialNames());
+  }
+  return header;
+}
+
+std::vector<std::string> LandscapeMaterialNames() {
+  return {std::begin(kLandscapeMaterialNames), std::end(kLandscapeMaterialNames)};
+}
+
 LandscapeCounts CountLandscape(const LandscapeOptions& o) {
   LandscapeCounts c;
   const TerrainGrid grid(o.grid, o.tiles_x, o.tiles_y);
@@ -167,7 +218,7 @@ LandscapeCounts CountLandscape(const LandscapeOptions& o) {
   c.vertices = c.terrain_vertices + 3 * c.vegetation_facets;
   c.facets = c.terrain_facets + c.vegetation_facets;
   c.index_bytes = o.index_bytes.value_or(MinimalIndexBytes(c.vertices));
-  c.file_bytes = MeshHeader{c.index_bytes, c.vertices, c.facets}.FileBytes();
+  c.file_bytes = LandscapeHeader(o, c).FileBytes();
   return c;
 }
 
@@ -251,8 +302,7 @@ absl::Status GenerateLandscape(const LandscapeOptions& options, const std::strin
   const LandscapeCounts& counts = layout.counts();
   MORTAR_ASSIGN_OR_RETURN(
       MeshWriter writer,
-      MeshWriter::Create(out_path, {counts.index_bytes, counts.vertices, counts.facets},
-                         overwrite));
+      MeshWriter::Create(out_path, LandscapeHeader(options, counts), overwrite));
   ProgressTracker tracker(std::move(progress), counts.vertices + counts.facets);
 
   const TerrainTile terrain(options.seed, options.grid, options.cell_size,
@@ -269,6 +319,15 @@ absl::Status GenerateLandscape(const LandscapeOptions& options, const std::strin
     layout.OutputFacets(first, n, ids.data());
     MORTAR_RETURN_IF_ERROR(writer.AppendFacets(ids.data(), n));
     tracker.Advance(n);
+  }
+  if (options.materials) {
+    std::vector<uint16_t> materials(ids.size() / 3);
+    for (uint64_t first = 0; first < counts.facets; first += kBlock) {
+      const uint64_t n = std::min(kBlock, counts.facets - first);
+      layout.OutputMaterials(first, n, materials.data());
+      MORTAR_RETURN_IF_ERROR(writer.AppendMaterials(materials.data(), n));
+    }
+    MORTAR_RETURN_IF_ERROR(writer.AppendMaterialNames(LandscapeMaterialNames()));
   }
   return writer.Commit();
 }

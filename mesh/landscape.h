@@ -9,8 +9,10 @@
 #include <memory>
 #include <optional>
 #include <string>
+#include <vector>
 
 #include "absl/status/status.h"
+#include "mesh/mesh_format.h"
 
 namespace mortar::mesh {
 
@@ -25,7 +27,15 @@ struct LandscapeOptions {
   double cell_size = 1.0;        // metres between grid vertices
   std::optional<double> relief;  // metres of peak-to-trough relief; default 0.15 × tile width
   std::optional<uint32_t> index_bytes;  // 4 or 8; default MinimalIndexBytes(vertex count)
+  // Per-facet materials (mesh version 2, LandscapeMaterial); false writes version 1.
+  bool materials = true;
 };
+
+// The generator's materials, in id order: terrain facets steeper than kRockSlopeDegrees are rock,
+// the rest soil; a plant's trunk facets are bark, its leaves leaf.
+enum LandscapeMaterial : uint16_t { kSoil = 0, kRock = 1, kBark = 2, kLeaf = 3 };
+inline constexpr const char* kLandscapeMaterialNames[] = {"soil", "rock", "bark", "leaf"};
+inline constexpr double kRockSlopeDegrees = 35;
 
 struct LandscapeCounts {
   uint64_t vertices = 0;
@@ -46,6 +56,11 @@ absl::Status CheckLandscapeOptions(const LandscapeOptions& options);
 // The counts and file size GenerateLandscape will produce, computed without generating anything.
 // Only meaningful for options CheckLandscapeOptions accepts.
 LandscapeCounts CountLandscape(const LandscapeOptions& options);
+
+// The generator's material names (kLandscapeMaterialNames), and the header of the file
+// GenerateLandscape writes (version 2 with options.materials).
+std::vector<std::string> LandscapeMaterialNames();
+MeshHeader LandscapeHeader(const LandscapeOptions& options, const LandscapeCounts& counts);
 
 // The relief the options imply (their own, or the default).
 double LandscapeRelief(const LandscapeOptions& options);
@@ -69,9 +84,13 @@ class LandscapeLayout {
 
   const LandscapeCounts& counts() const { return counts_; }
   void LogicalFacet(uint64_t logical, uint64_t* ids) const;
+  // The material (LandscapeMaterial) of logical facet `logical`.
+  uint16_t LogicalMaterial(uint64_t logical) const;
   uint64_t LogicalOfOutput(uint64_t output) const;
   // ids[0 .. 3·count) = the vertex ids of output facets [first, first + count), as written.
   void OutputFacets(uint64_t first, uint64_t count, uint64_t* ids) const;
+  // out[0 .. count) = the materials of output facets [first, first + count), as written.
+  void OutputMaterials(uint64_t first, uint64_t count, uint16_t* out) const;
 
  private:
   struct Impl;

@@ -115,6 +115,58 @@ TEST(Landscape, CountsMatchCountLandscapeAndTheFile) {
   EXPECT_NEAR(static_cast<double>(c.vegetation_facets) / c.terrain_facets, 0.5, 0.01);
 }
 
+// Soil and rock by the written terrain facet's own slope, bark and leaf by the plant facet's
+// place in its plant; --no-materials writes the same vertices and facets as version 1.
+TEST(Landscape, MaterialsFollowSlopeAndPlantPartsAndCanBeLeftOut) {
+  testing::TempDir dir;
+  LandscapeOptions o = Small(24, 2, 1, 1.0);
+  o.relief = 40;  // steep enough for rock on a 24 m tile
+  Mesh m = Generate(o, dir.File("m.mesh"));
+  ASSERT_EQ(m.header.version(), 2u);
+  auto file = MeshFile::Open(dir.File("m.mesh"));
+  ASSERT_TRUE(file.ok()) << file.status();
+  ASSERT_TRUE(file->has_materials());
+  EXPECT_EQ(file->material_names(), (std::vector<std::string>{"soil", "rock", "bark", "leaf"}));
+  const uint64_t n = m.header.facet_count;
+  std::vector<uint16_t> materials(n);
+  ASSERT_TRUE(file->ReadMaterials(0, n, materials.data()).ok());
+  const LandscapeLayout layout(o);
+  const LandscapeCounts& c = layout.counts();
+  std::array<uint64_t, 4> count{};
+  for (uint64_t f = 0; f < n; ++f) {
+    ASSERT_LT(materials[f], 4u) << "facet " << f;
+    count[materials[f]]++;
+    const uint64_t logical = layout.LogicalOfOutput(f);
+    if (logical >= c.terrain_facets) {
+      const bool trunk = (logical - c.terrain_facets) % kFacetsPerPlant < kTrunkFacets;
+      ASSERT_EQ(materials[f], trunk ? kBark : kLeaf) << "facet " << f;
+      continue;
+    }
+    const double* a = m.Vertex(m.ids[3 * f]);
+    const double* b = m.Vertex(m.ids[3 * f + 1]);
+    const double* d = m.Vertex(m.ids[3 * f + 2]);
+    const double e1[3] = {b[0] - a[0], b[1] - a[1], b[2] - a[2]};
+    const double e2[3] = {d[0] - a[0], d[1] - a[1], d[2] - a[2]};
+    const double nx = e1[1] * e2[2] - e1[2] * e2[1], ny = e1[2] * e2[0] - e1[0] * e2[2];
+    const double slope = std::atan2(std::hypot(nx, ny), NormalZ(a, b, d)) * 180 / M_PI;
+    if (std::abs(slope - kRockSlopeDegrees) > 1e-6) {
+      ASSERT_EQ(materials[f], slope > kRockSlopeDegrees ? kRock : kSoil)
+          << "facet " << f << " slope " << slope;
+    }
+  }
+  EXPECT_EQ(count[kBark] + count[kLeaf], c.vegetation_facets);
+  EXPECT_EQ(count[kBark], c.plants * kTrunkFacets);
+  EXPECT_GT(count[kRock], 0u);  // both kinds of ground occur
+  EXPECT_GT(count[kSoil], 0u);
+
+  o.materials = false;
+  Mesh bare = Generate(o, dir.File("bare.mesh"));
+  EXPECT_EQ(bare.header.version(), 1u);
+  EXPECT_EQ(std::filesystem::file_size(dir.File("bare.mesh")), CountLandscape(o).file_bytes);
+  EXPECT_EQ(bare.xyz, m.xyz);
+  EXPECT_EQ(bare.ids, m.ids);
+}
+
 TEST(Landscape, SameOptionsGiveIdenticalBytesAndAnotherSeedDoesNot) {
   testing::TempDir dir;
   LandscapeOptions o = Small(24, 2, 2, 1.0);

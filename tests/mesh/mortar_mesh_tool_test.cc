@@ -168,12 +168,18 @@ TEST(MortarMeshTool, InfoPrintsStatisticsAsTextAndJson) {
   EXPECT_EQ(j["vertex_count"], 25);
   EXPECT_EQ(j["facet_count"], 32);
   EXPECT_EQ(j["index_bytes"], 4);
-  EXPECT_EQ(j["file_bytes"], 64 + 25 * 24 + 32 * 12);
+  // Version 2: a u16 material a facet, then "soil\nrock\nbark\nleaf\n"; flat, so all soil.
+  constexpr int kBytes = 64 + 25 * 24 + 32 * 12 + 32 * 2 + 20;
+  EXPECT_EQ(j["file_bytes"], kBytes);
+  ASSERT_EQ(j["materials"].size(), 4u) << r.output;
+  EXPECT_EQ(j["materials"][0]["name"], "soil");
+  EXPECT_EQ(j["materials"][0]["facets"], 32);
+  EXPECT_EQ(j["materials"][3]["name"], "leaf");
   EXPECT_EQ(j["bbox"], nlohmann::json({500000, 4500000, 7, 500004, 4500004, 7}));
   EXPECT_EQ(j["referenced_bbox"], j["bbox"]);
   EXPECT_EQ(j["unreferenced_vertices"], 0);
   EXPECT_EQ(j["degenerate_facets"], 0);
-  EXPECT_DOUBLE_EQ(j["bytes_per_facet"].get<double>(), (64 + 25 * 24 + 32 * 12) / 32.0);
+  EXPECT_DOUBLE_EQ(j["bytes_per_facet"].get<double>(), kBytes / 32.0);
 }
 
 TEST(MortarMeshTool, ConvertWritesAValidMesh) {

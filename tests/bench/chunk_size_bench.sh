@@ -84,8 +84,9 @@ mkdir -p "$work/rsb"
 out_csv=$work/chunk_size.csv
 
 # Every mortard this script starts, directly or through ray_service_bench, writes rank 0's pid
-# into $work: on any exit, SIGTERM to each rank 0 still running (a graceful stop of all its
-# ranks), then to the benchmark, then SIGKILL to whatever of them is left after 60 s.
+# into $work. On any exit: SIGTERM to each rank 0 still running (a graceful stop of all its
+# ranks), to the benchmark and to its per-rank-count child (which the benchmark forks, and which
+# would outlive it), to our mpirun; then SIGKILL to whatever of them is left after 60 s.
 launcher=""; bench_pid=""
 # shellcheck disable=SC2317  # reached from the trap
 rank0_pids() {
@@ -98,18 +99,28 @@ rank0_pids() {
   done
   return 0
 }
-# shellcheck disable=SC2317  # reached from the trap
+# shellcheck disable=SC2317
+descendants() {
+  local c
+  for c in $(pgrep -P "$1" 2>/dev/null || true); do echo "$c"; descendants "$c"; done
+}
+# shellcheck disable=SC2317
 cleanup() {
-  local status=$? p i alive
+  local status=$? p i alive tree=""
   trap - EXIT INT TERM
+  for p in $bench_pid $launcher; do tree="$tree $p $(descendants "$p")"; done
   for p in $(rank0_pids); do kill -TERM "$p" 2>/dev/null || true; done
-  for p in $bench_pid $launcher; do kill -TERM "$p" 2>/dev/null || true; done
+  for p in $tree; do
+    case "$(cat "/proc/$p/comm" 2>/dev/null || true)" in
+      ray_service_ben*|mpirun|mpiexec|orterun|prterun) kill -TERM "$p" 2>/dev/null || true ;;
+    esac
+  done
   for i in $(seq 600); do
-    alive=$(rank0_pids)
-    for p in $bench_pid $launcher; do kill -0 "$p" 2>/dev/null && alive="$alive $p"; done
-    [ -z "${alive// /}" ] && break
+    alive=""
+    for p in $(rank0_pids) $tree; do kill -0 "$p" 2>/dev/null && alive="$alive $p"; done
+    [ -z "$alive" ] && break
     if [ "$i" = 600 ]; then
-      echo "still running after 60 s, killing: $alive" >&2
+      echo "still running after 60 s, killing:$alive" >&2
       for p in $alive; do kill -KILL "$p" 2>/dev/null || true; done
     fi
     sleep 0.1

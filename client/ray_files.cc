@@ -6,6 +6,7 @@
 #include <charconv>
 #include <cmath>
 #include <cstring>
+#include <limits>
 
 #include "absl/strings/escaping.h"
 #include "absl/strings/match.h"
@@ -19,7 +20,8 @@ namespace mortar::client {
 namespace {
 
 constexpr const char* kRayFieldNames[] = {"ox", "oy", "oz", "dx", "dy", "dz", "tnear", "tfar"};
-constexpr const char* kHitFieldNames[] = {"ray", "hit", "t", "facet", "u", "v", "nx", "ny", "nz"};
+constexpr const char* kHitFieldNames[] = {"ray", "hit", "t",  "facet", "u",
+                                          "v",   "nx",  "ny", "nz",    "material"};
 
 // Owns a FILE*; closes it on destruction.
 struct FileCloser {
@@ -237,11 +239,15 @@ class BinaryHitReader final : public HitReader {
   std::vector<unsigned char> buffer_;
 };
 
-absl::StatusOr<Hit> ParseHitFields(absl::string_view line, uint64_t expected_index) {
+// `material`: the line has the material column (kHitCsvHeaderWithMaterial).
+absl::StatusOr<Hit> ParseHitFields(absl::string_view line, uint64_t expected_index,
+                                   bool material) {
   std::vector<absl::string_view> fields = SplitCsvFields(line);
-  if (fields.size() != 9) {
-    return absl::InvalidArgumentError(absl::StrCat("expected 9 comma-separated fields (",
-                                                   kHitCsvHeader, "), got ", fields.size()));
+  const size_t expected = material ? 10 : 9;
+  if (fields.size() != expected) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "expected ", expected, " comma-separated fields (",
+        material ? kHitCsvHeaderWithMaterial : kHitCsvHeader, "), got ", fields.size()));
   }
   uint64_t index = 0, flag = 0;
   MORTAR_RETURN_IF_ERROR(ParseU64Field(fields[0], 1, kHitFieldNames[0], &index));
@@ -252,8 +258,22 @@ absl::StatusOr<Hit> ParseHitFields(absl::string_view line, uint64_t expected_ind
   MORTAR_RETURN_IF_ERROR(ParseU64Field(fields[1], 2, kHitFieldNames[1], &flag));
   if (flag > 1) return absl::InvalidArgumentError("field 2 (hit) must be 0 or 1");
   Hit hit;
-  if (flag == 0) return hit;
+  if (flag == 0) {
+    if (material && fields[9] != "-1") {
+      return absl::InvalidArgumentError("field 10 (material) of a miss must be -1");
+    }
+    return hit;
+  }
   hit.hit = true;
+  if (material) {
+    uint64_t id = 0;
+    MORTAR_RETURN_IF_ERROR(ParseU64Field(fields[9], 10, kHitFieldNames[9], &id));
+    if (id > std::numeric_limits<uint16_t>::max()) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("field 10 (material) is ", id, ", not a u16 material id"));
+    }
+    hit.material = static_cast<uint16_t>(id);
+  }
   MORTAR_RETURN_IF_ERROR(ParseDoubleField(fields[2], 3, kHitFieldNames[2], false, &hit.t));
   MORTAR_RETURN_IF_ERROR(ParseU64Field(fields[3], 4, kHitFieldNames[3], &hit.facet));
   float* floats[] = {&hit.u, &hit.v, &hit.normal[0], &hit.normal[1], &hit.normal[2]};
@@ -274,14 +294,16 @@ class CsvHitReader final : public HitReader {
     absl::string_view line;
     if (!header_seen_) {
       if (!lines_.Next(line)) return absl::OkStatus();
-      if (line != kHitCsvHeader) {
-        return absl::InvalidArgumentError(
-            absl::StrCat(lines_.Where(), "expected the header '", kHitCsvHeader, "'"));
+      material_ = line == kHitCsvHeaderWithMaterial;
+      if (line != kHitCsvHeader && !material_) {
+        return absl::InvalidArgumentError(absl::StrCat(lines_.Where(), "expected the header '",
+                                                       kHitCsvHeader, "' (or '",
+                                                       kHitCsvHeaderWithMaterial, "')"));
       }
       header_seen_ = true;
     }
     while (out.size() < max_hits && lines_.Next(line)) {
-      absl::StatusOr<Hit> hit = ParseHitFields(line, hits_read_);
+      absl::StatusOr<Hit> hit = ParseHitFields(line, hits_read_, material_);
       if (!hit.ok()) {
         out.clear();
         return absl::InvalidArgumentError(absl::StrCat(lines_.Where(), hit.status().message()));
@@ -297,6 +319,7 @@ class CsvHitReader final : public HitReader {
  private:
   CsvLines lines_;
   bool header_seen_ = false;
+  bool material_ = false;
 };
 
 }  // namespace

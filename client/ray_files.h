@@ -30,6 +30,9 @@ inline constexpr char kRaysMagic[] = "MORTRAYS";
 inline constexpr char kHitsMagic[] = "MORTHITS";
 inline constexpr uint32_t kBinaryVersion = 1;
 inline constexpr char kHitCsvHeader[] = "ray,hit,t,facet,u,v,nx,ny,nz";
+// The same with the hit facet's material id last (-1 on a miss), for scenes with materials
+// (`mortar-query intersect --materials`). The .hits format has no material field.
+inline constexpr char kHitCsvHeaderWithMaterial[] = "ray,hit,t,facet,u,v,nx,ny,nz,material";
 inline constexpr char kOcclusionCsvHeader[] = "ray,occluded";
 
 // .csv -> kCsv, `binary_extension` -> kBinary, anything else INVALID_ARGUMENT naming the path
@@ -121,7 +124,10 @@ using OcclusionWriter = BlockWriter<uint8_t>;  // one 0/1 per ray
 
 // Writers for rays (.csv, .rays), hits (.csv, .hits) and occlusion (.csv, .bin).
 absl::StatusOr<std::unique_ptr<RayWriter>> CreateRayWriter(const std::string& path);
-absl::StatusOr<std::unique_ptr<HitWriter>> CreateHitWriter(const std::string& path);
+// With `materials`, hits CSV gets the material column (kHitCsvHeaderWithMaterial); a .hits file
+// is then refused, naming the reason.
+absl::StatusOr<std::unique_ptr<HitWriter>> CreateHitWriter(const std::string& path,
+                                                           bool materials = false);
 absl::StatusOr<std::unique_ptr<OcclusionWriter>> CreateOcclusionWriter(const std::string& path);
 
 // Whole-file conveniences for small files and tests.
@@ -137,6 +143,6 @@ absl::StatusOr<Ray> ParseRayText(absl::string_view text);
 // The .csv line of hit `index` (no newline): `i,1,t,facet,u,v,nx,ny,nz`, or
 // `i,0,inf,-1,0,0,0,0,0` for a miss. t is printed with %.17g and the floats with %.9g, so the
 // text round-trips exactly.
-std::string FormatHitCsvLine(uint64_t index, const Hit& hit);
+std::string FormatHitCsvLine(uint64_t index, const Hit& hit, bool material = false);
 
 }  // namespace mortar::client

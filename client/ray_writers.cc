@@ -100,13 +100,15 @@ class RayFileWriter final : public FormattedFileWriter<Ray> {
 
 class HitFileWriter final : public FormattedFileWriter<Hit> {
  public:
-  using FormattedFileWriter::FormattedFileWriter;
+  HitFileWriter(FileFormat format, std::unique_ptr<AtomicFile> csv,
+                std::optional<BinaryFileWriter> binary, bool materials)
+      : FormattedFileWriter(format, std::move(csv), std::move(binary)), materials_(materials) {}
 
   absl::Status Append(std::span<const Hit> hits) override {
     buffer_.clear();
     for (const Hit& h : hits) {
       if (format_ == FileFormat::kCsv) {
-        buffer_ += FormatHitCsvLine(written_++, h);
+        buffer_ += FormatHitCsvLine(written_++, h, materials_);
         buffer_ += '\n';
         continue;
       }
@@ -125,6 +127,9 @@ class HitFileWriter final : public FormattedFileWriter<Hit> {
     }
     return file().Write(buffer_.data(), buffer_.size());
   }
+
+ private:
+  bool materials_;
 };
 
 class OcclusionFileWriter final : public OcclusionWriter {
@@ -169,12 +174,13 @@ absl::Status OpenOutput(const std::string& path, FileFormat format, const char* 
 
 }  // namespace
 
-std::string FormatHitCsvLine(uint64_t index, const Hit& hit) {
+std::string FormatHitCsvLine(uint64_t index, const Hit& hit, bool material) {
   std::string line;
-  if (!hit.hit) return absl::StrCat(index, ",0,inf,-1,0,0,0,0,0");
+  if (!hit.hit) return absl::StrCat(index, ",0,inf,-1,0,0,0,0,0", material ? ",-1" : "");
   AppendF(line, "%" PRIu64 ",1,%.17g,%" PRIu64 ",%.9g,%.9g,%.9g,%.9g,%.9g", index, hit.t, hit.facet,
           double{hit.u}, double{hit.v}, double{hit.normal[0]}, double{hit.normal[1]},
           double{hit.normal[2]});
+  if (material) absl::StrAppend(&line, ",", hit.material);
   return line;
 }
 
@@ -258,12 +264,20 @@ absl::StatusOr<std::unique_ptr<RayWriter>> CreateRayWriter(const std::string& pa
   return std::make_unique<RayFileWriter>(format, std::move(csv), std::move(binary));
 }
 
-absl::StatusOr<std::unique_ptr<HitWriter>> CreateHitWriter(const std::string& path) {
+absl::StatusOr<std::unique_ptr<HitWriter>> CreateHitWriter(const std::string& path,
+                                                           bool materials) {
   MORTAR_ASSIGN_OR_RETURN(FileFormat format, FormatForPath(path, ".hits", "hits"));
+  if (materials && format == FileFormat::kBinary) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(path, ": the .hits format (FORMATS.md §4) has no material field; write the "
+                     "materials to a .csv file"));
+  }
   std::unique_ptr<AtomicFile> csv;
   std::optional<BinaryFileWriter> binary;
-  MORTAR_RETURN_IF_ERROR(OpenOutput(path, format, kHitsMagic, kHitCsvHeader, csv, binary));
-  return std::make_unique<HitFileWriter>(format, std::move(csv), std::move(binary));
+  MORTAR_RETURN_IF_ERROR(OpenOutput(path, format, kHitsMagic,
+                                    materials ? kHitCsvHeaderWithMaterial : kHitCsvHeader, csv,
+                                    binary));
+  return std::make_unique<HitFileWriter>(format, std::move(csv), std::move(binary), materials);
 }
 
 absl::StatusOr<std::unique_ptr<OcclusionWriter>> CreateOcclusionWriter(const std::string& path) {

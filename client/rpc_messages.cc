@@ -4,6 +4,7 @@
 #include <cctype>
 #include <charconv>
 #include <cstring>
+#include <limits>
 
 #include "absl/strings/str_cat.h"
 #include "common/status_macros.h"
@@ -69,6 +70,11 @@ absl::Status DecodeHitsInto(const v1::HitBatch& batch, const MessageInfo& m, std
   if (static_cast<size_t>(batch.normals_size()) != 3 * n) {
     return ShapeError(m, "normals", batch.normals_size(), 3 * n);
   }
+  // Materials come for every ray or for none (a scene without materials).
+  const bool materials = batch.material_size() != 0;
+  if (materials && static_cast<size_t>(batch.material_size()) != n) {
+    return ShapeError(m, "material", batch.material_size(), n);
+  }
   if (out.size() != n) {
     return absl::InternalError(absl::StrCat("message ", m.index, ": ", n, " answers for ",
                                             out.size(), " output slots"));
@@ -87,6 +93,15 @@ absl::Status DecodeHitsInto(const v1::HitBatch& batch, const MessageInfo& m, std
       h.u = u[i];
       h.v = v[i];
       for (int k = 0; k < 3; ++k) h.normal[k] = normals[3 * i + k];
+      if (materials) {
+        const uint32_t material = batch.material(static_cast<int>(i));
+        if (material > std::numeric_limits<uint16_t>::max()) {
+          return absl::InternalError(absl::StrCat("message ", m.index, ": ray ", i,
+                                                  " hit facet ", h.facet, " of material ",
+                                                  material, ", not a u16 material id"));
+        }
+        h.material = static_cast<uint16_t>(material);
+      }
     }
     out[i] = h;
   }

@@ -21,14 +21,21 @@ struct Ray {
   float tfar = kInfinityF;
 };
 
+// HitBatch.material of a miss (FORMATS.md §5.1).
+inline constexpr uint32_t kNoMaterial = std::numeric_limits<uint32_t>::max();
+
 struct Hit {
   double t = kInfinity;         // +inf on a miss
   uint64_t facet = kNoFacet;    // global facet id; UINT64_MAX on a miss
   float u = 0;                  // barycentric weight of the facet's vertex 1
   float v = 0;                  // barycentric weight of the facet's vertex 2
   float normal[3] = {0, 0, 0};  // (v1-v0)x(v2-v0) of the facet as stored, normalised
+  // The facet's material id (FORMATS.md §1.1) when the scene has materials, else 0; only
+  // meaningful on a hit (the wire's miss encoding is 2^32-1). Fits the padding: still 40 bytes.
+  uint16_t material = 0;
   bool hit = false;
 };
+static_assert(sizeof(Hit) == 40);
 
 // Checks every ray: finite origin and direction, non-zero direction, 0 <= tnear <= tfar, tnear
 // finite, tfar not NaN (+inf is valid). The error names the first bad ray's index. Debian's

@@ -61,6 +61,7 @@ std::vector<HaloFacet> SeamFacets(const partition::SceneChunk& chunk, const Chun
   for (size_t j = 0; j < seam.facets.size(); ++j) {
     const uint32_t i = seam.facets[j];
     out[j].id = chunk.global_ids[i];
+    out[j].material = chunk.materials.empty() ? 0 : chunk.materials[i];
     for (int k = 0; k < 3; ++k) {
       std::memcpy(out[j].xyz + 3 * k, chunk.xyz.data() + 3 * uint64_t{chunk.facets[3 * i + k]},
                   3 * sizeof(double));

@@ -24,9 +24,11 @@ namespace mortar::raycast {
 // A facet of another chunk as its neighbour needs it: global id and f64 world vertices.
 struct HaloFacet {
   uint64_t id;
-  double xyz[9];  // v0, v1, v2 (x, y, z)
+  double xyz[9];          // v0, v1, v2 (x, y, z)
+  uint32_t material = 0;  // its material id, 0 in a scene without materials
+  uint32_t zero = 0;
 };
-static_assert(std::is_trivially_copyable_v<HaloFacet> && sizeof(HaloFacet) == 80);
+static_assert(std::is_trivially_copyable_v<HaloFacet> && sizeof(HaloFacet) == 88);
 
 struct ChunkSeam {
   std::vector<uint32_t> vertices;  // local seam vertices, ascending

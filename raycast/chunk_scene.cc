@@ -195,6 +195,8 @@ absl::Status ChunkScene::Build(const partition::SceneChunk& chunk,
   const uint32_t* f = chunk.facets.data();
   std::vector<uint32_t> triangles;          // own facets, then the halo's, 3 indices each
   std::vector<uint64_t> triangle_ids;       // their global ids
+  std::vector<uint16_t> triangle_materials;  // and materials, when the chunk has them
+  const bool materials = !chunk.materials.empty();
   std::vector<uint64_t> triangle_of_facet(nf, kNoFacet);
   std::vector<uint64_t> thin_facets;        // own facets that are slivers (seam_test)
   const double sliver_height = SliverHeight();
@@ -218,12 +220,16 @@ absl::Status ChunkScene::Build(const partition::SceneChunk& chunk,
     if (options_.seam_test && IsThinFacet(a, b, c, n, sliver_height)) thin_facets.push_back(i);
     triangle_of_facet[i] = triangle_ids.size();
     triangle_ids.push_back(chunk.global_ids[i]);
+    if (materials) triangle_materials.push_back(chunk.materials[i]);
     triangles.insert(triangles.end(), f + 3 * i, f + 3 * i + 3);
   }
   const uint64_t own_triangles = triangle_ids.size();
   if (!halo.empty()) {
     const std::vector<uint64_t> halo_ids = AddHalo(chunk, halo, triangles);
     triangle_ids.insert(triangle_ids.end(), halo_ids.begin(), halo_ids.end());
+    if (materials) {
+      for (const HaloFacet& h : halo) triangle_materials.push_back(static_cast<uint16_t>(h.material));
+    }
   }
   halo_count_ = triangle_ids.size() - own_triangles;
   vertices_.push_back(0.0f);
@@ -256,8 +262,10 @@ absl::Status ChunkScene::Build(const partition::SceneChunk& chunk,
   std::vector<uint64_t> slot_ids(slots);
   std::vector<uint64_t> slot_of_facet(nf, kNoFacet);
   std::vector<uint64_t> slot_of_triangle(slots);
+  if (materials) materials_.resize(slots);
   for (uint64_t s = 0; s < slots; ++s) {
     slot_ids[s] = triangle_ids[triangle_of_slot[s]];
+    if (materials) materials_[s] = triangle_materials[triangle_of_slot[s]];
     slot_of_triangle[triangle_of_slot[s]] = s;
   }
   for (uint64_t i = 0; i < nf; ++i) {
@@ -280,7 +288,8 @@ absl::Status ChunkScene::Build(const partition::SceneChunk& chunk,
   const uint64_t halo_vertices = static_cast<uint64_t>(std::count(use.begin(), use.end(), 2));
   const double id_bytes = slots ? double(ids_.bytes()) / double(slots) : 0.0;
   resident_.halo = halo_vertices * 3 * sizeof(float) + halo_index_bytes +
-                   static_cast<uint64_t>(double(halo_count_) * id_bytes);
+                   static_cast<uint64_t>(double(halo_count_) * id_bytes) + HaloMaterialBytes();
+  resident_.materials = materials_.capacity() * sizeof(uint16_t) - HaloMaterialBytes();
   resident_.vertices = vertices_.capacity() * sizeof(float) - halo_vertices * 3 * sizeof(float);
   resident_.indices = quads_.capacity() * sizeof(uint32_t) + quad_rotations_.capacity() +
                       triangles_.capacity() * sizeof(uint32_t) + cell_rotations_.capacity() +
@@ -352,7 +361,7 @@ void ChunkScene::ReleaseGeometry() {
   // What stays: the quad rotations (under indices) and the ids, of which the halo's share.
   resident_.vertices = 0;
   resident_.indices = quad_rotations_.capacity() + cell_rotations_.capacity();
-  resident_.halo = ids_.bytes() - resident_.ids;
+  resident_.halo = ids_.bytes() - resident_.ids + HaloMaterialBytes();
   geometry_resident_ = false;
 }
 

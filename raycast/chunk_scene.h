@@ -89,7 +89,8 @@ struct ResidentBytes {
   uint64_t ids = 0;       // the global facet id of each facet Embree holds (FacetIds)
   uint64_t halo = 0;      // the halo's share of the three above: its new vertices, indices, ids
   uint64_t slivers = 0;   // the f64 sliver BVH and the slivers' f64 normals (seam_test)
-  uint64_t total() const { return embree + vertices + indices + ids + halo + slivers; }
+  uint64_t materials = 0;  // the u16 material of each facet Embree holds (scenes with materials)
+  uint64_t total() const { return embree + vertices + indices + ids + halo + slivers + materials; }
   ResidentBytes& operator+=(const ResidentBytes& o) {
     embree += o.embree;
     vertices += o.vertices;
@@ -97,6 +98,7 @@ struct ResidentBytes {
     ids += o.ids;
     halo += o.halo;
     slivers += o.slivers;
+    materials += o.materials;
     return *this;
   }
 };
@@ -139,11 +141,13 @@ class ChunkScene {
   // (DataLoss) naming the path and offset; its scene is Prepare's, bit for bit, and still needs
   // Commit.
   absl::Status Save(const std::string& path, uint64_t key) const;
+  // `material_count`: the mesh's material names (0: none), which every slot's id is below.
   static absl::StatusOr<std::unique_ptr<ChunkScene>> Load(std::shared_ptr<EmbreeDevice> device,
                                                           const std::string& path, uint64_t key,
                                                           uint64_t header, int header_bits,
                                                           const ChunkSceneOptions& options,
-                                                          uint64_t mesh_facets);
+                                                          uint64_t mesh_facets,
+                                                          uint32_t material_count = 0);
   // The options a prepared scene depends on (frame, quads, grids, seam_test), as text.
   static std::string LayoutKey(const ChunkSceneOptions& options);
 
@@ -183,6 +187,7 @@ class ChunkScene {
   uint64_t grid_patch_count() const { return grids_.size(); }
   uint64_t seam_facet_count() const { return halo_count_ + sliver_count_; }
   uint64_t halo_count() const { return halo_count_; }     // 0 without seam_test
+  bool has_materials() const { return !materials_.empty(); }
   double commit_seconds() const { return commit_seconds_; }  // Embree's part of the build
 
  private:
@@ -230,6 +235,7 @@ class ChunkScene {
       __builtin_prefetch(SlotIndices(slot));
     }
     __builtin_prefetch(ids_.address(slot));
+    if (!materials_.empty()) __builtin_prefetch(materials_.data() + slot);
   }
   [[gnu::always_inline]] void PrefetchVertices(uint32_t slot) const {
     uint32_t corners[4];
@@ -273,6 +279,8 @@ class ChunkScene {
   // by Build); after Embree, replaces a hit (or a miss) by a nearer sliver hit within the same
   // clipped window, or marks a ray occluded by a sliver.
   double SliverHeight() const;
+  // The halo facets' share of materials_ (ResidentBytes counts it under halo).
+  uint64_t HaloMaterialBytes() const { return materials_.empty() ? 0 : halo_count_ * sizeof(uint16_t); }
   absl::Status BuildSlivers(const partition::SceneChunk& chunk,
                             std::span<const uint64_t> thin_facets,
                             std::span<const uint64_t> prim_of_facet);
@@ -307,6 +315,7 @@ class ChunkScene {
   uint32_t quad_begin_ = 0;                // the first quad slot: 2 per grid cell before it
   uint32_t triangle_begin_ = 0;            // the first triangle slot: 2 per quad before it
   FacetIds ids_;                        // global facet id of each slot
+  std::vector<uint16_t> materials_;     // material id of each slot; empty: no materials
   // False once Commit has let go of vertices_, quads_ and triangles_ (KeepsGeometry): only
   // Embree's leaves hold the geometry then.
   bool geometry_resident_ = true;

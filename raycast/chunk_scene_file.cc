@@ -2,14 +2,15 @@
 // would otherwise compute again from the chunk and its halo (the f32 vertices, the quad pairing,
 // grid patches, slot ids and slivers), so that only Embree's commit is left to do.
 //
-// Mortar's own file, not part of the chunk directory format. Little-endian: "MRTSCEN1", u64 key,
+// Mortar's own file, not part of the chunk directory format. Little-endian: "MRTSCEN2", u64 key,
 // u64 chunk header, u32 header bits, u32 zero; u64 facet, degenerate, halo and sliver counts;
 // f64 bounds (6), origin (3), reach, margin; u32 quad_begin, triangle_begin; u64 resident bytes
-// of vertices, indices, ids and halo; then 11 arrays, each a u64 count and its elements, padded
+// of vertices, indices, ids and halo; then 12 arrays, each a u64 count and its elements, padded
 // to 8 bytes: f32 vertices (3 a vertex and one pad), RTCGrid patches (12 bytes), u32 first cell
 // of each patch, u8 cell rotations, u32 quad indices, u8 quad rotations, u32 triangle indices,
-// u64 slot ids, f64 sliver vertices (9 a sliver), u64 sliver slots, sliver normals (u32 slot,
-// 3 f32). Nothing follows the last array.
+// u64 slot ids, u16 slot materials (none, or one a slot), f64 sliver vertices (9 a sliver), u64
+// sliver slots, sliver normals (u32 slot, 3 f32). Nothing follows the last array. A file of an
+// older version ("MRTSCEN1": no materials) is stale, as one of another key is.
 #include <cmath>
 #include <cstring>
 #include <filesystem>
@@ -24,7 +25,7 @@
 namespace mortar::raycast {
 namespace {
 
-constexpr char kMagic[8] = {'M', 'R', 'T', 'S', 'C', 'E', 'N', '1'};
+constexpr char kMagic[8] = {'M', 'R', 'T', 'S', 'C', 'E', 'N', '2'};
 
 struct FixedPart {
   char magic[8];
@@ -137,6 +138,7 @@ absl::Status ChunkScene::Save(const std::string& path, uint64_t key) const {
   MORTAR_RETURN_IF_ERROR(WriteArray(out, quad_rotations_));
   MORTAR_RETURN_IF_ERROR(WriteArray(out, triangles_));
   MORTAR_RETURN_IF_ERROR(WriteArray(out, slot_ids));
+  MORTAR_RETURN_IF_ERROR(WriteArray(out, materials_));
   MORTAR_RETURN_IF_ERROR(WriteArray(out, sliver_xyz_));
   MORTAR_RETURN_IF_ERROR(WriteArray(out, sliver_prims_));
   MORTAR_RETURN_IF_ERROR(WriteArray(out, sliver_normals_));
@@ -145,7 +147,8 @@ absl::Status ChunkScene::Save(const std::string& path, uint64_t key) const {
 
 absl::StatusOr<std::unique_ptr<ChunkScene>> ChunkScene::Load(
     std::shared_ptr<EmbreeDevice> device, const std::string& path, uint64_t key, uint64_t header,
-    int header_bits, const ChunkSceneOptions& options, uint64_t mesh_facets) {
+    int header_bits, const ChunkSceneOptions& options, uint64_t mesh_facets,
+    uint32_t material_count) {
   if (device == nullptr) return absl::InvalidArgumentError("ChunkScene::Load: no device");
   std::error_code ec;
   if (!std::filesystem::exists(path, ec)) {
@@ -160,8 +163,13 @@ absl::StatusOr<std::unique_ptr<ChunkScene>> ChunkScene::Load(
   }
   std::memcpy(&h, in.data(), sizeof(h));
   in.Skip(sizeof(h));
-  if (std::memcmp(h.magic, kMagic, sizeof(kMagic)) != 0) {
+  if (std::memcmp(h.magic, kMagic, sizeof(kMagic) - 1) != 0) {
     return in.Error(0, "not a Mortar scene file");
+  }
+  if (h.magic[7] != kMagic[7]) {
+    return absl::FailedPreconditionError(absl::StrCat(
+        path, ": offset 7: scene file version ", std::string(1, h.magic[7]), ", not ",
+        std::string(1, kMagic[7]), " (stale)"));
   }
   if (h.key != key) {
     return absl::FailedPreconditionError(
@@ -265,6 +273,19 @@ absl::StatusOr<std::unique_ptr<ChunkScene>> ChunkScene::Load(
                                                     " is not a facet of the mesh"));
     }
   }
+  MORTAR_RETURN_IF_ERROR(in.Array("slot materials", s->materials_));
+  if (s->materials_.size() != (material_count > 0 ? slots : 0)) {
+    return in.Error(in.Offset(0, 2) - 8,
+                    absl::StrCat(s->materials_.size(), " materials for ", slots, " slots of a mesh ",
+                                 material_count > 0 ? "with" : "without", " materials"));
+  }
+  for (size_t i = 0; i < s->materials_.size(); ++i) {
+    if (s->materials_[i] >= material_count) {
+      return in.Error(in.Offset(i, 2), absl::StrCat("slot ", i, ": material ", s->materials_[i],
+                                                    " is not below the ", material_count,
+                                                    " names"));
+    }
+  }
   MORTAR_RETURN_IF_ERROR(in.Array("sliver coordinates", s->sliver_xyz_));
   for (size_t i = 0; i < s->sliver_xyz_.size(); ++i) {
     if (!std::isfinite(s->sliver_xyz_[i])) {
@@ -311,6 +332,7 @@ absl::StatusOr<std::unique_ptr<ChunkScene>> ChunkScene::Load(
   s->resident_.indices = h.indices_bytes;
   s->resident_.ids = h.ids_bytes;
   s->resident_.halo = h.halo_bytes;
+  s->resident_.materials = s->materials_.size() * sizeof(uint16_t) - s->HaloMaterialBytes();
   MORTAR_RETURN_IF_ERROR(s->BuildSliverTracer());
   return s;
 }

@@ -89,7 +89,9 @@ void ChunkScene::IntersectSlivers(const Ray* rays, const TWindow* windows, size_
     Hit sliver = slivers_->Intersect(rays[i], p.shift, hi);
     if (!sliver.hit) continue;
     // The f64 hit on the f64 sliver as it is: t, u, v and the normal, under its global id.
-    sliver.facet = ids_[static_cast<uint32_t>(sliver.facet)];
+    const auto slot = static_cast<uint32_t>(sliver.facet);
+    sliver.facet = ids_[slot];
+    if (!materials_.empty()) sliver.material = materials_[slot];
     if (IsNearer(sliver.t, sliver.facet, hits[i].t, hits[i].facet)) hits[i] = sliver;
   }
 }

@@ -224,6 +224,7 @@ void ChunkScene::StoreHit(double t, uint32_t slot, double uu, double vv, const d
   }
   hit.t = t;
   hit.facet = ids_[slot];
+  if (!materials_.empty()) hit.material = materials_[slot];
   hit.u = static_cast<float>(uu);
   hit.v = static_cast<float>(vv);
   if (const float* sliver = sliver_normals_.empty() ? nullptr : SliverNormalOf(slot)) {

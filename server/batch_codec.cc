@@ -45,7 +45,7 @@ absl::StatusOr<std::vector<Ray>> DecodeRays(const v1::RayBatch& batch, uint64_t 
   return rays;
 }
 
-void EncodeHits(const std::vector<Hit>& hits, v1::HitBatch& out) {
+void EncodeHits(const std::vector<Hit>& hits, bool materials, v1::HitBatch& out) {
   const int n = static_cast<int>(hits.size());
   out.mutable_t()->Resize(n, 0);
   out.mutable_facet()->Resize(n, 0);
@@ -69,6 +69,11 @@ void EncodeHits(const std::vector<Hit>& hits, v1::HitBatch& out) {
     u[i] = h.u;
     v[i] = h.v;
     std::memcpy(normal + 3 * i, h.normal, sizeof(h.normal));
+  }
+  if (materials) {
+    out.mutable_material()->Resize(n, 0);
+    uint32_t* material = out.mutable_material()->mutable_data();
+    for (int i = 0; i < n; ++i) material[i] = hits[i].hit ? hits[i].material : kNoMaterial;
   }
 }
 

@@ -15,7 +15,8 @@ namespace mortar::server {
 // the batch holds more than `max_rays`. An empty batch gives no rays.
 absl::StatusOr<std::vector<Ray>> DecodeRays(const v1::RayBatch& batch, uint64_t max_rays);
 
-void EncodeHits(const std::vector<Hit>& hits, v1::HitBatch& out);
+// With `materials` (the scene has them), HitBatch.material too: each hit's id, 2^32-1 on a miss.
+void EncodeHits(const std::vector<Hit>& hits, bool materials, v1::HitBatch& out);
 void EncodeOcclusion(const std::vector<uint8_t>& occluded, v1::OcclusionBatch& out);
 
 }  // namespace mortar::server

@@ -16,7 +16,8 @@ namespace {
 namespace fs = std::filesystem;
 using raycast::HaloFacet;
 
-constexpr char kMagic[8] = {'M', 'R', 'T', 'H', 'A', 'L', 'O', '1'};
+// Version 2: each facet with its material (raycast::HaloFacet, 88 bytes).
+constexpr char kMagic[8] = {'M', 'R', 'T', 'H', 'A', 'L', 'O', '2'};
 constexpr uint64_t kHeaderBytes = 40;
 
 struct FileHeader {
@@ -69,7 +70,8 @@ absl::Status WriteHaloFile(const std::string& path, uint64_t fingerprint,
 
 absl::StatusOr<std::vector<HaloFacet>> ReadHaloFile(const std::string& path, uint64_t fingerprint,
                                                     const partition::SceneChunk& chunk,
-                                                    uint64_t facet_count) {
+                                                    uint64_t facet_count,
+                                                    uint32_t material_count) {
   std::error_code ec;
   if (!fs::exists(path, ec)) return absl::NotFoundError(absl::StrCat(path, ": no halo file"));
   MORTAR_ASSIGN_OR_RETURN(ReadOnlyFile in, ReadOnlyFile::Open(path));
@@ -79,8 +81,13 @@ absl::StatusOr<std::vector<HaloFacet>> ReadHaloFile(const std::string& path, uin
                                             kHeaderBytes, "-byte header"));
   }
   MORTAR_RETURN_IF_ERROR(in.ReadAt(0, &h, sizeof(h)));
-  if (std::memcmp(h.magic, kMagic, sizeof(kMagic)) != 0) {
+  if (std::memcmp(h.magic, kMagic, sizeof(kMagic) - 1) != 0) {
     return absl::DataLossError(absl::StrCat(path, ": offset 0: not a Mortar halo file"));
+  }
+  if (h.magic[7] != kMagic[7]) {
+    return absl::FailedPreconditionError(absl::StrCat(path, ": offset 7: halo file version ",
+                                                      std::string(1, h.magic[7]), ", not ",
+                                                      std::string(1, kMagic[7]), " (stale)"));
   }
   if (h.fingerprint != fingerprint) {
     return absl::FailedPreconditionError(
@@ -102,11 +109,17 @@ absl::StatusOr<std::vector<HaloFacet>> ReadHaloFile(const std::string& path, uin
   for (uint64_t i = 0; i < halo.size(); ++i) {
     bool finite = true;
     for (double c : halo[i].xyz) finite = finite && std::isfinite(c);
-    if (!finite || halo[i].id >= facet_count) {
-      return absl::DataLossError(
-          absl::StrCat(path, ": offset ", kHeaderBytes + i * sizeof(HaloFacet), ": halo facet ", i,
-                       " (id ", halo[i].id, ") ",
-                       finite ? "is not a facet of the mesh" : "has a coordinate that is not finite"));
+    const HaloFacet& f = halo[i];
+    const bool material = f.zero == 0 && (material_count == 0 ? f.material == 0
+                                                              : f.material < material_count);
+    if (!finite || f.id >= facet_count || !material) {
+      return absl::DataLossError(absl::StrCat(
+          path, ": offset ", kHeaderBytes + i * sizeof(HaloFacet), ": halo facet ", i, " (id ",
+          f.id, ") ",
+          !finite                ? "has a coordinate that is not finite"
+          : f.id >= facet_count ? "is not a facet of the mesh"
+                                 : absl::StrCat("has material ", f.material, " (", material_count,
+                                                " materials) or a non-zero reserved field")));
     }
   }
   return halo;
@@ -147,9 +160,13 @@ absl::StatusOr<Halos> LoadOrExchangeHalos(MPI_Comm comm, const LoadedScene& scen
     for (const partition::SceneChunk& chunk : scene.chunks) {
       const std::string path = HaloFilePath(options.cache_dir, chunk.header, chunk.header_bits);
       absl::StatusOr<std::vector<HaloFacet>> halo =
-          ReadHaloFile(path, fingerprint, chunk, scene.facet_count);
+          ReadHaloFile(path, fingerprint, chunk, scene.facet_count,
+                       static_cast<uint32_t>(scene.material_names.size()));
       if (!halo.ok()) {
-        if (!absl::IsNotFound(halo.status())) {
+        if (absl::IsFailedPrecondition(halo.status())) {
+          spdlog::info("halo     rank {}: {}; exchanging the halos again", rank,
+                       std::string(halo.status().message()));
+        } else if (!absl::IsNotFound(halo.status())) {
           spdlog::warn("halo     rank {}: {}; exchanging the halos again", rank,
                        std::string(halo.status().message()));
         }

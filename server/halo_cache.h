@@ -40,12 +40,15 @@ absl::Status WriteHaloFile(const std::string& path, uint64_t fingerprint,
                            const partition::SceneChunk& chunk,
                            std::span<const raycast::HaloFacet> halo);
 
-// The halo of `chunk`, checked: size, magic, fingerprint, header and bits, finite coordinates
-// and ids below `facet_count`. NotFound when there is no file; errors name the path and offset.
+// The halo of `chunk`, checked: size, magic, fingerprint, header and bits, finite coordinates,
+// ids below `facet_count` and materials below `material_count` (all 0 without materials).
+// NotFound when there is no file, FailedPrecondition when it is stale (another manifest, or an
+// older version of the file); errors name the path and offset.
 absl::StatusOr<std::vector<raycast::HaloFacet>> ReadHaloFile(const std::string& path,
                                                              uint64_t fingerprint,
                                                              const partition::SceneChunk& chunk,
-                                                             uint64_t facet_count);
+                                                             uint64_t facet_count,
+                                                             uint32_t material_count = 0);
 
 struct Halos {
   std::vector<std::vector<raycast::HaloFacet>> halos;  // one per chunk of the scene, in order

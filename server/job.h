@@ -64,6 +64,7 @@ class Job {
   std::vector<uint32_t> route_begin;                        // rays + 1 offsets into routes
   std::vector<raycast::RouteEntry> routes;                  // every ray's chunks in entry order
   std::vector<Hit> hits;                           // Intersect: best hit so far
+  bool materials = false;  // set before Submit: the scene has materials (HitBatch.material)
   std::vector<uint8_t> occluded;                            // Occluded: 1 once any chunk occludes
   std::vector<std::vector<raycast::TraceItem>> next_round;  // per rank: the coming round's work
   // With more than one rank: each item's route from its cursor (LocalTracer's hints), per rank.

@@ -87,6 +87,7 @@ absl::StatusOr<std::shared_ptr<Job>> RayServiceImpl::Start(
   if (!rays.ok()) return rays.status();
   if (rays->empty()) return std::shared_ptr<Job>();
   auto job = std::make_shared<Job>(next_job_.fetch_add(1), kind, std::move(*rays));
+  job->materials = info_.materials_size() > 0;
   // The call's deadline, or the server's own limit when that comes sooner (or there is none).
   const auto client_left = context.deadline() - std::chrono::system_clock::now();
   const auto server_limit = std::chrono::duration_cast<Clock::duration>(

@@ -40,6 +40,7 @@ v1::SceneInfo MakeSceneInfo(const LoadedScene& scene, const std::vector<RankFigu
   }
   info.set_mesh_path(options.mesh_path);
   info.set_max_facets_per_chunk(options.MaxFacetsPerChunk());
+  for (const std::string& name : scene.material_names) info.add_materials(name);
   info.set_mesh_sha256(scene.mesh.sha256_first_mib);
   info.set_mesh_bytes(scene.mesh.bytes);
   info.set_min_facets_per_chunk(options.min_facets_per_chunk);
@@ -75,6 +76,7 @@ v1::SceneInfo MakeSceneInfo(const LoadedScene& scene, const std::vector<RankFigu
     memory->set_ids(m.ids);
     memory->set_halo(m.halo);
     memory->set_slivers(m.slivers);
+    memory->set_materials(m.materials);
     s->set_rss_bytes(ranks[r].rss_bytes);
     s->set_bvh_build_seconds(ranks[r].build_seconds);
     s->set_bvh_commit_seconds(ranks[r].commit_seconds);
@@ -101,18 +103,19 @@ void LogSceneInfo(const v1::SceneInfo& info) {
     const v1::MemoryBreakdown& m = r.memory();
     spdlog::info(
         "memory   rank {}: B/facet Embree {:.1f}, vertices {:.1f}, indices {:.1f}, ids {:.1f}, "
-        "halo {:.1f}, slivers {:.1f}; the rank's RSS {:.1f} B/facet ({:.0f} MiB)",
+        "halo {:.1f}, slivers {:.1f}, materials {:.1f}; the rank's RSS {:.1f} B/facet "
+        "({:.0f} MiB)",
         r.rank(), double(m.embree()) * per, double(m.vertices()) * per,
         double(m.indices()) * per, double(m.ids()) * per, double(m.halo()) * per,
-        double(m.slivers()) * per, double(r.rss_bytes()) * per,
+        double(m.slivers()) * per, double(m.materials()) * per, double(r.rss_bytes()) * per,
         double(r.rss_bytes()) / (1 << 20));
   }
   spdlog::info(
       "scene    {} facets, {} vertices, {} chunks (header bits {}), {:.1f} MiB resident "
-      "({:.1f} B/facet), {} degenerate facets never hit",
+      "({:.1f} B/facet), {} degenerate facets never hit, {} materials",
       info.facet_count(), info.vertex_count(), info.chunk_count(), info.header_bits(),
       double(info.resident_bytes()) / (1 << 20), info.resident_bytes_per_facet(),
-      info.degenerate_facets());
+      info.degenerate_facets(), info.materials_size());
 }
 
 }  // namespace mortar::server

@@ -60,6 +60,20 @@ absl::Status ReadOwnChunks(int rank, const ServerOptions& options, LoadedScene& 
       return absl::DataLossError(absl::StrCat(path, ": does not match manifest.json (header ",
                                               info.header, ", ", info.facet_count, " facets)"));
     }
+    const size_t names = scene.material_names.size();
+    if (chunk.materials.size() != (names > 0 ? chunk.facet_count() : 0)) {
+      return absl::DataLossError(absl::StrCat(
+          path, ": ", chunk.materials.empty() ? "no" : "", " material ids, but manifest.json lists ",
+          names, " materials"));
+    }
+    for (uint64_t i = 0; i < chunk.materials.size(); ++i) {
+      if (chunk.materials[i] >= names) {
+        return absl::DataLossError(absl::StrCat(path, ": local facet ", i, " (global id ",
+                                                chunk.global_ids[i], "): material ",
+                                                chunk.materials[i], " is not below the ", names,
+                                                " materials of manifest.json"));
+      }
+    }
     scene.chunks.push_back(std::move(chunk));
   }
   return absl::OkStatus();
@@ -75,6 +89,7 @@ absl::StatusOr<LoadedScene> FromCache(MPI_Comm comm, const ServerOptions& option
   scene.header_bits = manifest.header_bits;
   scene.bbox = manifest.bbox;
   scene.all_chunks = manifest.chunks;
+  scene.material_names = manifest.materials;
   const std::vector<int> owners = AssignChunks(scene.all_chunks, CommSize(comm));
   for (size_t i = 0; i < owners.size(); ++i) scene.all_chunks[i].rank = owners[i];
   scene.chunks_deferred = true;
@@ -112,6 +127,7 @@ absl::StatusOr<LoadedScene> Partition(MPI_Comm comm, const ServerOptions& option
   scene.header_bits = result.header_bits;
   scene.bbox = result.bbox;
   scene.all_chunks = std::move(result.all_chunks);
+  scene.material_names = std::move(result.material_names);
   scene.chunks = std::move(result.chunks);
   scene.cached = cached;
   return scene;

@@ -22,6 +22,7 @@ struct LoadedScene {
   int header_bits = 0;
   std::array<double, 6> bbox{};
   std::vector<partition::ChunkInfo> all_chunks;  // every chunk, header order; rank = owner now
+  std::vector<std::string> material_names;       // the mesh's, id order; empty: no materials
   // This rank's, header order (empty once served, and while chunks_deferred).
   std::vector<partition::SceneChunk> chunks;
   partition::MeshIdentity mesh;                  // rank 0 only

@@ -53,6 +53,7 @@ def _load_stubs():
 mortar_pb2, mortar_pb2_grpc, health_pb2 = _load_stubs()
 
 NO_FACET = np.uint64(2**64 - 1)  # the facet of a miss
+NO_MATERIAL = np.uint32(2**32 - 1)  # the material of a miss, and of every ray without materials
 
 # As client/client.cc: headroom for the message's own framing, 48 wire bytes per ray at most, and
 # a cap that keeps large inputs streaming several messages in flight.
@@ -84,7 +85,8 @@ class MortarError(Exception):
 
 @dataclasses.dataclass
 class Hits:
-    """Closest hits in ray order; a miss has t = inf, facet = NO_FACET, u = v = 0, normal 0."""
+    """Closest hits in ray order; a miss has t = inf, facet = NO_FACET, u = v = 0, normal 0,
+    material NO_MATERIAL."""
 
     t: np.ndarray       # float64
     facet: np.ndarray   # uint64: the facet's index in the input mesh
@@ -92,6 +94,9 @@ class Hits:
     v: np.ndarray       # float32: barycentric weight of the facet's vertex 2
     normal: np.ndarray  # float32, N x 3: (v1-v0)x(v2-v0), normalised
     hit: np.ndarray     # bool
+    # uint32: the hit facet's material id, an index into Client.materials(); NO_MATERIAL on a
+    # miss, and everywhere when the scene has no materials
+    material: np.ndarray
 
     def __len__(self):
         return len(self.t)
@@ -109,6 +114,7 @@ _SCALARS = {
     _FD.TYPE_DOUBLE: (_WIRE_I64, np.dtype("<f8")),
     _FD.TYPE_FLOAT: (_WIRE_I32, np.dtype("<f4")),
     _FD.TYPE_UINT64: (_WIRE_VARINT, None),
+    _FD.TYPE_UINT32: (_WIRE_VARINT, None),
 }
 
 
@@ -125,7 +131,7 @@ _RAY_DIRECTIONS = _packed_field(mortar_pb2.RayBatch, "directions")
 _RAY_TNEAR = _packed_field(mortar_pb2.RayBatch, "tnear")
 _RAY_TFAR = _packed_field(mortar_pb2.RayBatch, "tfar")
 _HIT_FIELDS = {name: _packed_field(mortar_pb2.HitBatch, name)
-               for name in ("t", "facet", "u", "v", "normals")}
+               for name in ("t", "facet", "u", "v", "normals", "material")}
 _HIT_STATS = mortar_pb2.HitBatch.DESCRIPTOR.fields_by_name["stats"].number
 _OCCLUSION_BYTES = mortar_pb2.OcclusionBatch.DESCRIPTOR.fields_by_name["occluded"].number
 _OCCLUSION_STATS = mortar_pb2.OcclusionBatch.DESCRIPTOR.fields_by_name["stats"].number
@@ -262,8 +268,12 @@ def _decode_hits(data, m, out):
         raise MortarError(grpc.StatusCode.INTERNAL, f"message {m.index}: bad answer: {e}") from e
     for name, array in arrays.items():
         want = 3 * m.rays if name == "normals" else m.rays
-        if array.size != want:
+        if array.size != want and not (name == "material" and array.size == 0):
             raise m.shape_error(name, array.size, want)
+    material = arrays["material"]
+    if material.size and material.max() > NO_MATERIAL:
+        raise MortarError(grpc.StatusCode.INTERNAL,
+                          f"message {m.index}: a material id above 2^32-1")
     # Straight into the caller's arrays: fresh temporaries cost page faults.
     rows = slice(m.first, m.first + m.rays)
     t, u, v, normal = out.t[rows], out.u[rows], out.v[rows], out.normal[rows]
@@ -275,6 +285,12 @@ def _decode_hits(data, m, out):
     # The miss encoding, whatever the other fields say (as the C++ client).
     miss = ~hit
     t[miss], u[miss], v[miss], normal[miss] = np.inf, 0, 0, 0
+    out_material = out.material[rows]
+    if material.size:
+        out_material[:] = material
+        out_material[miss] = NO_MATERIAL
+    else:  # a scene without materials
+        out_material[:] = NO_MATERIAL
     return _stats(fields, _HIT_STATS)
 
 
@@ -418,6 +434,11 @@ class Client:
         except grpc.RpcError as e:
             raise MortarError(e.code(), e.details()) from None
 
+    def materials(self):
+        """The scene's material names, in id order (Hits.material indexes them); empty when its
+        mesh has none."""
+        return list(self.scene_info().materials)
+
     def rays_per_message(self):
         """Rays per RayBatch, from the server's SceneInfo (fetched on first use).
 
@@ -444,7 +465,8 @@ class Client:
         n = len(rays[0])
         out = Hits(t=np.empty(n, np.float64), facet=np.empty(n, np.uint64),
                    u=np.empty(n, np.float32), v=np.empty(n, np.float32),
-                   normal=np.empty((n, 3), np.float32), hit=np.empty(n, bool))
+                   normal=np.empty((n, 3), np.float32), hit=np.empty(n, bool),
+                   material=np.empty(n, np.uint32))
         self._run("Intersect", rays, lambda data, m: _decode_hits(data, m, out))
         return out
 

@@ -49,10 +49,23 @@ struct QueryArgs {
   std::string rays_path;
   std::string out_path;
   std::string ray_text;
+  bool materials = false;  // intersect: the material column in the hits CSV
 };
 
+// The scene's material names, or FAILED_PRECONDITION when `required` and it has none.
+absl::StatusOr<std::vector<std::string>> MaterialNames(Client& client, bool required) {
+  absl::StatusOr<v1::SceneInfo> info = client.GetSceneInfo();
+  if (!info.ok()) return info.status();
+  std::vector<std::string> names(info->materials().begin(), info->materials().end());
+  if (required && names.empty()) {
+    return absl::FailedPreconditionError(
+        "--materials: the server's scene has no materials (its mesh is version 1)");
+  }
+  return names;
+}
+
 // Prints the answer for one --ray in words.
-void PrintOne(const Ray& ray, const Hit& hit) {
+void PrintOne(const Ray& ray, const Hit& hit, const std::vector<std::string>& materials) {
   if (!hit.hit) {
     std::printf("miss\n");
     return;
@@ -66,6 +79,10 @@ void PrintOne(const Ray& ray, const Hit& hit) {
   std::printf("  point   %.17g, %.17g, %.17g\n", ray.origin[0] + hit.t * double{ray.dir[0]},
               ray.origin[1] + hit.t * double{ray.dir[1]},
               ray.origin[2] + hit.t * double{ray.dir[2]});
+  if (!materials.empty()) {
+    std::printf("  material %u (%s)\n", unsigned{hit.material},
+                hit.material < materials.size() ? materials[hit.material].c_str() : "?");
+  }
 }
 
 int RunOneRay(Client& client, bool occlusion, const std::string& text) {
@@ -82,7 +99,9 @@ int RunOneRay(Client& client, bool occlusion, const std::string& text) {
   }
   absl::StatusOr<std::vector<Hit>> hits = client.Intersect({&*ray, 1});
   if (!hits.ok()) return Fail(kExitServerError, hits.status());
-  PrintOne(*ray, (*hits)[0]);
+  absl::StatusOr<std::vector<std::string>> materials = MaterialNames(client, false);
+  if (!materials.ok()) return Fail(kExitServerError, materials.status());
+  PrintOne(*ray, (*hits)[0], *materials);
   return kExitOk;
 }
 
@@ -120,8 +139,19 @@ int RunFile(Client& client, bool occlusion, const QueryArgs& args, ProgressBar& 
         total);
     if (status.ok()) status = (*writer)->Commit(), sink_failed = !status.ok();
   } else {
-    absl::StatusOr<std::unique_ptr<HitWriter>> writer = CreateHitWriter(args.out_path);
-    if (!writer.ok()) return Fail(kExitWriteFailed, writer.status());
+    if (args.materials) {
+      absl::StatusOr<std::vector<std::string>> names = MaterialNames(client, true);
+      if (!names.ok()) {
+        return Fail(absl::IsFailedPrecondition(names.status()) ? kExitBadInput : kExitServerError,
+                    names.status());
+      }
+    }
+    absl::StatusOr<std::unique_ptr<HitWriter>> writer =
+        CreateHitWriter(args.out_path, args.materials);
+    if (!writer.ok()) {
+      return Fail(absl::IsInvalidArgument(writer.status()) ? kExitBadInput : kExitWriteFailed,
+                  writer.status());
+    }
     status = client.IntersectBlocks(
         next,
         [&](std::span<const Hit> answers) {
@@ -200,6 +230,9 @@ int Main(int argc, char** argv) {
   QueryArgs query;
   CLI::App* intersect = app.add_subcommand("intersect", "Closest hit of every ray");
   AddQueryOptions(*intersect, query, "Hits file: .csv or .hits");
+  intersect->add_flag("--materials", query.materials,
+                      "Add the hit facet's material id as a last CSV column (-1 on a miss); the "
+                      "scene must have materials (mortar-query info lists them)");
   CLI::App* occluded =
       app.add_subcommand("occluded", "Whether each ray is blocked in [tnear, tfar]");
   AddQueryOptions(*occluded, query, "Occlusion file: .csv or .bin (one byte per ray)");

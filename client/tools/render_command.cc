@@ -1,5 +1,5 @@
 // `mortar-query render`: a pinhole-camera image of the scene, traced through the client library:
-// Lambert shading, depth or a false colour per facet, and optionally the facet id of every pixel
+// Lambert shading, depth, a false colour per facet or a colour per material, and optionally the facet id of every pixel
 // (the Sensor Engine's real input).
 #include <algorithm>
 #include <array>
@@ -60,6 +60,18 @@ void FacetColour(uint64_t id, uint8_t* rgb) {
   for (int c = 0; c < 3; ++c) rgb[c] = static_cast<uint8_t>(48 + ((z >> (16 * c)) & 0xFF) * 207 / 255);
 }
 
+// A material's colour: the generator's four by name (soil, rock, bark, leaf), any other a stable
+// colour from its id.
+std::array<uint8_t, 3> MaterialColour(uint32_t id, const std::string& name) {
+  if (name == "soil") return {150, 112, 72};
+  if (name == "rock") return {150, 150, 155};
+  if (name == "bark") return {95, 62, 38};
+  if (name == "leaf") return {70, 150, 55};
+  std::array<uint8_t, 3> rgb{};
+  FacetColour(uint64_t{id} * 0x2545F4914F6CDD1Dull + 1, rgb.data());
+  return rgb;
+}
+
 // Sky for a miss: lighter at the horizon, deeper overhead.
 void Sky(const Ray& r, uint8_t* rgb) {
   const double up = std::clamp(double{r.dir[2]}, 0.0, 1.0);
@@ -92,8 +104,9 @@ CommandRunner AddRenderCommand(CLI::App& app, CLI::App*& sub) {
   sub->add_option("--out", args->out, "Output PNG")->required();
   sub->add_option("--mode", args->mode,
                   "shade: Lambert by the geometric normal under --sun; depth: distance in grey "
-                  "(the scale is printed); facet: a stable false colour per facet id")
-      ->check(CLI::IsMember({"shade", "depth", "facet"}))
+                  "(the scale is printed); facet: a stable false colour per facet id; material: "
+                  "each material's colour (the legend is printed), shaded as in shade mode")
+      ->check(CLI::IsMember({"shade", "depth", "facet", "material"}))
       ->capture_default_str();
   AddXyzOption(*sub, "--sun", args->sun, "Direction towards the sun X,Y,Z (shade mode)")
       ->capture_default_str();
@@ -111,6 +124,23 @@ CommandRunner AddRenderCommand(CLI::App& app, CLI::App*& sub) {
       return Fail(kExitBadInput, absl::InvalidArgumentError("--sun must be a non-zero vector"));
     }
     for (double& c : sun) c /= sun_len;
+    std::vector<std::array<uint8_t, 3>> palette;
+    if (args->mode == "material") {
+      absl::StatusOr<v1::SceneInfo> info = client.GetSceneInfo();
+      if (!info.ok()) return Fail(kExitServerError, info.status());
+      if (info->materials().empty()) {
+        return Fail(kExitBadInput, absl::FailedPreconditionError(
+                                       "--mode material: the server's scene has no materials "
+                                       "(its mesh is version 1)"));
+      }
+      std::printf("materials:");
+      for (int k = 0; k < info->materials_size(); ++k) {
+        palette.push_back(MaterialColour(static_cast<uint32_t>(k), info->materials(k)));
+        std::printf(" %d %s (%u,%u,%u)%s", k, info->materials(k).c_str(), palette.back()[0],
+                    palette.back()[1], palette.back()[2],
+                    k + 1 < info->materials_size() ? "," : "\n");
+      }
+    }
 
     const uint64_t pixels = camera->pixels();
     std::vector<uint8_t> rgb(3 * pixels);
@@ -148,9 +178,16 @@ CommandRunner AddRenderCommand(CLI::App& app, CLI::App*& sub) {
           }
           const double lambert = std::max(0.0, n[0] * sun[0] + n[1] * sun[1] + n[2] * sun[2]);
           const double shade = kAmbient + (1 - kAmbient) * lambert;
-          px[0] = static_cast<uint8_t>(std::lround(225 * shade));
-          px[1] = static_cast<uint8_t>(std::lround(215 * shade));
-          px[2] = static_cast<uint8_t>(185 * shade);
+          std::array<uint8_t, 3> base = {225, 215, 185};
+          if (!palette.empty()) {
+            if (h.material >= palette.size()) {
+              return absl::InternalError(absl::StrCat("pixel ", p, ": material ", h.material,
+                                                      " is not one of the scene's ",
+                                                      palette.size()));
+            }
+            base = palette[h.material];
+          }
+          for (int c = 0; c < 3; ++c) px[c] = static_cast<uint8_t>(std::lround(base[c] * shade));
         }
       }
       return absl::OkStatus();

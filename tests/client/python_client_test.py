@@ -19,7 +19,7 @@ def empty_hits(n):
     """A Hits of n rays to decode into."""
     return mc.Hits(t=np.empty(n), facet=np.empty(n, np.uint64), u=np.empty(n, np.float32),
                    v=np.empty(n, np.float32), normal=np.empty((n, 3), np.float32),
-                   hit=np.empty(n, bool))
+                   hit=np.empty(n, bool), material=np.empty(n, np.uint32))
 
 
 def random_hit_batch(n, seed):
@@ -67,6 +67,28 @@ class CodecTest(unittest.TestCase):
         stats = mc._decode_hits(message.SerializeToString(), mc._Message(0, 0, 5000), hits)
         self.assert_hits_equal_message(hits, message)
         self.assertEqual(stats, message.stats)
+
+    def test_materials_decode_with_the_miss_encoding_and_are_absent_without_materials(self):
+        message = random_hit_batch(300, 6)
+        material = np.arange(300, dtype=np.uint32) % 5
+        material[299] = 2**16 - 1  # the largest u16 id, a varint of three bytes
+        message.material.extend(material.tolist())
+        hits = empty_hits(300)
+        mc._decode_hits(message.SerializeToString(), mc._Message(0, 0, 300), hits)
+        hit = hits.hit
+        np.testing.assert_array_equal(hits.material[hit], material[hit])
+        self.assertTrue((hits.material[~hit] == mc.NO_MATERIAL).all())
+        self.assertEqual(hits.material[299], 2**16 - 1)
+        # Without materials (a version 1 mesh) every ray gets NO_MATERIAL.
+        bare = empty_hits(300)
+        mc._decode_hits(random_hit_batch(300, 6).SerializeToString(), mc._Message(0, 0, 300), bare)
+        self.assertTrue((bare.material == mc.NO_MATERIAL).all())
+        # Materials for some rays only are a malformed answer.
+        short = random_hit_batch(4, 7)
+        short.material.extend([1, 2])
+        with self.assertRaises(mc.MortarError) as e:
+            mc._decode_hits(short.SerializeToString(), mc._Message(0, 0, 4), empty_hits(4))
+        self.assertIn("2 material values for 4 rays", e.exception.details)
 
     def test_extreme_facet_ids_survive_the_varint_decoding(self):
         ids = [0, 1, 127, 128, 16383, 16384, 2**32, 2**63 - 1, 2**63, 2**64 - 2, 2**64 - 1]

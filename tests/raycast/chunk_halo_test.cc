@@ -136,12 +136,14 @@ TEST(ChunkHalo, ASceneReportsAHitOnAHaloFacetAsThatFacet) {
   mesh.xyz = {0, 0, 0, 1, 0, 0, 2, 0, 0, 0, 1, 0, 1, 1, 0, 2, 1, 0,
               3, 3, 5, 4, 3, 5, 3, 4, 5};
   mesh.facets = {0, 1, 4, 0, 4, 3, 1, 2, 5, 1, 5, 4, 6, 7, 8};
+  mesh.materials = {0, 0, 7, 3, 1};  // the halo's facets carry their own materials along
   const std::vector<std::vector<uint64_t>> runs = {{0, 1, 4}, {2, 3}};
   std::vector<partition::SceneChunk> chunks = {MakeChunk(mesh, runs[0], 0, 1),
                                                MakeChunk(mesh, runs[1], 1, 1)};
   std::vector<std::vector<HaloFacet>> halos = BuildHalos(chunks);
   EXPECT_EQ(Ids(halos[0]), (std::set<uint64_t>{2, 3}));
   EXPECT_EQ(Ids(halos[1]), (std::set<uint64_t>{0, 1}));
+  for (const HaloFacet& h : halos[0]) EXPECT_EQ(h.material, mesh.materials[h.id]) << h.id;
   ChunkSceneOptions options;
   options.robust = true;
   options.seam_test = true;
@@ -153,6 +155,9 @@ TEST(ChunkHalo, ASceneReportsAHitOnAHaloFacetAsThatFacet) {
   std::vector<Hit> hits = testing::Trace(*a, {down});
   ASSERT_TRUE(hits[0].hit);
   EXPECT_EQ(hits[0].facet, 2u);
+  EXPECT_EQ(hits[0].material, 7u);
+  EXPECT_EQ(testing::Trace(*a, {testing::MakeRay(1.25, 0.75, 2, 0, 0, -1)})[0].material, 3u);
+  EXPECT_EQ(testing::Trace(*a, {testing::MakeRay(0.25, 0.75, 2, 0, 0, -1)})[0].material, 0u);
   EXPECT_DOUBLE_EQ(hits[0].t, 2.0);
   EXPECT_FLOAT_EQ(hits[0].normal[2], 1.0f);
   EXPECT_NEAR(hits[0].u, 0.5, 1e-6);  // (1.75, 0.25) = 0.25 v0 + 0.5 v1 + 0.25 v2 of facet 2

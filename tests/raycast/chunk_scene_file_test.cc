@@ -3,6 +3,7 @@
 // path and offset, never used.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
@@ -23,6 +24,8 @@ namespace fs = std::filesystem;
 using testing::SameBits;
 
 constexpr uint64_t kKey = 0x5eed5eed12345678ull;
+
+constexpr uint32_t kMaterials = 3;
 
 bool Says(const absl::Status& status, const std::string& part) {
   return std::string(status.message()).find(part) != std::string::npos;
@@ -47,6 +50,10 @@ const Case& TheCase() {
     m.xyz.insert(m.xyz.end(), {0.5 * (p[3 * a] + p[3 * b]), 0.5 * (p[3 * a + 1] + p[3 * b + 1]),
                                0.5 * (p[3 * a + 2] + p[3 * b + 2]) + 1e-9});
     m.facets.insert(m.facets.end(), {v, v + 1, v + 2});
+    // Materials 0-2 in a pattern no slot order keeps by accident.
+    m.materials.resize(m.facet_count());
+    for (uint64_t f = 0; f < m.facet_count(); ++f) m.materials[f] = (f * 7 + f / 5) % kMaterials;
+    m.material_names = {"soil", "rock", "leaf"};
     const std::array<double, 6> box = testing::MeshBounds(m);
     const double mid = 0.5 * (box[0] + box[3]);
     std::vector<uint64_t> west;
@@ -55,7 +62,7 @@ const Case& TheCase() {
       if (v0[0] < mid) {
         west.push_back(f);
       } else if (out->halo.size() < 40) {
-        HaloFacet h{f, {}};
+        HaloFacet h{f, {}, m.materials[f]};
         for (int k = 0; k < 3; ++k) {
           std::memcpy(h.xyz + 3 * k, m.xyz.data() + 3 * m.facets[3 * f + k], 3 * sizeof(double));
         }
@@ -101,7 +108,7 @@ TEST(ChunkSceneFile, ASceneReadBackTracesAsThePreparedOneInEveryLayout) {
     ASSERT_TRUE((*prepared)->Save(path, kKey).ok());
     ASSERT_TRUE((*prepared)->Commit().ok());
     absl::StatusOr<std::unique_ptr<ChunkScene>> loaded = ChunkScene::Load(
-        testing::SharedDevice(), path, kKey, 0x2b, 6, o, c.mesh.facet_count());
+        testing::SharedDevice(), path, kKey, 0x2b, 6, o, c.mesh.facet_count(), kMaterials);
     ASSERT_TRUE(loaded.ok()) << loaded.status();
     ASSERT_TRUE((*loaded)->Commit().ok());
     const ChunkScene& a = **prepared;
@@ -128,9 +135,16 @@ TEST(ChunkSceneFile, ASceneReadBackTracesAsThePreparedOneInEveryLayout) {
     for (size_t i = 0; i < rays.size(); ++i) {
       hits += ha[i].hit;
       differ += !SameBits(ha[i], hb[i]);
+      if (!ha[i].hit) continue;
+      // Every hit names its facet's material, before and after the file (halo hits:
+      // chunk_halo_test).
+      ASSERT_EQ(ha[i].material, c.mesh.materials[ha[i].facet]) << "ray " << i;
+      ASSERT_EQ(hb[i].material, ha[i].material) << "ray " << i;
     }
     EXPECT_GT(hits, rays.size() / 10);
     EXPECT_EQ(differ, 0u);
+    EXPECT_TRUE(a.has_materials() && b.has_materials());
+    EXPECT_EQ(ra.materials, 2 * (a.prim_count() - a.halo_count()));
   }
 }
 
@@ -143,9 +157,10 @@ class ChunkSceneFileErrors : public ::testing::Test {
     path_ = dir_.File("s.scene");
     ASSERT_TRUE((*s)->Save(path_, kKey).ok());
   }
-  absl::Status Load(uint64_t key = kKey, uint64_t header = 0x2b) const {
+  absl::Status Load(uint64_t key = kKey, uint64_t header = 0x2b,
+                    uint32_t materials = kMaterials) const {
     return ChunkScene::Load(testing::SharedDevice(), path_, key, header, 6, Watertight(),
-                            TheCase().mesh.facet_count())
+                            TheCase().mesh.facet_count(), materials)
         .status();
   }
   void Patch(uint64_t offset, const void* bytes, size_t n) const {
@@ -182,6 +197,21 @@ TEST_F(ChunkSceneFileErrors, AnotherChunkOrAShortFileIsRefused) {
   fs::resize_file(path_, 100);
   st = Load();
   EXPECT_TRUE(Says(st, "shorter than the 192-byte header")) << st;
+}
+
+TEST_F(ChunkSceneFileErrors, MaterialsMustMatchTheMeshsNames) {
+  EXPECT_TRUE(Load().ok()) << Load();
+  absl::Status st = Load(kKey, 0x2b, 0);  // the mesh has no materials, the file has
+  EXPECT_TRUE(absl::IsDataLoss(st)) << st;
+  EXPECT_TRUE(Says(st, "materials for") && Says(st, "slots of a mesh without materials")) << st;
+  st = Load(kKey, 0x2b, 2);  // ids 0-2 against two names
+  EXPECT_TRUE(absl::IsDataLoss(st)) << st;
+  EXPECT_TRUE(Says(st, "material 2 is not below the 2 names")) << st;
+  // A file of the version before materials is stale, not damaged: prepared again, no warning.
+  Patch(7, "1", 1);
+  st = Load();
+  EXPECT_TRUE(absl::IsFailedPrecondition(st)) << st;
+  EXPECT_TRUE(Says(st, "offset 7: scene file version 1, not 2 (stale)")) << st;
 }
 
 TEST_F(ChunkSceneFileErrors, DamagedArraysNameTheirOffset) {

@@ -245,7 +245,8 @@ TEST(ChunkScene, ResidentBytesAccountForEveryBuffer) {
     EXPECT_EQ(r.halo, 0u);
     EXPECT_EQ(r.slivers, 0u);
     EXPECT_GT(r.embree, 4 * nf);  // a BVH costs more than 4 B a facet
-    EXPECT_EQ(r.total(), r.embree + r.vertices + r.indices + r.ids);
+    EXPECT_EQ(r.materials, 2 * nf);  // the generator's materials: a u16 a facet
+    EXPECT_EQ(r.total(), r.embree + r.vertices + r.indices + r.ids + r.materials);
     EXPECT_DOUBLE_EQ(scene->BytesPerFacet(),
                      static_cast<double>(r.total()) / static_cast<double>(nf));
   }

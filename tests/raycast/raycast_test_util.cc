@@ -44,6 +44,11 @@ mesh::MeshData LandscapeMesh(const mesh::LandscapeOptions& options,
   mesh.facets.resize(3 * file->header().facet_count);
   EXPECT_TRUE(file->ReadVertices(0, file->header().vertex_count, mesh.xyz.data()).ok());
   EXPECT_TRUE(file->ReadFacets(0, file->header().facet_count, mesh.facets.data()).ok());
+  if (file->has_materials()) {
+    mesh.materials.resize(file->header().facet_count);
+    EXPECT_TRUE(file->ReadMaterials(0, mesh.materials.size(), mesh.materials.data()).ok());
+    mesh.material_names = file->material_names();
+  }
   return mesh;
 }
 
@@ -64,6 +69,7 @@ partition::SceneChunk MakeChunk(const mesh::MeshData& mesh, std::vector<uint64_t
       chunk.facets.push_back(static_cast<uint32_t>(it - used.begin()));
     }
     chunk.global_ids.push_back(f);
+    if (!mesh.materials.empty()) chunk.materials.push_back(mesh.materials[f]);
   }
   partition::ComputeAabb(chunk);
   return chunk;

@@ -131,9 +131,12 @@ TEST(EncodeHits, WritesHitsAndTheMissEncoding) {
   hits[0].u = 0.25f;
   hits[0].v = 0.5f;
   hits[0].normal[2] = 1;
+  hits[0].material = 3;
   hits[1].u = 0.9f;  // a miss: nothing of it may leak out
+  hits[1].material = 2;
   v1::HitBatch out;
-  EncodeHits(hits, out);
+  EncodeHits(hits, /*materials=*/false, out);
+  EXPECT_EQ(out.material_size(), 0);  // a scene without materials sends none
   ASSERT_EQ(out.t_size(), 2);
   EXPECT_EQ(out.t(0), 2.5);
   EXPECT_EQ(out.facet(0), 77u);
@@ -146,6 +149,13 @@ TEST(EncodeHits, WritesHitsAndTheMissEncoding) {
   EXPECT_EQ(out.u(1), 0);
   EXPECT_EQ(out.v(1), 0);
   for (int k = 3; k < 6; ++k) EXPECT_EQ(out.normals(k), 0);
+
+  v1::HitBatch with;
+  EncodeHits(hits, /*materials=*/true, with);
+  ASSERT_EQ(with.material_size(), 2);
+  EXPECT_EQ(with.material(0), 3u);
+  EXPECT_EQ(with.material(1), 0xFFFFFFFFu);  // the miss encoding, whatever the hit held
+  EXPECT_EQ(with.facet(0), 77u);
 }
 
 TEST(EncodeOcclusion, OneByteARay) {

@@ -37,6 +37,7 @@ std::vector<HaloFacet> SomeHalo() {
   std::vector<HaloFacet> halo(3);
   for (size_t i = 0; i < halo.size(); ++i) {
     halo[i].id = 10 + 7 * i;
+    halo[i].material = static_cast<uint32_t>(i);
     for (int c = 0; c < 9; ++c) halo[i].xyz[c] = 500000.125 + 0.001 * c - 3.5 * i;
   }
   return halo;
@@ -57,11 +58,13 @@ class HaloCache : public ::testing::Test {
     ASSERT_TRUE(WriteHaloFile(path_, kPrint, chunk_, halo_).ok());
   }
   absl::StatusOr<std::vector<HaloFacet>> Read(uint64_t print = kPrint) const {
-    return ReadHaloFile(path_, print, chunk_, kFacets);
+    return ReadHaloFile(path_, print, chunk_, kFacets, kMaterials);
   }
 
   static constexpr uint64_t kPrint = 0x1234abcd5678ef01ull;
   static constexpr uint64_t kFacets = 100;
+  static constexpr uint32_t kMaterials = 3;
+  static constexpr int kRecord = sizeof(HaloFacet);  // 88: id, 9 coordinates, material, zero
   mortar::testing::TempDir dir_;
   partition::SceneChunk chunk_ = Chunk(0x2b, 6);
   std::vector<HaloFacet> halo_ = SomeHalo();
@@ -79,7 +82,7 @@ TEST_F(HaloCache, WhatIsWrittenIsReadBackBitForBit) {
   ASSERT_TRUE(got.ok()) << got.status();
   ASSERT_EQ(got->size(), halo_.size());
   EXPECT_EQ(std::memcmp(got->data(), halo_.data(), halo_.size() * sizeof(HaloFacet)), 0);
-  EXPECT_EQ(fs::file_size(path_), 40 + 80 * halo_.size());
+  EXPECT_EQ(fs::file_size(path_), 40 + kRecord * halo_.size());
 
   // An empty halo is a valid file too.
   const partition::SceneChunk lone = Chunk(0x2c, 6);
@@ -104,7 +107,7 @@ TEST_F(HaloCache, AnotherManifestMakesItStale) {
 }
 
 TEST_F(HaloCache, ShortOrLongFilesAreRefusedWithTheCount) {
-  fs::resize_file(path_, 40 + 80 * 2 + 5);
+  fs::resize_file(path_, 40 + kRecord * 2 + 5);
   absl::StatusOr<std::vector<HaloFacet>> got = Read();
   EXPECT_TRUE(absl::IsDataLoss(got.status())) << got.status();
   EXPECT_TRUE(Says(got.status(), "offset 32: 3 halo facets")) << got.status();
@@ -127,18 +130,35 @@ TEST_F(HaloCache, WrongMagicOrChunkIsRefused) {
 
 TEST_F(HaloCache, BadRecordsNameTheirOffset) {
   const double nan = std::numeric_limits<double>::quiet_NaN();
-  Patch(path_, 40 + 80 * 1 + 8 + 8 * 4, &nan, sizeof(nan));
+  Patch(path_, 40 + kRecord * 1 + 8 + 8 * 4, &nan, sizeof(nan));
   absl::StatusOr<std::vector<HaloFacet>> got = Read();
   EXPECT_TRUE(absl::IsDataLoss(got.status())) << got.status();
-  EXPECT_TRUE(Says(got.status(), "offset 120: halo facet 1")) << got.status();
+  EXPECT_TRUE(Says(got.status(), "offset 128: halo facet 1")) << got.status();
   EXPECT_TRUE(Says(got.status(), "not finite")) << got.status();
 
   ASSERT_TRUE(WriteHaloFile(path_, kPrint, chunk_, halo_).ok());  // overwrites
   const uint64_t past = kFacets;
-  Patch(path_, 40 + 80 * 2, &past, sizeof(past));
+  Patch(path_, 40 + kRecord * 2, &past, sizeof(past));
   got = Read();
   EXPECT_TRUE(absl::IsDataLoss(got.status())) << got.status();
-  EXPECT_TRUE(Says(got.status(), "offset 200: halo facet 2 (id 100)")) << got.status();
+  EXPECT_TRUE(Says(got.status(), "offset 216: halo facet 2 (id 100)")) << got.status();
+
+  // A material past the mesh's names, and any material in a mesh without them.
+  ASSERT_TRUE(WriteHaloFile(path_, kPrint, chunk_, halo_).ok());
+  got = ReadHaloFile(path_, kPrint, chunk_, kFacets, 2);
+  EXPECT_TRUE(absl::IsDataLoss(got.status())) << got.status();
+  EXPECT_TRUE(Says(got.status(), "offset 216: halo facet 2 (id 24) has material 2 (2 materials)"))
+      << got.status();
+  got = ReadHaloFile(path_, kPrint, chunk_, kFacets, 0);
+  EXPECT_TRUE(Says(got.status(), "offset 128: halo facet 1 (id 17) has material 1 (0 materials)"))
+      << got.status();
+}
+
+TEST_F(HaloCache, AFileOfTheOlderVersionIsStale) {
+  Patch(path_, 0, "MRTHALO1", 8);  // version 1 had no materials: 80-byte records
+  const absl::StatusOr<std::vector<HaloFacet>> got = Read();
+  EXPECT_TRUE(absl::IsFailedPrecondition(got.status())) << got.status();
+  EXPECT_TRUE(Says(got.status(), "offset 7: halo file version 1, not 2 (stale)")) << got.status();
 }
 
 }  // namespace

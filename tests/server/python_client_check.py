@@ -32,7 +32,8 @@ def read_rays(path):
 
 
 def write_hits(path, hits):
-    """Hits as a .hits file (flags bit 0: hit)."""
+    """Hits as a .hits file (flags bit 0: hit), and their materials as PATH.materials (one
+    little-endian u32 a ray)."""
     records = np.zeros(len(hits), HIT)
     records["t"], records["facet"] = hits.t, hits.facet
     records["u"], records["v"], records["normal"] = hits.u, hits.v, hits.normal
@@ -40,6 +41,7 @@ def write_hits(path, hits):
     with open(path, "wb") as f:
         f.write(np.array([(b"MORTHITS", 1, 0, len(hits))], HEADER).tobytes())
         f.write(records.tobytes())
+    hits.material.astype("<u4").tofile(path + ".materials")
 
 
 def main():
@@ -55,6 +57,7 @@ def main():
     with mortar_client.Client(args.server, deadline=120) as client:
         per = client.rays_per_message()
         print(f"{len(rays)} rays in {-(-len(rays) // per)} messages of up to {per} rays")
+        print(f"materials: {','.join(client.materials())}")
         try:
             if args.query == "intersect":
                 write_hits(args.out, client.intersect(rays["origin"], rays["dir"], rays["tnear"],

@@ -22,6 +22,7 @@
 #include "tests/raycast/raycast_test_util.h"
 #include "tests/server/server_process.h"
 #include "tests/server/server_test_util.h"
+#include "mesh/mesh_reader.h"
 #include "tests/server/shared_server.h"
 
 namespace mortar::testing {
@@ -91,6 +92,38 @@ class ServerApi : public ::testing::Test {
   std::shared_ptr<grpc::Channel> channel_;
   std::unique_ptr<v1::RayService::Stub> stub_;
 };
+
+// HitBatch.material on the wire (FORMATS.md §5.1): the generated landscape's materials, one per
+// ray, the hit facet's, 2^32-1 on a miss; SceneInfo lists the names.
+TEST_F(ServerApi, HitBatchCarriesEachHitsMaterialAndTheMissEncoding) {
+  absl::StatusOr<mesh::MeshFile> file = mesh::MeshFile::Open(kEnv->shared()->mesh);
+  ASSERT_TRUE(file.ok()) << file.status();
+  ASSERT_TRUE(file->has_materials());
+  std::vector<uint16_t> materials(file->header().facet_count);
+  ASSERT_TRUE(file->ReadMaterials(0, materials.size(), materials.data()).ok());
+  std::vector<Ray> rays = DownRays(reference().bounds, 300, 8);
+  for (size_t i = 0; i < rays.size(); i += 3) rays[i].dir[2] = 1;  // up, into the sky: misses
+  v1::HitBatch hits;
+  ASSERT_TRUE(RawIntersect(Batch(rays), hits).ok());
+  ASSERT_EQ(hits.material_size(), 300);
+  size_t missed = 0;
+  for (int i = 0; i < 300; ++i) {
+    if (hits.facet(i) == kNoFacet) {
+      ++missed;
+      EXPECT_EQ(hits.material(i), 0xFFFFFFFFu) << "ray " << i;
+    } else {
+      EXPECT_EQ(hits.material(i), materials[hits.facet(i)]) << "ray " << i;
+    }
+  }
+  EXPECT_GE(missed, 100u);
+  EXPECT_LT(missed, 300u);
+  v1::SceneInfo info;
+  grpc::ClientContext context;
+  ASSERT_TRUE(stub_->GetSceneInfo(&context, v1::SceneInfoRequest(), &info).ok());
+  ASSERT_EQ(info.materials_size(), 4);
+  EXPECT_EQ(info.materials(0), "soil");
+  EXPECT_EQ(info.materials(3), "leaf");
+}
 
 // --- Bad rays: INVALID_ARGUMENT naming the first bad ray, from both unary RPCs ---
 

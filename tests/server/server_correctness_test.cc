@@ -8,6 +8,7 @@
 #include <string>
 #include <vector>
 
+#include "mesh/mesh_reader.h"
 #include "tests/common/chunk_conformance.h"
 #include "tests/common/test_support.h"
 #include "tests/raycast/raycast_test_util.h"
@@ -23,9 +24,10 @@ struct MeshCase {
   uint64_t min_facets_per_chunk;
 };
 
-// Several thousand facets at the origin; about 100k at UTM coordinates.
+// Several thousand facets at the origin, without materials; about 100k at UTM coordinates, with
+// the generator's.
 const MeshCase kCases[] = {
-    {"origin", {40, 1, 1, 2.0, {0, 0, 0}, 5}, 1500},
+    {"origin", {40, 1, 1, 2.0, {0, 0, 0}, 5, /*materials=*/false}, 1500},
     {"utm", {80, 2, 2, 1.0, {500000, 4500000, 100}, 9}, 6000},
 };
 
@@ -152,6 +154,37 @@ TEST_P(ServerCorrectness, HitsEqualInProcessTracerOverTheServersChunks) {
       s().server->client().Occluded(s().rays);
   ASSERT_TRUE(occluded.ok()) << occluded.status();
   EXPECT_EQ(*occluded, expected_occluded);
+}
+
+// Each hit names its facet's material as the mesh file gives it (own facets, halo facets at the
+// seams, slivers), at every rank count; a mesh without materials sends none.
+TEST_P(ServerCorrectness, EveryHitNamesItsFacetsMaterial) {
+  absl::StatusOr<mesh::MeshFile> file = mesh::MeshFile::Open(s().mesh);
+  ASSERT_TRUE(file.ok()) << file.status();
+  std::vector<uint16_t> materials(file->has_materials() ? file->header().facet_count : 0);
+  if (!materials.empty()) {
+    ASSERT_TRUE(file->ReadMaterials(0, materials.size(), materials.data()).ok());
+  }
+  absl::StatusOr<v1::SceneInfo> info = s().server->client().GetSceneInfo();
+  ASSERT_TRUE(info.ok()) << info.status();
+  const std::vector<std::string> names(info->materials().begin(), info->materials().end());
+  EXPECT_EQ(names, file->material_names());
+  EXPECT_EQ(file->has_materials(), kCases[GetParam()].spec.materials);
+  absl::StatusOr<std::vector<Hit>> hits = s().server->client().Intersect(s().rays);
+  ASSERT_TRUE(hits.ok()) << hits.status();
+  std::vector<uint64_t> per_material(names.size() + 1, 0);
+  for (size_t i = 0; i < hits->size(); ++i) {
+    const Hit& h = (*hits)[i];
+    if (!h.hit) continue;
+    const uint16_t expected = materials.empty() ? 0 : materials[h.facet];
+    ASSERT_EQ(h.material, expected) << "ray " << i << " hit facet " << h.facet;
+    per_material[h.material]++;
+  }
+  if (!names.empty()) {  // the rays see soil, rock and leaves
+    EXPECT_GT(per_material[0], 0u);
+    EXPECT_GT(per_material[1], 0u);
+    EXPECT_GT(per_material[3], 0u);
+  }
 }
 
 TEST_P(ServerCorrectness, SceneInfoDescribesTheMeshAndRanks) {

@@ -61,6 +61,7 @@ bool WriteLandscape(const LandscapeSpec& spec, const std::string& path, std::str
   o.vegetation = spec.vegetation;
   o.origin = {spec.origin[0], spec.origin[1], spec.origin[2]};
   o.seed = spec.seed;
+  o.materials = spec.materials;
   const absl::Status st = mesh::GenerateLandscape(o, path, /*overwrite=*/true);
   if (!st.ok()) error = st.ToString();
   return st.ok();

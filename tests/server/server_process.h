@@ -89,6 +89,7 @@ struct LandscapeSpec {
   double vegetation = 1;
   double origin[3] = {0, 0, 0};
   uint64_t seed = 1;
+  bool materials = true;  // the generator's soil, rock, bark and leaf (mesh version 2)
 };
 bool WriteLandscape(const LandscapeSpec& spec, const std::string& path, std::string& error);
 

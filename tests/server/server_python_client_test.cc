@@ -7,6 +7,7 @@
 
 #include <bit>
 #include <cmath>
+#include <cstring>
 #include <limits>
 #include <string>
 #include <vector>
@@ -94,16 +95,28 @@ class PythonClient : public ::testing::Test {
     const CommandResult r = RunCheck("intersect", rays, out);
     ASSERT_EQ(r.exit_code, 0) << r.output;
     EXPECT_NE(r.output.find(SplitLine(rays.size())), std::string::npos) << r.output;
+    // The generated landscape has the generator's materials; both clients see them.
+    EXPECT_NE(r.output.find("materials: soil,rock,bark,leaf"), std::string::npos) << r.output;
     absl::StatusOr<std::vector<Hit>> py = client::ReadAllHits(kEnv->shared()->dir.File(out));
     ASSERT_TRUE(py.ok()) << py.status();
     ASSERT_EQ(py->size(), cpp->size());
+    const std::string materials = ReadFileBytes(kEnv->shared()->dir.File(out + ".materials"));
+    ASSERT_EQ(materials.size(), 4 * cpp->size());
     size_t hits = 0;
+    std::vector<size_t> per_material(4, 0);
     for (size_t i = 0; i < cpp->size(); ++i) {
       ASSERT_TRUE(SameBits((*cpp)[i], (*py)[i]))
           << "C++ " << client::FormatHitCsvLine(i, (*cpp)[i]) << "\nPython "
           << client::FormatHitCsvLine(i, (*py)[i]);
+      uint32_t material = 0;
+      std::memcpy(&material, materials.data() + 4 * i, 4);
+      ASSERT_EQ(material, (*cpp)[i].hit ? uint32_t{(*cpp)[i].material} : kNoMaterial)
+          << "ray " << i;
+      if ((*cpp)[i].hit) per_material.at(material)++;
       hits += (*cpp)[i].hit;
     }
+    EXPECT_GT(per_material[0], 0u);  // soil
+    EXPECT_GT(per_material[3], 0u);  // leaf
     // The rays both reach the landscape and miss it.
     EXPECT_GT(hits, rays.size() / 3);
     EXPECT_LT(hits, rays.size() - rays.size() / 20);

@@ -15,6 +15,7 @@
 
 #include "absl/strings/str_format.h"
 #include "client/camera.h"
+#include "client/ray_files.h"
 #include "mesh/mesh_writer.h"
 #include "tests/common/test_support.h"
 #include "tests/raycast/raycast_test_util.h"
@@ -240,6 +241,76 @@ TEST_F(Queries, RenderedFacetIdsMatchTheReferencePixelByPixel) {
              "--out", File("depth.png")});
   EXPECT_EQ(depth.exit_code, 0) << depth.output;
   EXPECT_NE(depth.output.find("depth scale: white = "), std::string::npos) << depth.output;
+  const CommandResult material =
+      Query({"--server", s.server->address(), "render", "--eye", Xyz(eye), "--look-at", Xyz(at),
+             "--size", "64x48", "--mode", "material", "--out", File("material.png")});
+  EXPECT_EQ(material.exit_code, 0) << material.output;
+  EXPECT_NE(material.output.find("materials: 0 soil (150,112,72), 1 rock (150,150,155), 2 bark "
+                                 "(95,62,38), 3 leaf (70,150,55)"),
+            std::string::npos)
+      << material.output;
+}
+
+// `intersect --materials`: the hits CSV gains the material column, each hit its facet's id and
+// a miss -1; --ray prints the material's name; a .hits output, or a scene without materials,
+// is refused naming why.
+TEST_F(Queries, IntersectWritesEachHitsMaterialWhenAsked) {
+  Served& s = Serve("land");
+  ASSERT_EQ(s.data.materials.size(), s.data.facet_count());
+  const std::array<double, 6> box = raycast::testing::MeshBounds(s.data);
+  std::vector<Ray> rays = DownRays(box, 400, 3);
+  for (size_t i = 0; i < rays.size(); i += 4) rays[i].dir[2] = 1;  // misses
+  const std::string in = File("m.rays"), out = File("m.csv");
+  ASSERT_TRUE(client::WriteAllRays(in, rays).ok());
+  CommandResult r = Query({"--server", s.server->address(), "intersect", "--materials", "--rays",
+                           in, "--out", out});
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const std::string text = ReadFileBytes(out);
+  ASSERT_EQ(text.substr(0, text.find('\n')), "ray,hit,t,facet,u,v,nx,ny,nz,material");
+  absl::StatusOr<std::vector<Hit>> hits = client::ReadAllHits(out);  // the reader takes it back
+  ASSERT_TRUE(hits.ok()) << hits.status();
+  ASSERT_EQ(hits->size(), rays.size());
+  std::map<uint16_t, size_t> seen;
+  size_t missed = 0;
+  for (size_t i = 0; i < hits->size(); ++i) {
+    const Hit& h = (*hits)[i];
+    if (!h.hit) {
+      ++missed;
+      continue;
+    }
+    ASSERT_EQ(h.material, s.data.materials[h.facet]) << "ray " << i;
+    seen[h.material]++;
+  }
+  EXPECT_GE(missed, 100u);
+  EXPECT_GE(seen.size(), 2u);  // soil and rock at least, from above
+  EXPECT_NE(text.find("\n0,0,inf,-1,0,0,0,0,0,-1\n"), std::string::npos);  // ray 0 misses
+
+  r = Query({"--server", s.server->address(), "intersect", "--ray",
+             Xyz({box[0] + 20, box[1] + 20, box[5] + 10}) + ",0,0,-1"});
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("  material "), std::string::npos) << r.output;
+  EXPECT_TRUE(r.output.find("(soil)") != std::string::npos ||
+              r.output.find("(rock)") != std::string::npos)
+      << r.output;
+
+  r = Query({"--server", s.server->address(), "intersect", "--materials", "--rays", in, "--out",
+             File("m.hits")});
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find("the .hits format (FORMATS.md §4) has no material field"),
+            std::string::npos)
+      << r.output;
+  EXPECT_FALSE(std::filesystem::exists(File("m.hits")));
+  Served& plane = Serve("plane");  // written without materials: version 1
+  r = Query({"--server", plane.server->address(), "intersect", "--materials", "--rays", in,
+             "--out", File("p.csv")});
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find("the server's scene has no materials"), std::string::npos) << r.output;
+  r = Query({"--server", plane.server->address(), "render", "--eye", "0,-800,300", "--look-at",
+             "0,0,0", "--size", "32x24", "--mode", "material", "--out", File("p.png")});
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find("--mode material: the server's scene has no materials"),
+            std::string::npos)
+      << r.output;
 }
 
 TEST_F(Queries, SkyviewOfAFlatPlaneIsOne) {

@@ -198,11 +198,15 @@ if not scene:
     sys.exit(f"{sys.argv[1]}: no scene line")
 rss_mib = sum(float(x) for x in
               re.findall(r"memory +rank \d+: .*RSS [0-9.]+ B/facet \(([0-9.]+) MiB\)", text))
+# Rank imbalance: the largest rank's facets over the mean (the ranks' "rank N ... facets" lines).
+loads = [int(x) for x in re.findall(r"rank +\d+ +\d+ chunks +(\d+) facets", text)]
+imbalance = max(loads) * len(loads) / sum(loads) if loads and sum(loads) else 0.0
 phases = [slowest(r"load +\d+ chunks, ([0-9.]+) s"), slowest(r"halo +rank \d+:.* ([0-9.]+) s"),
           slowest(r"BVH build +([0-9.]+) s"), slowest(r"Embree commits ([0-9.]+) s")]
 print(f"{float(sys.argv[3]) - float(sys.argv[2]):.3f}", *(f"{x:.3f}" for x in phases),
       scene.group(2), scene.group(3), cells.group(1) if cells else -1,
-      cells.group(2) if cells else -1, scene.group(1), scene.group(4), f"{rss_mib:.0f}")
+      cells.group(2) if cells else -1, scene.group(1), scene.group(4), f"{rss_mib:.0f}",
+      f"{imbalance:.4f}")
 EOF
 }
 
@@ -213,7 +217,7 @@ header="scene,facets,m,M,np,chunks,camera_mrays,hemisphere_mrays,occluded_mrays"
 header+=",visits_per_ray_camera,visits_per_ray_hemisphere,resident_b_per_facet,bvh_build_s"
 header+=",startup_s,visits_per_ray_occluded,header_bits,split_cells,load_s,halo_s"
 header+=",embree_commit_s,rss_b_per_facet,baseline_camera_mrays,baseline_hemisphere_mrays"
-header+=",startup_runs,config_s"
+header+=",startup_runs,config_s,camera_ratio,hemisphere_ratio,occluded_ratio,imbalance"
 echo "$header" > "$out_csv"
 rows() {  # scene m M_asked config_s bench_output cold_file...
   /usr/bin/python3 - "$@" <<'EOF'
@@ -224,7 +228,8 @@ try:
     for line in open(bench):
         f = line.split()
         if len(f) >= 10 and f[0] in ("camera", "hemisphere", "hemi-occl") and f[1].isdigit():
-            service[(f[0], int(f[1]))] = (f[4], f[5], f[8])  # Mrays/s, baseline, visits
+            # Mrays/s, baseline, visits, ratio to the paired in-process pass
+            service[(f[0], int(f[1]))] = (f[4], f[5], f[8], f[6])
 except FileNotFoundError:
     pass
 for cold_file in sys.argv[6:]:
@@ -239,13 +244,14 @@ for cold_file in sys.argv[6:]:
     big_m = runs[0][8] if runs and runs[0][8] != "-1" else m_asked
     rss = med(11)
     rss_b = rss * 1048576 / float(facets) if runs else None
-    s = lambda name, i: service.get((name, np), ("", "", ""))[i]
+    s = lambda name, i: service.get((name, np), ("", "", "", ""))[i]
     print(",".join(str(x) for x in [
         scene, facets, m, big_m, np, chunks, s("camera", 0), s("hemisphere", 0),
         s("hemi-occl", 0), s("camera", 2), s("hemisphere", 2), fmt(med(10), 1), fmt(med(3)),
         fmt(med(0)), s("hemi-occl", 2), bits, split, fmt(med(1)), fmt(med(2)), fmt(med(4)),
         fmt(rss_b, 1), s("camera", 1), s("hemisphere", 1),
-        " ".join(r[0] for r in runs), config_s]))
+        " ".join(r[0] for r in runs), config_s, s("camera", 3), s("hemisphere", 3),
+        s("hemi-occl", 3), runs[0][12] if runs and len(runs[0]) > 12 else ""]))
 EOF
 }
 

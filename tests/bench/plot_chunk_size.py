@@ -52,6 +52,9 @@ def main(path, png):
          "Mrays/s through the service", False),
         ("hemisphere rays, occlusion", [("occluded_mrays", None, "")],
          "Mrays/s through the service", False),
+        ("service / in-process Embree, same rays, paired runs",
+         [("camera_ratio", "-", "camera"), ("hemisphere_ratio", "--", "hemisphere"),
+          ("occluded_ratio", ":", "occlusion")], "ratio (drift-corrected)", False),
         ("chunk visits per ray", [("visits_per_ray_camera", "-", "camera"),
                                   ("visits_per_ray_hemisphere", "--", "hemisphere"),
                                   ("visits_per_ray_occluded", ":", "occlusion")],
@@ -59,10 +62,15 @@ def main(path, png):
         ("resident memory", [("resident_b_per_facet", "-", "structures"),
                              ("rss_b_per_facet", ":", "RSS")], "bytes per facet", False),
         ("chunks", [("chunks", None, "")], "chunk count", True),
+        ("rank imbalance (largest rank's facets / mean)", [("imbalance", None, "")],
+         "max / mean", False),
         ("BVH build (slowest rank, cold)", [("bvh_build_s", None, "")], "seconds", False),
         ("start-up, cold (launch to serving)", [("startup_s", None, "")], "seconds", False),
     ]
-    fig, axes = plt.subplots(2, 4, figsize=(22, 10))
+    def key_floor(columns):  # panels whose values start at 1
+        return columns[0][0] == "imbalance"
+
+    fig, axes = plt.subplots(2, 5, figsize=(27, 10))
     for ax, (title, columns, ylabel, log_y) in zip(axes.flat, panels):
         for s in series:
             for key, ls, _ in columns:
@@ -76,6 +84,8 @@ def main(path, png):
         ax.set_xscale("log")
         if log_y:
             ax.set_yscale("log")
+        elif key_floor(columns):
+            ax.set_ylim(1, None)
         else:
             ax.set_ylim(0, None)
         ax.axvline(DEFAULT_M, color="grey", lw=0.8, ls=":")
@@ -91,14 +101,14 @@ def main(path, png):
     handles.append(plt.Line2D([], [], color="grey", lw=0.8, ls=":",
                               label=f"current default m = {DEFAULT_M}"))
     fig.legend(handles=handles, title="scene, ranks", loc="upper left",
-               bbox_to_anchor=(0.905, 0.9), fontsize=8)
+               bbox_to_anchor=(0.92, 0.9), fontsize=8)
     facets = {r["scene"]: int(r["facets"]) for r in rows if r["facets"]}
     ratios = sorted({round(float(r["M"]) / float(r["m"]), 2) for r in rows if r["M"]})
     big_m = ("M = " + " or ".join(f"{x:g}" for x in ratios) + " x m") if ratios else "M unknown"
     fig.suptitle("Mortar chunk size: speed, memory and start-up against m (%s; %s)"
                  % (", ".join(f"{s} {facets[s] / 1e6:.2f} M facets" for s in scenes
                               if s in facets), big_m.replace("M = 0 x m", "M = 0 (no split)")))
-    fig.subplots_adjust(left=0.04, right=0.9, wspace=0.25, hspace=0.3)
+    fig.subplots_adjust(left=0.035, right=0.915, wspace=0.25, hspace=0.3)
     fig.savefig(png, dpi=110)
 
 

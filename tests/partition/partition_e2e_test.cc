@@ -51,7 +51,7 @@ CommandResult Partition(int np, const std::vector<std::string>& args) {
 
 // --- The data sets ---
 
-// Meshes made by `mortar-mesh generate`.
+// Meshes made by `mortar-mesh generate` (with its materials unless --no-materials).
 struct GeneratedMesh {
   std::string name;
   std::vector<std::string> args;
@@ -74,8 +74,10 @@ const std::vector<GeneratedMesh>& GeneratedMeshes() {
        true,
        true,
        7200},
+      // Version 1 (no materials): records without the material id.
       {"veg_wide",
-       {"--grid", "80", "--vegetation", "1", "--index-bytes", "8", "--seed", "7"},
+       {"--grid", "80", "--vegetation", "1", "--index-bytes", "8", "--seed", "7",
+        "--no-materials"},
        500,
        8,
        false,

@@ -27,6 +27,8 @@ def main():
               f"offset {info.mode.self_hit_offset:.3g})")
         print(f"bbox x {box.min_x:.3f}..{box.max_x:.3f}  y {box.min_y:.3f}..{box.max_y:.3f}  "
               f"z {box.min_z:.3f}..{box.max_z:.3f}")
+        materials = list(info.materials)  # as client.materials(): empty without materials
+        print(f"materials: {', '.join(materials) if materials else 'none'}")
 
         # Straight down from 10 m above the box, at points along its diagonal.
         f = (np.arange(args.rays) + 0.5) / args.rays
@@ -54,7 +56,8 @@ def main():
                 print(f"ray {i}: miss")
                 continue
             x, y, z = origins[i] + hits.t[i] * directions[i]
-            print(f"ray {i}: facet {hits.facet[i]} at t = {hits.t[i]:.6f} "
+            material = f", {materials[hits.material[i]]}" if materials else ""
+            print(f"ray {i}: facet {hits.facet[i]}{material} at t = {hits.t[i]:.6f} "
                   f"({x:.3f}, {y:.3f}, {z:.3f}), normal {np.round(hits.normal[i], 4)}, "
                   f"{'in shadow' if shadowed[i] else 'in the sun'}")
         print(f"{int(hits.hit.sum())} of {args.rays} rays hit")

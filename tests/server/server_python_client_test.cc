@@ -203,6 +203,7 @@ TEST_F(PythonClient, ExampleRuns) {
       << r.output;
   EXPECT_NE(r.output.find("ray 6: facet "), std::string::npos) << r.output;
   EXPECT_NE(r.output.find("7 of 7 rays hit"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("materials: soil, rock, bark, leaf"), std::string::npos) << r.output;
 }
 
 }  // namespace

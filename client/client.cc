@@ -47,6 +47,7 @@ absl::StatusOr<std::unique_ptr<Client>> Client::Connect(const ClientOptions& opt
   if (options.max_in_flight < 1) {
     return absl::InvalidArgumentError("max_in_flight must be at least 1");
   }
+  MORTAR_RETURN_IF_ERROR(ValidClientHitFields(options.hit_fields));
   grpc::ChannelArguments args;
   args.SetMaxReceiveMessageSize(kMaxMessageBytes);
   args.SetMaxSendMessageSize(kMaxMessageBytes);
@@ -125,7 +126,8 @@ absl::Status Client::Run(bool occlusion, const RaySource& next, const HitSink* h
                          uint8_t* occluded_out) {
   last_stats_.Clear();
   MORTAR_ASSIGN_OR_RETURN(uint64_t per_message, RaysPerMessage());
-  MessageSource source(next, per_message);
+  const uint32_t fields = occlusion ? kAllHitFields : options_.hit_fields;
+  MessageSource source(next, per_message, fields);
   MessageSource::Message first, second;
   MORTAR_ASSIGN_OR_RETURN(first.rays, source.Next(first.batch));
   if (first.rays == 0) return absl::OkStatus();
@@ -139,10 +141,11 @@ absl::Status Client::Run(bool occlusion, const RaySource& next, const HitSink* h
     AddStats(answer.stats(), last_stats_);
     if constexpr (std::is_same_v<std::decay_t<decltype(answer)>, v1::HitBatch>) {
       if (hit_out != nullptr) {
-        MORTAR_RETURN_IF_ERROR(DecodeHitsInto(answer, m, {hit_out + m.first_ray, m.rays}));
+        MORTAR_RETURN_IF_ERROR(
+            DecodeHitsInto(answer, m, {hit_out + m.first_ray, m.rays}, fields));
       } else {
         hits.resize(m.rays);
-        MORTAR_RETURN_IF_ERROR(DecodeHitsInto(answer, m, hits));
+        MORTAR_RETURN_IF_ERROR(DecodeHitsInto(answer, m, hits, fields));
         MORTAR_RETURN_IF_ERROR((*hit_sink)(hits));
       }
     } else {

@@ -15,6 +15,7 @@
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "client/facet_cursor.h"
+#include "common/hit_fields.h"
 #include "common/ray.h"
 #include "mortar/v1/mortar.grpc.pb.h"
 
@@ -27,6 +28,10 @@ struct ClientOptions {
   // min(max_batch_rays, (max_message_bytes - 4096) / 48, 65536).
   uint64_t max_rays_per_message = 0;
   int max_in_flight = 4;  // streamed messages written ahead of their answers
+  // The HitBatch fields Intersect asks for (common/hit_fields.h; RayBatch.hit_fields): the
+  // others stay at Hit's defaults (t = +inf, facet 2^64-1, u = v = 0, normal 0, material 0).
+  // Must name t, facet, material or normals, so that a hit is told from a miss.
+  uint32_t hit_fields = kAllHitFields;
   // Called after each answered message with rays done and the total (0 when unknown).
   std::function<void(uint64_t done, uint64_t total)> progress;
 };

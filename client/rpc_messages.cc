@@ -23,6 +23,11 @@ absl::Status ShapeError(const MessageInfo& m, const char* what, size_t got, uint
 
 absl::StatusOr<uint64_t> MessageSource::Next(v1::RayBatch& batch) {
   batch.Clear();
+  if (hit_fields_ != kAllHitFields) {
+    for (size_t k = 0; k < HitFieldNames().size(); ++k) {
+      if (hit_fields_ & (1u << k)) batch.mutable_hit_fields()->add_paths(std::string(HitFieldNames()[k]));
+    }
+  }
   uint64_t n = 0;
   bool default_windows = true;
   while (n < max_rays_) {
@@ -59,40 +64,70 @@ absl::StatusOr<uint64_t> MessageSource::Next(v1::RayBatch& batch) {
   return n;
 }
 
-absl::Status DecodeHitsInto(const v1::HitBatch& batch, const MessageInfo& m, std::span<Hit> out) {
+absl::Status ValidClientHitFields(uint32_t fields) {
+  if ((fields & (kHitT | kHitFacet | kHitMaterial | kHitNormals)) == 0) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "hit fields '", HitFieldList(fields),
+        "' cannot tell a hit from a miss: name t, facet, material or normals as well"));
+  }
+  if ((fields & ~kAllHitFields) != 0) {
+    return absl::InvalidArgumentError(absl::StrCat("hit fields mask ", fields, " has unknown bits"));
+  }
+  return absl::OkStatus();
+}
+
+absl::Status DecodeHitsInto(const v1::HitBatch& batch, const MessageInfo& m, std::span<Hit> out,
+                            uint32_t fields) {
   const auto n = static_cast<size_t>(m.rays);
-  if (static_cast<size_t>(batch.t_size()) != n) return ShapeError(m, "t", batch.t_size(), n);
-  if (static_cast<size_t>(batch.facet_size()) != n) {
-    return ShapeError(m, "facet", batch.facet_size(), n);
-  }
-  if (static_cast<size_t>(batch.u_size()) != n) return ShapeError(m, "u", batch.u_size(), n);
-  if (static_cast<size_t>(batch.v_size()) != n) return ShapeError(m, "v", batch.v_size(), n);
-  if (static_cast<size_t>(batch.normals_size()) != 3 * n) {
-    return ShapeError(m, "normals", batch.normals_size(), 3 * n);
-  }
+  // A field asked for holds a value per ray; one not asked for is empty (or, from a server that
+  // sends every field, full: then it is ignored).
+  auto check = [&](uint32_t bit, const char* name, size_t got, size_t per) -> absl::Status {
+    const bool wanted = (fields & bit) != 0;
+    if (got == per * n || (!wanted && got == 0)) return absl::OkStatus();
+    return ShapeError(m, name, got, wanted ? per * n : 0);
+  };
+  MORTAR_RETURN_IF_ERROR(check(kHitT, "t", static_cast<size_t>(batch.t_size()), 1));
+  MORTAR_RETURN_IF_ERROR(check(kHitFacet, "facet", static_cast<size_t>(batch.facet_size()), 1));
+  MORTAR_RETURN_IF_ERROR(check(kHitU, "u", static_cast<size_t>(batch.u_size()), 1));
+  MORTAR_RETURN_IF_ERROR(check(kHitV, "v", static_cast<size_t>(batch.v_size()), 1));
+  MORTAR_RETURN_IF_ERROR(
+      check(kHitNormals, "normals", static_cast<size_t>(batch.normals_size()), 3));
   // Materials come for every ray or for none (a scene without materials).
-  const bool materials = batch.material_size() != 0;
-  if (materials && static_cast<size_t>(batch.material_size()) != n) {
+  const bool materials = batch.material_size() != 0 && (fields & kHitMaterial);
+  if (batch.material_size() != 0 && static_cast<size_t>(batch.material_size()) != n) {
     return ShapeError(m, "material", batch.material_size(), n);
   }
   if (out.size() != n) {
     return absl::InternalError(absl::StrCat("message ", m.index, ": ", n, " answers for ",
                                             out.size(), " output slots"));
   }
+  const bool has_t = (fields & kHitT) != 0, has_facet = (fields & kHitFacet) != 0;
+  const bool has_u = (fields & kHitU) != 0, has_v = (fields & kHitV) != 0;
+  const bool has_normals = (fields & kHitNormals) != 0;
   const double* t = batch.t().data();
   const uint64_t* facet = batch.facet().data();
   const float* u = batch.u().data();
   const float* v = batch.v().data();
   const float* normals = batch.normals().data();
   for (size_t i = 0; i < n; ++i) {
-    Hit h;  // a miss unless the facet says otherwise, whatever the other fields say
-    h.facet = facet[i];
-    h.hit = h.facet != kNoFacet;
+    Hit h;  // a miss unless the facet (or t, material, normal) says otherwise
+    if (has_facet) {
+      h.hit = facet[i] != kNoFacet;
+    } else if (has_t) {
+      h.hit = t[i] != kInfinity;
+    } else if (materials) {
+      h.hit = batch.material(static_cast<int>(i)) != kNoMaterial;
+    } else if (has_normals) {
+      h.hit = normals[3 * i] != 0 || normals[3 * i + 1] != 0 || normals[3 * i + 2] != 0;
+    }
     if (h.hit) {
-      h.t = t[i];
-      h.u = u[i];
-      h.v = v[i];
-      for (int k = 0; k < 3; ++k) h.normal[k] = normals[3 * i + k];
+      if (has_facet) h.facet = facet[i];
+      if (has_t) h.t = t[i];
+      if (has_u) h.u = u[i];
+      if (has_v) h.v = v[i];
+      if (has_normals) {
+        for (int k = 0; k < 3; ++k) h.normal[k] = normals[3 * i + k];
+      }
       if (materials) {
         const uint32_t material = batch.material(static_cast<int>(i));
         if (material > std::numeric_limits<uint16_t>::max()) {

@@ -10,6 +10,7 @@
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "client/client.h"
+#include "common/hit_fields.h"
 #include "common/ray.h"
 #include "mortar/v1/mortar.pb.h"
 
@@ -30,7 +31,9 @@ class MessageSource {
     uint64_t rays = 0;
   };
 
-  MessageSource(const RaySource& next, uint64_t max_rays) : next_(next), max_rays_(max_rays) {}
+  // `hit_fields` (a HitField mask) goes into every message unless it is every field.
+  MessageSource(const RaySource& next, uint64_t max_rays, uint32_t hit_fields = kAllHitFields)
+      : next_(next), max_rays_(max_rays), hit_fields_(hit_fields) {}
 
   // Fills `batch` with the next message and returns its ray count, 0 at the end of the input.
   // tnear/tfar are left empty when every ray of the message has the defaults (0, +inf).
@@ -39,6 +42,7 @@ class MessageSource {
  private:
   const RaySource& next_;
   uint64_t max_rays_;
+  uint32_t hit_fields_;
   std::span<const Ray> block_;
   size_t position_ = 0;
   bool ended_ = false;
@@ -46,7 +50,15 @@ class MessageSource {
 
 // Answers checked against the message they answer: INTERNAL naming the message on a wrong shape.
 // The Into forms write the message's m.rays answers to `out` (of that size) and nothing on error.
-absl::Status DecodeHitsInto(const v1::HitBatch& batch, const MessageInfo& m, std::span<Hit> out);
+// `fields` (a HitField mask) are the fields asked for: each must hold a value per ray (material:
+// or none, a scene without materials), the others stay at Hit's defaults. A hit is told from a
+// miss by its facet, else its t, else its material, else its normal (ValidClientHitFields).
+absl::Status DecodeHitsInto(const v1::HitBatch& batch, const MessageInfo& m, std::span<Hit> out,
+                            uint32_t fields = kAllHitFields);
+
+// A client's hit_fields: OK when they name t, facet, material or normals, by which a hit is
+// told from a miss; else INVALID_ARGUMENT saying so.
+absl::Status ValidClientHitFields(uint32_t fields);
 absl::Status DecodeOcclusionInto(const v1::OcclusionBatch& batch, const MessageInfo& m,
                                  std::span<uint8_t> out);
 absl::StatusOr<std::vector<Hit>> DecodeHits(const v1::HitBatch& batch, const MessageInfo& m);

@@ -45,35 +45,48 @@ absl::StatusOr<std::vector<Ray>> DecodeRays(const v1::RayBatch& batch, uint64_t 
   return rays;
 }
 
-void EncodeHits(const std::vector<Hit>& hits, bool materials, v1::HitBatch& out) {
+absl::StatusOr<uint32_t> DecodeHitFields(const v1::RayBatch& batch) {
+  if (!batch.has_hit_fields()) return kAllHitFields;
+  const auto& paths = batch.hit_fields().paths();
+  return ParseHitFields(std::vector<std::string>(paths.begin(), paths.end()), "hit_fields");
+}
+
+namespace {
+
+// The field's array resized to n * per values, or null when the mask leaves it out.
+template <typename Field>
+auto* Sized(Field* field, bool wanted, int n, int per = 1) {
+  if (!wanted) return static_cast<decltype(field->mutable_data())>(nullptr);
+  field->Resize(per * n, {});
+  return field->mutable_data();
+}
+
+}  // namespace
+
+void EncodeHits(const std::vector<Hit>& hits, uint32_t fields, bool materials,
+                v1::HitBatch& out) {
   const int n = static_cast<int>(hits.size());
-  out.mutable_t()->Resize(n, 0);
-  out.mutable_facet()->Resize(n, 0);
-  out.mutable_u()->Resize(n, 0);
-  out.mutable_v()->Resize(n, 0);
-  out.mutable_normals()->Resize(3 * n, 0);
-  double* t = out.mutable_t()->mutable_data();
-  uint64_t* facet = out.mutable_facet()->mutable_data();
-  float* u = out.mutable_u()->mutable_data();
-  float* v = out.mutable_v()->mutable_data();
-  float* normal = out.mutable_normals()->mutable_data();
+  double* t = Sized(out.mutable_t(), fields & kHitT, n);
+  uint64_t* facet = Sized(out.mutable_facet(), fields & kHitFacet, n);
+  float* u = Sized(out.mutable_u(), fields & kHitU, n);
+  float* v = Sized(out.mutable_v(), fields & kHitV, n);
+  float* normal = Sized(out.mutable_normals(), fields & kHitNormals, n, 3);
+  uint32_t* material = Sized(out.mutable_material(), materials && (fields & kHitMaterial), n);
+  // One pass over the hits; the branches on the mask go the same way for every ray.
   for (int i = 0; i < n; ++i) {
     const Hit& h = hits[i];
-    if (!h.hit) {
-      t[i] = kInfinity;
-      facet[i] = kNoFacet;
-      continue;  // u, v and the normal stay 0
+    if (!h.hit) {  // the miss encoding; u, v and the normal stay 0
+      if (t) t[i] = kInfinity;
+      if (facet) facet[i] = kNoFacet;
+      if (material) material[i] = kNoMaterial;
+      continue;
     }
-    t[i] = h.t;
-    facet[i] = h.facet;
-    u[i] = h.u;
-    v[i] = h.v;
-    std::memcpy(normal + 3 * i, h.normal, sizeof(h.normal));
-  }
-  if (materials) {
-    out.mutable_material()->Resize(n, 0);
-    uint32_t* material = out.mutable_material()->mutable_data();
-    for (int i = 0; i < n; ++i) material[i] = hits[i].hit ? hits[i].material : kNoMaterial;
+    if (t) t[i] = h.t;
+    if (facet) facet[i] = h.facet;
+    if (u) u[i] = h.u;
+    if (v) v[i] = h.v;
+    if (normal) std::memcpy(normal + 3 * i, h.normal, sizeof(h.normal));
+    if (material) material[i] = h.material;
   }
 }
 

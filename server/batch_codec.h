@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "absl/status/statusor.h"
+#include "common/hit_fields.h"
 #include "common/ray.h"
 #include "mortar/v1/mortar.pb.h"
 
@@ -15,8 +16,14 @@ namespace mortar::server {
 // the batch holds more than `max_rays`. An empty batch gives no rays.
 absl::StatusOr<std::vector<Ray>> DecodeRays(const v1::RayBatch& batch, uint64_t max_rays);
 
-// With `materials` (the scene has them), HitBatch.material too: each hit's id, 2^32-1 on a miss.
-void EncodeHits(const std::vector<Hit>& hits, bool materials, v1::HitBatch& out);
+// RayBatch.hit_fields as a HitField mask (common/hit_fields.h): every field when empty,
+// INVALID_ARGUMENT naming an unknown one.
+absl::StatusOr<uint32_t> DecodeHitFields(const v1::RayBatch& batch);
+
+// The fields of `fields` (a HitField mask); material only with `materials` (the scene has them):
+// each hit's id, 2^32-1 on a miss.
+void EncodeHits(const std::vector<Hit>& hits, uint32_t fields, bool materials,
+                v1::HitBatch& out);
 void EncodeOcclusion(const std::vector<uint8_t>& occluded, v1::OcclusionBatch& out);
 
 }  // namespace mortar::server

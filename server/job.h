@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "absl/status/status.h"
+#include "common/hit_fields.h"
 #include "common/ray.h"
 #include "raycast/chunk_router.h"
 #include "raycast/trace_item.h"
@@ -65,6 +66,7 @@ class Job {
   std::vector<raycast::RouteEntry> routes;                  // every ray's chunks in entry order
   std::vector<Hit> hits;                           // Intersect: best hit so far
   bool materials = false;  // set before Submit: the scene has materials (HitBatch.material)
+  uint32_t hit_fields = kAllHitFields;  // set before Submit: the HitBatch fields asked for
   std::vector<uint8_t> occluded;                            // Occluded: 1 once any chunk occludes
   std::vector<std::vector<raycast::TraceItem>> next_round;  // per rank: the coming round's work
   // With more than one rank: each item's route from its cursor (LocalTracer's hints), per rank.

@@ -85,9 +85,12 @@ absl::StatusOr<std::shared_ptr<Job>> RayServiceImpl::Start(
     TraceKind kind, const v1::RayBatch& batch, const grpc::ServerContextBase& context) {
   absl::StatusOr<std::vector<Ray>> rays = DecodeRays(batch, options_.max_batch_rays);
   if (!rays.ok()) return rays.status();
+  absl::StatusOr<uint32_t> fields = DecodeHitFields(batch);  // checked for Occluded too
+  if (!fields.ok()) return fields.status();
   if (rays->empty()) return std::shared_ptr<Job>();
   auto job = std::make_shared<Job>(next_job_.fetch_add(1), kind, std::move(*rays));
   job->materials = info_.materials_size() > 0;
+  job->hit_fields = *fields;
   // The call's deadline, or the server's own limit when that comes sooner (or there is none).
   const auto client_left = context.deadline() - std::chrono::system_clock::now();
   const auto server_limit = std::chrono::duration_cast<Clock::duration>(

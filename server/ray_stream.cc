@@ -21,7 +21,7 @@ void FillStats(const Job& job, v1::TraceStats& stats) {
 }  // namespace
 
 void EncodeAnswer(const Job& job, v1::HitBatch& out) {
-  EncodeHits(job.hits, job.materials, out);
+  EncodeHits(job.hits, job.hit_fields, job.materials, out);
   FillStats(job, *out.mutable_stats());
 }
 

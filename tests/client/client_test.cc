@@ -8,6 +8,7 @@
 #include <thread>
 
 #include "gmock/gmock.h"
+#include "client/rpc_messages.h"
 #include "tests/client/fake_ray_service.h"
 
 namespace mortar::client {
@@ -204,6 +205,65 @@ TEST(Client, WrongAnswerShapeIsInternalAndNamesTheMessage) {
   absl::StatusOr<std::vector<uint8_t>> many = client->Occluded(Rays(35));
   EXPECT_EQ(many.status().code(), absl::StatusCode::kInternal);
   EXPECT_THAT(std::string(many.status().message()), HasSubstr("9 occluded values for 10 rays"));
+}
+
+// RayBatch.hit_fields: the mask goes into every message, an answer of only those fields decodes
+// (the rest at Hit's defaults), a field asked for but missing is INTERNAL, and a mask that cannot
+// tell hits from misses is refused at Connect.
+TEST(HitFields, AskedInEveryMessageAndOnlyThoseAreRead) {
+  const std::vector<Ray> rays = Rays(7);
+  const RaySource source = [&, done = false]() mutable -> absl::StatusOr<std::span<const Ray>> {
+    if (done) return std::span<const Ray>();
+    done = true;
+    return std::span<const Ray>(rays);
+  };
+  MessageSource messages(source, 4, kHitT | kHitFacet);
+  v1::RayBatch batch;
+  ASSERT_EQ(*messages.Next(batch), 4u);
+  EXPECT_EQ(std::vector<std::string>(batch.hit_fields().paths().begin(),
+                                     batch.hit_fields().paths().end()),
+            (std::vector<std::string>{"t", "facet"}));
+  ASSERT_EQ(*messages.Next(batch), 3u);
+  EXPECT_EQ(batch.hit_fields().paths_size(), 2);
+  MessageSource all(source, 4);
+  ASSERT_TRUE(all.Next(batch).ok());
+  EXPECT_FALSE(batch.has_hit_fields());  // every field: no mask at all
+
+  v1::HitBatch answer;  // t and facet only, as the server sends them for that mask
+  for (uint64_t f : {uint64_t{5}, kNoFacet, uint64_t{9}}) {
+    answer.add_facet(f);
+    answer.add_t(f == kNoFacet ? kInfinity : 2.0 * static_cast<double>(f));
+  }
+  std::vector<Hit> hits(3);
+  const MessageInfo m{0, 0, 3};
+  ASSERT_TRUE(DecodeHitsInto(answer, m, hits, kHitT | kHitFacet).ok());
+  EXPECT_TRUE(hits[0].hit && hits[0].facet == 5 && hits[0].t == 10.0 && hits[0].u == 0);
+  EXPECT_FALSE(hits[1].hit);
+  EXPECT_EQ(hits[2].t, 18.0);
+  ASSERT_TRUE(DecodeHitsInto(answer, m, hits, kHitT).ok());  // told apart by t alone
+  EXPECT_TRUE(hits[0].hit && !hits[1].hit && hits[0].facet == kNoFacet);
+  const absl::Status missing = DecodeHitsInto(answer, m, hits, kAllHitFields);
+  EXPECT_EQ(missing.code(), absl::StatusCode::kInternal);
+  EXPECT_THAT(std::string(missing.message()), HasSubstr("0 u values for 3 rays (expected 3)"));
+
+  FakeServer server;
+  ClientOptions options;
+  options.target = server.target();
+  options.hit_fields = kHitU | kHitV;
+  const absl::Status refused = Client::Connect(options).status();
+  EXPECT_EQ(refused.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(std::string(refused.message()),
+              HasSubstr("hit fields 'u,v' cannot tell a hit from a miss"));
+  // Against a server that sends every field anyway, the client keeps only those asked for.
+  options.hit_fields = kHitFacet;
+  options.max_rays_per_message = 4;
+  absl::StatusOr<std::unique_ptr<Client>> client = Client::Connect(options);
+  ASSERT_TRUE(client.ok()) << client.status();
+  absl::StatusOr<std::vector<Hit>> got = (*client)->Intersect(Rays(10));
+  ASSERT_TRUE(got.ok()) << got.status();
+  EXPECT_EQ((*got)[3].facet, 3u);
+  EXPECT_EQ((*got)[3].t, kInfinity);  // not asked for: the default
+  EXPECT_FALSE((*got)[5].hit);
 }
 
 TEST(Client, DeadlineExceeded) {

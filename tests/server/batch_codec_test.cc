@@ -135,7 +135,7 @@ TEST(EncodeHits, WritesHitsAndTheMissEncoding) {
   hits[1].u = 0.9f;  // a miss: nothing of it may leak out
   hits[1].material = 2;
   v1::HitBatch out;
-  EncodeHits(hits, /*materials=*/false, out);
+  EncodeHits(hits, kAllHitFields, /*materials=*/false, out);
   EXPECT_EQ(out.material_size(), 0);  // a scene without materials sends none
   ASSERT_EQ(out.t_size(), 2);
   EXPECT_EQ(out.t(0), 2.5);
@@ -151,11 +151,56 @@ TEST(EncodeHits, WritesHitsAndTheMissEncoding) {
   for (int k = 3; k < 6; ++k) EXPECT_EQ(out.normals(k), 0);
 
   v1::HitBatch with;
-  EncodeHits(hits, /*materials=*/true, with);
+  EncodeHits(hits, kAllHitFields, /*materials=*/true, with);
   ASSERT_EQ(with.material_size(), 2);
   EXPECT_EQ(with.material(0), 3u);
   EXPECT_EQ(with.material(1), 0xFFFFFFFFu);  // the miss encoding, whatever the hit held
   EXPECT_EQ(with.facet(0), 77u);
+}
+
+TEST(EncodeHits, FillsOnlyTheFieldsAskedFor) {
+  std::vector<Hit> hits(3);
+  for (int i : {0, 2}) {
+    hits[i].hit = true;
+    hits[i].t = 1.5 * (i + 1);
+    hits[i].facet = 40u + i;
+    hits[i].u = 0.25f;
+    hits[i].normal[0] = 1;
+    hits[i].material = 2;
+  }
+  v1::HitBatch out;
+  EncodeHits(hits, kHitT | kHitFacet, /*materials=*/true, out);
+  ASSERT_EQ(out.t_size(), 3);
+  ASSERT_EQ(out.facet_size(), 3);
+  EXPECT_EQ(out.u_size() + out.v_size() + out.normals_size() + out.material_size(), 0);
+  EXPECT_EQ(out.t(2), 4.5);
+  EXPECT_EQ(out.facet(2), 42u);
+  EXPECT_EQ(out.t(1), std::numeric_limits<double>::infinity());
+  EXPECT_EQ(out.facet(1), std::numeric_limits<uint64_t>::max());
+  // 16 bytes a ray on the wire, of the 40 (+1 for the material) of every field.
+  v1::HitBatch all;
+  EncodeHits(hits, kAllHitFields, /*materials=*/true, all);
+  EXPECT_LT(out.ByteSizeLong(), all.ByteSizeLong() / 2);
+  v1::HitBatch material;
+  EncodeHits(hits, kHitMaterial | kHitNormals, /*materials=*/true, material);
+  EXPECT_EQ(material.t_size() + material.facet_size(), 0);
+  ASSERT_EQ(material.material_size(), 3);
+  EXPECT_EQ(material.material(1), 0xFFFFFFFFu);
+  EXPECT_EQ(material.material(2), 2u);
+  EXPECT_EQ(material.normals_size(), 9);
+}
+
+TEST(DecodeHitFields, EmptyIsEveryFieldAndAnUnknownNameIsRefused) {
+  v1::RayBatch batch;
+  EXPECT_EQ(*DecodeHitFields(batch), kAllHitFields);
+  batch.mutable_hit_fields()->add_paths("facet");
+  batch.mutable_hit_fields()->add_paths("t");
+  EXPECT_EQ(*DecodeHitFields(batch), kHitT | kHitFacet);
+  batch.mutable_hit_fields()->add_paths("normal");
+  const absl::StatusOr<uint32_t> bad = DecodeHitFields(batch);
+  EXPECT_EQ(bad.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(bad.status().message(),
+            "hit_fields: 'normal' is not a HitBatch field (t, facet, u, v, normals, material)");
 }
 
 TEST(EncodeOcclusion, OneByteARay) {

@@ -22,6 +22,7 @@
 #include "tests/raycast/raycast_test_util.h"
 #include "tests/server/server_process.h"
 #include "tests/server/server_test_util.h"
+#include "client/client.h"
 #include "mesh/mesh_reader.h"
 #include "tests/server/shared_server.h"
 
@@ -123,6 +124,58 @@ TEST_F(ServerApi, HitBatchCarriesEachHitsMaterialAndTheMissEncoding) {
   ASSERT_EQ(info.materials_size(), 4);
   EXPECT_EQ(info.materials(0), "soil");
   EXPECT_EQ(info.materials(3), "leaf");
+}
+
+// RayBatch.hit_fields (FORMATS.md §5.1): only the named fields come back, with the values of a
+// full answer, unary and streamed; an unknown name is INVALID_ARGUMENT naming it, on Occluded too.
+TEST_F(ServerApi, HitFieldsFillOnlyTheFieldsAskedFor) {
+  std::vector<Ray> rays = DownRays(reference().bounds, 600, 12);
+  for (size_t i = 0; i < rays.size(); i += 4) rays[i].dir[2] = 1;  // misses
+  v1::HitBatch full, some;
+  ASSERT_TRUE(RawIntersect(Batch(rays), full).ok());
+  v1::RayBatch batch = Batch(rays);
+  batch.mutable_hit_fields()->add_paths("facet");
+  batch.mutable_hit_fields()->add_paths("t");
+  ASSERT_TRUE(RawIntersect(batch, some).ok());
+  ASSERT_EQ(some.t_size(), 600);
+  ASSERT_EQ(some.facet_size(), 600);
+  EXPECT_EQ(some.u_size() + some.v_size() + some.normals_size() + some.material_size(), 0);
+  for (int i = 0; i < 600; ++i) {
+    ASSERT_EQ(some.facet(i), full.facet(i)) << "ray " << i;
+    ASSERT_EQ(some.t(i), full.t(i)) << "ray " << i;
+  }
+  EXPECT_LT(some.ByteSizeLong(), full.ByteSizeLong() / 2);
+  EXPECT_EQ(some.stats().rays(), 600u);  // the statistics always come
+
+  // Through the client library, streamed in messages of 128 rays.
+  client::ClientOptions options;
+  options.target = server().address();
+  options.max_rays_per_message = 128;
+  options.hit_fields = kHitFacet | kHitMaterial;
+  absl::StatusOr<std::unique_ptr<client::Client>> c = client::Client::Connect(options);
+  ASSERT_TRUE(c.ok()) << c.status();
+  absl::StatusOr<std::vector<Hit>> hits = (*c)->Intersect(rays);
+  ASSERT_TRUE(hits.ok()) << hits.status();
+  for (size_t i = 0; i < rays.size(); ++i) {
+    const Hit& h = (*hits)[i];
+    ASSERT_EQ(h.facet, full.facet(static_cast<int>(i))) << "ray " << i;
+    ASSERT_EQ(h.hit, h.facet != kNoFacet);
+    if (h.hit) {
+      ASSERT_EQ(uint32_t{h.material}, full.material(static_cast<int>(i))) << "ray " << i;
+    }
+    ASSERT_EQ(h.t, kInfinity) << "not asked for";
+  }
+
+  batch.mutable_hit_fields()->add_paths("normal");
+  v1::HitBatch none;
+  grpc::Status st = RawIntersect(batch, none);
+  EXPECT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_EQ(st.error_message(),
+            "hit_fields: 'normal' is not a HitBatch field (t, facet, u, v, normals, material)");
+  v1::OcclusionBatch occluded;
+  st = RawOccluded(batch, occluded);
+  EXPECT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << st.error_message();
+  ExpectServerStillAnswers();
 }
 
 // --- Bad rays: INVALID_ARGUMENT naming the first bad ray, from both unary RPCs ---

@@ -133,6 +133,9 @@ _RAY_TFAR = _packed_field(mortar_pb2.RayBatch, "tfar")
 _HIT_FIELDS = {name: _packed_field(mortar_pb2.HitBatch, name)
                for name in ("t", "facet", "u", "v", "normals", "material")}
 _HIT_STATS = mortar_pb2.HitBatch.DESCRIPTOR.fields_by_name["stats"].number
+_RAY_HIT_FIELDS = mortar_pb2.RayBatch.DESCRIPTOR.fields_by_name["hit_fields"].number
+# RayBatch.hit_fields names, in the order of HitBatch's fields (FORMATS.md section 5.1).
+HIT_FIELDS = ("t", "facet", "u", "v", "normals", "material")
 _OCCLUSION_BYTES = mortar_pb2.OcclusionBatch.DESCRIPTOR.fields_by_name["occluded"].number
 _OCCLUSION_STATS = mortar_pb2.OcclusionBatch.DESCRIPTOR.fields_by_name["stats"].number
 
@@ -161,8 +164,31 @@ def _read_varint(data, pos):
         shift += 7
 
 
-def _encode_ray_batch(origins, directions, tnear, tfar):
-    """The serialised RayBatch of contiguous arrays; tnear and tfar may be None (the defaults)."""
+def _field_mask(fields):
+    """The serialised RayBatch.hit_fields of a list of HitBatch field names, or b"" for all."""
+    if fields is None:
+        return b""
+    paths = b"".join(_varint(1 << 3 | _WIRE_LEN) + _varint(len(f)) + f.encode() for f in fields)
+    return _varint(_RAY_HIT_FIELDS << 3 | _WIRE_LEN) + _varint(len(paths)) + paths
+
+
+def _hit_fields(fields):
+    """`fields` checked: None (all), or a list of HIT_FIELDS names that can tell hits from misses."""
+    if fields is None:
+        return None
+    fields = [fields] if isinstance(fields, str) else list(fields)
+    for f in fields:
+        if f not in HIT_FIELDS:
+            raise ValueError(f"fields: '{f}' is not a HitBatch field ({', '.join(HIT_FIELDS)})")
+    if not set(fields) & {"t", "facet", "material", "normals"}:
+        raise ValueError(f"fields {','.join(fields)} cannot tell a hit from a miss: name t, "
+                         "facet, material or normals as well")
+    return [f for f in HIT_FIELDS if f in fields]
+
+
+def _encode_ray_batch(origins, directions, tnear, tfar, mask=b""):
+    """The serialised RayBatch of contiguous arrays; tnear and tfar may be None (the defaults);
+    `mask` a serialised hit_fields (_field_mask)."""
     parts = []
     for (number, _, dtype), array in ((_RAY_ORIGINS, origins), (_RAY_DIRECTIONS, directions),
                                       (_RAY_TNEAR, tnear), (_RAY_TFAR, tfar)):
@@ -170,6 +196,7 @@ def _encode_ray_batch(origins, directions, tnear, tfar):
             continue
         raw = array.astype(dtype, copy=False).tobytes()
         parts += [_varint(number << 3 | _WIRE_LEN), _varint(len(raw)), raw]
+    parts.append(mask)  # field 5, last: protobuf writes fields in number order
     return b"".join(parts)
 
 
@@ -259,17 +286,25 @@ class _Message:
             f"input): the answer has {got} {what} values for {self.rays} rays (expected {want})")
 
 
-def _decode_hits(data, m, out):
-    """Writes the HitBatch `data` answering message `m` into `out`; returns its TraceStats."""
+def _decode_hits(data, m, out, wanted=None):
+    """Writes the HitBatch `data` answering message `m` into `out`; returns its TraceStats.
+    `wanted`: the fields asked for (None: all); the others get the miss values."""
     try:
         fields = _split_fields(data)
         arrays = {name: _repeated(fields, spec) for name, spec in _HIT_FIELDS.items()}
     except ValueError as e:
         raise MortarError(grpc.StatusCode.INTERNAL, f"message {m.index}: bad answer: {e}") from e
+    wanted = HIT_FIELDS if wanted is None else wanted
     for name, array in arrays.items():
         want = 3 * m.rays if name == "normals" else m.rays
-        if array.size != want and not (name == "material" and array.size == 0):
+        if name not in wanted or name == "material":
+            if array.size not in (0, want):
+                raise m.shape_error(name, array.size, want)
+            continue
+        if array.size != want:
             raise m.shape_error(name, array.size, want)
+    if len(wanted) < len(HIT_FIELDS):
+        return _decode_some_hits(fields, arrays, m, out, wanted)
     material = arrays["material"]
     if material.size and material.max() > NO_MATERIAL:
         raise MortarError(grpc.StatusCode.INTERNAL,
@@ -291,6 +326,35 @@ def _decode_hits(data, m, out):
         out_material[miss] = NO_MATERIAL
     else:  # a scene without materials
         out_material[:] = NO_MATERIAL
+    return _stats(fields, _HIT_STATS)
+
+
+def _decode_some_hits(fields, arrays, m, out, wanted):
+    """_decode_hits for a subset of the fields: a hit is told by its facet, else t, else material,
+    else normal; what was not asked for gets the miss values (as the C++ client)."""
+    rows = slice(m.first, m.first + m.rays)
+    material = arrays["material"] if "material" in wanted else np.empty(0, np.uint64)
+    if "facet" in wanted:
+        hit = arrays["facet"] != NO_FACET
+    elif "t" in wanted:
+        hit = arrays["t"] != np.inf
+    elif material.size:
+        hit = material != NO_MATERIAL
+    else:
+        hit = arrays["normals"].reshape(-1, 3).any(axis=1)
+    out.hit[rows] = hit
+    miss = ~hit
+    out.t[rows] = arrays["t"] if "t" in wanted else np.inf
+    out.facet[rows] = arrays["facet"] if "facet" in wanted else NO_FACET
+    out.u[rows] = arrays["u"] if "u" in wanted else 0
+    out.v[rows] = arrays["v"] if "v" in wanted else 0
+    out.normal[rows] = arrays["normals"].reshape(-1, 3) if "normals" in wanted else 0
+    out.material[rows] = material if material.size else NO_MATERIAL
+    t, u, v, normal, mat = (out.t[rows], out.u[rows], out.v[rows], out.normal[rows],
+                            out.material[rows])
+    t[miss], u[miss], v[miss], normal[miss], mat[miss] = np.inf, 0, 0, 0, NO_MATERIAL
+    if "facet" in wanted:
+        out.facet[rows][miss] = NO_FACET
     return _stats(fields, _HIT_STATS)
 
 
@@ -453,21 +517,25 @@ class Client:
             self._rays_per_message = max(min(rays, _MAX_RAYS_PER_MESSAGE), 1)
         return self._rays_per_message
 
-    def intersect(self, origins, directions, tnear=None, tfar=None):
+    def intersect(self, origins, directions, tnear=None, tfar=None, fields=None):
         """Closest hit of every ray within [tnear, tfar], as Hits in ray order.
 
         origins: N x 3 (sent as float64); directions: N x 3 (sent as float32, need not be
         normalised: t is in units of the direction); tnear, tfar: None (0 and +inf), a scalar or
-        N values (float32). ValueError on bad shapes; MortarError on a failed call, naming the
+        N values (float32); fields: None (every field) or the HitBatch fields to receive, e.g.
+        ("t", "facet") (16 bytes a ray on the wire instead of 40): the others hold the miss
+        values. ValueError on bad shapes or fields; MortarError on a failed call, naming the
         first bad ray by its index in the input.
         """
+        wanted = _hit_fields(fields)
         rays = _rays(origins, directions, tnear, tfar)
         n = len(rays[0])
         out = Hits(t=np.empty(n, np.float64), facet=np.empty(n, np.uint64),
                    u=np.empty(n, np.float32), v=np.empty(n, np.float32),
                    normal=np.empty((n, 3), np.float32), hit=np.empty(n, bool),
                    material=np.empty(n, np.uint32))
-        self._run("Intersect", rays, lambda data, m: _decode_hits(data, m, out))
+        self._run("Intersect", rays, lambda data, m: _decode_hits(data, m, out, wanted),
+                  _field_mask(wanted))
         return out
 
     def occluded(self, origins, directions, tnear=None, tfar=None):
@@ -480,8 +548,9 @@ class Client:
         self._run("Occluded", rays, lambda data, m: _decode_occlusion(data, m, out))
         return out
 
-    def _run(self, kind, rays, decode):
-        """Sends `rays` in messages and has `decode(answer bytes, _Message)` take each answer."""
+    def _run(self, kind, rays, decode, mask=b""):
+        """Sends `rays` in messages and has `decode(answer bytes, _Message)` take each answer;
+        `mask`, a serialised hit_fields, goes into every message."""
         self.last_stats = mortar_pb2.TraceStats()
         n = len(rays[0])
         if n == 0:
@@ -492,7 +561,7 @@ class Client:
 
         def encode(m):
             rows = slice(m.first, m.first + m.rays)
-            return _encode_ray_batch(*(None if a is None else a[rows] for a in rays))
+            return _encode_ray_batch(*(None if a is None else a[rows] for a in rays), mask)
 
         if len(messages) == 1:  # the unary RPC, whose errors name rays of the input
             try:

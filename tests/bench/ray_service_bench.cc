@@ -59,6 +59,8 @@ struct Options {
   bool transport_floor = true;
   std::vector<std::string> server_args;  // passed on to mortard, e.g. --no-seam-test
   std::vector<std::string> sets = {"camera", "hemisphere"};  // which ray sets to run
+  std::vector<std::string> hit_fields;  // the service runs' RayBatch.hit_fields (empty: all)
+  uint32_t hit_field_mask = kAllHitFields;
 };
 
 double Seconds(Clock::time_point t0) {
@@ -248,8 +250,10 @@ std::string OcclusionAgreement(const std::vector<uint8_t>& got, const std::vecto
 // Starts mortard at `np` ranks, times both sets and the occlusion query, stops it with SIGTERM.
 // A client with the benchmark's message size and messages in flight.
 absl::StatusOr<std::unique_ptr<client::Client>> Connect(const Options& o,
-                                                        const std::string& target) {
+                                                        const std::string& target,
+                                                        uint32_t hit_fields = kAllHitFields) {
   client::ClientOptions co;
+  co.hit_fields = hit_fields;
   co.target = target;
   co.max_rays_per_message = o.rays_per_message;
   co.max_in_flight = o.max_in_flight;
@@ -278,7 +282,8 @@ bool RunService(const Options& o, int np, int threads, const Baseline& baseline,
     return false;
   }
   std::printf("np %d: serving after %.1f s (%d threads/rank)\n", np, Seconds(t0), per_rank);
-  absl::StatusOr<std::unique_ptr<client::Client>> made = Connect(o, server.address());
+  absl::StatusOr<std::unique_ptr<client::Client>> made =
+      Connect(o, server.address(), o.hit_field_mask);
   if (!made.ok()) {
     std::fprintf(stderr, "connect: %s\n", made.status().ToString().c_str());
     return false;
@@ -461,29 +466,34 @@ bool RunServiceInChild(const Options& o, int np, const Baseline& baseline,
 // from the rays, no scene) on the same cores, so the share of the service's time that gRPC,
 // protobuf and the copies take is a measured figure, not a guess. Runs in this process after
 // every service run, when no more processes are forked.
+// Per set of hit fields asked for (RayBatch.hit_fields): every field (40 bytes a hit), t and
+// facet (16), the facet alone (8).
 void TransportFloor(const Options& o, const std::vector<RaySet>& sets) {
   testing::FakeBehaviour behaviour;
   behaviour.max_batch_rays = uint64_t{1} << 24;
   testing::FakeServer fake(behaviour);
-  absl::StatusOr<std::unique_ptr<client::Client>> made = Connect(o, fake.target());
-  if (!made.ok()) {
-    std::fprintf(stderr, "transport floor: %s\n", made.status().ToString().c_str());
-    return;
-  }
   std::printf("\ntransport floor (client -> gRPC -> a test server that traces nothing -> back, "
               "median of %d):\n", o.repeat);
-  for (const RaySet& set : sets) {
-    const std::span<const Ray> all(set.rays);
-    std::vector<Hit> hits(all.size());
-    const double mrays = MedianMrays(all.size(), o.repeat, [&] {
-      const auto t0 = Clock::now();
-      return (**made).IntersectInto(all, hits).ok() ? Seconds(t0) : -1.0;
-    });
-    // Both keep the same two cores busy, so their times add: a service that traced as fast as
-    // the baseline and paid nothing but this transport would reach this ratio.
-    std::printf("  %-10s %6.2f Mrays/s; ceiling of the ratio 1 / (1 + %.2f / %.2f) = %.2f\n",
-                set.name, mrays, set.baseline_mrays, mrays,
-                mrays > 0 ? 1 / (1 + set.baseline_mrays / mrays) : 0.0);
+  for (const uint32_t fields : {kAllHitFields, kHitT | kHitFacet, uint32_t{kHitFacet}}) {
+    absl::StatusOr<std::unique_ptr<client::Client>> made = Connect(o, fake.target(), fields);
+    if (!made.ok()) {
+      std::fprintf(stderr, "transport floor: %s\n", made.status().ToString().c_str());
+      return;
+    }
+    std::printf(" hit fields %s:\n", fields == kAllHitFields ? "all" : HitFieldList(fields).c_str());
+    for (const RaySet& set : sets) {
+      const std::span<const Ray> all(set.rays);
+      std::vector<Hit> hits(all.size());
+      const double mrays = MedianMrays(all.size(), o.repeat, [&] {
+        const auto t0 = Clock::now();
+        return (**made).IntersectInto(all, hits).ok() ? Seconds(t0) : -1.0;
+      });
+      // Both keep the same two cores busy, so their times add: a service that traced as fast as
+      // the baseline and paid nothing but this transport would reach this ratio.
+      std::printf("  %-10s %6.2f Mrays/s; ceiling of the ratio 1 / (1 + %.2f / %.2f) = %.2f\n",
+                  set.name, mrays, set.baseline_mrays, mrays,
+                  mrays > 0 ? 1 / (1 + set.baseline_mrays / mrays) : 0.0);
+    }
   }
 }
 
@@ -534,6 +544,9 @@ int Main(int argc, char** argv) {
       ->capture_default_str();
   app.add_option("--min-facets-per-chunk", o.min_facets_per_chunk, "mortard option (0: default)");
   app.add_option("--camera-distance", o.camera_distance, "Metres")->capture_default_str();
+  app.add_option("--hit-fields", o.hit_fields,
+                 "HitBatch fields the service runs ask for, e.g. --hit-fields t facet (default "
+                 "all; the transport floor runs all, t facet and facet)");
   app.add_option("--server-arg", o.server_args,
                  "An argument for mortard (repeatable), e.g. "
                  "--server-arg=--no-seam-test");
@@ -544,6 +557,12 @@ int Main(int argc, char** argv) {
   app.add_flag("--transport-floor,!--no-transport-floor", o.transport_floor,
                "Also time the same calls against a server that traces nothing");
   CLI11_PARSE(app, argc, argv);
+  if (absl::StatusOr<uint32_t> mask = ParseHitFields(o.hit_fields, "--hit-fields"); mask.ok()) {
+    o.hit_field_mask = *mask;
+  } else {
+    std::fprintf(stderr, "%s\n", std::string(mask.status().message()).c_str());
+    return 2;
+  }
   if (o.repeat < 1) o.repeat = 1;
   if (o.threads <= 0) o.threads = static_cast<int>(std::thread::hardware_concurrency());
   std::filesystem::create_directories(o.work_dir);

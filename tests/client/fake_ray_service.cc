@@ -5,9 +5,12 @@
 
 #include <algorithm>
 #include <chrono>
+#include <string>
 #include <thread>
+#include <vector>
 
 #include "absl/strings/str_cat.h"
+#include "common/hit_fields.h"
 
 namespace mortar::testing {
 namespace {
@@ -47,6 +50,13 @@ grpc::Status FakeRayService::Answer(const mortar::v1::RayBatch& r, mortar::v1::H
   if (behaviour_.delay_ms > 0) {
     std::this_thread::sleep_for(std::chrono::milliseconds(behaviour_.delay_ms));
   }
+  // Only the fields asked for (RayBatch.hit_fields), as the server does.
+  const std::vector<std::string> names(r.hit_fields().paths().begin(),
+                                       r.hit_fields().paths().end());
+  const absl::StatusOr<uint32_t> fields = ParseHitFields(names, "hit_fields");
+  if (!fields.ok()) {
+    return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, std::string(fields.status().message()));
+  }
   for (int i = 0; i < n; ++i) {
     const double ox = r.origins(3 * i);
     if (ox == behaviour_.reject_ox) {
@@ -54,13 +64,15 @@ grpc::Status FakeRayService::Answer(const mortar::v1::RayBatch& r, mortar::v1::H
                           absl::StrCat("ray ", i, ": rejected by fake"));
     }
     const bool hit = r.origins(3 * i + 1) >= 0;
-    reply->add_t(hit ? ox : kInfinity);
-    reply->add_facet(hit ? static_cast<uint64_t>(ox) : kNoFacet);
-    reply->add_u(hit && r.tnear_size() ? r.tnear(i) : 0.f);
-    reply->add_v(hit && r.tfar_size() ? std::min(r.tfar(i), 1e30f) : 0.f);
-    for (int k = 0; k < 3; ++k) reply->add_normals(hit ? r.directions(3 * i + k) : 0.f);
+    if (*fields & kHitT) reply->add_t(hit ? ox : kInfinity);
+    if (*fields & kHitFacet) reply->add_facet(hit ? static_cast<uint64_t>(ox) : kNoFacet);
+    if (*fields & kHitU) reply->add_u(hit && r.tnear_size() ? r.tnear(i) : 0.f);
+    if (*fields & kHitV) reply->add_v(hit && r.tfar_size() ? std::min(r.tfar(i), 1e30f) : 0.f);
+    if (*fields & kHitNormals) {
+      for (int k = 0; k < 3; ++k) reply->add_normals(hit ? r.directions(3 * i + k) : 0.f);
+    }
   }
-  if (behaviour_.drop_one_t && n > 0) reply->mutable_t()->RemoveLast();
+  if (behaviour_.drop_one_t && reply->t_size() > 0) reply->mutable_t()->RemoveLast();
   reply->mutable_stats()->set_rays(uint64_t(n));
   reply->mutable_stats()->set_chunk_visits(2 * uint64_t(n));
   reply->mutable_stats()->set_rounds(1);

@@ -90,6 +90,39 @@ class CodecTest(unittest.TestCase):
             mc._decode_hits(short.SerializeToString(), mc._Message(0, 0, 4), empty_hits(4))
         self.assertIn("2 material values for 4 rays", e.exception.details)
 
+    def test_hit_fields_are_protobufs_field_mask_and_select_what_is_decoded(self):
+        from google.protobuf import field_mask_pb2
+        o = np.zeros((3, 3))
+        d = np.ones((3, 3), np.float32)
+        wanted = mc._hit_fields(["facet", "t"])
+        self.assertEqual(wanted, ["t", "facet"])  # HitBatch order
+        self.assertEqual(
+            mc._encode_ray_batch(o, d, None, None, mc._field_mask(wanted)),
+            pb.RayBatch(origins=o.ravel(), directions=d.ravel(),
+                        hit_fields=field_mask_pb2.FieldMask(paths=wanted)).SerializeToString())
+        self.assertEqual(mc._field_mask(None), b"")
+        message = pb.HitBatch(t=[2.0, np.inf, 3.5], facet=[7, 2**64 - 1, 9])
+        hits = empty_hits(3)
+        mc._decode_hits(message.SerializeToString(), mc._Message(0, 0, 3), hits, wanted)
+        self.assertEqual(hits.hit.tolist(), [True, False, True])
+        self.assertEqual(hits.facet.tolist(), [7, 2**64 - 1, 9])
+        self.assertEqual(hits.t.tolist(), [2.0, np.inf, 3.5])
+        self.assertFalse(hits.u.any() or hits.normal.any())
+        self.assertTrue((hits.material == mc.NO_MATERIAL).all())
+        by_t = empty_hits(3)  # t alone tells hits from misses
+        mc._decode_hits(pb.HitBatch(t=[2.0, np.inf, 3.5]).SerializeToString(),
+                        mc._Message(0, 0, 3), by_t, ["t"])
+        self.assertEqual(by_t.hit.tolist(), [True, False, True])
+        self.assertTrue((by_t.facet == mc.NO_FACET).all())
+        with self.assertRaises(mc.MortarError) as e:  # asked for, not sent
+            mc._decode_hits(pb.HitBatch(t=[1.0] * 3).SerializeToString(), mc._Message(0, 0, 3),
+                            empty_hits(3), wanted)
+        self.assertIn("0 facet values for 3 rays", e.exception.details)
+        with self.assertRaisesRegex(ValueError, "'normal' is not a HitBatch field"):
+            mc._hit_fields(["t", "normal"])
+        with self.assertRaisesRegex(ValueError, "cannot tell a hit from a miss"):
+            mc._hit_fields(["u", "v"])
+
     def test_extreme_facet_ids_survive_the_varint_decoding(self):
         ids = [0, 1, 127, 128, 16383, 16384, 2**32, 2**63 - 1, 2**63, 2**64 - 2, 2**64 - 1]
         message = pb.HitBatch(t=[1.0] * len(ids), facet=ids, u=[0] * len(ids), v=[0] * len(ids),

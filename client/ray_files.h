@@ -16,6 +16,7 @@
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "absl/strings/string_view.h"
+#include "common/hit_fields.h"
 #include "common/ray.h"
 
 namespace mortar::client {
@@ -124,10 +125,17 @@ using OcclusionWriter = BlockWriter<uint8_t>;  // one 0/1 per ray
 
 // Writers for rays (.csv, .rays), hits (.csv, .hits) and occlusion (.csv, .bin).
 absl::StatusOr<std::unique_ptr<RayWriter>> CreateRayWriter(const std::string& path);
-// With `materials`, hits CSV gets the material column (kHitCsvHeaderWithMaterial); a .hits file
-// is then refused, naming the reason.
-absl::StatusOr<std::unique_ptr<HitWriter>> CreateHitWriter(const std::string& path,
-                                                           bool materials = false);
+// The columns of a hits CSV as a HitField mask (common/hit_fields.h): FORMATS.md §4's are every
+// field but the material. `mortar-query intersect --fields` and `--materials` choose others: the
+// header is then `ray,hit` and the chosen fields in HitBatch order (normals as nx,ny,nz, the
+// material -1 on a miss), kHitCsvHeaderWithMaterial for every field.
+inline constexpr uint32_t kStandardHitColumns = kAllHitFields & ~uint32_t{kHitMaterial};
+std::string HitCsvHeader(uint32_t columns);
+
+// Hits with `columns` (CSV); a .hits file holds the standard ones only, and other columns for it
+// are refused, naming the reason.
+absl::StatusOr<std::unique_ptr<HitWriter>> CreateHitWriter(
+    const std::string& path, uint32_t columns = kStandardHitColumns);
 absl::StatusOr<std::unique_ptr<OcclusionWriter>> CreateOcclusionWriter(const std::string& path);
 
 // Whole-file conveniences for small files and tests.
@@ -143,6 +151,7 @@ absl::StatusOr<Ray> ParseRayText(absl::string_view text);
 // The .csv line of hit `index` (no newline): `i,1,t,facet,u,v,nx,ny,nz`, or
 // `i,0,inf,-1,0,0,0,0,0` for a miss. t is printed with %.17g and the floats with %.9g, so the
 // text round-trips exactly.
-std::string FormatHitCsvLine(uint64_t index, const Hit& hit, bool material = false);
+std::string FormatHitCsvLine(uint64_t index, const Hit& hit,
+                             uint32_t columns = kStandardHitColumns);
 
 }  // namespace mortar::client

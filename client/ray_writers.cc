@@ -101,14 +101,14 @@ class RayFileWriter final : public FormattedFileWriter<Ray> {
 class HitFileWriter final : public FormattedFileWriter<Hit> {
  public:
   HitFileWriter(FileFormat format, std::unique_ptr<AtomicFile> csv,
-                std::optional<BinaryFileWriter> binary, bool materials)
-      : FormattedFileWriter(format, std::move(csv), std::move(binary)), materials_(materials) {}
+                std::optional<BinaryFileWriter> binary, uint32_t columns)
+      : FormattedFileWriter(format, std::move(csv), std::move(binary)), columns_(columns) {}
 
   absl::Status Append(std::span<const Hit> hits) override {
     buffer_.clear();
     for (const Hit& h : hits) {
       if (format_ == FileFormat::kCsv) {
-        buffer_ += FormatHitCsvLine(written_++, h, materials_);
+        buffer_ += FormatHitCsvLine(written_++, h, columns_);
         buffer_ += '\n';
         continue;
       }
@@ -129,7 +129,7 @@ class HitFileWriter final : public FormattedFileWriter<Hit> {
   }
 
  private:
-  bool materials_;
+  uint32_t columns_;
 };
 
 class OcclusionFileWriter final : public OcclusionWriter {
@@ -174,13 +174,46 @@ absl::Status OpenOutput(const std::string& path, FileFormat format, const char* 
 
 }  // namespace
 
-std::string FormatHitCsvLine(uint64_t index, const Hit& hit, bool material) {
+std::string HitCsvHeader(uint32_t columns) {
+  if (columns == kStandardHitColumns) return kHitCsvHeader;
+  std::string header = "ray,hit";
+  for (size_t k = 0; k < HitFieldNames().size(); ++k) {
+    if (!(columns & (1u << k))) continue;
+    absl::StrAppend(&header, ",", (1u << k) == kHitNormals ? "nx,ny,nz" : HitFieldNames()[k]);
+  }
+  return header;
+}
+
+std::string FormatHitCsvLine(uint64_t index, const Hit& hit, uint32_t columns) {
   std::string line;
-  if (!hit.hit) return absl::StrCat(index, ",0,inf,-1,0,0,0,0,0", material ? ",-1" : "");
-  AppendF(line, "%" PRIu64 ",1,%.17g,%" PRIu64 ",%.9g,%.9g,%.9g,%.9g,%.9g", index, hit.t, hit.facet,
-          double{hit.u}, double{hit.v}, double{hit.normal[0]}, double{hit.normal[1]},
-          double{hit.normal[2]});
-  if (material) absl::StrAppend(&line, ",", hit.material);
+  if (columns == kStandardHitColumns || columns == kAllHitFields) {
+    if (!hit.hit) {
+      return absl::StrCat(index, ",0,inf,-1,0,0,0,0,0", columns == kAllHitFields ? ",-1" : "");
+    }
+    AppendF(line, "%" PRIu64 ",1,%.17g,%" PRIu64 ",%.9g,%.9g,%.9g,%.9g,%.9g", index, hit.t,
+            hit.facet, double{hit.u}, double{hit.v}, double{hit.normal[0]},
+            double{hit.normal[1]}, double{hit.normal[2]});
+    if (columns == kAllHitFields) absl::StrAppend(&line, ",", hit.material);
+    return line;
+  }
+  // Some columns only: each as in the full line, a miss's as there.
+  absl::StrAppend(&line, index, hit.hit ? ",1" : ",0");
+  if (!hit.hit) {
+    for (size_t k = 0; k < HitFieldNames().size(); ++k) {
+      static constexpr const char* kMiss[] = {",inf", ",-1", ",0", ",0", ",0,0,0", ",-1"};
+      if (columns & (1u << k)) line.append(kMiss[k]);
+    }
+    return line;
+  }
+  if (columns & kHitT) AppendF(line, ",%.17g", hit.t);
+  if (columns & kHitFacet) AppendF(line, ",%" PRIu64, hit.facet);
+  if (columns & kHitU) AppendF(line, ",%.9g", double{hit.u});
+  if (columns & kHitV) AppendF(line, ",%.9g", double{hit.v});
+  if (columns & kHitNormals) {
+    AppendF(line, ",%.9g,%.9g,%.9g", double{hit.normal[0]}, double{hit.normal[1]},
+            double{hit.normal[2]});
+  }
+  if (columns & kHitMaterial) absl::StrAppend(&line, ",", hit.material);
   return line;
 }
 
@@ -265,19 +298,19 @@ absl::StatusOr<std::unique_ptr<RayWriter>> CreateRayWriter(const std::string& pa
 }
 
 absl::StatusOr<std::unique_ptr<HitWriter>> CreateHitWriter(const std::string& path,
-                                                           bool materials) {
+                                                           uint32_t columns) {
   MORTAR_ASSIGN_OR_RETURN(FileFormat format, FormatForPath(path, ".hits", "hits"));
-  if (materials && format == FileFormat::kBinary) {
-    return absl::InvalidArgumentError(
-        absl::StrCat(path, ": the .hits format (FORMATS.md §4) has no material field; write the "
-                     "materials to a .csv file"));
+  if (columns != kStandardHitColumns && format == FileFormat::kBinary) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        path, ": the .hits format (FORMATS.md §4) holds t, facet, u, v and normals, every hit; ",
+        (columns & kHitMaterial) ? "it has no material field" : "not some of them",
+        ": write these columns to a .csv file"));
   }
   std::unique_ptr<AtomicFile> csv;
   std::optional<BinaryFileWriter> binary;
-  MORTAR_RETURN_IF_ERROR(OpenOutput(path, format, kHitsMagic,
-                                    materials ? kHitCsvHeaderWithMaterial : kHitCsvHeader, csv,
-                                    binary));
-  return std::make_unique<HitFileWriter>(format, std::move(csv), std::move(binary), materials);
+  const std::string header = HitCsvHeader(columns);
+  MORTAR_RETURN_IF_ERROR(OpenOutput(path, format, kHitsMagic, header.c_str(), csv, binary));
+  return std::make_unique<HitFileWriter>(format, std::move(csv), std::move(binary), columns);
 }
 
 absl::StatusOr<std::unique_ptr<OcclusionWriter>> CreateOcclusionWriter(const std::string& path) {

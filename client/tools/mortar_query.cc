@@ -9,11 +9,13 @@
 #include <iostream>
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "CLI/CLI.hpp"
 #include "absl/strings/str_cat.h"
 #include "client/client.h"
 #include "client/ray_files.h"
+#include "client/rpc_messages.h"
 #include "client/tools/commands.h"
 #include "client/tools/progress_bar.h"
 
@@ -50,7 +52,17 @@ struct QueryArgs {
   std::string out_path;
   std::string ray_text;
   bool materials = false;  // intersect: the material column in the hits CSV
+  std::vector<std::string> fields;  // intersect --fields: the hit fields asked for (none: all)
+  uint32_t columns = kStandardHitColumns;  // of the hits file, from the two above
 };
+
+// `mask` when the client can use it (it tells hits from misses), else INVALID_ARGUMENT.
+absl::StatusOr<uint32_t> ValidFields(uint32_t mask) {
+  if (absl::Status s = ValidClientHitFields(mask); !s.ok()) {
+    return absl::InvalidArgumentError(absl::StrCat("--fields: ", s.message()));
+  }
+  return mask;
+}
 
 // The scene's material names, or FAILED_PRECONDITION when `required` and it has none.
 absl::StatusOr<std::vector<std::string>> MaterialNames(Client& client, bool required) {
@@ -59,7 +71,8 @@ absl::StatusOr<std::vector<std::string>> MaterialNames(Client& client, bool requ
   std::vector<std::string> names(info->materials().begin(), info->materials().end());
   if (required && names.empty()) {
     return absl::FailedPreconditionError(
-        "--materials: the server's scene has no materials (its mesh is version 1)");
+        "--materials (or --fields material): the server's scene has no materials (its mesh is "
+        "version 1)");
   }
   return names;
 }
@@ -139,7 +152,7 @@ int RunFile(Client& client, bool occlusion, const QueryArgs& args, ProgressBar& 
         total);
     if (status.ok()) status = (*writer)->Commit(), sink_failed = !status.ok();
   } else {
-    if (args.materials) {
+    if (args.columns & kHitMaterial) {
       absl::StatusOr<std::vector<std::string>> names = MaterialNames(client, true);
       if (!names.ok()) {
         return Fail(absl::IsFailedPrecondition(names.status()) ? kExitBadInput : kExitServerError,
@@ -147,7 +160,7 @@ int RunFile(Client& client, bool occlusion, const QueryArgs& args, ProgressBar& 
       }
     }
     absl::StatusOr<std::unique_ptr<HitWriter>> writer =
-        CreateHitWriter(args.out_path, args.materials);
+        CreateHitWriter(args.out_path, args.columns);
     if (!writer.ok()) {
       return Fail(absl::IsInvalidArgument(writer.status()) ? kExitBadInput : kExitWriteFailed,
                   writer.status());
@@ -233,6 +246,12 @@ int Main(int argc, char** argv) {
   intersect->add_flag("--materials", query.materials,
                       "Add the hit facet's material id as a last CSV column (-1 on a miss); the "
                       "scene must have materials (mortar-query info lists them)");
+  intersect
+      ->add_option("--fields", query.fields,
+                   "Ask the server for these hit fields only (RayBatch.hit_fields), e.g. "
+                   "--fields t,facet: 16 bytes a hit on the wire instead of 40; the CSV then has "
+                   "the columns ray,hit and these (a .hits file needs every field)")
+      ->delimiter(',');
   CLI::App* occluded =
       app.add_subcommand("occluded", "Whether each ray is blocked in [tnear, tfar]");
   AddQueryOptions(*occluded, query, "Occlusion file: .csv or .bin (one byte per ray)");
@@ -253,6 +272,14 @@ int Main(int argc, char** argv) {
   if (!skyview->parsed() && !sun->parsed()) {
     options.progress = [&bar](uint64_t done, uint64_t total) { bar.Update(done, total); };
   }
+  if (!query.fields.empty()) {
+    absl::StatusOr<uint32_t> mask = ParseHitFields(query.fields, "--fields");
+    if (mask.ok()) mask = ValidFields(*mask);
+    if (!mask.ok()) return Fail(kExitBadInput, mask.status());
+    options.hit_fields = *mask;
+    query.columns = *mask;
+  }
+  if (query.materials) query.columns |= kHitMaterial;
   absl::StatusOr<std::unique_ptr<Client>> client = Client::Connect(options);
   if (!client.ok()) return Fail(kExitBadInput, client.status());
   if (wait_seconds > 0) {

@@ -11,6 +11,7 @@
 #include <numbers>
 #include <sstream>
 #include <string>
+#include <tuple>
 #include <vector>
 
 #include "absl/strings/str_format.h"
@@ -296,10 +297,45 @@ TEST_F(Queries, IntersectWritesEachHitsMaterialWhenAsked) {
   r = Query({"--server", s.server->address(), "intersect", "--materials", "--rays", in, "--out",
              File("m.hits")});
   EXPECT_EQ(r.exit_code, 2) << r.output;
-  EXPECT_NE(r.output.find("the .hits format (FORMATS.md §4) has no material field"),
+  EXPECT_NE(r.output.find("the .hits format (FORMATS.md §4) holds t, facet, u, v and normals, "
+                          "every hit; it has no material field"),
             std::string::npos)
       << r.output;
   EXPECT_FALSE(std::filesystem::exists(File("m.hits")));
+  // --fields: only those come from the server, and the CSV has only their columns.
+  const std::string some = File("some.csv");
+  r = Query({"--server", s.server->address(), "intersect", "--fields", "t,facet", "--rays", in,
+             "--out", some});
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  {
+    std::istringstream lines(ReadFileBytes(some));
+    std::string line;
+    std::getline(lines, line);
+    EXPECT_EQ(line, "ray,hit,t,facet");
+    for (size_t i = 0; i < hits->size(); ++i) {
+      ASSERT_TRUE(std::getline(lines, line)) << "ray " << i;
+      const Hit& h = (*hits)[i];
+      const std::string want =
+          h.hit ? absl::StrFormat("%d,1,%.17g,%d", i, h.t, h.facet) : absl::StrCat(i, ",0,inf,-1");
+      ASSERT_EQ(line, want);
+    }
+  }
+  r = Query({"--server", s.server->address(), "intersect", "--fields", "facet,material",
+             "--rays", in, "--out", File("fm.csv")});
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_EQ(ReadFileBytes(File("fm.csv")).substr(0, 23), "ray,hit,facet,material\n");
+  for (const auto& [fields, out_file, says] :
+       std::vector<std::tuple<std::string, std::string, std::string>>{
+           {"u,v", "x.csv", "--fields: hit fields 'u,v' cannot tell a hit from a miss"},
+           {"t,bogus", "x.csv", "--fields: 'bogus' is not a HitBatch field"},
+           {"t,facet", "x.hits", "holds t, facet, u, v and normals, every hit; not some of them"}}) {
+    r = Query({"--server", s.server->address(), "intersect", "--fields", fields, "--rays", in,
+               "--out", File(out_file)});
+    EXPECT_EQ(r.exit_code, 2) << fields << ": " << r.output;
+    EXPECT_NE(r.output.find(says), std::string::npos) << r.output;
+    EXPECT_FALSE(std::filesystem::exists(File(out_file)));
+  }
+
   Served& plane = Serve("plane");  // written without materials: version 1
   r = Query({"--server", plane.server->address(), "intersect", "--materials", "--rays", in,
              "--out", File("p.csv")});

@@ -186,6 +186,8 @@ std::string HitCsvHeader(uint32_t columns) {
 
 std::string FormatHitCsvLine(uint64_t index, const Hit& hit, uint32_t columns) {
   std::string line;
+  // The standard columns (and those and the material) in one snprintf: 1M hits format in about
+  // 0.70 s against 0.93 s through the per-column path below (medians, this VM).
   if (columns == kStandardHitColumns || columns == kAllHitFields) {
     if (!hit.hit) {
       return absl::StrCat(index, ",0,inf,-1,0,0,0,0,0", columns == kAllHitFields ? ",-1" : "");

@@ -141,8 +141,7 @@ absl::Status Client::Run(bool occlusion, const RaySource& next, const HitSink* h
     AddStats(answer.stats(), last_stats_);
     if constexpr (std::is_same_v<std::decay_t<decltype(answer)>, v1::HitBatch>) {
       if (hit_out != nullptr) {
-        MORTAR_RETURN_IF_ERROR(
-            DecodeHitsInto(answer, m, {hit_out + m.first_ray, m.rays}, fields));
+        MORTAR_RETURN_IF_ERROR(DecodeHitsInto(answer, m, {hit_out + m.first_ray, m.rays}, fields));
       } else {
         hits.resize(m.rays);
         MORTAR_RETURN_IF_ERROR(DecodeHitsInto(answer, m, hits, fields));

@@ -240,8 +240,7 @@ class BinaryHitReader final : public HitReader {
 };
 
 // `material`: the line has the material column (kHitCsvHeaderWithMaterial).
-absl::StatusOr<Hit> ParseHitFields(absl::string_view line, uint64_t expected_index,
-                                   bool material) {
+absl::StatusOr<Hit> ParseHitFields(absl::string_view line, uint64_t expected_index, bool material) {
   std::vector<absl::string_view> fields = SplitCsvFields(line);
   const size_t expected = material ? 10 : 9;
   if (fields.size() != expected) {

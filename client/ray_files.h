@@ -134,8 +134,8 @@ std::string HitCsvHeader(uint32_t columns);
 
 // Hits with `columns` (CSV); a .hits file holds the standard ones only, and other columns for it
 // are refused, naming the reason.
-absl::StatusOr<std::unique_ptr<HitWriter>> CreateHitWriter(
-    const std::string& path, uint32_t columns = kStandardHitColumns);
+absl::StatusOr<std::unique_ptr<HitWriter>> CreateHitWriter(const std::string& path,
+                                                           uint32_t columns = kStandardHitColumns);
 absl::StatusOr<std::unique_ptr<OcclusionWriter>> CreateOcclusionWriter(const std::string& path);
 
 // Whole-file conveniences for small files and tests.

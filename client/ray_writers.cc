@@ -193,8 +193,8 @@ std::string FormatHitCsvLine(uint64_t index, const Hit& hit, uint32_t columns) {
       return absl::StrCat(index, ",0,inf,-1,0,0,0,0,0", columns == kAllHitFields ? ",-1" : "");
     }
     AppendF(line, "%" PRIu64 ",1,%.17g,%" PRIu64 ",%.9g,%.9g,%.9g,%.9g,%.9g", index, hit.t,
-            hit.facet, double{hit.u}, double{hit.v}, double{hit.normal[0]},
-            double{hit.normal[1]}, double{hit.normal[2]});
+            hit.facet, double{hit.u}, double{hit.v}, double{hit.normal[0]}, double{hit.normal[1]},
+            double{hit.normal[2]});
     if (columns == kAllHitFields) absl::StrAppend(&line, ",", hit.material);
     return line;
   }

@@ -25,7 +25,9 @@ absl::StatusOr<uint64_t> MessageSource::Next(v1::RayBatch& batch) {
   batch.Clear();
   if (hit_fields_ != kAllHitFields) {
     for (size_t k = 0; k < HitFieldNames().size(); ++k) {
-      if (hit_fields_ & (1u << k)) batch.mutable_hit_fields()->add_paths(std::string(HitFieldNames()[k]));
+      if (hit_fields_ & (1u << k)) {
+        batch.mutable_hit_fields()->add_paths(std::string(HitFieldNames()[k]));
+      }
     }
   }
   uint64_t n = 0;
@@ -71,7 +73,8 @@ absl::Status ValidClientHitFields(uint32_t fields) {
         "' cannot tell a hit from a miss: name t, facet, material or normals as well"));
   }
   if ((fields & ~kAllHitFields) != 0) {
-    return absl::InvalidArgumentError(absl::StrCat("hit fields mask ", fields, " has unknown bits"));
+    return absl::InvalidArgumentError(
+        absl::StrCat("hit fields mask ", fields, " has unknown bits"));
   }
   return absl::OkStatus();
 }
@@ -131,9 +134,9 @@ absl::Status DecodeHitsInto(const v1::HitBatch& batch, const MessageInfo& m, std
       if (materials) {
         const uint32_t material = batch.material(static_cast<int>(i));
         if (material > std::numeric_limits<uint16_t>::max()) {
-          return absl::InternalError(absl::StrCat("message ", m.index, ": ray ", i,
-                                                  " hit facet ", h.facet, " of material ",
-                                                  material, ", not a u16 material id"));
+          return absl::InternalError(absl::StrCat("message ", m.index, ": ray ", i, " hit facet ",
+                                                  h.facet, " of material ", material,
+                                                  ", not a u16 material id"));
         }
         h.material = static_cast<uint16_t>(material);
       }

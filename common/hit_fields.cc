@@ -24,8 +24,8 @@ absl::StatusOr<uint32_t> ParseHitFields(std::span<const std::string> names,
       if (name == kNames[k]) bit = 1u << k;
     }
     if (bit == 0) {
-      return absl::InvalidArgumentError(absl::StrCat(what, ": '", name, "' is not a HitBatch field (",
-                                                     absl::StrJoin(kNames, ", "), ")"));
+      return absl::InvalidArgumentError(absl::StrCat(
+          what, ": '", name, "' is not a HitBatch field (", absl::StrJoin(kNames, ", "), ")"));
     }
     mask |= bit;
   }

@@ -301,8 +301,7 @@ absl::Status GenerateLandscape(const LandscapeOptions& options, const std::strin
   const LandscapeLayout layout(options);
   const LandscapeCounts& counts = layout.counts();
   MORTAR_ASSIGN_OR_RETURN(
-      MeshWriter writer,
-      MeshWriter::Create(out_path, LandscapeHeader(options, counts), overwrite));
+      MeshWriter writer, MeshWriter::Create(out_path, LandscapeHeader(options, counts), overwrite));
   ProgressTracker tracker(std::move(progress), counts.vertices + counts.facets);
 
   const TerrainTile terrain(options.seed, options.grid, options.cell_size,

@@ -228,7 +228,9 @@ absl::Status ChunkScene::Build(const partition::SceneChunk& chunk,
     const std::vector<uint64_t> halo_ids = AddHalo(chunk, halo, triangles);
     triangle_ids.insert(triangle_ids.end(), halo_ids.begin(), halo_ids.end());
     if (materials) {
-      for (const HaloFacet& h : halo) triangle_materials.push_back(static_cast<uint16_t>(h.material));
+      for (const HaloFacet& h : halo) {
+        triangle_materials.push_back(static_cast<uint16_t>(h.material));
+      }
     }
   }
   halo_count_ = triangle_ids.size() - own_triangles;

@@ -280,7 +280,9 @@ class ChunkScene {
   // clipped window, or marks a ray occluded by a sliver.
   double SliverHeight() const;
   // The halo facets' share of materials_ (ResidentBytes counts it under halo).
-  uint64_t HaloMaterialBytes() const { return materials_.empty() ? 0 : halo_count_ * sizeof(uint16_t); }
+  uint64_t HaloMaterialBytes() const {
+    return materials_.empty() ? 0 : halo_count_ * sizeof(uint16_t);
+  }
   absl::Status BuildSlivers(const partition::SceneChunk& chunk,
                             std::span<const uint64_t> thin_facets,
                             std::span<const uint64_t> prim_of_facet);

@@ -145,10 +145,12 @@ absl::Status ChunkScene::Save(const std::string& path, uint64_t key) const {
   return out.Commit();
 }
 
-absl::StatusOr<std::unique_ptr<ChunkScene>> ChunkScene::Load(
-    std::shared_ptr<EmbreeDevice> device, const std::string& path, uint64_t key, uint64_t header,
-    int header_bits, const ChunkSceneOptions& options, uint64_t mesh_facets,
-    uint32_t material_count) {
+absl::StatusOr<std::unique_ptr<ChunkScene>> ChunkScene::Load(std::shared_ptr<EmbreeDevice> device,
+                                                             const std::string& path, uint64_t key,
+                                                             uint64_t header, int header_bits,
+                                                             const ChunkSceneOptions& options,
+                                                             uint64_t mesh_facets,
+                                                             uint32_t material_count) {
   if (device == nullptr) return absl::InvalidArgumentError("ChunkScene::Load: no device");
   std::error_code ec;
   if (!std::filesystem::exists(path, ec)) {
@@ -167,9 +169,9 @@ absl::StatusOr<std::unique_ptr<ChunkScene>> ChunkScene::Load(
     return in.Error(0, "not a Mortar scene file");
   }
   if (h.magic[7] != kMagic[7]) {
-    return absl::FailedPreconditionError(absl::StrCat(
-        path, ": offset 7: scene file version ", std::string(1, h.magic[7]), ", not ",
-        std::string(1, kMagic[7]), " (stale)"));
+    return absl::FailedPreconditionError(absl::StrCat(path, ": offset 7: scene file version ",
+                                                      std::string(1, h.magic[7]), ", not ",
+                                                      std::string(1, kMagic[7]), " (stale)"));
   }
   if (h.key != key) {
     return absl::FailedPreconditionError(
@@ -275,15 +277,16 @@ absl::StatusOr<std::unique_ptr<ChunkScene>> ChunkScene::Load(
   }
   MORTAR_RETURN_IF_ERROR(in.Array("slot materials", s->materials_));
   if (s->materials_.size() != (material_count > 0 ? slots : 0)) {
-    return in.Error(in.Offset(0, 2) - 8,
-                    absl::StrCat(s->materials_.size(), " materials for ", slots, " slots of a mesh ",
-                                 material_count > 0 ? "with" : "without", " materials"));
+    return in.Error(
+        in.Offset(0, 2) - 8,
+        absl::StrCat(s->materials_.size(), " materials for ", slots, " slots of a mesh ",
+                     material_count > 0 ? "with" : "without", " materials"));
   }
   for (size_t i = 0; i < s->materials_.size(); ++i) {
     if (s->materials_[i] >= material_count) {
-      return in.Error(in.Offset(i, 2), absl::StrCat("slot ", i, ": material ", s->materials_[i],
-                                                    " is not below the ", material_count,
-                                                    " names"));
+      return in.Error(in.Offset(i, 2),
+                      absl::StrCat("slot ", i, ": material ", s->materials_[i],
+                                   " is not below the ", material_count, " names"));
     }
   }
   MORTAR_RETURN_IF_ERROR(in.Array("sliver coordinates", s->sliver_xyz_));

@@ -63,8 +63,7 @@ auto* Sized(Field* field, bool wanted, int n, int per = 1) {
 
 }  // namespace
 
-void EncodeHits(const std::vector<Hit>& hits, uint32_t fields, bool materials,
-                v1::HitBatch& out) {
+void EncodeHits(const std::vector<Hit>& hits, uint32_t fields, bool materials, v1::HitBatch& out) {
   const int n = static_cast<int>(hits.size());
   double* t = Sized(out.mutable_t(), fields & kHitT, n);
   uint64_t* facet = Sized(out.mutable_facet(), fields & kHitFacet, n);

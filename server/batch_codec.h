@@ -22,8 +22,7 @@ absl::StatusOr<uint32_t> DecodeHitFields(const v1::RayBatch& batch);
 
 // The fields of `fields` (a HitField mask); material only with `materials` (the scene has them):
 // each hit's id, 2^32-1 on a miss.
-void EncodeHits(const std::vector<Hit>& hits, uint32_t fields, bool materials,
-                v1::HitBatch& out);
+void EncodeHits(const std::vector<Hit>& hits, uint32_t fields, bool materials, v1::HitBatch& out);
 void EncodeOcclusion(const std::vector<uint8_t>& occluded, v1::OcclusionBatch& out);
 
 }  // namespace mortar::server

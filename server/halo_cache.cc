@@ -70,8 +70,7 @@ absl::Status WriteHaloFile(const std::string& path, uint64_t fingerprint,
 
 absl::StatusOr<std::vector<HaloFacet>> ReadHaloFile(const std::string& path, uint64_t fingerprint,
                                                     const partition::SceneChunk& chunk,
-                                                    uint64_t facet_count,
-                                                    uint32_t material_count) {
+                                                    uint64_t facet_count, uint32_t material_count) {
   std::error_code ec;
   if (!fs::exists(path, ec)) return absl::NotFoundError(absl::StrCat(path, ": no halo file"));
   MORTAR_ASSIGN_OR_RETURN(ReadOnlyFile in, ReadOnlyFile::Open(path));
@@ -107,19 +106,19 @@ absl::StatusOr<std::vector<HaloFacet>> ReadHaloFile(const std::string& path, uin
   std::vector<HaloFacet> halo(h.count);
   MORTAR_RETURN_IF_ERROR(in.ReadAt(kHeaderBytes, halo.data(), h.count * sizeof(HaloFacet)));
   for (uint64_t i = 0; i < halo.size(); ++i) {
-    bool finite = true;
-    for (double c : halo[i].xyz) finite = finite && std::isfinite(c);
     const HaloFacet& f = halo[i];
-    const bool material = f.zero == 0 && (material_count == 0 ? f.material == 0
-                                                              : f.material < material_count);
+    bool finite = true;
+    for (double c : f.xyz) finite = finite && std::isfinite(c);
+    const bool material =
+        f.zero == 0 && (material_count == 0 ? f.material == 0 : f.material < material_count);
     if (!finite || f.id >= facet_count || !material) {
       return absl::DataLossError(absl::StrCat(
           path, ": offset ", kHeaderBytes + i * sizeof(HaloFacet), ": halo facet ", i, " (id ",
           f.id, ") ",
-          !finite                ? "has a coordinate that is not finite"
+          !finite               ? "has a coordinate that is not finite"
           : f.id >= facet_count ? "is not a facet of the mesh"
-                                 : absl::StrCat("has material ", f.material, " (", material_count,
-                                                " materials) or a non-zero reserved field")));
+                                : absl::StrCat("has material ", f.material, " (", material_count,
+                                               " materials) or a non-zero reserved field")));
     }
   }
   return halo;

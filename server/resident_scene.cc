@@ -59,10 +59,9 @@ absl::StatusOr<CachedScenes> ResidentScene::ReadCachedScenes(
     tbb::parallel_for(size_t{0}, own.size(), [&](size_t i) {
       const partition::ChunkInfo& info = scene.all_chunks[own[i]];
       const std::string path = SceneFilePath(options.cache_dir, info.header, info.header_bits);
-      absl::StatusOr<std::unique_ptr<raycast::ChunkScene>> made =
-          raycast::ChunkScene::Load(out.device, path, key, info.header, info.header_bits,
-                                    scene_options, scene.facet_count,
-                                    static_cast<uint32_t>(scene.material_names.size()));
+      absl::StatusOr<std::unique_ptr<raycast::ChunkScene>> made = raycast::ChunkScene::Load(
+          out.device, path, key, info.header, info.header_bits, scene_options, scene.facet_count,
+          static_cast<uint32_t>(scene.material_names.size()));
       if (made.ok()) {
         out.scenes[i] = std::move(*made);
       } else if (absl::IsFailedPrecondition(made.status())) {

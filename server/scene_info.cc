@@ -105,9 +105,9 @@ void LogSceneInfo(const v1::SceneInfo& info) {
         "memory   rank {}: B/facet Embree {:.1f}, vertices {:.1f}, indices {:.1f}, ids {:.1f}, "
         "halo {:.1f}, slivers {:.1f}, materials {:.1f}; the rank's RSS {:.1f} B/facet "
         "({:.0f} MiB)",
-        r.rank(), double(m.embree()) * per, double(m.vertices()) * per,
-        double(m.indices()) * per, double(m.ids()) * per, double(m.halo()) * per,
-        double(m.slivers()) * per, double(m.materials()) * per, double(r.rss_bytes()) * per,
+        r.rank(), double(m.embree()) * per, double(m.vertices()) * per, double(m.indices()) * per,
+        double(m.ids()) * per, double(m.halo()) * per, double(m.slivers()) * per,
+        double(m.materials()) * per, double(r.rss_bytes()) * per,
         double(r.rss_bytes()) / (1 << 20));
   }
   spdlog::info(

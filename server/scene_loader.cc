@@ -62,17 +62,15 @@ absl::Status ReadOwnChunks(int rank, const ServerOptions& options, LoadedScene& 
     }
     const size_t names = scene.material_names.size();
     if (chunk.materials.size() != (names > 0 ? chunk.facet_count() : 0)) {
-      return absl::DataLossError(absl::StrCat(path, ": ", chunk.materials.size(),
-                                              " material ids for ", chunk.facet_count(),
-                                              " facets, but manifest.json lists ", names,
-                                              " materials"));
+      return absl::DataLossError(absl::StrCat(
+          path, ": ", chunk.materials.size(), " material ids for ", chunk.facet_count(),
+          " facets, but manifest.json lists ", names, " materials"));
     }
     for (uint64_t i = 0; i < chunk.materials.size(); ++i) {
       if (chunk.materials[i] >= names) {
-        return absl::DataLossError(absl::StrCat(path, ": local facet ", i, " (global id ",
-                                                chunk.global_ids[i], "): material ",
-                                                chunk.materials[i], " is not below the ", names,
-                                                " materials of manifest.json"));
+        return absl::DataLossError(absl::StrCat(
+            path, ": local facet ", i, " (global id ", chunk.global_ids[i], "): material ",
+            chunk.materials[i], " is not below the ", names, " materials of manifest.json"));
       }
     }
     scene.chunks.push_back(std::move(chunk));

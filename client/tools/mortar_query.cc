@@ -51,7 +51,7 @@ struct QueryArgs {
   std::string rays_path;
   std::string out_path;
   std::string ray_text;
-  bool materials = false;  // intersect: the material column in the hits CSV
+  bool materials = false;           // intersect: the material column in the hits CSV
   std::vector<std::string> fields;  // intersect --fields: the hit fields asked for (none: all)
   uint32_t columns = kStandardHitColumns;  // of the hits file, from the two above
 };

@@ -1,6 +1,6 @@
 // `mortar-query render`: a pinhole-camera image of the scene, traced through the client library:
-// Lambert shading, depth, a false colour per facet or a colour per material, and optionally the facet id of every pixel
-// (the Sensor Engine's real input).
+// Lambert shading, depth, a false colour per facet or a colour per material, and optionally the
+// facet id of every pixel (the Sensor Engine's real input).
 #include <algorithm>
 #include <array>
 #include <cmath>

@@ -142,9 +142,8 @@ int RunGenerate(GenerateArgs& args) {
                 seconds > 0 ? static_cast<double>(c.facets) / seconds : 0.0);
   std::cout << "wrote " << args.output << ": " << c.vertices << " vertices, " << c.facets
             << " facets (" << c.terrain_facets << " terrain, " << c.vegetation_facets
-            << " vegetation in " << c.plants << " plants), "
-            << (o.materials ? "4 materials, " : "") << c.index_bytes << "-byte indices, "
-            << c.file_bytes << " bytes, " << timing << "\n";
+            << " vegetation in " << c.plants << " plants), " << (o.materials ? "4 materials, " : "")
+            << c.index_bytes << "-byte indices, " << c.file_bytes << " bytes, " << timing << "\n";
   return 0;
 }
 
@@ -279,9 +278,10 @@ int Main(int argc, char** argv) {
       ->check(Number(0, true));
   generate->add_option("--index-bytes", gen.index_bytes, "Force 4- or 8-byte indices")
       ->check(CLI::IsMember({4, 8}));
-  generate->add_flag("--materials,!--no-materials", gen.options.materials,
-                     "Per-facet materials soil, rock (slopes over 35 degrees), bark and leaf "
-                     "(mesh version 2); --no-materials writes version 1")
+  generate
+      ->add_flag("--materials,!--no-materials", gen.options.materials,
+                 "Per-facet materials soil, rock (slopes over 35 degrees), bark and leaf "
+                 "(mesh version 2); --no-materials writes version 1")
       ->capture_default_str();
   generate->add_flag("--force", gen.force, "Replace an existing output file");
 

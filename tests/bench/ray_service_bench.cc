@@ -249,8 +249,7 @@ std::string OcclusionAgreement(const std::vector<uint8_t>& got, const std::vecto
 
 // Starts mortard at `np` ranks, times both sets and the occlusion query, stops it with SIGTERM.
 // A client with the benchmark's message size and messages in flight.
-absl::StatusOr<std::unique_ptr<client::Client>> Connect(const Options& o,
-                                                        const std::string& target,
+absl::StatusOr<std::unique_ptr<client::Client>> Connect(const Options& o, const std::string& target,
                                                         uint32_t hit_fields = kAllHitFields) {
   client::ClientOptions co;
   co.hit_fields = hit_fields;
@@ -480,7 +479,8 @@ void TransportFloor(const Options& o, const std::vector<RaySet>& sets) {
       std::fprintf(stderr, "transport floor: %s\n", made.status().ToString().c_str());
       return;
     }
-    std::printf(" hit fields %s:\n", fields == kAllHitFields ? "all" : HitFieldList(fields).c_str());
+    std::printf(" hit fields %s:\n",
+                fields == kAllHitFields ? "all" : HitFieldList(fields).c_str());
     for (const RaySet& set : sets) {
       const std::span<const Ray> all(set.rays);
       std::vector<Hit> hits(all.size());

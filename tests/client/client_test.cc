@@ -7,8 +7,8 @@
 
 #include <thread>
 
-#include "gmock/gmock.h"
 #include "client/rpc_messages.h"
+#include "gmock/gmock.h"
 #include "tests/client/fake_ray_service.h"
 
 namespace mortar::client {

@@ -76,8 +76,7 @@ const std::vector<GeneratedMesh>& GeneratedMeshes() {
        7200},
       // Version 1 (no materials): records without the material id.
       {"veg_wide",
-       {"--grid", "80", "--vegetation", "1", "--index-bytes", "8", "--seed", "7",
-        "--no-materials"},
+       {"--grid", "80", "--vegetation", "1", "--index-bytes", "8", "--seed", "7", "--no-materials"},
        500,
        8,
        false,

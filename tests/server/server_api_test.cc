@@ -17,13 +17,13 @@
 #include <thread>
 #include <vector>
 
+#include "client/client.h"
 #include "client/ray_files.h"
+#include "mesh/mesh_reader.h"
 #include "tests/common/test_support.h"
 #include "tests/raycast/raycast_test_util.h"
 #include "tests/server/server_process.h"
 #include "tests/server/server_test_util.h"
-#include "client/client.h"
-#include "mesh/mesh_reader.h"
 #include "tests/server/shared_server.h"
 
 namespace mortar::testing {

@@ -263,8 +263,8 @@ TEST_F(Queries, IntersectWritesEachHitsMaterialWhenAsked) {
   for (size_t i = 0; i < rays.size(); i += 4) rays[i].dir[2] = 1;  // misses
   const std::string in = File("m.rays"), out = File("m.csv");
   ASSERT_TRUE(client::WriteAllRays(in, rays).ok());
-  CommandResult r = Query({"--server", s.server->address(), "intersect", "--materials", "--rays",
-                           in, "--out", out});
+  CommandResult r = Query(
+      {"--server", s.server->address(), "intersect", "--materials", "--rays", in, "--out", out});
   ASSERT_EQ(r.exit_code, 0) << r.output;
   const std::string text = ReadFileBytes(out);
   ASSERT_EQ(text.substr(0, text.find('\n')), "ray,hit,t,facet,u,v,nx,ny,nz,material");
@@ -320,15 +320,16 @@ TEST_F(Queries, IntersectWritesEachHitsMaterialWhenAsked) {
       ASSERT_EQ(line, want);
     }
   }
-  r = Query({"--server", s.server->address(), "intersect", "--fields", "facet,material",
-             "--rays", in, "--out", File("fm.csv")});
+  r = Query({"--server", s.server->address(), "intersect", "--fields", "facet,material", "--rays",
+             in, "--out", File("fm.csv")});
   ASSERT_EQ(r.exit_code, 0) << r.output;
   EXPECT_EQ(ReadFileBytes(File("fm.csv")).substr(0, 23), "ray,hit,facet,material\n");
   for (const auto& [fields, out_file, says] :
        std::vector<std::tuple<std::string, std::string, std::string>>{
            {"u,v", "x.csv", "--fields: hit fields 'u,v' cannot tell a hit from a miss"},
            {"t,bogus", "x.csv", "--fields: 'bogus' is not a HitBatch field"},
-           {"t,facet", "x.hits", "holds t, facet, u, v and normals, every hit; not some of them"}}) {
+           {"t,facet", "x.hits",
+            "holds t, facet, u, v and normals, every hit; not some of them"}}) {
     r = Query({"--server", s.server->address(), "intersect", "--fields", fields, "--rays", in,
                "--out", File(out_file)});
     EXPECT_EQ(r.exit_code, 2) << fields << ": " << r.output;
@@ -337,8 +338,8 @@ TEST_F(Queries, IntersectWritesEachHitsMaterialWhenAsked) {
   }
 
   Served& plane = Serve("plane");  // written without materials: version 1
-  r = Query({"--server", plane.server->address(), "intersect", "--materials", "--rays", in,
-             "--out", File("p.csv")});
+  r = Query({"--server", plane.server->address(), "intersect", "--materials", "--rays", in, "--out",
+             File("p.csv")});
   EXPECT_EQ(r.exit_code, 2) << r.output;
   EXPECT_NE(r.output.find("the server's scene has no materials"), std::string::npos) << r.output;
   r = Query({"--server", plane.server->address(), "render", "--eye", "0,-800,300", "--look-at",

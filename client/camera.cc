@@ -62,7 +62,7 @@ Ray PinholeCamera::PixelRay(uint32_t x, uint32_t y) const {
   Ray r;
   for (int a = 0; a < 3; ++a) {
     r.origin[a] = eye_[a];
-    r.dir[a] = static_cast<float>(d[a] / len);
+    r.dir[a] = d[a] / len;
   }
   return r;
 }

@@ -8,6 +8,7 @@
 #include <chrono>
 #include <thread>
 
+#include "absl/cleanup/cleanup.h"
 #include "absl/strings/str_cat.h"
 #include "client/grpc_status.h"
 #include "client/rpc_messages.h"
@@ -114,7 +115,7 @@ absl::StatusOr<uint64_t> Client::RaysPerMessage() {
   MORTAR_ASSIGN_OR_RETURN(v1::SceneInfo info, GetSceneInfo());
   const uint64_t bytes =
       info.max_message_bytes() > 0 ? info.max_message_bytes() : kGrpcDefaultMessageBytes;
-  uint64_t rays = bytes > kMessageHeadroomBytes ? (bytes - kMessageHeadroomBytes) / 48 : 1;
+  uint64_t rays = bytes > kMessageHeadroomBytes ? (bytes - kMessageHeadroomBytes) / 72 : 1;
   if (info.max_batch_rays() > 0) rays = std::min(rays, info.max_batch_rays());
   rays = std::min(rays, kDefaultMaxRaysPerMessage);
   rays_per_message_ = std::max<uint64_t>(rays, 1);
@@ -127,7 +128,9 @@ absl::Status Client::Run(bool occlusion, const RaySource& next, const HitSink* h
   last_stats_.Clear();
   MORTAR_ASSIGN_OR_RETURN(uint64_t per_message, RaysPerMessage());
   const uint32_t fields = occlusion ? kAllHitFields : options_.hit_fields;
-  MessageSource source(next, per_message, fields);
+  MessageSource source(next, per_message, fields, options_.ray_precision);
+  last_f64_rays_ = 0;
+  absl::Cleanup count_f64 = [&] { last_f64_rays_ = source.f64_rays(); };
   MessageSource::Message first, second;
   MORTAR_ASSIGN_OR_RETURN(first.rays, source.Next(first.batch));
   if (first.rays == 0) return absl::OkStatus();

@@ -21,17 +21,24 @@
 
 namespace mortar::client {
 
+// How rays go on the wire (FORMATS.md §5.1). kAuto sends each message in f32 when every ray's
+// direction, tnear and tfar are exactly f32 (nothing is lost: 48 bytes a ray), else in f64
+// (72 bytes); kF64 always sends f64; kF32 rounds to the nearest f32, as a server older than §5.1
+// needs (a flyover ray 10 km out then lands about a millimetre off).
+enum class RayPrecision { kAuto, kF32, kF64 };
+
 struct ClientOptions {
   std::string target;           // "host:port" or any gRPC target string
   double deadline_seconds = 0;  // per call (a whole stream is one call); 0 = none
   // 0: derive from the server's SceneInfo as
-  // min(max_batch_rays, (max_message_bytes - 4096) / 48, 65536).
+  // min(max_batch_rays, (max_message_bytes - 4096) / 72, 65536).
   uint64_t max_rays_per_message = 0;
   int max_in_flight = 4;  // streamed messages written ahead of their answers
   // The HitBatch fields Intersect asks for (common/hit_fields.h; RayBatch.hit_fields): the
   // others stay at Hit's defaults (t = +inf, facet 2^64-1, u = v = 0, normal 0, material 0).
   // Must name t, facet, material or normals, so that a hit is told from a miss.
   uint32_t hit_fields = kAllHitFields;
+  RayPrecision ray_precision = RayPrecision::kAuto;
   // Called after each answered message with rays done and the total (0 when unknown).
   std::function<void(uint64_t done, uint64_t total)> progress;
 };
@@ -75,6 +82,8 @@ class Client {
   // Server statistics summed over the messages of the last Intersect/Occluded call (ranks_used
   // is the maximum, as a sum of it means nothing).
   const mortar::v1::TraceStats& last_stats() const { return last_stats_; }
+  // Rays of the last call sent in f64 (the rest went in f32).
+  uint64_t last_f64_rays() const { return last_f64_rays_; }
 
   // The message size in use: the option, or derived from SceneInfo on first use.
   absl::StatusOr<uint64_t> RaysPerMessage();
@@ -95,6 +104,7 @@ class Client {
   std::unique_ptr<mortar::v1::RayService::Stub> stub_;
   uint64_t rays_per_message_ = 0;
   mortar::v1::TraceStats last_stats_;
+  uint64_t last_f64_rays_ = 0;
 };
 
 }  // namespace mortar::client

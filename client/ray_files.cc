@@ -38,9 +38,17 @@ absl::StatusOr<UniqueFile> OpenForReading(const std::string& path) {
   return UniqueFile(f);
 }
 
-// Reads the 24-byte header of a .rays/.hits file and checks it against the file size.
-absl::StatusOr<uint64_t> ReadBinaryHeader(std::FILE* f, const std::string& path, const char* magic,
-                                          size_t record_bytes, const char* what) {
+struct BinaryHeader {
+  uint32_t version = 0;
+  uint64_t count = 0;
+};
+
+// Reads the 24-byte header of a .rays/.hits file and checks it against the file size; each
+// version the file may have is given with its record size (`record_bytes[v - 1]`).
+absl::StatusOr<BinaryHeader> ReadBinaryHeader(std::FILE* f, const std::string& path,
+                                              const char* magic,
+                                              std::span<const size_t> record_bytes,
+                                              const char* what) {
   struct stat st;
   if (::fstat(::fileno(f), &st) != 0) {
     return absl::InternalError(absl::StrCat(path, ": cannot stat: ", std::strerror(errno)));
@@ -66,53 +74,70 @@ absl::StatusOr<uint64_t> ReadBinaryHeader(std::FILE* f, const std::string& path,
   std::memcpy(&version, header + 8, 4);
   std::memcpy(&reserved, header + 12, 4);
   std::memcpy(&count, header + 16, 8);
-  if (version != kBinaryVersion) {
-    return absl::InvalidArgumentError(absl::StrCat(path, ": unsupported version ", version,
-                                                   " at byte offset 8 (expected ", kBinaryVersion,
-                                                   ")"));
+  if (version == 0 || version > record_bytes.size()) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(path, ": unsupported version ", version, " at byte offset 8 (expected ",
+                     record_bytes.size() == 1 ? "1" : absl::StrCat("1 to ", record_bytes.size()),
+                     ")"));
   }
+  const uint64_t record = record_bytes[version - 1];
   if (reserved != 0) {
     return absl::InvalidArgumentError(absl::StrCat(
         path, ": reserved header field at byte offset 12 is ", reserved, ", must be 0"));
   }
   const uint64_t body = size - kBinaryHeaderBytes;
-  if (count > body / record_bytes) {
-    const uint64_t complete = body / record_bytes;
+  if (count > body / record) {
+    const uint64_t complete = body / record;
     return absl::InvalidArgumentError(
         absl::StrCat(path, ": truncated: the header says ", count, " records (",
-                     kBinaryHeaderBytes + count * record_bytes, " bytes) but the file has ", size,
+                     kBinaryHeaderBytes + count * record, " bytes) but the file has ", size,
                      " bytes; record ", complete, " at byte offset ",
-                     kBinaryHeaderBytes + complete * record_bytes, " is incomplete"));
+                     kBinaryHeaderBytes + complete * record, " is incomplete"));
   }
-  if (body != count * record_bytes) {
+  if (body != count * record) {
     return absl::InvalidArgumentError(absl::StrCat(
         path, ": size does not match count: the header says ", count, " records (",
-        kBinaryHeaderBytes + count * record_bytes, " bytes) but the file has ", size, " bytes"));
+        kBinaryHeaderBytes + count * record, " bytes) but the file has ", size, " bytes"));
   }
-  return count;
+  return BinaryHeader{version, count};
 }
 
 class BinaryRayReader final : public RayReader {
  public:
-  BinaryRayReader(std::string path, UniqueFile file, uint64_t count)
-      : RayReader(std::move(path)), file_(std::move(file)), count_(count) {}
+  BinaryRayReader(std::string path, UniqueFile file, BinaryHeader header)
+      : RayReader(std::move(path)),
+        file_(std::move(file)),
+        count_(header.count),
+        record_(header.version == 2 ? kRayRecordBytesV2 : kRayRecordBytes) {
+    f64_ = header.version == 2;
+  }
 
   absl::Status ReadBlock(size_t max_rays, std::vector<Ray>& out) override {
     out.clear();
     const size_t n = static_cast<size_t>(std::min<uint64_t>(max_rays, count_ - rays_read_));
-    buffer_.resize(n * kRayRecordBytes);
-    if (n > 0 && std::fread(buffer_.data(), kRayRecordBytes, n, file_.get()) != n) {
+    buffer_.resize(n * record_);
+    if (n > 0 && std::fread(buffer_.data(), record_, n, file_.get()) != n) {
       return absl::DataLossError(absl::StrCat(path_, ": read failed at ray ", rays_read_,
                                               " (byte offset ", Offset(rays_read_), ")"));
     }
     out.resize(n);
     for (size_t i = 0; i < n; ++i) {
-      const unsigned char* rec = buffer_.data() + i * kRayRecordBytes;
+      const unsigned char* rec = buffer_.data() + i * record_;
       Ray& r = out[i];
       std::memcpy(r.origin, rec, 24);
-      std::memcpy(r.dir, rec + 24, 12);
-      std::memcpy(&r.tnear, rec + 36, 4);
-      std::memcpy(&r.tfar, rec + 40, 4);
+      if (f64_) {  // version 2: f64 dx, dy, dz, tnear, tfar
+        std::memcpy(r.dir, rec + 24, 24);
+        std::memcpy(&r.tnear, rec + 48, 8);
+        std::memcpy(&r.tfar, rec + 56, 8);
+        continue;
+      }
+      float d[3], tnear, tfar;
+      std::memcpy(d, rec + 24, 12);
+      std::memcpy(&tnear, rec + 36, 4);
+      std::memcpy(&tfar, rec + 40, 4);
+      for (int a = 0; a < 3; ++a) r.dir[a] = d[a];
+      r.tnear = tnear;
+      r.tfar = tfar;
       uint32_t reserved;
       std::memcpy(&reserved, rec + 44, 4);
       if (reserved != 0) {
@@ -129,9 +154,10 @@ class BinaryRayReader final : public RayReader {
   std::optional<uint64_t> count() const override { return count_; }
 
  private:
-  static uint64_t Offset(uint64_t index) { return kBinaryHeaderBytes + index * kRayRecordBytes; }
+  uint64_t Offset(uint64_t index) const { return kBinaryHeaderBytes + index * record_; }
   UniqueFile file_;
   uint64_t count_;
+  size_t record_;
   std::vector<unsigned char> buffer_;
 };
 
@@ -172,7 +198,9 @@ class CsvLines {
 class CsvRayReader final : public RayReader {
  public:
   CsvRayReader(std::string path, UniqueFile file)
-      : RayReader(path), lines_(std::move(path), std::move(file)) {}
+      : RayReader(path), lines_(std::move(path), std::move(file)) {
+    f64_ = true;
+  }
 
   absl::Status ReadBlock(size_t max_rays, std::vector<Ray>& out) override {
     out.clear();
@@ -343,11 +371,11 @@ absl::StatusOr<Ray> ParseRayText(absl::string_view text) {
     MORTAR_RETURN_IF_ERROR(
         ParseDoubleField(fields[i], i + 1, kRayFieldNames[i], false, &ray.origin[i]));
     MORTAR_RETURN_IF_ERROR(
-        ParseFloatField(fields[3 + i], 4 + i, kRayFieldNames[3 + i], false, &ray.dir[i]));
+        ParseDoubleField(fields[3 + i], 4 + i, kRayFieldNames[3 + i], false, &ray.dir[i]));
   }
   if (fields.size() == 8) {
-    MORTAR_RETURN_IF_ERROR(ParseFloatField(fields[6], 7, kRayFieldNames[6], false, &ray.tnear));
-    MORTAR_RETURN_IF_ERROR(ParseFloatField(fields[7], 8, kRayFieldNames[7], true, &ray.tfar));
+    MORTAR_RETURN_IF_ERROR(ParseDoubleField(fields[6], 7, kRayFieldNames[6], false, &ray.tnear));
+    MORTAR_RETURN_IF_ERROR(ParseDoubleField(fields[7], 8, kRayFieldNames[7], true, &ray.tfar));
   }
   return ray;
 }
@@ -356,18 +384,20 @@ absl::StatusOr<std::unique_ptr<RayReader>> RayReader::Open(const std::string& pa
   MORTAR_ASSIGN_OR_RETURN(FileFormat format, FormatForPath(path, ".rays", "rays"));
   MORTAR_ASSIGN_OR_RETURN(UniqueFile file, OpenForReading(path));
   if (format == FileFormat::kCsv) return std::make_unique<CsvRayReader>(path, std::move(file));
-  MORTAR_ASSIGN_OR_RETURN(uint64_t count,
-                          ReadBinaryHeader(file.get(), path, kRaysMagic, kRayRecordBytes, "rays"));
-  return std::make_unique<BinaryRayReader>(path, std::move(file), count);
+  constexpr size_t kRecords[] = {kRayRecordBytes, kRayRecordBytesV2};
+  MORTAR_ASSIGN_OR_RETURN(BinaryHeader header,
+                          ReadBinaryHeader(file.get(), path, kRaysMagic, kRecords, "rays"));
+  return std::make_unique<BinaryRayReader>(path, std::move(file), header);
 }
 
 absl::StatusOr<std::unique_ptr<HitReader>> HitReader::Open(const std::string& path) {
   MORTAR_ASSIGN_OR_RETURN(FileFormat format, FormatForPath(path, ".hits", "hits"));
   MORTAR_ASSIGN_OR_RETURN(UniqueFile file, OpenForReading(path));
   if (format == FileFormat::kCsv) return std::make_unique<CsvHitReader>(path, std::move(file));
-  MORTAR_ASSIGN_OR_RETURN(uint64_t count,
-                          ReadBinaryHeader(file.get(), path, kHitsMagic, kHitRecordBytes, "hits"));
-  return std::make_unique<BinaryHitReader>(path, std::move(file), count);
+  constexpr size_t kRecords[] = {kHitRecordBytes};
+  MORTAR_ASSIGN_OR_RETURN(BinaryHeader header,
+                          ReadBinaryHeader(file.get(), path, kHitsMagic, kRecords, "hits"));
+  return std::make_unique<BinaryHitReader>(path, std::move(file), header.count);
 }
 
 absl::StatusOr<std::vector<Ray>> ReadAllRays(const std::string& path) {

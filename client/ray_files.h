@@ -25,7 +25,8 @@ enum class FileFormat { kCsv, kBinary };
 
 // Fixed-size binary layouts (little-endian, as every Mortar host).
 inline constexpr size_t kBinaryHeaderBytes = 24;  // magic[8], u32 version, u32 reserved, u64 count
-inline constexpr size_t kRayRecordBytes = 48;
+inline constexpr size_t kRayRecordBytes = 48;    // .rays version 1: f32 direction and window
+inline constexpr size_t kRayRecordBytesV2 = 64;  // .rays version 2: f64 throughout
 inline constexpr size_t kHitRecordBytes = 40;
 inline constexpr char kRaysMagic[] = "MORTRAYS";
 inline constexpr char kHitsMagic[] = "MORTHITS";
@@ -54,11 +55,15 @@ class RayReader {
 
   const std::string& path() const { return path_; }
   uint64_t rays_read() const { return rays_read_; }
+  // True when the file gives directions, tnear and tfar in f64 (.csv, .rays version 2): a client
+  // sends them so (FORMATS.md §5.1), rather than rounding them to f32.
+  bool f64() const { return f64_; }
 
  protected:
   explicit RayReader(std::string path) : path_(std::move(path)) {}
   std::string path_;
   uint64_t rays_read_ = 0;
+  bool f64_ = false;
 };
 
 // Reads hits from a .csv or .hits file, block by block.
@@ -124,7 +129,10 @@ using HitWriter = BlockWriter<Hit>;
 using OcclusionWriter = BlockWriter<uint8_t>;  // one 0/1 per ray
 
 // Writers for rays (.csv, .rays), hits (.csv, .hits) and occlusion (.csv, .bin).
-absl::StatusOr<std::unique_ptr<RayWriter>> CreateRayWriter(const std::string& path);
+// A .rays file is written as `version` 1 (f32 direction and window: a ray not exact in f32 is
+// refused, naming it) or 2 (f64 throughout); a .csv file holds f64 text, exact either way.
+absl::StatusOr<std::unique_ptr<RayWriter>> CreateRayWriter(const std::string& path,
+                                                           uint32_t version = 1);
 // The columns of a hits CSV as a HitField mask (common/hit_fields.h): FORMATS.md §4's are every
 // field but the material. `mortar-query intersect --fields` and `--materials` choose others: the
 // header is then `ray,hit` and the chosen fields in HitBatch order (normals as nx,ny,nz, the
@@ -141,6 +149,7 @@ absl::StatusOr<std::unique_ptr<OcclusionWriter>> CreateOcclusionWriter(const std
 // Whole-file conveniences for small files and tests.
 absl::StatusOr<std::vector<Ray>> ReadAllRays(const std::string& path);
 absl::StatusOr<std::vector<Hit>> ReadAllHits(const std::string& path);
+// Writes .rays version 1 when every ray is exact in f32, else version 2.
 absl::Status WriteAllRays(const std::string& path, std::span<const Ray> rays);
 absl::Status WriteAllHits(const std::string& path, std::span<const Hit> hits);
 absl::Status WriteAllOcclusion(const std::string& path, std::span<const uint8_t> occluded);

@@ -3,7 +3,9 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cerrno>
+#include <charconv>
 #include <cinttypes>
 #include <cstring>
 #include <filesystem>
@@ -21,14 +23,22 @@ void AppendF(std::string& out, const char* format, auto... args) {
   out.append(buf, static_cast<size_t>(std::max(0, std::min<int>(n, sizeof buf - 1))));
 }
 
-bool IsDefaultWindow(const Ray& r) { return r.tnear == 0 && r.tfar == kInfinityF; }
+bool IsDefaultWindow(const Ray& r) { return r.tnear == 0 && r.tfar == kInfinity; }
+
+// The shortest text that reads back as exactly `x` (std::to_chars), with "inf" for +inf.
+void AppendShortest(std::string& out, double x) {
+  char buf[32];
+  const auto [end, ec] = std::to_chars(buf, buf + sizeof buf, x);
+  out.append(buf, ec == std::errc() ? end : buf);
+}
 
 // Writes the binary header with count 0 up front and the real count at Commit().
 class BinaryFileWriter {
  public:
-  static absl::StatusOr<BinaryFileWriter> Create(const std::string& path, const char* magic) {
+  static absl::StatusOr<BinaryFileWriter> Create(const std::string& path, const char* magic,
+                                                 uint32_t version = kBinaryVersion) {
     MORTAR_ASSIGN_OR_RETURN(std::unique_ptr<AtomicFile> file, AtomicFile::Create(path));
-    BinaryFileWriter w(std::move(file), magic);
+    BinaryFileWriter w(std::move(file), magic, version);
     MORTAR_RETURN_IF_ERROR(w.WriteHeader(0, false));
     return w;
   }
@@ -39,17 +49,18 @@ class BinaryFileWriter {
   }
 
  private:
-  BinaryFileWriter(std::unique_ptr<AtomicFile> file, const char* magic)
-      : file_(std::move(file)), magic_(magic) {}
+  BinaryFileWriter(std::unique_ptr<AtomicFile> file, const char* magic, uint32_t version)
+      : file_(std::move(file)), magic_(magic), version_(version) {}
   absl::Status WriteHeader(uint64_t count, bool patch) {
     unsigned char header[kBinaryHeaderBytes] = {};
     std::memcpy(header, magic_, 8);
-    std::memcpy(header + 8, &kBinaryVersion, 4);
+    std::memcpy(header + 8, &version_, 4);
     std::memcpy(header + 16, &count, 8);
     return patch ? file_->WriteAt(0, header, sizeof header) : file_->Write(header, sizeof header);
   }
   std::unique_ptr<AtomicFile> file_;
   const char* magic_;
+  uint32_t version_;
 };
 
 // What the ray and hit writers share: a text file, or a binary one whose header count is patched
@@ -74,28 +85,60 @@ class FormattedFileWriter : public BlockWriter<T> {
 
 class RayFileWriter final : public FormattedFileWriter<Ray> {
  public:
-  using FormattedFileWriter::FormattedFileWriter;
+  RayFileWriter(FileFormat format, std::unique_ptr<AtomicFile> csv,
+                std::optional<BinaryFileWriter> binary, uint32_t version, std::string path)
+      : FormattedFileWriter(format, std::move(csv), std::move(binary)),
+        version_(version),
+        path_(std::move(path)) {}
 
   absl::Status Append(std::span<const Ray> rays) override {
     buffer_.clear();
-    for (const Ray& r : rays) {
+    for (size_t i = 0; i < rays.size(); ++i) {
+      const Ray& r = rays[i];
       if (format_ == FileFormat::kCsv) {
-        AppendF(buffer_, "%.17g,%.17g,%.17g,%.9g,%.9g,%.9g", r.origin[0], r.origin[1], r.origin[2],
-                double{r.dir[0]}, double{r.dir[1]}, double{r.dir[2]});
-        if (!IsDefaultWindow(r)) AppendF(buffer_, ",%.9g,%.9g", double{r.tnear}, double{r.tfar});
+        // Origins as before; the f64 direction and window in their shortest exact text.
+        AppendF(buffer_, "%.17g,%.17g,%.17g", r.origin[0], r.origin[1], r.origin[2]);
+        for (double c : r.dir) {
+          buffer_ += ',';
+          AppendShortest(buffer_, c);
+        }
+        if (!IsDefaultWindow(r)) {
+          buffer_ += ',';
+          AppendShortest(buffer_, r.tnear);
+          buffer_ += ',';
+          AppendShortest(buffer_, r.tfar);
+        }
         buffer_ += '\n';
-      } else {
-        unsigned char rec[kRayRecordBytes] = {};
+      } else if (version_ == 2) {
+        unsigned char rec[kRayRecordBytesV2];
         std::memcpy(rec, r.origin, 24);
-        std::memcpy(rec + 24, r.dir, 12);
-        std::memcpy(rec + 36, &r.tnear, 4);
-        std::memcpy(rec + 40, &r.tfar, 4);
+        std::memcpy(rec + 24, r.dir, 24);
+        std::memcpy(rec + 48, &r.tnear, 8);
+        std::memcpy(rec + 56, &r.tfar, 8);
+        buffer_.append(reinterpret_cast<const char*>(rec), sizeof rec);
+      } else {
+        if (!IsExactF32(r)) {
+          return absl::InvalidArgumentError(absl::StrCat(
+              path_, ": ray ", written_ + i,
+              " has a direction or window that is not exactly an f32, which .rays version 1 "
+              "would round; write version 2 (f64) instead"));
+        }
+        unsigned char rec[kRayRecordBytes] = {};
+        const float f[5] = {static_cast<float>(r.dir[0]), static_cast<float>(r.dir[1]),
+                            static_cast<float>(r.dir[2]), static_cast<float>(r.tnear),
+                            static_cast<float>(r.tfar)};
+        std::memcpy(rec, r.origin, 24);
+        std::memcpy(rec + 24, f, 20);
         buffer_.append(reinterpret_cast<const char*>(rec), sizeof rec);
       }
     }
     written_ += rays.size();
     return file().Write(buffer_.data(), buffer_.size());
   }
+
+ private:
+  uint32_t version_;
+  std::string path_;
 };
 
 class HitFileWriter final : public FormattedFileWriter<Hit> {
@@ -291,12 +334,22 @@ absl::Status AtomicFile::Commit() {
   return absl::OkStatus();
 }
 
-absl::StatusOr<std::unique_ptr<RayWriter>> CreateRayWriter(const std::string& path) {
+absl::StatusOr<std::unique_ptr<RayWriter>> CreateRayWriter(const std::string& path,
+                                                           uint32_t version) {
   MORTAR_ASSIGN_OR_RETURN(FileFormat format, FormatForPath(path, ".rays", "rays"));
+  if (version != 1 && version != 2) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(path, ": .rays version ", version, " does not exist (1 or 2)"));
+  }
   std::unique_ptr<AtomicFile> csv;
   std::optional<BinaryFileWriter> binary;
-  MORTAR_RETURN_IF_ERROR(OpenOutput(path, format, kRaysMagic, nullptr, csv, binary));
-  return std::make_unique<RayFileWriter>(format, std::move(csv), std::move(binary));
+  if (format == FileFormat::kBinary) {
+    MORTAR_ASSIGN_OR_RETURN(BinaryFileWriter w, BinaryFileWriter::Create(path, kRaysMagic, version));
+    binary.emplace(std::move(w));
+  } else {
+    MORTAR_ASSIGN_OR_RETURN(csv, AtomicFile::Create(path));
+  }
+  return std::make_unique<RayFileWriter>(format, std::move(csv), std::move(binary), version, path);
 }
 
 absl::StatusOr<std::unique_ptr<HitWriter>> CreateHitWriter(const std::string& path,
@@ -326,7 +379,8 @@ absl::StatusOr<std::unique_ptr<OcclusionWriter>> CreateOcclusionWriter(const std
 }
 
 absl::Status WriteAllRays(const std::string& path, std::span<const Ray> rays) {
-  MORTAR_ASSIGN_OR_RETURN(std::unique_ptr<RayWriter> writer, CreateRayWriter(path));
+  const bool exact = std::all_of(rays.begin(), rays.end(), IsExactF32);
+  MORTAR_ASSIGN_OR_RETURN(std::unique_ptr<RayWriter> writer, CreateRayWriter(path, exact ? 1 : 2));
   MORTAR_RETURN_IF_ERROR(writer->Append(rays));
   return writer->Commit();
 }

@@ -30,8 +30,13 @@ absl::StatusOr<uint64_t> MessageSource::Next(v1::RayBatch& batch) {
       }
     }
   }
+  // The rays go into the f64 fields first; a message that can go in f32 moves there at the end.
   uint64_t n = 0;
-  bool default_windows = true;
+  bool default_windows = true, exact_f32 = true;
+  auto* origins = batch.mutable_origins();
+  auto* directions = batch.mutable_directions_f64();
+  auto* tnear = batch.mutable_tnear_f64();
+  auto* tfar = batch.mutable_tfar_f64();
   while (n < max_rays_) {
     if (position_ == block_.size()) {
       if (ended_) break;
@@ -45,23 +50,41 @@ absl::StatusOr<uint64_t> MessageSource::Next(v1::RayBatch& batch) {
     const size_t take =
         static_cast<size_t>(std::min<uint64_t>(max_rays_ - n, block_.size() - position_));
     const int total = static_cast<int>(n + take);
-    batch.mutable_origins()->Reserve(3 * total);
-    batch.mutable_directions()->Reserve(3 * total);
-    batch.mutable_tnear()->Reserve(total);
-    batch.mutable_tfar()->Reserve(total);
+    origins->Reserve(3 * total);
+    directions->Reserve(3 * total);
+    tnear->Reserve(total);
+    tfar->Reserve(total);
     for (const Ray& r : block_.subspan(position_, take)) {
-      for (int k = 0; k < 3; ++k) batch.add_origins(r.origin[k]);
-      for (int k = 0; k < 3; ++k) batch.add_directions(r.dir[k]);
-      batch.add_tnear(r.tnear);
-      batch.add_tfar(r.tfar);
-      default_windows = default_windows && r.tnear == 0 && r.tfar == kInfinityF;
+      for (int k = 0; k < 3; ++k) origins->AddAlreadyReserved(r.origin[k]);
+      for (int k = 0; k < 3; ++k) directions->AddAlreadyReserved(r.dir[k]);
+      tnear->AddAlreadyReserved(r.tnear);
+      tfar->AddAlreadyReserved(r.tfar);
+      default_windows = default_windows && r.tnear == 0 && r.tfar == kInfinity;
+      if (precision_ == RayPrecision::kAuto) exact_f32 = exact_f32 && IsExactF32(r);
     }
     position_ += take;
     n += take;
   }
   if (default_windows) {
-    batch.clear_tnear();
-    batch.clear_tfar();
+    batch.clear_tnear_f64();
+    batch.clear_tfar_f64();
+  }
+  const bool f32 = precision_ == RayPrecision::kF32 || (precision_ == RayPrecision::kAuto && exact_f32);
+  if (f32) {
+    auto to_float = [](const google::protobuf::RepeatedField<double>& from,
+                       google::protobuf::RepeatedField<float>* to) {
+      to->Resize(from.size(), 0.0f);
+      float* out = to->mutable_data();
+      for (int i = 0; i < from.size(); ++i) out[i] = static_cast<float>(from[i]);
+    };
+    to_float(batch.directions_f64(), batch.mutable_directions());
+    to_float(batch.tnear_f64(), batch.mutable_tnear());
+    to_float(batch.tfar_f64(), batch.mutable_tfar());
+    batch.clear_directions_f64();
+    batch.clear_tnear_f64();
+    batch.clear_tfar_f64();
+  } else {
+    f64_rays_ += n;
   }
   return n;
 }

@@ -31,18 +31,24 @@ class MessageSource {
     uint64_t rays = 0;
   };
 
-  // `hit_fields` (a HitField mask) goes into every message unless it is every field.
-  MessageSource(const RaySource& next, uint64_t max_rays, uint32_t hit_fields = kAllHitFields)
-      : next_(next), max_rays_(max_rays), hit_fields_(hit_fields) {}
+  // `hit_fields` (a HitField mask) goes into every message unless it is every field; the rays go
+  // in f32 or f64 as `precision` says.
+  MessageSource(const RaySource& next, uint64_t max_rays, uint32_t hit_fields = kAllHitFields,
+                RayPrecision precision = RayPrecision::kAuto)
+      : next_(next), max_rays_(max_rays), hit_fields_(hit_fields), precision_(precision) {}
 
   // Fills `batch` with the next message and returns its ray count, 0 at the end of the input.
   // tnear/tfar are left empty when every ray of the message has the defaults (0, +inf).
   absl::StatusOr<uint64_t> Next(v1::RayBatch& batch);
+  // Rays of the messages so far that went in f64.
+  uint64_t f64_rays() const { return f64_rays_; }
 
  private:
   const RaySource& next_;
   uint64_t max_rays_;
   uint32_t hit_fields_;
+  RayPrecision precision_;
+  uint64_t f64_rays_ = 0;
   std::span<const Ray> block_;
   size_t position_ = 0;
   bool ended_ = false;

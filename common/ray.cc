@@ -46,6 +46,14 @@ bool IsValidRay(const Ray& r) {
   return finite && nonzero && r.tnear >= 0 && std::isfinite(r.tnear) && r.tnear <= r.tfar;
 }
 
+Ray RoundedToF32(const Ray& ray) {
+  Ray r = ray;
+  for (double& c : r.dir) c = static_cast<float>(c);
+  r.tnear = static_cast<float>(r.tnear);
+  r.tfar = static_cast<float>(r.tfar);
+  return r;
+}
+
 absl::Status ValidateRays(std::span<const Ray> rays) {
   // The cheap predicate runs on every ray; the message is built only for the first failure.
   for (size_t i = 0; i < rays.size(); ++i) {

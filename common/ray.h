@@ -1,5 +1,7 @@
 // Rays and hits as the ray service, its clients and its tracers all see them (FORMATS.md §4): f64
-// origins and t, f32 directions, t in units of the given (not normalised) direction.
+// throughout, t in units of the given (not normalised) direction. A ray given in f32 (RayBatch's
+// float fields, .rays version 1) widens exactly; inside a chunk the ray is rebased in f64 and
+// rounded once to the chunk's f32 frame (raycast/ray_box.h), so an f64 ray is traced as given.
 #pragma once
 
 #include <cstdint>
@@ -16,10 +18,22 @@ inline constexpr uint64_t kNoFacet = std::numeric_limits<uint64_t>::max();
 
 struct Ray {
   double origin[3] = {0, 0, 0};
-  float dir[3] = {0, 0, 0};
-  float tnear = 0;
-  float tfar = kInfinityF;
+  double dir[3] = {0, 0, 0};
+  double tnear = 0;
+  double tfar = kInfinity;
 };
+static_assert(sizeof(Ray) == 64);
+
+// True when the ray's direction, tnear and tfar are each exactly an f32 (tfar may be +inf), so
+// sending them in RayBatch's float fields loses nothing.
+inline bool IsExactF32(const Ray& r) {
+  auto exact = [](double x) { return static_cast<double>(static_cast<float>(x)) == x; };
+  return exact(r.dir[0]) && exact(r.dir[1]) && exact(r.dir[2]) && exact(r.tnear) && exact(r.tfar);
+}
+
+// The ray with its direction, tnear and tfar rounded to the nearest f32: what a client that sends
+// f32 puts on the wire.
+Ray RoundedToF32(const Ray& ray);
 
 // HitBatch.material of a miss (FORMATS.md §5.1).
 inline constexpr uint32_t kNoMaterial = std::numeric_limits<uint32_t>::max();

@@ -38,7 +38,7 @@ inline double SelfHitOffset(double frame_reach) {
 // The origin of a ray in direction `dir` leaving hit point `p` (f64 world) of a facet with unit
 // geometric normal `normal`: p moved by `offset` plus kSelfHitF64Ulps f64 ulps of its largest
 // coordinate along ±normal, on the side `dir` points to (either side: backfaces count).
-inline void OffsetRayOrigin(const double* p, const float* normal, const float* dir, double offset,
+inline void OffsetRayOrigin(const double* p, const float* normal, const double* dir, double offset,
                             double* out) {
   const double dn = static_cast<double>(normal[0]) * dir[0] +
                     static_cast<double>(normal[1]) * dir[1] + static_cast<double>(normal[2]) * dir[2];

@@ -86,14 +86,16 @@ std::optional<TWindow> ClipRayToBox(const Ray& ray, const Box& box);
 // 2^e as a double, for |e| < 1000 (exact, and cheaper than std::ldexp).
 inline double Pow2(int e) { return std::bit_cast<double>(static_cast<uint64_t>(1023 + e) << 52); }
 
-// floor(log2 |x|) of a non-zero finite float.
-inline int FloatExponent(float x) {
-  const int biased = static_cast<int>((std::bit_cast<uint32_t>(x) >> 23) & 0xff);
-  return biased != 0 ? biased - 127 : std::ilogb(x);  // subnormals take the slow path
+// floor(log2 |x|) of a non-zero finite double.
+inline int Exponent(double x) {
+  const int biased = static_cast<int>((std::bit_cast<uint64_t>(x) >> 52) & 0x7ff);
+  return biased != 0 ? biased - 1023 : std::ilogb(x);  // subnormals take the slow path
 }
 
 // A ray as an f32 scene sees it: origin in the scene's frame, direction scaled by a power of two
-// (exact) so its largest component is in [1, 2), and the f64 terms that map t back.
+// (exact) so its largest component is in [1, 2) and then rounded once to f32, and the f64 terms
+// that map t back. The origin is the ray's entry into the scene, so the direction's rounding acts
+// over the ray's length within the scene only, not over its whole flight from a distant sensor.
 // A zero direction component as the smallest normal f32 instead: a ray lying exactly in the
 // plane of a BVH node's face (a chunk seam, a grid line) makes Embree's slab test compute
 // 0 · inf = NaN there and cull the node, so rays along faces missed facets on them (measured on
@@ -114,7 +116,7 @@ struct FrameRay {
 // provably misses.
 inline bool PrepareFrameRay(const Ray& ray, const TWindow* window, const Box& widened,
                             const std::array<double, 3>& frame, double margin, FrameRay& p) {
-  const double d[3] = {ray.dir[0], ray.dir[1], ray.dir[2]};
+  const double* d = ray.dir;
   double lo = ray.tnear, hi = ray.tfar;
   if (window != nullptr) {
     // The window is soft: widen it by the margin, but the ray's own limits are hard.
@@ -125,8 +127,8 @@ inline bool PrepareFrameRay(const Ray& ray, const TWindow* window, const Box& wi
   const std::optional<TWindow> clip = SlabRay(ray.origin, d).Clip(widened.data(), lo, hi);
   if (!clip) return false;
   const double s = clip->tnear;
-  const float big = std::max({std::abs(ray.dir[0]), std::abs(ray.dir[1]), std::abs(ray.dir[2])});
-  const int k = FloatExponent(big);
+  const double big = std::max({std::abs(d[0]), std::abs(d[1]), std::abs(d[2])});
+  const int k = Exponent(big);
   const double down = Pow2(-k);
   for (int a = 0; a < 3; ++a) {
     p.org[a] = static_cast<float>((ray.origin[a] - frame[a]) + s * d[a]);

@@ -1,29 +1,91 @@
 #include "server/batch_codec.h"
 
 #include <cstring>
+#include <initializer_list>
+#include <string>
+#include <utility>
 
 #include "absl/strings/str_cat.h"
 
 namespace mortar::server {
 
+namespace {
+
+// One batch uses one kind of direction, tnear and tfar: INVALID_ARGUMENT naming the fields when
+// it mixes them.
+absl::Status CheckOneKind(const v1::RayBatch& batch) {
+  const bool floats = batch.directions_size() || batch.tnear_size() || batch.tfar_size();
+  const bool doubles =
+      batch.directions_f64_size() || batch.tnear_f64_size() || batch.tfar_f64_size();
+  if (floats && doubles) {
+    auto named = [](std::initializer_list<std::pair<const char*, int>> fields) {
+      std::string out;
+      for (const auto& [name, size] : fields) {
+        if (size) absl::StrAppend(&out, out.empty() ? "" : ", ", name);
+      }
+      return out;
+    };
+    return absl::InvalidArgumentError(absl::StrCat(
+        "the batch gives both float (",
+        named({{"directions", batch.directions_size()},
+               {"tnear", batch.tnear_size()},
+               {"tfar", batch.tfar_size()}}),
+        ") and double (",
+        named({{"directions_f64", batch.directions_f64_size()},
+               {"tnear_f64", batch.tnear_f64_size()},
+               {"tfar_f64", batch.tfar_f64_size()}}),
+        ") ray fields; one batch uses one kind"));
+  }
+  return absl::OkStatus();
+}
+
+absl::Status CheckWindow(const char* name, int size, uint64_t n) {
+  if (size != 0 && uint64_t(size) != n) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(name, " holds ", size, " values for ", n, " rays (expected 0 or ", n, ")"));
+  }
+  return absl::OkStatus();
+}
+
+// Fills the directions and windows of `rays` from one kind of fields (float or double).
+template <typename T, typename Field>
+void CopyDirections(const Field& directions, const Field& tnear, const Field& tfar,
+                    std::vector<Ray>& rays) {
+  const T* d = directions.data();
+  for (size_t i = 0; i < rays.size(); ++i) {
+    Ray& r = rays[i];
+    for (int a = 0; a < 3; ++a) r.dir[a] = d[3 * i + a];
+    if (!tnear.empty()) r.tnear = tnear[static_cast<int>(i)];
+    if (!tfar.empty()) r.tfar = tfar[static_cast<int>(i)];
+  }
+}
+
+}  // namespace
+
 absl::StatusOr<std::vector<Ray>> DecodeRays(const v1::RayBatch& batch, uint64_t max_rays) {
-  const uint64_t origins = batch.origins_size(), directions = batch.directions_size();
+  const bool f64 = batch.directions_f64_size() || batch.tnear_f64_size() || batch.tfar_f64_size();
+  if (absl::Status st = CheckOneKind(batch); !st.ok()) return st;
+  const char* dir_name = f64 ? "directions_f64" : "directions";
+  const uint64_t origins = batch.origins_size();
+  const uint64_t directions = f64 ? batch.directions_f64_size() : batch.directions_size();
   if (origins % 3 != 0) {
     return absl::InvalidArgumentError(
         absl::StrCat("origins holds ", origins, " values, not a multiple of 3 (x, y, z per ray)"));
   }
   const uint64_t n = origins / 3;
   if (directions != origins) {
-    return absl::InvalidArgumentError(absl::StrCat("origins holds ", n, " rays but directions ",
-                                                   directions, " values (expected ", origins, ")"));
+    return absl::InvalidArgumentError(absl::StrCat("origins holds ", n, " rays but ", dir_name,
+                                                   " ", directions, " values (expected ",
+                                                   origins, ")"));
   }
-  if (batch.tnear_size() != 0 && uint64_t(batch.tnear_size()) != n) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        "tnear holds ", batch.tnear_size(), " values for ", n, " rays (expected 0 or ", n, ")"));
-  }
-  if (batch.tfar_size() != 0 && uint64_t(batch.tfar_size()) != n) {
-    return absl::InvalidArgumentError(absl::StrCat("tfar holds ", batch.tfar_size(), " values for ",
-                                                   n, " rays (expected 0 or ", n, ")"));
+  if (f64) {
+    if (absl::Status st = CheckWindow("tnear_f64", batch.tnear_f64_size(), n); !st.ok())
+      return st;
+    if (absl::Status st = CheckWindow("tfar_f64", batch.tfar_f64_size(), n); !st.ok())
+      return st;
+  } else {
+    if (absl::Status st = CheckWindow("tnear", batch.tnear_size(), n); !st.ok()) return st;
+    if (absl::Status st = CheckWindow("tfar", batch.tfar_size(), n); !st.ok()) return st;
   }
   if (n > max_rays) {
     return absl::ResourceExhaustedError(
@@ -32,13 +94,11 @@ absl::StatusOr<std::vector<Ray>> DecodeRays(const v1::RayBatch& batch, uint64_t 
   }
   std::vector<Ray> rays(n);
   const double* o = batch.origins().data();
-  const float* d = batch.directions().data();
-  for (uint64_t i = 0; i < n; ++i) {
-    Ray& r = rays[i];
-    std::memcpy(r.origin, o + 3 * i, sizeof(r.origin));
-    std::memcpy(r.dir, d + 3 * i, sizeof(r.dir));
-    if (batch.tnear_size()) r.tnear = batch.tnear(static_cast<int>(i));
-    if (batch.tfar_size()) r.tfar = batch.tfar(static_cast<int>(i));
+  for (uint64_t i = 0; i < n; ++i) std::memcpy(rays[i].origin, o + 3 * i, sizeof(rays[i].origin));
+  if (f64) {
+    CopyDirections<double>(batch.directions_f64(), batch.tnear_f64(), batch.tfar_f64(), rays);
+  } else {
+    CopyDirections<float>(batch.directions(), batch.tnear(), batch.tfar(), rays);
   }
   absl::Status valid = ValidateRays(rays);
   if (!valid.ok()) return valid;

@@ -12,8 +12,10 @@
 
 namespace mortar::server {
 
-// INVALID_ARGUMENT naming the first bad ray (or the mismatched array), RESOURCE_EXHAUSTED when
-// the batch holds more than `max_rays`. An empty batch gives no rays.
+// Directions, tnear and tfar come from the float fields or from the _f64 ones (FORMATS.md §5.1):
+// a batch that gives both kinds is INVALID_ARGUMENT naming the fields, as is the first bad ray
+// (or a mismatched array); RESOURCE_EXHAUSTED when the batch holds more than `max_rays`. An empty
+// batch gives no rays.
 absl::StatusOr<std::vector<Ray>> DecodeRays(const v1::RayBatch& batch, uint64_t max_rays);
 
 // RayBatch.hit_fields as a HitField mask (common/hit_fields.h): every field when empty,

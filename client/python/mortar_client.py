@@ -130,6 +130,12 @@ _RAY_ORIGINS = _packed_field(mortar_pb2.RayBatch, "origins")
 _RAY_DIRECTIONS = _packed_field(mortar_pb2.RayBatch, "directions")
 _RAY_TNEAR = _packed_field(mortar_pb2.RayBatch, "tnear")
 _RAY_TFAR = _packed_field(mortar_pb2.RayBatch, "tfar")
+# Exact rays (FORMATS.md section 5.1): the same fields in f64.
+_RAY_DIRECTIONS_F64 = _packed_field(mortar_pb2.RayBatch, "directions_f64")
+_RAY_TNEAR_F64 = _packed_field(mortar_pb2.RayBatch, "tnear_f64")
+_RAY_TFAR_F64 = _packed_field(mortar_pb2.RayBatch, "tfar_f64")
+# How intersect and occluded send directions, tnear and tfar (their `precision`).
+PRECISIONS = ("auto", "f32", "f64")
 _HIT_FIELDS = {name: _packed_field(mortar_pb2.HitBatch, name)
                for name in ("t", "facet", "u", "v", "normals", "material")}
 _HIT_STATS = mortar_pb2.HitBatch.DESCRIPTOR.fields_by_name["stats"].number
@@ -186,17 +192,28 @@ def _hit_fields(fields):
     return [f for f in HIT_FIELDS if f in fields]
 
 
-def _encode_ray_batch(origins, directions, tnear, tfar, mask=b""):
-    """The serialised RayBatch of contiguous arrays; tnear and tfar may be None (the defaults);
-    `mask` a serialised hit_fields (_field_mask)."""
+def _encode_ray_batch(origins, directions, tnear, tfar, mask=b"", f64=False):
+    """The serialised RayBatch of contiguous float64 arrays; tnear and tfar may be None (the
+    defaults); `mask` a serialised hit_fields (_field_mask). The directions and windows go in the
+    f64 fields when `f64`, else rounded to float32 in the float ones."""
+    if f64:
+        fields = ((_RAY_ORIGINS, origins), (_RAY_DIRECTIONS_F64, directions),
+                  (_RAY_TNEAR_F64, tnear), (_RAY_TFAR_F64, tfar))
+    else:
+        fields = ((_RAY_ORIGINS, origins), (_RAY_DIRECTIONS, directions), (_RAY_TNEAR, tnear),
+                  (_RAY_TFAR, tfar))
     parts = []
-    for (number, _, dtype), array in ((_RAY_ORIGINS, origins), (_RAY_DIRECTIONS, directions),
-                                      (_RAY_TNEAR, tnear), (_RAY_TFAR, tfar)):
+    masked = False
+    for (number, _, dtype), array in fields:
+        if number > _RAY_HIT_FIELDS and not masked:
+            parts.append(mask)  # protobuf writes fields in number order: hit_fields is 5
+            masked = True
         if array is None or array.size == 0:
             continue
         raw = array.astype(dtype, copy=False).tobytes()
         parts += [_varint(number << 3 | _WIRE_LEN), _varint(len(raw)), raw]
-    parts.append(mask)  # field 5, last: protobuf writes fields in number order
+    if not masked:
+        parts.append(mask)
     return b"".join(parts)
 
 
@@ -401,9 +418,9 @@ def _add_stats(total, stats):
 
 
 def _rays(origins, directions, tnear, tfar):
-    """The arguments as contiguous arrays of the wire's types; ValueError naming a bad one."""
+    """The arguments as contiguous float64 arrays; ValueError naming a bad one."""
     o = np.ascontiguousarray(origins, dtype=np.float64)
-    d = np.ascontiguousarray(directions, dtype=np.float32)
+    d = np.ascontiguousarray(directions, dtype=np.float64)
     if o.ndim != 2 or o.shape[1] != 3:
         raise ValueError(f"origins must be an N x 3 array, not of shape {o.shape}")
     if d.ndim != 2 or d.shape[1] != 3:
@@ -414,16 +431,41 @@ def _rays(origins, directions, tnear, tfar):
 
 
 def _window(name, value, n):
-    """tnear or tfar as n float32 values, or None when not given."""
+    """tnear or tfar as n float64 values, or None when not given."""
     if value is None:
         return None
-    w = np.asarray(value, dtype=np.float32)
+    w = np.asarray(value, dtype=np.float64)
     if w.ndim == 0:
-        return np.full(n, w, np.float32)
+        return np.full(n, w, np.float64)
     if w.shape != (n,):
         raise ValueError(f"{name} must be a scalar or hold one value per ray ({n}), "
                          f"not of shape {w.shape}")
     return np.ascontiguousarray(w)
+
+
+def _exact_f32(array):
+    """True when every value of the float64 array (or None) is exactly a float32."""
+    if array is None:
+        return True
+    with np.errstate(over="ignore", invalid="ignore"):
+        rounded = array.astype(np.float32).astype(np.float64)
+    return bool(np.all((rounded == array) | (np.isnan(array) & np.isnan(rounded))))
+
+
+def _check_precision(precision):
+    if precision not in PRECISIONS:
+        raise ValueError(f"precision must be one of {', '.join(PRECISIONS)}, not {precision!r}")
+    return precision
+
+
+def _send_f64(precision, rays):
+    """Whether rays (from _rays, or one message's rows of them) go in f64: "f64" always, "f32"
+    never, "auto" when a direction, tnear or tfar is not exactly a float32 (so f32 would round
+    it). The C++ client decides so message by message too."""
+    _check_precision(precision)
+    if precision != "auto":
+        return precision == "f64"
+    return not all(_exact_f32(a) for a in rays[1:])
 
 
 def _method_path(service, name):
@@ -457,6 +499,8 @@ class Client:
         self._rays_per_message = 0
         # Server statistics summed over the messages of the last intersect/occluded call.
         self.last_stats = mortar_pb2.TraceStats()
+        # Rays of the last intersect/occluded call sent in f64 (the others went in float32).
+        self.last_f64_rays = 0
 
     def close(self):
         """Closes the channel."""
@@ -506,52 +550,63 @@ class Client:
     def rays_per_message(self):
         """Rays per RayBatch, from the server's SceneInfo (fetched on first use).
 
-        min(max_batch_rays, (max_message_bytes - 4096) / 48, 65536), as the C++ client.
+        min(max_batch_rays, (max_message_bytes - 4096) / 72, 65536), as the C++ client (72 bytes:
+        an f64 ray on the wire).
         """
         if not self._rays_per_message:
             info = self.scene_info()
             size = info.max_message_bytes or _GRPC_DEFAULT_MESSAGE_BYTES
-            rays = (size - _MESSAGE_HEADROOM_BYTES) // 48 if size > _MESSAGE_HEADROOM_BYTES else 1
+            rays = (size - _MESSAGE_HEADROOM_BYTES) // 72 if size > _MESSAGE_HEADROOM_BYTES else 1
             if info.max_batch_rays:
                 rays = min(rays, info.max_batch_rays)
             self._rays_per_message = max(min(rays, _MAX_RAYS_PER_MESSAGE), 1)
         return self._rays_per_message
 
-    def intersect(self, origins, directions, tnear=None, tfar=None, fields=None):
+    def intersect(self, origins, directions, tnear=None, tfar=None, fields=None,
+                  precision="auto"):
         """Closest hit of every ray within [tnear, tfar], as Hits in ray order.
 
-        origins: N x 3 (sent as float64); directions: N x 3 (sent as float32, need not be
-        normalised: t is in units of the direction); tnear, tfar: None (0 and +inf), a scalar or
-        N values (float32); fields: None (every field) or the HitBatch fields to receive, e.g.
-        ("t", "facet") (16 bytes a ray on the wire instead of 40): the others hold the miss
-        values. ValueError on bad shapes or fields; MortarError on a failed call, naming the
-        first bad ray by its index in the input.
+        origins: N x 3 (sent as float64); directions: N x 3 (need not be normalised: t is in
+        units of the direction); tnear, tfar: None (0 and +inf), a scalar or N values;
+        fields: None (every field) or the HitBatch fields to receive, e.g. ("t", "facet")
+        (16 bytes a ray on the wire instead of 40): the others hold the miss values.
+        precision: how directions, tnear and tfar go (FORMATS.md section 5.1): "auto" (float32
+        when every value is exactly a float32, as float32 input always is, else float64: nothing
+        is rounded), "f64" or "f32" (rounded; a sensor 10 km out then lands about a millimetre
+        off). last_f64_rays says how many went in f64. ValueError on bad shapes, fields or
+        precision; MortarError on a failed call, naming the first bad ray by its index in the
+        input.
         """
         wanted = _hit_fields(fields)
         rays = _rays(origins, directions, tnear, tfar)
+        _check_precision(precision)
         n = len(rays[0])
         out = Hits(t=np.empty(n, np.float64), facet=np.empty(n, np.uint64),
                    u=np.empty(n, np.float32), v=np.empty(n, np.float32),
                    normal=np.empty((n, 3), np.float32), hit=np.empty(n, bool),
                    material=np.empty(n, np.uint32))
         self._run("Intersect", rays, lambda data, m: _decode_hits(data, m, out, wanted),
-                  _field_mask(wanted))
+                  _field_mask(wanted), precision)
         return out
 
-    def occluded(self, origins, directions, tnear=None, tfar=None):
+    def occluded(self, origins, directions, tnear=None, tfar=None, precision="auto"):
         """Whether anything is hit within [tnear, tfar]: one bool per ray, in ray order.
 
         For shadow and visibility rays; the arguments and errors are those of intersect.
         """
         rays = _rays(origins, directions, tnear, tfar)
+        _check_precision(precision)
         out = np.empty(len(rays[0]), bool)
-        self._run("Occluded", rays, lambda data, m: _decode_occlusion(data, m, out))
+        self._run("Occluded", rays, lambda data, m: _decode_occlusion(data, m, out), b"",
+                  precision)
         return out
 
-    def _run(self, kind, rays, decode, mask=b""):
+    def _run(self, kind, rays, decode, mask=b"", precision="auto"):
         """Sends `rays` in messages and has `decode(answer bytes, _Message)` take each answer;
-        `mask`, a serialised hit_fields, goes into every message."""
+        `mask`, a serialised hit_fields, goes into every message; each message's directions and
+        windows go in f32 or f64 as `precision` says (_send_f64)."""
         self.last_stats = mortar_pb2.TraceStats()
+        self.last_f64_rays = 0
         n = len(rays[0])
         if n == 0:
             return
@@ -561,7 +616,11 @@ class Client:
 
         def encode(m):
             rows = slice(m.first, m.first + m.rays)
-            return _encode_ray_batch(*(None if a is None else a[rows] for a in rays), mask)
+            part = [None if a is None else a[rows] for a in rays]
+            f64 = _send_f64(precision, part)
+            if f64:
+                self.last_f64_rays += m.rays
+            return _encode_ray_batch(*part, mask, f64)
 
         if len(messages) == 1:  # the unary RPC, whose errors name rays of the input
             try:

@@ -239,6 +239,15 @@ int Main(int argc, char** argv) {
   app.add_flag("--progress,!--no-progress", progress_flag,
                "Force the progress bar on stderr on or off (default: on when stderr is a TTY)");
   app.add_flag("--stats", print_stats, "Print the server's trace statistics to stderr");
+  bool f64_rays = false, f32_rays = false;
+  CLI::Option* f64_flag = app.add_flag(
+      "--f64-rays", f64_rays,
+      "Send every ray's direction, tnear and tfar in f64 (RayBatch.directions_f64). Default: "
+      "in f64 the messages f32 would round (rays from .csv, .rays version 2, cameras), else f32");
+  app.add_flag("--f32-rays", f32_rays,
+               "Round directions, tnear and tfar to f32 (48 bytes a ray; for servers older than "
+               "FORMATS.md 5.1): a sensor 10 km out then lands about a millimetre off")
+      ->excludes(f64_flag);
 
   QueryArgs query;
   CLI::App* intersect = app.add_subcommand("intersect", "Closest hit of every ray");
@@ -280,6 +289,9 @@ int Main(int argc, char** argv) {
     query.columns = *mask;
   }
   if (query.materials) query.columns |= kHitMaterial;
+  options.ray_precision = f64_rays   ? RayPrecision::kF64
+                          : f32_rays ? RayPrecision::kF32
+                                     : RayPrecision::kAuto;
   absl::StatusOr<std::unique_ptr<Client>> client = Client::Connect(options);
   if (!client.ok()) return Fail(kExitBadInput, client.status());
   if (wait_seconds > 0) {
@@ -300,9 +312,9 @@ int Main(int argc, char** argv) {
     const v1::TraceStats& s = (*client)->last_stats();
     std::fprintf(stderr,
                  "stats: rays %" PRIu64 ", chunk candidates %" PRIu64 ", chunk visits %" PRIu64
-                 ", rounds %u, ranks used %u, server %.6f s\n",
+                 ", rounds %u, ranks used %u, server %.6f s, sent in f64 %" PRIu64 "\n",
                  s.rays(), s.chunk_candidates(), s.chunk_visits(), s.rounds(), s.ranks_used(),
-                 s.server_seconds());
+                 s.server_seconds(), (*client)->last_f64_rays());
   }
   (void)intersect;
   return rc;

@@ -195,13 +195,18 @@ absl::StatusOr<Figures> Measure(const PreparedScene& prepared, const TracingMode
   const auto tracer = std::make_unique<LocalTracer>(router, resident);
   f.bytes_per_facet = f.facets ? double(bytes) / f.facets : 0;
 
-  // Speed and agreement on the random rays.
+  // Speed and agreement on the random rays (as a client sending f32 would send them, if asked).
+  std::vector<Ray> rounded;
+  if (options.f32_rays) {
+    for (const Ray& r : scene.random) rounded.push_back(RoundedToF32(r));
+  }
+  const std::vector<Ray>& traced = options.f32_rays ? rounded : scene.random;
   std::vector<Hit> hits(scene.random.size());
   std::vector<double> seconds;
   uint64_t visits = 0;
   for (int r = 0; r < std::max(1, options.repeats); ++r) {
     const auto start = std::chrono::steady_clock::now();
-    MORTAR_RETURN_IF_ERROR(tracer->IntersectAll(scene.random, hits, &visits));
+    MORTAR_RETURN_IF_ERROR(tracer->IntersectAll(traced, hits, &visits));
     seconds.push_back(
         std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
   }

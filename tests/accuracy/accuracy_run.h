@@ -78,6 +78,9 @@ struct Figures {
 struct MeasureOptions {
   int repeats = 1;  // timed passes over the random rays; the median is kept
   std::shared_ptr<EmbreeDevice> device;  // null: one made for the call
+  // Trace the random rays rounded to f32 (RoundedToF32: what a client sending f32 puts on the
+  // wire) while the reference keeps them as given: the f32 path's error on f64 rays.
+  bool f32_rays = false;
 };
 
 absl::StatusOr<Figures> Measure(const PreparedScene& scene, const TracingMode& mode,

@@ -77,10 +77,16 @@ const double* RandomVertex(const mesh::MeshData& mesh, Random& rnd) {
   return &mesh.xyz[3 * v];
 }
 
-// Rays from sensors 1–5 km from the scene's centre and 200–1500 m above its top at targets near
-// the mesh's vertices.
-std::vector<Ray> CameraRays(const mesh::MeshData& mesh, size_t count, double jitter,
-                            uint64_t seed) {
+// Rays from sensors `range` (1–5 km) from the scene's centre and `height` (200–1500 m) above its
+// top at targets near the mesh's vertices; directions rounded to f32 unless `f64`.
+struct SensorShell {
+  double range_min = 1000, range_max = 5000;
+  double height_min = 200, height_max = 1500;
+  bool f64 = false;
+};
+
+std::vector<Ray> CameraRays(const mesh::MeshData& mesh, size_t count, double jitter, uint64_t seed,
+                            const SensorShell& shell = {}) {
   const Box b = testing::MeshBounds(mesh);
   Random rnd(seed);
   std::vector<Ray> rays;
@@ -89,17 +95,18 @@ std::vector<Ray> CameraRays(const mesh::MeshData& mesh, size_t count, double jit
     const double* v = RandomVertex(mesh, rnd);
     const double target[3] = {v[0] + jitter * rnd.Uniform(-1, 1), v[1] + jitter * rnd.Uniform(-1, 1),
                               v[2] + jitter * rnd.Uniform(-1, 1)};
-    const double range = rnd.Uniform(1000, 5000), az = rnd.Uniform(0, 2 * std::numbers::pi);
+    const double range = rnd.Uniform(shell.range_min, shell.range_max);
+    const double az = rnd.Uniform(0, 2 * std::numbers::pi);
     const double eye[3] = {0.5 * (b[0] + b[3]) + range * std::cos(az),
                            0.5 * (b[1] + b[4]) + range * std::sin(az),
-                           b[5] + rnd.Uniform(200, 1500)};
+                           b[5] + rnd.Uniform(shell.height_min, shell.height_max)};
     double d[3] = {target[0] - eye[0], target[1] - eye[1], target[2] - eye[2]};
     const double len = std::sqrt(Dot3(d, d));
     for (double& c : d) c /= len;
     Ray r;
     for (int a = 0; a < 3; ++a) {
       r.origin[a] = eye[a];
-      r.dir[a] = static_cast<float>(d[a]);
+      r.dir[a] = shell.f64 ? d[a] : static_cast<float>(d[a]);
     }
     rays.push_back(r);
   }
@@ -238,6 +245,20 @@ AccuracyScene UtmCamera(SceneSize size, const std::string& dir) {
   s.mesh = Landscape(size, 1.0, 11, dir);
   s.runs = PartitionerRuns(s.mesh, MinFacets(size));
   s.random = CameraRays(s.mesh, RandomRays(size), 0.5, 101);
+  return s;
+}
+
+AccuracyScene Flyover(SceneSize size, const std::string& dir) {
+  AccuracyScene s = Named("flyover", "9 UTM terrain, flyover 10 km, f64 rays");
+  s.mesh = Landscape(size, 1.0, 19, dir);
+  s.runs = PartitionerRuns(s.mesh, MinFacets(size));
+  SensorShell shell;
+  shell.range_min = 8000;
+  shell.range_max = 10000;
+  shell.height_min = 3000;
+  shell.height_max = 6000;  // 8.5–11.7 km slant range
+  shell.f64 = true;
+  s.random = CameraRays(s.mesh, RandomRays(size), 0.5, 109, shell);
   return s;
 }
 
@@ -572,6 +593,7 @@ std::vector<AccuracyScene> AllScenes(SceneSize size, const std::string& dir) {
   scenes.push_back(Slivers(size));
   scenes.push_back(DenseVegetation(size));
   scenes.push_back(ClusteredVegetation(size));
+  scenes.push_back(Flyover(size, dir));
   return scenes;
 }
 

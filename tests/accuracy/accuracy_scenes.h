@@ -51,6 +51,9 @@ AccuracyScene DenseVegetation(SceneSize size);
 //    stands' cells split, so seams run between cells of different sizes; rays aimed at vertices
 //    and edges of the ground, a third of them around the stands, and camera rays at the stands.
 AccuracyScene ClusteredVegetation(SceneSize size);
+// 9. Terrain with vegetation at UTM seen by a flyover sensor 8.5–11.7 km away, with f64 rays
+//    (FORMATS.md §4 version 2): an f32 direction alone moves the hit point by a millimetre there.
+AccuracyScene Flyover(SceneSize size, const std::string& dir);
 
 // Every scene above, in that order. `dir` holds generated mesh files while they are read.
 std::vector<AccuracyScene> AllScenes(SceneSize size, const std::string& dir);

@@ -4,6 +4,7 @@
 // these tests can fail: world-f32 at UTM and secondary rays without the offset.
 #include <gtest/gtest.h>
 
+#include <cstdio>
 #include <map>
 #include <memory>
 #include <string>
@@ -35,6 +36,7 @@ const PreparedScene& Scene(const std::string& name) {
     if (name == "slivers") *slot.first = Slivers(SceneSize::kTest);
     if (name == "dense_vegetation") *slot.first = DenseVegetation(SceneSize::kTest);
     if (name == "clustered") *slot.first = ClusteredVegetation(SceneSize::kTest);
+    if (name == "flyover") *slot.first = Flyover(SceneSize::kTest, dir.path());
     auto prepared = Prepare(*slot.first);
     EXPECT_TRUE(prepared.ok()) << prepared.status();
     if (prepared.ok()) slot.second = std::move(*prepared);
@@ -42,9 +44,10 @@ const PreparedScene& Scene(const std::string& name) {
   return *slot.second;
 }
 
-Figures MeasureMode(const std::string& scene, const TracingMode& mode) {
+Figures MeasureMode(const std::string& scene, const TracingMode& mode, bool f32_rays = false) {
   MeasureOptions options;
   options.device = raycast::testing::SharedDevice();
+  options.f32_rays = f32_rays;
   auto f = Measure(Scene(scene), mode, options);
   EXPECT_TRUE(f.ok()) << f.status();
   return f.ok() ? *f : Figures{};
@@ -74,7 +77,7 @@ TEST_P(FailureScene, DefaultModeMeetsTheAccuracyTargets) {
 INSTANTIATE_TEST_SUITE_P(Scenes, FailureScene,
                          ::testing::Values("utm_camera", "shared_edges", "grazing", "chunk_faces",
                                            "secondary", "slivers", "dense_vegetation",
-                                           "clustered"),
+                                           "clustered", "flyover"),
                          [](const auto& param_info) { return param_info.param; });
 
 // The memory layouts a user may pick for the watertight mode keep its guarantees: no leaks of
@@ -93,6 +96,21 @@ TEST(FailureScenes, EveryWatertightLayoutMeetsTheTargets) {
       EXPECT_EQ(f.self_hits_offset, 0u) << layout << " on " << scene;
     }
   }
+}
+
+// FORMATS.md §4 version 2: rays given in f64 from a sensor 10 km out are traced as given (hit
+// points within a millimetre, p99, and two at most), and the same rays sent in f32 are measurably
+// worse: the rounding of the direction alone moves the hit point by about a millimetre there.
+TEST(FailureScenes, FlyoverRaysInF64AreExactAndInF32AreNot) {
+  const Figures f64 = MeasureMode("flyover", DefaultMode());
+  const Figures f32 = MeasureMode("flyover", DefaultMode(), true);
+  SCOPED_TRACE(Describe(f64) + "\n" + Describe(f32));
+  std::printf("f64 rays: %s\nf32 rays: %s\n", Describe(f64).c_str(), Describe(f32).c_str());
+  ASSERT_GT(f64.both_hit, f64.rays / 2);
+  EXPECT_LE(f64.position_error.p99, 1e-3);
+  EXPECT_LE(f64.position_error.max, 2e-3);
+  EXPECT_GT(f32.position_error.max, 2e-3);
+  EXPECT_GT(f32.position_error.p99, 10 * f64.position_error.p99);
 }
 
 // The clustered scene is cut as the partitioner cuts it, with cells of several sizes: the dense

@@ -87,10 +87,10 @@ double RawThroughput(const ChunkScene& scene, const std::vector<Ray>& rays) {
     rh.ray.org_x = static_cast<float>(rays[i].origin[0] - scene.frame_origin()[0]);
     rh.ray.org_y = static_cast<float>(rays[i].origin[1] - scene.frame_origin()[1]);
     rh.ray.org_z = static_cast<float>(rays[i].origin[2] - scene.frame_origin()[2]);
-    rh.ray.dir_x = rays[i].dir[0];
-    rh.ray.dir_y = rays[i].dir[1];
-    rh.ray.dir_z = rays[i].dir[2];
-    rh.ray.tfar = rays[i].tfar;
+    rh.ray.dir_x = static_cast<float>(rays[i].dir[0]);
+    rh.ray.dir_y = static_cast<float>(rays[i].dir[1]);
+    rh.ray.dir_z = static_cast<float>(rays[i].dir[2]);
+    rh.ray.tfar = static_cast<float>(rays[i].tfar);
     rh.ray.mask = ~0u;
     rh.hit.geomID = RTC_INVALID_GEOMETRY_ID;
   }

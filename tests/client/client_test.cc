@@ -142,7 +142,7 @@ TEST(Client, NeverMoreThanMaxInFlightOutstanding) {
 
 TEST(Client, MessageSizeDerivedFromSceneInfo) {
   FakeBehaviour b;
-  b.max_message_bytes = 4096 + 48 * 250 + 47;
+  b.max_message_bytes = 4096 + 72 * 250 + 71;  // an f64 ray's 72 bytes a ray
   FakeServer server(b);
   auto client = Connect(server, 0);
   EXPECT_EQ(client->RaysPerMessage().value(), 250u);
@@ -168,6 +168,33 @@ TEST(Client, RayWindowsAreSentOnlyWhenNotDefault) {
   EXPECT_EQ((*hits)[26].u, 0.5f);  // the fake echoes tnear and tfar as u and v
   EXPECT_EQ((*hits)[26].v, 99.0f);
   EXPECT_EQ((*hits)[24].v, 1e30f);  // +inf tfar sent for the other rays of that message
+}
+
+// FORMATS.md §5.1: kAuto sends a message in f64 only when f32 would round one of its rays;
+// kF64 always; kF32 rounds. The fake echoes the direction as the normal, tnear as u.
+TEST(Client, RaysGoInF64WhenF32WouldRoundThem) {
+  std::vector<Ray> rays = Rays(30);
+  rays[13].dir[0] = 0.1;  // not an f32: only message 1 (rays 10..19) needs f64
+  rays[14].tnear = 1.0 / 3;
+  for (RayPrecision precision : {RayPrecision::kAuto, RayPrecision::kF64, RayPrecision::kF32}) {
+    FakeServer server;
+    ClientOptions options;
+    options.target = server.target();
+    options.max_rays_per_message = 10;
+    options.ray_precision = precision;
+    auto client = Client::Connect(options);
+    ASSERT_TRUE(client.ok()) << client.status();
+    absl::StatusOr<std::vector<Hit>> hits = (*client)->Intersect(rays);
+    ASSERT_TRUE(hits.ok()) << hits.status();
+    const int f64_messages = precision == RayPrecision::kAuto  ? 1
+                             : precision == RayPrecision::kF64 ? 3
+                                                               : 0;
+    EXPECT_EQ(server.service().counters().messages_f64, f64_messages);
+    EXPECT_EQ((*client)->last_f64_rays(), 10u * f64_messages);
+    EXPECT_EQ((*hits)[13].normal[0], 0.1f);  // the fake's echo is f32 either way
+    EXPECT_EQ((*hits)[14].u, static_cast<float>(1.0 / 3));
+    ExpectIndexHits(*hits, rays.size());
+  }
 }
 
 TEST(Client, StreamErrorNamesTheRayInTheWholeInput) {

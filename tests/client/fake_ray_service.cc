@@ -23,8 +23,13 @@ void AtLeast(std::atomic<int>& a, int v) {
 
 grpc::Status CheckShape(const mortar::v1::RayBatch& r) {
   const int n = r.origins_size() / 3;
-  if (r.origins_size() != 3 * n || r.directions_size() != 3 * n ||
-      (r.tnear_size() != 0 && r.tnear_size() != n) || (r.tfar_size() != 0 && r.tfar_size() != n)) {
+  const bool f64 = r.directions_f64_size() > 0;
+  const int directions = f64 ? r.directions_f64_size() : r.directions_size();
+  const int tnear = f64 ? r.tnear_f64_size() : r.tnear_size();
+  const int tfar = f64 ? r.tfar_f64_size() : r.tfar_size();
+  const bool mixed = f64 && (r.directions_size() || r.tnear_size() || r.tfar_size());
+  if (r.origins_size() != 3 * n || directions != 3 * n || mixed || (tnear != 0 && tnear != n) ||
+      (tfar != 0 && tfar != n)) {
     return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, "fake: bad RayBatch shape");
   }
   return grpc::Status::OK;
@@ -44,8 +49,20 @@ Ray IndexRay(uint64_t index) {
 grpc::Status FakeRayService::Answer(const mortar::v1::RayBatch& r, mortar::v1::HitBatch* reply) {
   if (grpc::Status s = CheckShape(r); !s.ok()) return s;
   const int n = r.origins_size() / 3;
+  const bool f64 = r.directions_f64_size() > 0;
   counters_.messages++;
-  if (r.tnear_size() > 0) counters_.messages_with_windows++;
+  if (f64) counters_.messages_f64++;
+  if (r.tnear_size() > 0 || r.tnear_f64_size() > 0) counters_.messages_with_windows++;
+  // The ray's direction and window as sent, in f32 (u, v and the normal echo them).
+  auto dir = [&](int k) {
+    return f64 ? static_cast<float>(r.directions_f64(k)) : r.directions(k);
+  };
+  const bool has_tnear = f64 ? r.tnear_f64_size() > 0 : r.tnear_size() > 0;
+  const bool has_tfar = f64 ? r.tfar_f64_size() > 0 : r.tfar_size() > 0;
+  auto tnear = [&](int i) { return f64 ? static_cast<float>(r.tnear_f64(i)) : r.tnear(i); };
+  auto tfar = [&](int i) {
+    return f64 ? static_cast<float>(std::min(r.tfar_f64(i), 1e30)) : std::min(r.tfar(i), 1e30f);
+  };
   if (uint64_t(n) > counters_.max_message_rays) counters_.max_message_rays = uint64_t(n);
   if (behaviour_.delay_ms > 0) {
     std::this_thread::sleep_for(std::chrono::milliseconds(behaviour_.delay_ms));
@@ -66,10 +83,10 @@ grpc::Status FakeRayService::Answer(const mortar::v1::RayBatch& r, mortar::v1::H
     const bool hit = r.origins(3 * i + 1) >= 0;
     if (*fields & kHitT) reply->add_t(hit ? ox : kInfinity);
     if (*fields & kHitFacet) reply->add_facet(hit ? static_cast<uint64_t>(ox) : kNoFacet);
-    if (*fields & kHitU) reply->add_u(hit && r.tnear_size() ? r.tnear(i) : 0.f);
-    if (*fields & kHitV) reply->add_v(hit && r.tfar_size() ? std::min(r.tfar(i), 1e30f) : 0.f);
+    if (*fields & kHitU) reply->add_u(hit && has_tnear ? tnear(i) : 0.f);
+    if (*fields & kHitV) reply->add_v(hit && has_tfar ? tfar(i) : 0.f);
     if (*fields & kHitNormals) {
-      for (int k = 0; k < 3; ++k) reply->add_normals(hit ? r.directions(3 * i + k) : 0.f);
+      for (int k = 0; k < 3; ++k) reply->add_normals(hit ? dir(3 * i + k) : 0.f);
     }
   }
   if (behaviour_.drop_one_t && reply->t_size() > 0) reply->mutable_t()->RemoveLast();

@@ -34,6 +34,7 @@ struct FakeCounters {
   std::atomic<int> stream_calls{0};
   std::atomic<int> messages{0};
   std::atomic<int> messages_with_windows{0};  // tnear/tfar present
+  std::atomic<int> messages_f64{0};           // directions_f64 (FORMATS.md §5.1)
   std::atomic<int> max_outstanding{0};        // stream: messages read minus answers written
   std::atomic<uint64_t> max_message_rays{0};
 };

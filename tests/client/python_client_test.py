@@ -61,6 +61,36 @@ class CodecTest(unittest.TestCase):
                          pb.RayBatch(origins=o.ravel(), directions=d.ravel(), tnear=w,
                                      tfar=w + 1).SerializeToString())
 
+    def test_f64_ray_batch_is_protobufs_serialisation(self):
+        from google.protobuf import field_mask_pb2
+        rng = np.random.default_rng(3)
+        o = rng.random((500, 3)) * 5e6
+        d = rng.random((500, 3))
+        w = rng.random(500)
+        mask = field_mask_pb2.FieldMask(paths=["t", "facet"])
+        self.assertEqual(
+            mc._encode_ray_batch(o, d, w, w + 1, mc._field_mask(["t", "facet"]), f64=True),
+            pb.RayBatch(origins=o.ravel(), directions_f64=d.ravel(), tnear_f64=w,
+                        tfar_f64=w + 1, hit_fields=mask).SerializeToString())
+        self.assertEqual(mc._encode_ray_batch(o, d, None, None, f64=True),
+                         pb.RayBatch(origins=o.ravel(),
+                                     directions_f64=d.ravel()).SerializeToString())
+
+    def test_auto_precision_sends_f64_only_what_f32_would_round(self):
+        o = np.zeros((4, 3))
+        exact = np.ones((4, 3), np.float32).astype(np.float64) * 0.1  # 0.1 rounded, not f32
+        rays = mc._rays(o, np.ones((4, 3), np.float32) / 3, None, None)
+        self.assertFalse(mc._send_f64("auto", rays))  # float32 input widens exactly
+        self.assertTrue(mc._send_f64("f64", rays))
+        rays = mc._rays(o, exact, None, [1.0, 2.0, np.inf, 0.1])
+        self.assertTrue(mc._send_f64("auto", rays))  # 0.1 as a double is not a float32
+        self.assertFalse(mc._send_f64("f32", rays))
+        rays = mc._rays(o, np.full((4, 3), 0.5), None, [1.0, 2.0, np.inf, 4.0])
+        self.assertFalse(mc._send_f64("auto", rays))
+        with self.assertRaises(ValueError) as e:
+            mc._send_f64("half", rays)
+        self.assertIn("precision must be one of auto, f32, f64", str(e.exception))
+
     def test_hit_batch_decodes_as_protobuf_parses_it(self):
         message = random_hit_batch(5000, 2)
         hits = empty_hits(5000)

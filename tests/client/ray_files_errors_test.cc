@@ -77,7 +77,9 @@ TEST(RayFileErrors, CsvUnparsableFieldsNameTheField) {
   EXPECT_THAT(ReadError("r.csv", "1,2,3,4,5,6z\n"), HasSubstr("field 6 (dz): '6z'"));
   EXPECT_THAT(ReadError("r.csv", "1 2,2,3,4,5,6\n"), HasSubstr("field 1 (ox): '1 2'"));
   EXPECT_THAT(ReadError("r.csv", "++1,2,3,4,5,6\n"), HasSubstr("field 1 (ox)"));
-  EXPECT_THAT(ReadError("r.csv", "1,2,3,4,5,1e39\n"), HasSubstr("out of range for f32"));
+  // Text rays are f64 (FORMATS.md §4): 1e39 is a direction now, 1e309 is not.
+  EXPECT_THAT(ReadError("r.csv", "1,2,3,4,5,1e309\n"),
+              HasSubstr("field 6 (dz): '1e309' is out of range for f64"));
   EXPECT_THAT(ReadError("r.csv", "1,nan,3,4,5,6\n"), HasSubstr("field 2 (oy): 'nan' is NaN"));
   EXPECT_THAT(ReadError("r.csv", "inf,2,3,4,5,6\n"),
               HasSubstr("field 1 (ox): 'inf' must be finite"));
@@ -90,8 +92,10 @@ TEST(RayFileErrors, BinaryWrongMagicVersionReserved) {
   EXPECT_THAT(ReadError("r.rays", RaysHeader(0, 1, 0, "MORTHITS")),
               HasSubstr("not a rays file: magic at byte offset 0 is 'MORTHITS', expected "
                         "'MORTRAYS'"));
-  EXPECT_THAT(ReadError("r.rays", RaysHeader(0, 2)),
-              HasSubstr("unsupported version 2 at byte offset 8 (expected 1)"));
+  EXPECT_THAT(ReadError("r.rays", RaysHeader(0, 3)),
+              HasSubstr("unsupported version 3 at byte offset 8 (expected 1 to 2)"));
+  EXPECT_THAT(ReadError("r.rays", RaysHeader(0, 0)),
+              HasSubstr("unsupported version 0 at byte offset 8 (expected 1 to 2)"));
   EXPECT_THAT(ReadError("r.rays", RaysHeader(0, 1, 5)),
               HasSubstr("reserved header field at byte offset 12 is 5, must be 0"));
   EXPECT_THAT(ReadError("r.rays", RaysHeader(3) + RayRecord() + RayRecord() + RayRecord(9)),

@@ -6,6 +6,7 @@
 
 #include <cmath>
 #include <cstring>
+#include <filesystem>
 #include <limits>
 
 #include "tests/common/test_support.h"
@@ -89,6 +90,50 @@ TEST(RayFiles, CsvAndBinaryRaysRoundTripExactly) {
     ExpectSameRays(rays, *back);
   }
   EXPECT_EQ(ReadFileBytes(dir.File("r.rays")).size(), kBinaryHeaderBytes + 48 * rays.size());
+}
+
+// f64 rays (FORMATS.md §4 version 2): every bit of the direction and window survives, in .rays
+// version 2 and in text; version 1 refuses them rather than rounding.
+TEST(RayFiles, F64RaysRoundTripExactlyInVersion2AndText) {
+  TempDir dir;
+  std::vector<Ray> rays = SampleRays();
+  for (size_t i = 0; i < rays.size(); ++i) {
+    rays[i].dir[0] = 1.0 / (static_cast<double>(i) + 3);
+    rays[i].dir[1] = -0.3;
+    if (i % 3 == 1) rays[i].tfar = 1e6 / (static_cast<double>(i) + 1);
+  }
+  for (const char* name : {"r.csv", "r.rays"}) {
+    ASSERT_TRUE(WriteAllRays(dir.File(name), rays).ok()) << name;
+    absl::StatusOr<std::unique_ptr<RayReader>> reader = RayReader::Open(dir.File(name));
+    ASSERT_TRUE(reader.ok()) << reader.status();
+    EXPECT_TRUE((*reader)->f64()) << name;
+    absl::StatusOr<std::vector<Ray>> back = ReadAllRays(dir.File(name));
+    ASSERT_TRUE(back.ok()) << back.status();
+    ExpectSameRays(rays, *back);
+  }
+  const std::string bytes = ReadFileBytes(dir.File("r.rays"));
+  EXPECT_EQ(bytes.size(), kBinaryHeaderBytes + 64 * rays.size());
+  uint32_t version = 0;
+  double dy = 0, tfar = 0;
+  std::memcpy(&version, bytes.data() + 8, 4);
+  std::memcpy(&dy, bytes.data() + 24 + 64 + 32, 8);    // ray 1: f64 dy at record offset 32
+  std::memcpy(&tfar, bytes.data() + 24 + 64 + 56, 8);  // and tfar at 56
+  EXPECT_EQ(version, 2u);
+  EXPECT_EQ(dy, -0.3);
+  EXPECT_EQ(tfar, 1e6 / 2);
+  // Version 1 holds f32: a ray it would round is refused, by index, and nothing is left behind.
+  absl::StatusOr<std::unique_ptr<RayWriter>> v1 = CreateRayWriter(dir.File("v1.rays"), 1);
+  ASSERT_TRUE(v1.ok()) << v1.status();
+  const absl::Status refused = (*v1)->Append(rays);
+  EXPECT_EQ(refused.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(refused.message().find("ray 0 has a direction or window that is not exactly an f32"),
+            std::string::npos)
+      << refused;
+  v1->reset();
+  EXPECT_FALSE(std::filesystem::exists(dir.File("v1.rays")));
+  // f32 rays stay version 1 (48 bytes a ray); the reader says they are not f64.
+  ASSERT_TRUE(WriteAllRays(dir.File("f32.rays"), SampleRays()).ok());
+  EXPECT_FALSE(RayReader::Open(dir.File("f32.rays")).value()->f64());
 }
 
 TEST(RayFiles, BinaryRaysLayoutMatchesFormats) {
@@ -209,10 +254,10 @@ TEST(RayFiles, CsvCommentsBlankLinesSpacesAndInfinity) {
   EXPECT_EQ((*rays)[0].origin[1], 2.0);
   EXPECT_EQ((*rays)[0].tnear, 0.0f);
   EXPECT_TRUE(std::isinf((*rays)[0].tfar));
-  EXPECT_EQ((*rays)[1].dir[0], 1e-3f);
-  EXPECT_EQ((*rays)[1].dir[1], -250.0f);
-  EXPECT_EQ((*rays)[1].dir[2], 0.5f);
-  EXPECT_EQ((*rays)[1].tnear, 0.25f);
+  EXPECT_EQ((*rays)[1].dir[0], 1e-3);  // read as f64, not rounded to f32
+  EXPECT_EQ((*rays)[1].dir[1], -250.0);
+  EXPECT_EQ((*rays)[1].dir[2], 0.5);
+  EXPECT_EQ((*rays)[1].tnear, 0.25);
   EXPECT_TRUE(std::isinf((*rays)[1].tfar));
   EXPECT_TRUE(std::isinf((*rays)[2].tfar));
 }

@@ -70,6 +70,59 @@ TEST(DecodeRays, RefusesArraysThatDisagree) {
   ExpectInvalid(b, "tfar holds 3 values for 2 rays");
 }
 
+// FORMATS.md §5.1: the same rays in f64 are traced as given, not rounded to f32.
+TEST(DecodeRays, F64DirectionsAndWindowsArriveUnrounded) {
+  v1::RayBatch b;
+  for (int i = 0; i < 2; ++i) {
+    b.add_origins(500000.125);
+    b.add_origins(4500000.5);
+    b.add_origins(100);
+    b.add_directions_f64(0.1);
+    b.add_directions_f64(-1.0 / 3);
+    b.add_directions_f64(-0.7);
+  }
+  absl::StatusOr<std::vector<Ray>> rays = DecodeRays(b, 2);
+  ASSERT_TRUE(rays.ok()) << rays.status();
+  EXPECT_EQ((*rays)[1].dir[0], 0.1);
+  EXPECT_EQ((*rays)[1].dir[1], -1.0 / 3);
+  EXPECT_EQ((*rays)[1].tfar, kInfinity);
+  b.add_tnear_f64(1e-9);
+  b.add_tnear_f64(0.3);
+  b.add_tfar_f64(10000.000001);
+  b.add_tfar_f64(kInfinity);
+  rays = DecodeRays(b, 2);
+  ASSERT_TRUE(rays.ok()) << rays.status();
+  EXPECT_EQ((*rays)[0].tnear, 1e-9);
+  EXPECT_EQ((*rays)[0].tfar, 10000.000001);
+  EXPECT_EQ((*rays)[1].tnear, 0.3);
+  b.add_tfar_f64(1);
+  ExpectInvalid(b, "tfar_f64 holds 3 values for 2 rays");
+  b.clear_tfar_f64();
+  b.add_directions_f64(1);
+  ExpectInvalid(b, "origins holds 2 rays but directions_f64 7 values (expected 6)");
+  // A bad f64 ray is named as a float one is.
+  v1::RayBatch bad = Batch(3);
+  bad.clear_directions();
+  for (int i = 0; i < 9; ++i) bad.add_directions_f64(i == 5 ? std::nan("") : 1.0);
+  ExpectInvalid(bad, "ray 1: dir[2] = nan is not finite");
+}
+
+TEST(DecodeRays, RefusesABatchOfBothKinds) {
+  v1::RayBatch b = Batch(2);
+  for (int i = 0; i < 6; ++i) b.add_directions_f64(1);
+  ExpectInvalid(b, "the batch gives both float (directions) and double (directions_f64) ray "
+                   "fields; one batch uses one kind");
+  b = Batch(2);
+  b.add_tfar_f64(1);
+  b.add_tfar_f64(2);
+  ExpectInvalid(b, "both float (directions) and double (tfar_f64)");
+  b.clear_directions();
+  for (int i = 0; i < 6; ++i) b.add_directions_f64(1);
+  b.add_tnear(0);
+  b.add_tnear(0);
+  ExpectInvalid(b, "both float (tnear) and double (directions_f64, tfar_f64)");
+}
+
 TEST(DecodeRays, RefusesEachKindOfBadRayNamingItsIndex) {
   const float nan = std::numeric_limits<float>::quiet_NaN();
   const float inf = std::numeric_limits<float>::infinity();

@@ -17,6 +17,7 @@ import mortar_client
 HEADER = np.dtype([("magic", "S8"), ("version", "<u4"), ("reserved", "<u4"), ("count", "<u8")])
 RAY = np.dtype([("origin", "<f8", 3), ("dir", "<f4", 3), ("tnear", "<f4"), ("tfar", "<f4"),
                 ("reserved", "<u4")])
+RAY_V2 = np.dtype([("origin", "<f8", 3), ("dir", "<f8", 3), ("tnear", "<f8"), ("tfar", "<f8")])
 HIT = np.dtype([("t", "<f8"), ("facet", "<u8"), ("u", "<f4"), ("v", "<f4"),
                 ("normal", "<f4", 3), ("flags", "<u4")])
 
@@ -26,9 +27,10 @@ def read_rays(path):
     with open(path, "rb") as f:
         data = f.read()
     header = np.frombuffer(data, HEADER, 1)[0]
-    if header["magic"] != b"MORTRAYS" or header["version"] != 1:
-        sys.exit(f"{path}: not a version 1 .rays file")
-    return np.frombuffer(data, RAY, int(header["count"]), HEADER.itemsize)
+    if header["magic"] != b"MORTRAYS" or header["version"] not in (1, 2):
+        sys.exit(f"{path}: not a version 1 or 2 .rays file")
+    layout = RAY if header["version"] == 1 else RAY_V2
+    return np.frombuffer(data, layout, int(header["count"]), HEADER.itemsize)
 
 
 def write_hits(path, hits):
@@ -65,6 +67,7 @@ def main():
             else:
                 flags = client.occluded(rays["origin"], rays["dir"], rays["tnear"], rays["tfar"])
                 flags.astype(np.uint8).tofile(args.out)
+            print(f"{client.last_f64_rays} rays sent in f64")
         except mortar_client.MortarError as e:
             print(f"MortarError {e}")
             return 3

@@ -56,11 +56,11 @@ class ServerApi : public ::testing::Test {
       b.add_origins(r.origin[0]);
       b.add_origins(r.origin[1]);
       b.add_origins(r.origin[2]);
-      b.add_directions(r.dir[0]);
-      b.add_directions(r.dir[1]);
-      b.add_directions(r.dir[2]);
-      b.add_tnear(r.tnear);
-      b.add_tfar(r.tfar);
+      b.add_directions(static_cast<float>(r.dir[0]));
+      b.add_directions(static_cast<float>(r.dir[1]));
+      b.add_directions(static_cast<float>(r.dir[2]));
+      b.add_tnear(static_cast<float>(r.tnear));
+      b.add_tfar(static_cast<float>(r.tfar));
     }
     return b;
   }

@@ -22,9 +22,10 @@
 namespace mortar::testing {
 namespace {
 
-// (128 KiB - 4096) / 48 = 2645 rays per message, so the ~10k rays below take four.
+// (128 KiB - 4096) / 72 = 1763 rays per message (72 bytes: an f64 ray), so the ~10k rays below
+// take six.
 constexpr uint64_t kMaxMessageBytes = 128 << 10;
-constexpr uint64_t kRaysPerMessage = 2645;
+constexpr uint64_t kRaysPerMessage = 1763;
 constexpr size_t kOneMessageRays = 500;
 
 // The shared server, and the rays every test sends, made once from its mesh.
@@ -95,6 +96,10 @@ class PythonClient : public ::testing::Test {
     const CommandResult r = RunCheck("intersect", rays, out);
     ASSERT_EQ(r.exit_code, 0) << r.output;
     EXPECT_NE(r.output.find(SplitLine(rays.size())), std::string::npos) << r.output;
+    // Both clients send in f64 the messages that f32 would round, the same number of rays.
+    EXPECT_NE(r.output.find(absl::StrCat(server().client().last_f64_rays(), " rays sent in f64")),
+              std::string::npos)
+        << r.output;
     // The generated landscape has the generator's materials; both clients see them.
     EXPECT_NE(r.output.find("materials: soil,rock,bark,leaf"), std::string::npos) << r.output;
     absl::StatusOr<std::vector<Hit>> py = client::ReadAllHits(kEnv->shared()->dir.File(out));

@@ -2,7 +2,7 @@
 # common/ and proto/ alone: no MPI, no Embree.
 add_library(mortar_client
   client.cc
-  camera.cc
+  trace_camera.cc
   facet_cursor.cc
   csv_fields.cc
   grpc_status.cc

@@ -15,6 +15,7 @@
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "client/facet_cursor.h"
+#include "common/camera.h"
 #include "common/hit_fields.h"
 #include "common/ray.h"
 #include "mortar/v1/mortar.grpc.pb.h"
@@ -78,6 +79,14 @@ class Client {
   absl::Status IntersectBlocks(const RaySource& next, const HitSink& sink, uint64_t total_rays = 0);
   absl::Status OccludedBlocks(const RaySource& next, const OcclusionSink& sink,
                               uint64_t total_rays = 0);
+
+  // A camera frame generated and traced on the server (TraceCamera, common/camera.h): the hit
+  // of every pixel, row-major from the top-left, into `hits` (width x height slots), with the
+  // options' hit_fields. Bit for bit the frame's rays (Camera::PixelRay) sent to IntersectInto
+  // in f64. `rows_per_message` 0: the server's choice. The camera is checked here first
+  // (INVALID_ARGUMENT naming the field); progress counts pixels.
+  absl::Status TraceCamera(const CameraSpec& camera, std::span<Hit> hits,
+                           uint32_t rows_per_message = 0);
 
   // Server statistics summed over the messages of the last Intersect/Occluded call (ranks_used
   // is the maximum, as a sum of it means nothing).

@@ -113,14 +113,14 @@ class BinaryRayReader final : public RayReader {
   }
 
   absl::Status ReadBlock(size_t max_rays, std::vector<Ray>& out) override {
-    out.clear();
     const size_t n = static_cast<size_t>(std::min<uint64_t>(max_rays, count_ - rays_read_));
     buffer_.resize(n * record_);
     if (n > 0 && std::fread(buffer_.data(), record_, n, file_.get()) != n) {
+      out.clear();
       return absl::DataLossError(absl::StrCat(path_, ": read failed at ray ", rays_read_,
                                               " (byte offset ", Offset(rays_read_), ")"));
     }
-    out.resize(n);
+    out.resize(n);  // every field of every ray is written below: no clear() and refill first
     for (size_t i = 0; i < n; ++i) {
       const unsigned char* rec = buffer_.data() + i * record_;
       Ray& r = out[i];

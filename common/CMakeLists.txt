@@ -3,6 +3,7 @@
 # client/ links it.
 add_library(mortar_common
   big_vector.cc
+  camera.cc
   file_io.cc
   hit_fields.cc
   process_memory.cc

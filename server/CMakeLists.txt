@@ -13,6 +13,7 @@ add_library(mortar_server
   halo_exchange.cc
   ray_service.cc
   ray_stream.cc
+  camera_stream.cc
   resident_scene.cc
   scene_info.cc
   scene_loader.cc

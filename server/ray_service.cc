@@ -5,6 +5,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "server/batch_codec.h"
+#include "server/camera_stream.h"
 #include "server/facet_reader.h"
 #include "server/grpc_status.h"
 
@@ -88,9 +89,15 @@ absl::StatusOr<std::shared_ptr<Job>> RayServiceImpl::Start(
   absl::StatusOr<uint32_t> fields = DecodeHitFields(batch);  // checked for Occluded too
   if (!fields.ok()) return fields.status();
   if (rays->empty()) return std::shared_ptr<Job>();
-  auto job = std::make_shared<Job>(next_job_.fetch_add(1), kind, std::move(*rays));
+  return Submit(kind, std::move(*rays), *fields, context);
+}
+
+std::shared_ptr<Job> RayServiceImpl::Submit(TraceKind kind, std::vector<Ray> rays,
+                                            uint32_t hit_fields,
+                                            const grpc::ServerContextBase& context) {
+  auto job = std::make_shared<Job>(next_job_.fetch_add(1), kind, std::move(rays));
   job->materials = info_.materials_size() > 0;
-  job->hit_fields = *fields;
+  job->hit_fields = hit_fields;
   // The call's deadline, or the server's own limit when that comes sooner (or there is none).
   const auto client_left = context.deadline() - std::chrono::system_clock::now();
   const auto server_limit = std::chrono::duration_cast<Clock::duration>(
@@ -148,6 +155,11 @@ grpc::ServerBidiReactor<v1::RayBatch, v1::HitBatch>* RayServiceImpl::IntersectSt
 grpc::ServerBidiReactor<v1::RayBatch, v1::OcclusionBatch>* RayServiceImpl::OccludedStream(
     grpc::CallbackServerContext* context) {
   return new RayStream<v1::OcclusionBatch>(*this, *context, TraceKind::kOccluded);
+}
+
+grpc::ServerWriteReactor<v1::HitBatch>* RayServiceImpl::TraceCamera(
+    grpc::CallbackServerContext* context, const v1::CameraRequest* request) {
+  return new CameraStream(*this, *context, *request);
 }
 
 grpc::Status RayServiceImpl::GetSceneInfo(grpc::ServerContext*, const v1::SceneInfoRequest*,

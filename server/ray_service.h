@@ -27,7 +27,8 @@ namespace mortar::server {
 // The streams use gRPC's callback API (server/ray_stream.h); the unary calls, the scene info and
 // GetFacets are synchronous handlers.
 using RayServiceBase = v1::RayService::WithCallbackMethod_IntersectStream<
-    v1::RayService::WithCallbackMethod_OccludedStream<v1::RayService::Service>>;
+    v1::RayService::WithCallbackMethod_OccludedStream<
+        v1::RayService::WithCallbackMethod_TraceCamera<v1::RayService::Service>>>;
 
 class RayServiceImpl final : public RayServiceBase, private StreamHost {
  public:
@@ -53,6 +54,9 @@ class RayServiceImpl final : public RayServiceBase, private StreamHost {
       grpc::CallbackServerContext* context) override;
   grpc::ServerBidiReactor<v1::RayBatch, v1::OcclusionBatch>* OccludedStream(
       grpc::CallbackServerContext* context) override;
+  // server/camera_stream.h: the frame generated here, band by band, and traced as jobs.
+  grpc::ServerWriteReactor<v1::HitBatch>* TraceCamera(grpc::CallbackServerContext* context,
+                                                      const v1::CameraRequest* request) override;
   grpc::Status GetSceneInfo(grpc::ServerContext* context, const v1::SceneInfoRequest* request,
                             v1::SceneInfo* response) override;
   // Read from the mesh file by rank 0 alone, in blocks of kFacetsPerBatch.
@@ -65,6 +69,9 @@ class RayServiceImpl final : public RayServiceBase, private StreamHost {
   absl::Status Admit() const override;
   absl::StatusOr<std::shared_ptr<Job>> Start(TraceKind kind, const v1::RayBatch& batch,
                                              const grpc::ServerContextBase& context) override;
+  std::shared_ptr<Job> Submit(TraceKind kind, std::vector<Ray> rays, uint32_t hit_fields,
+                              const grpc::ServerContextBase& context) override;
+  uint64_t max_batch_rays() const override { return options_.max_batch_rays; }
   void Post(std::function<void()> work) override;
   void CallStarted() override { active_calls_.fetch_add(1); }
   void CallEnded() override { active_calls_.fetch_sub(1); }

@@ -6,7 +6,6 @@
 #include "server/grpc_status.h"
 
 namespace mortar::server {
-namespace {
 
 void FillStats(const Job& job, v1::TraceStats& stats) {
   stats.set_rays(job.rays().size());
@@ -17,8 +16,6 @@ void FillStats(const Job& job, v1::TraceStats& stats) {
   stats.set_server_seconds(
       std::chrono::duration<double>(std::chrono::steady_clock::now() - job.start()).count());
 }
-
-}  // namespace
 
 void EncodeAnswer(const Job& job, v1::HitBatch& out) {
   EncodeHits(job.hits, job.hit_fields, job.materials, out);

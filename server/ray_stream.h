@@ -12,6 +12,7 @@
 #include <functional>
 #include <memory>
 #include <mutex>
+#include <vector>
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
@@ -30,6 +31,12 @@ class StreamHost {
   // empty batch. The engine finishes a job past its deadline as DEADLINE_EXCEEDED.
   virtual absl::StatusOr<std::shared_ptr<Job>> Start(TraceKind kind, const v1::RayBatch& batch,
                                                      const grpc::ServerContextBase& context) = 0;
+  // Submits rays made on the server (TraceCamera's) as a job with `hit_fields` and `context`'s
+  // deadline; the rays are valid (they were made so).
+  virtual std::shared_ptr<Job> Submit(TraceKind kind, std::vector<Ray> rays, uint32_t hit_fields,
+                                      const grpc::ServerContextBase& context) = 0;
+  // The server's --max-batch-rays: the most rays one job (one message) may hold.
+  virtual uint64_t max_batch_rays() const = 0;
   // Runs `work` soon on a thread of the host's, never the caller's: a job finishes on the engine
   // thread, which must not encode answers.
   virtual void Post(std::function<void()> work) = 0;
@@ -79,6 +86,9 @@ class RayStream final : public grpc::ServerBidiReactor<v1::RayBatch, Answer> {
   int holds_ = 1;  // gRPC's (until OnDone) and each job callback's still to run
   bool reading_ = false, writing_ = false, closed_ = false, ended_ = false;
 };
+
+// A finished job's statistics as TraceStats.
+void FillStats(const Job& job, v1::TraceStats& stats);
 
 // The answer of a finished job, as Intersect / Occluded send it (FORMATS.md §5), with its stats.
 void EncodeAnswer(const Job& job, v1::HitBatch& out);

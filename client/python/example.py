@@ -1,5 +1,5 @@
 """Connects to a Mortar server, prints what it serves, traces a few rays down onto the scene
-and a shadow ray from each hit.
+and a shadow ray from each hit, and asks for a fisheye frame made on the server.
 
     PYTHONPATH=build/python /usr/bin/python3 build/python/example.py --server 127.0.0.1:50051
 """
@@ -61,6 +61,17 @@ def main():
                   f"({x:.3f}, {y:.3f}, {z:.3f}), normal {np.round(hits.normal[i], 4)}, "
                   f"{'in shadow' if shadowed[i] else 'in the sun'}")
         print(f"{int(hits.hit.sum())} of {args.rays} rays hit")
+
+        # A frame made and traced on the server (TraceCamera): a downward fisheye 2 m above the
+        # centre of the box, only t and facet sent back (16 bytes a pixel).
+        centre = [(box.min_x + box.max_x) / 2, (box.min_y + box.max_y) / 2]
+        frame = client.trace_camera(eye=centre + [box.max_z + 2], look_at=centre + [box.min_z],
+                                    up=(0, 1, 0), width=64, height=64, projection="fisheye",
+                                    fov=180, fields=("t", "facet"))
+        seen = frame.hit.reshape(64, 64)
+        print(f"fisheye 64x64: {int(seen.sum())} pixels see the scene, nearest at "
+              f"{frame.t[frame.hit].min():.3f} m, {len(np.unique(frame.facet[frame.hit]))} "
+              f"facets in view")
 
 
 if __name__ == "__main__":

@@ -303,6 +303,20 @@ class _Message:
             f"input): the answer has {got} {what} values for {self.rays} rays (expected {want})")
 
 
+def _band_rays(data, wanted):
+    """The rays a HitBatch answers: the length of its first field with a value a ray."""
+    try:
+        fields = _split_fields(data)
+        for name in ("facet", "t", "material", "normals", "u", "v"):
+            if wanted is None or name in wanted:
+                size = _repeated(fields, _HIT_FIELDS[name]).size
+                if size:
+                    return size // 3 if name == "normals" else size
+    except ValueError as e:
+        raise MortarError(grpc.StatusCode.INTERNAL, f"bad answer: {e}") from e
+    return 0
+
+
 def _decode_hits(data, m, out, wanted=None):
     """Writes the HitBatch `data` answering message `m` into `out`; returns its TraceStats.
     `wanted`: the fields asked for (None: all); the others get the miss values."""
@@ -491,6 +505,9 @@ class Client:
                        for kind in ("Intersect", "Occluded")}
         self._stream = {kind: self._channel.stream_stream(_method_path(service, kind + "Stream"))
                         for kind in ("Intersect", "Occluded")}
+        self._trace_camera = self._channel.unary_stream(
+            _method_path(service, "TraceCamera"),
+            request_serializer=mortar_pb2.CameraRequest.SerializeToString)
         health = health_pb2.DESCRIPTOR.services_by_name["Health"]
         self._health_check = self._channel.unary_unary(
             _method_path(health, "Check"),
@@ -587,6 +604,61 @@ class Client:
                    material=np.empty(n, np.uint32))
         self._run("Intersect", rays, lambda data, m: _decode_hits(data, m, out, wanted),
                   _field_mask(wanted), precision)
+        return out
+
+    def trace_camera(self, eye, look_at, width, height, up=(0.0, 0.0, 1.0), fov=60.0,
+                     projection="pinhole", ortho_width=0.0, jitter_seed=None, fields=None,
+                     rows_per_message=0):
+        """A camera frame generated and traced on the server (TraceCamera): Hits of the
+        width x height pixels, row-major from the top-left (reshape to (height, width)).
+
+        projection: "pinhole" (fov: horizontal, in (0, 180)), "fisheye" (equidistant, fov
+        across the width, in (0, 360]; pixels outside the image circle are misses) or "ortho"
+        (parallel rays from a rectangle ortho_width wide around eye). jitter_seed: None for each
+        pixel's centre, else a seeded point of it. fields as in intersect. The frame equals the
+        same rays sent to intersect in f64, bit for bit. MortarError(INVALID_ARGUMENT) names a
+        bad camera field.
+        """
+        names = {"pinhole": mortar_pb2.CameraRequest.PINHOLE,
+                 "fisheye": mortar_pb2.CameraRequest.FISHEYE,
+                 "ortho": mortar_pb2.CameraRequest.ORTHOGRAPHIC}
+        if projection not in names:
+            raise ValueError(f"projection must be one of {', '.join(names)}, not {projection!r}")
+        wanted = _hit_fields(fields)
+        request = mortar_pb2.CameraRequest(
+            projection=names[projection], fov_degrees=fov, ortho_width=ortho_width,
+            width=width, height=height, jitter=jitter_seed is not None,
+            jitter_seed=jitter_seed or 0, rows_per_message=rows_per_message)
+        for name, value in (("eye", eye), ("look_at", look_at), ("up", up)):
+            x, y, z = (float(c) for c in value)
+            getattr(request, name).CopyFrom(mortar_pb2.Vec3(x=x, y=y, z=z))
+        if wanted is not None:
+            request.hit_fields.paths.extend(wanted)
+        n = width * height
+        out = Hits(t=np.empty(n, np.float64), facet=np.empty(n, np.uint64),
+                   u=np.empty(n, np.float32), v=np.empty(n, np.float32),
+                   normal=np.empty((n, 3), np.float32), hit=np.empty(n, bool),
+                   material=np.empty(n, np.uint32))
+        self.last_stats = mortar_pb2.TraceStats()
+        self.last_f64_rays = 0
+        done = index = 0
+        try:
+            for data in self._trace_camera(request, timeout=self._deadline):
+                rays = _band_rays(data, wanted)
+                if rays == 0 or rays % width or rays > n - done:
+                    raise MortarError(grpc.StatusCode.INTERNAL,
+                                      f"TraceCamera: message {index} holds {rays} pixels: not "
+                                      f"whole rows of {width} within the {n - done} left")
+                _add_stats(self.last_stats, _decode_hits(data, _Message(index, done, rays), out,
+                                                         wanted))
+                done += rays
+                index += 1
+        except grpc.RpcError as e:
+            raise MortarError(e.code(), e.details()) from None
+        if done != n:
+            raise MortarError(grpc.StatusCode.INTERNAL,
+                              f"TraceCamera: the server ended the frame after {done} of {n} "
+                              "pixels")
         return out
 
     def occluded(self, origins, directions, tnear=None, tfar=None, precision="auto"):

@@ -1,6 +1,7 @@
-// `mortar-query render`: a pinhole-camera image of the scene, traced through the client library:
-// Lambert shading, depth, a false colour per facet or a colour per material, and optionally the
-// facet id of every pixel (the Sensor Engine's real input).
+// `mortar-query render`: a camera image of the scene (pinhole, fisheye or orthographic), traced on
+// the server (TraceCamera) or, with --via-rays, sent as rays: Lambert shading, depth, a false
+// colour per facet or a colour per material, and optionally the facet id of every pixel (the
+// Sensor Engine's real input).
 #include <algorithm>
 #include <array>
 #include <cmath>
@@ -12,7 +13,7 @@
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_split.h"
-#include "client/camera.h"
+#include "common/camera.h"
 #include "client/ray_files.h"
 #include "client/tools/cli_options.h"
 #include "client/tools/commands.h"
@@ -21,17 +22,23 @@
 namespace mortar::client {
 namespace {
 
-constexpr size_t kBlockPixels = 1 << 16;
 constexpr char kIdsMagic[8] = {'M', 'O', 'R', 'T', 'P', 'I', 'D', 'S'};
 constexpr double kAmbient = 0.15;
 constexpr char kRenderHelp[] =
-    "Render a pinhole-camera view to PNG. --ids writes the facet id of every pixel: magic "
+    "Render a camera view to PNG, traced on the server (TraceCamera) unless --via-rays. --ids "
+    "writes the facet id of every pixel: magic "
     "MORTPIDS, u32 version 1, u32 width, u32 height, u32 0, then width*height u64 ids "
     "row-major from the top-left (2^64-1 = sky), little-endian";
 
 struct RenderArgs {
   std::vector<double> eye, look_at, up = {0, 0, 1}, sun = {0.4, 0.3, 0.85};
+  std::string camera = "pinhole";
   double fov = 60;
+  double ortho_width = 0;
+  bool jitter = false;
+  uint64_t jitter_seed = 0;
+  bool via_rays = false;
+  uint32_t rows_per_message = 0;
   std::string size = "800x600";
   std::string out;
   std::string ids;
@@ -42,9 +49,9 @@ absl::StatusOr<std::pair<uint32_t, uint32_t>> ParseSize(const std::string& s) {
   const std::vector<std::string> parts = absl::StrSplit(s, 'x');
   uint32_t w = 0, h = 0;
   if (parts.size() != 2 || !absl::SimpleAtoi(parts[0], &w) || !absl::SimpleAtoi(parts[1], &h) ||
-      w == 0 || h == 0 || uint64_t{w} * h > (uint64_t{1} << 28)) {
+      w == 0 || h == 0 || uint64_t{w} * h > (uint64_t{1} << 26)) {
     return absl::InvalidArgumentError(
-        absl::StrCat("--size '", s, "': give WxH, e.g. 1920x1080 (at most 2^28 pixels)"));
+        absl::StrCat("--size '", s, "': give WxH, e.g. 1920x1080 (at most 2^26 pixels)"));
   }
   return std::make_pair(w, h);
 }
@@ -99,7 +106,21 @@ CommandRunner AddRenderCommand(CLI::App& app, CLI::App*& sub) {
   AddXyzOption(*sub, "--eye", args->eye, "Camera position X,Y,Z (world)")->required();
   AddXyzOption(*sub, "--look-at", args->look_at, "Point the camera looks at X,Y,Z")->required();
   AddXyzOption(*sub, "--up", args->up, "Up direction X,Y,Z")->capture_default_str();
+  sub->add_option("--camera", args->camera,
+                  "pinhole; fisheye (equidistant, --fov across the width, up to 360; pixels "
+                  "outside the image circle are black); ortho (parallel rays from a rectangle "
+                  "--ortho-width wide around --eye: a nadir or pushbroom sensor)")
+      ->check(CLI::IsMember({"pinhole", "fisheye", "ortho"}))
+      ->capture_default_str();
   sub->add_option("--fov", args->fov, "Horizontal field of view, degrees")->capture_default_str();
+  sub->add_option("--ortho-width", args->ortho_width, "Orthographic: image width, world units");
+  sub->add_flag("--jitter", args->jitter, "A seeded random point of each pixel, not its centre");
+  sub->add_option("--jitter-seed", args->jitter_seed, "Seed of --jitter")->capture_default_str();
+  sub->add_flag("--via-rays", args->via_rays,
+                "Send the frame's rays (f64) to IntersectStream instead of asking for the frame "
+                "(TraceCamera): the same image, bit for bit, for comparison");
+  sub->add_option("--rows-per-message", args->rows_per_message,
+                  "TraceCamera: image rows per answer (0: the server's choice)");
   sub->add_option("--size", args->size, "Image size WxH")->capture_default_str();
   sub->add_option("--out", args->out, "Output PNG")->required();
   sub->add_option("--mode", args->mode,
@@ -114,9 +135,20 @@ CommandRunner AddRenderCommand(CLI::App& app, CLI::App*& sub) {
   return [args](Client& client, ProgressBar&) {
     absl::StatusOr<std::pair<uint32_t, uint32_t>> size = ParseSize(args->size);
     if (!size.ok()) return Fail(kExitBadInput, size.status());
-    absl::StatusOr<PinholeCamera> camera =
-        PinholeCamera::Make(Vec3(args->eye), Vec3(args->look_at), Vec3(args->up), args->fov,
-                            size->first, size->second);
+    CameraSpec spec;
+    spec.projection = args->camera == "fisheye" ? Projection::kFisheye
+                      : args->camera == "ortho" ? Projection::kOrthographic
+                                                : Projection::kPinhole;
+    spec.eye = Vec3(args->eye);
+    spec.look_at = Vec3(args->look_at);
+    spec.up = Vec3(args->up);
+    spec.fov_degrees = args->fov;
+    spec.ortho_width = args->ortho_width;
+    spec.width = size->first;
+    spec.height = size->second;
+    spec.jitter = args->jitter;
+    spec.jitter_seed = args->jitter_seed;
+    absl::StatusOr<Camera> camera = Camera::Make(spec);
     if (!camera.ok()) return Fail(kExitBadInput, camera.status());
     double sun[3] = {args->sun[0], args->sun[1], args->sun[2]};
     const double sun_len = std::sqrt(sun[0] * sun[0] + sun[1] * sun[1] + sun[2] * sun[2]);
@@ -146,54 +178,63 @@ CommandRunner AddRenderCommand(CLI::App& app, CLI::App*& sub) {
     std::vector<uint8_t> rgb(3 * pixels);
     std::vector<uint64_t> ids(!args->ids.empty() ? pixels : 0);
     std::vector<float> depth(args->mode == "depth" ? pixels : 0);
-    uint64_t next = 0, done = 0;
-    std::vector<Ray> block;
-    RaySource source = [&]() -> absl::StatusOr<std::span<const Ray>> {
-      block.clear();
-      for (; next < pixels && block.size() < kBlockPixels; ++next) {
-        block.push_back(camera->PixelRay(next));
+    // Every pixel's hit: from the server's frame, or from the frame's rays sent as rays.
+    std::vector<Hit> hits(pixels);
+    absl::Status traced;
+    if (args->via_rays) {
+      std::vector<Ray> rays;
+      std::vector<uint64_t> pixel_of;  // fisheye pixels outside the circle have no ray
+      Ray r;
+      for (uint64_t p = 0; p < pixels; ++p) {
+        if (camera->PixelRay(p, r)) rays.push_back(r), pixel_of.push_back(p);
       }
-      return std::span<const Ray>(block);
-    };
-    HitSink sink = [&](std::span<const Hit> hits) -> absl::Status {
-      for (const Hit& h : hits) {
-        const uint64_t p = done++;
-        uint8_t* px = &rgb[3 * p];
-        if (!ids.empty()) ids[p] = h.hit ? h.facet : kNoFacet;
-        const Ray r = camera->PixelRay(p);
-        if (!h.hit) {
-          Sky(r, px);
-          if (!depth.empty()) depth[p] = -1;
-          continue;
-        }
-        if (args->mode == "facet") {
-          FacetColour(h.facet, px);
-        } else if (args->mode == "depth") {
-          depth[p] = static_cast<float>(h.t);  // unit directions: t is in metres
-        } else {
-          // Two-sided Lambert: the normal turned towards the camera.
-          double n[3] = {h.normal[0], h.normal[1], h.normal[2]};
-          if (n[0] * r.dir[0] + n[1] * r.dir[1] + n[2] * r.dir[2] > 0) {
-            for (double& c : n) c = -c;
-          }
-          const double lambert = std::max(0.0, n[0] * sun[0] + n[1] * sun[1] + n[2] * sun[2]);
-          const double shade = kAmbient + (1 - kAmbient) * lambert;
-          std::array<uint8_t, 3> base = {225, 215, 185};
-          if (!palette.empty()) {
-            if (h.material >= palette.size()) {
-              return absl::InternalError(absl::StrCat("pixel ", p, ": material ", h.material,
-                                                      " is not one of the scene's ",
-                                                      palette.size()));
-            }
-            base = palette[h.material];
-          }
-          for (int c = 0; c < 3; ++c) px[c] = static_cast<uint8_t>(std::lround(base[c] * shade));
-        }
+      std::vector<Hit> got(rays.size());
+      traced = client.IntersectInto(rays, got);
+      for (size_t i = 0; i < got.size(); ++i) hits[pixel_of[i]] = got[i];
+    } else {
+      traced = client.TraceCamera(spec, hits, args->rows_per_message);
+    }
+    if (!traced.ok()) {
+      return Fail(absl::IsInvalidArgument(traced) ? kExitBadInput : kExitServerError, traced);
+    }
+    for (uint64_t p = 0; p < pixels; ++p) {
+      const Hit& h = hits[p];
+      uint8_t* px = &rgb[3 * p];
+      if (!ids.empty()) ids[p] = h.hit ? h.facet : kNoFacet;
+      Ray r;
+      if (!camera->PixelRay(p, r)) {  // outside a fisheye's image circle: black, no depth
+        if (!depth.empty()) depth[p] = -1;
+        continue;
       }
-      return absl::OkStatus();
-    };
-    if (absl::Status s = client.IntersectBlocks(source, sink, pixels); !s.ok()) {
-      return Fail(kExitServerError, s);
+      if (!h.hit) {
+        Sky(r, px);
+        if (!depth.empty()) depth[p] = -1;
+        continue;
+      }
+      if (args->mode == "facet") {
+        FacetColour(h.facet, px);
+      } else if (args->mode == "depth") {
+        depth[p] = static_cast<float>(h.t);  // unit directions: t is in metres
+      } else {
+        // Two-sided Lambert: the normal turned towards the camera.
+        double n[3] = {h.normal[0], h.normal[1], h.normal[2]};
+        if (n[0] * r.dir[0] + n[1] * r.dir[1] + n[2] * r.dir[2] > 0) {
+          for (double& c : n) c = -c;
+        }
+        const double lambert = std::max(0.0, n[0] * sun[0] + n[1] * sun[1] + n[2] * sun[2]);
+        const double shade = kAmbient + (1 - kAmbient) * lambert;
+        std::array<uint8_t, 3> base = {225, 215, 185};
+        if (!palette.empty()) {
+          if (h.material >= palette.size()) {
+            return Fail(kExitServerError,
+                        absl::InternalError(absl::StrCat("pixel ", p, ": material ", h.material,
+                                                         " is not one of the scene's ",
+                                                         palette.size())));
+          }
+          base = palette[h.material];
+        }
+        for (int c = 0; c < 3; ++c) px[c] = static_cast<uint8_t>(std::lround(base[c] * shade));
+      }
     }
     if (!depth.empty()) {
       float near = std::numeric_limits<float>::infinity(), far = 0;

@@ -31,3 +31,9 @@ target_link_libraries(speed_accuracy PRIVATE mortar_accuracy CLI11::CLI11 absl::
 # build/bin/core_scaling [repeat] [MiB]. The ceiling of eq. 4.1 efficiency for each.
 add_executable(core_scaling core_scaling.cc)
 target_link_libraries(core_scaling PRIVATE Threads::Threads)
+
+# The transport floor through mortar-query against the in-process client, per hit-field set and
+# ray file version: tests/bench/cli_transport_bench.sh [--rays 1000000] [--repeat 5]
+add_executable(client_floor_bench client_floor_bench.cc)
+target_link_libraries(client_floor_bench PRIVATE mortar_client)
+add_dependencies(client_floor_bench fake_ray_server mortar_query)

@@ -67,6 +67,21 @@ std::vector<Ray> CameraRays(const std::array<double, 6>& b, size_t count, double
   return rays;
 }
 
+CameraSpec FrameCamera(const std::array<double, 6>& b, size_t count, double distance) {
+  const uint32_t side = std::max<uint32_t>(1, static_cast<uint32_t>(std::sqrt(double(count))));
+  const double c[3] = {0.5 * (b[0] + b[3]), 0.5 * (b[1] + b[4]), 0.5 * (b[2] + b[5])};
+  const double el = 40 * M_PI / 180, az = 30 * M_PI / 180;
+  CameraSpec spec;
+  spec.eye = {c[0] + distance * std::cos(el) * std::cos(az),
+              c[1] + distance * std::cos(el) * std::sin(az), c[2] + distance * std::sin(el)};
+  spec.look_at = {c[0], c[1], c[2]};
+  spec.up = {0, 0, 1};
+  const double half = 0.5 * std::max(b[3] - b[0], b[4] - b[1]);
+  spec.fov_degrees = 2 * std::atan(0.9 * half / distance) * 180 / M_PI;
+  spec.width = spec.height = side;
+  return spec;
+}
+
 // From the centroids of random facets, lifted 1 mm along the facet's normal (turned to face up),
 // in cosine-weighted directions about that normal: the rays a radiative-transfer solver sends.
 std::vector<Ray> HemisphereRays(const mesh::MeshData& mesh, size_t count, uint64_t seed) {

@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "absl/status/statusor.h"
+#include "common/camera.h"
 #include "common/ray.h"
 #include "mesh/mesh_writer.h"
 
@@ -21,6 +22,10 @@ absl::StatusOr<mesh::MeshData> ReadMesh(const std::string& path);
 // azimuth 30 degrees, looking at the centre; side x side pixels in scanline order, unit directions.
 std::vector<Ray> CameraRays(const std::array<double, 6>& bounds, size_t count,
                                      double distance);
+
+// The pinhole camera of CameraRays as a common/camera.h camera (TraceCamera's): the same eye,
+// view and field of view, side x side pixels. Its rays are f64 (Camera::PixelRay).
+CameraSpec FrameCamera(const std::array<double, 6>& bounds, size_t count, double distance);
 
 // `count` rays from random facet centroids, lifted slightly along the upward-turned normal, in
 // cosine-weighted directions about it.

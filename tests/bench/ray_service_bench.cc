@@ -58,7 +58,7 @@ struct Options {
   bool profile = false;
   bool transport_floor = true;
   std::vector<std::string> server_args;  // passed on to mortard, e.g. --no-seam-test
-  std::vector<std::string> sets = {"camera", "hemisphere"};  // which ray sets to run
+  std::vector<std::string> sets = {"camera", "hemisphere", "frame"};  // which ray sets to run
   std::vector<std::string> hit_fields;  // the service runs' RayBatch.hit_fields (empty: all)
   uint32_t hit_field_mask = kAllHitFields;
 };
@@ -88,6 +88,7 @@ std::string Uptime() {
 struct RaySet {
   const char* name;
   std::vector<Ray> rays;
+  std::optional<CameraSpec> camera;  // "frame": the camera whose pixels `rays` are
   std::vector<Hit> baseline;
   std::vector<uint8_t> baseline_occluded;
   double baseline_mrays = 0, baseline_occluded_mrays = 0;
@@ -361,6 +362,32 @@ bool RunService(const Options& o, int np, int threads, const Baseline& baseline,
     rows.push_back(row);
     if (o.profile) Profile(set.rays, hits, *per_message);
 
+    if (set.camera) {  // the same frame made on the server (TraceCamera), all fields and t,facet
+      rows.back().set = "frame-rays";
+      for (const bool two : {false, true}) {
+        absl::StatusOr<std::unique_ptr<client::Client>> frame_client =
+            Connect(o, server.address(), two ? kHitT | kHitFacet : o.hit_field_mask);
+        if (!frame_client.ok()) return false;
+        client::Client& fc = **frame_client;
+        std::vector<Hit> frame(n);
+        if (!fc.TraceCamera(*set.camera, frame).ok()) return false;  // warm-up
+        const std::optional<std::vector<Run>> frame_runs = time_pairs(
+            [&] { return baseline.Intersect(set.rays, baseline_hits); },
+            [&] { return fc.TraceCamera(*set.camera, frame); }, "frame");
+        if (!frame_runs) return false;
+        // time_pairs reads `c`'s statistics; these calls' are fc's (the last run's, for all).
+        std::vector<Run> with_stats = *frame_runs;
+        for (Run& r : with_stats) {
+          r.stats = fc.last_stats();
+          r.server = fc.last_stats().server_seconds();
+        }
+        ServiceRow frow = make_row(two ? "frame-tf" : "frame", n, with_stats);
+        if (!two) frow.agreement = AgreementText(set.rays, frame, set.baseline);
+        frow.messages = 0;  // one request; the answer's bands
+        rows.push_back(frow);
+      }
+    }
+
     if (std::string(set.name) == "hemisphere") {
       std::vector<uint8_t> occluded(n);
       const std::optional<std::vector<Run>> occ =
@@ -503,7 +530,7 @@ void PrintTable(const std::vector<ServiceRow>& rows) {
               "server_s", "wall_s", "srv%", "agreement with baseline");
   for (const ServiceRow& r : rows) {
     const double ratio = r.ratio;
-    const double target = r.set == "camera" ? 0.7 : 0.9;
+    const double target = r.set == "camera" ? 0.7 : r.set.rfind("frame", 0) == 0 ? 0.8 : 0.9;
     std::printf(
         "%-10s %3d %4d %6llu %8.2f %8.2f %6.2f %4.1f%s %7.3f %7.3f %4llu %8.3f %8.3f %5.0f%%  %s\n",
         r.set.c_str(), r.np, r.threads_per_rank, static_cast<unsigned long long>(r.messages),
@@ -550,8 +577,10 @@ int Main(int argc, char** argv) {
   app.add_option("--server-arg", o.server_args,
                  "An argument for mortard (repeatable), e.g. "
                  "--server-arg=--no-seam-test");
-  app.add_option("--sets", o.sets, "Ray sets to run (camera, hemisphere)")
-      ->check(CLI::IsMember({"camera", "hemisphere"}))
+  app.add_option("--sets", o.sets,
+                 "Ray sets to run (camera, hemisphere; frame: a pinhole frame sent as f64 rays "
+                 "and made on the server by TraceCamera, all fields and t,facet)")
+      ->check(CLI::IsMember({"camera", "hemisphere", "frame"}))
       ->capture_default_str();
   app.add_flag("--profile", o.profile, "Client-side pack/serialise/parse/decode seconds");
   app.add_flag("--transport-floor,!--no-transport-floor", o.transport_floor,
@@ -587,6 +616,16 @@ int Main(int argc, char** argv) {
     if (name == "camera") {
       s.name = "camera";
       s.rays = CameraRays(b, o.rays, o.camera_distance);
+    } else if (name == "frame") {
+      s.name = "frame";
+      s.camera = FrameCamera(b, o.rays, o.camera_distance);
+      const absl::StatusOr<Camera> camera = Camera::Make(*s.camera);
+      if (!camera.ok()) {
+        std::fprintf(stderr, "frame: %s\n", camera.status().ToString().c_str());
+        return 1;
+      }
+      s.rays.resize(camera->pixels());
+      for (uint64_t p = 0; p < camera->pixels(); ++p) camera->PixelRay(p, s.rays[p]);
     } else {
       s.name = "hemisphere";
       s.rays = HemisphereRays(*mesh, o.rays, o.seed);

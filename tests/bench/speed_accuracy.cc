@@ -68,6 +68,7 @@ int main(int argc, char** argv) {
        [](acc::SceneSize s, const std::string&) { return acc::DenseVegetation(s); }},
       {"clustered",
        [](acc::SceneSize s, const std::string&) { return acc::ClusteredVegetation(s); }},
+      {"flyover", acc::Flyover},
   };
   for (const auto& [name, make] : makers) {
     if (!wanted(only_scenes, name)) continue;
@@ -77,16 +78,23 @@ int main(int argc, char** argv) {
       std::cerr << name << ": " << prepared.status() << "\n";
       return 1;
     }
-    for (const acc::TracingMode& mode : acc::AllModes()) {
+    // Every mode on the rays as given; on the flyover scene (f64 rays) the default mode also on
+    // the same rays rounded to f32, as a client sending f32 sends them (mode "<name>-f32rays").
+    std::vector<std::pair<acc::TracingMode, bool>> runs;
+    for (const acc::TracingMode& mode : acc::AllModes()) runs.push_back({mode, false});
+    if (name == "flyover") runs.push_back({acc::DefaultMode(), true});
+    for (const auto& [mode, f32_rays] : runs) {
       if (!wanted(only_modes, mode.name)) continue;
       acc::MeasureOptions options;
       options.repeats = repeats;
       options.device = *device;
+      options.f32_rays = f32_rays;
       auto f = acc::Measure(**prepared, mode, options);
       if (!f.ok()) {
         std::cerr << name << " / " << mode.name << ": " << f.status() << "\n";
         return 1;
       }
+      if (f32_rays) f->mode += "-f32rays";
       out << acc::CsvRow(*f) << "\n";
       out.flush();
       std::fprintf(stderr, "%-17s %-13s %8.3f %9.2e %9.2e %9.2e %9.2e %9.2e %8zu %9.2e %9.2e %7.1f\n",

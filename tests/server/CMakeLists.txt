@@ -16,6 +16,13 @@ foreach(name correctness api lifecycle)
                       TIMEOUT 300)
 endforeach()
 
+# TraceCamera: frames made on the server against the same frames sent as rays.
+add_executable(server_camera_test server_camera_test.cc)
+target_link_libraries(server_camera_test PRIVATE mortar_server_test_support
+                      mortar_raycast_chunked_util GTest::gtest_main)
+add_dependencies(server_camera_test mortard mortar_query)
+mortar_add_mpi_test(NAME server_camera TARGET server_camera_test DRIVER NP 1 2 3 TIMEOUT 300)
+
 # mortar-query render, skyview and sun against the reference and analytic scenes.
 add_executable(server_queries_test server_queries_test.cc)
 target_link_libraries(server_queries_test PRIVATE mortar_server_test_support GTest::gtest_main)

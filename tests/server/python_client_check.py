@@ -8,6 +8,7 @@ server_python_client_test: writes the hits as a .hits file, or the occlusion fla
 """
 
 import argparse
+import json
 import sys
 
 import numpy as np
@@ -50,11 +51,22 @@ def main():
     """Runs one query; exit 0, or 3 on a MortarError."""
     parser = argparse.ArgumentParser()
     parser.add_argument("--server", required=True)
-    parser.add_argument("query", choices=["intersect", "occluded"])
-    parser.add_argument("rays")
+    parser.add_argument("query", choices=["intersect", "occluded", "camera"])
+    parser.add_argument("rays", help="a .rays file, or for camera the trace_camera keyword "
+                                     "arguments as JSON")
     parser.add_argument("out")
     args = parser.parse_args()
 
+    if args.query == "camera":
+        with mortar_client.Client(args.server, deadline=120) as client:
+            try:
+                hits = client.trace_camera(**json.loads(args.rays))
+            except mortar_client.MortarError as e:
+                print(f"MortarError {e}")
+                return 3
+            write_hits(args.out, hits)
+            print(f"{len(hits)} pixels, {int(hits.hit.sum())} hit")
+        return 0
     rays = read_rays(args.rays)
     with mortar_client.Client(args.server, deadline=120) as client:
         per = client.rays_per_message()

@@ -13,7 +13,9 @@
 #include <vector>
 
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
 #include "client/ray_files.h"
+#include "common/camera.h"
 #include "tests/common/test_support.h"
 #include "tests/server/server_process.h"
 #include "tests/server/server_test_util.h"
@@ -164,6 +166,51 @@ class PythonClient : public ::testing::Test {
   }
 };
 
+// Python's trace_camera asks for the frame the C++ client's TraceCamera does, bit for bit, and
+// a bad camera is refused with the server's text.
+TEST_F(PythonClient, TraceCameraEqualsTheCppClients) {
+  const auto& b = kEnv->shared()->reference.bounds;
+  CameraSpec spec;
+  spec.projection = Projection::kFisheye;
+  spec.eye = {0.5 * (b[0] + b[3]), 0.5 * (b[1] + b[4]), b[5] + 3};
+  spec.look_at = {spec.eye[0], spec.eye[1], b[2] - 10};
+  spec.up = {0, 1, 0};
+  spec.fov_degrees = 190;
+  spec.width = 60;
+  spec.height = 40;
+  spec.jitter = true;
+  spec.jitter_seed = 77;
+  std::vector<Hit> cpp(spec.width * spec.height);
+  ASSERT_TRUE(server().client().TraceCamera(spec, cpp, 9).ok());
+  const std::string json = absl::StrFormat(
+      R"({"eye": [%.17g, %.17g, %.17g], "look_at": [%.17g, %.17g, %.17g], "up": [0, 1, 0],)"
+      R"( "fov": 190, "width": 60, "height": 40, "projection": "fisheye", "jitter_seed": 77,)"
+      R"( "rows_per_message": 9})",
+      spec.eye[0], spec.eye[1], spec.eye[2], spec.look_at[0], spec.look_at[1], spec.look_at[2]);
+  const std::string out = kEnv->shared()->dir.File("camera.hits");
+  const CommandResult r = RunPython({SourceDir() + "/tests/server/python_client_check.py",
+                                     "--server", server().address(), "camera", json, out});
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  absl::StatusOr<std::vector<Hit>> py = client::ReadAllHits(out);
+  ASSERT_TRUE(py.ok()) << py.status();
+  ASSERT_EQ(py->size(), cpp.size());
+  size_t hits = 0;
+  for (size_t i = 0; i < cpp.size(); ++i) {
+    ASSERT_TRUE(SameBits(cpp[i], (*py)[i])) << "pixel " << i;
+    hits += cpp[i].hit;
+  }
+  EXPECT_GT(hits, cpp.size() / 3);
+  const CommandResult bad =
+      RunPython({SourceDir() + "/tests/server/python_client_check.py", "--server",
+                 server().address(), "camera",
+                 R"({"eye": [0, 0, 0], "look_at": [1, 0, 0], "width": 0, "height": 4})", out});
+  EXPECT_EQ(bad.exit_code, 3) << bad.output;
+  EXPECT_NE(bad.output.find("MortarError INVALID_ARGUMENT: camera: width x height = 0x4 has no "
+                            "pixels"),
+            std::string::npos)
+      << bad.output;
+}
+
 TEST_F(PythonClient, RaysTakeSeveralMessages) {
   absl::StatusOr<uint64_t> per = server().client().RaysPerMessage();
   ASSERT_TRUE(per.ok()) << per.status();
@@ -209,6 +256,7 @@ TEST_F(PythonClient, ExampleRuns) {
   EXPECT_NE(r.output.find("ray 6: facet "), std::string::npos) << r.output;
   EXPECT_NE(r.output.find("7 of 7 rays hit"), std::string::npos) << r.output;
   EXPECT_NE(r.output.find("materials: soil, rock, bark, leaf"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("fisheye 64x64: "), std::string::npos) << r.output;
 }
 
 }  // namespace

@@ -15,7 +15,7 @@
 #include <vector>
 
 #include "absl/strings/str_format.h"
-#include "client/camera.h"
+#include "common/camera.h"
 #include "client/ray_files.h"
 #include "mesh/mesh_writer.h"
 #include "tests/common/test_support.h"
@@ -201,7 +201,13 @@ TEST_F(Queries, RenderedFacetIdsMatchTheReferencePixelByPixel) {
   const std::string bin = ReadFileBytes(ids);
   ASSERT_EQ(bin.size(), 24 + 8 * size_t{w} * h);
   EXPECT_EQ(bin.substr(0, 8), "MORTPIDS");
-  auto camera = client::PinholeCamera::Make(eye, at, {0, 0, 1}, 50, w, h);
+  CameraSpec spec;
+  spec.eye = eye;
+  spec.look_at = at;
+  spec.fov_degrees = 50;
+  spec.width = w;
+  spec.height = h;
+  auto camera = Camera::Make(spec);
   ASSERT_TRUE(camera.ok()) << camera.status();
   auto ref = raycast::ReferenceTracer::Build(s.data);
   ASSERT_TRUE(ref.ok()) << ref.status();
@@ -209,7 +215,8 @@ TEST_F(Queries, RenderedFacetIdsMatchTheReferencePixelByPixel) {
   for (uint64_t p = 0; p < camera->pixels(); ++p) {
     uint64_t id = 0;
     std::memcpy(&id, bin.data() + 24 + 8 * p, 8);
-    const Ray ray = camera->PixelRay(p);
+    Ray ray;
+    ASSERT_TRUE(camera->PixelRay(p, ray));
     const Hit want = ref->Intersect(ray);
     hits += want.hit;
     if (id == (want.hit ? want.facet : kNoFacet)) continue;

@@ -1,0 +1,110 @@
+// Client::TraceCamera: one CameraRequest out, a stream of HitBatch bands of whole rows back.
+#include <grpcpp/client_context.h>
+
+#include <algorithm>
+
+#include "absl/strings/str_cat.h"
+#include "client/client.h"
+#include "client/grpc_status.h"
+#include "client/rpc_messages.h"
+#include "common/status_macros.h"
+
+namespace mortar::client {
+namespace {
+
+v1::Vec3 ToVec3(const std::array<double, 3>& v) {
+  v1::Vec3 out;
+  out.set_x(v[0]);
+  out.set_y(v[1]);
+  out.set_z(v[2]);
+  return out;
+}
+
+v1::CameraRequest::Projection ToProto(Projection p) {
+  switch (p) {
+    case Projection::kFisheye:
+      return v1::CameraRequest::FISHEYE;
+    case Projection::kOrthographic:
+      return v1::CameraRequest::ORTHOGRAPHIC;
+    case Projection::kPinhole:
+      break;
+  }
+  return v1::CameraRequest::PINHOLE;
+}
+
+// The rays a band answers: the length of the first field that has one value a ray.
+size_t BandRays(const v1::HitBatch& b) {
+  if (b.facet_size()) return static_cast<size_t>(b.facet_size());
+  if (b.t_size()) return static_cast<size_t>(b.t_size());
+  if (b.material_size()) return static_cast<size_t>(b.material_size());
+  if (b.normals_size()) return static_cast<size_t>(b.normals_size() / 3);
+  return static_cast<size_t>(std::max(b.u_size(), b.v_size()));
+}
+
+}  // namespace
+
+absl::Status Client::TraceCamera(const CameraSpec& camera, std::span<Hit> hits,
+                                 uint32_t rows_per_message) {
+  last_stats_.Clear();
+  last_f64_rays_ = 0;
+  MORTAR_ASSIGN_OR_RETURN(Camera checked, Camera::Make(camera));
+  const uint64_t pixels = checked.pixels(), width = camera.width;
+  if (hits.size() != pixels) {
+    return absl::InvalidArgumentError(absl::StrCat("TraceCamera: ", camera.width, "x",
+                                                   camera.height, " pixels but ", hits.size(),
+                                                   " hit slots"));
+  }
+  v1::CameraRequest request;
+  request.set_projection(ToProto(camera.projection));
+  *request.mutable_eye() = ToVec3(camera.eye);
+  *request.mutable_look_at() = ToVec3(camera.look_at);
+  *request.mutable_up() = ToVec3(camera.up);
+  request.set_fov_degrees(camera.fov_degrees);
+  request.set_ortho_width(camera.ortho_width);
+  request.set_width(camera.width);
+  request.set_height(camera.height);
+  request.set_jitter(camera.jitter);
+  request.set_jitter_seed(camera.jitter_seed);
+  request.set_rows_per_message(rows_per_message);
+  const uint32_t fields = options_.hit_fields;
+  if (fields != kAllHitFields) {
+    for (size_t k = 0; k < HitFieldNames().size(); ++k) {
+      if (fields & (1u << k)) request.mutable_hit_fields()->add_paths(std::string(HitFieldNames()[k]));
+    }
+  }
+  grpc::ClientContext context;
+  SetDeadline(context);
+  std::unique_ptr<grpc::ClientReader<v1::HitBatch>> reader = stub_->TraceCamera(&context, request);
+  v1::HitBatch band;
+  uint64_t done = 0, index = 0;
+  absl::Status local;
+  while (reader->Read(&band)) {
+    const uint64_t n = BandRays(band);
+    if (n == 0 || n % width != 0 || n > pixels - done) {
+      local = absl::InternalError(absl::StrCat("TraceCamera: message ", index, " holds ", n,
+                                               " pixels: not whole rows of ", width,
+                                               " within the ", pixels - done, " left"));
+      break;
+    }
+    const MessageInfo m{index, done, n};
+    local = DecodeHitsInto(band, m, hits.subspan(done, n), fields);
+    if (!local.ok()) break;
+    AddStats(band.stats(), last_stats_);
+    done += n;
+    ++index;
+    if (options_.progress) options_.progress(done, pixels);
+  }
+  if (!local.ok()) {
+    context.TryCancel();
+    reader->Finish().ok();  // the call's own status says only that it was cancelled
+    return local;
+  }
+  MORTAR_RETURN_IF_ERROR(ToAbslStatus(reader->Finish()));
+  if (done != pixels) {
+    return absl::InternalError(absl::StrCat("TraceCamera: the server ended the frame after ", done,
+                                            " of ", pixels, " pixels"));
+  }
+  return absl::OkStatus();
+}
+
+}  // namespace mortar::client

@@ -1,0 +1,217 @@
+#include "server/camera_stream.h"
+
+#include <algorithm>
+
+#include "absl/strings/str_cat.h"
+#include "server/batch_codec.h"
+#include "server/grpc_status.h"
+
+namespace mortar::server {
+namespace {
+
+constexpr uint64_t kDefaultBandPixels = 65536;
+
+std::array<double, 3> Xyz(const v1::Vec3& v) { return {v.x(), v.y(), v.z()}; }
+
+}  // namespace
+
+absl::StatusOr<CameraSpec> DecodeCamera(const v1::CameraRequest& request) {
+  CameraSpec spec;
+  switch (request.projection()) {
+    case v1::CameraRequest::PINHOLE:
+      spec.projection = Projection::kPinhole;
+      break;
+    case v1::CameraRequest::FISHEYE:
+      spec.projection = Projection::kFisheye;
+      break;
+    case v1::CameraRequest::ORTHOGRAPHIC:
+      spec.projection = Projection::kOrthographic;
+      break;
+    default:
+      return absl::InvalidArgumentError(
+          absl::StrCat("camera: projection ", request.projection(), " is not one of PINHOLE, "
+                       "FISHEYE, ORTHOGRAPHIC"));
+  }
+  if (!request.has_eye()) return absl::InvalidArgumentError("camera: eye is not set");
+  if (!request.has_look_at()) return absl::InvalidArgumentError("camera: look_at is not set");
+  spec.eye = Xyz(request.eye());
+  spec.look_at = Xyz(request.look_at());
+  if (request.has_up()) spec.up = Xyz(request.up());
+  spec.fov_degrees = request.fov_degrees();
+  spec.ortho_width = request.ortho_width();
+  spec.width = request.width();
+  spec.height = request.height();
+  spec.jitter = request.jitter();
+  spec.jitter_seed = request.jitter_seed();
+  absl::StatusOr<Camera> camera = Camera::Make(spec);  // checks every field
+  if (!camera.ok()) return camera.status();
+  return spec;
+}
+
+absl::StatusOr<uint32_t> CameraBandRows(const v1::CameraRequest& request,
+                                        uint64_t max_batch_rays) {
+  const uint64_t width = request.width();
+  if (request.rows_per_message() == 0) {
+    if (width > max_batch_rays) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "width = ", width, " pixels is over the server's --max-batch-rays of ", max_batch_rays,
+          " per message band: a band holds whole rows"));
+    }
+    const uint64_t rows = std::min(max_batch_rays, kDefaultBandPixels) / std::max<uint64_t>(width, 1);
+    return static_cast<uint32_t>(std::clamp<uint64_t>(rows, 1, request.height()));
+  }
+  const uint64_t pixels = uint64_t{request.rows_per_message()} * width;
+  if (pixels > max_batch_rays) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "rows_per_message = ", request.rows_per_message(), " rows of width ", width, " = ",
+        pixels, " pixels is over the server's --max-batch-rays of ", max_batch_rays,
+        " per message band"));
+  }
+  return std::min(request.rows_per_message(), request.height());
+}
+
+CameraStream::CameraStream(StreamHost& host, grpc::CallbackServerContext& context,
+                           const v1::CameraRequest& request)
+    : host_(host), context_(context) {
+  host_.CallStarted();
+  std::lock_guard<std::mutex> lock(mu_);
+  absl::Status status = host_.Admit();
+  absl::StatusOr<CameraSpec> spec = DecodeCamera(request);
+  if (status.ok()) status = spec.status();
+  absl::StatusOr<uint32_t> rows = CameraBandRows(request, host_.max_batch_rays());
+  if (status.ok()) status = rows.status();
+  v1::RayBatch fields_only;  // hit_fields are checked as a RayBatch's
+  *fields_only.mutable_hit_fields() = request.hit_fields();
+  absl::StatusOr<uint32_t> fields = DecodeHitFields(fields_only);
+  if (status.ok()) status = fields.status();
+  if (!status.ok()) {
+    End(status);
+    return;
+  }
+  camera_ = std::make_unique<Camera>(*Camera::Make(*spec));
+  fields_ = *fields;
+  band_rows_ = *rows;
+  Fill();
+  Advance();
+}
+
+void CameraStream::Fill() {
+  const uint32_t width = camera_->width(), height = camera_->height();
+  while (!ended_ && queue_.size() < kStreamAhead && next_row_ < height) {
+    const uint32_t rows = std::min(band_rows_, height - next_row_);
+    Band band;
+    band.pixels = uint64_t{rows} * width;
+    std::vector<Ray> rays(band.pixels);
+    size_t n = 0;
+    bool every_pixel = true;
+    for (uint32_t y = next_row_; y < next_row_ + rows; ++y) {
+      for (uint32_t x = 0; x < width; ++x) {
+        if (camera_->PixelRay(x, y, rays[n])) {
+          if (!every_pixel) band.pixel_of.push_back(static_cast<uint32_t>((y - next_row_) * width + x));
+          ++n;
+        } else if (every_pixel) {  // the first pixel without a ray: map the ones before it
+          every_pixel = false;
+          for (uint32_t i = 0; i < n; ++i) band.pixel_of.push_back(i);
+        }
+      }
+    }
+    rays.resize(n);
+    next_row_ += rows;
+    if (!rays.empty()) {
+      band.job = host_.Submit(TraceKind::kIntersect, std::move(rays), fields_, context_);
+      materials_ = band.job->materials;
+      ++holds_;
+      band.job->OnFinish([this] { host_.Post([this] { JobFinished(); }); });
+    }
+    queue_.push_back(std::move(band));
+  }
+}
+
+void CameraStream::Encode(const Band& band, v1::HitBatch& out) const {
+  if (band.job != nullptr && band.pixel_of.empty()) {
+    EncodeAnswer(*band.job, out);
+    return;
+  }
+  std::vector<Hit> hits(band.pixels);  // misses where a pixel has no ray
+  if (band.job != nullptr) {
+    for (size_t i = 0; i < band.pixel_of.size(); ++i) hits[band.pixel_of[i]] = band.job->hits[i];
+  }
+  EncodeHits(hits, fields_, materials_, out);
+  if (band.job != nullptr) {
+    FillStats(*band.job, *out.mutable_stats());
+  } else {
+    out.mutable_stats();  // no ray traced: zero statistics
+  }
+}
+
+void CameraStream::Advance() {
+  if (ended_) return;
+  while (!writing_) {
+    if (queue_.empty()) {
+      End(absl::OkStatus());  // Fill keeps the queue non-empty until the frame is submitted
+      return;
+    }
+    const Band& front = queue_.front();
+    if (front.job != nullptr) {
+      if (!front.job->finished()) return;  // JobFinished comes back here
+      if (!front.job->status().ok()) {
+        End(front.job->status());
+        return;
+      }
+    }
+    answer_.Clear();
+    Encode(front, answer_);
+    queue_.pop_front();
+    writing_ = true;
+    StartWrite(&answer_);
+    Fill();
+  }
+}
+
+void CameraStream::OnWriteDone(bool ok) {
+  std::lock_guard<std::mutex> lock(mu_);
+  writing_ = false;
+  if (!ok) {
+    End(absl::CancelledError("the client went away"));
+    return;
+  }
+  Advance();
+}
+
+void CameraStream::JobFinished() {
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    Advance();
+  }
+  Release();
+}
+
+void CameraStream::OnCancel() {
+  std::lock_guard<std::mutex> lock(mu_);
+  End(absl::CancelledError("the call was cancelled"));
+}
+
+void CameraStream::End(const absl::Status& status) {
+  if (ended_) return;
+  ended_ = true;
+  for (Band& band : queue_) {
+    if (band.job) band.job->Abandon();
+  }
+  Finish(ToGrpcStatus(status));
+}
+
+void CameraStream::OnDone() {
+  host_.CallEnded();
+  Release();
+}
+
+void CameraStream::Release() {
+  bool last = false;
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    last = --holds_ == 0;
+  }
+  if (last) delete this;
+}
+
+}  // namespace mortar::server

@@ -8,6 +8,7 @@
 #include <random>
 #include <unordered_set>
 
+#include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "common/ray_offset.h"
@@ -221,7 +222,7 @@ absl::StatusOr<Figures> Measure(const PreparedScene& prepared, const TracingMode
   };
   count_degenerate(hits);
 
-  std::vector<double> t_err, pos_err;
+  std::vector<double> t_err, pos_err, pos_err_found;
   const mesh::MeshData& mesh = scene.mesh;
   for (size_t i = 0; i < scene.random.size(); ++i) {
     const Ray& ray = scene.random[i];
@@ -245,6 +246,7 @@ absl::StatusOr<Figures> Measure(const PreparedScene& prepared, const TracingMode
     double diff[3];
     Sub3(at, want, diff);
     pos_err.push_back(std::sqrt(Dot3(diff, diff)));
+    bool wrong = false;
     if (h.facet != ref.facet) {
       double t = 0;
       const double distance = ref.t * len;
@@ -254,11 +256,14 @@ absl::StatusOr<Figures> Measure(const PreparedScene& prepared, const TracingMode
         ++f.ties;
       } else {
         ++f.wrong_facets;
+        wrong = true;
       }
     }
+    if (!wrong) pos_err_found.push_back(pos_err.back());
   }
   f.t_error = Summarise(std::move(t_err));
   f.position_error = Summarise(std::move(pos_err));
+  f.position_error_found = Summarise(std::move(pos_err_found));
 
   // Aimed rays: every one must hit.
   if (!scene.aimed.empty()) {
@@ -299,7 +304,11 @@ std::string CsvHeader() {
 }
 
 std::string CsvRow(const Figures& f) {
-  const TracingMode mode = ModeNamed(f.mode);
+  // A mode measured on f32-rounded rays is named "<mode>-f32rays" (MeasureOptions::f32_rays).
+  const std::string base = absl::StrContains(f.mode, "-f32rays")
+                               ? f.mode.substr(0, f.mode.find("-f32rays"))
+                               : f.mode;
+  const TracingMode mode = ModeNamed(base);
   return absl::StrFormat(
       "%s,%s,\"%s\",%d,%d,%d,%.4g,%.4g,%.4g,%.4g,%d,%.4g,%.4g,%.4g,%.4g,%.4g,%.4g,%d,%.4g,%d,%.4g,"
       "%.4g,%.4g,%d,%.1f",
@@ -314,11 +323,13 @@ std::string Describe(const Figures& f) {
   return absl::StrFormat(
       "%s / %s: %d facets in %d chunks, %d rays at %.3g Mrays/s; %d disagreements, %d wrong "
       "facets and %d ties of %d both hit; t error p50 %.3g p99 %.3g max %.3g m; position error "
-      "p50 %.3g p99 %.3g max %.3g m; %d of %d aimed rays leaked; self-hits %d with the %.3g m "
-      "offset, %d without, of %d; %d degenerate hits; %.1f B/facet",
+      "p50 %.3g p99 %.3g max %.3g m (on the reference's facet or a tie: p99 %.3g max %.3g m); "
+      "%d of %d aimed rays leaked; self-hits %d with the %.3g m offset, %d without, of %d; %d "
+      "degenerate hits; %.1f B/facet",
       f.scene, f.mode, f.facets, f.chunks, f.rays, f.mrays_per_s, f.disagreements, f.wrong_facets,
       f.ties, f.both_hit, f.t_error.p50, f.t_error.p99, f.t_error.max, f.position_error.p50,
-      f.position_error.p99, f.position_error.max, f.leaks, f.aimed, f.self_hits_offset,
+      f.position_error.p99, f.position_error.max, f.position_error_found.p99,
+      f.position_error_found.max, f.leaks, f.aimed, f.self_hits_offset,
       f.self_hit_offset_m, f.self_hits_raw, f.secondary, f.degenerate_hits, f.bytes_per_facet);
 }
 

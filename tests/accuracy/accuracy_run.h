@@ -60,6 +60,9 @@ struct Figures {
   size_t ties = 0;          // of both_hit: another facet that the ray crosses at the same t
   ErrorStats t_error;         // |Δt|·|dir| in metres, over both_hit
   ErrorStats position_error;  // |reported facet at (u, v) − reference hit point|, metres
+  // The same over the hits on the reference's facet or a tie (not the wrong facets): the error of
+  // the hit point itself, not of which facet a ray grazing a silhouette within an f32 ulp finds.
+  ErrorStats position_error_found;
   size_t aimed = 0, leaks = 0;
   size_t secondary = 0;         // secondary rays, one from each hit of a random ray
   size_t self_hits_offset = 0;  // ... that hit their own facet, origin offset (ray_offset.h)

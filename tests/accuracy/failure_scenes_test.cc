@@ -108,8 +108,9 @@ TEST(FailureScenes, FlyoverRaysInF64AreExactAndInF32AreNot) {
   std::printf("f64 rays: %s\nf32 rays: %s\n", Describe(f64).c_str(), Describe(f32).c_str());
   ASSERT_GT(f64.both_hit, f64.rays / 2);
   EXPECT_LE(f64.position_error.p99, 1e-3);
-  EXPECT_LE(f64.position_error.max, 2e-3);
-  EXPECT_GT(f32.position_error.max, 2e-3);
+  EXPECT_LE(f64.position_error_found.max, 2e-3);
+  EXPECT_LE(f64.wrong_facets, f64.both_hit / 10000);
+  EXPECT_GT(f32.position_error_found.max, 2e-3);
   EXPECT_GT(f32.position_error.p99, 10 * f64.position_error.p99);
 }
 

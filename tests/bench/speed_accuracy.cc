@@ -97,6 +97,7 @@ int main(int argc, char** argv) {
       if (f32_rays) f->mode += "-f32rays";
       out << acc::CsvRow(*f) << "\n";
       out.flush();
+      if (name == "flyover") std::fprintf(stderr, "%s\n", acc::Describe(*f).c_str());
       std::fprintf(stderr, "%-17s %-13s %8.3f %9.2e %9.2e %9.2e %9.2e %9.2e %8zu %9.2e %9.2e %7.1f\n",
                    f->scene.c_str(), f->mode.c_str(), f->mrays_per_s, f->disagreement_rate(),
                    f->wrong_facet_rate(), f->position_error.p50, f->position_error.p99,

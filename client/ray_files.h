@@ -158,9 +158,12 @@ absl::Status WriteAllOcclusion(const std::string& path, std::span<const uint8_t>
 absl::StatusOr<Ray> ParseRayText(absl::string_view text);
 
 // The .csv line of hit `index` (no newline): `i,1,t,facet,u,v,nx,ny,nz`, or
-// `i,0,inf,-1,0,0,0,0,0` for a miss. t is printed with %.17g and the floats with %.9g, so the
-// text round-trips exactly.
+// `i,0,inf,-1,0,0,0,0,0` for a miss. Every number is in its shortest text that reads back as the
+// same f64 (t) or f32 (u, v, n): the text round-trips exactly.
 std::string FormatHitCsvLine(uint64_t index, const Hit& hit,
                              uint32_t columns = kStandardHitColumns);
+// The same, appended to `line`.
+void AppendHitCsvLine(std::string& line, uint64_t index, const Hit& hit,
+                      uint32_t columns = kStandardHitColumns);
 
 }  // namespace mortar::client

@@ -112,4 +112,14 @@ for file in $files; do
     echo
   done
 done
+# What every invocation pays before its first ray: process start, channel, GetSceneInfo.
+startup=()
+for _ in $(seq "$repeat"); do
+  t0=$(now)
+  "$bin/mortar-query" --server "$target" info >/dev/null
+  t1=$(now)
+  startup+=("$(echo "$t1 - $t0" | bc -l)")
+done
+printf 'mortar-query start-up (info: process, channel, GetSceneInfo): %.3f s\n' \
+  "$(printf '%s\n' "${startup[@]}" | median)"
 echo "end: $(uptime)"

@@ -185,13 +185,13 @@ TEST(RayFiles, HitCsvLinesAreExact) {
   h.u = 0.25f;
   h.v = 0.5f;
   h.normal[2] = 1;
-  EXPECT_EQ(FormatHitCsvLine(3, h), "3,1,0.10000000000000001,42,0.25,0.5,0,0,1");
+  EXPECT_EQ(FormatHitCsvLine(3, h), "3,1,0.1,42,0.25,0.5,0,0,1");
   TempDir dir;
   std::vector<Hit> two = {miss, h};
   ASSERT_TRUE(WriteAllHits(dir.File("h.csv"), two).ok());
   EXPECT_EQ(ReadFileBytes(dir.File("h.csv")),
             "ray,hit,t,facet,u,v,nx,ny,nz\n0,0,inf,-1,0,0,0,0,0\n"
-            "1,1,0.10000000000000001,42,0.25,0.5,0,0,1\n");
+            "1,1,0.1,42,0.25,0.5,0,0,1\n");
 
   // Other columns (intersect --fields, --materials): ray, hit and those, each as above.
   h.material = 3;
@@ -199,11 +199,11 @@ TEST(RayFiles, HitCsvLinesAreExact) {
   EXPECT_EQ(HitCsvHeader(kAllHitFields), kHitCsvHeaderWithMaterial);
   EXPECT_EQ(HitCsvHeader(kHitT | kHitFacet), "ray,hit,t,facet");
   EXPECT_EQ(HitCsvHeader(kHitNormals | kHitMaterial), "ray,hit,nx,ny,nz,material");
-  EXPECT_EQ(FormatHitCsvLine(3, h, kHitT | kHitFacet), "3,1,0.10000000000000001,42");
+  EXPECT_EQ(FormatHitCsvLine(3, h, kHitT | kHitFacet), "3,1,0.1,42");
   EXPECT_EQ(FormatHitCsvLine(7, miss, kHitT | kHitFacet), "7,0,inf,-1");
   EXPECT_EQ(FormatHitCsvLine(3, h, kHitNormals | kHitMaterial), "3,1,0,0,1,3");
   EXPECT_EQ(FormatHitCsvLine(7, miss, kHitU | kHitNormals | kHitMaterial), "7,0,0,0,0,0,-1");
-  EXPECT_EQ(FormatHitCsvLine(3, h, kAllHitFields), "3,1,0.10000000000000001,42,0.25,0.5,0,0,1,3");
+  EXPECT_EQ(FormatHitCsvLine(3, h, kAllHitFields), "3,1,0.1,42,0.25,0.5,0,0,1,3");
   EXPECT_FALSE(CreateHitWriter(dir.File("h.hits"), kHitT | kHitFacet).ok());
   ASSERT_TRUE(CreateHitWriter(dir.File("h.hits")).ok());
 }

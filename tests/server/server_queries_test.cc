@@ -15,6 +15,7 @@
 #include <vector>
 
 #include "absl/strings/str_format.h"
+#include "absl/strings/str_split.h"
 #include "common/camera.h"
 #include "client/ray_files.h"
 #include "mesh/mesh_writer.h"
@@ -322,9 +323,17 @@ TEST_F(Queries, IntersectWritesEachHitsMaterialWhenAsked) {
     for (size_t i = 0; i < hits->size(); ++i) {
       ASSERT_TRUE(std::getline(lines, line)) << "ray " << i;
       const Hit& h = (*hits)[i];
-      const std::string want =
-          h.hit ? absl::StrFormat("%d,1,%.17g,%d", i, h.t, h.facet) : absl::StrCat(i, ",0,inf,-1");
-      ASSERT_EQ(line, want);
+      if (!h.hit) {
+        ASSERT_EQ(line, absl::StrCat(i, ",0,inf,-1"));
+        continue;
+      }
+      // ray,1,t,facet with t in text that reads back as exactly the client's t.
+      const std::vector<std::string> f = absl::StrSplit(line, ',');
+      ASSERT_EQ(f.size(), 4u) << line;
+      EXPECT_EQ(f[0], std::to_string(i));
+      EXPECT_EQ(f[1], "1");
+      EXPECT_EQ(std::strtod(f[2].c_str(), nullptr), h.t) << line;
+      EXPECT_EQ(f[3], std::to_string(h.facet));
     }
   }
   r = Query({"--server", s.server->address(), "intersect", "--fields", "facet,material", "--rays",

@@ -72,8 +72,7 @@ absl::StatusOr<uint32_t> CameraBandRows(const v1::CameraRequest& request,
 
 CameraStream::CameraStream(StreamHost& host, grpc::CallbackServerContext& context,
                            const v1::CameraRequest& request)
-    : host_(host), context_(context) {
-  host_.CallStarted();
+    : JobStreamReactor(host), context_(context) {
   std::lock_guard<std::mutex> lock(mu_);
   absl::Status status = host_.Admit();
   absl::StatusOr<CameraSpec> spec = DecodeCamera(request);
@@ -120,8 +119,7 @@ void CameraStream::Fill() {
     if (!rays.empty()) {
       band.job = host_.Submit(TraceKind::kIntersect, std::move(rays), fields_, context_);
       materials_ = band.job->materials;
-      ++holds_;
-      band.job->OnFinish([this] { host_.Post([this] { JobFinished(); }); });
+      Watch(*band.job);
     }
     queue_.push_back(std::move(band));
   }
@@ -153,7 +151,7 @@ void CameraStream::Advance() {
     }
     const Band& front = queue_.front();
     if (front.job != nullptr) {
-      if (!front.job->finished()) return;  // JobFinished comes back here
+      if (!front.job->finished()) return;  // the job's callback comes back here
       if (!front.job->status().ok()) {
         End(front.job->status());
         return;
@@ -168,50 +166,10 @@ void CameraStream::Advance() {
   }
 }
 
-void CameraStream::OnWriteDone(bool ok) {
-  std::lock_guard<std::mutex> lock(mu_);
-  writing_ = false;
-  if (!ok) {
-    End(absl::CancelledError("the client went away"));
-    return;
-  }
-  Advance();
-}
-
-void CameraStream::JobFinished() {
-  {
-    std::lock_guard<std::mutex> lock(mu_);
-    Advance();
-  }
-  Release();
-}
-
-void CameraStream::OnCancel() {
-  std::lock_guard<std::mutex> lock(mu_);
-  End(absl::CancelledError("the call was cancelled"));
-}
-
-void CameraStream::End(const absl::Status& status) {
-  if (ended_) return;
-  ended_ = true;
+void CameraStream::AbandonJobs() {
   for (Band& band : queue_) {
     if (band.job) band.job->Abandon();
   }
-  Finish(ToGrpcStatus(status));
-}
-
-void CameraStream::OnDone() {
-  host_.CallEnded();
-  Release();
-}
-
-void CameraStream::Release() {
-  bool last = false;
-  {
-    std::lock_guard<std::mutex> lock(mu_);
-    last = --holds_ == 0;
-  }
-  if (last) delete this;
 }
 
 }  // namespace mortar::server

@@ -30,14 +30,16 @@ absl::StatusOr<CameraSpec> DecodeCamera(const v1::CameraRequest& request);
 // pixels hold; INVALID_ARGUMENT when a band would hold more than `max_batch_rays` pixels.
 absl::StatusOr<uint32_t> CameraBandRows(const v1::CameraRequest& request, uint64_t max_batch_rays);
 
-class CameraStream final : public grpc::ServerWriteReactor<v1::HitBatch> {
+class CameraStream final
+    : public JobStreamReactor<CameraStream, grpc::ServerWriteReactor<v1::HitBatch>> {
  public:
   CameraStream(StreamHost& host, grpc::CallbackServerContext& context,
                const v1::CameraRequest& request);
+  ~CameraStream() override = default;
 
-  void OnWriteDone(bool ok) override;
-  void OnCancel() override;
-  void OnDone() override;
+  // JobStreamReactor's, under mu_: writes the front band once its job is done, or ends the call.
+  void Advance();
+  void AbandonJobs();
 
  private:
   struct Band {
@@ -47,19 +49,11 @@ class CameraStream final : public grpc::ServerWriteReactor<v1::HitBatch> {
     std::vector<uint32_t> pixel_of;
   };
 
-  ~CameraStream() override = default;
   // Under mu_: submits bands until kStreamAhead are in flight or the frame is all submitted.
   void Fill();
-  // Under mu_: writes the front band once its job is done, or ends the call.
-  void Advance();
   void Encode(const Band& band, v1::HitBatch& out) const;
-  void End(const absl::Status& status);
-  void JobFinished();
-  void Release();
 
-  StreamHost& host_;
   grpc::CallbackServerContext& context_;
-  std::mutex mu_;
   std::unique_ptr<Camera> camera_;
   uint32_t fields_ = 0;
   bool materials_ = false;
@@ -67,8 +61,6 @@ class CameraStream final : public grpc::ServerWriteReactor<v1::HitBatch> {
   uint32_t next_row_ = 0;
   v1::HitBatch answer_;
   std::deque<Band> queue_;
-  int holds_ = 1;
-  bool writing_ = false, ended_ = false;
 };
 
 }  // namespace mortar::server

@@ -30,11 +30,10 @@ void EncodeAnswer(const Job& job, v1::OcclusionBatch& out) {
 template <typename Answer>
 RayStream<Answer>::RayStream(StreamHost& host, grpc::CallbackServerContext& context,
                              TraceKind kind)
-    : host_(host), context_(context), kind_(kind) {
-  host_.CallStarted();
-  std::lock_guard<std::mutex> lock(mu_);
-  if (absl::Status admitted = host_.Admit(); !admitted.ok()) {
-    End(admitted);
+    : Base(host), context_(context), kind_(kind) {
+  std::lock_guard<std::mutex> lock(this->mu_);
+  if (absl::Status admitted = this->host_.Admit(); !admitted.ok()) {
+    this->End(admitted);
     return;
   }
   ReadMore();
@@ -42,7 +41,7 @@ RayStream<Answer>::RayStream(StreamHost& host, grpc::CallbackServerContext& cont
 
 template <typename Answer>
 void RayStream<Answer>::ReadMore() {
-  if (reading_ || closed_ || ended_ || queue_.size() >= kStreamAhead) return;
+  if (reading_ || closed_ || this->ended_ || queue_.size() >= kStreamAhead) return;
   reading_ = true;
   this->StartRead(&batch_);
 }
@@ -53,29 +52,26 @@ void RayStream<Answer>::OnReadDone(bool ok) {
   if (ok) {
     // Decoded outside the lock: no other read is in flight to touch batch_, and the job
     // callbacks need the lock meanwhile.
-    absl::StatusOr<std::shared_ptr<Job>> job = host_.Start(kind_, batch_, context_);
+    absl::StatusOr<std::shared_ptr<Job>> job = this->host_.Start(kind_, batch_, context_);
     if (job.ok()) {
       entry.job = *std::move(job);
     } else {
       entry.error = job.status();
     }
   }
-  std::lock_guard<std::mutex> lock(mu_);
+  std::lock_guard<std::mutex> lock(this->mu_);
   reading_ = false;
   if (!ok) {
     closed_ = true;  // the client has sent its last batch (or gone)
     Advance();
     return;
   }
-  if (ended_) {
+  if (this->ended_) {
     if (entry.job) entry.job->Abandon();
     return;
   }
   if (!entry.error.ok()) closed_ = true;  // nothing after a refused batch is read
-  if (entry.job) {
-    ++holds_;
-    entry.job->OnFinish([this] { host_.Post([this] { JobFinished(); }); });
-  }
+  if (entry.job) this->Watch(*entry.job);
   queue_.push_back(std::move(entry));
   ReadMore();
   Advance();
@@ -83,83 +79,38 @@ void RayStream<Answer>::OnReadDone(bool ok) {
 
 template <typename Answer>
 void RayStream<Answer>::Advance() {
-  if (ended_) return;
-  while (!writing_) {
+  if (this->ended_) return;
+  while (!this->writing_) {
     if (queue_.empty()) {
-      if (closed_) End(absl::OkStatus());
+      if (closed_) this->End(absl::OkStatus());
       return;
     }
     const Entry& front = queue_.front();
     if (!front.error.ok()) {
-      End(front.error);
+      this->End(front.error);
       return;
     }
     if (front.job != nullptr) {
-      if (!front.job->finished()) return;  // JobFinished comes back here
+      if (!front.job->finished()) return;  // the job's callback comes back here
       if (!front.job->status().ok()) {
-        End(front.job->status());
+        this->End(front.job->status());
         return;
       }
     }
     answer_.Clear();
     if (front.job != nullptr) EncodeAnswer(*front.job, answer_);
     queue_.pop_front();
-    writing_ = true;
+    this->writing_ = true;
     this->StartWrite(&answer_);
     ReadMore();
   }
 }
 
 template <typename Answer>
-void RayStream<Answer>::OnWriteDone(bool ok) {
-  std::lock_guard<std::mutex> lock(mu_);
-  writing_ = false;
-  if (!ok) {
-    End(absl::CancelledError("the client went away"));
-    return;
-  }
-  Advance();
-}
-
-template <typename Answer>
-void RayStream<Answer>::JobFinished() {
-  {
-    std::lock_guard<std::mutex> lock(mu_);
-    Advance();
-  }
-  Release();
-}
-
-template <typename Answer>
-void RayStream<Answer>::OnCancel() {
-  std::lock_guard<std::mutex> lock(mu_);
-  End(absl::CancelledError("the call was cancelled"));
-}
-
-template <typename Answer>
-void RayStream<Answer>::End(const absl::Status& status) {
-  if (ended_) return;
-  ended_ = true;
+void RayStream<Answer>::AbandonJobs() {
   for (Entry& entry : queue_) {
     if (entry.job) entry.job->Abandon();
   }
-  this->Finish(ToGrpcStatus(status));
-}
-
-template <typename Answer>
-void RayStream<Answer>::OnDone() {
-  host_.CallEnded();
-  Release();
-}
-
-template <typename Answer>
-void RayStream<Answer>::Release() {
-  bool last = false;
-  {
-    std::lock_guard<std::mutex> lock(mu_);
-    last = --holds_ == 0;
-  }
-  if (last) delete this;
 }
 
 template class RayStream<v1::HitBatch>;

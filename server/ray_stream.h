@@ -17,6 +17,7 @@
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "mortar/v1/mortar.pb.h"
+#include "server/grpc_status.h"
 #include "server/job.h"
 
 namespace mortar::server {
@@ -48,43 +49,103 @@ class StreamHost {
 // Batches a stream may have submitted ahead of the answer being written.
 inline constexpr size_t kStreamAhead = 4;
 
+// What the reactors that write job answers in order share (RayStream, CameraStream): the lock,
+// the holds that keep a reactor alive until gRPC and every job callback are done with it, the
+// write and cancel callbacks, and the end of the call. `Derived` provides, under mu_, Advance()
+// (write the front answer once its job is done, or end the call) and AbandonJobs().
+template <typename Derived, typename Reactor>
+class JobStreamReactor : public Reactor {
+ public:
+  void OnWriteDone(bool ok) override {
+    std::lock_guard<std::mutex> lock(mu_);
+    writing_ = false;
+    if (!ok) {
+      End(absl::CancelledError("the client went away"));
+      return;
+    }
+    self().Advance();
+  }
+  void OnCancel() override {
+    std::lock_guard<std::mutex> lock(mu_);
+    End(absl::CancelledError("the call was cancelled"));
+  }
+  void OnDone() override {
+    host_.CallEnded();
+    Release();
+  }
+
+ protected:
+  explicit JobStreamReactor(StreamHost& host) : host_(host) { host_.CallStarted(); }
+  ~JobStreamReactor() override = default;
+
+  // Under mu_: keeps this reactor until `job` finishes; then Advance() runs on the host's thread.
+  void Watch(Job& job) {
+    ++holds_;
+    job.OnFinish([this] { host_.Post([this] { JobFinished(); }); });
+  }
+  // Under mu_: ends the call once (abandoning the jobs still in flight).
+  void End(const absl::Status& status) {
+    if (ended_) return;
+    ended_ = true;
+    self().AbandonJobs();
+    this->Finish(ToGrpcStatus(status));
+  }
+
+  StreamHost& host_;
+  std::mutex mu_;
+  int holds_ = 1;  // gRPC's (until OnDone) and each job callback's still to run
+  bool writing_ = false, ended_ = false;
+
+ private:
+  Derived& self() { return static_cast<Derived&>(*this); }
+  void JobFinished() {
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      self().Advance();
+    }
+    Release();
+  }
+  // Drops one hold; the last deletes the reactor.
+  void Release() {
+    bool last = false;
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      last = --holds_ == 0;
+    }
+    if (last) delete &self();
+  }
+};
+
 // One call; deletes itself once gRPC is done with it and no job callback still refers to it.
 template <typename Answer>
-class RayStream final : public grpc::ServerBidiReactor<v1::RayBatch, Answer> {
+class RayStream final
+    : public JobStreamReactor<RayStream<Answer>, grpc::ServerBidiReactor<v1::RayBatch, Answer>> {
  public:
   RayStream(StreamHost& host, grpc::CallbackServerContext& context, TraceKind kind);
+  ~RayStream() override = default;
 
   void OnReadDone(bool ok) override;
-  void OnWriteDone(bool ok) override;
-  void OnCancel() override;
-  void OnDone() override;
+
+  // JobStreamReactor's, under mu_.
+  void Advance();
+  void AbandonJobs();
 
  private:
   struct Entry {
     std::shared_ptr<Job> job;  // null: an empty batch (an empty answer) or a refused one
     absl::Status error;        // the batch was refused: the call ends with this, in its turn
   };
+  using Base = JobStreamReactor<RayStream<Answer>, grpc::ServerBidiReactor<v1::RayBatch, Answer>>;
 
-  ~RayStream() override = default;
   // Under mu_: reads the next batch when the window has room.
   void ReadMore();
-  // Under mu_: writes the front answer once its job is done, or ends the call.
-  void Advance();
-  // Under mu_: ends the call once (abandoning the jobs still in flight).
-  void End(const absl::Status& status);
-  void JobFinished();
-  // Drops one hold on this reactor; the last deletes it.
-  void Release();
 
-  StreamHost& host_;
   grpc::CallbackServerContext& context_;
   const TraceKind kind_;
-  std::mutex mu_;
   v1::RayBatch batch_;  // the read in flight fills it
   Answer answer_;       // the write in flight sends it
   std::deque<Entry> queue_;
-  int holds_ = 1;  // gRPC's (until OnDone) and each job callback's still to run
-  bool reading_ = false, writing_ = false, closed_ = false, ended_ = false;
+  bool reading_ = false, closed_ = false;
 };
 
 // A finished job's statistics as TraceStats.

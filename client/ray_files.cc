@@ -75,10 +75,9 @@ absl::StatusOr<BinaryHeader> ReadBinaryHeader(std::FILE* f, const std::string& p
   std::memcpy(&reserved, header + 12, 4);
   std::memcpy(&count, header + 16, 8);
   if (version == 0 || version > record_bytes.size()) {
-    return absl::InvalidArgumentError(
-        absl::StrCat(path, ": unsupported version ", version, " at byte offset 8 (expected ",
-                     record_bytes.size() == 1 ? "1" : absl::StrCat("1 to ", record_bytes.size()),
-                     ")"));
+    return absl::InvalidArgumentError(absl::StrCat(
+        path, ": unsupported version ", version, " at byte offset 8 (expected ",
+        record_bytes.size() == 1 ? "1" : absl::StrCat("1 to ", record_bytes.size()), ")"));
   }
   const uint64_t record = record_bytes[version - 1];
   if (reserved != 0) {
@@ -88,11 +87,10 @@ absl::StatusOr<BinaryHeader> ReadBinaryHeader(std::FILE* f, const std::string& p
   const uint64_t body = size - kBinaryHeaderBytes;
   if (count > body / record) {
     const uint64_t complete = body / record;
-    return absl::InvalidArgumentError(
-        absl::StrCat(path, ": truncated: the header says ", count, " records (",
-                     kBinaryHeaderBytes + count * record, " bytes) but the file has ", size,
-                     " bytes; record ", complete, " at byte offset ",
-                     kBinaryHeaderBytes + complete * record, " is incomplete"));
+    return absl::InvalidArgumentError(absl::StrCat(
+        path, ": truncated: the header says ", count, " records (",
+        kBinaryHeaderBytes + count * record, " bytes) but the file has ", size, " bytes; record ",
+        complete, " at byte offset ", kBinaryHeaderBytes + complete * record, " is incomplete"));
   }
   if (body != count * record) {
     return absl::InvalidArgumentError(absl::StrCat(

@@ -25,8 +25,8 @@ enum class FileFormat { kCsv, kBinary };
 
 // Fixed-size binary layouts (little-endian, as every Mortar host).
 inline constexpr size_t kBinaryHeaderBytes = 24;  // magic[8], u32 version, u32 reserved, u64 count
-inline constexpr size_t kRayRecordBytes = 48;    // .rays version 1: f32 direction and window
-inline constexpr size_t kRayRecordBytesV2 = 64;  // .rays version 2: f64 throughout
+inline constexpr size_t kRayRecordBytes = 48;     // .rays version 1: f32 direction and window
+inline constexpr size_t kRayRecordBytesV2 = 64;   // .rays version 2: f64 throughout
 inline constexpr size_t kHitRecordBytes = 40;
 inline constexpr char kRaysMagic[] = "MORTRAYS";
 inline constexpr char kHitsMagic[] = "MORTHITS";

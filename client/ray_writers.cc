@@ -358,7 +358,8 @@ absl::StatusOr<std::unique_ptr<RayWriter>> CreateRayWriter(const std::string& pa
   std::unique_ptr<AtomicFile> csv;
   std::optional<BinaryFileWriter> binary;
   if (format == FileFormat::kBinary) {
-    MORTAR_ASSIGN_OR_RETURN(BinaryFileWriter w, BinaryFileWriter::Create(path, kRaysMagic, version));
+    MORTAR_ASSIGN_OR_RETURN(BinaryFileWriter w,
+                            BinaryFileWriter::Create(path, kRaysMagic, version));
     binary.emplace(std::move(w));
   } else {
     MORTAR_ASSIGN_OR_RETURN(csv, AtomicFile::Create(path));

@@ -69,7 +69,8 @@ absl::StatusOr<uint64_t> MessageSource::Next(v1::RayBatch& batch) {
     batch.clear_tnear_f64();
     batch.clear_tfar_f64();
   }
-  const bool f32 = precision_ == RayPrecision::kF32 || (precision_ == RayPrecision::kAuto && exact_f32);
+  const bool f32 =
+      precision_ == RayPrecision::kF32 || (precision_ == RayPrecision::kAuto && exact_f32);
   if (f32) {
     auto to_float = [](const google::protobuf::RepeatedField<double>& from,
                        google::protobuf::RepeatedField<float>* to) {

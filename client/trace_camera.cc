@@ -69,7 +69,8 @@ absl::Status Client::TraceCamera(const CameraSpec& camera, std::span<Hit> hits,
   const uint32_t fields = options_.hit_fields;
   if (fields != kAllHitFields) {
     for (size_t k = 0; k < HitFieldNames().size(); ++k) {
-      if (fields & (1u << k)) request.mutable_hit_fields()->add_paths(std::string(HitFieldNames()[k]));
+      if (fields & (1u << k))
+        request.mutable_hit_fields()->add_paths(std::string(HitFieldNames()[k]));
     }
   }
   grpc::ClientContext context;
@@ -82,8 +83,8 @@ absl::Status Client::TraceCamera(const CameraSpec& camera, std::span<Hit> hits,
     const uint64_t n = BandRays(band);
     if (n == 0 || n % width != 0 || n > pixels - done) {
       local = absl::InternalError(absl::StrCat("TraceCamera: message ", index, " holds ", n,
-                                               " pixels: not whole rows of ", width,
-                                               " within the ", pixels - done, " left"));
+                                               " pixels: not whole rows of ", width, " within the ",
+                                               pixels - done, " left"));
       break;
     }
     const MessageInfo m{index, done, n};

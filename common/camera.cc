@@ -51,7 +51,8 @@ absl::StatusOr<Camera> Camera::Make(const CameraSpec& spec) {
   } points[] = {{"eye", spec.eye}, {"look_at", spec.look_at}, {"up", spec.up}};
   for (const auto& p : points) {
     for (double c : p.v) {
-      if (!std::isfinite(c)) return Bad(absl::StrCat(p.name, " has a coordinate that is not finite"));
+      if (!std::isfinite(c))
+        return Bad(absl::StrCat(p.name, " has a coordinate that is not finite"));
     }
   }
   if (spec.width == 0 || spec.height == 0) {
@@ -86,7 +87,8 @@ absl::StatusOr<Camera> Camera::Make(const CameraSpec& spec) {
   c.forward_ = Scale(view, 1 / view_len);
   const Vec right = Cross(c.forward_, spec.up);
   const double right_len = Length(right);
-  if (!(right_len > 1e-9 * up_len)) return Bad("up is parallel to the view direction (look_at - eye)");
+  if (!(right_len > 1e-9 * up_len))
+    return Bad("up is parallel to the view direction (look_at - eye)");
   c.right_ = Scale(right, 1 / right_len);
   c.down_ = Cross(c.forward_, c.right_);  // right-handed: forward x right points down the image
   c.half_w_ = spec.projection == Projection::kPinhole ? std::tan(0.5 * fov * std::numbers::pi / 180)

@@ -24,7 +24,7 @@ struct CameraSpec {
   double fov_degrees = 60;
   double ortho_width = 0;  // orthographic: the image's width in world units (height by aspect)
   uint32_t width = 0, height = 0;
-  bool jitter = false;     // a seeded point of each pixel instead of its centre
+  bool jitter = false;  // a seeded point of each pixel instead of its centre
   uint64_t jitter_seed = 0;
 };
 

@@ -25,16 +25,16 @@ absl::Status CheckOneKind(const v1::RayBatch& batch) {
       }
       return out;
     };
-    return absl::InvalidArgumentError(absl::StrCat(
-        "the batch gives both float (",
-        named({{"directions", batch.directions_size()},
-               {"tnear", batch.tnear_size()},
-               {"tfar", batch.tfar_size()}}),
-        ") and double (",
-        named({{"directions_f64", batch.directions_f64_size()},
-               {"tnear_f64", batch.tnear_f64_size()},
-               {"tfar_f64", batch.tfar_f64_size()}}),
-        ") ray fields; one batch uses one kind"));
+    return absl::InvalidArgumentError(
+        absl::StrCat("the batch gives both float (",
+                     named({{"directions", batch.directions_size()},
+                            {"tnear", batch.tnear_size()},
+                            {"tfar", batch.tfar_size()}}),
+                     ") and double (",
+                     named({{"directions_f64", batch.directions_f64_size()},
+                            {"tnear_f64", batch.tnear_f64_size()},
+                            {"tfar_f64", batch.tfar_f64_size()}}),
+                     ") ray fields; one batch uses one kind"));
   }
   return absl::OkStatus();
 }
@@ -74,15 +74,12 @@ absl::StatusOr<std::vector<Ray>> DecodeRays(const v1::RayBatch& batch, uint64_t 
   }
   const uint64_t n = origins / 3;
   if (directions != origins) {
-    return absl::InvalidArgumentError(absl::StrCat("origins holds ", n, " rays but ", dir_name,
-                                                   " ", directions, " values (expected ",
-                                                   origins, ")"));
+    return absl::InvalidArgumentError(absl::StrCat("origins holds ", n, " rays but ", dir_name, " ",
+                                                   directions, " values (expected ", origins, ")"));
   }
   if (f64) {
-    if (absl::Status st = CheckWindow("tnear_f64", batch.tnear_f64_size(), n); !st.ok())
-      return st;
-    if (absl::Status st = CheckWindow("tfar_f64", batch.tfar_f64_size(), n); !st.ok())
-      return st;
+    if (absl::Status st = CheckWindow("tnear_f64", batch.tnear_f64_size(), n); !st.ok()) return st;
+    if (absl::Status st = CheckWindow("tfar_f64", batch.tfar_f64_size(), n); !st.ok()) return st;
   } else {
     if (absl::Status st = CheckWindow("tnear", batch.tnear_size(), n); !st.ok()) return st;
     if (absl::Status st = CheckWindow("tfar", batch.tfar_size(), n); !st.ok()) return st;

@@ -28,9 +28,9 @@ absl::StatusOr<CameraSpec> DecodeCamera(const v1::CameraRequest& request) {
       spec.projection = Projection::kOrthographic;
       break;
     default:
-      return absl::InvalidArgumentError(
-          absl::StrCat("camera: projection ", request.projection(), " is not one of PINHOLE, "
-                       "FISHEYE, ORTHOGRAPHIC"));
+      return absl::InvalidArgumentError(absl::StrCat("camera: projection ", request.projection(),
+                                                     " is not one of PINHOLE, "
+                                                     "FISHEYE, ORTHOGRAPHIC"));
   }
   if (!request.has_eye()) return absl::InvalidArgumentError("camera: eye is not set");
   if (!request.has_look_at()) return absl::InvalidArgumentError("camera: look_at is not set");
@@ -48,24 +48,23 @@ absl::StatusOr<CameraSpec> DecodeCamera(const v1::CameraRequest& request) {
   return spec;
 }
 
-absl::StatusOr<uint32_t> CameraBandRows(const v1::CameraRequest& request,
-                                        uint64_t max_batch_rays) {
+absl::StatusOr<uint32_t> CameraBandRows(const v1::CameraRequest& request, uint64_t max_batch_rays) {
   const uint64_t width = request.width();
   if (request.rows_per_message() == 0) {
     if (width > max_batch_rays) {
-      return absl::InvalidArgumentError(absl::StrCat(
-          "width = ", width, " pixels is over the server's --max-batch-rays of ", max_batch_rays,
-          " per message band: a band holds whole rows"));
+      return absl::InvalidArgumentError(
+          absl::StrCat("width = ", width, " pixels is over the server's --max-batch-rays of ",
+                       max_batch_rays, " per message band: a band holds whole rows"));
     }
-    const uint64_t rows = std::min(max_batch_rays, kDefaultBandPixels) / std::max<uint64_t>(width, 1);
+    const uint64_t rows =
+        std::min(max_batch_rays, kDefaultBandPixels) / std::max<uint64_t>(width, 1);
     return static_cast<uint32_t>(std::clamp<uint64_t>(rows, 1, request.height()));
   }
   const uint64_t pixels = uint64_t{request.rows_per_message()} * width;
   if (pixels > max_batch_rays) {
     return absl::InvalidArgumentError(absl::StrCat(
-        "rows_per_message = ", request.rows_per_message(), " rows of width ", width, " = ",
-        pixels, " pixels is over the server's --max-batch-rays of ", max_batch_rays,
-        " per message band"));
+        "rows_per_message = ", request.rows_per_message(), " rows of width ", width, " = ", pixels,
+        " pixels is over the server's --max-batch-rays of ", max_batch_rays, " per message band"));
   }
   return std::min(request.rows_per_message(), request.height());
 }
@@ -106,7 +105,8 @@ void CameraStream::Fill() {
     for (uint32_t y = next_row_; y < next_row_ + rows; ++y) {
       for (uint32_t x = 0; x < width; ++x) {
         if (camera_->PixelRay(x, y, rays[n])) {
-          if (!every_pixel) band.pixel_of.push_back(static_cast<uint32_t>((y - next_row_) * width + x));
+          if (!every_pixel)
+            band.pixel_of.push_back(static_cast<uint32_t>((y - next_row_) * width + x));
           ++n;
         } else if (every_pixel) {  // the first pixel without a ray: map the ones before it
           every_pixel = false;

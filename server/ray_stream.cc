@@ -28,8 +28,7 @@ void EncodeAnswer(const Job& job, v1::OcclusionBatch& out) {
 }
 
 template <typename Answer>
-RayStream<Answer>::RayStream(StreamHost& host, grpc::CallbackServerContext& context,
-                             TraceKind kind)
+RayStream<Answer>::RayStream(StreamHost& host, grpc::CallbackServerContext& context, TraceKind kind)
     : Base(host), context_(context), kind_(kind) {
   std::lock_guard<std::mutex> lock(this->mu_);
   if (absl::Status admitted = this->host_.Admit(); !admitted.ok()) {

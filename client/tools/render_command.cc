@@ -13,11 +13,11 @@
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_split.h"
-#include "common/camera.h"
 #include "client/ray_files.h"
 #include "client/tools/cli_options.h"
 #include "client/tools/commands.h"
 #include "client/tools/png_image.h"
+#include "common/camera.h"
 
 namespace mortar::client {
 namespace {
@@ -226,10 +226,9 @@ CommandRunner AddRenderCommand(CLI::App& app, CLI::App*& sub) {
         std::array<uint8_t, 3> base = {225, 215, 185};
         if (!palette.empty()) {
           if (h.material >= palette.size()) {
-            return Fail(kExitServerError,
-                        absl::InternalError(absl::StrCat("pixel ", p, ": material ", h.material,
-                                                         " is not one of the scene's ",
-                                                         palette.size())));
+            return Fail(kExitServerError, absl::InternalError(absl::StrCat(
+                                              "pixel ", p, ": material ", h.material,
+                                              " is not one of the scene's ", palette.size())));
           }
           base = palette[h.material];
         }

@@ -305,9 +305,8 @@ std::string CsvHeader() {
 
 std::string CsvRow(const Figures& f) {
   // A mode measured on f32-rounded rays is named "<mode>-f32rays" (MeasureOptions::f32_rays).
-  const std::string base = absl::StrContains(f.mode, "-f32rays")
-                               ? f.mode.substr(0, f.mode.find("-f32rays"))
-                               : f.mode;
+  const std::string base =
+      absl::StrContains(f.mode, "-f32rays") ? f.mode.substr(0, f.mode.find("-f32rays")) : f.mode;
   const TracingMode mode = ModeNamed(base);
   return absl::StrFormat(
       "%s,%s,\"%s\",%d,%d,%d,%.4g,%.4g,%.4g,%.4g,%d,%.4g,%.4g,%.4g,%.4g,%.4g,%.4g,%d,%.4g,%d,%.4g,"
@@ -329,8 +328,8 @@ std::string Describe(const Figures& f) {
       f.scene, f.mode, f.facets, f.chunks, f.rays, f.mrays_per_s, f.disagreements, f.wrong_facets,
       f.ties, f.both_hit, f.t_error.p50, f.t_error.p99, f.t_error.max, f.position_error.p50,
       f.position_error.p99, f.position_error.max, f.position_error_found.p99,
-      f.position_error_found.max, f.leaks, f.aimed, f.self_hits_offset,
-      f.self_hit_offset_m, f.self_hits_raw, f.secondary, f.degenerate_hits, f.bytes_per_facet);
+      f.position_error_found.max, f.leaks, f.aimed, f.self_hits_offset, f.self_hit_offset_m,
+      f.self_hits_raw, f.secondary, f.degenerate_hits, f.bytes_per_facet);
 }
 
 }  // namespace mortar::raycast::accuracy

@@ -76,8 +76,8 @@ TEST_P(FailureScene, DefaultModeMeetsTheAccuracyTargets) {
 
 INSTANTIATE_TEST_SUITE_P(Scenes, FailureScene,
                          ::testing::Values("utm_camera", "shared_edges", "grazing", "chunk_faces",
-                                           "secondary", "slivers", "dense_vegetation",
-                                           "clustered", "flyover"),
+                                           "secondary", "slivers", "dense_vegetation", "clustered",
+                                           "flyover"),
                          [](const auto& param_info) { return param_info.param; });
 
 // The memory layouts a user may pick for the watertight mode keep its guarantees: no leaks of

@@ -371,9 +371,9 @@ bool RunService(const Options& o, int np, int threads, const Baseline& baseline,
         client::Client& fc = **frame_client;
         std::vector<Hit> frame(n);
         if (!fc.TraceCamera(*set.camera, frame).ok()) return false;  // warm-up
-        const std::optional<std::vector<Run>> frame_runs = time_pairs(
-            [&] { return baseline.Intersect(set.rays, baseline_hits); },
-            [&] { return fc.TraceCamera(*set.camera, frame); }, "frame");
+        const std::optional<std::vector<Run>> frame_runs =
+            time_pairs([&] { return baseline.Intersect(set.rays, baseline_hits); },
+                       [&] { return fc.TraceCamera(*set.camera, frame); }, "frame");
         if (!frame_runs) return false;
         // time_pairs reads `c`'s statistics; these calls' are fc's (the last run's, for all).
         std::vector<Run> with_stats = *frame_runs;

@@ -54,9 +54,7 @@ grpc::Status FakeRayService::Answer(const mortar::v1::RayBatch& r, mortar::v1::H
   if (f64) counters_.messages_f64++;
   if (r.tnear_size() > 0 || r.tnear_f64_size() > 0) counters_.messages_with_windows++;
   // The ray's direction and window as sent, in f32 (u, v and the normal echo them).
-  auto dir = [&](int k) {
-    return f64 ? static_cast<float>(r.directions_f64(k)) : r.directions(k);
-  };
+  auto dir = [&](int k) { return f64 ? static_cast<float>(r.directions_f64(k)) : r.directions(k); };
   const bool has_tnear = f64 ? r.tnear_f64_size() > 0 : r.tnear_size() > 0;
   const bool has_tfar = f64 ? r.tfar_f64_size() > 0 : r.tfar_size() > 0;
   auto tnear = [&](int i) { return f64 ? static_cast<float>(r.tnear_f64(i)) : r.tnear(i); };

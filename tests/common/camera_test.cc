@@ -43,8 +43,8 @@ TEST(Camera, PinholeCentreLooksAtTheTargetAndTheEdgesSpanTheFieldOfView) {
   EXPECT_GT(right.dir[0], 0);
   EXPECT_GT(top.dir[2], 0);  // row 0 is the top
   // Pixel centres: the outermost columns are half a pixel inside the 90° field of view.
-  const double half = std::atan(std::tan(45 * std::numbers::pi / 180) * 100.0 / 101) * 180 /
-                      std::numbers::pi;
+  const double half =
+      std::atan(std::tan(45 * std::numbers::pi / 180) * 100.0 / 101) * 180 / std::numbers::pi;
   EXPECT_NEAR(AngleDegrees(right, {0, 1, 0}), half, 1e-9);
 }
 
@@ -62,7 +62,7 @@ TEST(Camera, FisheyeIsEquidistantAndMissesOutsideItsCircle) {
   ASSERT_TRUE(cam.PixelRay(75, 50, r));
   EXPECT_NEAR(AngleDegrees(r, {0, 1, 0}), 90.0 * (75.5 / 101 * 2 - 1), 1e-9);
   EXPECT_FALSE(cam.PixelRay(0, 0, r));  // a corner is outside the image circle
-  spec.fov_degrees = 360;  // the rim looks straight back
+  spec.fov_degrees = 360;               // the rim looks straight back
   ASSERT_TRUE(Camera::Make(spec).value().PixelRay(100, 50, r));
   EXPECT_GT(AngleDegrees(r, {0, 1, 0}), 178);
 }
@@ -74,7 +74,7 @@ TEST(Camera, OrthographicRaysAreParallelFromARectangleAroundTheEye) {
   ASSERT_TRUE(cam.PixelRay(100, 25, b));
   for (int k = 0; k < 3; ++k) EXPECT_EQ(a.dir[k], b.dir[k]);
   EXPECT_NEAR(b.origin[0] - a.origin[0], 200.0 * 100 / 101, 1e-9);  // ortho_width across
-  EXPECT_NEAR(a.origin[1], 4500000, 1e-9);                         // in the plane of the eye
+  EXPECT_NEAR(a.origin[1], 4500000, 1e-9);                          // in the plane of the eye
 }
 
 TEST(Camera, JitterIsSeededAndStaysInsideItsPixel) {
@@ -109,7 +109,8 @@ TEST(Camera, BadCamerasNameTheField) {
     EXPECT_EQ(made.status().code(), absl::StatusCode::kInvalidArgument);
     return std::string(made.status().message());
   };
-  EXPECT_EQ(why([](CameraSpec& c) { c.height = 0; }), "camera: width x height = 101x0 has no pixels");
+  EXPECT_EQ(why([](CameraSpec& c) { c.height = 0; }),
+            "camera: width x height = 101x0 has no pixels");
   EXPECT_EQ(why([](CameraSpec& c) { c.fov_degrees = 180; }),
             "camera: fov_degrees = 180 is not in (0, 180) for a pinhole camera");
   EXPECT_EQ(why([](CameraSpec& c) { c.fov_degrees = 360.5; }, Projection::kFisheye),
@@ -118,9 +119,12 @@ TEST(Camera, BadCamerasNameTheField) {
                 CameraSpec c = Looking(Projection::kFisheye);
                 c.fov_degrees = 360;
                 return c;
-              }()).ok());
+              }())
+                  .ok());
   EXPECT_EQ(why([](CameraSpec& c) { c.up = {0, 0, 0}; }), "camera: up is zero");
-  EXPECT_EQ(why([](CameraSpec& c) { c.up = {0, -3, 0}; }),
+  EXPECT_EQ(why([](CameraSpec& c) {
+              c.up = {0, -3, 0};
+            }),
             "camera: up is parallel to the view direction (look_at - eye)");
   EXPECT_EQ(why([](CameraSpec& c) { c.look_at = c.eye; }),
             "camera: look_at equals eye: no view direction");

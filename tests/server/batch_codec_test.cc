@@ -110,8 +110,9 @@ TEST(DecodeRays, F64DirectionsAndWindowsArriveUnrounded) {
 TEST(DecodeRays, RefusesABatchOfBothKinds) {
   v1::RayBatch b = Batch(2);
   for (int i = 0; i < 6; ++i) b.add_directions_f64(1);
-  ExpectInvalid(b, "the batch gives both float (directions) and double (directions_f64) ray "
-                   "fields; one batch uses one kind");
+  ExpectInvalid(b,
+                "the batch gives both float (directions) and double (directions_f64) ray "
+                "fields; one batch uses one kind");
   b = Batch(2);
   b.add_tfar_f64(1);
   b.add_tfar_f64(2);

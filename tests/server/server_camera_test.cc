@@ -22,10 +22,10 @@ namespace {
 
 constexpr uint64_t kMaxBatchRays = 5000;
 
-SharedServerEnvironment* const kEnv = AddSharedServer(new SharedServerEnvironment(
-    {{48, 1, 1, 1.0, {500000, 4500000, 100}, 5},
-     1000,
-     {"--max-batch-rays", std::to_string(kMaxBatchRays)}}));
+SharedServerEnvironment* const kEnv = AddSharedServer(
+    new SharedServerEnvironment({{48, 1, 1, 1.0, {500000, 4500000, 100}, 5},
+                                 1000,
+                                 {"--max-batch-rays", std::to_string(kMaxBatchRays)}}));
 
 class ServerCamera : public ::testing::Test {
  protected:
@@ -113,7 +113,8 @@ TEST_F(ServerCamera, EveryProjectionEqualsItsRaysBitForBit) {
         ASSERT_TRUE(client->TraceCamera(spec, got, rows).ok());
         size_t hits = 0;
         for (size_t p = 0; p < want.size(); ++p) {
-          ASSERT_TRUE(raycast::testing::SameBits(got[p], want[p])) << "pixel " << p << " rows " << rows;
+          ASSERT_TRUE(raycast::testing::SameBits(got[p], want[p]))
+              << "pixel " << p << " rows " << rows;
           ASSERT_EQ(got[p].material, want[p].material) << "pixel " << p;
           hits += got[p].hit;
         }
@@ -135,7 +136,7 @@ TEST_F(ServerCamera, FisheyePixelsOutsideTheImageCircleAreMisses) {
   spec.fov_degrees = 360;  // every direction, the image circle touching the sides
   std::vector<Hit> got(spec.width * spec.height);
   ASSERT_TRUE(client->TraceCamera(spec, got).ok());
-  EXPECT_FALSE(got[0].hit);                    // a corner
+  EXPECT_FALSE(got[0].hit);  // a corner
   EXPECT_FALSE(got[spec.width * spec.height - 1].hit);
   EXPECT_LT(client->last_stats().rays(), got.size());  // only the circle's pixels were traced
   EXPECT_GT(client->last_stats().rays(), got.size() / 2);
@@ -240,10 +241,9 @@ TEST_F(ServerCamera, MortarQueryRenderWritesTheSameFilesViaRays) {
   const TempDir dir;
   for (const char* camera : {"pinhole", "fisheye", "ortho"}) {
     SCOPED_TRACE(camera);
-    const CameraSpec spec =
-        View(std::string(camera) == "fisheye" ? Projection::kFisheye
-             : std::string(camera) == "ortho" ? Projection::kOrthographic
-                                              : Projection::kPinhole);
+    const CameraSpec spec = View(std::string(camera) == "fisheye" ? Projection::kFisheye
+                                 : std::string(camera) == "ortho" ? Projection::kOrthographic
+                                                                  : Projection::kPinhole);
     auto xyz = [](const std::array<double, 3>& v) {
       return absl::StrFormat("%.17g,%.17g,%.17g", v[0], v[1], v[2]);
     };
@@ -251,11 +251,28 @@ TEST_F(ServerCamera, MortarQueryRenderWritesTheSameFilesViaRays) {
     for (bool via_rays : {false, true}) {
       const std::string png = dir.File(absl::StrCat(camera, via_rays, ".png"));
       const std::string ids = dir.File(absl::StrCat(camera, via_rays, ".ids"));
-      std::vector<std::string> argv = {ToolPath("mortar-query"), "--server", server().address(),
-                                       "render", "--camera", camera, "--eye", xyz(spec.eye),
-                                       "--look-at", xyz(spec.look_at), "--up", xyz(spec.up),
-                                       "--fov", absl::StrCat(spec.fov_degrees), "--size", "64x48",
-                                       "--out", png, "--ids", ids, "--jitter", "--jitter-seed",
+      std::vector<std::string> argv = {ToolPath("mortar-query"),
+                                       "--server",
+                                       server().address(),
+                                       "render",
+                                       "--camera",
+                                       camera,
+                                       "--eye",
+                                       xyz(spec.eye),
+                                       "--look-at",
+                                       xyz(spec.look_at),
+                                       "--up",
+                                       xyz(spec.up),
+                                       "--fov",
+                                       absl::StrCat(spec.fov_degrees),
+                                       "--size",
+                                       "64x48",
+                                       "--out",
+                                       png,
+                                       "--ids",
+                                       ids,
+                                       "--jitter",
+                                       "--jitter-seed",
                                        "9"};
       if (spec.projection == Projection::kOrthographic) {
         argv.push_back("--ortho-width");

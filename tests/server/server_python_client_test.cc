@@ -200,10 +200,9 @@ TEST_F(PythonClient, TraceCameraEqualsTheCppClients) {
     hits += cpp[i].hit;
   }
   EXPECT_GT(hits, cpp.size() / 3);
-  const CommandResult bad =
-      RunPython({SourceDir() + "/tests/server/python_client_check.py", "--server",
-                 server().address(), "camera",
-                 R"({"eye": [0, 0, 0], "look_at": [1, 0, 0], "width": 0, "height": 4})", out});
+  const CommandResult bad = RunPython(
+      {SourceDir() + "/tests/server/python_client_check.py", "--server", server().address(),
+       "camera", R"({"eye": [0, 0, 0], "look_at": [1, 0, 0], "width": 0, "height": 4})", out});
   EXPECT_EQ(bad.exit_code, 3) << bad.output;
   EXPECT_NE(bad.output.find("MortarError INVALID_ARGUMENT: camera: width x height = 0x4 has no "
                             "pixels"),

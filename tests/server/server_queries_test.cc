@@ -16,8 +16,8 @@
 
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_split.h"
-#include "common/camera.h"
 #include "client/ray_files.h"
+#include "common/camera.h"
 #include "mesh/mesh_writer.h"
 #include "tests/common/test_support.h"
 #include "tests/raycast/raycast_test_util.h"

@@ -21,22 +21,60 @@ absl::Status ShapeError(const MessageInfo& m, const char* what, size_t got, uint
 
 }  // namespace
 
+void SetHitFieldPaths(uint32_t fields, google::protobuf::FieldMask& mask) {
+  mask.Clear();
+  if (fields == kAllHitFields) return;
+  for (size_t k = 0; k < HitFieldNames().size(); ++k) {
+    if (fields & (1u << k)) mask.add_paths(std::string(HitFieldNames()[k]));
+  }
+}
+
+namespace {
+
+// The message's directions, tnear and tfar moved from the float fields to the f64 ones; exact,
+// as every f32 is an f64.
+void WidenToF64(v1::RayBatch& batch) {
+  auto widen = [](const google::protobuf::RepeatedField<float>& from,
+                  google::protobuf::RepeatedField<double>* to) {
+    to->Reserve(from.size());
+    for (float x : from) to->AddAlreadyReserved(x);
+  };
+  widen(batch.directions(), batch.mutable_directions_f64());
+  widen(batch.tnear(), batch.mutable_tnear_f64());
+  widen(batch.tfar(), batch.mutable_tfar_f64());
+  batch.clear_directions();
+  batch.clear_tnear();
+  batch.clear_tfar();
+}
+
+}  // namespace
+
 absl::StatusOr<uint64_t> MessageSource::Next(v1::RayBatch& batch) {
   batch.Clear();
-  if (hit_fields_ != kAllHitFields) {
-    for (size_t k = 0; k < HitFieldNames().size(); ++k) {
-      if (hit_fields_ & (1u << k)) {
-        batch.mutable_hit_fields()->add_paths(std::string(HitFieldNames()[k]));
-      }
-    }
-  }
-  // The rays go into the f64 fields first; a message that can go in f32 moves there at the end.
+  if (hit_fields_ != kAllHitFields) SetHitFieldPaths(hit_fields_, *batch.mutable_hit_fields());
+  // One pass: the rays go in f32 until, with kAuto, one of them would be rounded; the message
+  // then moves to the f64 fields (exactly) and goes on in f64.
   uint64_t n = 0;
-  bool default_windows = true, exact_f32 = true;
+  bool default_windows = true;
+  bool f64 = precision_ == RayPrecision::kF64;
   auto* origins = batch.mutable_origins();
-  auto* directions = batch.mutable_directions_f64();
-  auto* tnear = batch.mutable_tnear_f64();
-  auto* tfar = batch.mutable_tfar_f64();
+  auto* dir32 = batch.mutable_directions();
+  auto* tnear32 = batch.mutable_tnear();
+  auto* tfar32 = batch.mutable_tfar();
+  auto* dir64 = batch.mutable_directions_f64();
+  auto* tnear64 = batch.mutable_tnear_f64();
+  auto* tfar64 = batch.mutable_tfar_f64();
+  auto reserve = [&](int total) {  // room for `total` rays in the fields of the current kind
+    if (f64) {
+      dir64->Reserve(3 * total);
+      tnear64->Reserve(total);
+      tfar64->Reserve(total);
+    } else {
+      dir32->Reserve(3 * total);
+      tnear32->Reserve(total);
+      tfar32->Reserve(total);
+    }
+  };
   while (n < max_rays_) {
     if (position_ == block_.size()) {
       if (ended_) break;
@@ -51,42 +89,35 @@ absl::StatusOr<uint64_t> MessageSource::Next(v1::RayBatch& batch) {
         static_cast<size_t>(std::min<uint64_t>(max_rays_ - n, block_.size() - position_));
     const int total = static_cast<int>(n + take);
     origins->Reserve(3 * total);
-    directions->Reserve(3 * total);
-    tnear->Reserve(total);
-    tfar->Reserve(total);
+    reserve(total);
     for (const Ray& r : block_.subspan(position_, take)) {
+      if (!f64 && precision_ == RayPrecision::kAuto && !IsExactF32(r)) {
+        WidenToF64(batch);
+        f64 = true;
+        reserve(total);
+      }
       for (int k = 0; k < 3; ++k) origins->AddAlreadyReserved(r.origin[k]);
-      for (int k = 0; k < 3; ++k) directions->AddAlreadyReserved(r.dir[k]);
-      tnear->AddAlreadyReserved(r.tnear);
-      tfar->AddAlreadyReserved(r.tfar);
+      if (f64) {
+        for (int k = 0; k < 3; ++k) dir64->AddAlreadyReserved(r.dir[k]);
+        tnear64->AddAlreadyReserved(r.tnear);
+        tfar64->AddAlreadyReserved(r.tfar);
+      } else {  // exact, or kF32's rounding
+        for (int k = 0; k < 3; ++k) dir32->AddAlreadyReserved(static_cast<float>(r.dir[k]));
+        tnear32->AddAlreadyReserved(static_cast<float>(r.tnear));
+        tfar32->AddAlreadyReserved(static_cast<float>(r.tfar));
+      }
       default_windows = default_windows && r.tnear == 0 && r.tfar == kInfinity;
-      if (precision_ == RayPrecision::kAuto) exact_f32 = exact_f32 && IsExactF32(r);
     }
     position_ += take;
     n += take;
   }
   if (default_windows) {
+    batch.clear_tnear();
+    batch.clear_tfar();
     batch.clear_tnear_f64();
     batch.clear_tfar_f64();
   }
-  const bool f32 =
-      precision_ == RayPrecision::kF32 || (precision_ == RayPrecision::kAuto && exact_f32);
-  if (f32) {
-    auto to_float = [](const google::protobuf::RepeatedField<double>& from,
-                       google::protobuf::RepeatedField<float>* to) {
-      to->Resize(from.size(), 0.0f);
-      float* out = to->mutable_data();
-      for (int i = 0; i < from.size(); ++i) out[i] = static_cast<float>(from[i]);
-    };
-    to_float(batch.directions_f64(), batch.mutable_directions());
-    to_float(batch.tnear_f64(), batch.mutable_tnear());
-    to_float(batch.tfar_f64(), batch.mutable_tfar());
-    batch.clear_directions_f64();
-    batch.clear_tnear_f64();
-    batch.clear_tfar_f64();
-  } else {
-    f64_rays_ += n;
-  }
+  if (f64) f64_rays_ += n;
   return n;
 }
 

@@ -54,6 +54,9 @@ class MessageSource {
   bool ended_ = false;
 };
 
+// `mask` set to the names of the HitField mask `fields` (cleared: every field).
+void SetHitFieldPaths(uint32_t fields, google::protobuf::FieldMask& mask);
+
 // Answers checked against the message they answer: INTERNAL naming the message on a wrong shape.
 // The Into forms write the message's m.rays answers to `out` (of that size) and nothing on error.
 // `fields` (a HitField mask) are the fields asked for: each must hold a value per ray (material:

@@ -67,12 +67,7 @@ absl::Status Client::TraceCamera(const CameraSpec& camera, std::span<Hit> hits,
   request.set_jitter_seed(camera.jitter_seed);
   request.set_rows_per_message(rows_per_message);
   const uint32_t fields = options_.hit_fields;
-  if (fields != kAllHitFields) {
-    for (size_t k = 0; k < HitFieldNames().size(); ++k) {
-      if (fields & (1u << k))
-        request.mutable_hit_fields()->add_paths(std::string(HitFieldNames()[k]));
-    }
-  }
+  if (fields != kAllHitFields) SetHitFieldPaths(fields, *request.mutable_hit_fields());
   grpc::ClientContext context;
   SetDeadline(context);
   std::unique_ptr<grpc::ClientReader<v1::HitBatch>> reader = stub_->TraceCamera(&context, request);

@@ -491,7 +491,8 @@ TEST_F(ServerApi, MortarQueryIntersectCsvAndBinaryMatchTheClientLibrary) {
     ASSERT_EQ(r.exit_code, 0) << r.output;
     absl::StatusOr<std::vector<Hit>> got = client::ReadAllHits(out);
     ASSERT_TRUE(got.ok()) << got.status();
-    // The text ray file round-trips exactly (%.17g / %.9g), so both match bit for bit.
+    // The text ray file round-trips exactly (origins %.17g, directions and windows in shortest
+    // exact text), so both match bit for bit.
     const int64_t diff = FirstDifference(*got, *expected);
     EXPECT_EQ(diff, -1) << ext << " ray " << diff;
   }

@@ -11,9 +11,9 @@ namespace mortar::server {
 
 namespace {
 
-// One batch uses one kind of direction, tnear and tfar: INVALID_ARGUMENT naming the fields when
-// it mixes them.
-absl::Status CheckOneKind(const v1::RayBatch& batch) {
+// Whether the batch gives its directions, tnear and tfar in the _f64 fields; INVALID_ARGUMENT
+// naming the fields when it mixes both kinds.
+absl::StatusOr<bool> RayKindIsF64(const v1::RayBatch& batch) {
   const bool floats = batch.directions_size() || batch.tnear_size() || batch.tfar_size();
   const bool doubles =
       batch.directions_f64_size() || batch.tnear_f64_size() || batch.tfar_f64_size();
@@ -36,7 +36,7 @@ absl::Status CheckOneKind(const v1::RayBatch& batch) {
                             {"tfar_f64", batch.tfar_f64_size()}}),
                      ") ray fields; one batch uses one kind"));
   }
-  return absl::OkStatus();
+  return doubles;
 }
 
 absl::Status CheckWindow(const char* name, int size, uint64_t n) {
@@ -63,8 +63,9 @@ void CopyDirections(const Field& directions, const Field& tnear, const Field& tf
 }  // namespace
 
 absl::StatusOr<std::vector<Ray>> DecodeRays(const v1::RayBatch& batch, uint64_t max_rays) {
-  const bool f64 = batch.directions_f64_size() || batch.tnear_f64_size() || batch.tfar_f64_size();
-  if (absl::Status st = CheckOneKind(batch); !st.ok()) return st;
+  const absl::StatusOr<bool> kind = RayKindIsF64(batch);
+  if (!kind.ok()) return kind.status();
+  const bool f64 = *kind;
   const char* dir_name = f64 ? "directions_f64" : "directions";
   const uint64_t origins = batch.origins_size();
   const uint64_t directions = f64 ? batch.directions_f64_size() : batch.directions_size();
@@ -102,9 +103,8 @@ absl::StatusOr<std::vector<Ray>> DecodeRays(const v1::RayBatch& batch, uint64_t 
   return rays;
 }
 
-absl::StatusOr<uint32_t> DecodeHitFields(const v1::RayBatch& batch) {
-  if (!batch.has_hit_fields()) return kAllHitFields;
-  const auto& paths = batch.hit_fields().paths();
+absl::StatusOr<uint32_t> DecodeHitFields(const google::protobuf::FieldMask& mask) {
+  const auto& paths = mask.paths();
   return ParseHitFields(std::vector<std::string>(paths.begin(), paths.end()), "hit_fields");
 }
 

@@ -18,9 +18,9 @@ namespace mortar::server {
 // batch gives no rays.
 absl::StatusOr<std::vector<Ray>> DecodeRays(const v1::RayBatch& batch, uint64_t max_rays);
 
-// RayBatch.hit_fields as a HitField mask (common/hit_fields.h): every field when empty,
-// INVALID_ARGUMENT naming an unknown one.
-absl::StatusOr<uint32_t> DecodeHitFields(const v1::RayBatch& batch);
+// RayBatch.hit_fields (or CameraRequest.hit_fields) as a HitField mask (common/hit_fields.h):
+// every field when empty or unset, INVALID_ARGUMENT naming an unknown one.
+absl::StatusOr<uint32_t> DecodeHitFields(const google::protobuf::FieldMask& mask);
 
 // The fields of `fields` (a HitField mask); material only with `materials` (the scene has them):
 // each hit's id, 2^32-1 on a miss.

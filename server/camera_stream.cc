@@ -15,7 +15,7 @@ std::array<double, 3> Xyz(const v1::Vec3& v) { return {v.x(), v.y(), v.z()}; }
 
 }  // namespace
 
-absl::StatusOr<CameraSpec> DecodeCamera(const v1::CameraRequest& request) {
+absl::StatusOr<Camera> DecodeCamera(const v1::CameraRequest& request) {
   CameraSpec spec;
   switch (request.projection()) {
     case v1::CameraRequest::PINHOLE:
@@ -43,9 +43,7 @@ absl::StatusOr<CameraSpec> DecodeCamera(const v1::CameraRequest& request) {
   spec.height = request.height();
   spec.jitter = request.jitter();
   spec.jitter_seed = request.jitter_seed();
-  absl::StatusOr<Camera> camera = Camera::Make(spec);  // checks every field
-  if (!camera.ok()) return camera.status();
-  return spec;
+  return Camera::Make(spec);  // checks every field
 }
 
 absl::StatusOr<uint32_t> CameraBandRows(const v1::CameraRequest& request, uint64_t max_batch_rays) {
@@ -74,19 +72,17 @@ CameraStream::CameraStream(StreamHost& host, grpc::CallbackServerContext& contex
     : JobStreamReactor(host), context_(context) {
   std::lock_guard<std::mutex> lock(mu_);
   absl::Status status = host_.Admit();
-  absl::StatusOr<CameraSpec> spec = DecodeCamera(request);
-  if (status.ok()) status = spec.status();
+  absl::StatusOr<Camera> camera = DecodeCamera(request);
+  if (status.ok()) status = camera.status();
   absl::StatusOr<uint32_t> rows = CameraBandRows(request, host_.max_batch_rays());
   if (status.ok()) status = rows.status();
-  v1::RayBatch fields_only;  // hit_fields are checked as a RayBatch's
-  *fields_only.mutable_hit_fields() = request.hit_fields();
-  absl::StatusOr<uint32_t> fields = DecodeHitFields(fields_only);
+  absl::StatusOr<uint32_t> fields = DecodeHitFields(request.hit_fields());
   if (status.ok()) status = fields.status();
   if (!status.ok()) {
     End(status);
     return;
   }
-  camera_ = std::make_unique<Camera>(*Camera::Make(*spec));
+  camera_ = std::make_unique<Camera>(*std::move(camera));
   fields_ = *fields;
   band_rows_ = *rows;
   Fill();
@@ -95,24 +91,18 @@ CameraStream::CameraStream(StreamHost& host, grpc::CallbackServerContext& contex
 
 void CameraStream::Fill() {
   const uint32_t width = camera_->width(), height = camera_->height();
+  // Only a fisheye has pixels without a ray (outside its image circle).
+  const bool mapped = camera_->spec().projection == Projection::kFisheye;
   while (!ended_ && queue_.size() < kStreamAhead && next_row_ < height) {
     const uint32_t rows = std::min(band_rows_, height - next_row_);
     Band band;
     band.pixels = uint64_t{rows} * width;
     std::vector<Ray> rays(band.pixels);
     size_t n = 0;
-    bool every_pixel = true;
-    for (uint32_t y = next_row_; y < next_row_ + rows; ++y) {
-      for (uint32_t x = 0; x < width; ++x) {
-        if (camera_->PixelRay(x, y, rays[n])) {
-          if (!every_pixel)
-            band.pixel_of.push_back(static_cast<uint32_t>((y - next_row_) * width + x));
-          ++n;
-        } else if (every_pixel) {  // the first pixel without a ray: map the ones before it
-          every_pixel = false;
-          for (uint32_t i = 0; i < n; ++i) band.pixel_of.push_back(i);
-        }
-      }
+    for (uint32_t p = 0; p < band.pixels; ++p) {
+      if (!camera_->PixelRay(p % width, next_row_ + p / width, rays[n])) continue;
+      if (mapped) band.pixel_of.push_back(p);
+      ++n;
     }
     rays.resize(n);
     next_row_ += rows;

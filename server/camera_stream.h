@@ -24,7 +24,7 @@ namespace mortar::server {
 
 // The camera of a request: INVALID_ARGUMENT naming the field (eye or look_at not set, and what
 // Camera::Make refuses). An unset up is +z.
-absl::StatusOr<CameraSpec> DecodeCamera(const v1::CameraRequest& request);
+absl::StatusOr<Camera> DecodeCamera(const v1::CameraRequest& request);
 
 // Rows per band: the request's rows_per_message, or as many rows as min(max_batch_rays, 65536)
 // pixels hold; INVALID_ARGUMENT when a band would hold more than `max_batch_rays` pixels.
@@ -45,7 +45,8 @@ class CameraStream final
   struct Band {
     std::shared_ptr<Job> job;  // null: no pixel of the band has a ray (all misses)
     uint64_t pixels = 0;
-    // Fisheye: job ray i is pixel pixel_of[i] of the band; empty when every pixel has its ray.
+    // Fisheye: job ray i is pixel pixel_of[i] of the band; empty for the other projections,
+    // whose every pixel has its ray (job ray i is pixel i).
     std::vector<uint32_t> pixel_of;
   };
 

@@ -86,7 +86,8 @@ absl::StatusOr<std::shared_ptr<Job>> RayServiceImpl::Start(
     TraceKind kind, const v1::RayBatch& batch, const grpc::ServerContextBase& context) {
   absl::StatusOr<std::vector<Ray>> rays = DecodeRays(batch, options_.max_batch_rays);
   if (!rays.ok()) return rays.status();
-  absl::StatusOr<uint32_t> fields = DecodeHitFields(batch);  // checked for Occluded too
+  absl::StatusOr<uint32_t> fields =
+      DecodeHitFields(batch.hit_fields());  // checked for Occluded too
   if (!fields.ok()) return fields.status();
   if (rays->empty()) return std::shared_ptr<Job>();
   return Submit(kind, std::move(*rays), *fields, context);

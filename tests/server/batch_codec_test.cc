@@ -246,12 +246,12 @@ TEST(EncodeHits, FillsOnlyTheFieldsAskedFor) {
 
 TEST(DecodeHitFields, EmptyIsEveryFieldAndAnUnknownNameIsRefused) {
   v1::RayBatch batch;
-  EXPECT_EQ(*DecodeHitFields(batch), kAllHitFields);
+  EXPECT_EQ(*DecodeHitFields(batch.hit_fields()), kAllHitFields);
   batch.mutable_hit_fields()->add_paths("facet");
   batch.mutable_hit_fields()->add_paths("t");
-  EXPECT_EQ(*DecodeHitFields(batch), kHitT | kHitFacet);
+  EXPECT_EQ(*DecodeHitFields(batch.hit_fields()), kHitT | kHitFacet);
   batch.mutable_hit_fields()->add_paths("normal");
-  const absl::StatusOr<uint32_t> bad = DecodeHitFields(batch);
+  const absl::StatusOr<uint32_t> bad = DecodeHitFields(batch.hit_fields());
   EXPECT_EQ(bad.status().code(), absl::StatusCode::kInvalidArgument);
   EXPECT_EQ(bad.status().message(),
             "hit_fields: 'normal' is not a HitBatch field (t, facet, u, v, normals, material)");

@@ -156,35 +156,27 @@ class HitFileWriter final : public FormattedFileWriter<Hit> {
       }
       return file().Write(buffer_.data(), buffer_.size());
     }
-    // Records built in place in a buffer reused piece after piece, small enough to stay in the
-    // core's cache until written (the CLI's share of a large query is memory traffic:
-    // tests/bench/cli_transport_bench.sh).
-    constexpr size_t kPiece = 8192;
+    // Records built in place in the buffer reused block after block.
+    buffer_.resize(hits.size() * kHitRecordBytes);
+    char* rec = buffer_.data();
     const Hit miss;
-    for (size_t first = 0; first < hits.size(); first += kPiece) {
-      const std::span<const Hit> piece = hits.subspan(first, std::min(kPiece, hits.size() - first));
-      records_.resize(piece.size() * kHitRecordBytes);
-      unsigned char* rec = records_.data();
-      for (const Hit& h : piece) {
-        const Hit& w = h.hit ? h : miss;
-        const uint32_t flags = h.hit ? 1 : 0;
-        std::memcpy(rec, &w.t, 8);
-        std::memcpy(rec + 8, &w.facet, 8);
-        std::memcpy(rec + 16, &w.u, 4);
-        std::memcpy(rec + 20, &w.v, 4);
-        std::memcpy(rec + 24, w.normal, 12);
-        std::memcpy(rec + 36, &flags, 4);
-        rec += kHitRecordBytes;
-      }
-      written_ += piece.size();
-      MORTAR_RETURN_IF_ERROR(file().Write(records_.data(), records_.size()));
+    for (const Hit& h : hits) {
+      const Hit& w = h.hit ? h : miss;
+      const uint32_t flags = h.hit ? 1 : 0;
+      std::memcpy(rec, &w.t, 8);
+      std::memcpy(rec + 8, &w.facet, 8);
+      std::memcpy(rec + 16, &w.u, 4);
+      std::memcpy(rec + 20, &w.v, 4);
+      std::memcpy(rec + 24, w.normal, 12);
+      std::memcpy(rec + 36, &flags, 4);
+      rec += kHitRecordBytes;
     }
-    return absl::OkStatus();
+    written_ += hits.size();
+    return file().Write(buffer_.data(), buffer_.size());
   }
 
  private:
   uint32_t columns_;
-  std::vector<unsigned char> records_;
 };
 
 class OcclusionFileWriter final : public OcclusionWriter {

@@ -303,28 +303,37 @@ class _Message:
             f"input): the answer has {got} {what} values for {self.rays} rays (expected {want})")
 
 
-def _band_rays(data, wanted):
-    """The rays a HitBatch answers: the length of its first field with a value a ray."""
+def _split_hits(data, index):
+    """(fields, {HitBatch field name: array}) of the serialised HitBatch of message `index`."""
     try:
         fields = _split_fields(data)
-        for name in ("facet", "t", "material", "normals", "u", "v"):
-            if wanted is None or name in wanted:
-                size = _repeated(fields, _HIT_FIELDS[name]).size
-                if size:
-                    return size // 3 if name == "normals" else size
+        return fields, {name: _repeated(fields, spec) for name, spec in _HIT_FIELDS.items()}
     except ValueError as e:
-        raise MortarError(grpc.StatusCode.INTERNAL, f"bad answer: {e}") from e
+        raise MortarError(grpc.StatusCode.INTERNAL, f"message {index}: bad answer: {e}") from e
+
+
+def _band_rays(arrays):
+    """The rays a split HitBatch answers: the length of its first field with a value a ray."""
+    for name in ("facet", "t", "material", "normals", "u", "v"):
+        size = arrays[name].size
+        if size:
+            return size // 3 if name == "normals" else size
     return 0
 
 
-def _decode_hits(data, m, out, wanted=None):
+def _empty_hits(n):
+    """Hits for n rays, to be filled."""
+    return Hits(t=np.empty(n, np.float64), facet=np.empty(n, np.uint64),
+                u=np.empty(n, np.float32), v=np.empty(n, np.float32),
+                normal=np.empty((n, 3), np.float32), hit=np.empty(n, bool),
+                material=np.empty(n, np.uint32))
+
+
+def _decode_hits(data, m, out, wanted=None, split=None):
     """Writes the HitBatch `data` answering message `m` into `out`; returns its TraceStats.
-    `wanted`: the fields asked for (None: all); the others get the miss values."""
-    try:
-        fields = _split_fields(data)
-        arrays = {name: _repeated(fields, spec) for name, spec in _HIT_FIELDS.items()}
-    except ValueError as e:
-        raise MortarError(grpc.StatusCode.INTERNAL, f"message {m.index}: bad answer: {e}") from e
+    `wanted`: the fields asked for (None: all); the others get the miss values. `split`: the
+    message's _split_hits when the caller has it already."""
+    fields, arrays = split if split is not None else _split_hits(data, m.index)
     wanted = HIT_FIELDS if wanted is None else wanted
     for name, array in arrays.items():
         want = 3 * m.rays if name == "normals" else m.rays
@@ -597,11 +606,7 @@ class Client:
         wanted = _hit_fields(fields)
         rays = _rays(origins, directions, tnear, tfar)
         _check_precision(precision)
-        n = len(rays[0])
-        out = Hits(t=np.empty(n, np.float64), facet=np.empty(n, np.uint64),
-                   u=np.empty(n, np.float32), v=np.empty(n, np.float32),
-                   normal=np.empty((n, 3), np.float32), hit=np.empty(n, bool),
-                   material=np.empty(n, np.uint32))
+        out = _empty_hits(len(rays[0]))
         self._run("Intersect", rays, lambda data, m: _decode_hits(data, m, out, wanted),
                   _field_mask(wanted), precision)
         return out
@@ -635,22 +640,20 @@ class Client:
         if wanted is not None:
             request.hit_fields.paths.extend(wanted)
         n = width * height
-        out = Hits(t=np.empty(n, np.float64), facet=np.empty(n, np.uint64),
-                   u=np.empty(n, np.float32), v=np.empty(n, np.float32),
-                   normal=np.empty((n, 3), np.float32), hit=np.empty(n, bool),
-                   material=np.empty(n, np.uint32))
+        out = _empty_hits(n)
         self.last_stats = mortar_pb2.TraceStats()
         self.last_f64_rays = 0
         done = index = 0
         try:
             for data in self._trace_camera(request, timeout=self._deadline):
-                rays = _band_rays(data, wanted)
+                split = _split_hits(data, index)
+                rays = _band_rays(split[1])
                 if rays == 0 or rays % width or rays > n - done:
                     raise MortarError(grpc.StatusCode.INTERNAL,
                                       f"TraceCamera: message {index} holds {rays} pixels: not "
                                       f"whole rows of {width} within the {n - done} left")
-                _add_stats(self.last_stats, _decode_hits(data, _Message(index, done, rays), out,
-                                                         wanted))
+                _add_stats(self.last_stats,
+                           _decode_hits(data, _Message(index, done, rays), out, wanted, split))
                 done += rays
                 index += 1
         except grpc.RpcError as e:

@@ -16,10 +16,8 @@ pb = mc.mortar_pb2
 
 
 def empty_hits(n):
-    """A Hits of n rays to decode into."""
-    return mc.Hits(t=np.empty(n), facet=np.empty(n, np.uint64), u=np.empty(n, np.float32),
-                   v=np.empty(n, np.float32), normal=np.empty((n, 3), np.float32),
-                   hit=np.empty(n, bool), material=np.empty(n, np.uint32))
+    """A Hits of n rays to decode into, as the client makes them."""
+    return mc._empty_hits(n)
 
 
 def random_hit_batch(n, seed):

@@ -194,9 +194,8 @@ CommandRunner AddRenderCommand(CLI::App& app, CLI::App*& sub) {
     } else {
       traced = client.TraceCamera(spec, hits, args->rows_per_message);
     }
-    if (!traced.ok()) {
-      return Fail(absl::IsInvalidArgument(traced) ? kExitBadInput : kExitServerError, traced);
-    }
+    // The camera was checked above: a refusal now is the server's (exit 3, as for rejected rays).
+    if (!traced.ok()) return Fail(kExitServerError, traced);
     for (uint64_t p = 0; p < pixels; ++p) {
       const Hit& h = hits[p];
       uint8_t* px = &rgb[3 * p];

@@ -8,7 +8,6 @@
 #include <random>
 #include <unordered_set>
 
-#include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "common/ray_offset.h"
@@ -163,7 +162,9 @@ absl::StatusOr<Figures> Measure(const PreparedScene& prepared, const TracingMode
   }
   Figures f;
   f.scene = scene.name;
-  f.mode = mode.name;
+  // A mode measured on f32-rounded rays is named "<mode>-f32rays".
+  f.mode = options.f32_rays ? mode.name + "-f32rays" : mode.name;
+  f.flags = mode.flags;
   f.facets = scene.mesh.facet_count();
   f.rays = scene.random.size();
 
@@ -304,14 +305,10 @@ std::string CsvHeader() {
 }
 
 std::string CsvRow(const Figures& f) {
-  // A mode measured on f32-rounded rays is named "<mode>-f32rays" (MeasureOptions::f32_rays).
-  const std::string base =
-      absl::StrContains(f.mode, "-f32rays") ? f.mode.substr(0, f.mode.find("-f32rays")) : f.mode;
-  const TracingMode mode = ModeNamed(base);
   return absl::StrFormat(
       "%s,%s,\"%s\",%d,%d,%d,%.4g,%.4g,%.4g,%.4g,%d,%.4g,%.4g,%.4g,%.4g,%.4g,%.4g,%d,%.4g,%d,%.4g,"
       "%.4g,%.4g,%d,%.1f",
-      f.scene, f.mode, mode.flags, f.facets, f.chunks, f.rays, f.mrays_per_s, f.visits_per_ray,
+      f.scene, f.mode, f.flags, f.facets, f.chunks, f.rays, f.mrays_per_s, f.visits_per_ray,
       f.disagreement_rate(), f.wrong_facet_rate(), f.ties, f.t_error.p50, f.t_error.p99,
       f.t_error.max, f.position_error.p50, f.position_error.p99, f.position_error.max, f.aimed,
       f.leak_rate(), f.secondary, f.self_hit_offset_rate(), f.self_hit_raw_rate(),

@@ -50,6 +50,7 @@ struct ErrorStats {
 
 struct Figures {
   std::string scene, mode;
+  std::string flags;  // the mode's mortard flags
   uint64_t facets = 0, chunks = 0;
   size_t rays = 0;
   double mrays_per_s = 0;  // random rays, median over the repeats

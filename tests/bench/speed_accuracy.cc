@@ -94,7 +94,6 @@ int main(int argc, char** argv) {
         std::cerr << name << " / " << mode.name << ": " << f.status() << "\n";
         return 1;
       }
-      if (f32_rays) f->mode += "-f32rays";
       out << acc::CsvRow(*f) << "\n";
       out.flush();
       if (name == "flyover") std::fprintf(stderr, "%s\n", acc::Describe(*f).c_str());

@@ -12,6 +12,7 @@ add_library(mortar_raycast
   embree_device.cc
   facet_ids.cc
   local_tracer.cc
+  trace_item.cc
   grid_patches.cc
   quad_pairs.cc
   ray_box.cc

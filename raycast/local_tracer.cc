@@ -7,6 +7,7 @@
 #include <tbb/parallel_for.h>
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <utility>
 
@@ -287,36 +288,175 @@ void LocalTracer::RunWalks(Batch& batch, Query query) const {
       });
 }
 
-absl::Status LocalTracer::TraceAll(std::span<const Ray> rays, Query query, Hit* hits,
-                                   uint8_t* occluded, uint64_t* visits) const {
-  if (visits != nullptr) *visits = 0;
-  std::vector<TraceItem> items;
-  std::vector<TraceResult> results;
-  std::vector<RouteEntry> route;
-  for (size_t first = 0; first < rays.size(); first += options_.batch_items) {
-    const size_t n = std::min(options_.batch_items, rays.size() - first);
-    items.assign(n, TraceItem{});
-    results.resize(n);
-    for (size_t i = 0; i < n; ++i) {
-      items[i].ray = rays[first + i];
-      items[i].ray_index = static_cast<uint32_t>(first + i);
+// A block's rays on their way through their routes: each one's resident run and progress, the
+// gather buffers of one chunk call, and the wave's grouping. Per thread, reused across blocks.
+struct LocalTracer::WholeBlock {
+  struct Lane {
+    uint32_t run_begin = 0;       // into `entries`
+    uint32_t run_len = 0;         // the route's entries up to the first non-resident one
+    uint32_t pos = 0;             // next entry of the run to trace
+    uint32_t after = kRouteDone;  // route index of the non-resident entry that ends the run
+    double t_best = kInfinity;
+    uint64_t facet_best = kNoFacet;
+  };
+  std::vector<RouteEntry> route, entries;
+  std::vector<Lane> lanes;
+  std::vector<uint32_t> active, order, next;
+  std::vector<uint32_t> chunks, counts;  // a wave's distinct chunks and their ray counts
+  std::vector<Ray> rays;
+  std::vector<TWindow> windows;
+  std::vector<Hit> hits;
+  std::vector<uint8_t> occluded;
+};
+
+absl::Status LocalTracer::TraceWholeBlock(std::span<const Ray> rays, size_t first, size_t n,
+                                          Query query, Hit* hits, uint8_t* occluded,
+                                          uint64_t& visits) const {
+  thread_local WholeBlock b;
+  b.entries.clear();
+  b.lanes.assign(n, WholeBlock::Lane{});
+  b.active.clear();
+  for (size_t j = 0; j < n; ++j) {
+    const Ray& ray = rays[first + j];
+    WholeBlock::Lane& lane = b.lanes[j];
+    lane.t_best = ray.tfar;
+    if (query == Query::kIntersect) {
+      SetMiss(hits[first + j]);
+    } else {
+      occluded[first + j] = 0;
     }
-    Trace(items, results, query, Routed{});
-    for (size_t i = 0; i < n; ++i) {
-      const TraceResult& r = results[i];
-      if (r.cursor != kRouteDone) {
-        router_.Route(rays[first + i], route);
-        return absl::FailedPreconditionError(absl::StrCat(
-            "ray ", first + i, " needs chunk ", route[r.cursor].chunk, ", not resident here"));
-      }
-      if (visits != nullptr) *visits += r.visits;
-      if (query == Query::kOccluded) {
-        occluded[first + i] = r.found ? 1 : 0;
-      } else {
-        hits[first + i] = r.hit;
-      }
+    router_.Route(ray, b.route);
+    lane.run_begin = static_cast<uint32_t>(b.entries.size());
+    size_t k = 0;
+    while (k < b.route.size() && resident_index_[b.route[k].chunk] != kNotResident) {
+      b.entries.push_back(b.route[k++]);
+    }
+    lane.run_len = static_cast<uint32_t>(k);
+    if (k < b.route.size()) lane.after = static_cast<uint32_t>(k);
+    if (lane.run_len > 0 && MayHoldNearer(b.entries[lane.run_begin], lane.t_best)) {
+      b.active.push_back(static_cast<uint32_t>(j));
     }
   }
+  // Waves: the active rays grouped by the chunk of their current entry (ascending lane order
+  // within a group), each group traced in one chunk call.
+  while (!b.active.empty()) {
+    b.chunks.clear();
+    b.counts.clear();
+    auto chunk_of = [&](uint32_t j) {
+      const WholeBlock::Lane& lane = b.lanes[j];
+      return b.entries[lane.run_begin + lane.pos].chunk;
+    };
+    size_t last = 0;  // index in `chunks` of the previous ray's chunk: neighbours mostly share it
+    for (uint32_t j : b.active) {
+      const uint32_t c = chunk_of(j);
+      if (b.chunks.empty() || b.chunks[last] != c) {
+        last = std::find(b.chunks.begin(), b.chunks.end(), c) - b.chunks.begin();
+        if (last == b.chunks.size()) {
+          b.chunks.push_back(c);
+          b.counts.push_back(0);
+        }
+      }
+      ++b.counts[last];
+    }
+    // Without waves each ray walks alone: one group a ray.
+    const bool walk = !options_.waves;
+    b.order.resize(b.active.size());
+    if (b.chunks.size() == 1 || walk) {
+      std::copy(b.active.begin(), b.active.end(), b.order.begin());
+    } else {
+      // Counting sort by the group's index, groups in order of first appearance.
+      std::vector<uint32_t>& start = b.next;
+      start.assign(b.chunks.size(), 0);
+      for (size_t g = 1; g < b.chunks.size(); ++g) start[g] = start[g - 1] + b.counts[g - 1];
+      last = 0;
+      for (uint32_t j : b.active) {
+        const uint32_t c = chunk_of(j);
+        if (b.chunks[last] != c)
+          last = std::find(b.chunks.begin(), b.chunks.end(), c) - b.chunks.begin();
+        b.order[start[last]++] = j;
+      }
+    }
+    b.active.clear();
+    for (size_t g0 = 0; g0 < b.order.size();) {
+      const uint32_t chunk = chunk_of(b.order[g0]);
+      size_t g1 = g0 + 1;
+      if (!walk) {
+        while (g1 < b.order.size() && chunk_of(b.order[g1]) == chunk) ++g1;
+      }
+      const size_t m = g1 - g0;
+      if (b.rays.size() < m) {
+        b.rays.resize(m);
+        b.windows.resize(m);
+        b.hits.resize(m);
+        b.occluded.resize(m);
+      }
+      for (size_t k = 0; k < m; ++k) {
+        const WholeBlock::Lane& lane = b.lanes[b.order[g0 + k]];
+        const RouteEntry& e = b.entries[lane.run_begin + lane.pos];
+        b.rays[k] = rays[first + b.order[g0 + k]];
+        b.windows[k] = {e.t_enter,
+                        query == Query::kOccluded ? e.t_exit : std::min(e.t_exit, lane.t_best)};
+      }
+      if (query == Query::kOccluded) {
+        scenes_[chunk]->OccludedWindows(b.rays.data(), b.windows.data(), m, b.occluded.data());
+      } else {
+        scenes_[chunk]->IntersectWindows(b.rays.data(), b.windows.data(), m, b.hits.data());
+      }
+      visits += m;
+      for (size_t k = 0; k < m; ++k) {
+        const uint32_t j = b.order[g0 + k];
+        WholeBlock::Lane& lane = b.lanes[j];
+        ++lane.pos;
+        if (query == Query::kOccluded) {
+          if (b.occluded[k]) {
+            occluded[first + j] = 1;
+            continue;  // done: no cursor left to check
+          }
+        } else if (b.hits[k].hit &&
+                   IsNearer(b.hits[k].t, b.hits[k].facet, lane.t_best, lane.facet_best)) {
+          hits[first + j] = b.hits[k];
+          lane.t_best = b.hits[k].t;
+          lane.facet_best = b.hits[k].facet;
+        }
+        if (lane.pos < lane.run_len &&
+            MayHoldNearer(b.entries[lane.run_begin + lane.pos], lane.t_best)) {
+          b.active.push_back(j);
+        }
+      }
+      g0 = g1;
+    }
+    // Rays keep their lane order from wave to wave (the groups' order aside).
+    std::sort(b.active.begin(), b.active.end());
+  }
+  // A ray whose run ended at a non-resident chunk that may still hold a nearer hit needs it.
+  for (size_t j = 0; j < n; ++j) {
+    const WholeBlock::Lane& lane = b.lanes[j];
+    if (lane.after == kRouteDone) continue;
+    if (query == Query::kOccluded && occluded[first + j]) continue;
+    router_.Route(rays[first + j], b.route);
+    if (!MayHoldNearer(b.route[lane.after], lane.t_best)) continue;
+    return absl::FailedPreconditionError(absl::StrCat(
+        "ray ", first + j, " needs chunk ", b.route[lane.after].chunk, ", not resident here"));
+  }
+  return absl::OkStatus();
+}
+
+absl::Status LocalTracer::TraceAll(std::span<const Ray> rays, Query query, Hit* hits,
+                                   uint8_t* occluded, uint64_t* visits) const {
+  const size_t block = options_.block_rays, blocks = (rays.size() + block - 1) / block;
+  std::atomic<uint64_t> total{0};
+  std::vector<absl::Status> errors(blocks);
+  tbb::parallel_for(tbb::blocked_range<size_t>(0, blocks, 1),
+                    [&](const tbb::blocked_range<size_t>& range) {
+                      uint64_t mine = 0;
+                      for (size_t k = range.begin(); k != range.end(); ++k) {
+                        const size_t first = k * block, n = std::min(block, rays.size() - first);
+                        errors[k] = TraceWholeBlock(rays, first, n, query, hits, occluded, mine);
+                      }
+                      total.fetch_add(mine, std::memory_order_relaxed);
+                    });
+  for (const absl::Status& e : errors) MORTAR_RETURN_IF_ERROR(e);
+  if (visits != nullptr) *visits = total.load();
   return absl::OkStatus();
 }
 

@@ -57,13 +57,18 @@ class LocalTracer final : public ItemTracer {
                         std::span<const RouteEntry> entries,
                         std::span<TraceResult> results) const override;
 
-  // One process holding every chunk a ray reaches (tests, the single-process baseline): traces
-  // from cursor 0 and returns hits in ray order, `visits` summed. FailedPrecondition when a ray
+  // ItemTracer: one process holding every chunk a ray reaches (one rank, tests, the
+  // single-process baseline). Each ray goes from cursor 0 to the end of its route with the same
+  // visits, windows and stopping rule as Intersect, so the answers are Intersect's bit for bit,
+  // written in ray order; `visits` is summed. The work runs in blocks of block_rays rays, each
+  // block routed and traced start to finish by one task (its rays grouped by chunk, wave after
+  // wave, with waves), with no per-item state outside the block. FailedPrecondition when a ray
   // needs a chunk that is not resident.
+  bool TracesWholeRays() const override { return true; }
   absl::Status IntersectAll(std::span<const Ray> rays, std::span<Hit> hits,
-                            uint64_t* visits = nullptr) const;
+                            uint64_t* visits = nullptr) const override;
   absl::Status OccludedAll(std::span<const Ray> rays, std::span<uint8_t> occluded,
-                           uint64_t* visits = nullptr) const;
+                           uint64_t* visits = nullptr) const override;
 
   const ChunkRouter& router() const { return router_; }
   bool resident(uint32_t chunk) const { return scenes_[chunk] != nullptr; }
@@ -94,8 +99,13 @@ class LocalTracer final : public ItemTracer {
   void RunWalks(Batch& batch, Query query) const;
   void TraceBlock(Batch& batch, const uint32_t* states, size_t n, uint32_t chunk,
                   Query query) const;
+  struct WholeBlock;  // one block of IntersectAll / OccludedAll (local_tracer.cc)
   absl::Status TraceAll(std::span<const Ray> rays, Query query, Hit* hits, uint8_t* occluded,
                         uint64_t* visits) const;
+  // One block of TraceAll: rays [first, first + n). Non-OK names the first ray that needs a
+  // chunk not resident here.
+  absl::Status TraceWholeBlock(std::span<const Ray> rays, size_t first, size_t n, Query query,
+                               Hit* hits, uint8_t* occluded, uint64_t& visits) const;
 
   const ChunkRouter& router_;
   std::vector<const ChunkScene*> scenes_;

@@ -82,7 +82,9 @@ void Engine::Prepare(const std::shared_ptr<Job>& job) {
   };
   if (ranks_ == 1) {
     // Every chunk is here, so the tracer follows each route to its end: routing here as well
-    // would only repeat its work (chunk_candidates stays 0).
+    // would only repeat its work (chunk_candidates stays 0). A tracer that takes whole rays
+    // needs no items either (StartRound).
+    if (tracer_.TracesWholeRays()) return;
     std::vector<TraceItem>& all = job->next_round[0];
     all.reserve(n);
     for (size_t i = 0; i < n; ++i) all.push_back(first_item(i));
@@ -143,7 +145,32 @@ void Engine::ScheduleTrace(int reply_to, uint64_t job, uint32_t round, TraceKind
   });
 }
 
+void Engine::ScheduleWhole(std::shared_ptr<Job> job) {
+  tasks_in_flight_.fetch_add(1);
+  arena_.enqueue([this, job = std::move(job)] {
+    Completion done{rank_, job->id(), job->stats.rounds, absl::OkStatus(), {}};
+    done.whole = true;
+    done.status = job->kind() == TraceKind::kIntersect
+                      ? tracer_.IntersectAll(job->rays(), job->hits, &done.visits)
+                      : tracer_.OccludedAll(job->rays(), job->occluded, &done.visits);
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      completions_.push_back(std::move(done));
+      tasks_in_flight_.fetch_sub(1);
+    }
+    wake_.notify_one();
+  });
+}
+
 absl::Status Engine::StartRound(Job& job) {
+  if (ranks_ == 1 && tracer_.TracesWholeRays()) {
+    // One round: the tracer writes the answers into the job in place.
+    ++job.stats.rounds;
+    ++job.outstanding;
+    job.rank_used[rank_] = 1;
+    ScheduleWhole(jobs_.at(job.id()));
+    return absl::OkStatus();
+  }
   ++job.stats.rounds;
   std::vector<std::vector<TraceItem>>& items = job.next_round;
   for (int r = 0; r < ranks_; ++r) {
@@ -198,7 +225,7 @@ void Engine::Merge(Job& job, const std::vector<TraceResult>& results) {
 }
 
 absl::Status Engine::OnResults(uint64_t job_id, uint32_t round, const absl::Status& status,
-                               const std::vector<TraceResult>& results) {
+                               const std::vector<TraceResult>& results, const uint64_t* whole) {
   auto it = jobs_.find(job_id);
   if (it == jobs_.end()) return Invariant(absl::StrCat("an answer for unknown job ", job_id));
   Job& job = *it->second;
@@ -206,7 +233,11 @@ absl::Status Engine::OnResults(uint64_t job_id, uint32_t round, const absl::Stat
     return Invariant(absl::StrCat("an answer for an old round of job ", job_id));
   --job.outstanding;
   if (!status.ok() && job.failure.ok()) job.failure = status;
-  if (job.failure.ok() && !job.abandoned()) Merge(job, results);
+  if (whole != nullptr) {
+    job.stats.chunk_visits += *whole;  // the answers are in the job already; nothing follows
+  } else if (job.failure.ok() && !job.abandoned()) {
+    Merge(job, results);
+  }
   if (job.outstanding > 0) return absl::OkStatus();
   bool more = false;
   for (const auto& bucket : job.next_round) more |= !bucket.empty();
@@ -331,7 +362,8 @@ absl::StatusOr<bool> Engine::DrainLocal() {
   }
   for (Completion& done : completions) {
     if (done.reply_to == rank_) {
-      MORTAR_RETURN_IF_ERROR(OnResults(done.job, done.round, done.status, done.results));
+      MORTAR_RETURN_IF_ERROR(OnResults(done.job, done.round, done.status, done.results,
+                                       done.whole ? &done.visits : nullptr));
       continue;
     }
     ResultHeader header{done.job, done.round, static_cast<int32_t>(done.status.code()),

@@ -61,6 +61,8 @@ class Engine {
     uint32_t round;
     absl::Status status;
     std::vector<raycast::TraceResult> results;
+    bool whole = false;   // ScheduleWhole's: the answers are in the job, `results` is empty
+    uint64_t visits = 0;  // whole: chunks traced
   };
   struct PendingSend {
     MPI_Request request;
@@ -71,13 +73,18 @@ class Engine {
   void ScheduleTrace(int reply_to, uint64_t job, uint32_t round, TraceKind kind,
                      std::vector<raycast::TraceItem> items, std::vector<raycast::RouteHint> hints,
                      std::vector<raycast::RouteEntry> entries);
+  // One rank with a tracer that TracesWholeRays: the job's rays traced whole, in one task, the
+  // answers written into the job.
+  void ScheduleWhole(std::shared_ptr<Job> job);
   // Puts `item` into the coming round of the owner of its cursor's chunk, with its route from
   // there up to the first chunk that owner does not hold, so the owner need not route it again.
   void QueueForOwner(Job& job, const raycast::TraceItem& item);
   // Sends each rank its part of the job's next round (this rank's goes to the arena).
   absl::Status StartRound(Job& job);
+  // `whole`: a ScheduleWhole answer, with the chunks it traced.
   absl::Status OnResults(uint64_t job_id, uint32_t round, const absl::Status& status,
-                         const std::vector<raycast::TraceResult>& results);
+                         const std::vector<raycast::TraceResult>& results,
+                         const uint64_t* whole = nullptr);
   void Merge(Job& job, const std::vector<raycast::TraceResult>& results);
   void Complete(Job& job);
   absl::Status Send(int dest, int tag, std::vector<char> buffer);

@@ -1,0 +1,13 @@
+#include "raycast/trace_item.h"
+
+namespace mortar::raycast {
+
+absl::Status ItemTracer::IntersectAll(std::span<const Ray>, std::span<Hit>, uint64_t*) const {
+  return absl::UnimplementedError("this tracer takes items only (TracesWholeRays() is false)");
+}
+
+absl::Status ItemTracer::OccludedAll(std::span<const Ray>, std::span<uint8_t>, uint64_t*) const {
+  return absl::UnimplementedError("this tracer takes items only (TracesWholeRays() is false)");
+}
+
+}  // namespace mortar::raycast

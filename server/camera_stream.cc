@@ -82,7 +82,7 @@ CameraStream::CameraStream(StreamHost& host, grpc::CallbackServerContext& contex
     End(status);
     return;
   }
-  camera_ = std::make_unique<Camera>(*std::move(camera));
+  camera_ = std::make_shared<const Camera>(*std::move(camera));
   fields_ = *fields;
   band_rows_ = *rows;
   Fill();
@@ -97,17 +97,39 @@ void CameraStream::Fill() {
     const uint32_t rows = std::min(band_rows_, height - next_row_);
     Band band;
     band.pixels = uint64_t{rows} * width;
-    std::vector<Ray> rays(band.pixels);
-    size_t n = 0;
-    for (uint32_t p = 0; p < band.pixels; ++p) {
-      if (!camera_->PixelRay(p % width, next_row_ + p / width, rays[n])) continue;
-      if (mapped) band.pixel_of.push_back(p);
-      ++n;
+    if (mapped) {
+      // Pixels outside the image circle have no ray: made here, to map rays to pixels.
+      std::vector<Ray> rays(band.pixels);
+      size_t n = 0;
+      for (uint32_t p = 0; p < band.pixels; ++p) {
+        if (!camera_->PixelRay(p % width, next_row_ + p / width, rays[n])) continue;
+        band.pixel_of.push_back(p);
+        ++n;
+      }
+      rays.resize(n);
+      if (!rays.empty()) {
+        band.job = host_.Submit(TraceKind::kIntersect, std::move(rays), fields_, context_);
+      }
+    } else {
+      // A ray for every pixel: made by the job on the tracing threads.
+      const uint32_t row0 = next_row_;
+      band.job = host_.Submit(
+          TraceKind::kIntersect, band.pixels,
+          [camera = camera_, row0, width](size_t first, size_t n, Ray* out) {
+            uint32_t x = static_cast<uint32_t>(first % width);
+            uint32_t y = row0 + static_cast<uint32_t>(first / width);
+            for (size_t k = 0; k < n; ++k) {
+              camera->PixelRay(x, y, out[k]);
+              if (++x == width) {
+                x = 0;
+                ++y;
+              }
+            }
+          },
+          fields_, context_);
     }
-    rays.resize(n);
     next_row_ += rows;
-    if (!rays.empty()) {
-      band.job = host_.Submit(TraceKind::kIntersect, std::move(rays), fields_, context_);
+    if (band.job != nullptr) {
       materials_ = band.job->materials;
       Watch(*band.job);
     }

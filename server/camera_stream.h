@@ -55,7 +55,8 @@ class CameraStream final
   void Encode(const Band& band, v1::HitBatch& out) const;
 
   grpc::CallbackServerContext& context_;
-  std::unique_ptr<Camera> camera_;
+  // Shared with the jobs whose rays it makes, which may outlive the call (abandoned jobs).
+  std::shared_ptr<const Camera> camera_;
   uint32_t fields_ = 0;
   bool materials_ = false;
   uint32_t band_rows_ = 0;

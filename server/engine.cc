@@ -65,6 +65,7 @@ void Engine::Submit(std::shared_ptr<Job> job) {
 // Routes every ray (in parallel blocks) and queues the first round by the owner of each ray's
 // first chunk. Rays that cross no chunk are finished misses.
 void Engine::Prepare(const std::shared_ptr<Job>& job) {
+  job->MakeRays();
   const std::vector<Ray>& rays = job->rays();
   const size_t n = rays.size(), blocks = (n + kRouteBlock - 1) / kRouteBlock;
   if (job->kind() == TraceKind::kIntersect) {

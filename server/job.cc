@@ -1,6 +1,30 @@
 #include "server/job.h"
 
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+
+#include <algorithm>
+
 namespace mortar::server {
+namespace {
+
+// Rays one task of MakeRays writes.
+constexpr size_t kMakeBlock = 4096;
+
+}  // namespace
+
+void Job::MakeRays() {
+  if (!make_) return;
+  const size_t n = rays_.size();
+  tbb::parallel_for(tbb::blocked_range<size_t>(0, (n + kMakeBlock - 1) / kMakeBlock, 1),
+                    [&](const tbb::blocked_range<size_t>& range) {
+                      for (size_t b = range.begin(); b != range.end(); ++b) {
+                        const size_t first = b * kMakeBlock;
+                        make_(first, std::min(kMakeBlock, n - first), rays_.data() + first);
+                      }
+                    });
+  make_ = nullptr;
+}
 
 void Job::Finish(absl::Status status) {
   std::vector<std::function<void()>> callbacks;

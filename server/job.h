@@ -29,12 +29,27 @@ struct JobStats {
 
 class Job {
  public:
+  // Writes rays [first, first + n) of a job made on the server to out[0, n), each one as the
+  // same call would make it alone (valid rays, independent of the blocks asked for).
+  using RayMaker = std::function<void(size_t first, size_t n, Ray* out)>;
+
   Job(uint64_t id, TraceKind kind, std::vector<Ray> rays)
       : id_(id), kind_(kind), rays_(std::move(rays)), start_(std::chrono::steady_clock::now()) {}
+  // `count` rays that `make` writes when the engine prepares the job (MakeRays), in parallel on
+  // its tracing threads rather than on the thread that submits it.
+  Job(uint64_t id, TraceKind kind, size_t count, RayMaker make)
+      : id_(id),
+        kind_(kind),
+        rays_(count),
+        make_(std::move(make)),
+        start_(std::chrono::steady_clock::now()) {}
 
   uint64_t id() const { return id_; }
   TraceKind kind() const { return kind_; }
   const std::vector<Ray>& rays() const { return rays_; }
+  // Engine, once, in its arena before anything reads rays(): runs the RayMaker, if any, over
+  // blocks of rays in parallel (tbb::parallel_for), then lets it go.
+  void MakeRays();
   std::chrono::steady_clock::time_point start() const { return start_; }
 
   // Set before Submit: past `deadline` the engine finishes the job as DEADLINE_EXCEEDED with
@@ -80,7 +95,8 @@ class Job {
  private:
   const uint64_t id_;
   const TraceKind kind_;
-  const std::vector<Ray> rays_;
+  std::vector<Ray> rays_;  // fixed once MakeRays has run
+  RayMaker make_;
   const std::chrono::steady_clock::time_point start_;
   std::chrono::steady_clock::time_point deadline_ = std::chrono::steady_clock::time_point::max();
   std::string deadline_reason_;

@@ -96,7 +96,19 @@ absl::StatusOr<std::shared_ptr<Job>> RayServiceImpl::Start(
 std::shared_ptr<Job> RayServiceImpl::Submit(TraceKind kind, std::vector<Ray> rays,
                                             uint32_t hit_fields,
                                             const grpc::ServerContextBase& context) {
-  auto job = std::make_shared<Job>(next_job_.fetch_add(1), kind, std::move(rays));
+  return Launch(std::make_shared<Job>(next_job_.fetch_add(1), kind, std::move(rays)), hit_fields,
+                context);
+}
+
+std::shared_ptr<Job> RayServiceImpl::Submit(TraceKind kind, size_t count, Job::RayMaker make,
+                                            uint32_t hit_fields,
+                                            const grpc::ServerContextBase& context) {
+  return Launch(std::make_shared<Job>(next_job_.fetch_add(1), kind, count, std::move(make)),
+                hit_fields, context);
+}
+
+std::shared_ptr<Job> RayServiceImpl::Launch(std::shared_ptr<Job> job, uint32_t hit_fields,
+                                            const grpc::ServerContextBase& context) {
   job->materials = info_.materials_size() > 0;
   job->hit_fields = hit_fields;
   // The call's deadline, or the server's own limit when that comes sooner (or there is none).

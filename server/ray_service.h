@@ -71,6 +71,11 @@ class RayServiceImpl final : public RayServiceBase, private StreamHost {
                                              const grpc::ServerContextBase& context) override;
   std::shared_ptr<Job> Submit(TraceKind kind, std::vector<Ray> rays, uint32_t hit_fields,
                               const grpc::ServerContextBase& context) override;
+  std::shared_ptr<Job> Submit(TraceKind kind, size_t count, Job::RayMaker make, uint32_t hit_fields,
+                              const grpc::ServerContextBase& context) override;
+  // Sets the job's fields and deadline, and hands it to the engine.
+  std::shared_ptr<Job> Launch(std::shared_ptr<Job> job, uint32_t hit_fields,
+                              const grpc::ServerContextBase& context);
   uint64_t max_batch_rays() const override { return options_.max_batch_rays; }
   void Post(std::function<void()> work) override;
   void CallStarted() override { active_calls_.fetch_add(1); }

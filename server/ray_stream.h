@@ -36,6 +36,10 @@ class StreamHost {
   // deadline; the rays are valid (they were made so).
   virtual std::shared_ptr<Job> Submit(TraceKind kind, std::vector<Ray> rays, uint32_t hit_fields,
                                       const grpc::ServerContextBase& context) = 0;
+  // The same for `count` rays that `make` writes on the engine's threads (Job::RayMaker).
+  virtual std::shared_ptr<Job> Submit(TraceKind kind, size_t count, Job::RayMaker make,
+                                      uint32_t hit_fields,
+                                      const grpc::ServerContextBase& context) = 0;
   // The server's --max-batch-rays: the most rays one job (one message) may hold.
   virtual uint64_t max_batch_rays() const = 0;
   // Runs `work` soon on a thread of the host's, never the caller's: a job finishes on the engine

@@ -3,7 +3,8 @@
 // hemisphere rays from the surface, per block size, with waves and with per-ray route walks.
 // Mrays/s, median of 3, in a task arena of `threads` threads.
 //
-//   local_tracer_bench [grid=600] [vegetation=0.4] [rays=262144] [threads=2]
+//   local_tracer_bench [grid=600] [vegetation=0.4] [rays=262144] [threads=2] [chunks=1,16,64]
+//       [sets=camera,hemisphere]
 #include <tbb/parallel_for.h>
 #include <tbb/task_arena.h>
 
@@ -14,6 +15,7 @@
 #include <cstdlib>
 #include <functional>
 #include <random>
+#include <string>
 #include <vector>
 
 #include "raycast/local_tracer.h"
@@ -80,12 +82,23 @@ std::vector<Ray> HemisphereRays(const mesh::MeshData& mesh, size_t count, uint64
   return rays;
 }
 
+// "1,16,64" → {1, 16, 64}.
+std::vector<int> ParseInts(const char* text) {
+  std::vector<int> out;
+  for (char* end = nullptr;; text = end + 1) {
+    out.push_back(static_cast<int>(std::strtol(text, &end, 10)));
+    if (*end != ',') return out;
+  }
+}
+
 int Main(int argc, char** argv) {
   mesh::LandscapeOptions lo;
   lo.grid = argc > 1 ? std::strtoul(argv[1], nullptr, 10) : 600;
   lo.vegetation = argc > 2 ? std::atof(argv[2]) : 0.4;
   const size_t nrays = argc > 3 ? std::strtoul(argv[3], nullptr, 10) : 262144;
   const int threads = argc > 4 ? std::atoi(argv[4]) : 2;
+  const std::vector<int> chunk_counts = argc > 5 ? ParseInts(argv[5]) : std::vector<int>{1, 16, 64};
+  const std::string set_names = argc > 6 ? argv[6] : "camera,hemisphere";
   lo.origin = testing::kUtm;
   lo.seed = 5;
   mortar::testing::TempDir dir;
@@ -97,8 +110,13 @@ int Main(int argc, char** argv) {
     const char* name;
     std::vector<Ray> rays;
   };
-  const std::vector<RaySet> sets = {{"camera", CameraRays(bounds, nrays)},
-                                    {"hemisphere", HemisphereRays(mesh, nrays, 11)}};
+  std::vector<RaySet> sets;
+  if (set_names.find("camera") != std::string::npos) {
+    sets.push_back({"camera", CameraRays(bounds, nrays)});
+  }
+  if (set_names.find("hemisphere") != std::string::npos) {
+    sets.push_back({"hemisphere", HemisphereRays(mesh, nrays, 11)});
+  }
   tbb::task_arena arena(threads);
 
   // Baseline: one scene of the whole mesh, blocks of 256 rays over the arena.
@@ -123,7 +141,7 @@ int Main(int argc, char** argv) {
 
   std::printf("\n%-10s %6s %7s %7s %12s %12s %12s\n", "rays", "chunks", "visits", "block",
               "waves", "route walks", "waves/whole");
-  for (int chunks : {1, 16, 64}) {
+  for (int chunks : chunk_counts) {
     const auto chunked = testing::BuildChunked(mesh, testing::MortonRuns(mesh, chunks));
     for (size_t s = 0; s < sets.size(); ++s) {
       const RaySet& set = sets[s];

@@ -28,6 +28,7 @@
 #include <vector>
 
 #include "CLI/CLI.hpp"
+#include "absl/strings/str_cat.h"
 #include "client/client.h"
 #include "client/rpc_messages.h"
 #include "mesh/mesh_reader.h"
@@ -386,6 +387,31 @@ bool RunService(const Options& o, int np, int threads, const Baseline& baseline,
         frow.messages = 0;  // one request; the answer's bands
         rows.push_back(frow);
       }
+      // The floor of TraceCamera on this server: the same frame, t,facet, with the camera turned
+      // to the sky so that no ray meets a chunk box. Generating, routing, encoding, streaming and
+      // decoding it is all the service does for a frame besides tracing.
+      CameraSpec sky = *set.camera;
+      for (int a = 0; a < 3; ++a) sky.look_at[a] = 2 * sky.eye[a] - set.camera->look_at[a];
+      absl::StatusOr<std::unique_ptr<client::Client>> sky_client =
+          Connect(o, server.address(), kHitT | kHitFacet);
+      if (!sky_client.ok()) return false;
+      std::vector<Hit> frame(n);
+      if (!(**sky_client).TraceCamera(sky, frame).ok()) return false;  // warm-up
+      const std::optional<std::vector<Run>> sky_runs =
+          time_pairs([&] { return baseline.Intersect(set.rays, baseline_hits); },
+                     [&] { return (**sky_client).TraceCamera(sky, frame); }, "frame-sky");
+      if (!sky_runs) return false;
+      std::vector<Run> sky_stats = *sky_runs;
+      for (Run& r : sky_stats) {
+        r.stats = (**sky_client).last_stats();
+        r.server = (**sky_client).last_stats().server_seconds();
+      }
+      ServiceRow srow = make_row("frame-sky", n, sky_stats);
+      const auto seen =
+          std::count_if(frame.begin(), frame.end(), [](const Hit& h) { return h.hit; });
+      srow.agreement = absl::StrCat("nothing in view: ", seen, " hits");
+      srow.messages = 0;
+      rows.push_back(srow);
     }
 
     if (std::string(set.name) == "hemisphere") {
@@ -529,6 +555,17 @@ void PrintTable(const std::vector<ServiceRow>& rows) {
               "thr", "msgs", "service", "baseline", "ratio", "target", "visits", "cands", "rnds",
               "server_s", "wall_s", "srv%", "agreement with baseline");
   for (const ServiceRow& r : rows) {
+    if (r.set == "frame-sky") {
+      // Not a ratio to reach: the ceiling this floor leaves for frame-tf (their times add).
+      const double ceiling = 1 / (1 + r.baseline_mrays / r.mrays);
+      std::printf(
+          "%-10s %3d %4d %6s %8.2f %8.2f %6.2f %6s %7.3f %7.3f %4llu %8.3f %8.3f %5.0f%%  "
+          "%s; ratio column: the ceiling 1 / (1 + baseline / service) it leaves\n",
+          r.set.c_str(), r.np, r.threads_per_rank, "0", r.mrays, r.baseline_mrays, ceiling, "-",
+          r.visits, r.candidates, static_cast<unsigned long long>(r.rounds), r.server_s, r.wall_s,
+          100 * r.server_s / r.wall_s, r.agreement.c_str());
+      continue;
+    }
     const double ratio = r.ratio;
     const double target = r.set == "camera" ? 0.7 : r.set.rfind("frame", 0) == 0 ? 0.8 : 0.9;
     std::printf(

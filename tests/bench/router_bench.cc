@@ -1,6 +1,7 @@
 // Benchmark, not a test: ChunkRouter::Route against its linear scan, in ns per ray on one core,
 // over a terrain-like grid of chunk boxes (nx × ny, overlapping a little, with relief), for
-// camera rays from 2 km out and for random rays from the surface. Median of 5 passes.
+// camera rays from 2 km out (random pixels, and a frame's pixels in raster order) and for random
+// rays from the surface. Median of 5 passes.
 //
 //   router_bench [nx=8] [ny=4] [rays=1000000]
 #include <algorithm>
@@ -44,7 +45,21 @@ int Main(int argc, char** argv) {
     }
   }
   const ChunkRouter router(boxes);
-  std::vector<Ray> camera, surface;
+  std::vector<Ray> camera, frame, surface;
+  // A frame: the camera's rays in pixel order (neighbours take neighbouring paths).
+  const auto side_px = static_cast<size_t>(std::sqrt(static_cast<double>(count)));
+  for (size_t k = 0; k < side_px * side_px; ++k) {
+    Ray r;
+    r.origin[0] = x0 + 1800;
+    r.origin[1] = y0 + 1300;
+    r.origin[2] = 1400;
+    const double tx = x0 + side * ((k % side_px) + 0.5) / side_px;
+    const double ty = y0 + side * ((k / side_px) + 0.5) / side_px;
+    r.dir[0] = tx - r.origin[0];
+    r.dir[1] = ty - r.origin[1];
+    r.dir[2] = 150 - r.origin[2];
+    frame.push_back(r);
+  }
   for (size_t k = 0; k < count; ++k) {
     Ray r;
     r.origin[0] = x0 + 1800;
@@ -68,21 +83,22 @@ int Main(int argc, char** argv) {
   std::printf("%d x %d chunks (%zu BVH nodes), %zu rays a set, ns per ray (median of 5)\n", nx,
               ny, router.node_count(), count);
   std::printf("%-10s %10s %10s %12s\n", "rays", "Route", "linear", "entries/ray");
-  for (const auto* set : {&camera, &surface}) {
+  for (const auto* set : {&camera, &frame, &surface}) {
     std::vector<RouteEntry> route;
     size_t entries = 0;
-    const double bvh = MedianNs(count, [&] {
+    const size_t n = set->size();
+    const double bvh = MedianNs(n, [&] {
       entries = 0;
       for (const Ray& r : *set) {
         router.Route(r, route);
         entries += route.size();
       }
     });
-    const double linear = MedianNs(count, [&] {
+    const double linear = MedianNs(n, [&] {
       for (const Ray& r : *set) router.RouteLinear(r, route);
     });
-    std::printf("%-10s %10.1f %10.1f %12.2f\n", set == &camera ? "camera" : "surface", bvh, linear,
-                double(entries) / double(count));
+    const char* name = set == &camera ? "camera" : set == &frame ? "frame" : "surface";
+    std::printf("%-10s %10.1f %10.1f %12.2f\n", name, bvh, linear, double(entries) / double(n));
   }
   return 0;
 }

@@ -5,6 +5,7 @@
 
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
+#include <tbb/task_arena.h>
 
 #include <algorithm>
 #include <atomic>
@@ -443,7 +444,13 @@ absl::Status LocalTracer::TraceWholeBlock(std::span<const Ray> rays, size_t firs
 
 absl::Status LocalTracer::TraceAll(std::span<const Ray> rays, Query query, Hit* hits,
                                    uint8_t* occluded, uint64_t* visits) const {
-  const size_t block = options_.block_rays, blocks = (rays.size() + block - 1) / block;
+  size_t block = options_.whole_block_rays;
+  if (block == 0) {
+    const auto threads = static_cast<size_t>(tbb::this_task_arena::max_concurrency());
+    block = std::clamp((rays.size() + 4 * threads - 1) / (4 * threads), options_.block_rays,
+                       std::max(options_.block_rays, LocalTracerOptions::kMaxWholeBlock));
+  }
+  const size_t blocks = (rays.size() + block - 1) / block;
   std::atomic<uint64_t> total{0};
   std::vector<absl::Status> errors(blocks);
   tbb::parallel_for(tbb::blocked_range<size_t>(0, blocks, 1),

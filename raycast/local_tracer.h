@@ -22,6 +22,12 @@ namespace mortar::raycast {
 
 struct LocalTracerOptions {
   size_t block_rays = 256;  // rays per parallel task (one ChunkScene call)
+  // IntersectAll / OccludedAll: rays per block, each routed and traced by one task (its rays
+  // grouped by chunk within it). 0: automatic, n / (4 x the arena's threads) clamped to
+  // [block_rays, kMaxWholeBlock], so that a chunk's group is large enough to walk its BVH with
+  // many rays at once and every thread still gets a few blocks.
+  size_t whole_block_rays = 0;
+  static constexpr size_t kMaxWholeBlock = 8192;
   // Items routed and traced together in one wave loop; bounds the memory of stored routes.
   size_t batch_items = size_t{1} << 16;
   // Group each wave's rays by chunk (true), or walk each ray's route alone (false: the

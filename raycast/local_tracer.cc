@@ -5,7 +5,6 @@
 
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
-#include <tbb/task_arena.h>
 
 #include <algorithm>
 #include <atomic>
@@ -289,181 +288,174 @@ void LocalTracer::RunWalks(Batch& batch, Query query) const {
       });
 }
 
-// A block's rays on their way through their routes: each one's resident run and progress, the
-// gather buffers of one chunk call, and the wave's grouping. Per thread, reused across blocks.
-struct LocalTracer::WholeBlock {
-  struct Lane {
-    uint32_t run_begin = 0;       // into `entries`
-    uint32_t run_len = 0;         // the route's entries up to the first non-resident one
-    uint32_t pos = 0;             // next entry of the run to trace
-    uint32_t after = kRouteDone;  // route index of the non-resident entry that ends the run
-    double t_best = kInfinity;
-    uint64_t facet_best = kNoFacet;
-  };
-  std::vector<RouteEntry> route, entries;
-  std::vector<Lane> lanes;
-  std::vector<uint32_t> active, order, next;
-  std::vector<uint32_t> chunks, counts;  // a wave's distinct chunks and their ray counts
-  std::vector<Ray> rays;
-  std::vector<TWindow> windows;
-  std::vector<Hit> hits;
-  std::vector<uint8_t> occluded;
+// A batch of whole rays on their way through their routes: each one's resident run and
+// progress, in lanes indexed like the batch's rays.
+struct LocalTracer::WholeLane {
+  const RouteEntry* run = nullptr;  // the route's entries up to the first non-resident one
+  uint32_t run_len = 0;
+  uint32_t pos = 0;          // next entry of the run to trace
+  bool after = false;        // a non-resident entry ends the run
+  bool done = false;
+  double t_best = kInfinity;
+  uint64_t facet_best = kNoFacet;
 };
 
-absl::Status LocalTracer::TraceWholeBlock(std::span<const Ray> rays, size_t first, size_t n,
+void LocalTracer::TraceWholeGroup(std::span<const Ray> rays, WholeLane* lanes,
+                                  const uint32_t* order, size_t m, uint32_t chunk, Query query,
+                                  Hit* hits, uint8_t* occluded) const {
+  // Per-thread gather buffers, grown to the largest group part and reused (the chunk call runs
+  // no TBB work of its own, so nothing else on this thread can use them meanwhile).
+  struct Scratch {
+    std::vector<Ray> rays;
+    std::vector<TWindow> windows;
+    std::vector<Hit> hits;
+    std::vector<uint8_t> occluded;
+  };
+  thread_local Scratch g;
+  if (g.rays.size() < m) {
+    g.rays.resize(m);
+    g.windows.resize(m);
+    g.hits.resize(m);
+    g.occluded.resize(m);
+  }
+  for (size_t k = 0; k < m; ++k) {
+    const WholeLane& lane = lanes[order[k]];
+    const RouteEntry& e = lane.run[lane.pos];
+    g.rays[k] = rays[order[k]];
+    g.windows[k] = {e.t_enter,
+                    query == Query::kOccluded ? e.t_exit : std::min(e.t_exit, lane.t_best)};
+  }
+  if (query == Query::kOccluded) {
+    scenes_[chunk]->OccludedWindows(g.rays.data(), g.windows.data(), m, g.occluded.data());
+  } else {
+    scenes_[chunk]->IntersectWindows(g.rays.data(), g.windows.data(), m, g.hits.data());
+  }
+  for (size_t k = 0; k < m; ++k) {
+    const uint32_t j = order[k];
+    WholeLane& lane = lanes[j];
+    ++lane.pos;
+    if (query == Query::kOccluded) {
+      if (g.occluded[k]) {
+        occluded[j] = 1;
+        lane.after = false;  // occluded: nothing further is needed
+        lane.done = true;
+        continue;
+      }
+    } else if (g.hits[k].hit &&
+               IsNearer(g.hits[k].t, g.hits[k].facet, lane.t_best, lane.facet_best)) {
+      hits[j] = g.hits[k];
+      lane.t_best = g.hits[k].t;
+      lane.facet_best = g.hits[k].facet;
+    }
+    lane.done = !(lane.pos < lane.run_len && MayHoldNearer(lane.run[lane.pos], lane.t_best));
+  }
+}
+
+absl::Status LocalTracer::TraceWholeBatch(std::span<const Ray> rays, size_t first_index,
                                           Query query, Hit* hits, uint8_t* occluded,
                                           uint64_t& visits) const {
-  thread_local WholeBlock b;
-  b.entries.clear();
-  b.lanes.assign(n, WholeBlock::Lane{});
-  b.active.clear();
-  for (size_t j = 0; j < n; ++j) {
-    const Ray& ray = rays[first + j];
-    WholeBlock::Lane& lane = b.lanes[j];
-    lane.t_best = ray.tfar;
-    if (query == Query::kIntersect) {
-      SetMiss(hits[first + j]);
-    } else {
-      occluded[first + j] = 0;
-    }
-    router_.Route(ray, b.route);
-    lane.run_begin = static_cast<uint32_t>(b.entries.size());
-    size_t k = 0;
-    while (k < b.route.size() && resident_index_[b.route[k].chunk] != kNotResident) {
-      b.entries.push_back(b.route[k++]);
-    }
-    lane.run_len = static_cast<uint32_t>(k);
-    if (k < b.route.size()) lane.after = static_cast<uint32_t>(k);
-    if (lane.run_len > 0 && MayHoldNearer(b.entries[lane.run_begin], lane.t_best)) {
-      b.active.push_back(static_cast<uint32_t>(j));
-    }
-  }
-  // Waves: the active rays grouped by the chunk of their current entry (ascending lane order
-  // within a group), each group traced in one chunk call.
-  while (!b.active.empty()) {
-    b.chunks.clear();
-    b.counts.clear();
-    auto chunk_of = [&](uint32_t j) {
-      const WholeBlock::Lane& lane = b.lanes[j];
-      return b.entries[lane.run_begin + lane.pos].chunk;
-    };
-    size_t last = 0;  // index in `chunks` of the previous ray's chunk: neighbours mostly share it
-    for (uint32_t j : b.active) {
-      const uint32_t c = chunk_of(j);
-      if (b.chunks.empty() || b.chunks[last] != c) {
-        last = std::find(b.chunks.begin(), b.chunks.end(), c) - b.chunks.begin();
-        if (last == b.chunks.size()) {
-          b.chunks.push_back(c);
-          b.counts.push_back(0);
-        }
-      }
-      ++b.counts[last];
-    }
-    // Without waves each ray walks alone: one group a ray.
-    const bool walk = !options_.waves;
-    b.order.resize(b.active.size());
-    if (b.chunks.size() == 1 || walk) {
-      std::copy(b.active.begin(), b.active.end(), b.order.begin());
-    } else {
-      // Counting sort by the group's index, groups in order of first appearance.
-      std::vector<uint32_t>& start = b.next;
-      start.assign(b.chunks.size(), 0);
-      for (size_t g = 1; g < b.chunks.size(); ++g) start[g] = start[g - 1] + b.counts[g - 1];
-      last = 0;
-      for (uint32_t j : b.active) {
-        const uint32_t c = chunk_of(j);
-        if (b.chunks[last] != c)
-          last = std::find(b.chunks.begin(), b.chunks.end(), c) - b.chunks.begin();
-        b.order[start[last]++] = j;
-      }
-    }
-    b.active.clear();
-    for (size_t g0 = 0; g0 < b.order.size();) {
-      const uint32_t chunk = chunk_of(b.order[g0]);
-      size_t g1 = g0 + 1;
-      if (!walk) {
-        while (g1 < b.order.size() && chunk_of(b.order[g1]) == chunk) ++g1;
-      }
-      const size_t m = g1 - g0;
-      if (b.rays.size() < m) {
-        b.rays.resize(m);
-        b.windows.resize(m);
-        b.hits.resize(m);
-        b.occluded.resize(m);
-      }
-      for (size_t k = 0; k < m; ++k) {
-        const WholeBlock::Lane& lane = b.lanes[b.order[g0 + k]];
-        const RouteEntry& e = b.entries[lane.run_begin + lane.pos];
-        b.rays[k] = rays[first + b.order[g0 + k]];
-        b.windows[k] = {e.t_enter,
-                        query == Query::kOccluded ? e.t_exit : std::min(e.t_exit, lane.t_best)};
-      }
-      if (query == Query::kOccluded) {
-        scenes_[chunk]->OccludedWindows(b.rays.data(), b.windows.data(), m, b.occluded.data());
+  const size_t n = rays.size();
+  std::vector<WholeLane> lanes(n);
+  // Routes, in parallel blocks, each block's runs in an arena of its own.
+  std::vector<std::vector<RouteEntry>> arenas((n + kRouteBlock - 1) / kRouteBlock);
+  tbb::parallel_for(size_t{0}, arenas.size(), [&](size_t b) {
+    std::vector<RouteEntry> route;
+    std::vector<RouteEntry>& arena = arenas[b];
+    std::vector<uint32_t> offsets;
+    const size_t first = b * kRouteBlock, last = std::min(n, first + kRouteBlock);
+    for (size_t j = first; j < last; ++j) {
+      WholeLane& lane = lanes[j];
+      lane.t_best = rays[j].tfar;
+      if (query == Query::kIntersect) {
+        SetMiss(hits[j]);
       } else {
-        scenes_[chunk]->IntersectWindows(b.rays.data(), b.windows.data(), m, b.hits.data());
+        occluded[j] = 0;
       }
-      visits += m;
-      for (size_t k = 0; k < m; ++k) {
-        const uint32_t j = b.order[g0 + k];
-        WholeBlock::Lane& lane = b.lanes[j];
-        ++lane.pos;
-        if (query == Query::kOccluded) {
-          if (b.occluded[k]) {
-            occluded[first + j] = 1;
-            continue;  // done: no cursor left to check
-          }
-        } else if (b.hits[k].hit &&
-                   IsNearer(b.hits[k].t, b.hits[k].facet, lane.t_best, lane.facet_best)) {
-          hits[first + j] = b.hits[k];
-          lane.t_best = b.hits[k].t;
-          lane.facet_best = b.hits[k].facet;
-        }
-        if (lane.pos < lane.run_len &&
-            MayHoldNearer(b.entries[lane.run_begin + lane.pos], lane.t_best)) {
-          b.active.push_back(j);
-        }
+      router_.Route(rays[j], route);
+      offsets.push_back(static_cast<uint32_t>(arena.size()));
+      size_t k = 0;
+      while (k < route.size() && resident_index_[route[k].chunk] != kNotResident) {
+        arena.push_back(route[k++]);
       }
-      g0 = g1;
+      lane.run_len = static_cast<uint32_t>(k);
+      lane.after = k < route.size();
+      lane.done = lane.run_len == 0 || !MayHoldNearer(route[0], lane.t_best);
     }
-    // Rays keep their lane order from wave to wave (the groups' order aside).
-    std::sort(b.active.begin(), b.active.end());
+    for (size_t j = first; j < last; ++j) lanes[j].run = arena.data() + offsets[j - first];
+  });
+  // Waves: the active rays of the whole batch grouped by the chunk of their current entry (a
+  // counting sort by resident slot, ascending ray order within a group), each group traced in
+  // parallel parts of block_rays rays, so that a chunk's BVH is walked by many rays at once.
+  std::vector<uint32_t> active, order, counts(resident_count_ + 1), fill;
+  for (uint32_t j = 0; j < n; ++j) {
+    if (!lanes[j].done) active.push_back(j);
   }
+  struct Part {
+    size_t begin, n;
+    uint32_t chunk;
+  };
+  std::vector<Part> parts;
+  std::atomic<uint64_t> traced{0};
+  const size_t block = options_.waves ? options_.block_rays : 1;
+  while (!active.empty()) {
+    auto slot = [&](uint32_t j) { return resident_index_[lanes[j].run[lanes[j].pos].chunk]; };
+    std::fill(counts.begin(), counts.end(), 0);
+    for (uint32_t j : active) ++counts[slot(j) + 1];
+    for (size_t k = 1; k < counts.size(); ++k) counts[k] += counts[k - 1];
+    fill.assign(counts.begin(), counts.end() - 1);
+    order.resize(active.size());
+    for (uint32_t j : active) order[fill[slot(j)]++] = j;
+    parts.clear();
+    for (size_t g = 0; g + 1 < counts.size(); ++g) {
+      for (size_t p = counts[g]; p < counts[g + 1]; p += block) {
+        const WholeLane& lane = lanes[order[p]];
+        parts.push_back({p, std::min<size_t>(block, counts[g + 1] - p), lane.run[lane.pos].chunk});
+      }
+    }
+    tbb::parallel_for(tbb::blocked_range<size_t>(0, parts.size(), 1),
+                      [&](const tbb::blocked_range<size_t>& range) {
+                        uint64_t mine = 0;
+                        for (size_t t = range.begin(); t != range.end(); ++t) {
+                          const Part& part = parts[t];
+                          TraceWholeGroup(rays, lanes.data(), order.data() + part.begin, part.n,
+                                          part.chunk, query, hits, occluded);
+                          mine += part.n;
+                        }
+                        traced.fetch_add(mine, std::memory_order_relaxed);
+                      });
+    // The next wave's rays in this wave's order: its counting sort is stable, so a chunk's group
+    // keeps the rays that came from one group together.
+    active.clear();
+    for (uint32_t j : order) {
+      if (!lanes[j].done) active.push_back(j);
+    }
+  }
+  visits += traced.load();
   // A ray whose run ended at a non-resident chunk that may still hold a nearer hit needs it.
+  std::vector<RouteEntry> route;
   for (size_t j = 0; j < n; ++j) {
-    const WholeBlock::Lane& lane = b.lanes[j];
-    if (lane.after == kRouteDone) continue;
-    if (query == Query::kOccluded && occluded[first + j]) continue;
-    router_.Route(rays[first + j], b.route);
-    if (!MayHoldNearer(b.route[lane.after], lane.t_best)) continue;
-    return absl::FailedPreconditionError(absl::StrCat(
-        "ray ", first + j, " needs chunk ", b.route[lane.after].chunk, ", not resident here"));
+    const WholeLane& lane = lanes[j];
+    if (!lane.after) continue;
+    router_.Route(rays[j], route);
+    const RouteEntry& next = route[lane.run_len];
+    if (!MayHoldNearer(next, lane.t_best)) continue;
+    return absl::FailedPreconditionError(
+        absl::StrCat("ray ", first_index + j, " needs chunk ", next.chunk, ", not resident here"));
   }
   return absl::OkStatus();
 }
 
 absl::Status LocalTracer::TraceAll(std::span<const Ray> rays, Query query, Hit* hits,
                                    uint8_t* occluded, uint64_t* visits) const {
-  size_t block = options_.whole_block_rays;
-  if (block == 0) {
-    const auto threads = static_cast<size_t>(tbb::this_task_arena::max_concurrency());
-    block = std::clamp((rays.size() + 4 * threads - 1) / (4 * threads), options_.block_rays,
-                       std::max(options_.block_rays, LocalTracerOptions::kMaxWholeBlock));
+  uint64_t total = 0;
+  for (size_t first = 0; first < rays.size(); first += options_.batch_items) {
+    const size_t n = std::min(options_.batch_items, rays.size() - first);
+    MORTAR_RETURN_IF_ERROR(TraceWholeBatch(rays.subspan(first, n), first, query,
+                                           hits != nullptr ? hits + first : nullptr,
+                                           occluded != nullptr ? occluded + first : nullptr,
+                                           total));
   }
-  const size_t blocks = (rays.size() + block - 1) / block;
-  std::atomic<uint64_t> total{0};
-  std::vector<absl::Status> errors(blocks);
-  tbb::parallel_for(tbb::blocked_range<size_t>(0, blocks, 1),
-                    [&](const tbb::blocked_range<size_t>& range) {
-                      uint64_t mine = 0;
-                      for (size_t k = range.begin(); k != range.end(); ++k) {
-                        const size_t first = k * block, n = std::min(block, rays.size() - first);
-                        errors[k] = TraceWholeBlock(rays, first, n, query, hits, occluded, mine);
-                      }
-                      total.fetch_add(mine, std::memory_order_relaxed);
-                    });
-  for (const absl::Status& e : errors) MORTAR_RETURN_IF_ERROR(e);
-  if (visits != nullptr) *visits = total.load();
+  if (visits != nullptr) *visits = total;
   return absl::OkStatus();
 }
 

@@ -22,12 +22,6 @@ namespace mortar::raycast {
 
 struct LocalTracerOptions {
   size_t block_rays = 256;  // rays per parallel task (one ChunkScene call)
-  // IntersectAll / OccludedAll: rays per block, each routed and traced by one task (its rays
-  // grouped by chunk within it). 0: automatic, n / (4 x the arena's threads) clamped to
-  // [block_rays, kMaxWholeBlock], so that a chunk's group is large enough to walk its BVH with
-  // many rays at once and every thread still gets a few blocks.
-  size_t whole_block_rays = 0;
-  static constexpr size_t kMaxWholeBlock = 8192;
   // Items routed and traced together in one wave loop; bounds the memory of stored routes.
   size_t batch_items = size_t{1} << 16;
   // Group each wave's rays by chunk (true), or walk each ray's route alone (false: the
@@ -66,10 +60,10 @@ class LocalTracer final : public ItemTracer {
   // ItemTracer: one process holding every chunk a ray reaches (one rank, tests, the
   // single-process baseline). Each ray goes from cursor 0 to the end of its route with the same
   // visits, windows and stopping rule as Intersect, so the answers are Intersect's bit for bit,
-  // written in ray order; `visits` is summed. The work runs in blocks of block_rays rays, each
-  // block routed and traced start to finish by one task (its rays grouped by chunk, wave after
-  // wave, with waves), with no per-item state outside the block. FailedPrecondition when a ray
-  // needs a chunk that is not resident.
+  // written in place in ray order; `visits` is summed. As Intersect, in batches of batch_items
+  // rays routed in parallel and traced in waves, but with a few bytes of progress a ray instead
+  // of items, states and results, and with no serial pass over the rays but the waves' grouping.
+  // FailedPrecondition when a ray needs a chunk that is not resident.
   bool TracesWholeRays() const override { return true; }
   absl::Status IntersectAll(std::span<const Ray> rays, std::span<Hit> hits,
                             uint64_t* visits = nullptr) const override;
@@ -105,13 +99,17 @@ class LocalTracer final : public ItemTracer {
   void RunWalks(Batch& batch, Query query) const;
   void TraceBlock(Batch& batch, const uint32_t* states, size_t n, uint32_t chunk,
                   Query query) const;
-  struct WholeBlock;  // one block of IntersectAll / OccludedAll (local_tracer.cc)
+  struct WholeLane;  // one ray's progress in IntersectAll / OccludedAll (local_tracer.cc)
   absl::Status TraceAll(std::span<const Ray> rays, Query query, Hit* hits, uint8_t* occluded,
                         uint64_t* visits) const;
-  // One block of TraceAll: rays [first, first + n). Non-OK names the first ray that needs a
-  // chunk not resident here.
-  absl::Status TraceWholeBlock(std::span<const Ray> rays, size_t first, size_t n, Query query,
+  // One batch of TraceAll (at most batch_items rays, the call's rays from first_index on);
+  // adds the chunks traced to `visits`. Non-OK names the first ray that needs a chunk not
+  // resident here.
+  absl::Status TraceWholeBatch(std::span<const Ray> rays, size_t first_index, Query query,
                                Hit* hits, uint8_t* occluded, uint64_t& visits) const;
+  // One part of a wave: rays order[0, m) of the batch, all at `chunk`, traced there and moved on.
+  void TraceWholeGroup(std::span<const Ray> rays, WholeLane* lanes, const uint32_t* order,
+                       size_t m, uint32_t chunk, Query query, Hit* hits, uint8_t* occluded) const;
 
   const ChunkRouter& router_;
   std::vector<const ChunkScene*> scenes_;

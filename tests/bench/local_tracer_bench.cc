@@ -147,13 +147,12 @@ int Main(int argc, char** argv) {
       const RaySet& set = sets[s];
       // The machine may be shared: the baseline is measured again beside each group of rows.
       const double whole_rate = whole_mrays(set);
-      for (size_t block : {256, 2048, 8192}) {
+      for (size_t block : {64, 256, 1024}) {
         double rate[2];
         uint64_t visits = 0;
         for (int mode = 0; mode < 2; ++mode) {  // waves, route walks
           LocalTracerOptions o;
           o.block_rays = block;
-          o.whole_block_rays = block;
           o.waves = mode == 0;
           const LocalTracer tracer(*chunked->router, chunked->Resident(), o);
           std::vector<Hit> hits(set.rays.size());

@@ -108,7 +108,6 @@ TEST_P(LocalTracerLandscape, WavesPerRayWalksAndBlockSizesGiveTheSameBits) {
         LocalTracerOptions o;
         o.waves = waves;
         o.block_rays = block;
-        o.whole_block_rays = block == 1024 ? 0 : block;  // 0: the automatic size
         o.batch_items = batch;
         const LocalTracer tracer(*chunked.router, chunked.Resident(), o);
         std::vector<Hit> hits(c.rays.size());

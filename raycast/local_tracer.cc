@@ -21,6 +21,27 @@ namespace {
 // Items routed by one task; each such block keeps its routes in its own arena.
 constexpr size_t kRouteBlock = 1024;
 
+// What one chunk call gathers: its rays, their windows and its answers. Per thread, grown to the
+// largest call and reused, so a call costs no allocation; the chunk call runs no TBB work of its
+// own, so nothing else on the thread uses them while one is in flight.
+struct GatherScratch {
+  std::vector<Ray> rays;
+  std::vector<TWindow> windows;
+  std::vector<Hit> hits;
+  std::vector<uint8_t> occluded;
+
+  static GatherScratch& ForThread(size_t n) {
+    thread_local GatherScratch scratch;
+    if (scratch.rays.size() < n) {
+      scratch.rays.resize(n);
+      scratch.windows.resize(n);
+      scratch.hits.resize(n);
+      scratch.occluded.resize(n);
+    }
+    return scratch;
+  }
+};
+
 }  // namespace
 
 struct LocalTracer::State {
@@ -176,20 +197,7 @@ void LocalTracer::StartBatch(std::span<const TraceItem> items, Query query, cons
 
 void LocalTracer::TraceBlock(Batch& batch, const uint32_t* states, size_t n, uint32_t chunk,
                              Query query) const {
-  // Per-thread buffers, grown to the largest block and reused: a block costs no allocation.
-  struct Scratch {
-    std::vector<Ray> rays;
-    std::vector<TWindow> windows;
-    std::vector<Hit> hits;
-    std::vector<uint8_t> occluded;
-  };
-  thread_local Scratch scratch;
-  if (scratch.rays.size() < n) {
-    scratch.rays.resize(n);
-    scratch.windows.resize(n);
-    scratch.hits.resize(n);
-    scratch.occluded.resize(n);
-  }
+  GatherScratch& scratch = GatherScratch::ForThread(n);
   Ray* rays = scratch.rays.data();
   TWindow* windows = scratch.windows.data();
   Hit* hits = scratch.hits.data();
@@ -303,21 +311,7 @@ struct LocalTracer::WholeLane {
 void LocalTracer::TraceWholeGroup(std::span<const Ray> rays, WholeLane* lanes,
                                   const uint32_t* order, size_t m, uint32_t chunk, Query query,
                                   Hit* hits, uint8_t* occluded) const {
-  // Per-thread gather buffers, grown to the largest group part and reused (the chunk call runs
-  // no TBB work of its own, so nothing else on this thread can use them meanwhile).
-  struct Scratch {
-    std::vector<Ray> rays;
-    std::vector<TWindow> windows;
-    std::vector<Hit> hits;
-    std::vector<uint8_t> occluded;
-  };
-  thread_local Scratch g;
-  if (g.rays.size() < m) {
-    g.rays.resize(m);
-    g.windows.resize(m);
-    g.hits.resize(m);
-    g.occluded.resize(m);
-  }
+  GatherScratch& g = GatherScratch::ForThread(m);
   for (size_t k = 0; k < m; ++k) {
     const WholeLane& lane = lanes[order[k]];
     const RouteEntry& e = lane.run[lane.pos];

@@ -378,7 +378,7 @@ absl::Status LocalTracer::TraceWholeBatch(std::span<const Ray> rays, size_t firs
     for (size_t j = first; j < last; ++j) lanes[j].run = arena.data() + offsets[j - first];
   });
   // Waves: the active rays of the whole batch grouped by the chunk of their current entry (a
-  // counting sort by resident slot, ascending ray order within a group), each group traced in
+  // stable counting sort by resident slot; the first wave in ray order), each group traced in
   // parallel parts of block_rays rays, so that a chunk's BVH is walked by many rays at once.
   std::vector<uint32_t> active, order, counts(resident_count_ + 1), fill;
   for (uint32_t j = 0; j < n; ++j) {

@@ -61,8 +61,8 @@ class LocalTracer final : public ItemTracer {
   // single-process baseline). Each ray goes from cursor 0 to the end of its route with the same
   // visits, windows and stopping rule as Intersect, so the answers are Intersect's bit for bit,
   // written in place in ray order; `visits` is summed. As Intersect, in batches of batch_items
-  // rays routed in parallel and traced in waves, but with a few bytes of progress a ray instead
-  // of items, states and results, and with no serial pass over the rays but the waves' grouping.
+  // rays routed in parallel and traced in waves, but with 40 bytes of progress a ray instead of
+  // items, states and results, and with no serial pass over the rays but the waves' grouping.
   // FailedPrecondition when a ray needs a chunk that is not resident.
   bool TracesWholeRays() const override { return true; }
   absl::Status IntersectAll(std::span<const Ray> rays, std::span<Hit> hits,

@@ -236,43 +236,41 @@ void LocalTracer::TraceBlock(Batch& batch, const uint32_t* states, size_t n, uin
   }
 }
 
+template <typename ChunkOf>
+void LocalTracer::GroupWave(const std::vector<uint32_t>& active, ChunkOf chunk_of, size_t block,
+                            std::vector<uint32_t>& order, std::vector<WavePart>& parts) const {
+  std::vector<uint32_t> start(resident_count_ + 1, 0);
+  for (uint32_t i : active) ++start[resident_index_[chunk_of(i)] + 1];
+  for (size_t k = 1; k < start.size(); ++k) start[k] += start[k - 1];
+  std::vector<uint32_t> fill(start.begin(), start.end() - 1);
+  order.resize(active.size());
+  for (uint32_t i : active) order[fill[resident_index_[chunk_of(i)]]++] = i;
+  parts.clear();
+  for (size_t g = 0; g + 1 < start.size(); ++g) {
+    for (size_t b = start[g]; b < start[g + 1]; b += block) {
+      parts.push_back({b, std::min<size_t>(block, start[g + 1] - b), chunk_of(order[b])});
+    }
+  }
+}
+
 void LocalTracer::RunWaves(Batch& batch, Query query) const {
-  std::vector<uint32_t> active, order, counts(resident_count_ + 1);
+  std::vector<uint32_t> active, order;
   for (uint32_t i = 0; i < batch.states.size(); ++i) {
     if (!batch.states[i].done) active.push_back(i);
   }
-  struct Task {
-    size_t begin, n;
-    uint32_t chunk;
+  std::vector<WavePart> tasks;
+  auto chunk_of = [&](uint32_t i) {
+    const State& s = batch.states[i];
+    return s.run[s.pos].chunk;
   };
-  std::vector<Task> tasks;
   while (!active.empty()) {
-    // Counting sort of the active rays by the resident slot of their current chunk.
-    std::fill(counts.begin(), counts.end(), 0);
-    for (uint32_t i : active) {
-      const State& s = batch.states[i];
-      ++counts[resident_index_[s.run[s.pos].chunk] + 1];
-    }
-    for (size_t k = 1; k < counts.size(); ++k) counts[k] += counts[k - 1];
-    order.resize(active.size());
-    std::vector<uint32_t> fill(counts.begin(), counts.end() - 1);
-    for (uint32_t i : active) {
-      const State& s = batch.states[i];
-      order[fill[resident_index_[s.run[s.pos].chunk]]++] = i;
-    }
-    tasks.clear();
-    for (size_t g = 0; g + 1 < counts.size(); ++g) {
-      for (size_t b = counts[g]; b < counts[g + 1]; b += options_.block_rays) {
-        const State& s = batch.states[order[b]];
-        tasks.push_back(
-            {b, std::min<size_t>(options_.block_rays, counts[g + 1] - b), s.run[s.pos].chunk});
-      }
-    }
+    // The active rays grouped by their current chunk.
+    GroupWave(active, chunk_of, options_.block_rays, order, tasks);
     tbb::parallel_for(
         tbb::blocked_range<size_t>(0, tasks.size(), 1),
         [&](const tbb::blocked_range<size_t>& range) {
           for (size_t t = range.begin(); t != range.end(); ++t) {
-            const Task& task = tasks[t];
+            const WavePart& task = tasks[t];
             TraceBlock(batch, order.data() + task.begin, task.n, task.chunk, query);
           }
         });
@@ -380,37 +378,21 @@ absl::Status LocalTracer::TraceWholeBatch(std::span<const Ray> rays, size_t firs
   // Waves: the active rays of the whole batch grouped by the chunk of their current entry (a
   // stable counting sort by resident slot; the first wave in ray order), each group traced in
   // parallel parts of block_rays rays, so that a chunk's BVH is walked by many rays at once.
-  std::vector<uint32_t> active, order, counts(resident_count_ + 1), fill;
+  std::vector<uint32_t> active, order;
   for (uint32_t j = 0; j < n; ++j) {
     if (!lanes[j].done) active.push_back(j);
   }
-  struct Part {
-    size_t begin, n;
-    uint32_t chunk;
-  };
-  std::vector<Part> parts;
+  std::vector<WavePart> parts;
   std::atomic<uint64_t> traced{0};
   const size_t block = options_.waves ? options_.block_rays : 1;
+  auto chunk_of = [&](uint32_t j) { return lanes[j].run[lanes[j].pos].chunk; };
   while (!active.empty()) {
-    auto slot = [&](uint32_t j) { return resident_index_[lanes[j].run[lanes[j].pos].chunk]; };
-    std::fill(counts.begin(), counts.end(), 0);
-    for (uint32_t j : active) ++counts[slot(j) + 1];
-    for (size_t k = 1; k < counts.size(); ++k) counts[k] += counts[k - 1];
-    fill.assign(counts.begin(), counts.end() - 1);
-    order.resize(active.size());
-    for (uint32_t j : active) order[fill[slot(j)]++] = j;
-    parts.clear();
-    for (size_t g = 0; g + 1 < counts.size(); ++g) {
-      for (size_t p = counts[g]; p < counts[g + 1]; p += block) {
-        const WholeLane& lane = lanes[order[p]];
-        parts.push_back({p, std::min<size_t>(block, counts[g + 1] - p), lane.run[lane.pos].chunk});
-      }
-    }
+    GroupWave(active, chunk_of, block, order, parts);
     tbb::parallel_for(tbb::blocked_range<size_t>(0, parts.size(), 1),
                       [&](const tbb::blocked_range<size_t>& range) {
                         uint64_t mine = 0;
                         for (size_t t = range.begin(); t != range.end(); ++t) {
-                          const Part& part = parts[t];
+                          const WavePart& part = parts[t];
                           TraceWholeGroup(rays, lanes.data(), order.data() + part.begin, part.n,
                                           part.chunk, query, hits, occluded);
                           mine += part.n;

@@ -99,6 +99,16 @@ class LocalTracer final : public ItemTracer {
   void RunWalks(Batch& batch, Query query) const;
   void TraceBlock(Batch& batch, const uint32_t* states, size_t n, uint32_t chunk,
                   Query query) const;
+  // One part of a wave: order[begin, begin + n), every ray at `chunk`.
+  struct WavePart {
+    size_t begin, n;
+    uint32_t chunk;
+  };
+  // A wave's grouping, for both paths: `active` in a stable counting sort by the resident slot
+  // of chunk_of(i) into `order`, each chunk's run cut into parts of at most `block` rays.
+  template <typename ChunkOf>
+  void GroupWave(const std::vector<uint32_t>& active, ChunkOf chunk_of, size_t block,
+                 std::vector<uint32_t>& order, std::vector<WavePart>& parts) const;
   struct WholeLane;  // one ray's progress in IntersectAll / OccludedAll (local_tracer.cc)
   absl::Status TraceAll(std::span<const Ray> rays, Query query, Hit* hits, uint8_t* occluded,
                         uint64_t* visits) const;

@@ -77,15 +77,15 @@ void Engine::Prepare(const std::shared_ptr<Job>& job) {
   job->next_round.assign(ranks_, {});
   job->next_hints.assign(ranks_, {});
   job->next_entries.assign(ranks_, {});
+  // One rank and a tracer that takes whole rays: no routes, items or merge (StartRound).
+  if (ranks_ == 1 && tracer_.TracesWholeRays()) return;
   job->route_begin.assign(n + 1, 0);
   auto first_item = [&](size_t i) {
     return TraceItem{rays[i], static_cast<uint32_t>(i), 0, double(rays[i].tfar), kNoFacet};
   };
   if (ranks_ == 1) {
     // Every chunk is here, so the tracer follows each route to its end: routing here as well
-    // would only repeat its work (chunk_candidates stays 0). A tracer that takes whole rays
-    // needs no items either (StartRound).
-    if (tracer_.TracesWholeRays()) return;
+    // would only repeat its work (chunk_candidates stays 0).
     std::vector<TraceItem>& all = job->next_round[0];
     all.reserve(n);
     for (size_t i = 0; i < n; ++i) all.push_back(first_item(i));
@@ -137,13 +137,17 @@ void Engine::ScheduleTrace(int reply_to, uint64_t job, uint32_t round, TraceKind
                       ? tracer_.Intersect(items, hints, entries, done.results)
                       : tracer_.Occluded(items, hints, entries, done.results);
     if (!done.status.ok()) done.results.clear();
-    {
-      std::lock_guard<std::mutex> lock(mu_);
-      completions_.push_back(std::move(done));
-      tasks_in_flight_.fetch_sub(1);
-    }
-    wake_.notify_one();
+    PushCompletion(std::move(done));
   });
+}
+
+void Engine::PushCompletion(Completion done) {
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    completions_.push_back(std::move(done));
+    tasks_in_flight_.fetch_sub(1);
+  }
+  wake_.notify_one();
 }
 
 void Engine::ScheduleWhole(std::shared_ptr<Job> job) {
@@ -154,25 +158,19 @@ void Engine::ScheduleWhole(std::shared_ptr<Job> job) {
     done.status = job->kind() == TraceKind::kIntersect
                       ? tracer_.IntersectAll(job->rays(), job->hits, &done.visits)
                       : tracer_.OccludedAll(job->rays(), job->occluded, &done.visits);
-    {
-      std::lock_guard<std::mutex> lock(mu_);
-      completions_.push_back(std::move(done));
-      tasks_in_flight_.fetch_sub(1);
-    }
-    wake_.notify_one();
+    PushCompletion(std::move(done));
   });
 }
 
 absl::Status Engine::StartRound(Job& job) {
+  ++job.stats.rounds;
   if (ranks_ == 1 && tracer_.TracesWholeRays()) {
-    // One round: the tracer writes the answers into the job in place.
-    ++job.stats.rounds;
+    // The only round: the tracer writes the answers into the job in place.
     ++job.outstanding;
     job.rank_used[rank_] = 1;
     ScheduleWhole(jobs_.at(job.id()));
     return absl::OkStatus();
   }
-  ++job.stats.rounds;
   std::vector<std::vector<TraceItem>>& items = job.next_round;
   for (int r = 0; r < ranks_; ++r) {
     if (items[r].empty()) continue;

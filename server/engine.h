@@ -73,6 +73,8 @@ class Engine {
   void ScheduleTrace(int reply_to, uint64_t job, uint32_t round, TraceKind kind,
                      std::vector<raycast::TraceItem> items, std::vector<raycast::RouteHint> hints,
                      std::vector<raycast::RouteEntry> entries);
+  // A trace task's last step: its answer to the engine thread, which it wakes.
+  void PushCompletion(Completion done);
   // One rank with a tracer that TracesWholeRays: the job's rays traced whole, in one task, the
   // answers written into the job.
   void ScheduleWhole(std::shared_ptr<Job> job);

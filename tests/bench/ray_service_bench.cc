@@ -365,6 +365,15 @@ bool RunService(const Options& o, int np, int threads, const Baseline& baseline,
 
     if (set.camera) {  // the same frame made on the server (TraceCamera), all fields and t,facet
       rows.back().set = "frame-rays";
+      // time_pairs reads `c`'s statistics; TraceCamera calls' are their own client's (the last
+      // run's, for all).
+      auto with_stats_of = [](std::vector<Run> calls, const client::Client& client) {
+        for (Run& r : calls) {
+          r.stats = client.last_stats();
+          r.server = client.last_stats().server_seconds();
+        }
+        return calls;
+      };
       for (const bool two : {false, true}) {
         absl::StatusOr<std::unique_ptr<client::Client>> frame_client =
             Connect(o, server.address(), two ? kHitT | kHitFacet : o.hit_field_mask);
@@ -376,13 +385,7 @@ bool RunService(const Options& o, int np, int threads, const Baseline& baseline,
             time_pairs([&] { return baseline.Intersect(set.rays, baseline_hits); },
                        [&] { return fc.TraceCamera(*set.camera, frame); }, "frame");
         if (!frame_runs) return false;
-        // time_pairs reads `c`'s statistics; these calls' are fc's (the last run's, for all).
-        std::vector<Run> with_stats = *frame_runs;
-        for (Run& r : with_stats) {
-          r.stats = fc.last_stats();
-          r.server = fc.last_stats().server_seconds();
-        }
-        ServiceRow frow = make_row(two ? "frame-tf" : "frame", n, with_stats);
+        ServiceRow frow = make_row(two ? "frame-tf" : "frame", n, with_stats_of(*frame_runs, fc));
         if (!two) frow.agreement = AgreementText(set.rays, frame, set.baseline);
         frow.messages = 0;  // one request; the answer's bands
         rows.push_back(frow);
@@ -401,12 +404,7 @@ bool RunService(const Options& o, int np, int threads, const Baseline& baseline,
           time_pairs([&] { return baseline.Intersect(set.rays, baseline_hits); },
                      [&] { return (**sky_client).TraceCamera(sky, frame); }, "frame-sky");
       if (!sky_runs) return false;
-      std::vector<Run> sky_stats = *sky_runs;
-      for (Run& r : sky_stats) {
-        r.stats = (**sky_client).last_stats();
-        r.server = (**sky_client).last_stats().server_seconds();
-      }
-      ServiceRow srow = make_row("frame-sky", n, sky_stats);
+      ServiceRow srow = make_row("frame-sky", n, with_stats_of(*sky_runs, **sky_client));
       const auto seen =
           std::count_if(frame.begin(), frame.end(), [](const Hit& h) { return h.hit; });
       srow.agreement = absl::StrCat("nothing in view: ", seen, " hits");

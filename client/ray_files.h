@@ -94,6 +94,9 @@ class AtomicFile {
   AtomicFile(const AtomicFile&) = delete;
   AtomicFile& operator=(const AtomicFile&) = delete;
 
+  // Appends. Every kWritebackBytes appended, the kernel is asked to start writing them to disk
+  // (sync_file_range, which does not wait), so that Commit's fsync, which must wait for every
+  // byte, waits only for the last few instead of the whole file.
   absl::Status Write(const void* data, size_t bytes);
   // Overwrites bytes at `offset` (for a header whose count is known only at the end).
   absl::Status WriteAt(uint64_t offset, const void* data, size_t bytes);
@@ -105,10 +108,14 @@ class AtomicFile {
  private:
   AtomicFile(std::string path, std::string temp_path, std::FILE* file);
   absl::Status IoError(const char* what) const;
+  absl::Status Put(const void* data, size_t bytes);
 
+  static constexpr uint64_t kWritebackBytes = uint64_t{32} << 20;
   std::string path_;
   std::string temp_path_;
-  std::FILE* file_;  // owned; null once committed
+  std::FILE* file_;               // owned; null once committed
+  uint64_t appended_ = 0;         // bytes appended by Write
+  uint64_t writeback_start_ = 0;  // bytes before this offset have been handed to the kernel
 };
 
 // Common shape of the writers: Append blocks in order, then Commit once.

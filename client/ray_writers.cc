@@ -1,5 +1,6 @@
 // Writers of ray, hit and occlusion files (FORMATS.md §4), all through AtomicFile so that a
 // failed run leaves no half-written output.
+#include <fcntl.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
@@ -303,9 +304,22 @@ absl::Status AtomicFile::IoError(const char* what) const {
   return absl::DataLossError(absl::StrCat(path_, ": ", what, ": ", std::strerror(errno)));
 }
 
-absl::Status AtomicFile::Write(const void* data, size_t bytes) {
+absl::Status AtomicFile::Put(const void* data, size_t bytes) {
   if (file_ == nullptr) return absl::FailedPreconditionError(path_ + ": already committed");
   if (bytes > 0 && std::fwrite(data, 1, bytes, file_) != bytes) return IoError("write failed");
+  return absl::OkStatus();
+}
+
+absl::Status AtomicFile::Write(const void* data, size_t bytes) {
+  MORTAR_RETURN_IF_ERROR(Put(data, bytes));
+  appended_ += bytes;
+  if (appended_ - writeback_start_ >= kWritebackBytes) {
+    if (std::fflush(file_) != 0) return IoError("write failed");
+    // A hint: an error here (as any other) is reported by Commit's fsync.
+    ::sync_file_range(::fileno(file_), static_cast<off64_t>(writeback_start_),
+                      static_cast<off64_t>(appended_ - writeback_start_), SYNC_FILE_RANGE_WRITE);
+    writeback_start_ = appended_;
+  }
   return absl::OkStatus();
 }
 
@@ -315,7 +329,7 @@ absl::Status AtomicFile::WriteAt(uint64_t offset, const void* data, size_t bytes
   if (end < 0 || std::fseek(file_, static_cast<long>(offset), SEEK_SET) != 0) {
     return IoError("seek failed");
   }
-  MORTAR_RETURN_IF_ERROR(Write(data, bytes));
+  MORTAR_RETURN_IF_ERROR(Put(data, bytes));
   if (std::fseek(file_, end, SEEK_SET) != 0) return IoError("seek failed");
   return absl::OkStatus();
 }

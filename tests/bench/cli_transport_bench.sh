@@ -6,7 +6,8 @@
 # interleaved (in-process, mortar-query, and --ab's other mortar-query, in turn) and each figure is
 # the median of --repeat; the CLI's share is the median of the runs' (cli / in-process - 1). The
 # file I/O floor is dd reading the rays file and writing a new file of the hits' size in the same
-# directory. --dir picks where the files live (a disk directory, or /dev/shm for tmpfs).
+# directory; write_fsync is that write made durable (conv=fsync), as mortar-query makes its output
+# before renaming it into place. --dir picks where the files live (a disk directory, or /dev/shm for tmpfs).
 #   tests/bench/cli_transport_bench.sh [--build build] [--rays 1000000] [--repeat 5]
 #       [--dir DIR] [--ab OTHER_MORTAR_QUERY] [--fields "all t,facet facet"] [--files "v1 v2"]
 set -euo pipefail
@@ -69,7 +70,8 @@ run_cli() {  # wall seconds of one mortar-query run: BINARY OUT ARGS... (to a ne
 }
 
 echo "host: $(nproc) cores; $(uptime); files in $work ($(df --output=fstype "$work" | tail -1))"
-printf '%-4s %-9s %-4s %9s %9s %9s %9s %8s' file fields out in-proc_s cli_s cli_Mrays cli_share io_floor
+printf '%-4s %-9s %-4s %9s %9s %9s %9s %8s %8s' file fields out in-proc_s cli_s cli_Mrays cli_share \
+  io_floor write_fsync
 [ -n "$ab" ] && printf ' %9s %8s' ab_cli_s ab_share
 echo
 for file in $files; do
@@ -89,7 +91,7 @@ for file in $files; do
       fi
     done
     bytes=$(stat -c %s "$work/$out")
-    floor=()
+    floor=() synced=()
     for _ in $(seq "$repeat"); do
       rm -f "$work/floor.bin"
       sync -f "$work" 2>/dev/null || true
@@ -98,13 +100,22 @@ for file in $files; do
       dd if=/dev/zero of="$work/floor.bin" bs=1M count=$(( (bytes + (1 << 20) - 1) >> 20 )) status=none
       t1=$(now)
       floor+=("$(echo "$t1 - $t0" | bc -l)")
+      # mortar-query makes its output durable (fsync before the rename): the same write with
+      # conv=fsync is that floor.
+      rm -f "$work/floor.bin"
+      sync -f "$work" 2>/dev/null || true
+      t0=$(now)
+      dd if=/dev/zero of="$work/floor.bin" bs=1M count=$(( (bytes + (1 << 20) - 1) >> 20 )) \
+        conv=fsync status=none
+      t1=$(now)
+      synced+=("$(echo "$t1 - $t0" | bc -l)")
     done
     rm -f "$work/floor.bin"
     i=$(printf '%s\n' "${inproc[@]}" | median)
     c=$(printf '%s\n' "${cli[@]}" | median)
-    printf '%-4s %-9s %-4s %9.3f %9.3f %9.2f %8.0f%% %9.3f' "$file" "$fields" "${out##*.}" "$i" "$c" \
-      "$(echo "$rays / $c / 1000000" | bc -l)" "$(printf '%s\n' "${share[@]}" | median)" \
-      "$(printf '%s\n' "${floor[@]}" | median)"
+    printf '%-4s %-9s %-4s %9.3f %9.3f %9.2f %8.0f%% %9.3f %8.3f' "$file" "$fields" "${out##*.}" \
+      "$i" "$c" "$(echo "$rays / $c / 1000000" | bc -l)" "$(printf '%s\n' "${share[@]}" | median)" \
+      "$(printf '%s\n' "${floor[@]}" | median)" "$(printf '%s\n' "${synced[@]}" | median)"
     if [ -n "$ab" ]; then
       printf ' %9.3f %7.0f%%' "$(printf '%s\n' "${other[@]}" | median)" \
         "$(printf '%s\n' "${other_share[@]}" | median)"

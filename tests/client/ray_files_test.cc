@@ -299,6 +299,40 @@ TEST(RayFiles, CommitReplacesAnExistingFileAtomically) {
   EXPECT_EQ(ListDir(dir.path()), std::vector<std::string>{"o.csv"});
 }
 
+// Past AtomicFile's writeback step (32 MiB, handed to the kernel as it goes): every record and
+// the header's count, patched at Commit, read back as written.
+TEST(RayFiles, LargeHitsFileReadsBackWhole) {
+  TempDir dir;
+  constexpr size_t kHits = (size_t{40} << 20) / kHitRecordBytes + 12345;
+  std::vector<Hit> hits(kHits);
+  for (size_t i = 0; i < kHits; ++i) {
+    if (i % 3 == 0) continue;  // a miss
+    hits[i].hit = true;
+    hits[i].t = 0.5 + static_cast<double>(i);
+    hits[i].facet = i * 7;
+    hits[i].u = 0.25f;
+    hits[i].v = 0.5f;
+    hits[i].normal[2] = 1;
+  }
+  absl::StatusOr<std::unique_ptr<HitWriter>> w = CreateHitWriter(dir.File("big.hits"));
+  ASSERT_TRUE(w.ok()) << w.status();
+  for (size_t first = 0; first < kHits; first += 65536) {
+    const size_t n = std::min<size_t>(65536, kHits - first);
+    ASSERT_TRUE((*w)->Append({hits.data() + first, n}).ok());
+  }
+  ASSERT_TRUE((*w)->Commit().ok());
+  EXPECT_EQ(std::filesystem::file_size(dir.File("big.hits")),
+            kBinaryHeaderBytes + kHits * kHitRecordBytes);
+  absl::StatusOr<std::vector<Hit>> back = ReadAllHits(dir.File("big.hits"));
+  ASSERT_TRUE(back.ok()) << back.status();
+  ASSERT_EQ(back->size(), kHits);
+  for (size_t i = 0; i < kHits; ++i) {
+    ASSERT_EQ((*back)[i].hit, hits[i].hit) << i;
+    ASSERT_EQ((*back)[i].t, hits[i].t) << i;
+    ASSERT_EQ((*back)[i].facet, hits[i].facet) << i;
+  }
+}
+
 TEST(RayFiles, ParseRayTextAcceptsSixOrEightFields) {
   absl::StatusOr<Ray> r = ParseRayText("1,2,3,4,5,6");
   ASSERT_TRUE(r.ok());

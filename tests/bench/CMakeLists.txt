@@ -12,7 +12,7 @@ target_link_libraries(router_bench PRIVATE mortar_raycast)
 
 # LocalTracer over Morton chunks vs one whole-mesh scene:
 # build/bin/local_tracer_bench [grid] [vegetation] [rays] [threads]
-add_executable(local_tracer_bench local_tracer_bench.cc)
+add_executable(local_tracer_bench local_tracer_bench.cc bench_rays.cc)
 target_link_libraries(local_tracer_bench PRIVATE mortar_raycast_chunked_util TBB::tbb)
 
 # mortard under mpiexec against one whole-mesh ChunkScene in this process:

@@ -4,7 +4,9 @@
 // Mrays/s, median of 3, in a task arena of `threads` threads.
 //
 //   local_tracer_bench [grid=600] [vegetation=0.4] [rays=262144] [threads=2] [chunks=1,16,64]
-//       [sets=camera,hemisphere]
+//       [sets=camera,hemisphere,frame]
+// (frame: ray_service_bench's camera frame, the rays TraceCamera traces there)
+#include <embree3/rtcore.h>
 #include <tbb/parallel_for.h>
 #include <tbb/task_arena.h>
 
@@ -14,11 +16,13 @@
 #include <cstdio>
 #include <cstdlib>
 #include <functional>
+#include <limits>
 #include <random>
 #include <string>
 #include <vector>
 
 #include "raycast/local_tracer.h"
+#include "tests/bench/bench_rays.h"
 #include "tests/common/test_support.h"
 #include "tests/raycast/chunked_test_util.h"
 #include "tests/raycast/raycast_test_util.h"
@@ -82,6 +86,69 @@ std::vector<Ray> HemisphereRays(const mesh::MeshData& mesh, size_t count, uint64
   return rays;
 }
 
+// The design the chunked tracer is measured against: the same chunk scenes as instances of one
+// top-level Embree scene (Embree walks the chunks' boxes and BVHs itself, nearest first), each
+// instance translated from its chunk's frame to the whole mesh's, rays rounded once to that
+// frame with their origin where it is (not clipped to each chunk's entry as ChunkScene does), t
+// straight from Embree. Not the tracer: no halo, windows, slivers or tie rule; for its speed and
+// for what its f32 frame costs in t.
+class TwoLevel {
+ public:
+  TwoLevel(const std::vector<const ChunkScene*>& scenes, const std::array<double, 3>& origin)
+      : origin_(origin) {
+    const RTCDevice device = scenes.front()->device()->get();
+    top_ = rtcNewScene(device);
+    for (const ChunkScene* scene : scenes) {
+      RTCGeometry g = rtcNewGeometry(device, RTC_GEOMETRY_TYPE_INSTANCE);
+      rtcSetGeometryInstancedScene(g, scene->rtc_scene());
+      const std::array<double, 3>& o = scene->frame_origin();
+      const float xfm[12] = {1, 0, 0, 0, 1, 0, 0, 0, 1, static_cast<float>(o[0] - origin_[0]),
+                             static_cast<float>(o[1] - origin_[1]),
+                             static_cast<float>(o[2] - origin_[2])};
+      rtcSetGeometryTransform(g, 0, RTC_FORMAT_FLOAT3X4_COLUMN_MAJOR, xfm);
+      rtcCommitGeometry(g);
+      rtcAttachGeometry(top_, g);
+      rtcReleaseGeometry(g);
+    }
+    rtcCommitScene(top_);
+  }
+  ~TwoLevel() { rtcReleaseScene(top_); }
+  TwoLevel(const TwoLevel&) = delete;
+  TwoLevel& operator=(const TwoLevel&) = delete;
+
+  // t of each ray's nearest hit (+inf on a miss), and the index of its chunk (UINT32_MAX).
+  void Trace(const Ray* rays, size_t n, double* t, uint32_t* chunk = nullptr) const {
+    RTCIntersectContext context;
+    rtcInitIntersectContext(&context);
+    for (size_t i = 0; i < n; ++i) {
+      RTCRayHit rh;
+      rh.ray.org_x = static_cast<float>(rays[i].origin[0] - origin_[0]);
+      rh.ray.org_y = static_cast<float>(rays[i].origin[1] - origin_[1]);
+      rh.ray.org_z = static_cast<float>(rays[i].origin[2] - origin_[2]);
+      rh.ray.dir_x = static_cast<float>(rays[i].dir[0]);
+      rh.ray.dir_y = static_cast<float>(rays[i].dir[1]);
+      rh.ray.dir_z = static_cast<float>(rays[i].dir[2]);
+      rh.ray.tnear = static_cast<float>(rays[i].tnear);
+      rh.ray.tfar = std::isinf(rays[i].tfar) ? std::numeric_limits<float>::infinity()
+                                             : static_cast<float>(rays[i].tfar);
+      rh.ray.time = 0;
+      rh.ray.mask = ~0u;
+      rh.ray.id = 0;
+      rh.ray.flags = 0;
+      rh.hit.geomID = RTC_INVALID_GEOMETRY_ID;
+      rh.hit.instID[0] = RTC_INVALID_GEOMETRY_ID;
+      rtcIntersect1(top_, &context, &rh);
+      const bool hit = rh.hit.geomID != RTC_INVALID_GEOMETRY_ID;
+      t[i] = hit ? double{rh.ray.tfar} : std::numeric_limits<double>::infinity();
+      if (chunk != nullptr) chunk[i] = hit ? rh.hit.instID[0] : UINT32_MAX;
+    }
+  }
+
+ private:
+  std::array<double, 3> origin_;
+  RTCScene top_ = nullptr;
+};
+
 // "1,16,64" → {1, 16, 64}.
 std::vector<int> ParseInts(const char* text) {
   std::vector<int> out;
@@ -113,6 +180,9 @@ int Main(int argc, char** argv) {
   std::vector<RaySet> sets;
   if (set_names.find("camera") != std::string::npos) {
     sets.push_back({"camera", CameraRays(bounds, nrays)});
+  }
+  if (set_names.find("frame") != std::string::npos) {  // ray_service_bench's camera, 2 km out
+    sets.push_back({"frame", bench::CameraRays(bounds, nrays, 2000)});
   }
   if (set_names.find("hemisphere") != std::string::npos) {
     sets.push_back({"hemisphere", HemisphereRays(mesh, nrays, 11)});
@@ -171,6 +241,90 @@ int Main(int argc, char** argv) {
                     static_cast<double>(visits) / set.rays.size(), block, rate[0], rate[1],
                     rate[0] / whole_rate);
       }
+      // The two-level scene over the same chunks, and how far its t is from the whole mesh's.
+      const TwoLevel two(chunked->Resident(), whole_scene->frame_origin());
+      std::vector<double> t(set.rays.size());
+      const double two_rate = MedianMrays(set.rays.size(), [&] {
+        arena.execute([&] {
+          tbb::parallel_for(size_t{0}, (set.rays.size() + 255) / 256, [&](size_t b) {
+            const size_t first = 256 * b, n = std::min<size_t>(256, set.rays.size() - first);
+            two.Trace(&set.rays[first], n, &t[first]);
+          });
+        });
+      });
+      std::vector<Hit> whole_hits(set.rays.size());
+      whole_scene->Intersect(set.rays.data(), set.rays.size(), whole_hits.data());
+      size_t disagree = 0;
+      std::vector<double> dt;
+      for (size_t i = 0; i < t.size(); ++i) {
+        if (std::isinf(t[i]) != !whole_hits[i].hit) {
+          ++disagree;
+        } else if (whole_hits[i].hit) {
+          const double* d = set.rays[i].dir;
+          dt.push_back(std::abs(t[i] - whole_hits[i].t) * std::sqrt(d[0] * d[0] + d[1] * d[1] +
+                                                                    d[2] * d[2]));
+        }
+      }
+      std::sort(dt.begin(), dt.end());
+      const auto pct = [&](double q) { return dt.empty() ? 0.0 : dt[size_t(q * (dt.size() - 1))]; };
+      std::printf("%-10s %6d two-level Embree (instances): %.2f Mrays/s, %.2f of whole; against "
+                  "the whole mesh: %zu hit/miss differ, |dt| p50 %.2g p99 %.2g max %.2g m\n",
+                  set.name, chunks, two_rate, two_rate / whole_rate, disagree, pct(0.5),
+                  pct(0.99), dt.empty() ? 0.0 : dt.back());
+      // The two-level scene as a router: its hit names the chunk, which is then traced exactly
+      // (ChunkScene: clipped, rebased, f64 t and facet), rays grouped by chunk. Compared bit for
+      // bit with the chunked tracer's answers.
+      const std::vector<const ChunkScene*> resident = chunked->Resident();
+      std::vector<uint32_t> chunk_of(set.rays.size()), order(set.rays.size());
+      std::vector<Hit> routed(set.rays.size());
+      std::vector<size_t> begin(resident.size() + 2);
+      const double routed_rate = MedianMrays(set.rays.size(), [&] {
+        arena.execute([&] {
+          tbb::parallel_for(size_t{0}, (set.rays.size() + 255) / 256, [&](size_t b) {
+            const size_t first = 256 * b, n = std::min<size_t>(256, set.rays.size() - first);
+            two.Trace(&set.rays[first], n, &t[first], &chunk_of[first]);
+          });
+          std::fill(begin.begin(), begin.end(), 0);
+          for (uint32_t c : chunk_of) ++begin[(c == UINT32_MAX ? resident.size() : c) + 1];
+          for (size_t c = 1; c < begin.size(); ++c) begin[c] += begin[c - 1];
+          std::vector<size_t> next(begin.begin(), begin.end() - 1);
+          for (uint32_t j = 0; j < chunk_of.size(); ++j) {
+            const uint32_t c = chunk_of[j];
+            order[next[c == UINT32_MAX ? resident.size() : c]++] = j;
+          }
+          tbb::parallel_for(size_t{0}, resident.size(), [&](size_t c) {
+            const size_t m = begin[c + 1] - begin[c];
+            std::vector<Ray> g(m);
+            std::vector<Hit> h(m);
+            for (size_t k = 0; k < m; ++k) g[k] = set.rays[order[begin[c] + k]];
+            resident[c]->Intersect(g.data(), m, h.data());
+            for (size_t k = 0; k < m; ++k) routed[order[begin[c] + k]] = h[k];
+          });
+          for (size_t k = begin[resident.size()]; k < set.rays.size(); ++k) {
+            SetMiss(routed[order[k]]);
+          }
+        });
+      });
+      std::vector<Hit> exact(set.rays.size());
+      {
+        const LocalTracer tracer(*chunked->router, resident, LocalTracerOptions{});
+        (void)tracer.IntersectAll(set.rays, exact, nullptr);
+      }
+      size_t same = 0, other_facet = 0, hit_miss = 0;
+      for (size_t i = 0; i < exact.size(); ++i) {
+        const Hit &a = exact[i], &b = routed[i];
+        if (a.hit != b.hit) {
+          ++hit_miss;
+        } else if (!a.hit || (a.t == b.t && a.facet == b.facet)) {
+          ++same;
+        } else {
+          ++other_facet;
+        }
+      }
+      std::printf("%-10s %6d two-level router + exact chunk: %.2f Mrays/s, %.2f of whole; against "
+                  "the chunked tracer: %zu the same bits, %zu another hit, %zu hit/miss differ\n",
+                  set.name, chunks, routed_rate, routed_rate / whole_rate, same, other_facet,
+                  hit_miss);
     }
   }
   std::printf("(Mrays/s, median of 3; visits = chunks traced per ray; waves/whole = waves over "

@@ -90,6 +90,132 @@ void ChunkRouter::Finish(std::vector<RouteEntry>& out) const {
   std::sort(out.begin(), out.end(), RouteBefore);
 }
 
+bool ChunkRouter::GroupMayCross(const GroupRay& g, const double* box) {
+  // Rounding is monotone, so the f64 corner products bound every ray's own f64 slab distances
+  // ((box - o) * inv, as SlabRay::Clip computes them) exactly: no ray's entry is below `entry`,
+  // none's exit above `exit`. Clip's widening is then applied twice over, which also covers the
+  // rounding of the widening itself.
+  double entry = -std::numeric_limits<double>::infinity();
+  double exit = std::numeric_limits<double>::infinity();
+  for (int a = 0; a < 3; ++a) {
+    if (!g.cull[a]) continue;
+    double lo = std::numeric_limits<double>::infinity(), hi = -lo;
+    for (const double face : {box[a], box[a + 3]}) {
+      for (const double d : {face - g.origin_hi[a], face - g.origin_lo[a]}) {
+        for (const double inv : {g.inv_lo[a], g.inv_hi[a]}) {
+          const double t = d * inv;
+          lo = std::min(lo, t);
+          hi = std::max(hi, t);
+        }
+      }
+    }
+    entry = std::max(entry, lo);
+    exit = std::min(exit, hi);
+  }
+  constexpr double kWiden = 4 * Gamma(3);
+  entry -= kWiden * std::abs(entry) + std::numeric_limits<double>::denorm_min();
+  exit += kWiden * std::abs(exit) + std::numeric_limits<double>::denorm_min();
+  const double t0 = std::max(entry, g.tnear), t1 = std::min(exit, g.tfar);
+  return !(t0 > t1);  // NaN (an infinite reciprocal against a face at 0) keeps the box
+}
+
+bool ChunkRouter::RouteGroup(const GroupRay& g, std::vector<uint32_t>& candidates) const {
+  candidates.clear();
+  auto leaf = [&](uint32_t c) {
+    if (!GroupMayCross(g, boxes_[c].data())) return true;
+    candidates.push_back(c);
+    return candidates.size() <= kGroupCandidates;
+  };
+  if (nodes_.empty()) {
+    for (uint32_t c : non_empty_) {
+      if (!leaf(c)) return false;
+    }
+    return true;
+  }
+  uint32_t stack[kStackDepth];
+  int top = 0;
+  uint32_t at = 0;
+  while (true) {
+    const Node& node = nodes_[at];
+    if (GroupMayCross(g, node.box)) {
+      if (node.count == 0) {
+        stack[top++] = node.offset;
+        ++at;
+        continue;
+      }
+      for (uint32_t i = node.offset; i < node.offset + node.count; ++i) {
+        if (!leaf(leaf_chunks_[i])) return false;
+      }
+    }
+    if (top == 0) return true;
+    at = stack[--top];
+  }
+}
+
+ChunkRouter::GroupRay ChunkRouter::MakeGroupRay(std::span<const Ray> rays, const SlabRay* slabs) {
+  GroupRay g;
+  g.tnear = std::numeric_limits<double>::infinity();
+  g.tfar = -g.tnear;
+  for (int a = 0; a < 3; ++a) {
+    g.origin_lo[a] = g.inv_lo[a] = std::numeric_limits<double>::infinity();
+    g.origin_hi[a] = g.inv_hi[a] = -g.origin_lo[a];
+    g.cull[a] = true;
+  }
+  for (size_t k = 0; k < rays.size(); ++k) {
+    const Ray& r = rays[k];
+    g.tnear = std::min(g.tnear, r.tnear);
+    g.tfar = std::max(g.tfar, r.tfar);
+    for (int a = 0; a < 3; ++a) {
+      const double inv = slabs[k].inv_dir()[a];
+      if (r.dir[a] == 0 || !std::isfinite(inv)) g.cull[a] = false;
+      g.origin_lo[a] = std::min(g.origin_lo[a], r.origin[a]);
+      g.origin_hi[a] = std::max(g.origin_hi[a], r.origin[a]);
+      g.inv_lo[a] = std::min(g.inv_lo[a], inv);
+      g.inv_hi[a] = std::max(g.inv_hi[a], inv);
+    }
+  }
+  return g;
+}
+
+size_t ChunkRouter::RouteAll(std::span<const Ray> rays, std::vector<RouteEntry>& out,
+                             uint32_t* ends) const {
+  // Rays that go their own ways stay so: after a failed try, the next `backoff` groups go ray by
+  // ray (doubling up to kMaxBackoff while tries fail), so incoherent rays lose little.
+  constexpr size_t kMaxBackoff = 256;
+  size_t grouped_rays = 0, skip = 0, backoff = 1;
+  std::vector<uint32_t> candidates;
+  SlabRay slabs[kGroupRays];
+  for (size_t first = 0; first < rays.size(); first += kGroupRays) {
+    const size_t m = std::min(kGroupRays, rays.size() - first);
+    for (size_t k = 0; k < m; ++k) slabs[k] = SlabRay(rays[first + k]);
+    bool grouped = false;
+    if (skip > 0) {
+      --skip;
+    } else if (m > 1) {
+      grouped = RouteGroup(MakeGroupRay(rays.subspan(first, m), slabs), candidates);
+      skip = grouped ? 0 : backoff;
+      backoff = grouped ? 1 : std::min(2 * backoff, kMaxBackoff);
+    }
+    if (grouped) grouped_rays += m;
+    for (size_t k = 0; k < m; ++k) {
+      const Ray& r = rays[first + k];
+      const size_t start = out.size();
+      if (grouped) {
+        for (uint32_t c : candidates) {
+          if (const auto w = slabs[k].Clip(boxes_[c].data(), r.tnear, r.tfar)) {
+            out.push_back({c, w->tnear, w->tfar});
+          }
+        }
+      } else {
+        RouteSlab(slabs[k], r.tnear, r.tfar, out);
+      }
+      std::sort(out.begin() + static_cast<std::ptrdiff_t>(start), out.end(), RouteBefore);
+      ends[first + k] = static_cast<uint32_t>(out.size());
+    }
+  }
+  return grouped_rays;
+}
+
 void ChunkRouter::RouteLinear(const Ray& ray, std::vector<RouteEntry>& out) const {
   out.clear();
   const SlabRay slab(ray);
@@ -104,8 +230,20 @@ void ChunkRouter::RouteLinear(const Ray& ray, std::vector<RouteEntry>& out) cons
 void ChunkRouter::Route(const Ray& ray, std::vector<RouteEntry>& out) const {
   if (nodes_.empty()) return RouteLinear(ray, out);
   out.clear();
-  const SlabRay slab(ray);
-  const double tnear = ray.tnear, tfar = ray.tfar;
+  RouteSlab(SlabRay(ray), ray.tnear, ray.tfar, out);
+  Finish(out);
+}
+
+void ChunkRouter::RouteSlab(const SlabRay& slab, double tnear, double tfar,
+                            std::vector<RouteEntry>& out) const {
+  if (nodes_.empty()) {
+    for (uint32_t c : non_empty_) {
+      if (const auto w = slab.Clip(boxes_[c].data(), tnear, tfar)) {
+        out.push_back({c, w->tnear, w->tfar});
+      }
+    }
+    return;
+  }
   uint32_t stack[kStackDepth];
   int top = 0;
   uint32_t at = 0;
@@ -124,10 +262,9 @@ void ChunkRouter::Route(const Ray& ray, std::vector<RouteEntry>& out) const {
         }
       }
     }
-    if (top == 0) break;
+    if (top == 0) return;
     at = stack[--top];
   }
-  Finish(out);
 }
 
 }  // namespace mortar::raycast

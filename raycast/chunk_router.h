@@ -5,6 +5,7 @@
 
 #include <cstddef>
 #include <cstdint>
+#include <span>
 #include <vector>
 
 #include "common/ray.h"
@@ -45,6 +46,15 @@ class ChunkRouter {
   // entries are exactly those of a brute-force scan. The ray must be valid (IsValidRay).
   void Route(const Ray& ray, std::vector<RouteEntry>& out) const;
 
+  // Routes every ray of `rays` as Route does, appending ray i's entries to `out` after ray i-1's
+  // and setting ends[i] to out.size() after them: the same entries, bit for bit, as Route one
+  // ray at a time. Neighbouring rays (a camera frame's pixels in raster order) are routed in
+  // groups of kGroupRays: one walk of the BVH with the group's interval ray (RouteGroup) finds
+  // every box that any of them can cross, and each ray is then clipped to those boxes only. A
+  // group whose rays go their own ways (more than kGroupCandidates boxes) is routed ray by ray.
+  // Returns how many rays were routed in groups.
+  size_t RouteAll(std::span<const Ray> rays, std::vector<RouteEntry>& out, uint32_t* ends) const;
+
   // As Route, by a linear scan over every box whatever the chunk count (the test yardstick).
   void RouteLinear(const Ray& ray, std::vector<RouteEntry>& out) const;
 
@@ -66,8 +76,27 @@ class ChunkRouter {
     uint32_t count;   // chunks in a leaf; 0 for an interior node
   };
   static constexpr uint32_t kLeafChunks = 4;
+  static constexpr size_t kGroupRays = 16;
+  static constexpr size_t kGroupCandidates = 8;
+
+  // The interval ray of a group of rays: per axis, the range of their origins and of their
+  // reciprocal directions, and whether the axis can cull (no ray parallel to it).
+  struct GroupRay {
+    double origin_lo[3], origin_hi[3], inv_lo[3], inv_hi[3];
+    bool cull[3];
+    double tnear, tfar;  // the smallest tnear and the largest tfar of the group
+  };
+  static GroupRay MakeGroupRay(std::span<const Ray> rays, const SlabRay* slabs);
+  // False only when no ray of the group can cross `box` by SlabRay::Clip.
+  static bool GroupMayCross(const GroupRay& g, const double* box);
+  // Every box that a ray of the group may cross (a superset of their routes' chunks), in no set
+  // order; false, with `candidates` unspecified, once there are more than kGroupCandidates.
+  bool RouteGroup(const GroupRay& g, std::vector<uint32_t>& candidates) const;
 
   uint32_t Build(uint32_t begin, uint32_t end, std::vector<double>& centres);
+  // Appends the entries of the ray `slab` over [tnear, tfar], unsorted, in traversal order.
+  void RouteSlab(const SlabRay& slab, double tnear, double tfar,
+                 std::vector<RouteEntry>& out) const;
   void Finish(std::vector<RouteEntry>& out) const;
 
   std::vector<Box> boxes_;             // routing boxes

@@ -297,8 +297,8 @@ void LocalTracer::RunWalks(Batch& batch, Query query) const {
 // A batch of whole rays on their way through their routes: each one's resident run and
 // progress, in lanes indexed like the batch's rays.
 struct LocalTracer::WholeLane {
-  const RouteEntry* run = nullptr;  // the route's entries up to the first non-resident one
-  uint32_t run_len = 0;
+  const RouteEntry* run = nullptr;  // the route's entries (in its block's arena)
+  uint32_t run_len = 0;      // the run: the route's entries before the first non-resident one
   uint32_t pos = 0;          // next entry of the run to trace
   bool after = false;        // a non-resident entry ends the run
   bool done = false;
@@ -348,13 +348,14 @@ absl::Status LocalTracer::TraceWholeBatch(std::span<const Ray> rays, size_t firs
                                           uint64_t& visits) const {
   const size_t n = rays.size();
   std::vector<WholeLane> lanes(n);
-  // Routes, in parallel blocks, each block's runs in an arena of its own.
+  // Routes, in parallel blocks (RouteAll: neighbouring rays in groups), each block's routes in
+  // an arena of its own; a lane's run is its route up to the first non-resident entry.
   std::vector<std::vector<RouteEntry>> arenas((n + kRouteBlock - 1) / kRouteBlock);
   tbb::parallel_for(size_t{0}, arenas.size(), [&](size_t b) {
-    std::vector<RouteEntry> route;
     std::vector<RouteEntry>& arena = arenas[b];
-    std::vector<uint32_t> offsets;
     const size_t first = b * kRouteBlock, last = std::min(n, first + kRouteBlock);
+    uint32_t ends[kRouteBlock];
+    router_.RouteAll(rays.subspan(first, last - first), arena, ends);
     for (size_t j = first; j < last; ++j) {
       WholeLane& lane = lanes[j];
       lane.t_best = rays[j].tfar;
@@ -363,17 +364,14 @@ absl::Status LocalTracer::TraceWholeBatch(std::span<const Ray> rays, size_t firs
       } else {
         occluded[j] = 0;
       }
-      router_.Route(rays[j], route);
-      offsets.push_back(static_cast<uint32_t>(arena.size()));
-      size_t k = 0;
-      while (k < route.size() && resident_index_[route[k].chunk] != kNotResident) {
-        arena.push_back(route[k++]);
-      }
-      lane.run_len = static_cast<uint32_t>(k);
-      lane.after = k < route.size();
-      lane.done = lane.run_len == 0 || !MayHoldNearer(route[0], lane.t_best);
+      const uint32_t begin = j == first ? 0 : ends[j - first - 1], end = ends[j - first];
+      lane.run = arena.data() + begin;
+      uint32_t k = 0;
+      while (begin + k < end && resident_index_[lane.run[k].chunk] != kNotResident) ++k;
+      lane.run_len = k;
+      lane.after = begin + k < end;
+      lane.done = k == 0 || !MayHoldNearer(lane.run[0], lane.t_best);
     }
-    for (size_t j = first; j < last; ++j) lanes[j].run = arena.data() + offsets[j - first];
   });
   // Waves: the active rays of the whole batch grouped by the chunk of their current entry (a
   // stable counting sort by resident slot; the first wave in ray order), each group traced in
@@ -407,13 +405,12 @@ absl::Status LocalTracer::TraceWholeBatch(std::span<const Ray> rays, size_t firs
     }
   }
   visits += traced.load();
-  // A ray whose run ended at a non-resident chunk that may still hold a nearer hit needs it.
-  std::vector<RouteEntry> route;
+  // A ray whose run ended at a non-resident chunk that may still hold a nearer hit needs it
+  // (the arena holds the route's entries past the run).
   for (size_t j = 0; j < n; ++j) {
     const WholeLane& lane = lanes[j];
     if (!lane.after) continue;
-    router_.Route(rays[j], route);
-    const RouteEntry& next = route[lane.run_len];
+    const RouteEntry& next = lane.run[lane.run_len];
     if (!MayHoldNearer(next, lane.t_best)) continue;
     return absl::FailedPreconditionError(
         absl::StrCat("ray ", first_index + j, " needs chunk ", next.chunk, ", not resident here"));

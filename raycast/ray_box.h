@@ -36,6 +36,7 @@ using Box = std::array<double, 6>;
 // A ray prepared for many box tests: origin and reciprocal direction in f64.
 class SlabRay {
  public:
+  SlabRay() = default;
   SlabRay(const double origin[3], const double dir[3]);
   explicit SlabRay(const Ray& ray);
 

@@ -93,11 +93,12 @@ void Engine::Prepare(const std::shared_ptr<Job>& job) {
   }
   std::vector<std::vector<RouteEntry>> block_routes(blocks);
   tbb::parallel_for(size_t{0}, blocks, [&](size_t b) {
-    std::vector<RouteEntry> route;
-    for (size_t i = b * kRouteBlock; i < std::min(n, (b + 1) * kRouteBlock); ++i) {
-      router_.Route(rays[i], route);
-      job->route_begin[i + 1] = static_cast<uint32_t>(route.size());
-      block_routes[b].insert(block_routes[b].end(), route.begin(), route.end());
+    const size_t first = b * kRouteBlock, last = std::min(n, first + kRouteBlock);
+    uint32_t ends[kRouteBlock];
+    router_.RouteAll(std::span<const Ray>(rays).subspan(first, last - first), block_routes[b],
+                     ends);
+    for (size_t i = first; i < last; ++i) {
+      job->route_begin[i + 1] = ends[i - first] - (i == first ? 0 : ends[i - first - 1]);
     }
   });
   for (size_t i = 0; i < n; ++i) job->route_begin[i + 1] += job->route_begin[i];

@@ -1,7 +1,7 @@
-// Benchmark, not a test: ChunkRouter::Route against its linear scan, in ns per ray on one core,
-// over a terrain-like grid of chunk boxes (nx × ny, overlapping a little, with relief), for
-// camera rays from 2 km out (random pixels, and a frame's pixels in raster order) and for random
-// rays from the surface. Median of 5 passes.
+// Benchmark, not a test: ChunkRouter::Route and RouteAll (grouped) against its linear scan, in ns
+// per ray on one core, over a terrain-like grid of chunk boxes (nx × ny, overlapping a little, with
+// relief), for camera rays from 2 km out (random pixels, and a frame's pixels in raster order) and
+// for random rays from the surface. Median of 5 passes.
 //
 //   router_bench [nx=8] [ny=4] [rays=1000000]
 #include <algorithm>
@@ -82,7 +82,8 @@ int Main(int argc, char** argv) {
   }
   std::printf("%d x %d chunks (%zu BVH nodes), %zu rays a set, ns per ray (median of 5)\n", nx,
               ny, router.node_count(), count);
-  std::printf("%-10s %10s %10s %12s\n", "rays", "Route", "linear", "entries/ray");
+  std::printf("%-10s %10s %10s %10s %8s %12s\n", "rays", "Route", "RouteAll", "linear", "grouped",
+              "entries/ray");
   for (const auto* set : {&camera, &frame, &surface}) {
     std::vector<RouteEntry> route;
     size_t entries = 0;
@@ -94,11 +95,24 @@ int Main(int argc, char** argv) {
         entries += route.size();
       }
     });
+    // RouteAll in blocks of 1024 rays, as the tracer and the engine call it.
+    std::vector<RouteEntry> all;
+    std::vector<uint32_t> ends(1024);
+    size_t grouped = 0;
+    const double block = MedianNs(n, [&] {
+      grouped = 0;
+      for (size_t first = 0; first < n; first += 1024) {
+        all.clear();
+        const size_t m = std::min<size_t>(1024, n - first);
+        grouped += router.RouteAll({set->data() + first, m}, all, ends.data());
+      }
+    });
     const double linear = MedianNs(n, [&] {
       for (const Ray& r : *set) router.RouteLinear(r, route);
     });
     const char* name = set == &camera ? "camera" : set == &frame ? "frame" : "surface";
-    std::printf("%-10s %10.1f %10.1f %12.2f\n", name, bvh, linear, double(entries) / double(n));
+    std::printf("%-10s %10.1f %10.1f %10.1f %7.0f%% %12.2f\n", name, bvh, block, linear,
+                100.0 * double(grouped) / double(n), double(entries) / double(n));
   }
   return 0;
 }

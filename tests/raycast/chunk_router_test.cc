@@ -113,6 +113,106 @@ TEST(ChunkRouter, RouteMatchesBruteForceBitForBitOnBothPaths) {
   }
 }
 
+// RouteAll against Route ray by ray, bit for bit, for one span of rays.
+size_t ExpectRouteAllMatches(const ChunkRouter& router, const std::vector<Ray>& rays) {
+  std::vector<RouteEntry> all, one;
+  std::vector<uint32_t> ends(rays.size());
+  const size_t grouped = router.RouteAll(rays, all, ends.data());
+  for (size_t i = 0; i < rays.size(); ++i) {
+    const size_t begin = i == 0 ? 0 : ends[i - 1];
+    router.Route(rays[i], one);
+    ExpectSameRoute({all.begin() + begin, all.begin() + ends[i]}, one, i);
+    if (::testing::Test::HasFailure()) return grouped;
+  }
+  return grouped;
+}
+
+// A camera's rays in raster order: one origin, neighbouring directions, so RouteAll groups them;
+// some pixels with a zero component, some with a window, some starting on a box face.
+std::vector<Ray> FrameRays(const std::vector<Box>& boxes, size_t side, uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> u(0, 1);
+  double lo[3] = {kInfinity, kInfinity, kInfinity}, hi[3] = {-kInfinity, -kInfinity, -kInfinity};
+  for (const Box& b : boxes) {
+    if (!(b[0] <= b[3])) continue;
+    for (int a = 0; a < 3; ++a) lo[a] = std::min(lo[a], b[a]), hi[a] = std::max(hi[a], b[a + 3]);
+  }
+  const double eye[3] = {hi[0] + 30, hi[1] + 20, hi[2] + 40};
+  std::vector<Ray> rays;
+  for (size_t j = 0; j < side; ++j) {
+    for (size_t i = 0; i < side; ++i) {
+      Ray r;
+      const double target[3] = {lo[0] + (hi[0] - lo[0]) * (i + 0.5) / side,
+                                lo[1] + (hi[1] - lo[1]) * (j + 0.5) / side, lo[2]};
+      for (int a = 0; a < 3; ++a) {
+        r.origin[a] = eye[a];
+        r.dir[a] = target[a] - eye[a];
+      }
+      const size_t k = rays.size();
+      if (k % 97 == 7) r.dir[1] = 0;
+      if (k % 89 == 3) r.tfar = 30 + 60 * u(rng);
+      if (k % 83 == 5) r.tnear = 20 * u(rng);
+      if (k % 101 == 9) {  // from a box's face, along a face plane
+        const Box& b = boxes[rng() % boxes.size()];
+        if (b[0] <= b[3]) {
+          r.origin[0] = b[0];
+          r.origin[1] = 0.5 * (b[1] + b[4]);
+          r.origin[2] = b[5];
+          r.dir[2] = 0;
+        }
+      }
+      rays.push_back(r);
+    }
+  }
+  return rays;
+}
+
+TEST(ChunkRouter, RouteAllMatchesRouteBitForBitGroupedOrNot) {
+  for (size_t n : {5, 16, 40, 1000}) {
+    const std::vector<Box> boxes = RandomBoxes(n, n);
+    const ChunkRouter router(boxes);
+    // Incoherent rays: mostly routed one by one.
+    ExpectRouteAllMatches(router, RandomRays(boxes, 2000, n + 7));
+    if (HasFailure()) return;
+    // A frame: mostly grouped, and the groups give the same entries.
+    const std::vector<Ray> frame = FrameRays(boxes, 61, n);
+    const size_t grouped = ExpectRouteAllMatches(router, frame);
+    if (HasFailure()) return;
+    // Dense boxes (1000 in 100 m) leave few groups under the candidate cap, but some.
+    EXPECT_GT(grouped, n <= 40 ? frame.size() / 2 : 0) << n << " boxes";
+    // Spans that end inside a group.
+    ExpectRouteAllMatches(router, {frame.begin(), frame.begin() + 37});
+    ExpectRouteAllMatches(router, {frame.begin() + 5, frame.begin() + 6});
+  }
+}
+
+// Neighbouring rays of a frame that graze box faces: a group's bound is exact (monotone
+// rounding), so a ray that its own clip keeps at a face is never culled by its group's.
+TEST(ChunkRouter, RouteAllKeepsRaysGrazingFaces) {
+  std::vector<Box> boxes;
+  for (int i = 0; i < 40; ++i) {
+    const double x = testing::kUtm[0] + 10 * i;
+    boxes.push_back({x, testing::kUtm[1], testing::kUtm[2], x + 10, testing::kUtm[1] + 10,
+                     testing::kUtm[2] + 3});
+  }
+  const ChunkRouter router(boxes);
+  std::vector<Ray> rays;
+  for (int k = 0; k < 320; ++k) {
+    Ray r;
+    r.origin[0] = testing::kUtm[0] - 5;
+    r.origin[1] = testing::kUtm[1] + 5;
+    r.origin[2] = testing::kUtm[2] + 3;  // in the top faces' plane
+    r.dir[0] = 1;
+    r.dir[1] = 0;
+    r.dir[2] = k % 2 == 0 ? 0 : std::ldexp(k % 4 == 1 ? 1.0 : -1.0, -40 - k % 13);
+    rays.push_back(r);
+  }
+  const size_t grouped = ExpectRouteAllMatches(router, rays);
+  EXPECT_EQ(grouped, 0u);  // every ray runs along all 40 boxes: too many for a group
+  for (Ray& r : rays) r.dir[1] = 1e-9;
+  ExpectRouteAllMatches(router, rays);
+}
+
 TEST(ChunkRouter, IdenticalBoxesTieByChunkIdAndEmptyBoxesAreNeverRouted) {
   const Box unit = {0, 0, 0, 1, 1, 1};
   const Box empty = {kInfinity, kInfinity, kInfinity, -kInfinity, -kInfinity, -kInfinity};

@@ -4,20 +4,6 @@
 
 namespace mortar::raycast {
 
-SlabRay::SlabRay(const double origin[3], const double dir[3]) {
-  for (int a = 0; a < 3; ++a) {
-    origin_[a] = origin[a];
-    zero_[a] = dir[a] == 0;
-    // A zero component never reaches the division; 0 keeps the unused lane finite.
-    inv_[a] = zero_[a] ? 0.0 : 1.0 / dir[a];
-  }
-}
-
-SlabRay::SlabRay(const Ray& ray) {
-  const double dir[3] = {ray.dir[0], ray.dir[1], ray.dir[2]};
-  *this = SlabRay(ray.origin, dir);
-}
-
 std::optional<TWindow> ClipRayToBox(const double origin[3], const double dir[3], const Box& box,
                                     double tnear, double tfar) {
   return SlabRay(origin, dir).Clip(box.data(), tnear, tfar);

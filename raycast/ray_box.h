@@ -37,8 +37,15 @@ using Box = std::array<double, 6>;
 class SlabRay {
  public:
   SlabRay() = default;
-  SlabRay(const double origin[3], const double dir[3]);
-  explicit SlabRay(const Ray& ray);
+  SlabRay(const double origin[3], const double dir[3]) {
+    for (int a = 0; a < 3; ++a) {
+      origin_[a] = origin[a];
+      zero_[a] = dir[a] == 0;
+      // A zero component never reaches the division; 0 keeps the unused lane finite.
+      inv_[a] = zero_[a] ? 0.0 : 1.0 / dir[a];
+    }
+  }
+  explicit SlabRay(const Ray& ray) : SlabRay(ray.origin, ray.dir) {}
 
   // The part of [tnear, tfar] inside `box` (min xyz then max xyz), conservatively widened; empty
   // (nullopt) only when the exact ray provably misses the clipped box.

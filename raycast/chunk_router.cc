@@ -16,6 +16,21 @@ void Grow(double* into, const double* box) {
   }
 }
 
+// Sorts a route's entries by RouteBefore: insertion sort for the few entries of most rays (the
+// order is total, chunks being unique on a route, so any sort gives the same entries).
+void SortRoute(RouteEntry* e, size_t n) {
+  if (n > 16) {
+    std::sort(e, e + n, RouteBefore);
+    return;
+  }
+  for (size_t i = 1; i < n; ++i) {
+    const RouteEntry x = e[i];
+    size_t j = i;
+    for (; j > 0 && RouteBefore(x, e[j - 1]); --j) e[j] = e[j - 1];
+    e[j] = x;
+  }
+}
+
 // Depth bound of the traversal stack: a median split halves the chunks at every level, so 2^32
 // chunks need 32 levels and at most one pending sibling each.
 constexpr int kStackDepth = 64;
@@ -86,9 +101,7 @@ uint32_t ChunkRouter::Build(uint32_t begin, uint32_t end, std::vector<double>& c
   return index;
 }
 
-void ChunkRouter::Finish(std::vector<RouteEntry>& out) const {
-  std::sort(out.begin(), out.end(), RouteBefore);
-}
+void ChunkRouter::Finish(std::vector<RouteEntry>& out) const { SortRoute(out.data(), out.size()); }
 
 bool ChunkRouter::GroupMayCross(const GroupRay& g, const double* box) {
   // Rounding is monotone, so the f64 corner products bound every ray's own f64 slab distances
@@ -209,7 +222,7 @@ size_t ChunkRouter::RouteAll(std::span<const Ray> rays, std::vector<RouteEntry>&
       } else {
         RouteSlab(slabs[k], r.tnear, r.tfar, out);
       }
-      std::sort(out.begin() + static_cast<std::ptrdiff_t>(start), out.end(), RouteBefore);
+      SortRoute(out.data() + start, out.size() - start);
       ends[first + k] = static_cast<uint32_t>(out.size());
     }
   }

@@ -76,7 +76,7 @@ class ChunkRouter {
     uint32_t count;   // chunks in a leaf; 0 for an interior node
   };
   static constexpr uint32_t kLeafChunks = 4;
-  static constexpr size_t kGroupRays = 16;
+  static constexpr size_t kGroupRays = 32;
   static constexpr size_t kGroupCandidates = 8;
 
   // The interval ray of a group of rays: per axis, the range of their origins and of their

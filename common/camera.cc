@@ -109,6 +109,13 @@ void Camera::ImagePoint(uint32_t x, uint32_t y, double& sx, double& sy) const {
   sy = ((y + jy) / h * 2 - 1) * (h / w);
 }
 
+bool Camera::HasRay(uint32_t x, uint32_t y) const {
+  if (spec_.projection != Projection::kFisheye) return true;
+  double sx, sy;
+  ImagePoint(x, y, sx, sy);
+  return FisheyeRadius(sx, sy) <= 1;
+}
+
 bool Camera::PixelRay(uint32_t x, uint32_t y, Ray& r) const {
   double sx, sy;
   ImagePoint(x, y, sx, sy);
@@ -119,7 +126,7 @@ bool Camera::PixelRay(uint32_t x, uint32_t y, Ray& r) const {
       for (int a = 0; a < 3; ++a) d[a] = forward_[a] + half_w_ * (sx * right_[a] + sy * down_[a]);
       break;
     case Projection::kFisheye: {
-      const double rho = std::sqrt(sx * sx + sy * sy);
+      const double rho = FisheyeRadius(sx, sy);
       if (rho > 1) return false;  // outside the image circle
       const double theta = rho * (0.5 * spec_.fov_degrees * std::numbers::pi / 180);
       const double s = rho > 0 ? std::sin(theta) / rho : 0;

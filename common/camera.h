@@ -6,6 +6,7 @@
 #pragma once
 
 #include <array>
+#include <cmath>
 #include <cstdint>
 
 #include "absl/status/statusor.h"
@@ -42,6 +43,9 @@ class Camera {
     return PixelRay(static_cast<uint32_t>(index % spec_.width),
                     static_cast<uint32_t>(index / spec_.width), out);
   }
+  // Whether pixel (x, y) has a ray (PixelRay's answer, without making the ray): false only for a
+  // fisheye pixel outside the image circle.
+  bool HasRay(uint32_t x, uint32_t y) const;
 
   const CameraSpec& spec() const { return spec_; }
   uint32_t width() const { return spec_.width; }
@@ -53,6 +57,8 @@ class Camera {
   // The point of pixel (x, y) the ray goes through, in [-1, 1] across the width (sx) and
   // [-h/w, h/w] down the height (sy): square pixels.
   void ImagePoint(uint32_t x, uint32_t y, double& sx, double& sy) const;
+  // A fisheye image point's distance from the centre, in image-circle radii (> 1: no ray).
+  static double FisheyeRadius(double sx, double sy) { return std::sqrt(sx * sx + sy * sy); }
 
   CameraSpec spec_;
   std::array<double, 3> forward_{}, right_{}, down_{};

@@ -3,6 +3,7 @@
 #include <algorithm>
 
 #include "absl/strings/str_cat.h"
+#include "common/check.h"
 #include "server/batch_codec.h"
 #include "server/grpc_status.h"
 
@@ -97,22 +98,30 @@ void CameraStream::Fill() {
     const uint32_t rows = std::min(band_rows_, height - next_row_);
     Band band;
     band.pixels = uint64_t{rows} * width;
+    const uint32_t row0 = next_row_;
     if (mapped) {
-      // Pixels outside the image circle have no ray: made here, to map rays to pixels.
-      std::vector<Ray> rays(band.pixels);
-      size_t n = 0;
+      // Pixels outside the image circle have no ray: which do is decided here (no trigonometry),
+      // and the job makes the rays of those on the tracing threads.
+      auto pixel_of = std::make_shared<std::vector<uint32_t>>();
       for (uint32_t p = 0; p < band.pixels; ++p) {
-        if (!camera_->PixelRay(p % width, next_row_ + p / width, rays[n])) continue;
-        band.pixel_of.push_back(p);
-        ++n;
+        if (camera_->HasRay(p % width, row0 + p / width)) pixel_of->push_back(p);
       }
-      rays.resize(n);
-      if (!rays.empty()) {
-        band.job = host_.Submit(TraceKind::kIntersect, std::move(rays), fields_, context_);
+      band.pixel_of = pixel_of;
+      if (!pixel_of->empty()) {
+        band.job = host_.Submit(
+            TraceKind::kIntersect, pixel_of->size(),
+            [camera = camera_, map = band.pixel_of, row0, width](size_t first, size_t n, Ray* out) {
+              for (size_t k = 0; k < n; ++k) {
+                const uint32_t p = (*map)[first + k];
+                [[maybe_unused]] const bool made =
+                    camera->PixelRay(p % width, row0 + p / width, out[k]);
+                MORTAR_DCHECK(made);
+              }
+            },
+            fields_, context_);
       }
     } else {
       // A ray for every pixel: made by the job on the tracing threads.
-      const uint32_t row0 = next_row_;
       band.job = host_.Submit(
           TraceKind::kIntersect, band.pixels,
           [camera = camera_, row0, width](size_t first, size_t n, Ray* out) {
@@ -138,13 +147,14 @@ void CameraStream::Fill() {
 }
 
 void CameraStream::Encode(const Band& band, v1::HitBatch& out) const {
-  if (band.job != nullptr && band.pixel_of.empty()) {
+  if (band.job != nullptr && band.pixel_of == nullptr) {
     EncodeAnswer(*band.job, out);
     return;
   }
   std::vector<Hit> hits(band.pixels);  // misses where a pixel has no ray
   if (band.job != nullptr) {
-    for (size_t i = 0; i < band.pixel_of.size(); ++i) hits[band.pixel_of[i]] = band.job->hits[i];
+    const std::vector<uint32_t>& pixel_of = *band.pixel_of;
+    for (size_t i = 0; i < pixel_of.size(); ++i) hits[pixel_of[i]] = band.job->hits[i];
   }
   EncodeHits(hits, fields_, materials_, out);
   if (band.job != nullptr) {

@@ -45,9 +45,9 @@ class CameraStream final
   struct Band {
     std::shared_ptr<Job> job;  // null: no pixel of the band has a ray (all misses)
     uint64_t pixels = 0;
-    // Fisheye: job ray i is pixel pixel_of[i] of the band; empty for the other projections,
-    // whose every pixel has its ray (job ray i is pixel i).
-    std::vector<uint32_t> pixel_of;
+    // Fisheye: job ray i is pixel (*pixel_of)[i] of the band (shared with the job's RayMaker);
+    // null for the other projections, whose every pixel has its ray (job ray i is pixel i).
+    std::shared_ptr<const std::vector<uint32_t>> pixel_of;
   };
 
   // Under mu_: submits bands until kStreamAhead are in flight or the frame is all submitted.

@@ -67,6 +67,34 @@ TEST(Camera, FisheyeIsEquidistantAndMissesOutsideItsCircle) {
   EXPECT_GT(AngleDegrees(r, {0, 1, 0}), 178);
 }
 
+// HasRay is PixelRay's answer for every pixel, with and without jitter, for each projection.
+TEST(Camera, HasRayIsPixelRaysAnswer) {
+  for (const Projection p :
+       {Projection::kPinhole, Projection::kFisheye, Projection::kOrthographic}) {
+    for (const bool jitter : {false, true}) {
+      CameraSpec spec = Looking(p);
+      spec.jitter = jitter;
+      spec.jitter_seed = 77;
+      const Camera cam = Camera::Make(spec).value();
+      size_t with_ray = 0;
+      for (uint32_t y = 0; y < cam.height(); ++y) {
+        for (uint32_t x = 0; x < cam.width(); ++x) {
+          Ray r;
+          const bool made = cam.PixelRay(x, y, r);
+          ASSERT_EQ(cam.HasRay(x, y), made) << x << ", " << y;
+          with_ray += made;
+        }
+      }
+      if (p == Projection::kFisheye) {
+        EXPECT_LT(with_ray, cam.pixels());  // the corners are outside the image circle
+        EXPECT_GT(with_ray, cam.pixels() / 4);
+      } else {
+        EXPECT_EQ(with_ray, cam.pixels());
+      }
+    }
+  }
+}
+
 TEST(Camera, OrthographicRaysAreParallelFromARectangleAroundTheEye) {
   const Camera cam = Camera::Make(Looking(Projection::kOrthographic)).value();
   Ray a, b;

@@ -214,11 +214,7 @@ size_t ChunkRouter::RouteAll(std::span<const Ray> rays, std::vector<RouteEntry>&
       const Ray& r = rays[first + k];
       const size_t start = out.size();
       if (grouped) {
-        for (uint32_t c : candidates) {
-          if (const auto w = slabs[k].Clip(boxes_[c].data(), r.tnear, r.tfar)) {
-            out.push_back({c, w->tnear, w->tfar});
-          }
-        }
+        ClipTo(slabs[k], r.tnear, r.tfar, candidates, out);
       } else {
         RouteSlab(slabs[k], r.tnear, r.tfar, out);
       }
@@ -229,19 +225,22 @@ size_t ChunkRouter::RouteAll(std::span<const Ray> rays, std::vector<RouteEntry>&
   return grouped_rays;
 }
 
-void ChunkRouter::RouteLinear(const Ray& ray, std::vector<RouteEntry>& out) const {
-  out.clear();
-  const SlabRay slab(ray);
-  for (uint32_t c : non_empty_) {
-    if (const auto w = slab.Clip(boxes_[c].data(), ray.tnear, ray.tfar)) {
+void ChunkRouter::ClipTo(const SlabRay& slab, double tnear, double tfar,
+                         std::span<const uint32_t> chunks, std::vector<RouteEntry>& out) const {
+  for (uint32_t c : chunks) {
+    if (const auto w = slab.Clip(boxes_[c].data(), tnear, tfar)) {
       out.push_back({c, w->tnear, w->tfar});
     }
   }
+}
+
+void ChunkRouter::RouteLinear(const Ray& ray, std::vector<RouteEntry>& out) const {
+  out.clear();
+  ClipTo(SlabRay(ray), ray.tnear, ray.tfar, non_empty_, out);
   Finish(out);
 }
 
 void ChunkRouter::Route(const Ray& ray, std::vector<RouteEntry>& out) const {
-  if (nodes_.empty()) return RouteLinear(ray, out);
   out.clear();
   RouteSlab(SlabRay(ray), ray.tnear, ray.tfar, out);
   Finish(out);
@@ -249,14 +248,7 @@ void ChunkRouter::Route(const Ray& ray, std::vector<RouteEntry>& out) const {
 
 void ChunkRouter::RouteSlab(const SlabRay& slab, double tnear, double tfar,
                             std::vector<RouteEntry>& out) const {
-  if (nodes_.empty()) {
-    for (uint32_t c : non_empty_) {
-      if (const auto w = slab.Clip(boxes_[c].data(), tnear, tfar)) {
-        out.push_back({c, w->tnear, w->tfar});
-      }
-    }
-    return;
-  }
+  if (nodes_.empty()) return ClipTo(slab, tnear, tfar, non_empty_, out);
   uint32_t stack[kStackDepth];
   int top = 0;
   uint32_t at = 0;
@@ -268,12 +260,7 @@ void ChunkRouter::RouteSlab(const SlabRay& slab, double tnear, double tfar,
         ++at;
         continue;
       }
-      for (uint32_t i = node.offset; i < node.offset + node.count; ++i) {
-        const uint32_t c = leaf_chunks_[i];
-        if (const auto w = slab.Clip(boxes_[c].data(), tnear, tfar)) {
-          out.push_back({c, w->tnear, w->tfar});
-        }
-      }
+      ClipTo(slab, tnear, tfar, {leaf_chunks_.data() + node.offset, node.count}, out);
     }
     if (top == 0) return;
     at = stack[--top];

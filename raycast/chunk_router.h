@@ -94,7 +94,12 @@ class ChunkRouter {
   bool RouteGroup(const GroupRay& g, std::vector<uint32_t>& candidates) const;
 
   uint32_t Build(uint32_t begin, uint32_t end, std::vector<double>& centres);
-  // Appends the entries of the ray `slab` over [tnear, tfar], unsorted, in traversal order.
+  // Appends the entry of each of `chunks` whose routing box the ray `slab` crosses in
+  // [tnear, tfar], in the order given.
+  void ClipTo(const SlabRay& slab, double tnear, double tfar, std::span<const uint32_t> chunks,
+              std::vector<RouteEntry>& out) const;
+  // Appends the entries of the ray `slab` over [tnear, tfar], unsorted, in traversal order (the
+  // linear scan up to kLinearScanChunks chunks, else the BVH).
   void RouteSlab(const SlabRay& slab, double tnear, double tfar,
                  std::vector<RouteEntry>& out) const;
   void Finish(std::vector<RouteEntry>& out) const;

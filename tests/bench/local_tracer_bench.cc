@@ -308,7 +308,11 @@ int Main(int argc, char** argv) {
       std::vector<Hit> exact(set.rays.size());
       {
         const LocalTracer tracer(*chunked->router, resident, LocalTracerOptions{});
-        (void)tracer.IntersectAll(set.rays, exact, nullptr);
+        if (const absl::Status status = tracer.IntersectAll(set.rays, exact, nullptr);
+            !status.ok()) {
+          std::fprintf(stderr, "%s\n", status.ToString().c_str());
+          return 1;
+        }
       }
       size_t same = 0, other_facet = 0, hit_miss = 0;
       for (size_t i = 0; i < exact.size(); ++i) {

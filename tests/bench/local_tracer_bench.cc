@@ -15,6 +15,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <cstring>
 #include <functional>
 #include <limits>
 #include <random>
@@ -207,6 +208,36 @@ int Main(int argc, char** argv) {
   for (const RaySet& set : sets) {
     std::printf("%-10s whole-mesh ChunkScene (1 chunk, no router): %6.2f Mrays/s\n", set.name,
                 whole_mrays(set));
+  }
+  // The same scene traced in packets of 16 consecutive rays (rtcIntersect16), and how many of its
+  // hits differ from the single-ray trace's in any bit.
+  {
+    ChunkSceneOptions po;
+    po.mode = TraceMode::kPacket16;
+    const auto packet_scene = testing::Scene(whole, po);
+    if (packet_scene == nullptr) return 1;
+    for (const RaySet& set : sets) {
+      std::vector<Hit> single(set.rays.size()), packet(set.rays.size());
+      whole_scene->Intersect(set.rays.data(), set.rays.size(), single.data());
+      packet_scene->Intersect(set.rays.data(), set.rays.size(), packet.data());
+      size_t differ = 0, facet = 0;
+      for (size_t i = 0; i < single.size(); ++i) {
+        differ += std::memcmp(&single[i], &packet[i], sizeof(Hit)) != 0;
+        facet += single[i].hit != packet[i].hit || single[i].facet != packet[i].facet;
+      }
+      const double mrays = MedianMrays(set.rays.size(), [&] {
+        arena.execute([&] {
+          tbb::parallel_for(size_t{0}, (set.rays.size() + 255) / 256, [&](size_t b) {
+            const size_t first = 256 * b, n = std::min<size_t>(256, set.rays.size() - first);
+            (void)packet_scene->Intersect(&set.rays[first], n, &packet[first]);
+          });
+        });
+      });
+      std::printf(
+          "%-10s whole-mesh ChunkScene, packets of 16: %6.2f Mrays/s; %zu hits differ "
+          "from single rays (%zu in hit or facet)\n",
+          set.name, mrays, differ, facet);
+    }
   }
 
   std::printf("\n%-10s %6s %7s %7s %12s %12s %12s\n", "rays", "chunks", "visits", "block",

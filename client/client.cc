@@ -117,6 +117,7 @@ absl::StatusOr<uint64_t> Client::RaysPerMessage() {
       info.max_message_bytes() > 0 ? info.max_message_bytes() : kGrpcDefaultMessageBytes;
   uint64_t rays = bytes > kMessageHeadroomBytes ? (bytes - kMessageHeadroomBytes) / 72 : 1;
   if (info.max_batch_rays() > 0) rays = std::min(rays, info.max_batch_rays());
+  max_batch_hits_ = info.max_batch_hits();
   rays = std::min(rays, kDefaultMaxRaysPerMessage);
   rays_per_message_ = std::max<uint64_t>(rays, 1);
   return rays_per_message_;
@@ -224,6 +225,73 @@ absl::StatusOr<std::vector<uint8_t>> Client::Occluded(std::span<const Ray> rays)
   std::vector<uint8_t> occluded(rays.size());
   MORTAR_RETURN_IF_ERROR(OccludedInto(rays, occluded));
   return occluded;
+}
+
+absl::Status Client::IntersectAllBlocks(const RaySource& next, uint32_t max_hits,
+                                        const MultiHitSink& sink, uint64_t total_rays) {
+  last_stats_.Clear();
+  if (max_hits == 0) return absl::InvalidArgumentError("max_hits is 0: ask for 1 hit or more");
+  MORTAR_ASSIGN_OR_RETURN(uint64_t per_message, RaysPerMessage());
+  if (max_batch_hits_ == 0 && options_.max_rays_per_message == 0) {
+    // The option gave the message size: the batch-hits bound still comes from the server.
+    MORTAR_ASSIGN_OR_RETURN(v1::SceneInfo info, GetSceneInfo());
+    max_batch_hits_ = info.max_batch_hits();
+  }
+  if (max_batch_hits_ > 0) {
+    per_message = std::max<uint64_t>(1, std::min(per_message, max_batch_hits_ / max_hits));
+  }
+  const uint32_t fields = options_.hit_fields;
+  MessageSource source(next, per_message, fields, options_.ray_precision);
+  source.set_max_hits(max_hits);
+  last_f64_rays_ = 0;
+  absl::Cleanup count_f64 = [&] { last_f64_rays_ = source.f64_rays(); };
+  MessageSource::Message first, second;
+  MORTAR_ASSIGN_OR_RETURN(first.rays, source.Next(first.batch));
+  if (first.rays == 0) return absl::OkStatus();
+  MORTAR_ASSIGN_OR_RETURN(second.rays, source.Next(second.batch));
+  uint64_t done = 0;
+  MultiHits part;  // one message's answers, reused message after message
+  auto deliver = [&](const v1::MultiHitBatch& answer, const MessageInfo& m) -> absl::Status {
+    AddStats(answer.stats(), last_stats_);
+    part.count.clear();
+    part.more.clear();
+    part.offset.assign(1, 0);
+    part.hits.clear();
+    MORTAR_RETURN_IF_ERROR(DecodeMultiHits(answer, m, max_hits, fields, part));
+    MORTAR_RETURN_IF_ERROR(sink(part));
+    done += m.rays;
+    if (options_.progress) options_.progress(done, total_rays);
+    return absl::OkStatus();
+  };
+  grpc::ClientContext context;
+  SetDeadline(context);
+  if (second.rays == 0) {
+    v1::MultiHitBatch answer;
+    MORTAR_RETURN_IF_ERROR(ToAbslStatus(stub_->IntersectAll(&context, first.batch, &answer)));
+    return deliver(answer, MessageInfo{0, 0, first.rays});
+  }
+  StreamCall<v1::MultiHitBatch> call(context, stub_->IntersectAllStream(&context),
+                                     options_.max_in_flight);
+  return call.Run(source, std::move(first), std::move(second), deliver);
+}
+
+absl::StatusOr<MultiHits> Client::IntersectAll(std::span<const Ray> rays, uint32_t max_hits) {
+  MultiHits all;
+  all.count.reserve(rays.size());
+  all.more.reserve(rays.size());
+  all.offset.reserve(rays.size() + 1);
+  MORTAR_RETURN_IF_ERROR(IntersectAllBlocks(
+      OneBlock(rays), max_hits,
+      [&](const MultiHits& part) {
+        all.count.insert(all.count.end(), part.count.begin(), part.count.end());
+        all.more.insert(all.more.end(), part.more.begin(), part.more.end());
+        const uint64_t base = all.hits.size();
+        for (size_t i = 1; i < part.offset.size(); ++i) all.offset.push_back(base + part.offset[i]);
+        all.hits.insert(all.hits.end(), part.hits.begin(), part.hits.end());
+        return absl::OkStatus();
+      },
+      rays.size()));
+  return all;
 }
 
 std::unique_ptr<FacetCursor> Client::OpenFacets(const v1::FacetRequest& request) {

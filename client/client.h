@@ -51,6 +51,20 @@ using RaySource = std::function<absl::StatusOr<std::span<const Ray>>()>;
 using HitSink = std::function<absl::Status(std::span<const Hit>)>;
 using OcclusionSink = std::function<absl::Status(std::span<const uint8_t>)>;
 
+// IntersectAll's answers in ray order: ray i's hits are hits[offset[i], offset[i + 1]), in
+// increasing t, count[i] of them; more[i] is 1 when the ray crosses more surfaces past them.
+struct MultiHits {
+  std::vector<uint32_t> count;
+  std::vector<uint8_t> more;
+  std::vector<uint64_t> offset{0};  // count.size() + 1 entries
+  std::vector<Hit> hits;
+  std::span<const Hit> of(size_t ray) const {
+    return std::span<const Hit>(hits).subspan(offset[ray], count[ray]);
+  }
+};
+// Receives one answered message of IntersectAll (its rays' counts, flags and hits).
+using MultiHitSink = std::function<absl::Status(const MultiHits&)>;
+
 class Client {
  public:
   // Creates the channel (insecure, message limits raised to 1 GiB: the server enforces its own).
@@ -79,6 +93,13 @@ class Client {
   absl::Status IntersectBlocks(const RaySource& next, const HitSink& sink, uint64_t total_rays = 0);
   absl::Status OccludedBlocks(const RaySource& next, const OcclusionSink& sink,
                               uint64_t total_rays = 0);
+
+  // Every surface each ray crosses, nearest first, up to `max_hits` a ray (IntersectAll; 1 to
+  // SceneInfo.max_hits), each crossing once (the README's crossing rule), with the options'
+  // hit_fields. Messages hold at most SceneInfo.max_batch_hits / max_hits rays.
+  absl::StatusOr<MultiHits> IntersectAll(std::span<const Ray> rays, uint32_t max_hits);
+  absl::Status IntersectAllBlocks(const RaySource& next, uint32_t max_hits,
+                                  const MultiHitSink& sink, uint64_t total_rays = 0);
 
   // A camera frame generated and traced on the server (TraceCamera, common/camera.h): the hit
   // of every pixel, row-major from the top-left, into `hits` (width x height slots), with the
@@ -112,6 +133,7 @@ class Client {
   std::shared_ptr<grpc::Channel> channel_;
   std::unique_ptr<mortar::v1::RayService::Stub> stub_;
   uint64_t rays_per_message_ = 0;
+  uint64_t max_batch_hits_ = 0;  // SceneInfo's, once RaysPerMessage has read it
   mortar::v1::TraceStats last_stats_;
   uint64_t last_f64_rays_ = 0;
 };

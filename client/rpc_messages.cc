@@ -52,6 +52,7 @@ void WidenToF64(v1::RayBatch& batch) {
 absl::StatusOr<uint64_t> MessageSource::Next(v1::RayBatch& batch) {
   batch.Clear();
   if (hit_fields_ != kAllHitFields) SetHitFieldPaths(hit_fields_, *batch.mutable_hit_fields());
+  if (max_hits_ != 0) batch.set_max_hits(max_hits_);
   // One pass: the rays go in f32 until, with kAuto, one of them would be rounded; the message
   // then moves to the f64 fields (exactly) and goes on in f64.
   uint64_t n = 0;
@@ -224,6 +225,41 @@ absl::StatusOr<std::vector<Hit>> DecodeHits(const v1::HitBatch& batch, const Mes
   std::vector<Hit> hits(m.rays);
   MORTAR_RETURN_IF_ERROR(DecodeHitsInto(batch, m, hits));
   return hits;
+}
+
+absl::Status DecodeMultiHits(const v1::MultiHitBatch& batch, const MessageInfo& m,
+                             uint32_t max_hits, uint32_t fields, MultiHits& out) {
+  const auto n = static_cast<size_t>(m.rays);
+  if (static_cast<size_t>(batch.count_size()) != n)
+    return ShapeError(m, "count", batch.count_size(), n);
+  if (batch.more().size() != n) return ShapeError(m, "more", batch.more().size(), n);
+  uint64_t total = 0;
+  for (size_t i = 0; i < n; ++i) {
+    const uint32_t c = batch.count(static_cast<int>(i));
+    if (c > max_hits) {
+      return absl::InternalError(absl::StrCat("message ", m.index, ": ray ", m.first_ray + i,
+                                              " has ", c, " hits, over max_hits ", max_hits));
+    }
+    total += c;
+  }
+  const size_t at = out.hits.size();
+  out.hits.resize(at + total);
+  const MessageInfo hits_info{m.index, m.first_ray, total};
+  MORTAR_RETURN_IF_ERROR(
+      DecodeHitsInto(batch.hits(), hits_info, std::span<Hit>(out.hits).subspan(at), fields));
+  for (size_t k = at; k < out.hits.size(); ++k) {
+    if (!out.hits[k].hit) {
+      return absl::InternalError(
+          absl::StrCat("message ", m.index, ": hit ", k - at, " of its hits is a miss"));
+    }
+  }
+  for (size_t i = 0; i < n; ++i) {
+    const uint32_t c = batch.count(static_cast<int>(i));
+    out.count.push_back(c);
+    out.more.push_back(batch.more()[i] != 0 ? 1 : 0);
+    out.offset.push_back(out.offset.back() + c);
+  }
+  return absl::OkStatus();
 }
 
 void AddStats(const v1::TraceStats& stats, v1::TraceStats& total) {

@@ -42,6 +42,8 @@ class MessageSource {
   absl::StatusOr<uint64_t> Next(v1::RayBatch& batch);
   // Rays of the messages so far that went in f64.
   uint64_t f64_rays() const { return f64_rays_; }
+  // IntersectAll: RayBatch.max_hits of every message (0: unset).
+  void set_max_hits(uint32_t max_hits) { max_hits_ = max_hits; }
 
  private:
   const RaySource& next_;
@@ -49,6 +51,7 @@ class MessageSource {
   uint32_t hit_fields_;
   RayPrecision precision_;
   uint64_t f64_rays_ = 0;
+  uint32_t max_hits_ = 0;
   std::span<const Ray> block_;
   size_t position_ = 0;
   bool ended_ = false;
@@ -71,6 +74,12 @@ absl::Status ValidClientHitFields(uint32_t fields);
 absl::Status DecodeOcclusionInto(const v1::OcclusionBatch& batch, const MessageInfo& m,
                                  std::span<uint8_t> out);
 absl::StatusOr<std::vector<Hit>> DecodeHits(const v1::HitBatch& batch, const MessageInfo& m);
+
+// One IntersectAll answer, checked against its message (m.rays rays, at most `max_hits` hits a
+// ray, `fields` as DecodeHitsInto's): appends each ray's count and more flag, and its hits, to
+// the outputs. INTERNAL naming the message on a wrong shape (and a miss among the hits).
+absl::Status DecodeMultiHits(const v1::MultiHitBatch& batch, const MessageInfo& m,
+                             uint32_t max_hits, uint32_t fields, MultiHits& out);
 
 // Adds one message's statistics to `total` (ranks_used: the maximum).
 void AddStats(const v1::TraceStats& stats, v1::TraceStats& total);

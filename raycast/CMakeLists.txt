@@ -2,15 +2,18 @@
 # tracer, and the chunk router and local tracer that serve rays over many chunks. No gRPC and
 # no MPI calls here; server/ builds on it.
 add_library(mortar_raycast
+  chunk_crossings.cc
   chunk_halo.cc
   chunk_router.cc
   chunk_slivers.cc
   chunk_scene.cc
   chunk_scene_file.cc
   chunk_trace.cc
+  crossings.cc
   edge_index.cc
   embree_device.cc
   facet_ids.cc
+  local_crossings.cc
   local_tracer.cc
   trace_item.cc
   grid_patches.cc

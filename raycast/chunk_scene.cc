@@ -332,7 +332,8 @@ absl::Status ChunkScene::Commit() {
         vertices_.size() / 3, triangles_.data(), triangles_.size() / 3, ToRtc(options_.quality),
         absl::StrCat(name_, ": triangles")));
   }
-  int flags = RTC_SCENE_FLAG_NONE;
+  // IntersectAll gathers hits through a context filter (chunk_crossings.cc).
+  int flags = RTC_SCENE_FLAG_CONTEXT_FILTER_FUNCTION;
   if (options_.robust) flags |= RTC_SCENE_FLAG_ROBUST;
   if (options_.compact) flags |= RTC_SCENE_FLAG_COMPACT;
   rtcSetSceneFlags(scene_, static_cast<RTCSceneFlags>(flags));

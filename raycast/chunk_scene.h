@@ -18,6 +18,7 @@
 #include "common/ray.h"
 #include "partition/scene_chunk.h"
 #include "raycast/chunk_halo.h"
+#include "raycast/crossings.h"
 #include "raycast/embree_device.h"
 #include "raycast/facet_ids.h"
 #include "raycast/ray_box.h"
@@ -166,6 +167,11 @@ class ChunkScene {
   // (no NaN bound). The window is widened by this scene's margin (since hits exactly at a clipped
   // bound are not guaranteed in f32) but never past the ray's own [tnear, tfar].
   void IntersectWindows(const Ray* rays, const TWindow* windows, size_t n, Hit* hits) const;
+  // Every crossing of `ray` within `window` (as IntersectWindows widens it; null: the ray's own
+  // [tnear, tfar]) merged into the ray's list (crossings.h: list[0, count), at most `capacity`),
+  // slivers included. Embree's traversal stops at the list's limit once it is full.
+  void IntersectCrossings(const Ray& ray, const TWindow* window, uint32_t capacity, Crossing* list,
+                          uint32_t& count) const;
   void OccludedWindows(const Ray* rays, const TWindow* windows, size_t n,
                        uint8_t* occluded) const;
 
@@ -191,7 +197,15 @@ class ChunkScene {
   double commit_seconds() const { return commit_seconds_; }  // Embree's part of the build
 
  private:
-  struct PendingHit;  // an Embree hit waiting for its facet data (chunk_trace.cc)
+  // An Embree hit waiting for its facet data.
+  struct PendingHit {
+    size_t ray;
+    double t;  // world t from Embree's f32 t
+    uint32_t slot;
+    float u, v;   // Embree's barycentrics in the facet's stored vertex order
+    float ng[3];  // Embree's geometric normal (unnormalised), for scenes without their geometry
+  };
+  struct CrossingFilter;  // IntersectAll's Embree context (chunk_crossings.cc)
   struct SliverNormal {
     uint32_t prim;
     float normal[3];

@@ -59,14 +59,6 @@ bool WasOccluded(float tfar) { return tfar == -kFloatInf; }
 
 }  // namespace
 
-struct ChunkScene::PendingHit {
-  size_t ray;
-  double t;  // world t from Embree's f32 t
-  uint32_t slot;
-  float u, v;   // Embree's barycentrics in the facet's stored vertex order
-  float ng[3];  // Embree's geometric normal (unnormalised), for scenes without their geometry
-};
-
 void ChunkScene::DebugCheck(const Ray* rays, const TWindow* windows, size_t n) const {
   if (!MORTAR_DCHECK_IS_ON) return;
   MORTAR_DCHECK(n == 0 || rays != nullptr);

@@ -65,6 +65,12 @@ class LocalTracer final : public ItemTracer {
   // items, states and results, and with no serial pass over the rays but the waves' grouping.
   // FailedPrecondition when a ray needs a chunk that is not resident.
   bool TracesWholeRays() const override { return true; }
+  // ItemTracer: each item's route walked alone (local_crossings.cc), items in parallel blocks.
+  absl::Status IntersectCrossings(std::span<const TraceItem> items,
+                                  std::span<const RouteHint> hints,
+                                  std::span<const RouteEntry> entries, uint32_t capacity,
+                                  std::span<TraceResult> results,
+                                  std::vector<Crossing>& crossings) const override;
   absl::Status IntersectAll(std::span<const Ray> rays, std::span<Hit> hits,
                             uint64_t* visits = nullptr) const override;
   absl::Status OccludedAll(std::span<const Ray> rays, std::span<uint8_t> occluded,

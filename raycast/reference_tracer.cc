@@ -5,6 +5,7 @@
 
 #include <cmath>
 #include <utility>
+#include <vector>
 
 #include "raycast/ray_box.h"
 #include "raycast/triangle.h"
@@ -127,18 +128,56 @@ bool ReferenceTracer::Traverse(const Ray& ray, double tnear, double tfar, Hit* h
     }
   }
   if (best_tri < 0) return false;
-  if (hit != nullptr) {
-    const double* v = &tris_[9 * best_tri];
-    double n[3];
-    FacetNormal(v, v + 3, v + 6, n);
-    hit->t = best;
-    hit->facet = ids_[best_tri];
-    hit->u = static_cast<float>(best_u);
-    hit->v = static_cast<float>(best_v);
-    StoreUnitNormal(n, hit->normal);
-    hit->hit = true;
-  }
+  if (hit != nullptr) StoreTriangleHit(static_cast<uint32_t>(best_tri), best, best_u, best_v, *hit);
   return true;
+}
+
+void ReferenceTracer::StoreTriangleHit(uint32_t i, double t, double u, double v, Hit& hit) const {
+  const double* p = &tris_[9 * static_cast<uint64_t>(i)];
+  double n[3];
+  FacetNormal(p, p + 3, p + 6, n);
+  hit.t = t;
+  hit.facet = ids_[i];
+  hit.u = static_cast<float>(u);
+  hit.v = static_cast<float>(v);
+  StoreUnitNormal(n, hit.normal);
+  hit.hit = true;
+}
+
+uint32_t ReferenceTracer::IntersectAll(const Ray& ray, double tnear, double tfar, uint32_t capacity,
+                                       Crossing* out, float tol) const {
+  uint32_t count = 0;
+  if (ids_.empty() || capacity == 0) return 0;
+  const double d[3] = {ray.dir[0], ray.dir[1], ray.dir[2]};
+  const SlabRay slab(ray.origin, d);
+  const ShearedRay sheared(ray.origin, d);
+  std::vector<uint32_t> stack{0};
+  if (!slab.Clip(nodes_[0].box, tnear, tfar)) return 0;
+  while (!stack.empty()) {
+    const Node& node = nodes_[stack.back()];
+    const uint32_t at = stack.back();
+    stack.pop_back();
+    const double limit = CrossingLimit(out, count, capacity, tfar);
+    if (!slab.Clip(node.box, tnear, limit)) continue;
+    if (node.count > 0) {
+      for (uint32_t i = node.offset; i < node.offset + node.count; ++i) {
+        double t, u, v;
+        if (!IntersectWatertight(sheared, &tris_[9 * i], tnear,
+                                 CrossingLimit(out, count, capacity, tfar), &t, &u, &v)) {
+          continue;
+        }
+        Crossing c;
+        StoreTriangleHit(i, t, u, v, c.hit);
+        c.edge = OnFacetEdge(u, v) ? 1 : 0;
+        c.tol = tol > 0 ? tol : static_cast<float>(std::ldexp(std::max(std::abs(t), 1.0), -36));
+        AddCrossing(out, count, capacity, c);
+      }
+      continue;
+    }
+    stack.push_back(node.offset);
+    stack.push_back(at + 1);
+  }
+  return count;
 }
 
 Hit ReferenceTracer::Intersect(const Ray& ray, double tnear, double tfar) const {

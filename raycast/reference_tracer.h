@@ -13,6 +13,7 @@
 #include "mesh/mesh_reader.h"
 #include "mesh/mesh_writer.h"
 #include "partition/scene_chunk.h"
+#include "raycast/crossings.h"
 
 namespace mortar::raycast {
 
@@ -34,6 +35,11 @@ class ReferenceTracer {
   // count; on a tie (a shared edge or vertex) either facet may be reported. The ray must be valid.
   Hit Intersect(const Ray& ray, double tnear, double tfar) const;
   Hit Intersect(const Ray& ray) const { return Intersect(ray, ray.tnear, ray.tfar); }
+  // Every crossing within [tnear, tfar], the nearest `capacity` of them (crossings.h) in
+  // out[0, count): returns count. Each hit's tolerance is `tol` (in units of t), or, when 0,
+  // 2^-36 of max(|t|, 1): what f64 tells apart.
+  uint32_t IntersectAll(const Ray& ray, double tnear, double tfar, uint32_t capacity, Crossing* out,
+                        float tol = 0) const;
   // Any hit within [tnear, tfar].
   bool Occluded(const Ray& ray, double tnear, double tfar) const;
   bool Occluded(const Ray& ray) const { return Occluded(ray, ray.tnear, ray.tfar); }
@@ -63,6 +69,8 @@ class ReferenceTracer {
   struct Builder;
   template <bool kAnyHit>
   bool Traverse(const Ray& ray, double tnear, double tfar, Hit* hit) const;
+  // The hit of ray on triangle i at t with barycentrics (u, v).
+  void StoreTriangleHit(uint32_t i, double t, double u, double v, Hit& hit) const;
 
   std::vector<Node> nodes_;
   std::vector<double> tris_;   // 9 per triangle in leaf order: v0, v1, v2

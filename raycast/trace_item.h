@@ -8,10 +8,12 @@
 #include <limits>
 #include <span>
 #include <type_traits>
+#include <vector>
 
 #include "absl/status/status.h"
 #include "common/ray.h"
 #include "raycast/chunk_router.h"
+#include "raycast/crossings.h"
 
 namespace mortar::raycast {
 
@@ -71,6 +73,18 @@ class ItemTracer {
   virtual absl::Status Occluded(std::span<const TraceItem> items, std::span<const RouteHint> hints,
                                 std::span<const RouteEntry> entries,
                                 std::span<TraceResult> results) const = 0;
+
+  // IntersectAll (crossings.h): each item's crossings in the run of its route from item.cursor
+  // that is resident here, visiting a chunk only while it may hold one of the ray's `capacity`
+  // nearest crossings (item.t_best: the caller's limit so far, CrossingLimit of what it holds).
+  // results[i].found is how many crossings item i appended to `crossings` (items in order, each
+  // one's in the tie rule's order); cursor and visits as Intersect's, `hit` unused. The default
+  // (a test's fake) is Unimplemented.
+  virtual absl::Status IntersectCrossings(std::span<const TraceItem> items,
+                                          std::span<const RouteHint> hints,
+                                          std::span<const RouteEntry> entries, uint32_t capacity,
+                                          std::span<TraceResult> results,
+                                          std::vector<Crossing>& crossings) const;
 
   // Whole rays, for a caller that holds every chunk (one rank): when TracesWholeRays(), each ray
   // is traced from cursor 0 to its route's end and its answer written in place, exactly as

@@ -70,6 +70,9 @@ void Engine::Prepare(const std::shared_ptr<Job>& job) {
   const size_t n = rays.size(), blocks = (n + kRouteBlock - 1) / kRouteBlock;
   if (job->kind() == TraceKind::kIntersect) {
     job->hits.assign(n, Hit{});
+  } else if (job->kind() == TraceKind::kIntersectAll) {
+    job->crossings.assign(n * job->capacity(), raycast::Crossing{});
+    job->crossing_count.assign(n, 0);
   } else {
     job->occluded.assign(n, 0);
   }
@@ -78,7 +81,7 @@ void Engine::Prepare(const std::shared_ptr<Job>& job) {
   job->next_hints.assign(ranks_, {});
   job->next_entries.assign(ranks_, {});
   // One rank and a tracer that takes whole rays: no routes, items or merge (StartRound).
-  if (ranks_ == 1 && tracer_.TracesWholeRays()) return;
+  if (TracedWhole(*job)) return;
   job->route_begin.assign(n + 1, 0);
   auto first_item = [&](size_t i) {
     return TraceItem{rays[i], static_cast<uint32_t>(i), 0, double(rays[i].tfar), kNoFacet};
@@ -126,18 +129,36 @@ void Engine::QueueForOwner(Job& job, const TraceItem& item) {
   job.next_round[owner].push_back(item);
 }
 
+bool Engine::TracedWhole(const Job& job) const {
+  return ranks_ == 1 && tracer_.TracesWholeRays() && job.kind() != TraceKind::kIntersectAll;
+}
+
 void Engine::ScheduleTrace(int reply_to, uint64_t job, uint32_t round, TraceKind kind,
-                           std::vector<TraceItem> items, std::vector<raycast::RouteHint> hints,
-                           std::vector<RouteEntry> entries) {
+                           uint32_t capacity, std::vector<TraceItem> items,
+                           std::vector<raycast::RouteHint> hints, std::vector<RouteEntry> entries) {
   tasks_in_flight_.fetch_add(1);
-  arena_.enqueue([this, reply_to, job, round, kind, items = std::move(items),
+  arena_.enqueue([this, reply_to, job, round, kind, capacity, items = std::move(items),
                   hints = std::move(hints), entries = std::move(entries)] {
     Completion done{reply_to, job, round, absl::OkStatus(), {}};
     done.results.resize(items.size());
-    done.status = kind == TraceKind::kIntersect
-                      ? tracer_.Intersect(items, hints, entries, done.results)
-                      : tracer_.Occluded(items, hints, entries, done.results);
-    if (!done.status.ok()) done.results.clear();
+    switch (kind) {
+      case TraceKind::kIntersect:
+        done.status = tracer_.Intersect(items, hints, entries, done.results);
+        break;
+      case TraceKind::kOccluded:
+        done.status = tracer_.Occluded(items, hints, entries, done.results);
+        break;
+      case TraceKind::kIntersectAll:
+        done.status = tracer_.IntersectCrossings(items, hints, entries, capacity, done.results,
+                                                 done.crossings);
+        break;
+      default:
+        done.status = Invariant(absl::StrCat("a work message of kind ", static_cast<int>(kind)));
+    }
+    if (!done.status.ok()) {
+      done.results.clear();
+      done.crossings.clear();
+    }
     PushCompletion(std::move(done));
   });
 }
@@ -165,7 +186,7 @@ void Engine::ScheduleWhole(std::shared_ptr<Job> job) {
 
 absl::Status Engine::StartRound(Job& job) {
   ++job.stats.rounds;
-  if (ranks_ == 1 && tracer_.TracesWholeRays()) {
+  if (TracedWhole(job)) {
     // The only round: the tracer writes the answers into the job in place.
     ++job.outstanding;
     job.rank_used[rank_] = 1;
@@ -180,10 +201,11 @@ absl::Status Engine::StartRound(Job& job) {
     std::vector<raycast::RouteHint>& hints = job.next_hints[r];
     std::vector<RouteEntry>& entries = job.next_entries[r];
     if (r == rank_) {
-      ScheduleTrace(rank_, job.id(), job.stats.rounds, job.kind(), std::move(items[r]),
-                    std::move(hints), std::move(entries));
+      ScheduleTrace(rank_, job.id(), job.stats.rounds, job.kind(), job.capacity(),
+                    std::move(items[r]), std::move(hints), std::move(entries));
     } else {
-      WorkHeader header{job.id(), job.stats.rounds, job.kind(), items[r].size(), entries.size()};
+      WorkHeader header{job.id(),        job.stats.rounds, job.kind(),
+                        items[r].size(), entries.size(),   job.capacity()};
       MORTAR_RETURN_IF_ERROR(Send(r, kTagWork, PackWork(header, items[r], hints, entries)));
     }
     items[r] = {};
@@ -194,20 +216,32 @@ absl::Status Engine::StartRound(Job& job) {
   return absl::OkStatus();
 }
 
-void Engine::Merge(Job& job, const std::vector<TraceResult>& results) {
+void Engine::Merge(Job& job, const std::vector<TraceResult>& results,
+                   std::span<const raycast::Crossing> crossings) {
   const std::vector<Ray>& rays = job.rays();
   const bool intersect = job.kind() == TraceKind::kIntersect;
+  const bool all = job.kind() == TraceKind::kIntersectAll;
+  const uint32_t capacity = job.capacity();
+  size_t next_crossing = 0;
   for (const TraceResult& r : results) {
     const uint32_t i = r.ray_index;
     const uint32_t route_size = i < rays.size() ? job.route_begin[i + 1] - job.route_begin[i] : 0;
-    if (i >= rays.size() || (r.cursor != raycast::kRouteDone && r.cursor >= route_size)) {
+    if (i >= rays.size() || (r.cursor != raycast::kRouteDone && r.cursor >= route_size) ||
+        (all && (r.found > capacity || crossings.size() - next_crossing < r.found))) {
       if (job.failure.ok()) job.failure = Invariant("a rank answered for a ray it was not sent");
       return;
     }
     job.stats.chunk_visits += r.visits;
     double best = 0;
     uint64_t best_facet = kNoFacet;
-    if (intersect) {
+    if (all) {
+      raycast::Crossing* list = job.crossings.data() + size_t{i} * capacity;
+      uint32_t& count = job.crossing_count[i];
+      for (uint32_t k = 0; k < r.found; ++k) {
+        raycast::AddCrossing(list, count, capacity, crossings[next_crossing++]);
+      }
+      best = raycast::CrossingLimit(list, count, capacity, double(rays[i].tfar));
+    } else if (intersect) {
       Hit& hit = job.hits[i];
       if (r.found && IsNearer(r.hit.t, r.hit.facet, hit.t, hit.facet)) hit = r.hit;
       best = BestT(hit, rays[i]);
@@ -225,7 +259,8 @@ void Engine::Merge(Job& job, const std::vector<TraceResult>& results) {
 }
 
 absl::Status Engine::OnResults(uint64_t job_id, uint32_t round, const absl::Status& status,
-                               const std::vector<TraceResult>& results, const uint64_t* whole) {
+                               const std::vector<TraceResult>& results, const uint64_t* whole,
+                               std::span<const raycast::Crossing> crossings) {
   auto it = jobs_.find(job_id);
   if (it == jobs_.end()) return Invariant(absl::StrCat("an answer for unknown job ", job_id));
   Job& job = *it->second;
@@ -236,7 +271,7 @@ absl::Status Engine::OnResults(uint64_t job_id, uint32_t round, const absl::Stat
   if (whole != nullptr) {
     job.stats.chunk_visits += *whole;  // the answers are in the job already; nothing follows
   } else if (job.failure.ok() && !job.abandoned()) {
-    Merge(job, results);
+    Merge(job, results, crossings);
   }
   if (job.outstanding > 0) return absl::OkStatus();
   bool more = false;
@@ -293,8 +328,8 @@ absl::Status Engine::HandleWork(int source, const std::vector<char>& buffer) {
     return Invariant(
         absl::StrCat("a work message of ", buffer.size(), " bytes from rank ", source));
   }
-  ScheduleTrace(source, header.job, header.round, header.kind, std::move(items), std::move(hints),
-                std::move(entries));
+  ScheduleTrace(source, header.job, header.round, header.kind, header.capacity, std::move(items),
+                std::move(hints), std::move(entries));
   return absl::OkStatus();
 }
 
@@ -307,10 +342,11 @@ absl::Status Engine::HandleResult(const std::vector<char>& buffer) {
                      absl::Status(static_cast<absl::StatusCode>(header.status_code), text), {});
   }
   std::vector<TraceResult> results;
-  if (!UnpackBody<ResultHeader>(buffer, header.count, results)) {
+  std::vector<raycast::Crossing> crossings;
+  if (!UnpackResults(buffer, header, results, crossings)) {
     return Invariant(absl::StrCat("a result message of ", buffer.size(), " bytes"));
   }
-  return OnResults(header.job, header.round, absl::OkStatus(), results);
+  return OnResults(header.job, header.round, absl::OkStatus(), results, nullptr, crossings);
 }
 
 absl::StatusOr<bool> Engine::DrainMpi() {
@@ -363,16 +399,17 @@ absl::StatusOr<bool> Engine::DrainLocal() {
   for (Completion& done : completions) {
     if (done.reply_to == rank_) {
       MORTAR_RETURN_IF_ERROR(OnResults(done.job, done.round, done.status, done.results,
-                                       done.whole ? &done.visits : nullptr));
+                                       done.whole ? &done.visits : nullptr, done.crossings));
       continue;
     }
     ResultHeader header{done.job, done.round, static_cast<int32_t>(done.status.code()),
-                        done.results.size()};
+                        done.results.size(), done.crossings.size()};
     if (done.status.ok()) {
-      MORTAR_RETURN_IF_ERROR(Send(done.reply_to, kTagResult,
-                                  Pack(header, std::span<const TraceResult>(done.results))));
+      MORTAR_RETURN_IF_ERROR(
+          Send(done.reply_to, kTagResult, PackResults(header, done.results, done.crossings)));
     } else {
       header.count = 0;
+      header.crossings = 0;
       const std::string text = absl::StrCat("rank ", rank_, ": ", done.status.message());
       MORTAR_RETURN_IF_ERROR(Send(done.reply_to, kTagResult,
                                   Pack(header, std::span<const char>(text.data(), text.size()))));

@@ -17,6 +17,7 @@
 #include <list>
 #include <memory>
 #include <mutex>
+#include <span>
 #include <unordered_map>
 #include <vector>
 
@@ -63,6 +64,7 @@ class Engine {
     std::vector<raycast::TraceResult> results;
     bool whole = false;   // ScheduleWhole's: the answers are in the job, `results` is empty
     uint64_t visits = 0;  // whole: chunks traced
+    std::vector<raycast::Crossing> crossings{};  // kIntersectAll: what the results found
   };
   struct PendingSend {
     MPI_Request request;
@@ -70,9 +72,13 @@ class Engine {
   };
 
   void Prepare(const std::shared_ptr<Job>& job);
-  void ScheduleTrace(int reply_to, uint64_t job, uint32_t round, TraceKind kind,
+  // `capacity`: kIntersectAll's crossings a ray (Job::capacity()).
+  void ScheduleTrace(int reply_to, uint64_t job, uint32_t round, TraceKind kind, uint32_t capacity,
                      std::vector<raycast::TraceItem> items, std::vector<raycast::RouteHint> hints,
                      std::vector<raycast::RouteEntry> entries);
+  // The job goes to ScheduleWhole: one rank, a tracer that takes whole rays, and a first-hit or
+  // any-hit query.
+  bool TracedWhole(const Job& job) const;
   // A trace task's last step: its answer to the engine thread, which it wakes.
   void PushCompletion(Completion done);
   // One rank with a tracer that TracesWholeRays: the job's rays traced whole, in one task, the
@@ -84,10 +90,13 @@ class Engine {
   // Sends each rank its part of the job's next round (this rank's goes to the arena).
   absl::Status StartRound(Job& job);
   // `whole`: a ScheduleWhole answer, with the chunks it traced.
+  // `crossings`: kIntersectAll's, in the results' order.
   absl::Status OnResults(uint64_t job_id, uint32_t round, const absl::Status& status,
                          const std::vector<raycast::TraceResult>& results,
-                         const uint64_t* whole = nullptr);
-  void Merge(Job& job, const std::vector<raycast::TraceResult>& results);
+                         const uint64_t* whole = nullptr,
+                         std::span<const raycast::Crossing> crossings = {});
+  void Merge(Job& job, const std::vector<raycast::TraceResult>& results,
+             std::span<const raycast::Crossing> crossings);
   void Complete(Job& job);
   absl::Status Send(int dest, int tag, std::vector<char> buffer);
   absl::StatusOr<bool> DrainMpi();

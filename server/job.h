@@ -83,6 +83,12 @@ class Job {
   bool materials = false;  // set before Submit: the scene has materials (HitBatch.material)
   uint32_t hit_fields = kAllHitFields;  // set before Submit: the HitBatch fields asked for
   std::vector<uint8_t> occluded;                            // Occluded: 1 once any chunk occludes
+  // IntersectAll: set before Submit, the hits to report a ray; each ray keeps one more crossing
+  // (capacity()), so that its answer can say whether more lay beyond.
+  uint32_t max_hits = 0;
+  uint32_t capacity() const { return max_hits + 1; }
+  std::vector<raycast::Crossing> crossings;  // IntersectAll: capacity() per ray, its nearest
+  std::vector<uint32_t> crossing_count;      // IntersectAll: how many of them ray i holds
   std::vector<std::vector<raycast::TraceItem>> next_round;  // per rank: the coming round's work
   // With more than one rank: each item's route from its cursor (LocalTracer's hints), per rank.
   std::vector<std::vector<raycast::RouteHint>> next_hints;

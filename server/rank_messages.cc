@@ -46,4 +46,29 @@ bool UnpackWork(const std::vector<char>& buffer, WorkHeader& header,
   return true;
 }
 
+std::vector<char> PackResults(const ResultHeader& header,
+                              std::span<const raycast::TraceResult> results,
+                              std::span<const raycast::Crossing> crossings) {
+  std::vector<char> buffer(sizeof(ResultHeader) + results.size_bytes() + crossings.size_bytes());
+  std::memcpy(buffer.data(), &header, sizeof(ResultHeader));
+  size_t at = sizeof(ResultHeader);
+  Append(buffer, at, results);
+  Append(buffer, at, crossings);
+  return buffer;
+}
+
+bool UnpackResults(const std::vector<char>& buffer, ResultHeader& header,
+                   std::vector<raycast::TraceResult>& results,
+                   std::vector<raycast::Crossing>& crossings) {
+  if (!UnpackHeader(buffer, header)) return false;
+  if (header.count > buffer.size() || header.crossings > buffer.size()) return false;
+  const uint64_t body =
+      header.count * sizeof(raycast::TraceResult) + header.crossings * sizeof(raycast::Crossing);
+  if (buffer.size() != sizeof(ResultHeader) + body) return false;
+  size_t at = sizeof(ResultHeader);
+  Take(buffer, at, header.count, results);
+  Take(buffer, at, header.crossings, crossings);
+  return true;
+}
+
 }  // namespace mortar::server

@@ -20,7 +20,8 @@ enum MessageTag : int {
   kTagStopRequest = 104,  // any rank → rank 0: this rank was signalled; please stop the job
 };
 
-enum class TraceKind : uint32_t { kIntersect = 1, kOccluded = 2 };
+// kIntersectAll: every crossing (raycast/crossings.h), up to WorkHeader::capacity a ray.
+enum class TraceKind : uint32_t { kIntersect = 1, kOccluded = 2, kIntersectAll = 3 };
 
 struct WorkHeader {
   uint64_t job = 0;
@@ -28,6 +29,7 @@ struct WorkHeader {
   TraceKind kind = TraceKind::kIntersect;
   uint64_t count = 0;    // TraceItems that follow, then as many RouteHints
   uint64_t entries = 0;  // RouteEntries after the hints (rank 0 routed every item already)
+  uint32_t capacity = 0;  // kIntersectAll: the crossings kept a ray (max_hits + 1)
 };
 
 struct ResultHeader {
@@ -35,11 +37,13 @@ struct ResultHeader {
   uint32_t round = 0;
   int32_t status_code = 0;  // absl::StatusCode; non-zero: the message text follows, no results
   uint64_t count = 0;       // TraceResults that follow
+  uint64_t crossings = 0;   // kIntersectAll: Crossings after the results (TraceResult::found each)
 };
 
 static_assert(std::is_trivially_copyable_v<raycast::TraceItem>);
 static_assert(std::is_trivially_copyable_v<raycast::TraceResult>);
 static_assert(std::is_trivially_copyable_v<raycast::RouteEntry>);
+static_assert(std::is_trivially_copyable_v<raycast::Crossing>);
 
 // A header followed by `body` as one byte buffer.
 template <typename Header, typename T>
@@ -58,6 +62,15 @@ std::vector<char> PackWork(const WorkHeader& header, std::span<const raycast::Tr
 bool UnpackWork(const std::vector<char>& buffer, WorkHeader& header,
                 std::vector<raycast::TraceItem>& items, std::vector<raycast::RouteHint>& hints,
                 std::vector<raycast::RouteEntry>& entries);
+
+// A result message: the header, the results, and the crossings they found (kIntersectAll).
+std::vector<char> PackResults(const ResultHeader& header,
+                              std::span<const raycast::TraceResult> results,
+                              std::span<const raycast::Crossing> crossings);
+// Its parts, or false when the buffer's size does not match the header's counts.
+bool UnpackResults(const std::vector<char>& buffer, ResultHeader& header,
+                   std::vector<raycast::TraceResult>& results,
+                   std::vector<raycast::Crossing>& crossings);
 
 // The header of a received buffer, or false when it is too short to hold one.
 template <typename Header>

@@ -89,8 +89,26 @@ absl::StatusOr<std::shared_ptr<Job>> RayServiceImpl::Start(
   absl::StatusOr<uint32_t> fields =
       DecodeHitFields(batch.hit_fields());  // checked for Occluded too
   if (!fields.ok()) return fields.status();
+  if (kind != TraceKind::kIntersectAll) {
+    if (rays->empty()) return std::shared_ptr<Job>();
+    return Submit(kind, std::move(*rays), *fields, context);
+  }
+  const uint32_t max_hits = batch.max_hits();
+  if (max_hits == 0 || max_hits > options_.max_hits) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("max_hits is ", max_hits, ": IntersectAll reports 1 to ", options_.max_hits,
+                     " hits a ray (the server's --max-hits)"));
+  }
+  if (rays->size() * uint64_t{max_hits} > options_.max_batch_hits) {
+    return absl::ResourceExhaustedError(absl::StrCat(
+        "batch of ", rays->size(), " rays at max_hits ", max_hits, " asks for ",
+        rays->size() * uint64_t{max_hits}, " hits, over the server's --max-batch-hits of ",
+        options_.max_batch_hits, "; send fewer rays a message (IntersectAllStream)"));
+  }
   if (rays->empty()) return std::shared_ptr<Job>();
-  return Submit(kind, std::move(*rays), *fields, context);
+  auto job = std::make_shared<Job>(next_job_.fetch_add(1), kind, std::move(*rays));
+  job->max_hits = max_hits;
+  return Launch(std::move(job), *fields, context);
 }
 
 std::shared_ptr<Job> RayServiceImpl::Submit(TraceKind kind, std::vector<Ray> rays,
@@ -158,6 +176,16 @@ grpc::Status RayServiceImpl::Intersect(grpc::ServerContext* context, const v1::R
 grpc::Status RayServiceImpl::Occluded(grpc::ServerContext* context, const v1::RayBatch* request,
                                       v1::OcclusionBatch* response) {
   return Unary(context, TraceKind::kOccluded, *request, response);
+}
+
+grpc::Status RayServiceImpl::IntersectAll(grpc::ServerContext* context, const v1::RayBatch* request,
+                                          v1::MultiHitBatch* response) {
+  return Unary(context, TraceKind::kIntersectAll, *request, response);
+}
+
+grpc::ServerBidiReactor<v1::RayBatch, v1::MultiHitBatch>* RayServiceImpl::IntersectAllStream(
+    grpc::CallbackServerContext* context) {
+  return new RayStream<v1::MultiHitBatch>(*this, *context, TraceKind::kIntersectAll);
 }
 
 grpc::ServerBidiReactor<v1::RayBatch, v1::HitBatch>* RayServiceImpl::IntersectStream(

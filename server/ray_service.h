@@ -28,7 +28,8 @@ namespace mortar::server {
 // GetFacets are synchronous handlers.
 using RayServiceBase = v1::RayService::WithCallbackMethod_IntersectStream<
     v1::RayService::WithCallbackMethod_OccludedStream<
-        v1::RayService::WithCallbackMethod_TraceCamera<v1::RayService::Service>>>;
+        v1::RayService::WithCallbackMethod_TraceCamera<
+            v1::RayService::WithCallbackMethod_IntersectAllStream<v1::RayService::Service>>>>;
 
 class RayServiceImpl final : public RayServiceBase, private StreamHost {
  public:
@@ -50,6 +51,10 @@ class RayServiceImpl final : public RayServiceBase, private StreamHost {
                          v1::HitBatch* response) override;
   grpc::Status Occluded(grpc::ServerContext* context, const v1::RayBatch* request,
                         v1::OcclusionBatch* response) override;
+  grpc::Status IntersectAll(grpc::ServerContext* context, const v1::RayBatch* request,
+                            v1::MultiHitBatch* response) override;
+  grpc::ServerBidiReactor<v1::RayBatch, v1::MultiHitBatch>* IntersectAllStream(
+      grpc::CallbackServerContext* context) override;
   grpc::ServerBidiReactor<v1::RayBatch, v1::HitBatch>* IntersectStream(
       grpc::CallbackServerContext* context) override;
   grpc::ServerBidiReactor<v1::RayBatch, v1::OcclusionBatch>* OccludedStream(

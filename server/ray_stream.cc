@@ -1,6 +1,9 @@
 #include "server/ray_stream.h"
 
+#include <algorithm>
 #include <chrono>
+#include <string>
+#include <vector>
 
 #include "server/batch_codec.h"
 #include "server/grpc_status.h"
@@ -19,6 +22,25 @@ void FillStats(const Job& job, v1::TraceStats& stats) {
 
 void EncodeAnswer(const Job& job, v1::HitBatch& out) {
   EncodeHits(job.hits, job.hit_fields, job.materials, out);
+  FillStats(job, *out.mutable_stats());
+}
+
+void EncodeAnswer(const Job& job, v1::MultiHitBatch& out) {
+  const size_t n = job.rays().size();
+  const uint32_t capacity = job.capacity();
+  std::vector<Hit> hits;
+  std::string more(n, '\0');
+  out.mutable_count()->Resize(static_cast<int>(n), 0);
+  uint32_t* count = out.mutable_count()->mutable_data();
+  for (size_t i = 0; i < n; ++i) {
+    const uint32_t held = job.crossing_count[i];
+    count[i] = std::min(held, job.max_hits);
+    more[i] = held > job.max_hits ? 1 : 0;
+    const raycast::Crossing* list = job.crossings.data() + i * capacity;
+    for (uint32_t k = 0; k < count[i]; ++k) hits.push_back(list[k].hit);
+  }
+  out.set_more(std::move(more));
+  EncodeHits(hits, job.hit_fields, job.materials, *out.mutable_hits());
   FillStats(job, *out.mutable_stats());
 }
 
@@ -114,5 +136,6 @@ void RayStream<Answer>::AbandonJobs() {
 
 template class RayStream<v1::HitBatch>;
 template class RayStream<v1::OcclusionBatch>;
+template class RayStream<v1::MultiHitBatch>;
 
 }  // namespace mortar::server

@@ -158,5 +158,7 @@ void FillStats(const Job& job, v1::TraceStats& stats);
 // The answer of a finished job, as Intersect / Occluded send it (FORMATS.md §5), with its stats.
 void EncodeAnswer(const Job& job, v1::HitBatch& out);
 void EncodeAnswer(const Job& job, v1::OcclusionBatch& out);
+// IntersectAll's: each ray's first max_hits crossings, and whether it held one more.
+void EncodeAnswer(const Job& job, v1::MultiHitBatch& out);
 
 }  // namespace mortar::server

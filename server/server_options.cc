@@ -47,6 +47,15 @@ void AddServerOptions(CLI::App& app, ServerOptions& o) {
                  "Rays one RayBatch may hold; more get RESOURCE_EXHAUSTED")
       ->capture_default_str()
       ->check(CLI::Range(uint64_t{1}, kMaxBatchRaysLimit));
+  app.add_option("--max-hits", o.max_hits,
+                 "IntersectAll: the most hits a ray may ask for (RayBatch.max_hits)")
+      ->capture_default_str()
+      ->check(CLI::Range(uint32_t{1}, kMaxHitsLimit));
+  app.add_option("--max-batch-hits", o.max_batch_hits,
+                 "IntersectAll: rays x max_hits one RayBatch may ask for; more get "
+                 "RESOURCE_EXHAUSTED (rank 0 holds 48 bytes for each, and one more per ray)")
+      ->capture_default_str()
+      ->check(CLI::Range(uint64_t{1}, kMaxBatchHitsLimit));
   app.add_option("--max-message-bytes", o.max_message_bytes,
                  "Largest gRPC message rank 0 accepts (KiB, MiB, GiB allowed)")
       ->capture_default_str()

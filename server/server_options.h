@@ -25,6 +25,8 @@ struct ServerOptions {
   std::string listen = "127.0.0.1:50051";
   std::string pid_file;
   uint64_t max_batch_rays = uint64_t{1} << 20;
+  uint32_t max_hits = 64;                       // IntersectAll: the largest RayBatch.max_hits
+  uint64_t max_batch_hits = uint64_t{1} << 22;  // IntersectAll: rays x max_hits of one batch
   uint64_t max_message_bytes = uint64_t{64} << 20;
   double request_timeout_seconds = 600;  // the server's own deadline for calls without one
   double shutdown_grace_seconds = 30;    // how long calls in flight may take to finish on stop
@@ -47,6 +49,9 @@ struct ServerOptions {
 
 // The largest batch a rank-to-rank message can carry (MPI counts are int).
 inline constexpr uint64_t kMaxBatchRaysLimit = uint64_t{1} << 24;
+// IntersectAll's bounds: rank 0 holds max_hits + 1 crossings of 48 bytes for every ray of a batch.
+inline constexpr uint32_t kMaxHitsLimit = 4096;
+inline constexpr uint64_t kMaxBatchHitsLimit = uint64_t{1} << 26;
 
 // Registers every option on `app` (including --config).
 void AddServerOptions(CLI::App& app, ServerOptions& options);

@@ -27,6 +27,8 @@ mortar_add_gtest(NAME raycast_local_tracer_landscape_test SOURCES local_tracer_l
                  LIBS mortar_raycast_chunked_util)
 mortar_add_gtest(NAME raycast_chunk_halo_test SOURCES chunk_halo_test.cc
                  LIBS mortar_raycast_chunked_util)
+mortar_add_gtest(NAME raycast_crossings_test SOURCES crossings_test.cc
+                 LIBS mortar_raycast_chunked_util)
 
 # --- the debug checks: raycast/ built again with MORTAR_DCHECK_ALWAYS_ON, so that a Release build
 # shows them fire too ---

@@ -160,6 +160,78 @@ absl::Status RankSimulation::Run(const std::vector<Ray>& rays, std::vector<Hit>*
   }
 }
 
+absl::Status RankSimulation::RunCrossings(const std::vector<Ray>& rays, uint32_t capacity,
+                                          std::vector<std::vector<Crossing>>& crossings,
+                                          uint64_t* visits) const {
+  const size_t n = rays.size();
+  std::vector<TraceItem> items(n);
+  std::vector<uint8_t> done(n, 0);
+  std::vector<std::vector<Crossing>> lists(n, std::vector<Crossing>(capacity));
+  std::vector<uint32_t> counts(n, 0);
+  if (visits) *visits = 0;
+  for (size_t i = 0; i < n; ++i) {
+    items[i].ray = rays[i];
+    items[i].ray_index = static_cast<uint32_t>(i);
+    items[i].t_best = rays[i].tfar;
+  }
+  std::vector<RouteEntry> route;
+  std::vector<std::vector<TraceItem>> outbox(tracers.size());
+  std::vector<TraceResult> results;
+  std::vector<Crossing> found;
+  while (true) {
+    for (auto& box : outbox) box.clear();
+    size_t sent = 0;
+    for (size_t i = 0; i < n; ++i) {
+      if (done[i]) continue;
+      router->Route(items[i].ray, route);
+      if (items[i].cursor >= route.size()) {
+        done[i] = 1;
+        continue;
+      }
+      outbox[owner[route[items[i].cursor].chunk]].push_back(items[i]);
+      ++sent;
+    }
+    if (sent == 0) break;
+    for (size_t r = 0; r < tracers.size(); ++r) {
+      if (outbox[r].empty()) continue;
+      results.assign(outbox[r].size(), TraceResult{});
+      found.clear();
+      const absl::Status st =
+          tracers[r]->IntersectCrossings(outbox[r], {}, {}, capacity, results, found);
+      if (!st.ok()) return st;
+      size_t next = 0;
+      for (const TraceResult& res : results) {
+        TraceItem& item = items[res.ray_index];
+        if (res.visits == 0 || (res.cursor != kRouteDone && res.cursor <= item.cursor)) {
+          return absl::InternalError(absl::StrCat("rank ", r, " made no progress on ray ",
+                                                  res.ray_index, " at cursor ", item.cursor));
+        }
+        if (visits) *visits += res.visits;
+        Crossing* list = lists[res.ray_index].data();
+        for (uint32_t k = 0; k < res.found; ++k) {
+          AddCrossing(list, counts[res.ray_index], capacity, found[next++]);
+        }
+        item.t_best =
+            CrossingLimit(list, counts[res.ray_index], capacity, rays[res.ray_index].tfar);
+        item.cursor = res.cursor;
+        if (res.cursor == kRouteDone) {
+          done[res.ray_index] = 1;
+          continue;
+        }
+        // The merged list may be full where the rank's own was not: the next chunk then may no
+        // longer hold one of the nearest.
+        router->Route(item.ray, route);
+        if (!MayHoldNearer(route[res.cursor], item.t_best)) done[res.ray_index] = 1;
+      }
+      if (next != found.size()) return absl::InternalError("crossings left over");
+    }
+  }
+  crossings.resize(n);
+  for (size_t i = 0; i < n; ++i)
+    crossings[i].assign(lists[i].begin(), lists[i].begin() + counts[i]);
+  return absl::OkStatus();
+}
+
 RankSimulation SimulateRanks(const ChunkedScene& scene, std::vector<int> owner, int ranks,
                              const LocalTracerOptions& options) {
   RankSimulation sim;

@@ -58,6 +58,10 @@ struct RankSimulation {
 
   absl::Status Run(const std::vector<Ray>& rays, std::vector<Hit>* hits,
                    std::vector<uint8_t>* occluded, uint64_t* visits) const;
+  // IntersectAll the same way: each ray's crossings (at most `capacity`) merged from the ranks'
+  // answers with AddCrossing, each item sent on with the list's limit as its t_best.
+  absl::Status RunCrossings(const std::vector<Ray>& rays, uint32_t capacity,
+                            std::vector<std::vector<Crossing>>& crossings, uint64_t* visits) const;
 };
 
 RankSimulation SimulateRanks(const ChunkedScene& scene, std::vector<int> owner, int ranks,

@@ -23,6 +23,14 @@ target_link_libraries(server_camera_test PRIVATE mortar_server_test_support
 add_dependencies(server_camera_test mortard mortar_query)
 mortar_add_mpi_test(NAME server_camera TARGET server_camera_test DRIVER NP 1 2 3 TIMEOUT 300)
 
+# IntersectAll: every crossing against the reference's, at every rank count.
+add_executable(server_intersect_all_test server_intersect_all_test.cc)
+target_link_libraries(server_intersect_all_test PRIVATE mortar_server_test_support
+                      GTest::gtest_main)
+add_dependencies(server_intersect_all_test mortard mortar_query)
+mortar_add_mpi_test(NAME server_intersect_all TARGET server_intersect_all_test DRIVER NP 1 2 3
+                    TIMEOUT 300)
+
 # mortar-query render, skyview and sun against the reference and analytic scenes.
 add_executable(server_queries_test server_queries_test.cc)
 target_link_libraries(server_queries_test PRIVATE mortar_server_test_support GTest::gtest_main)

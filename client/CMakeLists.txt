@@ -4,6 +4,7 @@ add_library(mortar_client
   client.cc
   trace_camera.cc
   facet_cursor.cc
+  multi_hit_file.cc
   csv_fields.cc
   grpc_status.cc
   rpc_messages.cc
@@ -16,7 +17,7 @@ target_link_libraries(mortar_client
 
 find_package(PNG REQUIRED)
 add_executable(mortar_query tools/mortar_query.cc tools/progress_bar.cc tools/facet_query.cc
-               tools/facet_commands.cc tools/render_command.cc tools/png_image.cc
+               tools/facet_commands.cc tools/intersect_all_command.cc tools/render_command.cc tools/png_image.cc
                tools/cli_options.cc)
 set_target_properties(mortar_query PROPERTIES OUTPUT_NAME mortar-query)
 target_link_libraries(mortar_query PRIVATE mortar_client CLI11::CLI11 PNG::PNG)

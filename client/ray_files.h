@@ -172,5 +172,9 @@ std::string FormatHitCsvLine(uint64_t index, const Hit& hit,
 // The same, appended to `line`.
 void AppendHitCsvLine(std::string& line, uint64_t index, const Hit& hit,
                       uint32_t columns = kStandardHitColumns);
+// The `columns` fields of such a line alone, each after a comma.
+void AppendHitCsvFields(std::string& line, const Hit& hit, uint32_t columns);
+// The header fields of `columns` after "ray,hit" (each after a comma).
+std::string HitCsvFieldNames(uint32_t columns);
 
 }  // namespace mortar::client

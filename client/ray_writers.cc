@@ -222,17 +222,21 @@ absl::Status OpenOutput(const std::string& path, FileFormat format, const char* 
 
 }  // namespace
 
-std::string HitCsvHeader(uint32_t columns) {
-  if (columns == kStandardHitColumns) return kHitCsvHeader;
-  std::string header = "ray,hit";
+std::string HitCsvFieldNames(uint32_t columns) {
+  std::string names;
   for (size_t k = 0; k < HitFieldNames().size(); ++k) {
     if (!(columns & (1u << k))) continue;
-    absl::StrAppend(&header, ",", (1u << k) == kHitNormals ? "nx,ny,nz" : HitFieldNames()[k]);
+    absl::StrAppend(&names, ",", (1u << k) == kHitNormals ? "nx,ny,nz" : HitFieldNames()[k]);
   }
-  return header;
+  return names;
 }
 
-void AppendHitCsvLine(std::string& line, uint64_t index, const Hit& hit, uint32_t columns) {
+std::string HitCsvHeader(uint32_t columns) {
+  if (columns == kStandardHitColumns) return kHitCsvHeader;
+  return "ray,hit" + HitCsvFieldNames(columns);
+}
+
+void AppendHitCsvFields(std::string& line, const Hit& hit, uint32_t columns) {
   // Every number in its shortest exact text (std::to_chars): 1M standard lines in about 0.1 s,
   // where snprintf's %.17g / %.9g took 0.70 s (this VM); a reader gets the same bits back.
   char buf[192];
@@ -242,8 +246,6 @@ void AppendHitCsvLine(std::string& line, uint64_t index, const Hit& hit, uint32_
   auto lit = [&](const char* text) {
     for (; *text; ++text) *p++ = *text;
   };
-  put(index);
-  lit(hit.hit ? ",1" : ",0");
   if (!hit.hit) {
     for (size_t k = 0; k < HitFieldNames().size(); ++k) {
       static constexpr const char* kMiss[] = {",inf", ",-1", ",0", ",0", ",0,0,0", ",-1"};
@@ -261,6 +263,13 @@ void AppendHitCsvLine(std::string& line, uint64_t index, const Hit& hit, uint32_
   }
   if (columns & kHitMaterial) lit(","), put(unsigned{hit.material});
   line.append(buf, p);
+}
+
+void AppendHitCsvLine(std::string& line, uint64_t index, const Hit& hit, uint32_t columns) {
+  char buf[24];
+  line.append(buf, std::to_chars(buf, buf + sizeof buf, index).ptr);
+  line.append(hit.hit ? ",1" : ",0");
+  AppendHitCsvFields(line, hit, columns);
 }
 
 std::string FormatHitCsvLine(uint64_t index, const Hit& hit, uint32_t columns) {

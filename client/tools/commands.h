@@ -2,7 +2,9 @@
 // the runner to call when it was chosen. Runners return mortar-query exit codes.
 #pragma once
 
+#include <cstdint>
 #include <functional>
+#include <string>
 
 #include "CLI/CLI.hpp"
 #include "client/client.h"
@@ -20,6 +22,14 @@ inline constexpr int kExitServerError = 3;
 int Fail(int code, const absl::Status& status);
 
 using CommandRunner = std::function<int(Client& client, ProgressBar& bar)>;
+
+// intersect-all's inputs, parsed by mortar_query.cc beside intersect's.
+struct IntersectAllArgs {
+  std::string rays_path, out_path, ray_text;
+  uint32_t max_hits = 8;
+  uint32_t columns = 0;  // the CSV's hit fields (a HitField mask)
+};
+int RunIntersectAll(Client& client, const IntersectAllArgs& args, ProgressBar& bar);
 
 CommandRunner AddSkyviewCommand(CLI::App& app, CLI::App*& sub);
 CommandRunner AddSunCommand(CLI::App& app, CLI::App*& sub);

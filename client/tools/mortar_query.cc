@@ -261,6 +261,23 @@ int Main(int argc, char** argv) {
                    "--fields t,facet: 16 bytes a hit on the wire instead of 40; the CSV then has "
                    "the columns ray,hit and these (a .hits file needs every field)")
       ->delimiter(',');
+  uint32_t max_hits = 8;
+  CLI::App* intersect_all = app.add_subcommand(
+      "intersect-all",
+      "Every surface each ray crosses, nearest first (IntersectAll): a CSV of one line per hit, "
+      "ray,k,t,facet,u,v,nx,ny,nz,more (k from 0; more = 1 on a ray's last line when it crosses "
+      "more surfaces beyond --max-hits; rays without hits have no line)");
+  AddQueryOptions(*intersect_all, query, "Hits file: .csv");
+  intersect_all
+      ->add_option("--max-hits", max_hits,
+                   "Hits to report a ray, 1 to the server's max_hits (mortar-query info)")
+      ->capture_default_str();
+  intersect_all->add_flag("--materials", query.materials,
+                          "Add each hit facet's material id as a CSV column");
+  intersect_all
+      ->add_option("--fields", query.fields,
+                   "Ask the server for these hit fields only, e.g. --fields t,facet")
+      ->delimiter(',');
   CLI::App* occluded =
       app.add_subcommand("occluded", "Whether each ray is blocked in [tnear, tfar]");
   AddQueryOptions(*occluded, query, "Occlusion file: .csv or .bin (one byte per ray)");
@@ -306,6 +323,17 @@ int Main(int argc, char** argv) {
     const int rc = run_render(**client, bar);
     bar.Finish();
     return rc;
+  }
+  if (intersect_all->parsed()) {
+    if (query.columns & kHitMaterial) {
+      absl::StatusOr<std::vector<std::string>> names = MaterialNames(**client, true);
+      if (!names.ok()) {
+        return Fail(absl::IsFailedPrecondition(names.status()) ? kExitBadInput : kExitServerError,
+                    names.status());
+      }
+    }
+    return RunIntersectAll(
+        **client, {query.rays_path, query.out_path, query.ray_text, max_hits, query.columns}, bar);
   }
   const int rc = RunQuery(**client, occluded->parsed(), query, bar);
   if (print_stats && rc == kExitOk) {

@@ -11,11 +11,13 @@
 #include <iostream>
 #include <map>
 #include <random>
+#include <sstream>
 #include <string>
 #include <utility>
 #include <vector>
 
 #include "client/client.h"
+#include "client/ray_files.h"
 #include "mesh/mesh_reader.h"
 #include "mortar/v1/mortar.grpc.pb.h"
 #include "raycast/crossings.h"
@@ -253,6 +255,52 @@ TEST_F(ServerIntersectAll, BadMaxHitsAndOversizedBatchesAreRefusedNamingThem) {
   ASSERT_TRUE(split.ok()) << split.status();
   EXPECT_EQ(split->count.size(), many.size());
   EXPECT_FALSE(client->IntersectAll(many, 0).ok());
+}
+
+TEST_F(ServerIntersectAll, MortarQueryWritesEveryHitAsTheClientLibraryGetsIt) {
+  const std::vector<Ray> rays = Rays();
+  auto client = server().Connect();
+  absl::StatusOr<client::MultiHits> expected = client->IntersectAll(rays, 3);
+  ASSERT_TRUE(expected.ok()) << expected.status();
+  TempDir dir;
+  const std::string in = dir.File("in.rays"), out = dir.File("out.csv");
+  ASSERT_TRUE(client::WriteAllRays(in, rays).ok());
+  CommandResult r = RunCommand({ToolPath("mortar-query"), "--server", server().address(),
+                                "intersect-all", "--max-hits", "3", "--rays", in, "--out", out});
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  std::istringstream text(ReadFileBytes(out));
+  std::string line;
+  std::getline(text, line);
+  EXPECT_EQ(line, "ray,k,t,facet,u,v,nx,ny,nz,more");
+  size_t lines = 0;
+  while (std::getline(text, line)) {
+    std::vector<std::string> f;
+    std::stringstream fields(line);
+    for (std::string x; std::getline(fields, x, ',');) f.push_back(x);
+    ASSERT_EQ(f.size(), 10u) << line;
+    const uint64_t ray = std::stoull(f[0]), k = std::stoull(f[1]);
+    ASSERT_LT(ray, rays.size());
+    const std::span<const Hit> want = expected->of(ray);
+    ASSERT_LT(k, want.size()) << line;
+    EXPECT_EQ(std::bit_cast<uint64_t>(std::stod(f[2])), std::bit_cast<uint64_t>(want[k].t)) << line;
+    EXPECT_EQ(std::stoull(f[3]), want[k].facet) << line;
+    EXPECT_EQ(f[9], k + 1 == want.size() && expected->more[ray] ? "1" : "0") << line;
+    ++lines;
+  }
+  EXPECT_EQ(lines, expected->hits.size());
+  // One ray, printed; a binary output and --max-hits 0 are refused.
+  r = RunCommand({ToolPath("mortar-query"), "--server", server().address(), "intersect-all",
+                  "--ray", "500010,4500010,500,0.01,0.02,-1"});
+  EXPECT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("hit"), std::string::npos) << r.output;
+  r = RunCommand({ToolPath("mortar-query"), "--server", server().address(), "intersect-all",
+                  "--rays", in, "--out", dir.File("out.hits")});
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find("no binary form"), std::string::npos) << r.output;
+  r = RunCommand({ToolPath("mortar-query"), "--server", server().address(), "intersect-all",
+                  "--max-hits", "0", "--rays", in, "--out", out});
+  EXPECT_NE(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("max_hits is 0"), std::string::npos) << r.output;
 }
 
 }  // namespace

@@ -102,6 +102,25 @@ class Hits:
         return len(self.t)
 
 
+@dataclasses.dataclass
+class MultiHits:
+    """Every surface each ray crosses (intersect_all), nearest first: ray i's hits are
+    hits[offset[i]:offset[i + 1]], count[i] of them; more[i] when it crosses more past them."""
+
+    count: np.ndarray   # uint32, one per ray
+    more: np.ndarray    # bool, one per ray
+    offset: np.ndarray  # uint64, one per ray and one more
+    hits: Hits          # every ray's hits, ray after ray (no misses among them)
+
+    def __len__(self):
+        return len(self.count)
+
+    def of(self, ray):
+        """The hits of one ray, as a Hits."""
+        rows = slice(int(self.offset[ray]), int(self.offset[ray + 1]))
+        return Hits(*(getattr(self.hits, f.name)[rows] for f in dataclasses.fields(Hits)))
+
+
 # --- The wire format of the ray batches -------------------------------------------------------
 # Converting between NumPy arrays and protobuf repeated fields goes element by element (40 to
 # 60 ms for a 65536-ray message each way); writing and reading the packed fields as raw bytes
@@ -142,6 +161,11 @@ _HIT_STATS = mortar_pb2.HitBatch.DESCRIPTOR.fields_by_name["stats"].number
 _RAY_HIT_FIELDS = mortar_pb2.RayBatch.DESCRIPTOR.fields_by_name["hit_fields"].number
 # RayBatch.hit_fields names, in the order of HitBatch's fields (FORMATS.md section 5.1).
 HIT_FIELDS = ("t", "facet", "u", "v", "normals", "material")
+_RAY_MAX_HITS = mortar_pb2.RayBatch.DESCRIPTOR.fields_by_name["max_hits"].number
+_MULTI_COUNT = _packed_field(mortar_pb2.MultiHitBatch, "count")
+_MULTI_MORE = mortar_pb2.MultiHitBatch.DESCRIPTOR.fields_by_name["more"].number
+_MULTI_HITS = mortar_pb2.MultiHitBatch.DESCRIPTOR.fields_by_name["hits"].number
+_MULTI_STATS = mortar_pb2.MultiHitBatch.DESCRIPTOR.fields_by_name["stats"].number
 _OCCLUSION_BYTES = mortar_pb2.OcclusionBatch.DESCRIPTOR.fields_by_name["occluded"].number
 _OCCLUSION_STATS = mortar_pb2.OcclusionBatch.DESCRIPTOR.fields_by_name["stats"].number
 
@@ -417,6 +441,35 @@ def _decode_occlusion(data, m, out):
     return _stats(fields, _OCCLUSION_STATS)
 
 
+def _decode_multi_hits(data, m, max_hits, wanted, parts):
+    """Checks the MultiHitBatch `data` answering message `m` and appends its (count, more, hits)
+    to `parts`; returns its TraceStats."""
+    try:
+        fields = _split_fields(data)
+        count = _repeated(fields, _MULTI_COUNT)
+        more_runs = fields.get(_MULTI_MORE, ())
+        more = np.frombuffer(more_runs[-1][1] if more_runs else b"", np.uint8)
+        hit_runs = fields.get(_MULTI_HITS, ())
+        hit_bytes = b"".join(bytes(payload) for _, payload in hit_runs)
+    except ValueError as e:
+        raise MortarError(grpc.StatusCode.INTERNAL, f"message {m.index}: bad answer: {e}") from e
+    if count.size != m.rays:
+        raise m.shape_error("count", count.size, m.rays)
+    if more.size != m.rays:
+        raise m.shape_error("more", more.size, m.rays)
+    if count.size and count.max() > max_hits:
+        raise MortarError(grpc.StatusCode.INTERNAL,
+                          f"message {m.index}: a ray has {count.max()} hits, over max_hits "
+                          f"{max_hits}")
+    total = int(count.sum())
+    hits = _empty_hits(total)
+    _decode_hits(hit_bytes, _Message(m.index, 0, total), hits, wanted)
+    if not hits.hit.all():
+        raise MortarError(grpc.StatusCode.INTERNAL, f"message {m.index}: a miss among its hits")
+    parts.append((count.astype(np.uint32), more != 0, hits))
+    return _stats(fields, _MULTI_STATS)
+
+
 _RAY_REFERENCE = re.compile(r"(?<![A-Za-z0-9_])ray (\d+)")
 
 
@@ -511,9 +564,9 @@ class Client:
         # The ray RPCs carry bytes made and read by the codec above, not protobuf objects.
         service = mortar_pb2.DESCRIPTOR.services_by_name["RayService"]
         self._unary = {kind: self._channel.unary_unary(_method_path(service, kind))
-                       for kind in ("Intersect", "Occluded")}
+                       for kind in ("Intersect", "Occluded", "IntersectAll")}
         self._stream = {kind: self._channel.stream_stream(_method_path(service, kind + "Stream"))
-                        for kind in ("Intersect", "Occluded")}
+                        for kind in ("Intersect", "Occluded", "IntersectAll")}
         self._trace_camera = self._channel.unary_stream(
             _method_path(service, "TraceCamera"),
             request_serializer=mortar_pb2.CameraRequest.SerializeToString)
@@ -611,6 +664,40 @@ class Client:
                   _field_mask(wanted), precision)
         return out
 
+    def intersect_all(self, origins, directions, max_hits, tnear=None, tfar=None, fields=None,
+                      precision="auto"):
+        """Every surface each ray crosses within [tnear, tfar], nearest first, up to max_hits a
+        ray (IntersectAll; 1 to SceneInfo.max_hits), each crossing once (a ray through a shared
+        edge or vertex reports one hit there): a MultiHits. The other arguments and the errors
+        are those of intersect; messages hold at most SceneInfo.max_batch_hits / max_hits rays.
+        """
+        if int(max_hits) < 1:
+            raise ValueError(f"max_hits must be 1 or more, not {max_hits}")
+        max_hits = int(max_hits)
+        wanted = _hit_fields(fields)
+        rays = _rays(origins, directions, tnear, tfar)
+        _check_precision(precision)
+        per = self.rays_per_message()
+        info = self.scene_info()
+        if info.max_batch_hits:
+            per = max(1, min(per, info.max_batch_hits // max_hits))
+        parts = []
+        extra = _varint(_RAY_MAX_HITS << 3 | _WIRE_VARINT) + _varint(max_hits)
+        self._run("IntersectAll", rays,
+                  lambda data, m: _decode_multi_hits(data, m, max_hits, wanted, parts),
+                  _field_mask(wanted), precision, per=per, extra=extra)
+        n = len(rays[0])
+        count = np.concatenate([p[0] for p in parts]) if parts else np.zeros(n, np.uint32)
+        more = np.concatenate([p[1] for p in parts]) if parts else np.zeros(n, bool)
+        hits = _empty_hits(int(count.sum()))
+        for f in dataclasses.fields(Hits):
+            arrays = [getattr(p[2], f.name) for p in parts]
+            if arrays:
+                getattr(hits, f.name)[:] = np.concatenate(arrays)
+        offset = np.zeros(n + 1, np.uint64)
+        np.cumsum(count, out=offset[1:])
+        return MultiHits(count=count, more=more, offset=offset, hits=hits)
+
     def trace_camera(self, eye, look_at, width, height, up=(0.0, 0.0, 1.0), fov=60.0,
                      projection="pinhole", ortho_width=0.0, jitter_seed=None, fields=None,
                      rows_per_message=0):
@@ -676,16 +763,17 @@ class Client:
                   precision)
         return out
 
-    def _run(self, kind, rays, decode, mask=b"", precision="auto"):
+    def _run(self, kind, rays, decode, mask=b"", precision="auto", per=None, extra=b""):
         """Sends `rays` in messages and has `decode(answer bytes, _Message)` take each answer;
-        `mask`, a serialised hit_fields, goes into every message; each message's directions and
-        windows go in f32 or f64 as `precision` says (_send_f64)."""
+        `mask`, a serialised hit_fields, and `extra`, more serialised RayBatch fields, go into
+        every message; each message's directions and windows go in f32 or f64 as `precision`
+        says (_send_f64); `per`: rays a message (None: rays_per_message())."""
         self.last_stats = mortar_pb2.TraceStats()
         self.last_f64_rays = 0
         n = len(rays[0])
         if n == 0:
             return
-        per = self.rays_per_message()
+        per = per or self.rays_per_message()
         messages = [_Message(i, first, min(per, n - first))
                     for i, first in enumerate(range(0, n, per))]
 
@@ -695,7 +783,7 @@ class Client:
             f64 = _send_f64(precision, part)
             if f64:
                 self.last_f64_rays += m.rays
-            return _encode_ray_batch(*part, mask, f64)
+            return _encode_ray_batch(*part, mask, f64) + extra
 
         if len(messages) == 1:  # the unary RPC, whose errors name rays of the input
             try:

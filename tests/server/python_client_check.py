@@ -5,6 +5,10 @@ server_python_client_test: writes the hits as a .hits file, or the occlusion fla
 
     python_client_check.py --server HOST:PORT intersect IN.rays OUT.hits
     python_client_check.py --server HOST:PORT occluded IN.rays OUT.bin
+    python_client_check.py --server HOST:PORT intersect-all IN.rays OUT.hits
+
+intersect-all (max_hits 4) writes every ray's hits, ray after ray, as OUT.hits, with OUT.count
+(one little-endian u32 a ray) and OUT.more (one byte 0/1 a ray).
 """
 
 import argparse
@@ -51,7 +55,7 @@ def main():
     """Runs one query; exit 0, or 3 on a MortarError."""
     parser = argparse.ArgumentParser()
     parser.add_argument("--server", required=True)
-    parser.add_argument("query", choices=["intersect", "occluded", "camera"])
+    parser.add_argument("query", choices=["intersect", "occluded", "camera", "intersect-all"])
     parser.add_argument("rays", help="a .rays file, or for camera the trace_camera keyword "
                                      "arguments as JSON")
     parser.add_argument("out")
@@ -73,7 +77,14 @@ def main():
         print(f"{len(rays)} rays in {-(-len(rays) // per)} messages of up to {per} rays")
         print(f"materials: {','.join(client.materials())}")
         try:
-            if args.query == "intersect":
+            if args.query == "intersect-all":
+                multi = client.intersect_all(rays["origin"], rays["dir"], 4, rays["tnear"],
+                                             rays["tfar"])
+                write_hits(args.out, multi.hits)
+                multi.count.astype("<u4").tofile(args.out + ".count")
+                multi.more.astype(np.uint8).tofile(args.out + ".more")
+                print(f"{len(multi)} rays, {len(multi.hits)} hits")
+            elif args.query == "intersect":
                 write_hits(args.out, client.intersect(rays["origin"], rays["dir"], rays["tnear"],
                                                       rays["tfar"]))
             else:

@@ -225,6 +225,37 @@ TEST_F(PythonClient, OneMessageIntersectEqualsCppClientBitForBit) {
   ExpectSameHits(FirstRays(kOneMessageRays), "one.hits");
 }
 
+TEST_F(PythonClient, IntersectAllEqualsCppClientBitForBit) {
+  for (const size_t n : {kOneMessageRays, rays().size()}) {
+    const std::vector<Ray> some = FirstRays(n);
+    absl::StatusOr<client::MultiHits> cpp = server().client().IntersectAll(some, 4);
+    ASSERT_TRUE(cpp.ok()) << cpp.status();
+    const std::string out = absl::StrCat("all", n, ".hits");
+    const CommandResult r = RunCheck("intersect-all", some, out);
+    ASSERT_EQ(r.exit_code, 0) << r.output;
+    EXPECT_NE(r.output.find(absl::StrCat(n, " rays, ", cpp->hits.size(), " hits")),
+              std::string::npos)
+        << r.output;
+    absl::StatusOr<std::vector<Hit>> py = client::ReadAllHits(kEnv->shared()->dir.File(out));
+    ASSERT_TRUE(py.ok()) << py.status();
+    ASSERT_EQ(py->size(), cpp->hits.size());
+    for (size_t k = 0; k < py->size(); ++k) ASSERT_TRUE(SameBits((*py)[k], cpp->hits[k])) << k;
+    const std::string count = ReadFileBytes(kEnv->shared()->dir.File(out + ".count"));
+    const std::string more = ReadFileBytes(kEnv->shared()->dir.File(out + ".more"));
+    ASSERT_EQ(count.size(), 4 * n);
+    ASSERT_EQ(more.size(), n);
+    size_t several = 0;
+    for (size_t i = 0; i < n; ++i) {
+      uint32_t c = 0;
+      std::memcpy(&c, count.data() + 4 * i, 4);
+      ASSERT_EQ(c, cpp->count[i]) << "ray " << i;
+      ASSERT_EQ(uint8_t(more[i]), cpp->more[i]) << "ray " << i;
+      several += c > 1;
+    }
+    EXPECT_GT(several, 0u);
+  }
+}
+
 TEST_F(PythonClient, StreamedOccludedEqualsCppClient) {
   ExpectSameOcclusion(rays(), "streamed.bin");
 }

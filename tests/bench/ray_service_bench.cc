@@ -29,6 +29,7 @@
 
 #include "CLI/CLI.hpp"
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
 #include "client/client.h"
 #include "client/rpc_messages.h"
 #include "mesh/mesh_reader.h"
@@ -62,6 +63,7 @@ struct Options {
   std::vector<std::string> sets = {"camera", "hemisphere", "frame"};  // which ray sets to run
   std::vector<std::string> hit_fields;  // the service runs' RayBatch.hit_fields (empty: all)
   uint32_t hit_field_mask = kAllHitFields;
+  std::vector<uint32_t> all_hits;  // IntersectAll rows at these max_hits (none: no rows)
 };
 
 double Seconds(Clock::time_point t0) {
@@ -317,7 +319,7 @@ bool RunService(const Options& o, int np, int threads, const Baseline& baseline,
     return runs;
   };
   // The row of the median service run; mrays, baseline and ratio are medians of their own.
-  auto make_row = [&](const char* name, size_t n, const std::vector<Run>& runs) {
+  auto make_row = [&](const std::string& name, size_t n, const std::vector<Run>& runs) {
     std::vector<double> walls, baselines, ratios;
     for (const Run& r : runs) {
       walls.push_back(r.wall);
@@ -362,6 +364,25 @@ bool RunService(const Options& o, int np, int threads, const Baseline& baseline,
     row.agreement = AgreementText(set.rays, hits, set.baseline);
     rows.push_back(row);
     if (o.profile) Profile(set.rays, hits, *per_message);
+
+    // Every hit (IntersectAll) of the same rays, against the closest-hit baseline.
+    for (const uint32_t k : o.all_hits) {
+      absl::StatusOr<client::MultiHits> multi;
+      const std::optional<std::vector<Run>> all_runs =
+          time_pairs([&] { return baseline.Intersect(set.rays, baseline_hits); },
+                     [&] {
+                       multi = c.IntersectAll(all, k);
+                       return multi.status();
+                     },
+                     "all-hits");
+      if (!all_runs || !multi.ok()) return false;
+      ServiceRow arow = make_row(absl::StrCat(set.name, "-all", k), n, *all_runs);
+      const auto more = std::count(multi->more.begin(), multi->more.end(), uint8_t{1});
+      arow.agreement =
+          absl::StrFormat("%.3f hits a ray, %.2f %% with more",
+                          double(multi->hits.size()) / double(n), 100.0 * double(more) / double(n));
+      rows.push_back(arow);
+    }
 
     if (set.camera) {  // the same frame made on the server (TraceCamera), all fields and t,facet
       rows.back().set = "frame-rays";
@@ -565,12 +586,17 @@ void PrintTable(const std::vector<ServiceRow>& rows) {
       continue;
     }
     const double ratio = r.ratio;
+    // IntersectAll rows have no target: their baseline is the closest hit.
+    const bool all_hits = r.set.find("-all") != std::string::npos;
     const double target = r.set == "camera" ? 0.7 : r.set.rfind("frame", 0) == 0 ? 0.8 : 0.9;
+    const std::string target_text =
+        all_hits ? std::string("   - ")
+                 : absl::StrFormat("%4.1f%s", target, ratio >= target ? " " : "!");
     std::printf(
-        "%-10s %3d %4d %6llu %8.2f %8.2f %6.2f %4.1f%s %7.3f %7.3f %4llu %8.3f %8.3f %5.0f%%  %s\n",
+        "%-10s %3d %4d %6llu %8.2f %8.2f %6.2f %s %7.3f %7.3f %4llu %8.3f %8.3f %5.0f%%  %s\n",
         r.set.c_str(), r.np, r.threads_per_rank, static_cast<unsigned long long>(r.messages),
-        r.mrays, r.baseline_mrays, ratio, target, ratio >= target ? " " : "!", r.visits,
-        r.candidates, static_cast<unsigned long long>(r.rounds), r.server_s, r.wall_s,
+        r.mrays, r.baseline_mrays, ratio, target_text.c_str(), r.visits, r.candidates,
+        static_cast<unsigned long long>(r.rounds), r.server_s, r.wall_s,
         100 * r.server_s / r.wall_s, r.agreement.c_str());
   }
   std::printf("\nwall seconds of every timed run:\n");
@@ -617,6 +643,9 @@ int Main(int argc, char** argv) {
                  "and made on the server by TraceCamera, all fields and t,facet)")
       ->check(CLI::IsMember({"camera", "hemisphere", "frame"}))
       ->capture_default_str();
+  app.add_option("--all-hits", o.all_hits,
+                 "Also time IntersectAll of every set at these max_hits (e.g. --all-hits 1 8), "
+                 "against the closest-hit baseline");
   app.add_flag("--profile", o.profile, "Client-side pack/serialise/parse/decode seconds");
   app.add_flag("--transport-floor,!--no-transport-floor", o.transport_floor,
                "Also time the same calls against a server that traces nothing");

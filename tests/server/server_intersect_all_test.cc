@@ -164,9 +164,18 @@ TEST_F(ServerIntersectAll, MaxHitsCutsTheListAndFlagsTheRest) {
   auto client = server().Connect();
   const std::vector<Ray> rays = Rays();
   absl::StatusOr<client::MultiHits> wide = client->IntersectAll(rays, kMaxHits);
+  const uint64_t wide_visits = client->last_stats().chunk_visits();
   absl::StatusOr<client::MultiHits> two = client->IntersectAll(rays, 2);
+  const uint64_t two_visits = client->last_stats().chunk_visits();
   ASSERT_TRUE(wide.ok()) << wide.status();
   ASSERT_TRUE(two.ok()) << two.status();
+  ASSERT_TRUE(client->Intersect(rays).ok());
+  const uint64_t first_visits = client->last_stats().chunk_visits();
+  // Ordered traversal: a chunk is visited only while it may hold one of the nearest.
+  std::cout << "chunk visits: Intersect " << first_visits << ", IntersectAll max_hits 2 "
+            << two_visits << ", " << kMaxHits << " " << wide_visits << "\n";
+  EXPECT_LT(two_visits, wide_visits);
+  EXPECT_LE(first_visits, two_visits);
   size_t flagged = 0;
   for (size_t i = 0; i < rays.size(); ++i) {
     const std::span<const Hit> w = wide->of(i), t = two->of(i);

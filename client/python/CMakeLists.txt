@@ -36,7 +36,7 @@ add_custom_command(
   VERBATIM)
 
 set(copies)
-foreach(script mortar_client.py example.py)
+foreach(script mortar_client.py example.py lidar_scan.py)
   add_custom_command(
     OUTPUT ${MORTAR_PYTHON_OUT}/${script}
     COMMAND ${CMAKE_COMMAND} -E copy

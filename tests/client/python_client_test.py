@@ -186,6 +186,51 @@ class CodecTest(unittest.TestCase):
         self.assertEqual(stats.rays, 3)
 
 
+class MultiHitTest(unittest.TestCase):
+    """IntersectAll's answers: counts, flags and the hits of every ray one after another."""
+
+    def message(self):
+        hits = pb.HitBatch(t=[1.0, 2.0, 5.0], facet=[7, 9, 2**64 - 2], u=[0.1, 0.2, 0.3],
+                           v=[0.3, 0.2, 0.1], normals=[0, 0, 1] * 3)
+        return pb.MultiHitBatch(count=[2, 0, 1], more=bytes([1, 0, 0]), hits=hits,
+                                stats=pb.TraceStats(rays=3))
+
+    def test_decodes_as_protobuf_parses_it(self):
+        parts = []
+        stats = mc._decode_multi_hits(self.message().SerializeToString(), mc._Message(0, 0, 3),
+                                      4, None, parts)
+        self.assertEqual(stats.rays, 3)
+        count, more, hits = parts[0]
+        self.assertEqual(count.tolist(), [2, 0, 1])
+        self.assertEqual(more.tolist(), [True, False, False])
+        self.assertEqual(hits.facet.tolist(), [7, 9, 2**64 - 2])
+        self.assertEqual(hits.t.tolist(), [1.0, 2.0, 5.0])
+        self.assertTrue(hits.hit.all())
+
+    def test_counts_over_max_hits_and_misses_are_refused(self):
+        with self.assertRaises(mc.MortarError) as e:
+            mc._decode_multi_hits(self.message().SerializeToString(), mc._Message(0, 0, 3), 1,
+                                  None, [])
+        self.assertIn("over max_hits 1", e.exception.details)
+        bad = self.message()
+        bad.hits.facet[1] = 2**64 - 1
+        with self.assertRaises(mc.MortarError) as e:
+            mc._decode_multi_hits(bad.SerializeToString(), mc._Message(0, 0, 3), 4, None, [])
+        self.assertIn("a miss among its hits", e.exception.details)
+        with self.assertRaises(mc.MortarError) as e:
+            mc._decode_multi_hits(self.message().SerializeToString(), mc._Message(0, 0, 4), 4,
+                                  None, [])
+        self.assertIn("count", e.exception.details)
+
+    def test_max_hits_is_encoded_as_protobuf_does(self):
+        o = np.zeros((2, 3))
+        d = np.ones((2, 3), np.float32)
+        extra = mc._varint(mc._RAY_MAX_HITS << 3 | mc._WIRE_VARINT) + mc._varint(300)
+        parsed = pb.RayBatch.FromString(mc._encode_ray_batch(o, d, None, None) + extra)
+        self.assertEqual(parsed.max_hits, 300)
+        self.assertEqual(len(parsed.origins), 6)
+
+
 class AnswerCheckTest(unittest.TestCase):
     """Answers of the wrong shape are INTERNAL errors naming the message and its rays."""
 

@@ -294,6 +294,66 @@ absl::StatusOr<MultiHits> Client::IntersectAll(std::span<const Ray> rays, uint32
   return all;
 }
 
+absl::Status Client::FacetQuery(const v1::FacetQueryRequest& request, const FacetValuesSink& sink) {
+  last_stats_.Clear();
+  constexpr int kIdsPerCall = 1 << 20;
+  uint64_t total = request.ids_size();
+  if (request.ids_size() == 0) {
+    MORTAR_ASSIGN_OR_RETURN(v1::SceneInfo info, GetSceneInfo());
+    total = request.count() > 0                    ? request.count()
+            : request.first() < info.facet_count() ? info.facet_count() - request.first()
+                                                   : 0;
+  }
+  const size_t dirs = static_cast<size_t>(request.sun_directions_size());
+  uint64_t done = 0, block = 0;
+  for (int first_id = 0; first_id == 0 || first_id < request.ids_size(); first_id += kIdsPerCall) {
+    v1::FacetQueryRequest part = request;
+    uint64_t expected = total;
+    if (request.ids_size() > 0) {
+      const int n = std::min(kIdsPerCall, request.ids_size() - first_id);
+      part.clear_ids();
+      part.mutable_ids()->Add(request.ids().begin() + first_id,
+                              request.ids().begin() + first_id + n);
+      expected = static_cast<uint64_t>(n);
+    }
+    grpc::ClientContext context;
+    SetDeadline(context);
+    std::unique_ptr<grpc::ClientReader<v1::FacetValues>> reader = stub_->FacetQuery(&context, part);
+    v1::FacetValues values;
+    uint64_t got = 0;
+    absl::Status local;
+    while (reader->Read(&values)) {
+      const size_t m = static_cast<size_t>(values.ids_size());
+      const size_t sky = request.rays_per_facet() > 0 ? m : 0;
+      if (m == 0 || got + m > expected || static_cast<size_t>(values.skyview_size()) != sky ||
+          values.lit().size() != m * dirs) {
+        local = absl::InternalError(
+            absl::StrCat("FacetQuery block ", block, ": ", m, " ids, ", values.skyview_size(),
+                         " skyview values and ", values.lit().size(), " lit flags (expected ", sky,
+                         " and ", m * dirs, ", at most ", expected - got, " facets left)"));
+        break;
+      }
+      AddStats(values.stats(), last_stats_);
+      local = sink(values);
+      if (!local.ok()) break;
+      got += m;
+      done += m;
+      ++block;
+      if (options_.progress) options_.progress(done, total);
+    }
+    if (!local.ok()) context.TryCancel();
+    const grpc::Status status = reader->Finish();
+    if (!local.ok()) return local;
+    MORTAR_RETURN_IF_ERROR(ToAbslStatus(status));
+    if (got != expected) {
+      return absl::InternalError(
+          absl::StrCat("FacetQuery: the server answered ", got, " of ", expected, " facets"));
+    }
+    if (request.ids_size() == 0) break;
+  }
+  return absl::OkStatus();
+}
+
 std::unique_ptr<FacetCursor> Client::OpenFacets(const v1::FacetRequest& request) {
   return std::make_unique<FacetCursor>(*stub_, request, options_.deadline_seconds);
 }

@@ -64,6 +64,8 @@ struct MultiHits {
 };
 // Receives one answered message of IntersectAll (its rays' counts, flags and hits).
 using MultiHitSink = std::function<absl::Status(const MultiHits&)>;
+// Receives one block of FacetQuery's answer, its shape checked against the request.
+using FacetValuesSink = std::function<absl::Status(const mortar::v1::FacetValues&)>;
 
 class Client {
  public:
@@ -100,6 +102,13 @@ class Client {
   absl::StatusOr<MultiHits> IntersectAll(std::span<const Ray> rays, uint32_t max_hits);
   absl::Status IntersectAllBlocks(const RaySource& next, uint32_t max_hits,
                                   const MultiHitSink& sink, uint64_t total_rays = 0);
+
+  // Per-facet sky-view factors and sun visibility evaluated on the server (FacetQuery): the
+  // request's facets in order, block by block to `sink`. A list of more than 2^20 ids goes as
+  // several calls. Each block's shape (ids, skyview and lit values per facet) is checked
+  // (INTERNAL naming the block); progress counts facets.
+  absl::Status FacetQuery(const mortar::v1::FacetQueryRequest& request,
+                          const FacetValuesSink& sink);
 
   // A camera frame generated and traced on the server (TraceCamera, common/camera.h): the hit
   // of every pixel, row-major from the top-left, into `hits` (width x height slots), with the

@@ -8,6 +8,7 @@ add_library(mortar_server
   rank_messages.cc
   grpc_status.cc
   job.cc
+  facet_query.cc
   facet_reader.cc
   halo_cache.cc
   halo_exchange.cc

@@ -1,11 +1,13 @@
 #include "server/ray_service.h"
 
 #include <chrono>
+#include <deque>
 #include <thread>
 
 #include "absl/strings/str_cat.h"
 #include "server/batch_codec.h"
 #include "server/camera_stream.h"
+#include "server/facet_query.h"
 #include "server/facet_reader.h"
 #include "server/grpc_status.h"
 
@@ -209,6 +211,86 @@ grpc::Status RayServiceImpl::GetSceneInfo(grpc::ServerContext*, const v1::SceneI
     return ToGrpcStatus(absl::UnavailableError("the scene is still loading"));
   }
   *response = info_;
+  return grpc::Status::OK;
+}
+
+grpc::Status RayServiceImpl::FacetQuery(grpc::ServerContext* context,
+                                        const v1::FacetQueryRequest* request,
+                                        grpc::ServerWriter<v1::FacetValues>* writer) {
+  ActiveCall active(active_calls_);
+  if (absl::Status s = Admit(); !s.ok()) return ToGrpcStatus(s);
+  absl::StatusOr<FacetReader> reader = FacetReader::Open(options_.mesh_path);
+  if (!reader.ok()) return ToGrpcStatus(reader.status());
+  absl::StatusOr<FacetQuerySpec> decoded =
+      DecodeFacetQuery(*request, reader->facet_count(), options_);
+  if (!decoded.ok()) return ToGrpcStatus(decoded.status());
+  const auto spec = std::make_shared<const FacetQuerySpec>(std::move(*decoded));
+  const double offset = info_.mode().self_hit_offset();
+  struct InFlight {
+    std::shared_ptr<FacetBlock> block;
+    std::shared_ptr<Job> job;  // null: a block without rays
+  };
+  std::deque<InFlight> flight;
+  // Answers the oldest block once its job is done.
+  auto answer = [&]() -> absl::Status {
+    InFlight& front = flight.front();
+    v1::FacetValues values;
+    if (front.job != nullptr) {
+      if (absl::Status st = Await(context, *front.job); !st.ok()) return st;
+      EncodeFacetValues(*front.block, *spec, front.job->occluded, values);
+      FillStats(*front.job, *values.mutable_stats());
+    } else {
+      EncodeFacetValues(*front.block, *spec, {}, values);
+    }
+    flight.pop_front();
+    if (!writer->Write(values)) return absl::CancelledError("the client went away");
+    return absl::OkStatus();
+  };
+  auto abandon = [&] {
+    for (InFlight& f : flight) {
+      if (f.job) f.job->Abandon();
+    }
+  };
+  std::vector<double> xyz;
+  const uint64_t total = spec->facets(), per = spec->facets_per_message;
+  for (uint64_t done = 0; done < total; done += per) {
+    if (context->IsCancelled()) {
+      abandon();
+      return ToGrpcStatus(absl::CancelledError("the call was cancelled"));
+    }
+    const uint64_t m = std::min(per, total - done);
+    std::vector<uint64_t> ids(m);
+    absl::Status read;
+    if (spec->by_id) {
+      std::copy(spec->ids.begin() + done, spec->ids.begin() + done + m, ids.begin());
+      read = reader->Read(ids, done, xyz);
+    } else {
+      for (uint64_t i = 0; i < m; ++i) ids[i] = spec->first + done + i;
+      read = reader->ReadRange(spec->first + done, m, xyz);
+    }
+    if (!read.ok()) {
+      abandon();
+      return ToGrpcStatus(read);
+    }
+    std::shared_ptr<FacetBlock> block = MakeFacetBlock(*spec, std::move(ids), xyz);
+    std::shared_ptr<Job> job;
+    if (block->rays() > 0) {
+      job = Submit(TraceKind::kOccluded, block->rays(), FacetRayMaker(block, spec, offset),
+                   kAllHitFields, *context);
+    }
+    flight.push_back({std::move(block), std::move(job)});
+    if (flight.size() < 2) continue;
+    if (absl::Status st = answer(); !st.ok()) {
+      abandon();
+      return ToGrpcStatus(st);
+    }
+  }
+  while (!flight.empty()) {
+    if (absl::Status st = answer(); !st.ok()) {
+      abandon();
+      return ToGrpcStatus(st);
+    }
+  }
   return grpc::Status::OK;
 }
 

@@ -68,6 +68,10 @@ class RayServiceImpl final : public RayServiceBase, private StreamHost {
   grpc::Status GetFacets(grpc::ServerContext* context, const v1::FacetRequest* request,
                          grpc::ServerWriter<v1::FacetBatch>* writer) override;
   static constexpr uint64_t kFacetsPerBatch = 65536;
+  // server/facet_query.h: blocks of facets read by rank 0, their rays made and traced as
+  // Occluded jobs, two blocks in flight.
+  grpc::Status FacetQuery(grpc::ServerContext* context, const v1::FacetQueryRequest* request,
+                          grpc::ServerWriter<v1::FacetValues>* writer) override;
 
  private:
   // StreamHost, and the unary calls' own steps.

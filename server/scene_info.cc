@@ -62,6 +62,8 @@ v1::SceneInfo MakeSceneInfo(const LoadedScene& scene, const std::vector<RankFigu
   info.set_max_batch_rays(options.max_batch_rays);
   info.set_max_hits(options.max_hits);
   info.set_max_batch_hits(options.max_batch_hits);
+  info.set_max_rays_per_facet(options.max_rays_per_facet);
+  info.set_max_sun_directions(options.max_sun_directions);
   info.set_max_message_bytes(options.max_message_bytes);
   uint64_t resident = 0, degenerate = 0;
   for (size_t r = 0; r < ranks.size(); ++r) {

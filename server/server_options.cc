@@ -56,6 +56,14 @@ void AddServerOptions(CLI::App& app, ServerOptions& o) {
                  "RESOURCE_EXHAUSTED (rank 0 holds 48 bytes for each, and one more per ray)")
       ->capture_default_str()
       ->check(CLI::Range(uint64_t{1}, kMaxBatchHitsLimit));
+  app.add_option("--max-rays-per-facet", o.max_rays_per_facet,
+                 "FacetQuery: the most sky-view rays a facet may ask for (rays_per_facet)")
+      ->capture_default_str()
+      ->check(CLI::Range(uint32_t{1}, uint32_t{1} << 20));
+  app.add_option("--max-sun-directions", o.max_sun_directions,
+                 "FacetQuery: the most sun directions one query may give")
+      ->capture_default_str()
+      ->check(CLI::Range(uint32_t{1}, uint32_t{1} << 16));
   app.add_option("--max-message-bytes", o.max_message_bytes,
                  "Largest gRPC message rank 0 accepts (KiB, MiB, GiB allowed)")
       ->capture_default_str()

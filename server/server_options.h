@@ -27,6 +27,8 @@ struct ServerOptions {
   uint64_t max_batch_rays = uint64_t{1} << 20;
   uint32_t max_hits = 64;                       // IntersectAll: the largest RayBatch.max_hits
   uint64_t max_batch_hits = uint64_t{1} << 22;  // IntersectAll: rays x max_hits of one batch
+  uint32_t max_rays_per_facet = 4096;           // FacetQuery: the largest rays_per_facet
+  uint32_t max_sun_directions = 1440;           // FacetQuery: a day at one a minute
   uint64_t max_message_bytes = uint64_t{64} << 20;
   double request_timeout_seconds = 600;  // the server's own deadline for calls without one
   double shutdown_grace_seconds = 30;    // how long calls in flight may take to finish on stop

@@ -6,11 +6,11 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
-#include "client/facet_rays.h"
 #include "client/ray_files.h"
 #include "client/tools/cli_options.h"
 #include "client/tools/commands.h"
 #include "client/tools/facet_query.h"
+#include "common/facet_rays.h"
 
 namespace mortar::client {
 namespace {
@@ -22,6 +22,7 @@ struct FacetArgs {
   uint64_t seed = 1;
   std::vector<double> sun;
   bool two_sided = false;
+  bool via_rays = false;  // the client makes the rays (GetFacets + Occluded), as before FacetQuery
 };
 
 constexpr char kSkyviewHelp[] =
@@ -37,6 +38,9 @@ void AddCommon(CLI::App& sub, FacetArgs& args) {
   sub.add_option("--facets", args.facets, "A file of facet ids (one per line), or 'all'")
       ->required();
   sub.add_option("--out", args.out, "Output CSV")->required();
+  sub.add_flag("--via-rays", args.via_rays,
+               "Make the rays here from the facets' geometry (GetFacets) and send them "
+               "(Occluded), instead of the server's FacetQuery; the same numbers, for comparison");
 }
 
 // The self-hit offset the server reports for its tracing mode.
@@ -77,6 +81,42 @@ int Run(Client& client, ProgressBar& bar, const FacetArgs& args, const MakeFacet
   return kExitOk;
 }
 
+// FacetQuery: `request` (its facets filled in here from --facets) evaluated on the server, one
+// CSV line per facet from `line(id, values, i)` (i: the facet's index in the block).
+using FormatValues = std::function<std::string(uint64_t id, const v1::FacetValues& values, int i)>;
+
+int RunOnServer(Client& client, ProgressBar& bar, const FacetArgs& args,
+                v1::FacetQueryRequest request, const std::string& header,
+                const FormatValues& line) {
+  absl::StatusOr<FacetSelection> selection = ParseFacetSelection(args.facets);
+  if (!selection.ok()) return Fail(kExitBadInput, selection.status());
+  if (!selection->all) {
+    if (selection->ids.empty())
+      return Fail(kExitBadInput, absl::InvalidArgumentError("--facets lists no facet"));
+    request.mutable_ids()->Add(selection->ids.begin(), selection->ids.end());
+  }
+  absl::StatusOr<std::unique_ptr<AtomicFile>> out = AtomicFile::Create(args.out);
+  if (!out.ok()) return Fail(kExitWriteFailed, out.status());
+  bool write_failed = false;
+  std::string text = header + "\n";
+  absl::Status status = client.FacetQuery(request, [&](const v1::FacetValues& values) {
+    for (int i = 0; i < values.ids_size(); ++i) text += line(values.ids(i), values, i);
+    if (text.size() < (1 << 20)) return absl::OkStatus();
+    absl::Status s = (*out)->Write(text.data(), text.size());
+    text.clear();
+    write_failed = !s.ok();
+    return s;
+  });
+  if (status.ok()) {
+    status = (*out)->Write(text.data(), text.size());
+    write_failed = !status.ok();
+  }
+  if (status.ok()) status = (*out)->Commit(), write_failed = !status.ok();
+  bar.Finish();
+  if (!status.ok()) return Fail(write_failed ? kExitWriteFailed : kExitServerError, status);
+  return kExitOk;
+}
+
 }  // namespace
 
 CommandRunner AddSkyviewCommand(CLI::App& app, CLI::App*& sub) {
@@ -89,6 +129,17 @@ CommandRunner AddSkyviewCommand(CLI::App& app, CLI::App*& sub) {
   sub->add_option("--seed", args->seed, "Seed of the per-facet ray directions")
       ->capture_default_str();
   return [args](Client& client, ProgressBar& bar) {
+    if (!args->via_rays) {
+      v1::FacetQueryRequest request;
+      request.set_rays_per_facet(args->rays_per_facet);
+      request.set_seed(args->seed);
+      return RunOnServer(client, bar, *args, request, "facet,skyview",
+                         [](uint64_t id, const v1::FacetValues& values, int i) {
+                           const double v = values.skyview(i);
+                           if (std::isnan(v)) return absl::StrCat(id, ",nan\n");
+                           return absl::StrFormat("%d,%.9g\n", id, v);
+                         });
+    }
     absl::StatusOr<double> offset = Offset(client);
     if (!offset.ok()) return Fail(kExitServerError, offset.status());
     const uint32_t k = args->rays_per_facet;
@@ -127,6 +178,18 @@ CommandRunner AddSunCommand(CLI::App& app, CLI::App*& sub) {
                                  args->sun[2] * args->sun[2]);
     if (!(len > 0) || !std::isfinite(len)) {
       return Fail(kExitBadInput, absl::InvalidArgumentError("--dir must be a non-zero vector"));
+    }
+    if (!args->via_rays) {
+      v1::FacetQueryRequest request;
+      v1::Vec3* dir = request.add_sun_directions();
+      dir->set_x(args->sun[0]);
+      dir->set_y(args->sun[1]);
+      dir->set_z(args->sun[2]);
+      request.set_two_sided(args->two_sided);
+      return RunOnServer(client, bar, *args, request, "facet,lit",
+                         [](uint64_t id, const v1::FacetValues& values, int i) {
+                           return absl::StrCat(id, ",", values.lit()[i] ? 1 : 0, "\n");
+                         });
     }
     const float sun[3] = {static_cast<float>(args->sun[0] / len),
                           static_cast<float>(args->sun[1] / len),

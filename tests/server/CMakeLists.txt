@@ -35,7 +35,7 @@ mortar_add_mpi_test(NAME server_intersect_all TARGET server_intersect_all_test D
 add_executable(server_queries_test server_queries_test.cc)
 target_link_libraries(server_queries_test PRIVATE mortar_server_test_support GTest::gtest_main)
 add_dependencies(server_queries_test mortard mortar_query)
-mortar_add_mpi_test(NAME server_queries TARGET server_queries_test DRIVER NP 1 2 TIMEOUT 300)
+mortar_add_mpi_test(NAME server_queries TARGET server_queries_test DRIVER NP 1 2 3 TIMEOUT 300)
 
 # The Python client beside the C++ one on a live server; it runs the module and example.py as the
 # build copies them beside the generated stubs.

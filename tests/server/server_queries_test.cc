@@ -1,9 +1,13 @@
 // mortar-query's image and facet queries on live servers: `render` against the f64 reference
 // pixel by pixel (facet ids identical except on ties), `skyview` on a flat plane (1) and on the
 // floor of a long V-shaped valley (the analytic (cos a1 + cos a2) / 2), `sun` in and out of the
-// valley's shadow, and their bad input. A DRIVER test run at MORTAR_TEST_NP = 1, 2.
+// valley's shadow (through the server's FacetQuery), FacetQuery against the client-side path
+// (--via-rays) byte for byte, and their bad input. A DRIVER test run at MORTAR_TEST_NP = 1, 2, 3.
+#include <grpcpp/grpcpp.h>
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <cstring>
 #include <filesystem>
@@ -12,13 +16,16 @@
 #include <sstream>
 #include <string>
 #include <tuple>
+#include <utility>
 #include <vector>
 
 #include "absl/strings/str_format.h"
+#include "absl/strings/str_join.h"
 #include "absl/strings/str_split.h"
 #include "client/ray_files.h"
 #include "common/camera.h"
 #include "mesh/mesh_writer.h"
+#include "mortar/v1/mortar.grpc.pb.h"
 #include "tests/common/test_support.h"
 #include "tests/raycast/raycast_test_util.h"
 #include "tests/server/server_process.h"
@@ -442,6 +449,87 @@ TEST_F(Queries, SunLightsTheValleyFloorOnlyAboveTheWall) {
   EXPECT_EQ(east_lit, 0u);  // faces away from a sun lower than its slope
 }
 
+// The server's FacetQuery makes the same rays as the client-side path (--via-rays): the same
+// files, byte for byte, on a landscape with vegetation (backfaces, leaves lit two-sided).
+TEST_F(Queries, FacetQueryOnTheServerEqualsTheClientSidePath) {
+  Served& s = Serve("land");
+  std::vector<uint64_t> some;
+  for (uint64_t id = 7; id < s.data.facet_count(); id += 13) some.push_back(id);
+  const std::string ids = WriteIds(File("land_ids.txt"), some);
+  const std::vector<std::vector<std::string>> queries = {
+      {"skyview", "--facets", "all", "--rays-per-facet", "24", "--seed", "9"},
+      {"skyview", "--facets", ids, "--rays-per-facet", "64"},
+      {"sun", "--dir", "0.3,-0.2,0.8", "--facets", "all"},
+      {"sun", "--dir", "-0.5,0.1,0.4", "--two-sided", "--facets", ids},
+  };
+  for (size_t q = 0; q < queries.size(); ++q) {
+    std::string files[2];
+    for (int via = 0; via < 2; ++via) {
+      files[via] = File(absl::StrCat("land_", q, via ? "_rays.csv" : "_server.csv"));
+      std::vector<std::string> args = {"--server", s.server->address()};
+      args.insert(args.end(), queries[q].begin(), queries[q].end());
+      args.insert(args.end(), {"--out", files[via]});
+      if (via) args.push_back("--via-rays");
+      const CommandResult r = Query(args);
+      ASSERT_EQ(r.exit_code, 0) << absl::StrJoin(args, " ") << ": " << r.output;
+    }
+    const std::string server = ReadFileBytes(files[0]), client = ReadFileBytes(files[1]);
+    EXPECT_GT(std::count(server.begin(), server.end(), '\n'), 100) << q;
+    EXPECT_EQ(server, client) << absl::StrJoin(queries[q], " ");
+  }
+}
+
+TEST_F(Queries, FacetQueryRefusesBadRequestsNamingTheField) {
+  Served& s = Serve("plane");
+  auto stub = v1::RayService::NewStub(
+      grpc::CreateChannel(s.server->address(), grpc::InsecureChannelCredentials()));
+  auto run = [&](const v1::FacetQueryRequest& request, double deadline_s = 60) {
+    grpc::ClientContext context;
+    context.set_deadline(std::chrono::system_clock::now() +
+                         std::chrono::milliseconds(static_cast<int64_t>(deadline_s * 1000)));
+    auto reader = stub->FacetQuery(&context, request);
+    v1::FacetValues values;
+    uint64_t facets = 0;
+    while (reader->Read(&values)) facets += values.ids_size();
+    return std::make_pair(reader->Finish(), facets);
+  };
+  const uint64_t n = s.data.facet_count();
+  std::vector<std::pair<v1::FacetQueryRequest, std::string>> bad(6);
+  bad[0].first.set_rays_per_facet(8);
+  bad[0].first.add_ids(0);
+  bad[0].first.add_ids(n);
+  bad[0].second = absl::StrCat("ids[1] = ", n, " is past the facet count ", n);
+  bad[1].first.set_rays_per_facet(8);
+  bad[1].first.set_first(n + 1);
+  bad[1].second = "is past the facet count";
+  bad[2].first.set_rays_per_facet(5000);
+  bad[2].second = "rays_per_facet = 5000 is above the server's limit of 4096";
+  bad[3].first.add_sun_directions();
+  bad[3].second = "sun_directions[0] = (0, 0, 0) is not a non-zero finite vector";
+  bad[4].second = "nothing to evaluate";
+  bad[5].first.set_rays_per_facet(8);
+  bad[5].first.set_first(2);
+  bad[5].first.set_count(n);
+  bad[5].second = "first + count";
+  for (const auto& [request, says] : bad) {
+    const auto [status, facets] = run(request);
+    EXPECT_EQ(status.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << says;
+    EXPECT_NE(status.error_message().find(says), std::string::npos) << status.error_message();
+    EXPECT_EQ(facets, 0u);
+  }
+  // A good one answers every facet; one that cannot finish by its deadline says so.
+  v1::FacetQueryRequest good;
+  good.set_rays_per_facet(4);
+  good.set_facets_per_message(100);
+  const auto [ok, facets] = run(good);
+  EXPECT_TRUE(ok.ok()) << ok.error_message();
+  EXPECT_EQ(facets, n);
+  good.set_rays_per_facet(4096);
+  const auto [late, some] = run(good, 0.05);
+  EXPECT_EQ(late.error_code(), grpc::StatusCode::DEADLINE_EXCEEDED) << late.error_message();
+  EXPECT_LT(some, n);
+}
+
 TEST_F(Queries, FacetQueriesRejectBadInputWithExitCodes) {
   Served& s = Serve("plane");
   WriteFileBytes(File("bad_ids.txt"), "1\n2\nbanana\n");
@@ -453,7 +541,10 @@ TEST_F(Queries, FacetQueriesRejectBadInputWithExitCodes) {
   r = Query({"--server", s.server->address(), "sun", "--dir", "0,0,1", "--facets",
              File("far_ids.txt"), "--out", File("y.csv")});
   EXPECT_EQ(r.exit_code, 3) << r.output;
-  EXPECT_NE(r.output.find("not below the facet count"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("ids[1] = " + std::to_string(s.data.facet_count()) +
+                          " is past the facet count"),
+            std::string::npos)
+      << r.output;
   EXPECT_FALSE(std::filesystem::exists(File("y.csv")));
   r = Query({"--server", s.server->address(), "render", "--eye", "0,0,10", "--look-at", "0,0,0",
              "--size", "0x10", "--out", File("z.png")});

@@ -1,6 +1,7 @@
 // The rays facet-based radiative-transfer queries start from a facet: its centroid and unit
 // normal in f64, cosine-weighted directions about the normal (sky view), and origins stepped off
-// the facet against self-intersection (common/ray_offset.h).
+// the facet against self-intersection (common/ray_offset.h). Shared by mortar-query's client-side
+// skyview and sun (--via-rays) and the server's FacetQuery, so that both make the same rays.
 #pragma once
 
 #include <cmath>
@@ -10,7 +11,7 @@
 #include "common/ray.h"
 #include "common/ray_offset.h"
 
-namespace mortar::client {
+namespace mortar {
 
 struct FacetFrame {
   double centroid[3];
@@ -39,6 +40,8 @@ inline FacetFrame MakeFacetFrame(const double* v) {
 class FacetRandom {
  public:
   FacetRandom(uint64_t seed, uint64_t facet) : state_(seed ^ (facet * 0x9E3779B97F4A7C15ull)) {}
+  // Moves the stream on by `n` draws, as n calls of Unit() would (SplitMix64 steps by a constant).
+  void Skip(uint64_t n) { state_ += n * 0x9E3779B97F4A7C15ull; }
   double Unit() {
     uint64_t z = (state_ += 0x9E3779B97F4A7C15ull);
     z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
@@ -77,4 +80,4 @@ inline Ray FacetRay(const FacetFrame& f, const float* dir, double offset) {
   return r;
 }
 
-}  // namespace mortar::client
+}  // namespace mortar

@@ -1,0 +1,178 @@
+#include "server/facet_query.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <string>
+#include <utility>
+
+#include "absl/strings/str_cat.h"
+
+namespace mortar::server {
+namespace {
+
+constexpr uint64_t kMaxFacetsPerMessage = 65536;
+
+}  // namespace
+
+absl::StatusOr<FacetQuerySpec> DecodeFacetQuery(const v1::FacetQueryRequest& request,
+                                                uint64_t facet_count,
+                                                const ServerOptions& options) {
+  FacetQuerySpec spec;
+  spec.by_id = request.ids_size() > 0;
+  if (spec.by_id) {
+    spec.ids.assign(request.ids().begin(), request.ids().end());
+    for (size_t i = 0; i < spec.ids.size(); ++i) {
+      if (spec.ids[i] >= facet_count) {
+        return absl::InvalidArgumentError(
+            absl::StrCat("ids[", i, "] = ", spec.ids[i], " is past the facet count ", facet_count));
+      }
+    }
+  } else {
+    if (request.first() > facet_count) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("first = ", request.first(), " is past the facet count ", facet_count));
+    }
+    spec.first = request.first();
+    const uint64_t left = facet_count - spec.first;
+    if (request.count() > left) {
+      return absl::InvalidArgumentError(absl::StrCat("first + count = ", spec.first, " + ",
+                                                     request.count(), " is past the facet count ",
+                                                     facet_count));
+    }
+    spec.count = request.count() == 0 ? left : request.count();
+  }
+  if (request.rays_per_facet() > options.max_rays_per_facet) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "rays_per_facet = ", request.rays_per_facet(), " is above the server's limit of ",
+        options.max_rays_per_facet, " (--max-rays-per-facet)"));
+  }
+  spec.rays_per_facet = request.rays_per_facet();
+  spec.seed = request.seed();
+  if (static_cast<uint64_t>(request.sun_directions_size()) > options.max_sun_directions) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("sun_directions holds ", request.sun_directions_size(),
+                     " directions, above the server's limit of ", options.max_sun_directions,
+                     " (--max-sun-directions)"));
+  }
+  for (int j = 0; j < request.sun_directions_size(); ++j) {
+    const v1::Vec3& d = request.sun_directions(j);
+    const double len = std::sqrt(d.x() * d.x() + d.y() * d.y() + d.z() * d.z());
+    if (!(len > 0) || !std::isfinite(len)) {
+      return absl::InvalidArgumentError(absl::StrCat("sun_directions[", j, "] = (", d.x(), ", ",
+                                                     d.y(), ", ", d.z(),
+                                                     ") is not a non-zero finite vector"));
+    }
+    spec.sun.push_back({static_cast<float>(d.x() / len), static_cast<float>(d.y() / len),
+                        static_cast<float>(d.z() / len)});
+  }
+  if (spec.rays_per_facet == 0 && spec.sun.empty()) {
+    return absl::InvalidArgumentError(
+        "nothing to evaluate: give rays_per_facet (sky view) or sun_directions, or both");
+  }
+  spec.two_sided = request.two_sided();
+  const uint64_t rays_a_facet = uint64_t{spec.rays_per_facet} + spec.sun.size();
+  const uint64_t fit = std::max<uint64_t>(1, options.max_batch_rays / rays_a_facet);
+  spec.facets_per_message = std::min(fit, kMaxFacetsPerMessage);
+  if (request.facets_per_message() > 0) {
+    spec.facets_per_message =
+        std::min<uint64_t>(spec.facets_per_message, request.facets_per_message());
+  }
+  return spec;
+}
+
+std::shared_ptr<FacetBlock> MakeFacetBlock(const FacetQuerySpec& spec, std::vector<uint64_t> ids,
+                                           const std::vector<double>& xyz) {
+  auto block = std::make_shared<FacetBlock>();
+  const size_t n = ids.size(), dirs = spec.sun.size();
+  block->ids = std::move(ids);
+  block->frames.resize(n);
+  block->ray_begin.assign(n + 1, 0);
+  block->faces.assign(n * dirs, 0);
+  for (size_t p = 0; p < n; ++p) {
+    const FacetFrame f = MakeFacetFrame(&xyz[9 * p]);
+    block->frames[p] = f;
+    uint64_t rays = f.degenerate ? 0 : spec.rays_per_facet;
+    for (size_t j = 0; j < dirs; ++j) {
+      const float* s = spec.sun[j].data();
+      const double facing = f.normal[0] * s[0] + f.normal[1] * s[1] + f.normal[2] * s[2];
+      const bool lit_side = !f.degenerate && (spec.two_sided || facing > 0);
+      block->faces[p * dirs + j] = lit_side ? 1 : 0;
+      rays += lit_side;
+    }
+    block->ray_begin[p + 1] = block->ray_begin[p] + rays;
+  }
+  return block;
+}
+
+Job::RayMaker FacetRayMaker(std::shared_ptr<const FacetBlock> block,
+                            std::shared_ptr<const FacetQuerySpec> spec, double offset) {
+  return [block = std::move(block), spec = std::move(spec), offset](size_t first, size_t n,
+                                                                    Ray* out) {
+    const std::vector<uint64_t>& begin = block->ray_begin;
+    const size_t dirs = spec->sun.size();
+    // The facet holding ray `first`, then facet after facet.
+    size_t p =
+        static_cast<size_t>(std::upper_bound(begin.begin(), begin.end(), first) - begin.begin()) -
+        1;
+    size_t r = first;
+    const size_t last = first + n;
+    for (; r < last; ++p) {
+      const FacetFrame& f = block->frames[p];
+      const uint64_t sky = f.degenerate ? 0 : spec->rays_per_facet;
+      uint64_t j = r - begin[p];
+      const uint64_t end = std::min<uint64_t>(begin[p + 1] - begin[p], j + (last - r));
+      if (j < sky) {
+        FacetRandom rnd(spec->seed, block->ids[p]);
+        rnd.Skip(2 * j);  // two draws a direction
+        for (; j < std::min(sky, end); ++j) {
+          float d[3];
+          CosineDirection(f.normal, rnd, d);
+          out[r++ - first] = FacetRay(f, d, offset);
+        }
+      }
+      if (j < end) {
+        // The (j - sky)-th direction the facet faces, then on.
+        uint64_t seen = 0;
+        size_t dir = 0;
+        for (; dir < dirs; ++dir) {
+          if (!block->faces[p * dirs + dir]) continue;
+          if (seen++ == j - sky) break;
+        }
+        for (; j < end && dir < dirs; ++dir) {
+          if (!block->faces[p * dirs + dir]) continue;
+          out[r++ - first] = FacetRay(f, spec->sun[dir].data(), offset);
+          ++j;
+        }
+      }
+    }
+  };
+}
+
+void EncodeFacetValues(const FacetBlock& block, const FacetQuerySpec& spec,
+                       const std::vector<uint8_t>& occluded, v1::FacetValues& out) {
+  const size_t n = block.ids.size(), dirs = spec.sun.size();
+  out.mutable_ids()->Add(block.ids.begin(), block.ids.end());
+  std::string lit(n * dirs, '\0');
+  for (size_t p = 0; p < n; ++p) {
+    const FacetFrame& f = block.frames[p];
+    uint64_t r = block.ray_begin[p];
+    if (spec.rays_per_facet > 0) {
+      if (f.degenerate) {
+        out.add_skyview(std::numeric_limits<double>::quiet_NaN());
+      } else {
+        uint32_t blocked = 0;
+        for (uint32_t k = 0; k < spec.rays_per_facet; ++k) blocked += occluded[r++];
+        // As mortar-query's skyview computes it.
+        out.add_skyview(1.0 - double(blocked) / spec.rays_per_facet);
+      }
+    }
+    for (size_t j = 0; j < dirs; ++j) {
+      if (!block.faces[p * dirs + j]) continue;
+      lit[p * dirs + j] = occluded[r++] ? 0 : 1;
+    }
+  }
+  out.set_lit(std::move(lit));
+}
+
+}  // namespace mortar::server

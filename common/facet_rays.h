@@ -53,20 +53,39 @@ class FacetRandom {
   uint64_t state_;
 };
 
-// A cosine-weighted direction about unit normal n (Malley's method).
-inline void CosineDirection(const double* n, FacetRandom& rnd, float* out) {
-  const double helper[3] = {std::abs(n[0]) < 0.9 ? 1.0 : 0.0, std::abs(n[0]) < 0.9 ? 0.0 : 1.0, 0};
-  double t1[3] = {n[1] * helper[2] - n[2] * helper[1], n[2] * helper[0] - n[0] * helper[2],
-                  n[0] * helper[1] - n[1] * helper[0]};
-  const double l1 = std::sqrt(t1[0] * t1[0] + t1[1] * t1[1] + t1[2] * t1[2]);
-  for (double& c : t1) c /= l1;
-  const double t2[3] = {n[1] * t1[2] - n[2] * t1[1], n[2] * t1[0] - n[0] * t1[2],
-                        n[0] * t1[1] - n[1] * t1[0]};
+// The tangent frame (t1, t2, n) of unit normal n that cosine-weighted directions are drawn in.
+struct CosineBasis {
+  double t1[3], t2[3], n[3];
+
+  explicit CosineBasis(const double* normal) {
+    const double* v = normal;
+    const double helper[3] = {std::abs(v[0]) < 0.9 ? 1.0 : 0.0, std::abs(v[0]) < 0.9 ? 0.0 : 1.0,
+                              0};
+    t1[0] = v[1] * helper[2] - v[2] * helper[1];
+    t1[1] = v[2] * helper[0] - v[0] * helper[2];
+    t1[2] = v[0] * helper[1] - v[1] * helper[0];
+    const double l1 = std::sqrt(t1[0] * t1[0] + t1[1] * t1[1] + t1[2] * t1[2]);
+    for (double& c : t1) c /= l1;
+    t2[0] = v[1] * t1[2] - v[2] * t1[1];
+    t2[1] = v[2] * t1[0] - v[0] * t1[2];
+    t2[2] = v[0] * t1[1] - v[1] * t1[0];
+    for (int a = 0; a < 3; ++a) n[a] = v[a];
+  }
+};
+
+// A cosine-weighted direction in `basis` (Malley's method): two draws of `rnd`.
+inline void CosineDirection(const CosineBasis& b, FacetRandom& rnd, float* out) {
   const double r2 = rnd.Unit(), phi = 2 * std::numbers::pi * rnd.Unit();
   const double r = std::sqrt(r2), z = std::sqrt(1 - r2);
+  const double c = std::cos(phi), s = std::sin(phi);
   for (int a = 0; a < 3; ++a) {
-    out[a] = static_cast<float>(r * std::cos(phi) * t1[a] + r * std::sin(phi) * t2[a] + z * n[a]);
+    out[a] = static_cast<float>(r * c * b.t1[a] + r * s * b.t2[a] + z * b.n[a]);
   }
+}
+
+// The same about unit normal n, its basis made for this one direction.
+inline void CosineDirection(const double* n, FacetRandom& rnd, float* out) {
+  CosineDirection(CosineBasis(n), rnd, out);
 }
 
 // A ray from the facet's centroid in direction `dir`, its origin stepped off the facet by

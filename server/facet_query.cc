@@ -125,9 +125,10 @@ Job::RayMaker FacetRayMaker(std::shared_ptr<const FacetBlock> block,
       if (j < sky) {
         FacetRandom rnd(spec->seed, block->ids[p]);
         rnd.Skip(2 * j);  // two draws a direction
+        const CosineBasis basis(f.normal);
         for (; j < std::min(sky, end); ++j) {
           float d[3];
-          CosineDirection(f.normal, rnd, d);
+          CosineDirection(basis, rnd, d);
           out[r++ - first] = FacetRay(f, d, offset);
         }
       }

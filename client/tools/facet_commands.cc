@@ -151,9 +151,10 @@ CommandRunner AddSkyviewCommand(CLI::App& app, CLI::App*& sub) {
           const FacetFrame f = MakeFacetFrame(xyz);
           if (f.degenerate) return 0;
           FacetRandom rnd(seed, id);
+          const CosineBasis basis(f.normal);
           for (uint32_t i = 0; i < k; ++i) {
             float d[3];
-            CosineDirection(f.normal, rnd, d);
+            CosineDirection(basis, rnd, d);
             rays.push_back(FacetRay(f, d, off));
           }
           return 1;

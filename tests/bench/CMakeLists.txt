@@ -15,6 +15,11 @@ target_link_libraries(router_bench PRIVATE mortar_raycast)
 add_executable(local_tracer_bench local_tracer_bench.cc bench_rays.cc)
 target_link_libraries(local_tracer_bench PRIVATE mortar_raycast_chunked_util TBB::tbb)
 
+# The bound under FacetQuery: a mesh's sky-view rays traced by plain Embree in one process:
+# build/bin/facet_rays_bench MESH [stride] [rays_per_facet] [threads] [repeat]
+add_executable(facet_rays_bench facet_rays_bench.cc)
+target_link_libraries(facet_rays_bench PRIVATE mortar_raycast_test_util)
+
 # mortard under mpiexec against one whole-mesh ChunkScene in this process:
 # tests/bench/ray_service_bench.sh [--facets 2.5] [--ranks "1 2"] [--repeat 3] [--rays 1000000]
 add_executable(ray_service_bench ray_service_bench.cc bench_rays.cc)

@@ -9,6 +9,7 @@ add_library(mortar_server
   grpc_status.cc
   job.cc
   facet_query.cc
+  facet_work.cc
   facet_reader.cc
   halo_cache.cc
   halo_exchange.cc

@@ -10,6 +10,7 @@
 #include "absl/strings/str_cat.h"
 #include "common/mpi_util.h"
 #include "common/status_macros.h"
+#include "server/facet_work.h"
 #include "spdlog/spdlog.h"
 
 namespace mortar::server {
@@ -65,7 +66,8 @@ void Engine::Submit(std::shared_ptr<Job> job) {
 // Routes every ray (in parallel blocks) and queues the first round by the owner of each ray's
 // first chunk. Rays that cross no chunk are finished misses.
 void Engine::Prepare(const std::shared_ptr<Job>& job) {
-  job->MakeRays();
+  const bool owners_make = job->owner_work != nullptr && ranks_ > 1;
+  if (!owners_make) job->MakeRays();
   const std::vector<Ray>& rays = job->rays();
   const size_t n = rays.size(), blocks = (n + kRouteBlock - 1) / kRouteBlock;
   if (job->kind() == TraceKind::kIntersect) {
@@ -82,6 +84,10 @@ void Engine::Prepare(const std::shared_ptr<Job>& job) {
   job->next_entries.assign(ranks_, {});
   // One rank and a tracer that takes whole rays: no routes, items or merge (StartRound).
   if (TracedWhole(*job)) return;
+  if (owners_make) {  // round 1 goes to the facets' owners; rank 0 routes what they forward
+    job->route_at.assign(n, {0, 0});
+    return;
+  }
   job->route_begin.assign(n + 1, 0);
   auto first_item = [&](size_t i) {
     return TraceItem{rays[i], static_cast<uint32_t>(i), 0, double(rays[i].tfar), kNoFacet};
@@ -114,9 +120,14 @@ void Engine::Prepare(const std::shared_ptr<Job>& job) {
   }
 }
 
+std::pair<uint32_t, uint32_t> Engine::RouteSpan(const Job& job, uint32_t i) {
+  if (!job.route_at.empty()) return job.route_at[i];
+  return {job.route_begin[i], job.route_begin[i + 1]};
+}
+
 void Engine::QueueForOwner(Job& job, const TraceItem& item) {
-  const uint32_t begin = job.route_begin[item.ray_index] + item.cursor;
-  const uint32_t end = job.route_begin[item.ray_index + 1];
+  const auto [route_first, end] = RouteSpan(job, item.ray_index);
+  const uint32_t begin = route_first + item.cursor;
   const int owner = owners_[job.routes[begin].chunk];
   std::vector<RouteEntry>& entries = job.next_entries[owner];
   raycast::RouteHint hint{static_cast<uint32_t>(entries.size()), 0};
@@ -163,6 +174,17 @@ void Engine::ScheduleTrace(int reply_to, uint64_t job, uint32_t round, TraceKind
   });
 }
 
+void Engine::ScheduleFacetWork(int reply_to, UnpackedFacetWork work) {
+  tasks_in_flight_.fetch_add(1);
+  arena_.enqueue([this, reply_to, work = std::move(work)] {
+    Completion done{reply_to, work.job, work.round, absl::OkStatus(), {}};
+    done.status = EvaluateFacetWork(tracer_, *work.spec, work.offset, work.facets, done.results,
+                                    done.extra_visits);
+    if (!done.status.ok()) done.results.clear();
+    PushCompletion(std::move(done));
+  });
+}
+
 void Engine::PushCompletion(Completion done) {
   {
     std::lock_guard<std::mutex> lock(mu_);
@@ -193,6 +215,7 @@ absl::Status Engine::StartRound(Job& job) {
     ScheduleWhole(jobs_.at(job.id()));
     return absl::OkStatus();
   }
+  if (!job.route_at.empty() && job.stats.rounds == 1) return StartFacetRound(job);
   std::vector<std::vector<TraceItem>>& items = job.next_round;
   for (int r = 0; r < ranks_; ++r) {
     if (items[r].empty()) continue;
@@ -216,8 +239,66 @@ absl::Status Engine::StartRound(Job& job) {
   return absl::OkStatus();
 }
 
+absl::Status Engine::StartFacetRound(Job& job) {
+  const FacetWork& work = *job.owner_work;
+  std::vector<std::vector<FacetWorkItem>> per_rank(ranks_);
+  for (size_t p = 0; p < work.facets.size(); ++p) {
+    const int owner = std::clamp(work.owner[p], 0, ranks_ - 1);
+    per_rank[owner].push_back(work.facets[p]);
+  }
+  for (int r = 0; r < ranks_; ++r) {
+    if (per_rank[r].empty()) continue;
+    ++job.outstanding;
+    job.rank_used[r] = 1;
+    if (r == rank_) {
+      UnpackedFacetWork local;
+      local.job = job.id();
+      local.round = job.stats.rounds;
+      local.spec = std::make_shared<FacetQuerySpec>(*work.spec);
+      local.offset = work.offset;
+      local.facets = std::move(per_rank[r]);
+      ScheduleFacetWork(rank_, std::move(local));
+    } else {
+      MORTAR_RETURN_IF_ERROR(
+          Send(r, kTagFacetWork, PackFacetWork(job.id(), job.stats.rounds, work, per_rank[r])));
+    }
+  }
+  if (job.outstanding == 0) Complete(job);
+  return absl::OkStatus();
+}
+
+void Engine::MergeFacetResults(Job& job, const std::vector<TraceResult>& results) {
+  std::vector<RouteEntry> route;
+  const size_t n = job.rays().size();
+  for (const TraceResult& r : results) {
+    const uint32_t i = r.ray_index;
+    if (i >= n) {
+      if (job.failure.ok()) job.failure = Invariant("a rank answered for a ray it was not sent");
+      return;
+    }
+    job.stats.chunk_visits += r.visits;
+    if (r.found) job.occluded[i] = 1;
+    if (job.occluded[i] || r.cursor == raycast::kRouteDone) continue;
+    if (job.route_at[i].first == job.route_at[i].second) {  // first forwarded: make and route it
+      router_.Route(job.MakeRayAt(i), route);
+      const auto begin = static_cast<uint32_t>(job.routes.size());
+      job.routes.insert(job.routes.end(), route.begin(), route.end());
+      job.route_at[i] = {begin, static_cast<uint32_t>(job.routes.size())};
+    }
+    const auto [begin, end] = job.route_at[i];
+    if (r.cursor >= end - begin) {
+      if (job.failure.ok()) job.failure = Invariant("a rank answered past a ray's route");
+      return;
+    }
+    const Ray& ray = job.rays()[i];
+    if (!raycast::MayHoldNearer(job.routes[begin + r.cursor], double(ray.tfar))) continue;
+    QueueForOwner(job, TraceItem{ray, i, r.cursor, double(ray.tfar), kNoFacet});
+  }
+}
+
 void Engine::Merge(Job& job, const std::vector<TraceResult>& results,
                    std::span<const raycast::Crossing> crossings) {
+  if (!job.route_at.empty()) return MergeFacetResults(job, results);
   const std::vector<Ray>& rays = job.rays();
   const bool intersect = job.kind() == TraceKind::kIntersect;
   const bool all = job.kind() == TraceKind::kIntersectAll;
@@ -225,7 +306,8 @@ void Engine::Merge(Job& job, const std::vector<TraceResult>& results,
   size_t next_crossing = 0;
   for (const TraceResult& r : results) {
     const uint32_t i = r.ray_index;
-    const uint32_t route_size = i < rays.size() ? job.route_begin[i + 1] - job.route_begin[i] : 0;
+    const uint32_t route_size =
+        i < rays.size() ? RouteSpan(job, i).second - RouteSpan(job, i).first : 0;
     if (i >= rays.size() || (r.cursor != raycast::kRouteDone && r.cursor >= route_size) ||
         (all && (r.found > capacity || crossings.size() - next_crossing < r.found))) {
       if (job.failure.ok()) job.failure = Invariant("a rank answered for a ray it was not sent");
@@ -252,7 +334,7 @@ void Engine::Merge(Job& job, const std::vector<TraceResult>& results,
       best = double(rays[i].tfar);
     }
     if (r.cursor == raycast::kRouteDone) continue;
-    const RouteEntry& next = job.routes[job.route_begin[i] + r.cursor];
+    const RouteEntry& next = job.routes[RouteSpan(job, i).first + r.cursor];
     if (!raycast::MayHoldNearer(next, best)) continue;
     QueueForOwner(job, TraceItem{rays[i], i, r.cursor, best, best_facet});
   }
@@ -260,7 +342,8 @@ void Engine::Merge(Job& job, const std::vector<TraceResult>& results,
 
 absl::Status Engine::OnResults(uint64_t job_id, uint32_t round, const absl::Status& status,
                                const std::vector<TraceResult>& results, const uint64_t* whole,
-                               std::span<const raycast::Crossing> crossings) {
+                               std::span<const raycast::Crossing> crossings,
+                               uint64_t extra_visits) {
   auto it = jobs_.find(job_id);
   if (it == jobs_.end()) return Invariant(absl::StrCat("an answer for unknown job ", job_id));
   Job& job = *it->second;
@@ -268,6 +351,7 @@ absl::Status Engine::OnResults(uint64_t job_id, uint32_t round, const absl::Stat
     return Invariant(absl::StrCat("an answer for an old round of job ", job_id));
   --job.outstanding;
   if (!status.ok() && job.failure.ok()) job.failure = status;
+  job.stats.chunk_visits += extra_visits;
   if (whole != nullptr) {
     job.stats.chunk_visits += *whole;  // the answers are in the job already; nothing follows
   } else if (job.failure.ok() && !job.abandoned()) {
@@ -333,6 +417,16 @@ absl::Status Engine::HandleWork(int source, const std::vector<char>& buffer) {
   return absl::OkStatus();
 }
 
+absl::Status Engine::HandleFacetWork(int source, const std::vector<char>& buffer) {
+  UnpackedFacetWork work;
+  if (!UnpackFacetWork(buffer, work)) {
+    return Invariant(
+        absl::StrCat("a facet work message of ", buffer.size(), " bytes from rank ", source));
+  }
+  ScheduleFacetWork(source, std::move(work));
+  return absl::OkStatus();
+}
+
 absl::Status Engine::HandleResult(const std::vector<char>& buffer) {
   ResultHeader header;
   if (!UnpackHeader(buffer, header)) return Invariant("a short result message");
@@ -346,7 +440,8 @@ absl::Status Engine::HandleResult(const std::vector<char>& buffer) {
   if (!UnpackResults(buffer, header, results, crossings)) {
     return Invariant(absl::StrCat("a result message of ", buffer.size(), " bytes"));
   }
-  return OnResults(header.job, header.round, absl::OkStatus(), results, nullptr, crossings);
+  return OnResults(header.job, header.round, absl::OkStatus(), results, nullptr, crossings,
+                   header.extra_visits);
 }
 
 absl::StatusOr<bool> Engine::DrainMpi() {
@@ -370,6 +465,9 @@ absl::StatusOr<bool> Engine::DrainMpi() {
         break;
       case kTagResult:
         MORTAR_RETURN_IF_ERROR(HandleResult(buffer));
+        break;
+      case kTagFacetWork:
+        MORTAR_RETURN_IF_ERROR(HandleFacetWork(status.MPI_SOURCE, buffer));
         break;
       case kTagStop:
         stop_received_ = true;
@@ -399,11 +497,16 @@ absl::StatusOr<bool> Engine::DrainLocal() {
   for (Completion& done : completions) {
     if (done.reply_to == rank_) {
       MORTAR_RETURN_IF_ERROR(OnResults(done.job, done.round, done.status, done.results,
-                                       done.whole ? &done.visits : nullptr, done.crossings));
+                                       done.whole ? &done.visits : nullptr, done.crossings,
+                                       done.extra_visits));
       continue;
     }
-    ResultHeader header{done.job, done.round, static_cast<int32_t>(done.status.code()),
-                        done.results.size(), done.crossings.size()};
+    ResultHeader header{done.job,
+                        done.round,
+                        static_cast<int32_t>(done.status.code()),
+                        done.results.size(),
+                        done.crossings.size(),
+                        done.extra_visits};
     if (done.status.ok()) {
       MORTAR_RETURN_IF_ERROR(
           Send(done.reply_to, kTagResult, PackResults(header, done.results, done.crossings)));

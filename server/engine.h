@@ -65,6 +65,7 @@ class Engine {
     bool whole = false;   // ScheduleWhole's: the answers are in the job, `results` is empty
     uint64_t visits = 0;  // whole: chunks traced
     std::vector<raycast::Crossing> crossings{};  // kIntersectAll: what the results found
+    uint64_t extra_visits = 0;  // facet work: chunks traced for the rays it did not report
   };
   struct PendingSend {
     MPI_Request request;
@@ -79,6 +80,14 @@ class Engine {
   // The job goes to ScheduleWhole: one rank, a tracer that takes whole rays, and a first-hit or
   // any-hit query.
   bool TracedWhole(const Job& job) const;
+  // Facet work (server/facet_work.h) for this rank's tracer; the answer goes to `reply_to`.
+  void ScheduleFacetWork(int reply_to, struct UnpackedFacetWork work);
+  // Round 1 of a job with owner_work: each rank gets its facets.
+  absl::Status StartFacetRound(Job& job);
+  // A job with owner_work: the owners' answers; rank 0 makes and routes the rays that go on.
+  void MergeFacetResults(Job& job, const std::vector<raycast::TraceResult>& results);
+  // The span of job.routes holding ray i's route.
+  static std::pair<uint32_t, uint32_t> RouteSpan(const Job& job, uint32_t i);
   // A trace task's last step: its answer to the engine thread, which it wakes.
   void PushCompletion(Completion done);
   // One rank with a tracer that TracesWholeRays: the job's rays traced whole, in one task, the
@@ -94,7 +103,8 @@ class Engine {
   absl::Status OnResults(uint64_t job_id, uint32_t round, const absl::Status& status,
                          const std::vector<raycast::TraceResult>& results,
                          const uint64_t* whole = nullptr,
-                         std::span<const raycast::Crossing> crossings = {});
+                         std::span<const raycast::Crossing> crossings = {},
+                         uint64_t extra_visits = 0);
   void Merge(Job& job, const std::vector<raycast::TraceResult>& results,
              std::span<const raycast::Crossing> crossings);
   void Complete(Job& job);
@@ -104,6 +114,7 @@ class Engine {
   absl::StatusOr<bool> TestSends();
   absl::Status HandleWork(int source, const std::vector<char>& buffer);
   absl::Status HandleResult(const std::vector<char>& buffer);
+  absl::Status HandleFacetWork(int source, const std::vector<char>& buffer);
   absl::Status StopAll();
   bool Idle() const;
   // Finishes every job in flight past its deadline as DEADLINE_EXCEEDED (its late answers are

@@ -12,6 +12,11 @@ namespace mortar::server {
 namespace {
 
 constexpr uint64_t kMaxFacetsPerMessage = 65536;
+// Rays of one block (one job): with kFacetBlocksInFlight of them handed to the engine, reading
+// and laying out the next blocks overlaps tracing. Measured on the default landscape (skyview, 64
+// rays a facet, every 48th facet, np 1 / np 2): 1M rays a block 25.8k / 18.9k facets/s, 262144
+// 24.5k at np 2, 65536 31.8k / 24.6k.
+constexpr uint64_t kFacetRaysPerBlock = 65536;
 
 }  // namespace
 
@@ -72,7 +77,8 @@ absl::StatusOr<FacetQuerySpec> DecodeFacetQuery(const v1::FacetQueryRequest& req
   }
   spec.two_sided = request.two_sided();
   const uint64_t rays_a_facet = uint64_t{spec.rays_per_facet} + spec.sun.size();
-  const uint64_t fit = std::max<uint64_t>(1, options.max_batch_rays / rays_a_facet);
+  const uint64_t block_rays = std::min<uint64_t>(options.max_batch_rays, kFacetRaysPerBlock);
+  const uint64_t fit = std::max<uint64_t>(1, block_rays / rays_a_facet);
   spec.facets_per_message = std::min(fit, kMaxFacetsPerMessage);
   if (request.facets_per_message() > 0) {
     spec.facets_per_message =

@@ -26,6 +26,11 @@ void Job::MakeRays() {
   make_ = nullptr;
 }
 
+const Ray& Job::MakeRayAt(size_t i) {
+  if (make_) make_(i, 1, rays_.data() + i);
+  return rays_[i];
+}
+
 void Job::Finish(absl::Status status) {
   std::vector<std::function<void()>> callbacks;
   {

@@ -7,8 +7,10 @@
 #include <condition_variable>
 #include <cstdint>
 #include <functional>
+#include <memory>
 #include <mutex>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "absl/status/status.h"
@@ -50,6 +52,9 @@ class Job {
   // Engine, once, in its arena before anything reads rays(): runs the RayMaker, if any, over
   // blocks of rays in parallel (tbb::parallel_for), then lets it go.
   void MakeRays();
+  // Instead of MakeRays, for a job whose rays its owners make (owner_work): ray i alone, when
+  // rank 0 needs it to forward it (the RayMaker makes any ray alone as in a block).
+  const Ray& MakeRayAt(size_t i);
   std::chrono::steady_clock::time_point start() const { return start_; }
 
   // Set before Submit: past `deadline` the engine finishes the job as DEADLINE_EXCEEDED with
@@ -94,6 +99,11 @@ class Job {
   std::vector<std::vector<raycast::RouteHint>> next_hints;
   std::vector<std::vector<raycast::RouteEntry>> next_entries;
   std::vector<uint8_t> rank_used;                           // per rank
+  // Occluded jobs of FacetQuery at np > 1 (server/facet_work.h), set before Submit: round 1
+  // sends each rank the facets whose chunks it owns, and that rank makes and traces their rays;
+  // rank 0 makes and routes only the rays it forwards (route_at: their spans of `routes`).
+  std::shared_ptr<const struct FacetWork> owner_work;
+  std::vector<std::pair<uint32_t, uint32_t>> route_at;
   JobStats stats;
   int outstanding = 0;   // work messages of the current round not yet answered
   absl::Status failure;  // the first rank error seen; the job finishes with it

@@ -18,6 +18,7 @@ enum MessageTag : int {
   kTagResult = 102,       // owner → rank 0: what it found and where each ray goes next
   kTagStop = 103,         // rank 0 → all: finish and finalise
   kTagStopRequest = 104,  // any rank → rank 0: this rank was signalled; please stop the job
+  kTagFacetWork = 105,    // rank 0 → owner: facets whose rays it makes and traces (facet_work.h)
 };
 
 // kIntersectAll: every crossing (raycast/crossings.h), up to WorkHeader::capacity a ray.
@@ -38,6 +39,7 @@ struct ResultHeader {
   int32_t status_code = 0;  // absl::StatusCode; non-zero: the message text follows, no results
   uint64_t count = 0;       // TraceResults that follow
   uint64_t crossings = 0;   // kIntersectAll: Crossings after the results (TraceResult::found each)
+  uint64_t extra_visits = 0;  // chunks traced for rays left out of the results (facet work)
 };
 
 static_assert(std::is_trivially_copyable_v<raycast::TraceItem>);

@@ -2,6 +2,7 @@
 
 #include <chrono>
 #include <deque>
+#include <optional>
 #include <thread>
 
 #include "absl/strings/str_cat.h"
@@ -9,6 +10,7 @@
 #include "server/camera_stream.h"
 #include "server/facet_query.h"
 #include "server/facet_reader.h"
+#include "server/facet_work.h"
 #include "server/grpc_status.h"
 
 namespace mortar::server {
@@ -17,6 +19,8 @@ namespace {
 using Clock = std::chrono::steady_clock;
 // How often a waiting unary handler looks at its call's cancellation flag.
 constexpr auto kPollCancel = std::chrono::milliseconds(20);
+// FacetQuery blocks handed to the engine ahead of the one being answered.
+constexpr size_t kFacetBlocksInFlight = 4;
 
 // Counts a handler as in flight for as long as it runs.
 class ActiveCall {
@@ -226,6 +230,8 @@ grpc::Status RayServiceImpl::FacetQuery(grpc::ServerContext* context,
   if (!decoded.ok()) return ToGrpcStatus(decoded.status());
   const auto spec = std::make_shared<const FacetQuerySpec>(std::move(*decoded));
   const double offset = info_.mode().self_hit_offset();
+  std::optional<FacetOwners> owners;
+  if (info_.ranks() > 1 && !options_.facet_query_on_rank0) owners.emplace(info_);
   struct InFlight {
     std::shared_ptr<FacetBlock> block;
     std::shared_ptr<Job> job;  // null: a block without rays
@@ -275,11 +281,14 @@ grpc::Status RayServiceImpl::FacetQuery(grpc::ServerContext* context,
     std::shared_ptr<FacetBlock> block = MakeFacetBlock(*spec, std::move(ids), xyz);
     std::shared_ptr<Job> job;
     if (block->rays() > 0) {
-      job = Submit(TraceKind::kOccluded, block->rays(), FacetRayMaker(block, spec, offset),
-                   kAllHitFields, *context);
+      job = std::make_shared<Job>(next_job_.fetch_add(1), TraceKind::kOccluded, block->rays(),
+                                  FacetRayMaker(block, spec, offset));
+      // With several ranks each facet's rays are made and traced by the rank owning it.
+      if (owners) job->owner_work = MakeFacetWork(spec, offset, *block, xyz, *owners);
+      Launch(job, kAllHitFields, *context);
     }
     flight.push_back({std::move(block), std::move(job)});
-    if (flight.size() < 2) continue;
+    if (flight.size() < kFacetBlocksInFlight) continue;
     if (absl::Status st = answer(); !st.ok()) {
       abandon();
       return ToGrpcStatus(st);

@@ -64,6 +64,9 @@ void AddServerOptions(CLI::App& app, ServerOptions& o) {
                  "FacetQuery: the most sun directions one query may give")
       ->capture_default_str()
       ->check(CLI::Range(uint32_t{1}, uint32_t{1} << 16));
+  app.add_flag("--facet-query-on-rank0", o.facet_query_on_rank0,
+               "FacetQuery: rank 0 makes every ray and routes them to the ranks, instead of "
+               "each facet's owner making and tracing its rays (for comparison)");
   app.add_option("--max-message-bytes", o.max_message_bytes,
                  "Largest gRPC message rank 0 accepts (KiB, MiB, GiB allowed)")
       ->capture_default_str()

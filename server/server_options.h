@@ -29,6 +29,9 @@ struct ServerOptions {
   uint64_t max_batch_hits = uint64_t{1} << 22;  // IntersectAll: rays x max_hits of one batch
   uint32_t max_rays_per_facet = 4096;           // FacetQuery: the largest rays_per_facet
   uint32_t max_sun_directions = 1440;           // FacetQuery: a day at one a minute
+  // FacetQuery at np > 1: rank 0 makes every ray and the engine routes them (the benchmark's
+  // comparison), instead of each facet's owner making and tracing its own.
+  bool facet_query_on_rank0 = false;
   uint64_t max_message_bytes = uint64_t{64} << 20;
   double request_timeout_seconds = 600;  // the server's own deadline for calls without one
   double shutdown_grace_seconds = 30;    // how long calls in flight may take to finish on stop

@@ -317,8 +317,19 @@ int Main(int argc, char** argv) {
     }
   }
   if (info->parsed()) return RunInfo(**client);
-  if (skyview->parsed()) return run_skyview(**client, bar);
-  if (sun->parsed()) return run_sun(**client, bar);
+  auto stats = [&](int rc) {
+    if (print_stats && rc == kExitOk) {
+      const v1::TraceStats& s = (*client)->last_stats();
+      std::fprintf(stderr,
+                   "stats: rays %" PRIu64 ", chunk candidates %" PRIu64 ", chunk visits %" PRIu64
+                   ", rounds %u, ranks used %u, server %.6f s, sent in f64 %" PRIu64 "\n",
+                   s.rays(), s.chunk_candidates(), s.chunk_visits(), s.rounds(), s.ranks_used(),
+                   s.server_seconds(), (*client)->last_f64_rays());
+    }
+    return rc;
+  };
+  if (skyview->parsed()) return stats(run_skyview(**client, bar));
+  if (sun->parsed()) return stats(run_sun(**client, bar));
   if (render->parsed()) {
     const int rc = run_render(**client, bar);
     bar.Finish();
@@ -335,17 +346,8 @@ int Main(int argc, char** argv) {
     return RunIntersectAll(
         **client, {query.rays_path, query.out_path, query.ray_text, max_hits, query.columns}, bar);
   }
-  const int rc = RunQuery(**client, occluded->parsed(), query, bar);
-  if (print_stats && rc == kExitOk) {
-    const v1::TraceStats& s = (*client)->last_stats();
-    std::fprintf(stderr,
-                 "stats: rays %" PRIu64 ", chunk candidates %" PRIu64 ", chunk visits %" PRIu64
-                 ", rounds %u, ranks used %u, server %.6f s, sent in f64 %" PRIu64 "\n",
-                 s.rays(), s.chunk_candidates(), s.chunk_visits(), s.rounds(), s.ranks_used(),
-                 s.server_seconds(), (*client)->last_f64_rays());
-  }
   (void)intersect;
-  return rc;
+  return stats(RunQuery(**client, occluded->parsed(), query, bar));
 }
 
 }  // namespace

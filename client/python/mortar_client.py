@@ -121,6 +121,18 @@ class MultiHits:
         return Hits(*(getattr(self.hits, f.name)[rows] for f in dataclasses.fields(Hits)))
 
 
+@dataclasses.dataclass
+class FacetValues:
+    """facet_query's answer, facets in the request's order."""
+
+    ids: np.ndarray      # uint64
+    skyview: object      # float64 per facet (NaN: degenerate), or None without rays_per_facet
+    lit: object          # bool, facets x sun directions, or None without sun
+
+    def __len__(self):
+        return len(self.ids)
+
+
 # --- The wire format of the ray batches -------------------------------------------------------
 # Converting between NumPy arrays and protobuf repeated fields goes element by element (40 to
 # 60 ms for a 65536-ray message each way); writing and reading the packed fields as raw bytes
@@ -570,6 +582,10 @@ class Client:
         self._trace_camera = self._channel.unary_stream(
             _method_path(service, "TraceCamera"),
             request_serializer=mortar_pb2.CameraRequest.SerializeToString)
+        self._facet_query = self._channel.unary_stream(
+            _method_path(service, "FacetQuery"),
+            request_serializer=mortar_pb2.FacetQueryRequest.SerializeToString,
+            response_deserializer=mortar_pb2.FacetValues.FromString)
         health = health_pb2.DESCRIPTOR.services_by_name["Health"]
         self._health_check = self._channel.unary_unary(
             _method_path(health, "Check"),
@@ -697,6 +713,54 @@ class Client:
         offset = np.zeros(n + 1, np.uint64)
         np.cumsum(count, out=offset[1:])
         return MultiHits(count=count, more=more, offset=offset, hits=hits)
+
+    def facet_query(self, ids=None, first=0, count=0, rays_per_facet=0, seed=1, sun=None,
+                    two_sided=False):
+        """Sky-view factors and sun visibility of facets, evaluated on the server (FacetQuery):
+        a FacetValues of the facets `ids` (in that order), or of [first, first + count) (count 0:
+        to the last facet).
+
+        rays_per_facet > 0: skyview, the fraction of that many cosine-weighted rays about each
+        facet's normal (seeded by `seed` and the facet id) that nothing blocks, NaN for a
+        degenerate facet: the numbers of mortar-query skyview. sun: a direction towards the sun
+        or an N x 3 list of them (a day's sun path): lit, one bool per facet and direction, True
+        when the facet faces it (either side with two_sided) and nothing blocks it.
+        MortarError(INVALID_ARGUMENT) names a bad field.
+        """
+        request = mortar_pb2.FacetQueryRequest(first=first, count=count,
+                                               rays_per_facet=rays_per_facet, seed=seed,
+                                               two_sided=two_sided)
+        if ids is not None:
+            request.ids.extend(int(i) for i in np.asarray(ids, np.uint64).ravel())
+        directions = np.zeros((0, 3)) if sun is None else np.atleast_2d(np.asarray(sun, float))
+        if directions.ndim != 2 or directions.shape[1] != 3:
+            raise ValueError(f"sun must be a direction or an N x 3 list of them, not of shape "
+                             f"{directions.shape}")
+        for x, y, z in directions:
+            request.sun_directions.add(x=float(x), y=float(y), z=float(z))
+        self.last_stats = mortar_pb2.TraceStats()
+        out_ids, sky, lit = [], [], []
+        try:
+            for block in self._facet_query(request, timeout=self._deadline):
+                n = len(block.ids)
+                if (rays_per_facet > 0 and len(block.skyview) != n) or \
+                        len(block.lit) != n * len(directions):
+                    raise MortarError(grpc.StatusCode.INTERNAL,
+                                      f"FacetQuery: a block of {n} facets holds "
+                                      f"{len(block.skyview)} skyview values and {len(block.lit)} "
+                                      "lit flags")
+                out_ids.append(np.array(block.ids, np.uint64))
+                sky.append(np.array(block.skyview, np.float64))
+                lit.append(np.frombuffer(block.lit, np.uint8).reshape(n, len(directions)))
+                _add_stats(self.last_stats, block.stats)
+        except grpc.RpcError as e:
+            raise MortarError(e.code(), e.details()) from None
+        cat = (lambda parts, empty: np.concatenate(parts) if parts else empty)
+        return FacetValues(
+            ids=cat(out_ids, np.empty(0, np.uint64)),
+            skyview=cat(sky, np.empty(0)) if rays_per_facet > 0 else None,
+            lit=cat(lit, np.empty((0, len(directions)), np.uint8)).astype(bool)
+            if len(directions) else None)
 
     def trace_camera(self, eye, look_at, width, height, up=(0.0, 0.0, 1.0), fov=60.0,
                      projection="pinhole", ortho_width=0.0, jitter_seed=None, fields=None,

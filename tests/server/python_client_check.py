@@ -6,9 +6,12 @@ server_python_client_test: writes the hits as a .hits file, or the occlusion fla
     python_client_check.py --server HOST:PORT intersect IN.rays OUT.hits
     python_client_check.py --server HOST:PORT occluded IN.rays OUT.bin
     python_client_check.py --server HOST:PORT intersect-all IN.rays OUT.hits
+    python_client_check.py --server HOST:PORT facets IDS.txt OUT.csv
 
 intersect-all (max_hits 4) writes every ray's hits, ray after ray, as OUT.hits, with OUT.count
-(one little-endian u32 a ray) and OUT.more (one byte 0/1 a ray).
+(one little-endian u32 a ray) and OUT.more (one byte 0/1 a ray). facets writes the facet_query
+of the ids (one per line) as mortar-query skyview --rays-per-facet 16 --seed 3 writes it (OUT),
+and as mortar-query sun --dir 0.3,-0.2,0.8 does (OUT.sun.csv).
 """
 
 import argparse
@@ -55,12 +58,31 @@ def main():
     """Runs one query; exit 0, or 3 on a MortarError."""
     parser = argparse.ArgumentParser()
     parser.add_argument("--server", required=True)
-    parser.add_argument("query", choices=["intersect", "occluded", "camera", "intersect-all"])
+    parser.add_argument("query", choices=["intersect", "occluded", "camera", "intersect-all", "facets"])
     parser.add_argument("rays", help="a .rays file, or for camera the trace_camera keyword "
                                      "arguments as JSON")
     parser.add_argument("out")
     args = parser.parse_args()
 
+    if args.query == "facets":
+        ids = np.loadtxt(args.rays, dtype=np.uint64, ndmin=1)
+        with mortar_client.Client(args.server, deadline=120) as client:
+            try:
+                sky = client.facet_query(ids=ids, rays_per_facet=16, seed=3)
+                sun = client.facet_query(ids=ids, sun=(0.3, -0.2, 0.8))
+            except mortar_client.MortarError as e:
+                print(f"MortarError {e}")
+                return 3
+        with open(args.out, "w") as f:
+            f.write("facet,skyview\n")
+            for i, v in zip(sky.ids, sky.skyview):
+                f.write(f"{i},nan\n" if np.isnan(v) else "%d,%.9g\n" % (i, v))
+        with open(args.out + ".sun.csv", "w") as f:
+            f.write("facet,lit\n")
+            for i, v in zip(sun.ids, sun.lit[:, 0]):
+                f.write(f"{i},{int(v)}\n")
+        print(f"{len(sky)} facets")
+        return 0
     if args.query == "camera":
         with mortar_client.Client(args.server, deadline=120) as client:
             try:

@@ -3,7 +3,10 @@
 #include <gtest/gtest.h>
 
 #include <cstring>
+#include <memory>
 #include <vector>
+
+#include "server/facet_work.h"
 
 namespace mortar::server {
 namespace {
@@ -105,6 +108,65 @@ TEST(RankMessages, AResultMessageRoundTripsAndAShortOneIsRefused) {
   EXPECT_EQ(std::memcmp(got.data(), results.data(), sizeof(TraceResult) * 3), 0);
   EXPECT_FALSE(UnpackBody<ResultHeader>(buffer, h.count + 1, got));
   EXPECT_FALSE(UnpackHeader(std::vector<char>(sizeof(ResultHeader) - 1), h));
+}
+
+TEST(RankMessages, ResultsWithCrossingsRoundTripAndAWrongSizeIsRefused) {
+  std::vector<TraceResult> results(2);
+  results[0].ray_index = 4;
+  results[0].found = 2;
+  results[1].ray_index = 9;
+  results[1].found = 1;
+  std::vector<raycast::Crossing> crossings(3);
+  for (int k = 0; k < 3; ++k) {
+    crossings[k].hit.t = 1.5 + k;
+    crossings[k].hit.facet = 70 + k;
+    crossings[k].tol = 0.25f;
+    crossings[k].edge = k % 2;
+  }
+  const ResultHeader header{8, 1, 0, results.size(), crossings.size(), 42};
+  const std::vector<char> buffer = PackResults(header, results, crossings);
+  ResultHeader h;
+  std::vector<TraceResult> got;
+  std::vector<raycast::Crossing> got_crossings;
+  ASSERT_TRUE(UnpackResults(buffer, h, got, got_crossings));
+  EXPECT_EQ(h.extra_visits, 42u);
+  ASSERT_EQ(got.size(), 2u);
+  ASSERT_EQ(got_crossings.size(), 3u);
+  EXPECT_EQ(std::memcmp(got_crossings.data(), crossings.data(), sizeof(raycast::Crossing) * 3), 0);
+  std::vector<char> shorter(buffer.begin(), buffer.end() - 1);
+  EXPECT_FALSE(UnpackResults(shorter, h, got, got_crossings));
+}
+
+TEST(RankMessages, FacetWorkRoundTripsItsQueryAndFacets) {
+  auto spec = std::make_shared<FacetQuerySpec>();
+  spec->rays_per_facet = 32;
+  spec->seed = 77;
+  spec->sun = {{0.6f, 0.0f, 0.8f}, {0.0f, 0.6f, 0.8f}};
+  spec->two_sided = true;
+  FacetWork work;
+  work.spec = spec;
+  work.offset = 1e-4;
+  work.facets.resize(3);
+  for (int p = 0; p < 3; ++p) {
+    work.facets[p].id = 100 + p;
+    work.facets[p].first_ray = 34 * p;
+    for (int k = 0; k < 9; ++k) work.facets[p].xyz[k] = 5e5 + p + 0.125 * k;
+  }
+  const std::vector<char> buffer = PackFacetWork(12, 1, work, work.facets);
+  UnpackedFacetWork got;
+  ASSERT_TRUE(UnpackFacetWork(buffer, got));
+  EXPECT_EQ(got.job, 12u);
+  EXPECT_EQ(got.round, 1u);
+  EXPECT_EQ(got.offset, 1e-4);
+  EXPECT_EQ(got.spec->rays_per_facet, 32u);
+  EXPECT_EQ(got.spec->seed, 77u);
+  EXPECT_TRUE(got.spec->two_sided);
+  ASSERT_EQ(got.spec->sun.size(), 2u);
+  EXPECT_EQ(got.spec->sun[1][1], 0.6f);
+  ASSERT_EQ(got.facets.size(), 3u);
+  EXPECT_EQ(std::memcmp(got.facets.data(), work.facets.data(), 3 * sizeof(FacetWorkItem)), 0);
+  EXPECT_FALSE(UnpackFacetWork(std::vector<char>(buffer.begin(), buffer.end() - 8), got));
+  EXPECT_FALSE(UnpackFacetWork(std::vector<char>(10), got));
 }
 
 }  // namespace

@@ -256,6 +256,30 @@ TEST_F(PythonClient, IntersectAllEqualsCppClientBitForBit) {
   }
 }
 
+TEST_F(PythonClient, FacetQueryEqualsMortarQuerysFiles) {
+  std::string ids;
+  for (uint64_t id = 3; id < kEnv->shared()->reference.facet_count; id += 29) {
+    absl::StrAppend(&ids, id, "\n");
+  }
+  const std::string ids_path = kEnv->shared()->dir.File("facets.txt");
+  WriteFileBytes(ids_path, ids);
+  const std::string py = kEnv->shared()->dir.File("py_sky.csv");
+  const CommandResult r = RunPython({SourceDir() + "/tests/server/python_client_check.py",
+                                     "--server", server().address(), "facets", ids_path, py});
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const std::string cpp = kEnv->shared()->dir.File("cpp_sky.csv");
+  const std::string cpp_sun = kEnv->shared()->dir.File("cpp_sun.csv");
+  CommandResult q =
+      RunCommand({ToolPath("mortar-query"), "--server", server().address(), "skyview", "--facets",
+                  ids_path, "--rays-per-facet", "16", "--seed", "3", "--out", cpp});
+  ASSERT_EQ(q.exit_code, 0) << q.output;
+  q = RunCommand({ToolPath("mortar-query"), "--server", server().address(), "sun", "--dir",
+                  "0.3,-0.2,0.8", "--facets", ids_path, "--out", cpp_sun});
+  ASSERT_EQ(q.exit_code, 0) << q.output;
+  EXPECT_EQ(ReadFileBytes(py), ReadFileBytes(cpp));
+  EXPECT_EQ(ReadFileBytes(py + ".sun.csv"), ReadFileBytes(cpp_sun));
+}
+
 TEST_F(PythonClient, StreamedOccludedEqualsCppClient) {
   ExpectSameOcclusion(rays(), "streamed.bin");
 }

@@ -15,6 +15,7 @@
 #include <numbers>
 #include <sstream>
 #include <string>
+#include <thread>
 #include <tuple>
 #include <utility>
 #include <vector>
@@ -528,6 +529,22 @@ TEST_F(Queries, FacetQueryRefusesBadRequestsNamingTheField) {
   const auto [late, some] = run(good, 0.05);
   EXPECT_EQ(late.error_code(), grpc::StatusCode::DEADLINE_EXCEEDED) << late.error_message();
   EXPECT_LT(some, n);
+  // Cancelled by the client mid-way: CANCELLED, and the server goes on serving.
+  {
+    grpc::ClientContext context;
+    auto reader = stub->FacetQuery(&context, good);
+    std::thread cancel([&] {
+      std::this_thread::sleep_for(std::chrono::milliseconds(100));
+      context.TryCancel();
+    });
+    v1::FacetValues values;
+    while (reader->Read(&values)) {
+    }
+    cancel.join();
+    EXPECT_EQ(reader->Finish().error_code(), grpc::StatusCode::CANCELLED);
+  }
+  good.set_rays_per_facet(4);
+  EXPECT_TRUE(run(good).first.ok());
 }
 
 TEST_F(Queries, FacetQueriesRejectBadInputWithExitCodes) {

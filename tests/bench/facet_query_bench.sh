@@ -5,10 +5,11 @@
 # medians of --repeat, and the two outputs compared byte for byte.
 #   tests/bench/facet_query_bench.sh --mesh F.mesh [--cache DIR] [--build build] [--ranks "1 2"]
 #       [--rays-per-facet 64] [--stride 1] [--repeat 3] [--sun] [--port 50091]
+#       [--server-args "--facet-query-on-rank0"]
 # --stride S takes every S-th facet (an ids file) instead of --facets all; --sun times `sun`
 # (one direction) instead of skyview.
 set -euo pipefail
-build=build mesh="" cache="" ranks="1 2" k=64 stride=1 repeat=3 sun=0 port=50091
+build=build mesh="" cache="" ranks="1 2" k=64 stride=1 repeat=3 sun=0 port=50091 server_args=""
 while [ $# -gt 0 ]; do
   case $1 in
     --build) build=$2; shift 2 ;;
@@ -20,6 +21,7 @@ while [ $# -gt 0 ]; do
     --repeat) repeat=$2; shift 2 ;;
     --sun) sun=1; shift ;;
     --port) port=$2; shift 2 ;;
+    --server-args) server_args=$2; shift 2 ;;
     *) echo "unknown option $1" >&2; exit 2 ;;
   esac
 done
@@ -47,7 +49,7 @@ printf '%-4s %14s %14s %8s  %s\n' np "server fac/s" "client fac/s" speedup outpu
 for np in $ranks; do
   rm -f "$work/pid"
   mpirun -np "$np" --oversubscribe --bind-to none "$bin/mortard" --mesh "$mesh" \
-    ${cache:+--cache "$cache"} --listen 127.0.0.1:$port --pid-file "$work/pid" --quiet \
+    ${cache:+--cache "$cache"} --listen 127.0.0.1:$port --pid-file "$work/pid" --quiet $server_args \
     > "$work/log.$np" 2>&1 &
   for _ in $(seq 600); do [ -s "$work/pid" ] && break; sleep 0.2; done
   pid=$(cat "$work/pid")

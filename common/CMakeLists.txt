@@ -4,6 +4,7 @@
 add_library(mortar_common
   big_vector.cc
   camera.cc
+  facet_rays.cc
   file_io.cc
   hit_fields.cc
   process_memory.cc

@@ -73,7 +73,8 @@ absl::StatusOr<FacetQuerySpec> DecodeFacetQuery(const v1::FacetQueryRequest& req
   }
   if (spec.rays_per_facet == 0 && spec.sun.empty()) {
     return absl::InvalidArgumentError(
-        "nothing to evaluate: give rays_per_facet (sky view) or sun_directions, or both");
+        "rays_per_facet is 0 and sun_directions is empty: nothing to evaluate (give "
+        "rays_per_facet for the sky view, sun_directions for sun visibility, or both)");
   }
   spec.two_sided = request.two_sided();
   const uint64_t rays_a_facet = uint64_t{spec.rays_per_facet} + spec.sun.size();

@@ -68,6 +68,7 @@ mortar_add_mpi_test(NAME server_engine_mpi TARGET server_engine_mpi_test NP 1 2 
 # rank-to-rank messages, a job's handshake.
 mortar_add_gtest(NAME server_batch_codec_test SOURCES batch_codec_test.cc LIBS mortar_server)
 mortar_add_gtest(NAME server_rank_messages_test SOURCES rank_messages_test.cc LIBS mortar_server)
+mortar_add_gtest(NAME server_facet_query_test SOURCES facet_query_test.cc LIBS mortar_server)
 mortar_add_gtest(NAME server_job_test SOURCES job_test.cc LIBS mortar_server)
 
 # The halo files of a chunk cache: round trip, stale, short and damaged files.

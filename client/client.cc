@@ -36,6 +36,16 @@ RaySource OneBlock(std::span<const Ray> rays) {
   };
 }
 
+// The first two messages of a call: a call of one message (second.rays == 0) goes unary, more
+// stream. first.rays == 0: there is no ray at all.
+absl::Status FirstMessages(MessageSource& source, MessageSource::Message& first,
+                           MessageSource::Message& second) {
+  MORTAR_ASSIGN_OR_RETURN(first.rays, source.Next(first.batch));
+  if (first.rays == 0) return absl::OkStatus();
+  MORTAR_ASSIGN_OR_RETURN(second.rays, source.Next(second.batch));
+  return absl::OkStatus();
+}
+
 std::chrono::system_clock::time_point After(double seconds) {
   return std::chrono::system_clock::now() +
          std::chrono::microseconds(static_cast<int64_t>(seconds * 1e6));
@@ -133,9 +143,8 @@ absl::Status Client::Run(bool occlusion, const RaySource& next, const HitSink* h
   last_f64_rays_ = 0;
   absl::Cleanup count_f64 = [&] { last_f64_rays_ = source.f64_rays(); };
   MessageSource::Message first, second;
-  MORTAR_ASSIGN_OR_RETURN(first.rays, source.Next(first.batch));
+  MORTAR_RETURN_IF_ERROR(FirstMessages(source, first, second));
   if (first.rays == 0) return absl::OkStatus();
-  MORTAR_ASSIGN_OR_RETURN(second.rays, source.Next(second.batch));
 
   uint64_t done = 0;
   std::vector<Hit> hits;  // one message's answers for a sink, reused message after message
@@ -246,9 +255,8 @@ absl::Status Client::IntersectAllBlocks(const RaySource& next, uint32_t max_hits
   last_f64_rays_ = 0;
   absl::Cleanup count_f64 = [&] { last_f64_rays_ = source.f64_rays(); };
   MessageSource::Message first, second;
-  MORTAR_ASSIGN_OR_RETURN(first.rays, source.Next(first.batch));
+  MORTAR_RETURN_IF_ERROR(FirstMessages(source, first, second));
   if (first.rays == 0) return absl::OkStatus();
-  MORTAR_ASSIGN_OR_RETURN(second.rays, source.Next(second.batch));
   uint64_t done = 0;
   MultiHits part;  // one message's answers, reused message after message
   auto deliver = [&](const v1::MultiHitBatch& answer, const MessageInfo& m) -> absl::Status {

@@ -20,6 +20,9 @@ inline constexpr int kExitServerError = 3;
 
 // Prints "mortar-query: <kind> (<CODE>): message" and returns `code`.
 int Fail(int code, const absl::Status& status);
+// The exit code of a file query that streamed input to output: OK, or the failure of the side
+// that failed (the input read, the output written, else the server).
+int FileQueryExit(const absl::Status& status, bool source_failed, bool sink_failed);
 
 using CommandRunner = std::function<int(Client& client, ProgressBar& bar)>;
 

@@ -65,11 +65,7 @@ int RunIntersectAll(Client& client, const IntersectAllArgs& args, ProgressBar& b
       (*reader)->count().value_or(0));
   if (status.ok()) status = (*writer)->Commit(), sink_failed = !status.ok();
   bar.Finish();
-  if (status.ok()) return kExitOk;
-  return Fail(source_failed ? kExitBadInput
-              : sink_failed ? kExitWriteFailed
-                            : kExitServerError,
-              status);
+  return FileQueryExit(status, source_failed, sink_failed);
 }
 
 }  // namespace mortar::client

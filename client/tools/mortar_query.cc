@@ -45,6 +45,14 @@ int Fail(int code, const absl::Status& status) {
   return code;
 }
 
+int FileQueryExit(const absl::Status& status, bool source_failed, bool sink_failed) {
+  if (status.ok()) return kExitOk;
+  return Fail(source_failed ? kExitBadInput
+              : sink_failed ? kExitWriteFailed
+                            : kExitServerError,
+              status);
+}
+
 namespace {
 
 struct QueryArgs {
@@ -176,11 +184,7 @@ int RunFile(Client& client, bool occlusion, const QueryArgs& args, ProgressBar& 
     if (status.ok()) status = (*writer)->Commit(), sink_failed = !status.ok();
   }
   bar.Finish();
-  if (status.ok()) return kExitOk;
-  return Fail(source_failed ? kExitBadInput
-              : sink_failed ? kExitWriteFailed
-                            : kExitServerError,
-              status);
+  return FileQueryExit(status, source_failed, sink_failed);
 }
 
 int RunQuery(Client& client, bool occlusion, const QueryArgs& args, ProgressBar& bar) {

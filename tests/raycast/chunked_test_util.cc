@@ -105,6 +105,31 @@ std::unique_ptr<ChunkedScene> BuildChunked(const mesh::MeshData& mesh,
   return out;
 }
 
+namespace {
+
+// Puts each ray not done into the outbox of the owner of its cursor's chunk (a ray that crosses
+// no chunk at all is done); returns how many went.
+size_t FillOutboxes(const ChunkRouter& router, const std::vector<int>& owner,
+                    const std::vector<TraceItem>& items, std::vector<uint8_t>& done,
+                    std::vector<std::vector<TraceItem>>& outbox) {
+  std::vector<RouteEntry> route;
+  for (auto& box : outbox) box.clear();
+  size_t sent = 0;
+  for (size_t i = 0; i < items.size(); ++i) {
+    if (done[i]) continue;
+    router.Route(items[i].ray, route);
+    if (items[i].cursor >= route.size()) {
+      done[i] = 1;
+      continue;
+    }
+    outbox[owner[route[items[i].cursor].chunk]].push_back(items[i]);
+    ++sent;
+  }
+  return sent;
+}
+
+}  // namespace
+
 absl::Status RankSimulation::Run(const std::vector<Ray>& rays, std::vector<Hit>* hits,
                                  std::vector<uint8_t>* occluded, uint64_t* visits) const {
   const size_t n = rays.size();
@@ -117,23 +142,10 @@ absl::Status RankSimulation::Run(const std::vector<Ray>& rays, std::vector<Hit>*
     items[i].ray = rays[i];
     items[i].ray_index = static_cast<uint32_t>(i);
   }
-  std::vector<RouteEntry> route;
   std::vector<std::vector<TraceItem>> outbox(tracers.size());
   std::vector<TraceResult> results;
   while (true) {
-    for (auto& box : outbox) box.clear();
-    size_t sent = 0;
-    for (size_t i = 0; i < n; ++i) {
-      if (done[i]) continue;
-      router->Route(items[i].ray, route);
-      if (items[i].cursor >= route.size()) {  // only a ray that crosses no chunk at all
-        done[i] = 1;
-        continue;
-      }
-      outbox[owner[route[items[i].cursor].chunk]].push_back(items[i]);
-      ++sent;
-    }
-    if (sent == 0) return absl::OkStatus();
+    if (FillOutboxes(*router, owner, items, done, outbox) == 0) return absl::OkStatus();
     for (size_t r = 0; r < tracers.size(); ++r) {
       if (outbox[r].empty()) continue;
       results.assign(outbox[r].size(), TraceResult{});
@@ -179,19 +191,7 @@ absl::Status RankSimulation::RunCrossings(const std::vector<Ray>& rays, uint32_t
   std::vector<TraceResult> results;
   std::vector<Crossing> found;
   while (true) {
-    for (auto& box : outbox) box.clear();
-    size_t sent = 0;
-    for (size_t i = 0; i < n; ++i) {
-      if (done[i]) continue;
-      router->Route(items[i].ray, route);
-      if (items[i].cursor >= route.size()) {
-        done[i] = 1;
-        continue;
-      }
-      outbox[owner[route[items[i].cursor].chunk]].push_back(items[i]);
-      ++sent;
-    }
-    if (sent == 0) break;
+    if (FillOutboxes(*router, owner, items, done, outbox) == 0) break;
     for (size_t r = 0; r < tracers.size(); ++r) {
       if (outbox[r].empty()) continue;
       results.assign(outbox[r].size(), TraceResult{});
@@ -230,6 +230,11 @@ absl::Status RankSimulation::RunCrossings(const std::vector<Ray>& rays, uint32_t
   for (size_t i = 0; i < n; ++i)
     crossings[i].assign(lists[i].begin(), lists[i].begin() + counts[i]);
   return absl::OkStatus();
+}
+
+std::string CutName(const Cut& cut) {
+  return std::string(cut.utm ? "Utm" : "Origin") +
+         (cut.chunks > 0 ? "Morton" + std::to_string(cut.chunks) : std::string("Grid8x8"));
 }
 
 RankSimulation SimulateRanks(const ChunkedScene& scene, std::vector<int> owner, int ranks,

@@ -4,6 +4,7 @@
 
 #include <cstdint>
 #include <memory>
+#include <string>
 #include <vector>
 
 #include "absl/status/status.h"
@@ -44,6 +45,9 @@ struct Cut {
   bool utm;
   int chunks;  // Morton runs; 0: an 8 x 8 grid
 };
+
+// A test-name suffix for a cut: "UtmMorton37", "OriginGrid8x8".
+std::string CutName(const Cut& cut);
 
 // The chunked scene of Landscape(cut.utm) cut as `cut` says, built once per binary.
 const ChunkedScene& ChunkedLandscape(const Cut& cut);

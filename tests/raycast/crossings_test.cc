@@ -296,10 +296,7 @@ INSTANTIATE_TEST_SUITE_P(Cuts, CrossingsLandscape,
                          ::testing::Values(testing::Cut{true, 37}, testing::Cut{false, 0},
                                            testing::Cut{true, 1}),
                          [](const ::testing::TestParamInfo<testing::Cut>& param_info) {
-                           return std::string(param_info.param.utm ? "Utm" : "Origin") +
-                                  (param_info.param.chunks > 0
-                                       ? "Morton" + std::to_string(param_info.param.chunks)
-                                       : std::string("Grid8x8"));
+                           return testing::CutName(param_info.param);
                          });
 
 }  // namespace

@@ -131,10 +131,7 @@ INSTANTIATE_TEST_SUITE_P(Cuts, LocalTracerLandscape,
                          ::testing::Values(Cut{false, 16}, Cut{true, 37}, Cut{true, 64},
                                            Cut{false, 0}, Cut{true, 1}),
                          [](const ::testing::TestParamInfo<Cut>& param_info) {
-                           return std::string(param_info.param.utm ? "Utm" : "Origin") +
-                                  (param_info.param.chunks > 0
-                                       ? "Morton" + std::to_string(param_info.param.chunks)
-                                       : std::string("Grid8x8"));
+                           return testing::CutName(param_info.param);
                          });
 
 }  // namespace

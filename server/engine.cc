@@ -306,8 +306,9 @@ void Engine::Merge(Job& job, const std::vector<TraceResult>& results,
   size_t next_crossing = 0;
   for (const TraceResult& r : results) {
     const uint32_t i = r.ray_index;
-    const uint32_t route_size =
-        i < rays.size() ? RouteSpan(job, i).second - RouteSpan(job, i).first : 0;
+    const auto [route_first, route_end] =
+        i < rays.size() ? RouteSpan(job, i) : std::pair<uint32_t, uint32_t>{0, 0};
+    const uint32_t route_size = route_end - route_first;
     if (i >= rays.size() || (r.cursor != raycast::kRouteDone && r.cursor >= route_size) ||
         (all && (r.found > capacity || crossings.size() - next_crossing < r.found))) {
       if (job.failure.ok()) job.failure = Invariant("a rank answered for a ray it was not sent");
@@ -334,7 +335,7 @@ void Engine::Merge(Job& job, const std::vector<TraceResult>& results,
       best = double(rays[i].tfar);
     }
     if (r.cursor == raycast::kRouteDone) continue;
-    const RouteEntry& next = job.routes[RouteSpan(job, i).first + r.cursor];
+    const RouteEntry& next = job.routes[route_first + r.cursor];
     if (!raycast::MayHoldNearer(next, best)) continue;
     QueueForOwner(job, TraceItem{rays[i], i, r.cursor, best, best_facet});
   }

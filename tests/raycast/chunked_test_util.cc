@@ -9,6 +9,7 @@
 #include <numeric>
 
 #include "absl/strings/str_cat.h"
+#include "common/status_macros.h"
 #include "tests/raycast/raycast_test_util.h"
 
 namespace mortar::raycast::testing {
@@ -128,6 +129,15 @@ size_t FillOutboxes(const ChunkRouter& router, const std::vector<int>& owner,
   return sent;
 }
 
+// A rank's answer must trace something and move the ray's cursor on.
+absl::Status CheckProgress(size_t rank, const TraceResult& res, const TraceItem& item) {
+  if (res.visits == 0 || (res.cursor != kRouteDone && res.cursor <= item.cursor)) {
+    return absl::InternalError(absl::StrCat("rank ", rank, " made no progress on ray ",
+                                            res.ray_index, " at cursor ", item.cursor));
+  }
+  return absl::OkStatus();
+}
+
 }  // namespace
 
 absl::Status RankSimulation::Run(const std::vector<Ray>& rays, std::vector<Hit>* hits,
@@ -154,10 +164,7 @@ absl::Status RankSimulation::Run(const std::vector<Ray>& rays, std::vector<Hit>*
       if (!st.ok()) return st;
       for (const TraceResult& res : results) {
         TraceItem& item = items[res.ray_index];
-        if (res.visits == 0 || (res.cursor != kRouteDone && res.cursor <= item.cursor)) {
-          return absl::InternalError(absl::StrCat("rank ", r, " made no progress on ray ",
-                                                  res.ray_index, " at cursor ", item.cursor));
-        }
+        MORTAR_RETURN_IF_ERROR(CheckProgress(r, res, item));
         if (visits) *visits += res.visits;
         if (res.found && occluded) (*occluded)[res.ray_index] = 1;
         if (res.found && hits) {
@@ -202,10 +209,7 @@ absl::Status RankSimulation::RunCrossings(const std::vector<Ray>& rays, uint32_t
       size_t next = 0;
       for (const TraceResult& res : results) {
         TraceItem& item = items[res.ray_index];
-        if (res.visits == 0 || (res.cursor != kRouteDone && res.cursor <= item.cursor)) {
-          return absl::InternalError(absl::StrCat("rank ", r, " made no progress on ray ",
-                                                  res.ray_index, " at cursor ", item.cursor));
-        }
+        MORTAR_RETURN_IF_ERROR(CheckProgress(r, res, item));
         if (visits) *visits += res.visits;
         Crossing* list = lists[res.ray_index].data();
         for (uint32_t k = 0; k < res.found; ++k) {

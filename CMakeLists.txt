@@ -14,9 +14,19 @@ set(CMAKE_ARCHIVE_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/lib)
 
 option(MORTAR_BUILD_TESTS "Build the test suite" ON)
 option(MORTAR_WERROR "Treat warnings as errors" OFF)
+# Sanitizers for every target, e.g. "address,undefined" (deploy/sanitize.sh builds that with clang).
+set(MORTAR_SANITIZE "" CACHE STRING "-fsanitize= list for every target (empty: none)")
 
-# -Wno-restrict: GCC 12 reports false positives inside libstdc++ string concatenation (GCC PR105329).
-add_compile_options(-Wall -Wextra -Wshadow -Wfloat-conversion -Wno-restrict)
+add_compile_options(-Wall -Wextra -Wshadow -Wfloat-conversion)
+if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+  # GCC 12 reports false positives inside libstdc++ string concatenation (GCC PR105329).
+  add_compile_options(-Wno-restrict)
+endif()
+if(MORTAR_SANITIZE)
+  add_compile_options(-fsanitize=${MORTAR_SANITIZE} -fno-omit-frame-pointer
+                      -fno-sanitize-recover=all)
+  add_link_options(-fsanitize=${MORTAR_SANITIZE})
+endif()
 if(MORTAR_WERROR)
   add_compile_options(-Werror)
 endif()

@@ -13,6 +13,7 @@ add_library(mortar_partition
   scene_chunk.cc
   sha256.cc
   slice_load.cc
+  verify_directory.cc
 )
 target_link_libraries(mortar_partition
   PUBLIC mortar_mesh mortar_mpi spdlog::spdlog

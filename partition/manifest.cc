@@ -128,7 +128,15 @@ absl::StatusOr<Manifest> ParseManifest(const std::string& text, const std::strin
                                                        ": header ", info.header, " of ",
                                                        info.header_bits, " bits"));
       }
-      if (m.version == 2) m.chunk_sha256.push_back(c.at("sha256").get<std::string>());
+      if (m.version == 2) {
+        std::string sha = c.at("sha256").get<std::string>();
+        if (sha.size() != 64 || sha.find_first_not_of("0123456789abcdef") != std::string::npos) {
+          return absl::InvalidArgumentError(absl::StrCat(source, ": chunk ", m.chunks.size(),
+                                                         ": sha256 \"", sha.substr(0, 80),
+                                                         "\" is not 64 lowercase hex digits"));
+        }
+        m.chunk_sha256.push_back(std::move(sha));
+      }
       info.rank = c.at("rank").get<int32_t>();
       info.facet_count = c.at("facet_count").get<uint64_t>();
       info.vertex_count = c.at("vertex_count").get<uint64_t>();

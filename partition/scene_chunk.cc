@@ -75,8 +75,24 @@ absl::Status WriteChunkFile(const std::string& path, const SceneChunk& chunk,
   return absl::OkStatus();
 }
 
-absl::StatusOr<SceneChunk> ReadChunkFile(const std::string& path) {
+absl::Status CheckChunkFileSha256(const std::string& path, std::string_view sha256) {
   MORTAR_ASSIGN_OR_RETURN(ReadOnlyFile file, ReadOnlyFile::Open(path));
+  Sha256 digest;
+  std::vector<uint8_t> block(std::min<uint64_t>(file.size(), uint64_t{8} << 20));
+  for (uint64_t at = 0; at < file.size(); at += block.size()) {
+    const uint64_t n = std::min<uint64_t>(block.size(), file.size() - at);
+    MORTAR_RETURN_IF_ERROR(file.ReadAt(at, block.data(), n));
+    digest.Update(block.data(), n);
+  }
+  return Sha256Mismatch(path, digest.Hex(), sha256);
+}
+
+namespace {
+
+// ReadChunkFile without the digest: `sha256`, when given, receives the SHA-256 of the file's bytes
+// once they are all read, before the indices and ids are checked.
+absl::StatusOr<SceneChunk> ParseChunkFile(const std::string& path, const ReadOnlyFile& file,
+                                          std::string* sha256, std::string_view expect) {
   std::array<uint8_t, kChunkHeaderBytes> b{};
   if (file.size() < kChunkHeaderBytes) {
     return absl::InvalidArgumentError(absl::StrCat(path, ": shorter than the 128-byte header"));
@@ -138,6 +154,14 @@ absl::StatusOr<SceneChunk> ReadChunkFile(const std::string& path) {
     c.materials.resize(nf);
     MORTAR_RETURN_IF_ERROR(file.ReadAt(at + 8 * nf, c.materials.data(), 2 * nf));
   }
+  if (sha256 != nullptr) {
+    *sha256 = Sha256Hex({{b.data(), b.size()},
+                         {c.xyz.data(), c.xyz.size() * sizeof(double)},
+                         {c.facets.data(), c.facets.size() * sizeof(uint32_t)},
+                         {c.global_ids.data(), c.global_ids.size() * sizeof(uint64_t)},
+                         {c.materials.data(), c.materials.size() * sizeof(uint16_t)}});
+    MORTAR_RETURN_IF_ERROR(Sha256Mismatch(path, *sha256, expect));
+  }
   for (size_t i = 0; i < c.facets.size(); ++i) {
     if (c.facets[i] >= nv) {
       return absl::InvalidArgumentError(absl::StrCat(path, ": offset ", facets_at + 4 * i,
@@ -151,6 +175,21 @@ absl::StatusOr<SceneChunk> ReadChunkFile(const std::string& path) {
     }
   }
   return c;
+}
+
+}  // namespace
+
+absl::StatusOr<SceneChunk> ReadChunkFile(const std::string& path, std::string_view sha256) {
+  MORTAR_ASSIGN_OR_RETURN(ReadOnlyFile file, ReadOnlyFile::Open(path));
+  std::string got;
+  absl::StatusOr<SceneChunk> chunk =
+      ParseChunkFile(path, file, sha256.empty() ? nullptr : &got, sha256);
+  if (!chunk.ok() && !sha256.empty() && got.empty()) {
+    // Refused before its bytes were all read (a damaged count, say): a digest that differs says
+    // what happened better than the field it made look wrong.
+    MORTAR_RETURN_IF_ERROR(CheckChunkFileSha256(path, sha256));
+  }
+  return chunk;
 }
 
 }  // namespace mortar::partition

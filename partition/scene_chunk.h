@@ -4,6 +4,7 @@
 #include <array>
 #include <cstdint>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "absl/status/status.h"
@@ -44,7 +45,12 @@ absl::Status WriteChunkFile(const std::string& path, const SceneChunk& chunk,
 
 // Reads and checks a chunk file of version 1 or 2: magic, version, header bits, reserved bytes,
 // material_bytes (0 or 2), sizes, local indices in range, global ids ascending. Errors name the
-// path and offset.
-absl::StatusOr<SceneChunk> ReadChunkFile(const std::string& path);
+// path and offset. With `sha256` (a version 2 manifest's, lowercase hex), the file's SHA-256 must
+// be it: DataLoss naming the path and both digests otherwise, before anything else is checked.
+absl::StatusOr<SceneChunk> ReadChunkFile(const std::string& path, std::string_view sha256 = {});
+
+// Only the SHA-256 check of ReadChunkFile, reading the file in blocks: for a cache whose chunks
+// are not read (their prepared scenes are), so that damage is seen all the same.
+absl::Status CheckChunkFileSha256(const std::string& path, std::string_view sha256);
 
 }  // namespace mortar::partition

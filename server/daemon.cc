@@ -114,22 +114,32 @@ absl::Status Serve(MPI_Comm comm, const ServerOptions& options) {
                                                    loaded, options, fingerprint, arena, rank));
   std::vector<uint64_t> missing = {cached.missing};
   MORTAR_RETURN_IF_ERROR(AllreduceSum(comm, missing));
-  if (missing[0] > 0 && loaded.chunks_deferred) {
+  if (loaded.chunks_deferred) {
     const auto t0 = std::chrono::steady_clock::now();
-    const absl::Status read = ReadDeferredChunks(comm, options, loaded);
+    // Without scenes to make, the chunk files are only checked against their digests.
+    const absl::Status read = missing[0] > 0 ? ReadDeferredChunks(comm, options, loaded)
+                                             : CheckDeferredChunks(comm, options, loaded);
+    const double seconds =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     if (!read.ok()) {
       // As a manifest that does not match: the cache is rebuilt, and nothing of it is used.
       MORTAR_ASSIGN_OR_RETURN(loaded, LoadScene(comm, options, std::string(read.message())));
       MORTAR_ASSIGN_OR_RETURN(fingerprint, CacheFingerprint(comm, loaded, options));
       MORTAR_ASSIGN_OR_RETURN(cached, ResidentScene::ReadCachedScenes(loaded, options,
                                                                       fingerprint, arena, rank));
-    } else {
-      spdlog::info("chunks   rank {}: read {} chunk files for {} prepared scenes missing on "
-                   "{} ranks, {:.3f} s", rank, loaded.chunks.size(), missing[0], CommSize(comm),
-                   std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+      missing = {cached.missing};
+      MORTAR_RETURN_IF_ERROR(AllreduceSum(comm, missing));
+    } else if (missing[0] > 0) {
+      spdlog::info(
+          "chunks   rank {}: read {} chunk files for {} prepared scenes missing on "
+          "{} ranks, {:.3f} s",
+          rank, loaded.chunks.size(), missing[0], CommSize(comm), seconds);
+    } else if (rank == 0) {
+      spdlog::info(
+          "scenes   every prepared scene is in the cache: chunk files only checked "
+          "(SHA-256, {:.3f} s), no halo read",
+          seconds);
     }
-  } else if (missing[0] == 0 && rank == 0 && loaded.chunks_deferred) {
-    spdlog::info("scenes   every prepared scene is in the cache: no chunk file or halo read");
   }
   std::vector<std::vector<raycast::HaloFacet>> halos;
   if (options.seam_test && missing[0] > 0) {

@@ -4,6 +4,7 @@
 #include <filesystem>
 
 #include "absl/strings/str_cat.h"
+#include "common/check.h"
 #include "common/file_io.h"
 #include "common/mpi_util.h"
 #include "common/status_macros.h"
@@ -47,14 +48,20 @@ CacheState InspectCache(const ServerOptions& options, const MeshIdentity& mesh,
   return CacheState::kReuse;
 }
 
+std::string ChunkPath(const ServerOptions& options, const ChunkInfo& info) {
+  return (fs::path(options.cache_dir) / partition::ChunkFileName(info.header, info.header_bits))
+      .string();
+}
+
 // This rank's chunks from the cache, checked against the manifest.
 absl::Status ReadOwnChunks(int rank, const ServerOptions& options, LoadedScene& scene) {
-  for (const ChunkInfo& info : scene.all_chunks) {
+  MORTAR_DCHECK(scene.chunk_sha256.size() == scene.all_chunks.size());
+  for (size_t c = 0; c < scene.all_chunks.size(); ++c) {
+    const ChunkInfo& info = scene.all_chunks[c];
     if (info.rank != rank) continue;
-    const std::string path =
-        (fs::path(options.cache_dir) / partition::ChunkFileName(info.header, info.header_bits))
-            .string();
-    MORTAR_ASSIGN_OR_RETURN(partition::SceneChunk chunk, partition::ReadChunkFile(path));
+    const std::string path = ChunkPath(options, info);
+    MORTAR_ASSIGN_OR_RETURN(partition::SceneChunk chunk,
+                            partition::ReadChunkFile(path, scene.chunk_sha256[c]));
     if (chunk.header != info.header || chunk.facet_count() != info.facet_count ||
         chunk.vertex_count() != info.vertex_count || chunk.header_bits != info.header_bits) {
       return absl::DataLossError(absl::StrCat(path, ": does not match manifest.json (header ",
@@ -88,6 +95,7 @@ absl::StatusOr<LoadedScene> FromCache(MPI_Comm comm, const ServerOptions& option
   scene.header_bits = manifest.header_bits;
   scene.bbox = manifest.bbox;
   scene.all_chunks = manifest.chunks;
+  scene.chunk_sha256 = manifest.chunk_sha256;
   scene.material_names = manifest.materials;
   const std::vector<int> owners = AssignChunks(scene.all_chunks, CommSize(comm));
   for (size_t i = 0; i < owners.size(); ++i) scene.all_chunks[i].rank = owners[i];
@@ -184,6 +192,20 @@ absl::Status ReadDeferredChunks(MPI_Comm comm, const ServerOptions& options, Loa
   }
   scene.chunks_deferred = false;
   return absl::OkStatus();
+}
+
+absl::Status CheckDeferredChunks(MPI_Comm comm, const ServerOptions& options,
+                                 const LoadedScene& scene) {
+  if (!scene.chunks_deferred) return absl::OkStatus();
+  MORTAR_DCHECK(scene.chunk_sha256.size() == scene.all_chunks.size());
+  const int rank = CommRank(comm);
+  absl::Status st;
+  for (size_t c = 0; c < scene.all_chunks.size() && st.ok(); ++c) {
+    if (scene.all_chunks[c].rank != rank) continue;
+    st = partition::CheckChunkFileSha256(ChunkPath(options, scene.all_chunks[c]),
+                                         scene.chunk_sha256[c]);
+  }
+  return AgreeOnStatus(comm, st);
 }
 
 absl::StatusOr<LoadedScene> LoadScene(MPI_Comm comm, const ServerOptions& options,

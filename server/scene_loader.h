@@ -22,6 +22,8 @@ struct LoadedScene {
   int header_bits = 0;
   std::array<double, 6> bbox{};
   std::vector<partition::ChunkInfo> all_chunks;  // every chunk, header order; rank = owner now
+  // From the cache's manifest: the SHA-256 of each chunk's file, as all_chunks (else empty).
+  std::vector<std::string> chunk_sha256;
   std::vector<std::string> material_names;       // the mesh's, id order; empty: no materials
   // This rank's, header order (empty once served, and while chunks_deferred).
   std::vector<partition::SceneChunk> chunks;
@@ -46,6 +48,12 @@ absl::StatusOr<LoadedScene> LoadScene(MPI_Comm comm, const ServerOptions& option
 // Collective: each rank reads its chunks' files from the cache (LoadScene deferred them) and
 // checks them against the manifest. A damaged or missing file fails every rank, naming it.
 absl::Status ReadDeferredChunks(MPI_Comm comm, const ServerOptions& options, LoadedScene& scene);
+
+// Collective: each rank checks the SHA-256 of its chunks' files against the manifest without
+// reading them into memory (their prepared scenes serve), so a damaged cache is rebuilt all the
+// same. DataLoss naming the first damaged file.
+absl::Status CheckDeferredChunks(MPI_Comm comm, const ServerOptions& options,
+                                 const LoadedScene& scene);
 
 // Why `manifest` can't serve `mesh` with these options (its version, m and M), or "" when it
 // can.

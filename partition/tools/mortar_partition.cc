@@ -2,6 +2,7 @@
 //
 //   mpirun -np P mortar-partition --mesh F.mesh --out DIR [--min-facets-per-chunk M]
 //          [--max-exchange-bytes 512MiB] [--force] [--config mortar.toml]
+//   mpirun -np P mortar-partition --verify DIR [--mesh F.mesh]
 
 #include <unistd.h>
 
@@ -18,6 +19,7 @@
 #include "partition/chunk_directory.h"
 #include "partition/manifest.h"
 #include "partition/partitioner.h"
+#include "partition/verify_directory.h"
 #include "spdlog/spdlog.h"
 
 namespace mortar::partition {
@@ -26,11 +28,30 @@ namespace {
 struct ToolOptions {
   PartitionOptions partition;
   std::string out_dir;
+  std::string verify_dir;  // check this directory instead of writing one
   bool force = false;
   bool quiet = false;
 };
 
+// --verify: every chunk file against the manifest (SHA-256 included), and the manifest against
+// --mesh when given.
+absl::Status Verify(MPI_Comm comm, const ToolOptions& options) {
+  MORTAR_ASSIGN_OR_RETURN(
+      const VerifiedDirectory v,
+      VerifyChunkDirectory(comm, options.verify_dir, options.partition.mesh_path));
+  if (CommRank(comm) == 0) {
+    std::printf("%s: intact: version %d, %llu chunk files, %llu facets, %.1f MiB%s%s%s\n",
+                options.verify_dir.c_str(), v.version, (unsigned long long)v.chunks,
+                (unsigned long long)v.facets, double(v.bytes) / (1 << 20),
+                v.digests ? ", every SHA-256 as the manifest says" : " (version 1: no digests)",
+                options.partition.mesh_path.empty() ? "" : ", made from ",
+                options.partition.mesh_path.c_str());
+  }
+  return absl::OkStatus();
+}
+
 absl::Status Run(MPI_Comm comm, const ToolOptions& options) {
+  if (!options.verify_dir.empty()) return Verify(comm, options);
   const int rank = CommRank(comm), ranks = CommSize(comm);
   const auto t0 = std::chrono::steady_clock::now();
   // The output is claimed first, so a bad --out fails before any heavy work.
@@ -86,8 +107,14 @@ int main(int argc, char** argv) {
   ToolOptions options;
   CLI::App app{"Partition a .mesh file into Scene Chunks across MPI ranks (Morton codes)"};
   app.set_config("--config", "", "TOML or INI file with any of these options; flags override it");
-  app.add_option("--mesh", options.partition.mesh_path, "Input .mesh file")->required();
-  app.add_option("--out", options.out_dir, "Output chunk directory (must not exist)")->required();
+  app.add_option("--mesh", options.partition.mesh_path,
+                 "Input .mesh file (with --verify: the mesh the directory must be made from)");
+  CLI::Option* out =
+      app.add_option("--out", options.out_dir, "Output chunk directory (must not exist)");
+  app.add_option("--verify", options.verify_dir,
+                 "Check a chunk directory instead of writing one: every file's SHA-256, header "
+                 "and counts against manifest.json (exit status 1 naming the first bad file)")
+      ->excludes(out);
   app.add_option("--min-facets-per-chunk", options.partition.min_facets_per_chunk,
                  "m: header bits n = ceil(log2(N/m))")
       ->capture_default_str()
@@ -126,6 +153,15 @@ int main(int argc, char** argv) {
     else code = e.get_exit_code();
     MPI_Finalize();
     return code == 0 ? 0 : 2;
+  }
+  if (options.verify_dir.empty() && (options.partition.mesh_path.empty() || out->empty())) {
+    if (rank == 0) {
+      std::fprintf(stderr,
+                   "mortar-partition: --mesh and --out are required (or --verify DIR)\n"
+                   "Run with --help for more information.\n");
+    }
+    MPI_Finalize();
+    return 2;
   }
   options.partition.progress = progress ? stderr : nullptr;
   if (max_facets >= 0) options.partition.max_facets_per_chunk = static_cast<uint64_t>(max_facets);

@@ -196,6 +196,51 @@ TEST_F(CorruptChunk, GlobalIdsNotAscending) {
       Contains(ReadBack(With<uint64_t>(ids_at + 8 * 5, chunk_.global_ids[4])), "not ascending"));
 }
 
+// FORMATS.md §3.1 sha256: one flipped bit anywhere, even one that leaves a valid chunk (a vertex's
+// last mantissa bit, another material), is refused as damaged, naming the file and both digests.
+TEST(ChunkFileDigest, AFlippedBitInAnyFieldIsDamage) {
+  testing::TempDir dir;
+  SceneChunk c = MakeChunk(5);
+  c.materials.resize(c.facet_count());
+  for (uint64_t i = 0; i < c.facet_count(); ++i) c.materials[i] = static_cast<uint16_t>(i % 3);
+  const std::string good_path = dir.File("good.mchunk");
+  std::string sha;
+  ASSERT_TRUE(WriteChunkFile(good_path, c, &sha).ok());
+  ASSERT_EQ(sha.size(), 64u);
+  ASSERT_TRUE(ReadChunkFile(good_path, sha).ok());
+  ASSERT_TRUE(CheckChunkFileSha256(good_path, sha).ok());
+  const std::string good = testing::ReadFileBytes(good_path);
+  const uint64_t nv = c.vertex_count(), nf = c.facet_count();
+  const struct {
+    const char* field;
+    size_t offset;
+  } flips[] = {{"vertex", 128 + 24 * 7},
+               {"index", 128 + 24 * nv + 4 * 5},
+               {"global id", 128 + 24 * nv + 12 * nf + 8 * 9},
+               {"material id", 128 + 24 * nv + 20 * nf + 2 * 4},
+               {"facet count", 32}};
+  for (const auto& flip : flips) {
+    SCOPED_TRACE(flip.field);
+    std::string bytes = good;
+    bytes[flip.offset] = static_cast<char>(bytes[flip.offset] ^ 1);
+    const std::string path = dir.File(std::string("flipped ") + flip.field + ".mchunk");
+    testing::WriteFileBytes(path, bytes);
+    for (const absl::Status& st :
+         {ReadChunkFile(path, sha).status(), CheckChunkFileSha256(path, sha)}) {
+      EXPECT_EQ(st.code(), absl::StatusCode::kDataLoss) << st;
+      const std::string msg(st.message());
+      EXPECT_TRUE(Contains(msg, path + ": damaged: SHA-256 ")) << msg;
+      EXPECT_TRUE(Contains(msg, "the manifest says " + sha)) << msg;
+    }
+  }
+  // Without the digest, the vertex and material flips are a valid chunk: the check is what sees
+  // them.
+  std::string bytes = good;
+  bytes[128 + 24 * 7] = static_cast<char>(bytes[128 + 24 * 7] ^ 1);
+  testing::WriteFileBytes(dir.File("vertex-only.mchunk"), bytes);
+  EXPECT_TRUE(ReadChunkFile(dir.File("vertex-only.mchunk")).ok());
+}
+
 TEST_F(CorruptChunk, MissingFile) {
   absl::StatusOr<SceneChunk> c = ReadChunkFile(dir_.File("nope.mchunk"));
   ASSERT_FALSE(c.ok());

@@ -12,8 +12,9 @@
 
 #include <algorithm>
 #include <atomic>
-#include <cmath>
 #include <chrono>
+#include <cmath>
+#include <cstring>
 #include <filesystem>
 #include <string>
 #include <thread>
@@ -226,6 +227,64 @@ std::vector<Hit> Answers(ServerProcess& server, const std::vector<Ray>& rays) {
   return hits.ok() ? *hits : std::vector<Hit>();
 }
 
+// mortar-partition --verify on `dir`: its exit status and output.
+CommandResult VerifyCache(const std::string& dir) {
+  std::vector<std::string> argv = MpiExec(2);
+  argv.insert(argv.end(), {ToolPath("mortar-partition"), "--verify", dir});
+  return RunCommand(argv);
+}
+
+// FORMATS.md §3.1 sha256: a flipped bit in a vertex, an index, a global id or a material id of
+// a chunk file (all valid values still, but for the index perhaps) makes the server rebuild the
+// cache, naming the file, though every prepared scene is there and no chunk file needs reading;
+// mortar-partition --verify refuses the damaged directory and passes the rebuilt one.
+void ExpectFlippedBytesRebuildTheCache(const ServerConfig& config, const std::string& work_dir,
+                                       const std::vector<Ray>& rays,
+                                       const std::vector<Hit>& first) {
+  const std::string& cache = config.cache_dir;
+  const CommandResult intact = VerifyCache(cache);
+  ASSERT_EQ(intact.exit_code, 0) << intact.output;
+  EXPECT_TRUE(Contains(intact.output, "intact")) << intact.output;
+  std::vector<fs::path> chunk_files;
+  for (const auto& e : fs::directory_iterator(cache)) {
+    if (e.path().extension() == ".mchunk") chunk_files.push_back(e.path());
+  }
+  ASSERT_GE(chunk_files.size(), 4u);
+  std::sort(chunk_files.begin(), chunk_files.end());
+  const char* fields[] = {"vertex", "index", "global id", "material id"};
+  for (int k = 0; k < 4; ++k) {
+    SCOPED_TRACE(fields[k]);
+    const fs::path damaged = chunk_files[k * (chunk_files.size() - 1) / 3];
+    std::string bytes = ReadFileBytes(damaged.string());
+    uint64_t nv = 0, nf = 0;
+    std::memcpy(&nv, bytes.data() + 24, 8);
+    std::memcpy(&nf, bytes.data() + 32, 8);
+    const uint64_t at[] = {128 + 24 * (nv / 2) + 3, 128 + 24 * nv + 12 * (nf / 2),
+                           128 + 24 * nv + 12 * nf + 8 * (nf / 2),
+                           128 + 24 * nv + 20 * nf + 2 * (nf / 2)};
+    ASSERT_LT(at[k], bytes.size());
+    bytes[at[k]] = static_cast<char>(bytes[at[k]] ^ 1);
+    WriteFileBytes(damaged.string(), bytes);
+    const CommandResult refused = VerifyCache(cache);
+    EXPECT_EQ(refused.exit_code, 1) << refused.output;
+    EXPECT_TRUE(Contains(refused.output, damaged.string() + ": damaged: SHA-256"))
+        << refused.output;
+
+    ServerProcess server(config, work_dir);
+    std::string error;
+    ASSERT_TRUE(server.StartServing(error)) << error;
+    const std::string log = server.Stdout() + server.Stderr();
+    EXPECT_TRUE(Contains(log, damaged.string() + ": damaged: SHA-256")) << server.Logs();
+    EXPECT_TRUE(Contains(log, "partitioning again")) << server.Logs();
+    EXPECT_TRUE(Contains(log, "cache    wrote")) << server.Logs();
+    const int64_t diff = FirstDifference(Answers(server, rays), first);
+    EXPECT_EQ(diff, -1) << "ray " << diff << " differs after the cache was rebuilt";
+    ASSERT_TRUE(server.Stop(kStopTimeoutS, error)) << error;
+    const CommandResult rebuilt = VerifyCache(cache);
+    EXPECT_EQ(rebuilt.exit_code, 0) << rebuilt.output;
+  }
+}
+
 TEST_F(ServerLifecycle, CacheIsWrittenReusedAtAnotherNpAndRebuiltWhenTheMeshChanges) {
   const int np = TestNp(), other_np = np % 3 + 1;
   const std::string cache = dir_.File("cache");
@@ -257,8 +316,9 @@ TEST_F(ServerLifecycle, CacheIsWrittenReusedAtAnotherNpAndRebuiltWhenTheMeshChan
     const std::string log = server.Stdout() + server.Stderr();
     EXPECT_TRUE(Contains(log, "(cache " + cache + ")")) << server.Logs();
     EXPECT_FALSE(Contains(log, "partitioning again")) << server.Logs();
-    // Every prepared scene is there: neither chunk files nor halos are read, let alone exchanged.
-    EXPECT_TRUE(Contains(log, "no chunk file or halo read")) << server.Logs();
+    // Every prepared scene is there: chunk files are only checked against their digests, and
+    // halos are neither read nor exchanged.
+    EXPECT_TRUE(Contains(log, "chunk files only checked (SHA-256")) << server.Logs();
     EXPECT_FALSE(Contains(log, "halo facets")) << server.Logs();
     EXPECT_FALSE(Contains(log, "offered")) << "the halos were exchanged again: " << server.Logs();
     EXPECT_TRUE(Contains(log, "prepared scenes from the cache, wrote 0")) << server.Logs();
@@ -269,6 +329,11 @@ TEST_F(ServerLifecycle, CacheIsWrittenReusedAtAnotherNpAndRebuiltWhenTheMeshChan
     ASSERT_TRUE(server.Stop(kStopTimeoutS, error)) << error;
   }
   EXPECT_EQ(fs::last_write_time(cache + "/manifest.json"), written) << "the cache was rewritten";
+  {
+    ServerConfig config = Config(np);
+    config.cache_dir = cache;
+    ExpectFlippedBytesRebuildTheCache(config, dir_.path(), rays, first);
+  }
 
   // A damaged halo file or prepared scene is not used: the ranks exchange the halos again and
   // prepare that scene again, with the same answers.

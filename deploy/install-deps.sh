@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # Installs Mortar's build and test dependencies from Debian 12 packages. Idempotent: it only calls
 # apt-get when a package is missing. Run as root or with sudo available. `--tests` adds what only
-# the tests need (a one-node Slurm cluster for the batch script's test), which deploy/test.sh
-# passes and deploy/quickstart.sh does not.
+# the tests need (a one-node Slurm cluster for the batch script's test, other tools' model files),
+# which deploy/test.sh passes and deploy/quickstart.sh does not.
 #
 # Prints one line per step; apt's own output goes to a log file (its path is printed, and its
 # last lines too when a step fails). MORTAR_DEPS_LOG overrides the path.
@@ -19,7 +19,7 @@ PACKAGES=(
   libpng-dev python3 python3-numpy python3-grpcio python3-protobuf time
 )
 if [ "${1:-}" = "--tests" ]; then
-  PACKAGES+=(slurm-wlm munge)
+  PACKAGES+=(slurm-wlm munge assimp-testmodels)
 fi
 
 missing=()

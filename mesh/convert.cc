@@ -167,6 +167,37 @@ std::string Quoted(absl::string_view token) {
   return out;
 }
 
+std::string ForeignTextEncoding(absl::string_view head) {
+  const auto starts = [&](absl::string_view prefix) {
+    return head.substr(0, prefix.size()) == prefix;
+  };
+  if (starts(absl::string_view("\xFF\xFE\x00\x00", 4))) {
+    return "UTF-32 LE (byte-order mark FF FE 00 00)";
+  }
+  if (starts(absl::string_view("\x00\x00\xFE\xFF", 4))) {
+    return "UTF-32 BE (byte-order mark 00 00 FE FF)";
+  }
+  if (starts("\xFE\xFF")) return "UTF-16 BE (byte-order mark FE FF)";
+  if (starts("\xFF\xFE")) return "UTF-16 LE (byte-order mark FF FE)";
+  // Without a mark, ASCII text in UTF-16 puts a zero byte beside every character.
+  if (head.size() >= 4 && head[0] == 0 && head[2] == 0 && head[1] != 0 && head[3] != 0) {
+    return "UTF-16 BE without a byte-order mark";
+  }
+  if (head.size() >= 4 && head[1] == 0 && head[3] == 0 && head[0] != 0 && head[2] != 0) {
+    return "UTF-16 LE without a byte-order mark";
+  }
+  return "";
+}
+
+absl::Status EncodingError(const std::string& path, absl::string_view format,
+                           absl::string_view encoding) {
+  const bool utf16 = encoding.substr(0, 6) == "UTF-16";
+  return absl::InvalidArgumentError(
+      absl::StrCat(path, ": the file is ", encoding, "; ", format,
+                   " is read as UTF-8 (or ASCII): convert it first, e.g. iconv -f ",
+                   utf16 ? "UTF-16" : "UTF-32", " -t UTF-8 IN > OUT"));
+}
+
 absl::Status LineError(const std::string& path, uint64_t line, absl::string_view message) {
   return absl::InvalidArgumentError(absl::StrCat(path, ":", line, ": ", message));
 }

@@ -86,6 +86,15 @@ bool ParseUint(absl::string_view token, uint64_t* out);
 // A token quoted for an error message, shortened and with unprintable bytes escaped.
 std::string Quoted(absl::string_view token);
 
+// The encoding a text file's first bytes show when it is neither UTF-8 nor ASCII, for the error
+// that says so: "UTF-16 BE (byte-order mark FE FF)", "UTF-16 LE without a byte-order mark", ...;
+// empty when the bytes could be UTF-8 text.
+std::string ForeignTextEncoding(absl::string_view head);
+// "<path>: the file is <encoding>; <format> is read as UTF-8 (or ASCII): convert it first, e.g.
+// iconv -f UTF-16 -t UTF-8".
+absl::Status EncodingError(const std::string& path, absl::string_view format,
+                           absl::string_view encoding);
+
 // "path:line: message", the form every text-format error takes.
 absl::Status LineError(const std::string& path, uint64_t line, absl::string_view message);
 

@@ -6,6 +6,7 @@
 #include <cmath>
 #include <cstdint>
 #include <cstring>
+#include <optional>
 #include <string>
 #include <unordered_map>
 #include <vector>
@@ -67,8 +68,12 @@ class ObjParser {
     absl::string_view line;
     while (reader_.NextLine(&line)) {
       line_ = reader_.line_number();
-      if (line_ == 1 && line.substr(0, kUtf8Bom.size()) == kUtf8Bom) {
-        line.remove_prefix(kUtf8Bom.size());
+      if (line_ == 1) {
+        const std::string encoding = convert_internal::ForeignTextEncoding(line);
+        if (!encoding.empty()) {
+          return convert_internal::EncodingError(reader_.path(), "OBJ", encoding);
+        }
+        if (line.substr(0, kUtf8Bom.size()) == kUtf8Bom) line.remove_prefix(kUtf8Bom.size());
       }
       line = StripTrailingBlanks(line);
       // A comment ending in a backslash (a Windows path, say) must not swallow the next line.
@@ -169,9 +174,21 @@ class ObjParser {
 
   absl::Status ParseUseMaterial(absl::string_view rest) {
     while (!rest.empty() && IsBlank(rest.front())) rest.remove_prefix(1);
-    if (rest.empty()) return Error("usemtl without a material name");
-    if (FirstInvalidUtf8(std::string_view(rest.data(), rest.size())).has_value()) {
-      return Error(absl::StrCat("material name ", Quoted(rest), " is not UTF-8"));
+    if (rest.empty()) {
+      // Exporters write it for "no material": the facets that follow are in `default`, as those
+      // before any usemtl are.
+      mesh_.warnings.push_back(absl::StrCat(reader_.path(), ":", line_,
+                                            ": usemtl without a name: the facets after it are in "
+                                            "material 'default'"));
+      rest = "default";
+    }
+    if (const std::optional<uint64_t> bad =
+            FirstInvalidUtf8(std::string_view(rest.data(), rest.size()))) {
+      return Error(absl::StrCat(
+          "material name ", Quoted(rest), " is not UTF-8 (byte ",
+          absl::Hex(static_cast<unsigned char>(rest[*bad]), absl::kZeroPad2), " at byte ", *bad + 1,
+          " of the name; a Latin-1 or Windows-1252 file? convert it first, e.g. ",
+          "iconv -f latin1 -t utf-8)"));
     }
     saw_usemtl_ = true;
     current_.assign(rest.data(), rest.size());

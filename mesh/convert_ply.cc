@@ -90,6 +90,7 @@ struct Element {
 struct PlyHeader {
   Format format = Format::kAscii;
   std::vector<Element> elements;
+  std::vector<std::string> warnings;  // header lines skipped
 };
 
 // Parses a `property` line's tokens after the keyword.
@@ -123,6 +124,8 @@ absl::StatusOr<PlyHeader> ParseHeader(BlockReader& reader) {
   absl::string_view line;
   if (!reader.NextLine(&line) || StripBlanks(line) != "ply") {
     MORTAR_RETURN_IF_ERROR(reader.io_status());
+    const std::string encoding = convert_internal::ForeignTextEncoding(line);
+    if (!encoding.empty()) return convert_internal::EncodingError(path, "a PLY header", encoding);
     return absl::InvalidArgumentError(
         absl::StrCat(path, ": not a PLY file (the first line must be 'ply')"));
   }
@@ -172,7 +175,9 @@ absl::StatusOr<PlyHeader> ParseHeader(BlockReader& reader) {
       MORTAR_RETURN_IF_ERROR(ParseProperty(rest, &prop, path));
       header.elements.back().properties.push_back(std::move(prop));
     } else {
-      return LineError(path, n, absl::StrCat("unknown PLY header line ", Quoted(line)));
+      // Old exporters (Blender 2.4x) write a "Created by ..." line without `comment`.
+      header.warnings.push_back(
+          absl::StrCat(path, ":", n, ": skipped unknown PLY header line ", Quoted(line)));
     }
   }
   if (!have_format) return LineError(path, reader.line_number(), "PLY header has no format line");
@@ -261,6 +266,7 @@ class PlyReader {
     const Element* vertex = nullptr;
     bool face_seen = false;
     bool face_list = false;
+    std::string stray_list;  // a face list in another element than face, for the error
     for (Element& element : header_.elements) {
       std::vector<int> roles;
       const bool is_vertex = element.name == "vertex";
@@ -278,6 +284,11 @@ class PlyReader {
           role = kFaceList;
         } else if (is_face && (prop.name == "material_index" || prop.name == "material")) {
           role = kMaterial;
+        }
+        if (role == kIgnore && !is_face &&
+            (prop.name == "vertex_indices" || prop.name == "vertex_index")) {
+          stray_list = absl::StrCat(" (its ", prop.name, " list is in element '", element.name,
+                                    "', line ", prop.line, ")");
         }
         if (role == kIgnore) continue;
         if (std::find(roles.begin(), roles.end(), role) != roles.end()) {
@@ -315,7 +326,16 @@ class PlyReader {
       }
     }
     if (vertex == nullptr) return Whole("PLY header has no vertex element");
-    if (!face_list) return Whole("PLY header has no face element with a vertex_indices list");
+    if (!face_list) {
+      std::string elements;
+      for (const Element& e : header_.elements) {
+        absl::StrAppend(&elements, elements.empty() ? "" : ", ", e.name, " ", e.count);
+      }
+      return Whole(
+          absl::StrCat("PLY header has no face element with a vertex_indices list "
+                       "(elements: ",
+                       elements, ")", stray_list.empty() ? ": points without facets" : stray_list));
+    }
     vertex_count_ = vertex->count;
     return absl::OkStatus();
   }
@@ -539,7 +559,10 @@ absl::StatusOr<MeshData> ReadPly(const std::string& path) {
   return convert_internal::RunGuarded(path, [&]() -> absl::StatusOr<MeshData> {
     MORTAR_ASSIGN_OR_RETURN(BlockReader reader, BlockReader::Open(path));
     MORTAR_ASSIGN_OR_RETURN(PlyHeader header, ParseHeader(reader));
-    return PlyReader(reader, std::move(header)).Run();
+    std::vector<std::string> warnings = std::move(header.warnings);
+    MORTAR_ASSIGN_OR_RETURN(MeshData mesh, PlyReader(reader, std::move(header)).Run());
+    mesh.warnings.insert(mesh.warnings.begin(), warnings.begin(), warnings.end());
+    return mesh;
   });
 }
 

@@ -250,6 +250,10 @@ absl::StatusOr<MeshData> ReadStl(const std::string& path) {
     if (LooksLikeAsciiStl(reader.data(), std::min(size, kTextSniffBytes))) {
       return AsciiStlParser(reader).Run();
     }
+    // Not binary by its size: text in another encoding is named as such.
+    const std::string encoding = convert_internal::ForeignTextEncoding(
+        absl::string_view(reader.data(), std::min(size, kTextSniffBytes)));
+    if (!encoding.empty()) return convert_internal::EncodingError(path, "ascii STL", encoding);
     if (size < kBinaryHeaderBytes) {
       return absl::InvalidArgumentError(absl::StrCat(
           path, ": not an STL file: ", size,

@@ -22,6 +22,8 @@ struct MeshData {
   // (written as version 1).
   std::vector<uint16_t> materials = {};  // (initialised, so that {xyz, facets} stays enough)
   std::vector<std::string> material_names = {};
+  // What a reader of another tool's file skipped or assumed, one line each, for the log.
+  std::vector<std::string> warnings = {};
   uint64_t vertex_count() const { return xyz.size() / 3; }
   uint64_t facet_count() const { return facets.size() / 3; }
 };

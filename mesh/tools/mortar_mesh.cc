@@ -154,6 +154,7 @@ int RunConvert(const std::string& input, const std::string& output, bool force) 
   }
   absl::StatusOr<MeshData> mesh = ReadForeignMesh(input);
   if (!mesh.ok()) return Fail(std::string(mesh.status().message()));
+  for (const std::string& warning : mesh->warnings) std::cerr << "warning: " << warning << "\n";
   if (absl::Status st = WriteMesh(output, *mesh, force); !st.ok()) {
     return Fail(std::string(st.message()));
   }

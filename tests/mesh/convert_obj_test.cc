@@ -79,11 +79,23 @@ TEST(ConvertObj, NoUsemtlMeansNoMaterialsAndVersionOne) {
   EXPECT_TRUE(mesh->material_names.empty());
 }
 
-TEST(ConvertObj, UsemtlWithoutANameIsAnErrorNamingTheLine) {
-  auto mesh = Obj("v 0 0 0\nusemtl\n");
-  ASSERT_FALSE(mesh.ok());
-  EXPECT_NE(mesh.status().message().find(":2:"), std::string::npos) << mesh.status();
-  EXPECT_NE(mesh.status().message().find("usemtl without a material name"), std::string::npos);
+// Exporters write a bare usemtl for "no material": the facets after it are in `default`, with a
+// warning naming the line.
+TEST(ConvertObj, UsemtlWithoutANameMeansDefaultWithAWarning) {
+  auto mesh = Obj("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\nusemtl rock\nf 1 3 2\nusemtl  \nf 2 1 3\n");
+  ASSERT_TRUE(mesh.ok()) << mesh.status();
+  EXPECT_EQ(mesh->material_names, (std::vector<std::string>{"default", "rock"}));
+  EXPECT_EQ(mesh->materials, (std::vector<uint16_t>{0, 1, 0}));
+  ASSERT_EQ(mesh->warnings.size(), 1u);
+  EXPECT_NE(mesh->warnings[0].find("scene.obj:7: usemtl without a name"), std::string::npos)
+      << mesh->warnings[0];
+}
+
+// A Latin-1 material name is refused as not UTF-8, naming the byte and the likely encoding.
+TEST(ConvertObj, ALatin1MaterialNameIsNamedAsSuch) {
+  auto mesh = Obj("v 0 0 0\nv 1 0 0\nv 0 1 0\nusemtl Terraind\xe6k\nf 1 2 3\n");
+  EXPECT_TRUE(Invalid(mesh, {"scene.obj:4: material name 'Terraind\\xe6k' is not UTF-8",
+                             "byte e6 at byte 9", "Latin-1"}));
 }
 
 TEST(ConvertObj, AcceptsAllFaceIndexForms) {

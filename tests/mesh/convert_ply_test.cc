@@ -365,7 +365,6 @@ TEST(ConvertPly, RejectsBadHeaderLinesNamingTheLine) {
        "mesh.ply:4: property line must end with exactly one name"},
       {"ply\nformat ascii 1.0\nelement vertex 1\nproperty float x y\n",
        "mesh.ply:4: property line must end"},
-      {"ply\nformat ascii 1.0\nvertices 3\n" + tail, "mesh.ply:3: unknown PLY header line"},
       {"ply\nformat ascii 1.0\nelement vertex 0\nproperty float x\n", "without 'end_header'"},
       {"ply\nformat ascii 1.0\n" + tail + "", ""},
   };
@@ -432,6 +431,37 @@ TEST(ConvertPly, NoMaterialPropertyMeansNoMaterials) {
   auto mesh = Ply(MakeHeader("ascii", elems) + MakeBody("ascii", elems));
   ASSERT_TRUE(mesh.ok()) << mesh.status();
   EXPECT_TRUE(mesh->materials.empty());
+}
+
+// Old exporters (Blender 2.4x) write "Created by ..." without `comment`: such lines are skipped,
+// each with a warning naming it.
+TEST(ConvertPly, UnknownHeaderLinesAreSkippedWithAWarning) {
+  const std::string text =
+      "ply\nformat ascii 1.0\nCreated by Blender3D 247 - www.blender.org, source file: \n"
+      "element vertex 3\nproperty float x\nproperty float y\nproperty float z\n"
+      "vertices 3\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n"
+      "0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n";
+  auto mesh = Ply(text);
+  ASSERT_TRUE(mesh.ok()) << mesh.status();
+  EXPECT_EQ(mesh->facet_count(), 1u);
+  ASSERT_EQ(mesh->warnings.size(), 2u);
+  EXPECT_NE(mesh->warnings[0].find("mesh.ply:3: skipped unknown PLY header line 'Created by"),
+            std::string::npos)
+      << mesh->warnings[0];
+  EXPECT_NE(mesh->warnings[1].find("mesh.ply:8: skipped unknown PLY header line 'vertices 3'"),
+            std::string::npos)
+      << mesh->warnings[1];
+}
+
+// A point cloud is refused saying so, and a face list put in another element says where it is.
+TEST(ConvertPly, NoFaceElementSaysWhatThereIs) {
+  const std::string head =
+      "ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\n"
+      "property float y\nproperty float z\n";
+  EXPECT_TRUE(Invalid(Ply(head + "end_header\n0 0 0\n"),
+                      {"no face element", "(elements: vertex 1): points without facets"}));
+  EXPECT_TRUE(Invalid(Ply(head + "property list uchar int vertex_indices\nend_header\n0 0 0 0\n"),
+                      {"its vertex_indices list is in element 'vertex', line 7"}));
 }
 
 }  // namespace

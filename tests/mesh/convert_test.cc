@@ -198,5 +198,45 @@ TEST(ConvertRobustness, CorruptedBytesNeverCrash) {
   }
 }
 
+// Text in UTF-16 or UTF-32 (with or without a byte-order mark) is named as such, whatever the
+// format, with the way to convert it; a UTF-8 byte-order mark is read through.
+std::string Utf16(const std::string& ascii, bool big_endian, bool bom) {
+  std::string out;
+  if (bom) out = big_endian ? "\xFE\xFF" : "\xFF\xFE";
+  for (char c : ascii) {
+    if (big_endian) out.push_back('\0');
+    out.push_back(c);
+    if (!big_endian) out.push_back('\0');
+  }
+  return out;
+}
+
+TEST(ConvertDispatch, NamesUtf16AndUtf32Text) {
+  testing::TempDir dir;
+  for (const Sample& s : {Sample{"square.obj", kObj}, Sample{"square.ply", kAsciiPly},
+                          Sample{"square.stl", kAsciiStl}}) {
+    SCOPED_TRACE(s.name);
+    const struct {
+      std::string bytes;
+      const char* says;
+    } cases[] = {
+        {Utf16(s.bytes, true, true), "UTF-16 BE (byte-order mark FE FF)"},
+        {Utf16(s.bytes, false, true), "UTF-16 LE (byte-order mark FF FE)"},
+        {Utf16(s.bytes, true, false), "UTF-16 BE without a byte-order mark"},
+        {Utf16(s.bytes, false, false), "UTF-16 LE without a byte-order mark"},
+        {std::string("\xFF\xFE\0\0", 4) + Utf16(Utf16(s.bytes, false, false), false, false),
+         "UTF-32 LE"}};
+    for (const auto& c : cases) {
+      const std::string path = WriteTemp(dir, s.name, c.bytes);
+      EXPECT_TRUE(
+          Invalid(ReadForeignMesh(path), {path + ": the file is " + c.says, "iconv -f UTF-"}));
+    }
+    auto bom = ReadForeignMesh(WriteTemp(dir, s.name, "\xEF\xBB\xBF" + s.bytes));
+    if (s.name != std::string("square.ply")) {
+      EXPECT_TRUE(bom.ok()) << bom.status();
+    }
+  }
+}
+
 }  // namespace
 }  // namespace mortar::mesh

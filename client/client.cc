@@ -9,10 +9,13 @@
 #include <thread>
 
 #include "absl/cleanup/cleanup.h"
+#include "absl/strings/ascii.h"
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_split.h"
 #include "client/grpc_status.h"
 #include "client/rpc_messages.h"
 #include "client/stream_call.h"
+#include "common/file_io.h"
 #include "common/status_macros.h"
 #include "grpc/health/v1/health.grpc.pb.h"
 
@@ -51,7 +54,59 @@ std::chrono::system_clock::time_point After(double seconds) {
          std::chrono::microseconds(static_cast<int64_t>(seconds * 1e6));
 }
 
+absl::StatusOr<std::string> ReadPem(const std::string& path, const char* what) {
+  absl::StatusOr<std::string> text = ReadWholeFile(path);
+  if (!text.ok()) {
+    return absl::FailedPreconditionError(
+        absl::StrCat(what, " ", path, ": ", text.status().message()));
+  }
+  if (text->find("-----BEGIN ") == std::string::npos) {
+    return absl::FailedPreconditionError(
+        absl::StrCat(what, " ", path, ": not a PEM file (no '-----BEGIN ' line)"));
+  }
+  return text;
+}
+
+// TLS credentials when the options name a CA, else insecure ones.
+absl::StatusOr<std::shared_ptr<grpc::ChannelCredentials>> ChannelCredentials(
+    const ClientOptions& options, grpc::ChannelArguments& args) {
+  if (options.tls_ca.empty()) {
+    if (!options.tls_cert.empty() || !options.tls_key.empty() || !options.tls_server_name.empty()) {
+      return absl::InvalidArgumentError(
+          "a client certificate or TLS server name without a CA: give the CA (--tls-ca) too");
+    }
+    return grpc::InsecureChannelCredentials();
+  }
+  if (options.tls_cert.empty() != options.tls_key.empty()) {
+    return absl::InvalidArgumentError(
+        "a client certificate needs its key and the key its certificate: give both");
+  }
+  grpc::SslCredentialsOptions ssl;
+  MORTAR_ASSIGN_OR_RETURN(ssl.pem_root_certs, ReadPem(options.tls_ca, "TLS CA"));
+  if (!options.tls_cert.empty()) {
+    MORTAR_ASSIGN_OR_RETURN(ssl.pem_cert_chain, ReadPem(options.tls_cert, "client certificate"));
+    MORTAR_ASSIGN_OR_RETURN(ssl.pem_private_key, ReadPem(options.tls_key, "client key"));
+  }
+  if (!options.tls_server_name.empty()) {
+    args.SetSslTargetNameOverride(options.tls_server_name);
+  }
+  return grpc::SslCredentials(ssl);
+}
+
 }  // namespace
+
+absl::StatusOr<std::string> ReadClientToken(const std::string& path) {
+  absl::StatusOr<std::string> text = ReadWholeFile(path);
+  if (!text.ok()) {
+    return absl::FailedPreconditionError(
+        absl::StrCat("token file ", path, ": ", text.status().message()));
+  }
+  for (absl::string_view line : absl::StrSplit(*text, '\n')) {
+    line = absl::StripAsciiWhitespace(line);
+    if (!line.empty() && line.front() != '#') return std::string(line);
+  }
+  return absl::InvalidArgumentError(absl::StrCat("token file ", path, ": no token in it"));
+}
 
 absl::StatusOr<std::unique_ptr<Client>> Client::Connect(const ClientOptions& options) {
   if (options.target.empty()) return absl::InvalidArgumentError("no server target given");
@@ -67,8 +122,10 @@ absl::StatusOr<std::unique_ptr<Client>> Client::Connect(const ClientOptions& opt
   // attempt, and at 100 ms a loaded server's handshake failed calls with UNAVAILABLE.
   args.SetInt(GRPC_ARG_INITIAL_RECONNECT_BACKOFF_MS, 100);
   args.SetInt(GRPC_ARG_MAX_RECONNECT_BACKOFF_MS, 1000);
+  MORTAR_ASSIGN_OR_RETURN(std::shared_ptr<grpc::ChannelCredentials> credentials,
+                          ChannelCredentials(options, args));
   std::shared_ptr<grpc::Channel> channel =
-      grpc::CreateCustomChannel(options.target, grpc::InsecureChannelCredentials(), args);
+      grpc::CreateCustomChannel(options.target, credentials, args);
   if (channel == nullptr) {
     return absl::InvalidArgumentError(absl::StrCat("cannot create a channel to ", options.target));
   }
@@ -80,8 +137,9 @@ Client::Client(ClientOptions options, std::shared_ptr<grpc::Channel> channel)
       channel_(std::move(channel)),
       stub_(v1::RayService::NewStub(channel_)) {}
 
-void Client::SetDeadline(grpc::ClientContext& context) const {
+void Client::PrepareContext(grpc::ClientContext& context) const {
   if (options_.deadline_seconds > 0) context.set_deadline(After(options_.deadline_seconds));
+  if (!options_.token.empty()) context.AddMetadata("authorization", "Bearer " + options_.token);
 }
 
 absl::Status Client::WaitForServing(double timeout_seconds) {
@@ -91,6 +149,7 @@ absl::Status Client::WaitForServing(double timeout_seconds) {
   std::string last = "no answer";
   for (;;) {
     grpc::ClientContext context;
+    if (!options_.token.empty()) context.AddMetadata("authorization", "Bearer " + options_.token);
     context.set_deadline(After(std::clamp(timeout_seconds, 0.05, 1.0)));
     grpc::health::v1::HealthCheckRequest request;
     grpc::health::v1::HealthCheckResponse response;
@@ -113,7 +172,7 @@ absl::Status Client::WaitForServing(double timeout_seconds) {
 
 absl::StatusOr<v1::SceneInfo> Client::GetSceneInfo() {
   grpc::ClientContext context;
-  SetDeadline(context);
+  PrepareContext(context);
   v1::SceneInfo info;
   MORTAR_RETURN_IF_ERROR(ToAbslStatus(stub_->GetSceneInfo(&context, {}, &info)));
   return info;
@@ -176,7 +235,7 @@ absl::Status Client::Run(bool occlusion, const RaySource& next, const HitSink* h
   };
 
   grpc::ClientContext context;
-  SetDeadline(context);
+  PrepareContext(context);
   const MessageInfo only{0, 0, first.rays};
   if (second.rays == 0) {  // one message: the unary RPC, whose errors name rays of the input
     if (occlusion) {
@@ -272,7 +331,7 @@ absl::Status Client::IntersectAllBlocks(const RaySource& next, uint32_t max_hits
     return absl::OkStatus();
   };
   grpc::ClientContext context;
-  SetDeadline(context);
+  PrepareContext(context);
   if (second.rays == 0) {
     v1::MultiHitBatch answer;
     MORTAR_RETURN_IF_ERROR(ToAbslStatus(stub_->IntersectAll(&context, first.batch, &answer)));
@@ -325,7 +384,7 @@ absl::Status Client::FacetQuery(const v1::FacetQueryRequest& request, const Face
       expected = static_cast<uint64_t>(n);
     }
     grpc::ClientContext context;
-    SetDeadline(context);
+    PrepareContext(context);
     std::unique_ptr<grpc::ClientReader<v1::FacetValues>> reader = stub_->FacetQuery(&context, part);
     v1::FacetValues values;
     uint64_t got = 0;
@@ -363,7 +422,8 @@ absl::Status Client::FacetQuery(const v1::FacetQueryRequest& request, const Face
 }
 
 std::unique_ptr<FacetCursor> Client::OpenFacets(const v1::FacetRequest& request) {
-  return std::make_unique<FacetCursor>(*stub_, request, options_.deadline_seconds);
+  return std::make_unique<FacetCursor>(*stub_, request,
+                                       [this](grpc::ClientContext& c) { PrepareContext(c); });
 }
 
 }  // namespace mortar::client

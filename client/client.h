@@ -40,9 +40,19 @@ struct ClientOptions {
   // Must name t, facet, material or normals, so that a hit is told from a miss.
   uint32_t hit_fields = kAllHitFields;
   RayPrecision ray_precision = RayPrecision::kAuto;
+  // Who the client is (README "Authentication"). TLS when tls_ca is given: the PEM file of the CA
+  // that signed the server's certificate; tls_cert and tls_key (PEM files) add a client
+  // certificate for mutual TLS; tls_server_name checks the certificate for that name instead of
+  // the target's host. A non-empty token goes with every call as "authorization: Bearer token".
+  std::string tls_ca, tls_cert, tls_key, tls_server_name;
+  std::string token;
   // Called after each answered message with rays done and the total (0 when unknown).
   std::function<void(uint64_t done, uint64_t total)> progress;
 };
+
+// The first token of a token file (one a line, blank lines and '#' comments skipped, as mortard's
+// --token-file): what a client sends. Errors name the file.
+absl::StatusOr<std::string> ReadClientToken(const std::string& path);
 
 // Supplies rays block by block: each call returns the next block, valid until the next call;
 // an empty span ends the input. Blocks need not match message sizes.
@@ -132,7 +142,8 @@ class Client {
 
  private:
   Client(ClientOptions options, std::shared_ptr<grpc::Channel> channel);
-  void SetDeadline(grpc::ClientContext& context) const;
+  // Every call's context: the deadline of the options and the token.
+  void PrepareContext(grpc::ClientContext& context) const;
   // Answers go to the sinks, or (when given) straight into hit_out / occluded_out at their rays.
   absl::Status Run(bool occlusion, const RaySource& next, const HitSink* hit_sink,
                    const OcclusionSink* occlusion_sink, uint64_t total_rays,

@@ -8,11 +8,8 @@
 namespace mortar::client {
 
 FacetCursor::FacetCursor(v1::RayService::Stub& stub, const v1::FacetRequest& request,
-                         double deadline_seconds) {
-  if (deadline_seconds > 0) {
-    context_.set_deadline(std::chrono::system_clock::now() +
-                          std::chrono::microseconds(static_cast<int64_t>(deadline_seconds * 1e6)));
-  }
+                         const std::function<void(grpc::ClientContext&)>& prepare) {
+  prepare(context_);
   reader_ = stub.GetFacets(&context_, request);
 }
 

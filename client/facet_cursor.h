@@ -6,6 +6,7 @@
 #include <grpcpp/grpcpp.h>
 
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <vector>
 
@@ -16,9 +17,9 @@ namespace mortar::client {
 
 class FacetCursor {
  public:
-  // Starts the call; `deadline_seconds` > 0 bounds the whole stream.
+  // Starts the call; `prepare` sets its deadline and metadata (Client::PrepareContext).
   FacetCursor(v1::RayService::Stub& stub, const v1::FacetRequest& request,
-              double deadline_seconds);
+              const std::function<void(grpc::ClientContext&)>& prepare);
   ~FacetCursor();  // cancels a call not read to its end
   FacetCursor(const FacetCursor&) = delete;
   FacetCursor& operator=(const FacetCursor&) = delete;

@@ -69,7 +69,7 @@ absl::Status Client::TraceCamera(const CameraSpec& camera, std::span<Hit> hits,
   const uint32_t fields = options_.hit_fields;
   if (fields != kAllHitFields) SetHitFieldPaths(fields, *request.mutable_hit_fields());
   grpc::ClientContext context;
-  SetDeadline(context);
+  PrepareContext(context);
   std::unique_ptr<grpc::ClientReader<v1::HitBatch>> reader = stub_->TraceCamera(&context, request);
   v1::HitBatch band;
   uint64_t done = 0, index = 0;

@@ -19,6 +19,7 @@ add_library(mortar_server
   resident_scene.cc
   scene_info.cc
   scene_loader.cc
+  security.cc
   server_options.cc
   signal_watcher.cc
 )
@@ -26,7 +27,7 @@ target_include_directories(mortar_server PUBLIC ${PROJECT_SOURCE_DIR})
 target_compile_definitions(mortar_server PRIVATE MORTAR_VERSION="${PROJECT_VERSION}")
 target_link_libraries(mortar_server
   PUBLIC mortar_raycast mortar_proto CLI11::CLI11 TBB::tbb gRPC::grpc++
-  PRIVATE gRPC::grpc++_reflection spdlog::spdlog Threads::Threads)
+  PRIVATE gRPC::grpc++_reflection spdlog::spdlog Threads::Threads OpenSSL::Crypto)
 
 add_executable(mortard tools/mortard.cc)
 target_link_libraries(mortard PRIVATE mortar_log mortar_server spdlog::spdlog)

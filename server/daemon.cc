@@ -13,6 +13,7 @@
 #include <chrono>
 #include <cstdio>
 #include <memory>
+#include <mutex>
 #include <optional>
 #include <thread>
 
@@ -28,6 +29,7 @@
 #include "server/resident_scene.h"
 #include "server/scene_info.h"
 #include "server/scene_loader.h"
+#include "server/security.h"
 #include "server/signal_watcher.h"
 #include "spdlog/spdlog.h"
 
@@ -46,13 +48,16 @@ absl::Status WritePidFile(const std::string& path) {
 
 // Rank 0's gRPC server, listening before the scene loads so that health can say NOT_SERVING.
 absl::StatusOr<std::unique_ptr<grpc::Server>> Listen(const ServerOptions& options,
-                                                     RayServiceImpl& service,
-                                                     std::string& address) {
+                                                     RayServiceImpl& service, std::string& address,
+                                                     std::shared_ptr<TokenAuthProcessor>& tokens) {
+  MORTAR_ASSIGN_OR_RETURN(ListenSecurity security, MakeListenSecurity(options));
+  spdlog::info("security {}: {}", options.listen, security.description);
+  tokens = security.tokens;
   grpc::EnableDefaultHealthCheckService(true);
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   grpc::ServerBuilder builder;
   int port = 0;
-  builder.AddListeningPort(options.listen, grpc::InsecureServerCredentials(), &port);
+  builder.AddListeningPort(options.listen, security.credentials, &port);
   builder.RegisterService(&service);
   builder.SetMaxReceiveMessageSize(static_cast<int>(options.max_message_bytes));
   builder.SetMaxSendMessageSize(std::numeric_limits<int>::max());
@@ -76,7 +81,21 @@ absl::Status Serve(MPI_Comm comm, const ServerOptions& options) {
   const int rank = CommRank(comm);
   std::atomic<Engine*> engine_ptr{nullptr};
   std::atomic<bool> stop_early{false};
+  std::mutex tokens_mu;
+  std::shared_ptr<TokenAuthProcessor> tokens;  // rank 0 with --token-file
   SignalWatcher watcher([&](int signo) {
+    if (signo == SIGHUP) {
+      std::lock_guard<std::mutex> lock(tokens_mu);
+      if (tokens == nullptr) {
+        spdlog::info("rank {}: SIGHUP received; nothing to reload (no --token-file here)", rank);
+      } else if (const absl::Status st = tokens->Reload(); !st.ok()) {
+        spdlog::error("SIGHUP: tokens not reloaded, the {} in force stay: {}",
+                      tokens->token_count(), std::string(st.message()));
+      } else {
+        spdlog::info("SIGHUP: {} tokens from {}", tokens->token_count(), options.token_file);
+      }
+      return;
+    }
     spdlog::info("rank {}: {} received; stopping gracefully", rank,
                  signo == SIGINT ? "SIGINT" : "SIGTERM");
     stop_early.store(true);
@@ -88,7 +107,10 @@ absl::Status Serve(MPI_Comm comm, const ServerOptions& options) {
   std::string address;
   if (rank == 0) {
     absl::Status pid = options.pid_file.empty() ? absl::OkStatus() : WritePidFile(options.pid_file);
-    server = pid.ok() ? Listen(options, service, address) : pid;
+    std::shared_ptr<TokenAuthProcessor> listening_tokens;
+    server = pid.ok() ? Listen(options, service, address, listening_tokens) : pid;
+    std::lock_guard<std::mutex> lock(tokens_mu);
+    tokens = std::move(listening_tokens);
   }
   MORTAR_RETURN_IF_ERROR(AgreeOnStatus(comm, server.status()));
 

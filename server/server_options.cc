@@ -43,6 +43,17 @@ void AddServerOptions(CLI::App& app, ServerOptions& o) {
                  "Chunk directory to reuse when it was made from this mesh, else to write");
   app.add_option("--listen", o.listen, "gRPC address of rank 0")->capture_default_str();
   app.add_option("--pid-file", o.pid_file, "Write rank 0's pid here (signal it to stop)");
+  app.add_option("--tls-cert", o.tls_cert, "TLS: the server's certificate chain (PEM)");
+  app.add_option("--tls-key", o.tls_key, "TLS: the certificate's private key (PEM)");
+  app.add_option("--tls-client-ca", o.tls_client_ca,
+                 "Mutual TLS: clients must present a certificate signed by this CA (PEM)");
+  app.add_option("--token-file", o.token_file,
+                 "Bearer tokens, one a line ('#' comments): a call without one of them gets "
+                 "UNAUTHENTICATED; read again on SIGHUP");
+  app.add_flag("--open-health,!--no-open-health", o.open_health,
+               "grpc.health.v1.Health answers without a token (default on)");
+  app.add_flag("--allow-insecure", o.allow_insecure,
+               "Listen on an address other hosts can reach with neither TLS nor tokens");
   app.add_option("--max-batch-rays", o.max_batch_rays,
                  "Rays one RayBatch may hold; more get RESOURCE_EXHAUSTED")
       ->capture_default_str()
@@ -129,6 +140,13 @@ absl::Status Validate(const ServerOptions& o) {
   if (o.listen.find(':') == std::string::npos) {
     return absl::InvalidArgumentError(
         absl::StrCat("--listen ", o.listen, ": expected HOST:PORT, e.g. 127.0.0.1:50051"));
+  }
+  if (o.tls_cert.empty() != o.tls_key.empty()) {
+    return absl::InvalidArgumentError("--tls-cert and --tls-key go together: give both or neither");
+  }
+  if (!o.tls_client_ca.empty() && o.tls_cert.empty()) {
+    return absl::InvalidArgumentError(
+        "--tls-client-ca needs --tls-cert and --tls-key (mutual TLS is TLS first)");
   }
   return absl::OkStatus();
 }

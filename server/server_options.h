@@ -23,6 +23,11 @@ struct ServerOptions {
   uint64_t max_exchange_bytes = uint64_t{512} << 20;
   std::string cache_dir;  // empty: partition in memory only
   std::string listen = "127.0.0.1:50051";
+  // Who may call (server/security.h): TLS from PEM files, mutual with a client CA; bearer tokens.
+  std::string tls_cert, tls_key, tls_client_ca;
+  std::string token_file;
+  bool open_health = true;      // grpc.health.v1.Health answers without a token
+  bool allow_insecure = false;  // listen off loopback with neither TLS nor tokens
   std::string pid_file;
   uint64_t max_batch_rays = uint64_t{1} << 20;
   uint32_t max_hits = 64;                       // IntersectAll: the largest RayBatch.max_hits

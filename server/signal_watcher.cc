@@ -13,6 +13,7 @@ sigset_t StopSignals() {
   sigemptyset(&set);
   sigaddset(&set, SIGTERM);
   sigaddset(&set, SIGINT);
+  sigaddset(&set, SIGHUP);   // reload (the token file)
   sigaddset(&set, SIGUSR2);  // only to wake the watcher when it is destroyed
   return set;
 }

@@ -234,6 +234,18 @@ int Main(int argc, char** argv) {
   app.add_option("--server", options.target, "Server address HOST:PORT")->capture_default_str();
   app.add_option("--deadline", options.deadline_seconds,
                  "Deadline of each RPC in seconds (0: none)");
+  std::string token_file;
+  app.add_option("--tls-ca", options.tls_ca,
+                 "TLS: verify the server's certificate against this CA (PEM); without it the "
+                 "connection is plain");
+  app.add_option("--tls-cert", options.tls_cert, "Mutual TLS: this client's certificate (PEM)");
+  app.add_option("--tls-key", options.tls_key, "Mutual TLS: its private key (PEM)");
+  app.add_option("--tls-server-name", options.tls_server_name,
+                 "TLS: the name the server's certificate must carry, when not --server's host");
+  app.add_option("--token-file", token_file,
+                 "Send the first token of this file ('#' comments) as a bearer token "
+                 "(MORTAR_TOKEN_FILE when not given)")
+      ->envname("MORTAR_TOKEN_FILE");
   app.add_option("--wait", wait_seconds,
                  "Wait up to SECONDS for the server to report SERVING first (0: don't wait)");
   app.add_option("--max-rays-per-message", options.max_rays_per_message,
@@ -313,6 +325,11 @@ int Main(int argc, char** argv) {
   options.ray_precision = f64_rays   ? RayPrecision::kF64
                           : f32_rays ? RayPrecision::kF32
                                      : RayPrecision::kAuto;
+  if (!token_file.empty()) {
+    absl::StatusOr<std::string> token = ReadClientToken(token_file);
+    if (!token.ok()) return Fail(kExitBadInput, token.status());
+    options.token = std::move(*token);
+  }
   absl::StatusOr<std::unique_ptr<Client>> client = Client::Connect(options);
   if (!client.ok()) return Fail(kExitBadInput, client.status());
   if (wait_seconds > 0) {

@@ -16,6 +16,13 @@ foreach(name correctness api lifecycle)
                       TIMEOUT 300)
 endforeach()
 
+# Who may call: tokens (SIGHUP reload), health, TLS and mutual TLS with certificates made by
+# openssl at test time, and the refusal to listen off loopback unprotected.
+add_executable(server_security_test server_security_test.cc)
+target_link_libraries(server_security_test PRIVATE mortar_server_test_support GTest::gtest_main)
+add_dependencies(server_security_test mortard mortar_query)
+mortar_add_mpi_test(NAME server_security TARGET server_security_test DRIVER NP 1 2 TIMEOUT 300)
+
 # TraceCamera: frames made on the server against the same frames sent as rays.
 add_executable(server_camera_test server_camera_test.cc)
 target_link_libraries(server_camera_test PRIVATE mortar_server_test_support
@@ -58,6 +65,9 @@ mortar_add_mpi_test(NAME server_halo_exchange_mpi TARGET server_halo_exchange_mp
 # mortard's CPU share: the binding warning and the default tracing threads (the warning at start-up
 # under a real --bind-to core is in server_lifecycle).
 mortar_add_gtest(NAME server_cpu_share_test SOURCES cpu_share_test.cc LIBS mortar_server)
+
+# Who may call, without a server: loopback addresses, the token file, the token check.
+mortar_add_gtest(NAME server_security_unit_test SOURCES security_test.cc LIBS mortar_server)
 
 # The serving engine with a fake tracer (no Embree): rounds, forwarding, merge, cancel, errors.
 add_executable(server_engine_mpi_test engine_mpi_test.cc)

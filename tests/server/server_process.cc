@@ -210,6 +210,11 @@ std::unique_ptr<client::Client> ServerProcess::Connect(double deadline_seconds,
   options.target = address_;
   options.deadline_seconds = deadline_seconds;
   options.max_rays_per_message = max_rays_per_message;
+  options.tls_ca = config_.tls_ca;
+  options.tls_cert = config_.tls_cert;
+  options.tls_key = config_.tls_key;
+  options.tls_server_name = config_.tls_server_name;
+  options.token = config_.token;
   absl::StatusOr<std::unique_ptr<client::Client>> c = client::Client::Connect(options);
   return c.ok() ? std::move(*c) : nullptr;
 }

@@ -22,6 +22,8 @@ struct ServerConfig {
   std::string listen = "127.0.0.1:0";
   std::string bind_to;                   // mpiexec --bind-to (replacing the test flags' own)
   double start_timeout_s = 120;          // for the port line and for SERVING
+  // What Connect's clients carry (ClientOptions: TLS files, server name, token).
+  std::string tls_ca, tls_cert, tls_key, tls_server_name, token;
 };
 
 class ServerProcess {

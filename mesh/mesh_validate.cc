@@ -170,10 +170,10 @@ absl::StatusOr<MeshStats> CheckMesh(const std::string& path, const MeshCheckOpti
   if (mesh.has_materials()) {
     stats.material_names = mesh.material_names();
     stats.facets_per_material.assign(stats.material_names.size(), 0);
-    constexpr uint64_t kBlock = 1 << 16;
-    std::vector<uint16_t> ids(kBlock);
-    for (uint64_t f = 0; f < stats.facet_count; f += kBlock) {
-      const uint64_t n = std::min(kBlock, stats.facet_count - f);
+    constexpr uint64_t kMaterialBlock = 1 << 16;
+    std::vector<uint16_t> ids(kMaterialBlock);
+    for (uint64_t f = 0; f < stats.facet_count; f += kMaterialBlock) {
+      const uint64_t n = std::min(kMaterialBlock, stats.facet_count - f);
       MORTAR_RETURN_IF_ERROR(mesh.ReadMaterials(f, n, ids.data()));
       for (uint64_t i = 0; i < n; ++i) ++stats.facets_per_material[ids[i]];
     }

@@ -447,6 +447,7 @@ TEST_F(Queries, SunLightsTheValleyFloorOnlyAboveTheWall) {
   EXPECT_EQ(high_west_lit, high_west);
   EXPECT_GT(low_west, 0u);
   EXPECT_EQ(low_west_lit, 0u);
+  EXPECT_GT(east, 0u);
   EXPECT_EQ(east_lit, 0u);  // faces away from a sun lower than its slope
 }
 

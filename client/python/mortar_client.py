@@ -561,17 +561,57 @@ def _method_path(service, name):
     return f"/{service.full_name}/{service.methods_by_name[name].name}"
 
 
+def read_token_file(path):
+    """The first token of a token file (one a line; blank lines and '#' comments skipped)."""
+    with open(path, encoding="utf-8") as f:
+        for line in f:
+            line = line.strip()
+            if line and not line.startswith("#"):
+                return line
+    raise ValueError(f"token file {path}: no token in it")
+
+
 class Client:
     """A connection to one mortard (rank 0's gRPC address, "host:port")."""
 
-    def __init__(self, target, deadline=None):
-        """Opens an insecure channel to `target` ("host:port"); does not wait for the server.
+    def __init__(self, target, deadline=None, *, tls_ca=None, tls_cert=None, tls_key=None,
+                 tls_server_name=None, token=None, token_file=None):
+        """Opens a channel to `target` ("host:port"); does not wait for the server.
 
         deadline: seconds per call (a whole stream is one call), None for none.
+        tls_ca: path of the PEM CA that signed the server's certificate: the channel is TLS
+            (else plain); tls_cert and tls_key (PEM paths) add a client certificate for mutual
+            TLS; tls_server_name: the name the certificate must carry, when not target's host.
+        token, or token_file (its first token; '#' comments): sent with every call as
+            "authorization: Bearer <token>".
         """
         self._target = target
         self._deadline = deadline
-        self._channel = grpc.insecure_channel(target, options=_CHANNEL_OPTIONS)
+        if token_file is not None:
+            if token is not None:
+                raise ValueError("give token or token_file, not both")
+            token = read_token_file(token_file)
+        self._metadata = (("authorization", "Bearer " + token),) if token else None
+        options = list(_CHANNEL_OPTIONS)
+        if tls_ca is None:
+            if tls_cert is not None or tls_key is not None or tls_server_name is not None:
+                raise ValueError("a client certificate or TLS server name without tls_ca")
+            self._channel = grpc.insecure_channel(target, options=options)
+        else:
+            if (tls_cert is None) != (tls_key is None):
+                raise ValueError("tls_cert and tls_key go together")
+
+            def pem(path):
+                with open(path, "rb") as f:
+                    return f.read()
+
+            credentials = grpc.ssl_channel_credentials(
+                root_certificates=pem(tls_ca),
+                private_key=pem(tls_key) if tls_key else None,
+                certificate_chain=pem(tls_cert) if tls_cert else None)
+            if tls_server_name is not None:
+                options.append(("grpc.ssl_target_name_override", tls_server_name))
+            self._channel = grpc.secure_channel(target, credentials, options=options)
         self._stub = mortar_pb2_grpc.RayServiceStub(self._channel)
         # The ray RPCs carry bytes made and read by the codec above, not protobuf objects.
         service = mortar_pb2.DESCRIPTOR.services_by_name["RayService"]
@@ -617,7 +657,8 @@ class Client:
         while True:
             try:
                 answer = self._health_check(health_pb2.HealthCheckRequest(),
-                                            timeout=min(max(timeout, 0.05), 1.0))
+                                            timeout=min(max(timeout, 0.05), 1.0),
+                                            metadata=self._metadata)
                 if answer.status == health_pb2.HealthCheckResponse.SERVING:
                     return
                 last = "health status " + health_pb2.HealthCheckResponse.ServingStatus.Name(
@@ -633,7 +674,8 @@ class Client:
     def scene_info(self):
         """The server's mortar.v1.SceneInfo message."""
         try:
-            return self._stub.GetSceneInfo(mortar_pb2.SceneInfoRequest(), timeout=self._deadline)
+            return self._stub.GetSceneInfo(mortar_pb2.SceneInfoRequest(), timeout=self._deadline,
+                                           metadata=self._metadata)
         except grpc.RpcError as e:
             raise MortarError(e.code(), e.details()) from None
 
@@ -741,7 +783,8 @@ class Client:
         self.last_stats = mortar_pb2.TraceStats()
         out_ids, sky, lit = [], [], []
         try:
-            for block in self._facet_query(request, timeout=self._deadline):
+            for block in self._facet_query(request, timeout=self._deadline,
+                                           metadata=self._metadata):
                 n = len(block.ids)
                 if (rays_per_facet > 0 and len(block.skyview) != n) or \
                         len(block.lit) != n * len(directions):
@@ -796,7 +839,8 @@ class Client:
         self.last_f64_rays = 0
         done = index = 0
         try:
-            for data in self._trace_camera(request, timeout=self._deadline):
+            for data in self._trace_camera(request, timeout=self._deadline,
+                                           metadata=self._metadata):
                 split = _split_hits(data, index)
                 rays = _band_rays(split[1])
                 if rays == 0 or rays % width or rays > n - done:
@@ -851,7 +895,8 @@ class Client:
 
         if len(messages) == 1:  # the unary RPC, whose errors name rays of the input
             try:
-                answer = self._unary[kind](encode(messages[0]), timeout=self._deadline)
+                answer = self._unary[kind](encode(messages[0]), timeout=self._deadline,
+                                           metadata=self._metadata)
             except grpc.RpcError as e:
                 raise MortarError(e.code(), e.details()) from None
             _add_stats(self.last_stats, decode(answer, messages[0]))
@@ -871,7 +916,7 @@ class Client:
                     return
                 yield encode(m)
 
-        call = self._stream[kind](requests(), timeout=self._deadline)
+        call = self._stream[kind](requests(), timeout=self._deadline, metadata=self._metadata)
         answered = 0
         try:
             for answer in call:

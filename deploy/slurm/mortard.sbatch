@@ -34,6 +34,14 @@
 #   MORTAR_ADDRESS_FILE  where HOST:PORT goes (default: mortard.address in the directory sbatch
 #                        ran in); removed when the job ends
 #   MORTAR_MPIRUN_ARGS   more mpirun options, e.g. "--mca btl_tcp_if_include 10.1.0.0/16"
+#   MORTAR_TLS_CERT, MORTAR_TLS_KEY, MORTAR_TLS_CLIENT_CA, MORTAR_TOKEN_FILE
+#                        --tls-cert, --tls-key, --tls-client-ca, --token-file (README,
+#                        Authentication): rank 0 listens on 0.0.0.0, so mortard refuses to start
+#                        without TLS or tokens (tokens off loopback need TLS too) unless
+#   MORTAR_ALLOW_INSECURE=1 passes --allow-insecure
+#   MORTAR_RESTARTS      how many times a job that failed (a rank died: mpirun exits non-zero)
+#                        is started again, from the cache, within this allocation (default: 3)
+#   MORTAR_RESTART_DELAY seconds before each restart (default: 5)
 set -euo pipefail
 
 submit_dir=${SLURM_SUBMIT_DIR:-$PWD}
@@ -53,6 +61,13 @@ log=$run_dir/mortard.log
 args=(--config "$config" --listen "0.0.0.0:${MORTAR_PORT:-50051}" --pid-file "$pid_file")
 if [ -n "${MORTAR_MESH:-}" ]; then args+=(--mesh "$MORTAR_MESH"); fi
 if [ -n "${MORTAR_CACHE:-}" ]; then args+=(--cache "$MORTAR_CACHE"); fi
+if [ -n "${MORTAR_TLS_CERT:-}" ]; then args+=(--tls-cert "$MORTAR_TLS_CERT"); fi
+if [ -n "${MORTAR_TLS_KEY:-}" ]; then args+=(--tls-key "$MORTAR_TLS_KEY"); fi
+if [ -n "${MORTAR_TLS_CLIENT_CA:-}" ]; then args+=(--tls-client-ca "$MORTAR_TLS_CLIENT_CA"); fi
+if [ -n "${MORTAR_TOKEN_FILE:-}" ]; then args+=(--token-file "$MORTAR_TOKEN_FILE"); fi
+if [ "${MORTAR_ALLOW_INSECURE:-0}" = 1 ]; then args+=(--allow-insecure); fi
+restarts=${MORTAR_RESTARTS:-3}
+restart_delay=${MORTAR_RESTART_DELAY:-5}
 
 port=""
 # The address file goes with the job, unless another job has written its own there since.
@@ -63,16 +78,12 @@ cleanup() {
 trap cleanup EXIT
 
 echo "mortard.sbatch: job ${SLURM_JOB_ID:-none} on ${SLURM_JOB_NODELIST:-$host}, $ranks ranks"
-# --bind-to none: the ranks trace with threads on all the cores they are given. stdout and stderr
-# go to the job's output and to $log, which is read below for the port and for readiness.
-mpirun -np "$ranks" --bind-to none "${mpirun_args[@]}" "$bin/mortard" "${args[@]}" "$@" \
-  > >(tee "$log") 2>&1 &
-mpirun_pid=$!
 
 # SIGTERM to rank 0 stops every rank gracefully and mpirun exits 0; a SIGTERM to mpirun would
 # abort the job. Rank 0 writes its pid file right after MPI starts, so a stop that comes sooner
 # waits for it.
 stopping=""
+mpirun_pid=""
 stop() {
   local i
   stopping=1
@@ -85,25 +96,52 @@ stop() {
 }
 trap stop TERM INT
 
-# The port line comes once rank 0 listens (port 0 asks for a free one); the address file is
-# written only once the scene is loaded and the service answers.
-while [ -z "$stopping" ] && kill -0 "$mpirun_pid" 2>/dev/null; do
-  if [ -z "$port" ]; then
-    port=$(sed -n 's/^mortard: listening on .*:\([0-9][0-9]*\)$/\1/p' "$log" 2>/dev/null |
-      head -n 1 || true)
-  elif grep -q "serving  " "$log"; then
-    echo "$host:$port" > "$address_file.tmp"
-    mv "$address_file.tmp" "$address_file"
-    echo "mortard.sbatch: serving at $host:$port (written to $address_file)"
-    break
-  fi
-  sleep 0.5
-done
+# One run of the job: mpirun until it exits; its status in $status.
+run_once() {
+  : > "$log"
+  rm -f "$pid_file"
+  port=""
+  # --bind-to none: the ranks trace with threads on all the cores they are given. stdout and
+  # stderr go to the job's output and to $log, which is read below for the port and readiness.
+  mpirun -np "$ranks" --bind-to none "${mpirun_args[@]}" "$bin/mortard" "${args[@]}" "$@" \
+    > >(tee -a "$log") 2>&1 &
+  mpirun_pid=$!
 
-# A trapped signal ends `wait` early; wait again until mpirun has exited, then for its status.
-while kill -0 "$mpirun_pid" 2>/dev/null; do wait "$mpirun_pid" || true; done
-status=0
-wait "$mpirun_pid" || status=$?
-wait  # for tee, so that the job's output is complete
-echo "mortard.sbatch: mpirun exited with status $status"
+  # The port line comes once rank 0 listens (port 0 asks for a free one); the address file is
+  # written only once the scene is loaded and the service answers.
+  while [ -z "$stopping" ] && kill -0 "$mpirun_pid" 2>/dev/null; do
+    if [ -z "$port" ]; then
+      port=$(sed -n 's/^mortard: listening on .*:\([0-9][0-9]*\)$/\1/p' "$log" 2>/dev/null |
+        head -n 1 || true)
+    elif grep -q "serving  " "$log"; then
+      echo "$host:$port" > "$address_file.tmp"
+      mv "$address_file.tmp" "$address_file"
+      echo "mortard.sbatch: serving at $host:$port (written to $address_file)"
+      break
+    fi
+    sleep 0.5
+  done
+
+  # A trapped signal ends `wait` early; wait again until mpirun has exited, then for its status.
+  while kill -0 "$mpirun_pid" 2>/dev/null; do wait "$mpirun_pid" || true; done
+  status=0
+  wait "$mpirun_pid" || status=$?
+  wait  # for tee, so that the job's output is complete
+  echo "mortard.sbatch: mpirun exited with status $status"
+}
+
+# A failure (a rank killed, a node's process gone: mpirun exits non-zero) restarts the job from
+# the cache, at most $restarts times; a graceful stop or a clean exit ends it.
+attempt=0
+for (( ; ; )); do
+  run_once "$@"
+  if [ "$status" -eq 0 ] || [ -n "$stopping" ] || [ "$attempt" -ge "$restarts" ]; then break; fi
+  attempt=$((attempt + 1))
+  # Clients must not reach a dead address meanwhile.
+  if [ "$(cat "$address_file" 2>/dev/null)" = "$host:$port" ]; then rm -f "$address_file"; fi
+  echo "mortard.sbatch: restart $attempt of $restarts in $restart_delay s"
+  sleep "$restart_delay" &
+  wait $! || true
+  if [ -n "$stopping" ]; then break; fi
+done
 exit "$status"

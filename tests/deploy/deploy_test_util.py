@@ -83,19 +83,50 @@ def generate_mesh(path):
     check(r.returncode == 0, "mortar-mesh generate failed", r.stdout)
 
 
-def query_info(address, wait_s=60):
+def make_tls(directory):
+    """A CA and a server certificate for localhost and 127.0.0.1 (made now, never committed), and
+    a token file: the files mortard and mortar-query take, as a dict."""
+    files = {k: os.path.join(directory, n) for k, n in (
+        ("ca", "ca.pem"), ("ca_key", "ca.key"), ("cert", "server.pem"), ("key", "server.key"),
+        ("csr", "server.csr"), ("ext", "san.ext"), ("tokens", "tokens"))}
+    with open(files["ext"], "w") as f:
+        f.write("subjectAltName=DNS:localhost,IP:127.0.0.1\n")
+    with open(files["tokens"], "w") as f:
+        f.write("# the deploy tests\n" + os.urandom(20).hex() + "\n")
+    for argv in (["req", "-x509", "-newkey", "rsa:2048", "-nodes", "-days", "2", "-subj",
+                  "/CN=deploy test CA", "-keyout", files["ca_key"], "-out", files["ca"]],
+                 ["req", "-newkey", "rsa:2048", "-nodes", "-subj", "/CN=localhost", "-keyout",
+                  files["key"], "-out", files["csr"]],
+                 ["x509", "-req", "-in", files["csr"], "-CA", files["ca"], "-CAkey",
+                  files["ca_key"], "-CAcreateserial", "-days", "2", "-extfile", files["ext"],
+                  "-out", files["cert"]]):
+        r = run(["openssl"] + argv, timeout_s=60)
+        check(r.returncode == 0, "openssl " + argv[0] + " failed", r.stdout)
+    return files
+
+
+def tls_query_args(tls):
+    """mortar-query's flags for a server made with make_tls's files."""
+    if tls is None:
+        return []
+    return ["--tls-ca", tls["ca"], "--tls-server-name", "localhost", "--token-file",
+            tls["tokens"]]
+
+
+def query_info(address, wait_s=60, tls=None):
     """The server's SceneInfo, once it reports SERVING."""
-    r = run([BIN_DIR + "/mortar-query", "--server", address, "--wait", str(wait_s), "info"],
-            timeout_s=wait_s + 30)
+    r = run([BIN_DIR + "/mortar-query", "--server", address, "--wait", str(wait_s)] +
+            tls_query_args(tls) + ["info"], timeout_s=wait_s + 30)
     check(r.returncode == 0, f"mortar-query info on {address} failed", r.stdout)
     return json.loads(r.stdout)
 
 
-def query_hits_terrain(address):
-    """One ray straight down onto the middle of the small mesh hits it."""
-    r = run([BIN_DIR + "/mortar-query", "--server", address, "intersect",
-             "--ray", "15,15,1000,0,0,-1"], timeout_s=60)
+def query_hits_terrain(address, tls=None):
+    """One ray straight down onto the middle of the small mesh hits it; its answer line."""
+    r = run([BIN_DIR + "/mortar-query", "--server", address] + tls_query_args(tls) +
+            ["intersect", "--ray", "15,15,1000,0,0,-1"], timeout_s=60)
     check(r.returncode == 0 and r.stdout.startswith("hit"), f"no hit from {address}", r.stdout)
+    return r.stdout
 
 
 def children(pid):

@@ -1,23 +1,36 @@
 """deploy/slurm/mortard.sbatch for real: on a one-node Slurm cluster this test starts itself,
 sbatch runs the script on a small mesh at 2 ranks; it must write the address file in the submit
 directory once the service answers there, and `scancel --batch --signal=TERM` must stop it
-gracefully (job COMPLETED, exit 0, address file gone). A second job at 1 rank must reload the
-scene from the chunk cache the first one wrote. Skips, saying why, where the script cannot get a
+gracefully (job COMPLETED, exit 0, address file gone). The service is reached over TLS with a
+bearer token (certificates made by openssl now), as the script listens on 0.0.0.0. In the first
+job a rank is killed (SIGKILL): the script starts the job again from the cache and serves the same
+answer at a new address. A second job at 1 rank must reload the scene from the chunk cache the
+first one wrote. Skips, saying why, where the script cannot get a
 cluster: not root, or slurm-wlm / munge not installed (deploy/install-deps.sh --tests installs them)."""
 
 import os
 import socket
 import tempfile
 
-from deploy_test_util import (BIN_DIR, SOURCE_DIR, check, generate_mesh, log, main,
+import signal
+
+from deploy_test_util import (BIN_DIR, SOURCE_DIR, check, generate_mesh, log, main, make_tls,
                               query_hits_terrain, query_info, read, run, skip, wait_for)
 from slurm_cluster import SlurmCluster, missing_tools
 
 SCRIPT = SOURCE_DIR + "/deploy/slurm/mortard.sbatch"
 
 
-def serve_and_stop(cluster, tmp, ntasks, settings):
-    """One job: submitted from tmp, served, stopped the graceful way; returns its output."""
+def mortard_pids(mesh):
+    """The mortard ranks serving `mesh` (mpirun's command line names mortard too: not it)."""
+    r = run(["pgrep", "-f", "-x", f".*/mortard .*--mesh {mesh}.*"], timeout_s=10)
+    pids = [int(p) for p in r.stdout.split()]
+    return [p for p in pids if "mpirun" not in read(f"/proc/{p}/cmdline").split("\0")[0]]
+
+
+def serve_and_stop(cluster, tmp, ntasks, settings, tls, kill_a_rank=False):
+    """One job: submitted from tmp, served, stopped the graceful way; returns its output. With
+    kill_a_rank, a rank is killed first and the job must come back by itself."""
     address_file = os.path.join(tmp, "mortard.address")  # the script's default place
     job = cluster.sbatch(["--nodes=1", f"--ntasks-per-node={ntasks}", SCRIPT,
                           "--min-facets-per-chunk", "500"], cwd=tmp, env=settings)
@@ -32,9 +45,21 @@ def serve_and_stop(cluster, tmp, ntasks, settings):
     address = wait_for(lambda: read(address_file).strip(), 180, "the address file",
                        alive=running, detail=detail)
     log(f"job {job} serves at {address}")
-    info = query_info(address)
+    info = query_info(address, tls=tls)
     check(info["ranks"] == ntasks, f"SceneInfo says {info['ranks']} ranks", detail())
-    query_hits_terrain(address)
+    answer = query_hits_terrain(address, tls=tls)
+    if kill_a_rank:
+        pids = mortard_pids(settings["MORTAR_MESH"])
+        check(len(pids) == ntasks, f"{len(pids)} mortard processes, {ntasks} expected", detail())
+        os.kill(max(pids), signal.SIGKILL)
+        log(f"job {job}: killed mortard pid {max(pids)} (SIGKILL)")
+        wait_for(lambda: "restart 1 of" in read(output), 60, "the restart", alive=running,
+                 detail=detail)
+        address = wait_for(lambda: read(address_file).strip(), 180, "the new address file",
+                           alive=running, detail=detail)
+        log(f"job {job} serves again at {address}")
+        again = query_hits_terrain(address, tls=tls)
+        check(again == answer, f"after the restart: {again!r}, before: {answer!r}", detail())
 
     cluster.scancel("--batch", "--signal=TERM", job)
     fields = cluster.wait_job_end(job, 120)
@@ -61,8 +86,11 @@ def test():
         os.chmod(tmp, 0o755)  # munged checks that the path to its socket is reachable
         mesh, cache = os.path.join(tmp, "small.mesh"), os.path.join(tmp, "cache")
         generate_mesh(mesh)
+        tls = make_tls(tmp)
         settings = {"MORTAR_HOME": SOURCE_DIR, "MORTAR_BIN": BIN_DIR, "MORTAR_MESH": mesh,
-                    "MORTAR_CACHE": cache, "MORTAR_PORT": "0"}
+                    "MORTAR_CACHE": cache, "MORTAR_PORT": "0", "MORTAR_TLS_CERT": tls["cert"],
+                    "MORTAR_TLS_KEY": tls["key"], "MORTAR_TOKEN_FILE": tls["tokens"],
+                    "MORTAR_RESTART_DELAY": "1"}
         try:
             socket.gethostbyname(socket.gethostname())
         except OSError:
@@ -71,9 +99,9 @@ def test():
         cluster = SlurmCluster(tmp)
         try:
             cluster.start()
-            first = serve_and_stop(cluster, tmp, 2, settings)
+            first = serve_and_stop(cluster, tmp, 2, settings, tls, kill_a_rank=True)
             check("cache    wrote" in first, "the first job wrote no cache", first)
-            second = serve_and_stop(cluster, tmp, 1, settings)
+            second = serve_and_stop(cluster, tmp, 1, settings, tls)
             check(f"(cache {cache})" in second and "partitioning again" not in second,
                   "the second job did not reuse the cache", second)
             log("second job: scene loaded from the cache")

@@ -20,7 +20,9 @@ endforeach()
 # openssl at test time, and the refusal to listen off loopback unprotected.
 add_executable(server_security_test server_security_test.cc)
 target_link_libraries(server_security_test PRIVATE mortar_server_test_support GTest::gtest_main)
-add_dependencies(server_security_test mortard mortar_query)
+target_compile_definitions(server_security_test PRIVATE
+  MORTAR_PYTHON_DIR="$<TARGET_PROPERTY:mortar_python,MORTAR_PYTHON_DIR>")
+add_dependencies(server_security_test mortard mortar_query mortar_python)
 mortar_add_mpi_test(NAME server_security TARGET server_security_test DRIVER NP 1 2 TIMEOUT 300)
 
 # TraceCamera: frames made on the server against the same frames sent as rays.

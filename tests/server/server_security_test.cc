@@ -234,6 +234,22 @@ TEST_F(ServerSecurity, TlsAndMutualTls) {
         << server.Logs();
     EXPECT_TRUE(Call(server, kTokenA, certs.ca).ok());
     EXPECT_EQ(Call(server, "", certs.ca).code(), absl::StatusCode::kUnauthenticated);
+    // The Python client: TLS with the CA and the token file, and refused without the token.
+    const std::string script =
+        "import sys, mortar_client as m\n"
+        "c = m.Client(sys.argv[1], deadline=20, tls_ca=sys.argv[2], token_file=sys.argv[3])\n"
+        "print('facets', c.scene_info().facet_count)\n"
+        "try:\n"
+        "    m.Client(sys.argv[1], deadline=20, tls_ca=sys.argv[2]).scene_info()\n"
+        "except m.MortarError as e:\n"
+        "    print('refused', e.code.name)\n";
+    const std::string py = dir_.File("tls_check.py");
+    WriteFileBytes(py, script);
+    const CommandResult r = RunCommand({"env", "PYTHONPATH=" MORTAR_PYTHON_DIR, Python(), py,
+                                        server.address(), certs.ca, tokens_});
+    EXPECT_EQ(r.exit_code, 0) << r.output;
+    EXPECT_TRUE(Contains(r.output, "facets ")) << r.output;
+    EXPECT_TRUE(Contains(r.output, "refused UNAUTHENTICATED")) << r.output;
     // A plain client, or one trusting another CA, gets no connection at all.
     EXPECT_EQ(Call(server, kTokenA).code(), absl::StatusCode::kUnavailable);
     EXPECT_EQ(Call(server, kTokenA, certs.other_ca).code(), absl::StatusCode::kUnavailable);

@@ -13,6 +13,7 @@ add_library(mortar_server
   facet_reader.cc
   halo_cache.cc
   halo_exchange.cc
+  ray_budget.cc
   ray_service.cc
   ray_stream.cc
   camera_stream.cc

@@ -3,6 +3,7 @@
 #include <grpcpp/ext/proto_server_reflection_plugin.h>
 #include <grpcpp/grpcpp.h>
 #include <grpcpp/health_check_service_interface.h>
+#include <grpcpp/resource_quota.h>
 #include <signal.h>
 #include <tbb/global_control.h>
 #include <tbb/task_arena.h>
@@ -60,6 +61,22 @@ absl::StatusOr<std::unique_ptr<grpc::Server>> Listen(const ServerOptions& option
   builder.AddListeningPort(options.listen, security.credentials, &port);
   builder.RegisterService(&service);
   builder.SetMaxReceiveMessageSize(static_cast<int>(options.max_message_bytes));
+  grpc::ResourceQuota quota("mortard");
+  if (options.max_grpc_memory > 0) {
+    quota.Resize(options.max_grpc_memory);
+    builder.SetResourceQuota(quota);
+  }
+  // Keepalive (README, Limits): silent connections are pinged and dropped when they do not
+  // answer, so a dead client's calls end; clients may ping as often as every 10 s; idle
+  // connections close. No connection-age limit: a stream may rightly run for hours.
+  const auto ms = [](double s) { return static_cast<int>(std::min(s * 1000, 2e9)); };
+  builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_TIME_MS, ms(options.keepalive_seconds));
+  builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_TIMEOUT_MS, ms(options.keepalive_timeout_seconds));
+  builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_PERMIT_WITHOUT_CALLS, 1);
+  builder.AddChannelArgument(GRPC_ARG_HTTP2_MIN_RECV_PING_INTERVAL_WITHOUT_DATA_MS, 10000);
+  builder.AddChannelArgument(GRPC_ARG_HTTP2_MAX_PING_STRIKES, 0);
+  builder.AddChannelArgument(GRPC_ARG_MAX_CONNECTION_IDLE_MS,
+                             ms(options.max_connection_idle_seconds));
   builder.SetMaxSendMessageSize(std::numeric_limits<int>::max());
   std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
   if (server == nullptr || port == 0) {
@@ -234,7 +251,8 @@ absl::Status Serve(MPI_Comm comm, const ServerOptions& options) {
   if (rank == 0) {
     (*server)->Wait();
     if (!options.pid_file.empty()) std::remove(options.pid_file.c_str());
-    spdlog::info("stopped");
+    spdlog::info("stopped; rays in flight peaked at {} (--max-inflight-rays {})",
+                 service.budget().peak(), options.max_inflight_rays);
   }
   return absl::OkStatus();
 }

@@ -19,6 +19,7 @@
 #include "raycast/chunk_router.h"
 #include "raycast/trace_item.h"
 #include "server/rank_messages.h"
+#include "server/ray_budget.h"
 
 namespace mortar::server {
 
@@ -56,6 +57,10 @@ class Job {
   // rank 0 needs it to forward it (the RayMaker makes any ray alone as in a block).
   const Ray& MakeRayAt(size_t i);
   std::chrono::steady_clock::time_point start() const { return start_; }
+
+  // The rays of --max-inflight-rays this job holds, given back when it is destroyed (after its
+  // answer is encoded); null for jobs the server makes itself.
+  std::unique_ptr<RayBudget::Lease> lease;
 
   // Set before Submit: past `deadline` the engine finishes the job as DEADLINE_EXCEEDED with
   // `reason` (the call's deadline, or the server's --request-timeout) and abandons it.

@@ -37,7 +37,9 @@ class ActiveCall {
 }  // namespace
 
 RayServiceImpl::RayServiceImpl(const ServerOptions& options)
-    : options_(options), posted_thread_([this] { RunPosted(); }) {}
+    : options_(options),
+      budget_(options.max_inflight_rays),
+      posted_thread_([this] { RunPosted(); }) {}
 
 RayServiceImpl::~RayServiceImpl() {
   {
@@ -88,7 +90,29 @@ absl::Status RayServiceImpl::Admit() const {
   return absl::OkStatus();
 }
 
+Clock::time_point RayServiceImpl::CallDeadline(const grpc::ServerContextBase& context) const {
+  const auto client_left = context.deadline() - std::chrono::system_clock::now();
+  const auto server_limit = std::chrono::duration_cast<Clock::duration>(
+      std::chrono::duration<double>(options_.request_timeout_seconds));
+  return Clock::now() +
+         std::chrono::duration_cast<Clock::duration>(
+             std::min<std::chrono::system_clock::duration>(client_left, server_limit));
+}
+
 absl::StatusOr<std::shared_ptr<Job>> RayServiceImpl::Start(
+    TraceKind kind, const v1::RayBatch& batch, const grpc::ServerContextBase& context) {
+  // Room for the batch first, so that waiting calls hold no decoded rays. The count is the one
+  // DecodeRays checks; a batch it refuses gives the lease back at once.
+  const uint64_t count = std::min<uint64_t>(batch.origins_size() / 3, options_.max_batch_rays);
+  absl::StatusOr<std::unique_ptr<RayBudget::Lease>> lease =
+      budget_.Acquire(count, CallDeadline(context), [&context] { return context.IsCancelled(); });
+  if (!lease.ok()) return lease.status();
+  absl::StatusOr<std::shared_ptr<Job>> job = Decode(kind, batch, context);
+  if (job.ok() && *job != nullptr) (*job)->lease = std::move(*lease);
+  return job;
+}
+
+absl::StatusOr<std::shared_ptr<Job>> RayServiceImpl::Decode(
     TraceKind kind, const v1::RayBatch& batch, const grpc::ServerContextBase& context) {
   absl::StatusOr<std::vector<Ray>> rays = DecodeRays(batch, options_.max_batch_rays);
   if (!rays.ok()) return rays.status();

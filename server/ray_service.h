@@ -19,6 +19,7 @@
 #include "mortar/v1/mortar.grpc.pb.h"
 #include "server/engine.h"
 #include "server/job.h"
+#include "server/ray_budget.h"
 #include "server/ray_stream.h"
 #include "server/server_options.h"
 
@@ -46,6 +47,7 @@ class RayServiceImpl final : public RayServiceBase, private StreamHost {
   // client holding its channel open may never do, so the daemon waits here and then shuts down
   // at once.
   bool WaitIdle(std::chrono::steady_clock::time_point until) const;
+  const RayBudget& budget() const { return budget_; }
 
   grpc::Status Intersect(grpc::ServerContext* context, const v1::RayBatch* request,
                          v1::HitBatch* response) override;
@@ -76,8 +78,13 @@ class RayServiceImpl final : public RayServiceBase, private StreamHost {
  private:
   // StreamHost, and the unary calls' own steps.
   absl::Status Admit() const override;
+  // A lease of --max-inflight-rays (waiting within the deadline), then Decode.
   absl::StatusOr<std::shared_ptr<Job>> Start(TraceKind kind, const v1::RayBatch& batch,
                                              const grpc::ServerContextBase& context) override;
+  absl::StatusOr<std::shared_ptr<Job>> Decode(TraceKind kind, const v1::RayBatch& batch,
+                                              const grpc::ServerContextBase& context);
+  // The call's deadline, or the server's --request-timeout from now when that comes sooner.
+  std::chrono::steady_clock::time_point CallDeadline(const grpc::ServerContextBase& context) const;
   std::shared_ptr<Job> Submit(TraceKind kind, std::vector<Ray> rays, uint32_t hit_fields,
                               const grpc::ServerContextBase& context) override;
   std::shared_ptr<Job> Submit(TraceKind kind, size_t count, Job::RayMaker make, uint32_t hit_fields,
@@ -98,6 +105,7 @@ class RayServiceImpl final : public RayServiceBase, private StreamHost {
   void RunPosted();
 
   const ServerOptions options_;
+  RayBudget budget_;
   std::atomic<Engine*> engine_{nullptr};
   std::atomic<bool> stopping_{false};
   std::atomic<uint64_t> next_job_{1};

@@ -83,6 +83,29 @@ void AddServerOptions(CLI::App& app, ServerOptions& o) {
       ->capture_default_str()
       ->transform(CLI::AsSizeValue(false))
       ->check(CLI::Range(uint64_t{1024}, uint64_t{2047} << 20));
+  app.add_option("--max-inflight-rays", o.max_inflight_rays,
+                 "Rays rank 0 holds for calls at once, over all calls (64 B each decoded, plus "
+                 "their answers); past it a call waits within its deadline, then gets "
+                 "RESOURCE_EXHAUSTED; 0: no cap")
+      ->capture_default_str();
+  app.add_option("--max-grpc-memory", o.max_grpc_memory,
+                 "Memory gRPC may use on rank 0 for connections and the messages it is reading "
+                 "(KiB, MiB, GiB allowed); past it reads wait; 0: no quota")
+      ->capture_default_str()
+      ->transform(CLI::AsSizeValue(false));
+  app.add_option("--keepalive", o.keepalive_seconds,
+                 "Seconds a connection may be silent before rank 0 pings it")
+      ->capture_default_str()
+      ->check(CLI::Range(0.1, 86400.0));
+  app.add_option("--keepalive-timeout", o.keepalive_timeout_seconds,
+                 "Seconds to wait for a ping's answer before dropping the connection and "
+                 "cancelling its calls")
+      ->capture_default_str()
+      ->check(CLI::Range(0.1, 3600.0));
+  app.add_option("--max-connection-idle", o.max_connection_idle_seconds,
+                 "Seconds a connection without calls stays open")
+      ->capture_default_str()
+      ->check(CLI::Range(1.0, 1e7));
   app.add_option("--request-timeout", o.request_timeout_seconds,
                  "Seconds a call may take when the client set no deadline")
       ->capture_default_str()

@@ -38,6 +38,15 @@ struct ServerOptions {
   // comparison), instead of each facet's owner making and tracing its own.
   bool facet_query_on_rank0 = false;
   uint64_t max_message_bytes = uint64_t{64} << 20;
+  // Rays rank 0 holds for calls at once (server/ray_budget.h); 0: no cap.
+  uint64_t max_inflight_rays = uint64_t{1} << 24;
+  // gRPC's resource quota on rank 0: memory for connections and messages being read; 0: none.
+  uint64_t max_grpc_memory = 0;
+  // HTTP/2 keepalive: rank 0 pings a connection idle this long and drops it when no answer comes
+  // within the timeout, ending its calls (a client that died holds nothing for hours).
+  double keepalive_seconds = 30;
+  double keepalive_timeout_seconds = 10;
+  double max_connection_idle_seconds = 3600;  // a connection without calls is closed after this
   double request_timeout_seconds = 600;  // the server's own deadline for calls without one
   double shutdown_grace_seconds = 30;    // how long calls in flight may take to finish on stop
   int threads = 0;                       // tracing threads per rank; 0: cores / ranks on the node

@@ -71,6 +71,10 @@ _CHANNEL_OPTIONS = [
     # SETTINGS frame").
     ("grpc.initial_reconnect_backoff_ms", 100),
     ("grpc.max_reconnect_backoff_ms", 1000),
+    # During a call, a server gone silent is noticed within 40 s (mortard accepts pings every
+    # 10 s or more).
+    ("grpc.keepalive_time_ms", 30000),
+    ("grpc.keepalive_timeout_ms", 10000),
 ]
 
 

@@ -25,6 +25,12 @@ target_compile_definitions(server_security_test PRIVATE
 add_dependencies(server_security_test mortard mortar_query mortar_python)
 mortar_add_mpi_test(NAME server_security TARGET server_security_test DRIVER NP 1 2 TIMEOUT 300)
 
+# --max-inflight-rays: 16 clients of 64 MiB messages at once; rank 0's RSS under a bound.
+add_executable(server_load_test server_load_test.cc)
+target_link_libraries(server_load_test PRIVATE mortar_server_test_support GTest::gtest_main)
+add_dependencies(server_load_test mortard)
+mortar_add_mpi_test(NAME server_load TARGET server_load_test DRIVER NP 1 2 TIMEOUT 300)
+
 # TraceCamera: frames made on the server against the same frames sent as rays.
 add_executable(server_camera_test server_camera_test.cc)
 target_link_libraries(server_camera_test PRIVATE mortar_server_test_support

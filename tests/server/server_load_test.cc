@@ -1,0 +1,132 @@
+// --max-inflight-rays under load: 16 clients at once, each sending 64 MiB messages (900 000 f64
+// rays) to a server capped at 2 000 000 rays in flight. Every call completes with the right
+// answers or is refused with RESOURCE_EXHAUSTED, and with --max-grpc-memory rank 0's peak RSS
+// stays under the bound the README states. A DRIVER test run at MORTAR_TEST_NP = 1, 2.
+#include <gtest/gtest.h>
+
+#include <atomic>
+#include <cstdio>
+#include <fstream>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "tests/common/test_support.h"
+#include "tests/raycast/raycast_test_util.h"
+#include "tests/server/server_process.h"
+#include "tests/server/server_test_util.h"
+
+namespace mortar::testing {
+namespace {
+
+constexpr int kClients = 16;
+constexpr size_t kRaysPerCall = 900000;         // 64.8 MB of f64 rays a message
+constexpr uint64_t kMaxInflightRays = 2000000;  // two calls' rays at a time
+// The bound (README, Limits) with --max-grpc-memory 400MiB. Measured on a 2-core VM: 1378 MiB at
+// np 1, 2022 MiB at np 2 (rank 0 also holds the rays it forwards); without the quota 2045 and
+// 2484 MiB; at np 1 without the cap either, 2910 MiB.
+constexpr double kRssBoundBytes = 2.75 * (1 << 30);
+
+uint64_t PeakRss(pid_t pid) {
+  std::ifstream in("/proc/" + std::to_string(pid) + "/status");
+  for (std::string line; std::getline(in, line);) {
+    if (line.rfind("VmHWM:", 0) == 0) return std::stoull(line.substr(6)) * 1024;
+  }
+  return 0;
+}
+
+struct LoadResult {
+  int completed = 0, refused = 0, wrong = 0;
+  std::vector<std::string> other;
+  uint64_t idle_rss = 0, peak_rss = 0;
+  std::string logs;
+};
+
+// kClients calls of kRaysPerCall rays at once against a server with `extra_args`.
+LoadResult Load(const std::vector<std::string>& extra_args) {
+  LoadResult out;
+  TempDir dir;
+  const std::string mesh = dir.File("small.mesh");
+  std::string error;
+  EXPECT_TRUE(WriteLandscape({40, 1, 1, 1.0, {0, 0, 0}, 3}, mesh, error)) << error;
+  absl::StatusOr<MeshReference> ref = LoadReference(mesh);
+  EXPECT_TRUE(ref.ok()) << ref.status();
+  if (!ref.ok()) return out;
+  ServerConfig config;
+  config.np = TestNp();
+  config.mesh = mesh;
+  config.min_facets_per_chunk = 500;
+  config.extra_args = {"--max-inflight-rays", std::to_string(kMaxInflightRays),
+                       "--max-message-bytes", "80MiB",
+                       "--max-batch-rays",    "1000000"};
+  config.extra_args.insert(config.extra_args.end(), extra_args.begin(), extra_args.end());
+  ServerProcess server(config, dir.path());
+  EXPECT_TRUE(server.StartServing(error)) << error;
+  if (!server.running()) return out;
+  out.idle_rss = PeakRss(server.rank0_pid());
+
+  const std::vector<Ray> rays = raycast::testing::LandscapeRays(ref->bounds, kRaysPerCall, 9);
+  const std::vector<Ray> sample(rays.begin(), rays.begin() + 2000);
+  const std::vector<Hit> expected = raycast::testing::ReferenceHits(*ref->tracer, sample);
+  std::mutex mu;
+  std::vector<std::thread> clients;
+  for (int c = 0; c < kClients; ++c) {
+    clients.emplace_back([&] {
+      client::ClientOptions o;
+      o.target = server.address();
+      o.deadline_seconds = 120;
+      o.ray_precision = client::RayPrecision::kF64;
+      o.max_rays_per_message = kRaysPerCall;  // one 64 MiB message a call
+      absl::StatusOr<std::unique_ptr<client::Client>> cl = client::Client::Connect(o);
+      absl::StatusOr<std::vector<Hit>> hits =
+          cl.ok() ? (*cl)->Intersect(rays) : absl::StatusOr<std::vector<Hit>>(cl.status());
+      std::lock_guard<std::mutex> lock(mu);
+      if (hits.ok()) {
+        out.completed += 1;
+        const raycast::testing::Agreement a = raycast::testing::Compare(
+            sample, std::vector<Hit>(hits->begin(), hits->begin() + 2000), expected, 1e-3);
+        if (a.hit_mismatch > 2 || hits->size() != rays.size()) out.wrong += 1;
+      } else if (hits.status().code() == absl::StatusCode::kResourceExhausted) {
+        out.refused += 1;  // the cap's wait ran out, or gRPC's memory quota refused the stream
+      } else {
+        out.other.push_back(hits.status().ToString());
+      }
+    });
+  }
+  for (std::thread& t : clients) t.join();
+  out.peak_rss = PeakRss(server.rank0_pid());
+  EXPECT_TRUE(server.Stop(60, error)) << error;
+  EXPECT_EQ(server.exit_code(), 0) << server.Logs();
+  out.logs = server.Stdout() + server.Stderr();
+  std::printf("[load] %d completed, %d refused; rank 0 RSS %.0f MiB idle, %.0f MiB peak\n",
+              out.completed, out.refused, out.idle_rss / 1048576.0, out.peak_rss / 1048576.0);
+  return out;
+}
+
+// The cap alone: every call completes, the right answers, never more rays held than the cap.
+TEST(ServerLoad, SixteenClientsWaitForRoomUnderTheCap) {
+  const LoadResult r = Load({});
+  EXPECT_TRUE(r.other.empty()) << r.other.size() << " calls failed, e.g. " << r.other[0];
+  EXPECT_EQ(r.completed, kClients) << r.refused << " refused";
+  EXPECT_EQ(r.wrong, 0);
+  const std::string peak = "rays in flight peaked at ";
+  const size_t at = r.logs.find(peak);
+  ASSERT_NE(at, std::string::npos) << r.logs;
+  const uint64_t held = std::stoull(r.logs.substr(at + peak.size()));
+  EXPECT_LE(held, kMaxInflightRays);
+  EXPECT_GE(held, kRaysPerCall);
+}
+
+// With gRPC's memory quota too, rank 0's RSS stays under the bound: each call completes or is
+// refused (RESOURCE_EXHAUSTED), none fails otherwise.
+TEST(ServerLoad, WithTheGrpcMemoryQuotaRank0StaysUnderTheBound) {
+  const LoadResult r = Load({"--max-grpc-memory", "400MiB"});
+  EXPECT_TRUE(r.other.empty()) << r.other.size() << " calls failed otherwise, e.g. " << r.other[0];
+  EXPECT_EQ(r.completed + r.refused, kClients);
+  EXPECT_GT(r.completed, 0);
+  EXPECT_EQ(r.wrong, 0);
+  EXPECT_LT(static_cast<double>(r.peak_rss), kRssBoundBytes) << "rank 0's peak RSS";
+}
+
+}  // namespace
+}  // namespace mortar::testing

@@ -2,7 +2,8 @@
 # Installs Mortar's build and test dependencies from Debian 12 packages. Idempotent: it only calls
 # apt-get when a package is missing. Run as root or with sudo available. `--tests` adds what only
 # the tests need (a one-node Slurm cluster for the batch script's test, other tools' model files),
-# which deploy/test.sh passes and deploy/quickstart.sh does not.
+# which deploy/test.sh passes and deploy/quickstart.sh does not; `--sanitize` adds clang for
+# deploy/sanitize.sh.
 #
 # Prints one line per step; apt's own output goes to a log file (its path is printed, and its
 # last lines too when a step fails). MORTAR_DEPS_LOG overrides the path.
@@ -18,8 +19,11 @@ PACKAGES=(
   libgtest-dev libgmock-dev libbenchmark-dev
   libpng-dev python3 python3-numpy python3-grpcio python3-protobuf time
 )
-if [ "${1:-}" = "--tests" ]; then
+if [ "${1:-}" = "--tests" ] || [ "${1:-}" = "--sanitize" ]; then
   PACKAGES+=(slurm-wlm munge assimp-testmodels)
+fi
+if [ "${1:-}" = "--sanitize" ]; then
+  PACKAGES+=(clang libclang-rt-14-dev)  # deploy/sanitize.sh: ASan, UBSan and libFuzzer
 fi
 
 missing=()

@@ -8,18 +8,21 @@
 #include <netinet/in.h>
 #include <signal.h>
 #include <sys/socket.h>
+#include <sys/wait.h>
 #include <unistd.h>
 
 #include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 #include <cstring>
 #include <filesystem>
 #include <string>
 #include <thread>
 #include <vector>
 
+#include "client/ray_files.h"
 #include "grpc/health/v1/health.grpc.pb.h"
 #include "tests/common/chunk_conformance.h"
 #include "tests/common/test_support.h"
@@ -435,6 +438,77 @@ TEST_F(ServerLifecycle, CacheIsWrittenReusedAtAnotherNpAndRebuiltWhenTheMeshChan
     ASSERT_TRUE(server.Stop(kStopTimeoutS, error)) << error;
   }
   ExpectChunksConform(mesh_, cache);
+}
+
+// A rank killed (SIGKILL) while mortar-query streams rays: the client gets UNAVAILABLE within 5 s
+// and leaves no output file, mpirun exits non-zero, and a new start serves the same answers from
+// the cache (what the supervisors do: systemd's Restart=on-failure, the Slurm script's loop).
+TEST_F(ServerLifecycle, ARankKilledMidStreamFailsTheClientCleanlyAndARestartServesTheSame) {
+  if (TestNp() < 2) GTEST_SKIP() << "needs a rank besides rank 0 to kill";
+  const std::string cache = dir_.File("cache");
+  const std::vector<Ray> rays = raycast::testing::LandscapeRays(reference_.bounds, 4000, 12);
+  ServerConfig config = Config(TestNp());
+  config.cache_dir = cache;
+  std::string error;
+  std::vector<Hit> before;
+  {
+    ServerProcess server(config, dir_.path());
+    ASSERT_TRUE(server.StartServing(error)) << error;
+    before = Answers(server, rays);
+    // Enough rays that the stream is still running when the rank dies.
+    const std::string big = dir_.File("big.rays"), out = dir_.File("big.hits");
+    ASSERT_TRUE(client::WriteAllRays(big, DownRays(reference_.bounds, 3000000, 5)).ok());
+    const std::string log = dir_.File("query.log");
+    const pid_t query = fork();
+    ASSERT_GE(query, 0);
+    if (query == 0) {
+      std::freopen(log.c_str(), "w", stdout);
+      std::freopen(log.c_str(), "a", stderr);
+      const std::string tool = ToolPath("mortar-query");
+      execl(tool.c_str(), tool.c_str(), "--server", server.address().c_str(),
+            "--max-rays-per-message", "2000", "intersect", "--rays", big.c_str(), "--out",
+            out.c_str(), static_cast<char*>(nullptr));
+      _exit(127);
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(700));
+    const std::vector<pid_t> ranks = server.RankPids();
+    ASSERT_EQ(ranks.size(), static_cast<size_t>(TestNp()));
+    pid_t victim = -1;
+    for (pid_t p : ranks) {
+      if (p != server.rank0_pid()) victim = p;
+    }
+    ASSERT_GT(victim, 0);
+    int status = 0;
+    ASSERT_EQ(waitpid(query, &status, WNOHANG), 0)
+        << "mortar-query ended before the kill: " << ReadFileBytes(log);
+    const auto killed = std::chrono::steady_clock::now();
+    ASSERT_EQ(::kill(victim, SIGKILL), 0);
+    pid_t done = 0;
+    while ((done = waitpid(query, &status, WNOHANG)) == 0 &&
+           std::chrono::steady_clock::now() - killed < std::chrono::seconds(30)) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+    const double seconds =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - killed).count();
+    if (done == 0) ::kill(query, SIGKILL), waitpid(query, &status, 0);
+    const std::string said = ReadFileBytes(log);
+    EXPECT_EQ(done, query) << "mortar-query still running 30 s after the kill: " << said;
+    EXPECT_LT(seconds, 5.0) << said;
+    EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 3)
+        << "status " << status << ": " << said;
+    EXPECT_TRUE(Contains(said, "UNAVAILABLE")) << said;
+    EXPECT_FALSE(fs::exists(out)) << "a half-written output was left: " << said;
+    EXPECT_TRUE(server.WaitForExit(30, error)) << error;
+    EXPECT_NE(server.exit_code(), 0) << "mpirun exited 0 after a rank was killed";
+    std::printf("[kill] mortar-query got UNAVAILABLE %.2f s after the kill; mpirun exited %d\n",
+                seconds, server.exit_code());
+  }
+  ServerProcess again(config, dir_.path());
+  ASSERT_TRUE(again.StartServing(error)) << error;
+  EXPECT_TRUE(Contains(again.Stdout() + again.Stderr(), "(cache " + cache + ")")) << again.Logs();
+  const int64_t diff = FirstDifference(Answers(again, rays), before);
+  EXPECT_EQ(diff, -1) << "ray " << diff << " differs after the restart";
+  ASSERT_TRUE(again.Stop(kStopTimeoutS, error)) << error;
 }
 
 // --- Start-up failures: mpiexec ends non-zero, soon, with a message ---

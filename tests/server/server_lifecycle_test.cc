@@ -16,12 +16,14 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <filesystem>
 #include <string>
 #include <thread>
 #include <vector>
 
+#include "absl/cleanup/cleanup.h"
 #include "client/ray_files.h"
 #include "grpc/health/v1/health.grpc.pb.h"
 #include "tests/common/chunk_conformance.h"
@@ -509,6 +511,48 @@ TEST_F(ServerLifecycle, ARankKilledMidStreamFailsTheClientCleanlyAndARestartServ
   const int64_t diff = FirstDifference(Answers(again, rays), before);
   EXPECT_EQ(diff, -1) << "ray " << diff << " differs after the restart";
   ASSERT_TRUE(again.Stop(kStopTimeoutS, error)) << error;
+}
+
+// A cache that cannot be written (its folder's parent is a file; a full disk: a 64 KiB tmpfs when
+// this test may mount one): the server serves from memory all the same, says it could not cache,
+// and leaves nothing behind (no partial directory, no temporary one).
+TEST_F(ServerLifecycle, ACacheThatCannotBeWrittenIsOnlyAWarning) {
+  const std::vector<Ray> rays = raycast::testing::LandscapeRays(reference_.bounds, 2000, 21);
+  const std::string blocker = dir_.File("a-file");
+  WriteFileBytes(blocker, "not a directory\n");
+  const std::string tiny = dir_.File("tiny");
+  fs::create_directories(tiny);
+  const bool mounted =
+      geteuid() == 0 &&
+      std::system(("mount -t tmpfs -o size=64k tmpfs " + tiny + " 2>/dev/null").c_str()) == 0;
+  absl::Cleanup unmount = [&] {
+    if (mounted) (void)std::system(("umount " + tiny + " 2>/dev/null").c_str());
+  };
+  std::vector<std::string> caches = {blocker + "/cache"};
+  if (mounted) caches.push_back(tiny + "/cache");
+  for (const std::string& cache : caches) {
+    SCOPED_TRACE(cache);
+    ServerConfig config = Config(TestNp());
+    config.cache_dir = cache;
+    ServerProcess server(config, dir_.path());
+    std::string error;
+    ASSERT_TRUE(server.StartServing(error)) << error;
+    const std::string log = server.Stdout() + server.Stderr();
+    EXPECT_TRUE(Contains(log, "cache    not written: ")) << server.Logs();
+    EXPECT_TRUE(Contains(log, "partitioned in memory")) << server.Logs();
+    const std::vector<Hit> hits = Answers(server, rays);
+    const raycast::testing::Agreement a = raycast::testing::Compare(
+        rays, hits, raycast::testing::ReferenceHits(*reference_.tracer, rays), 1e-3);
+    EXPECT_LE(a.hit_mismatch, rays.size() / 1000) << raycast::testing::Describe(a);
+    ASSERT_TRUE(server.Stop(kStopTimeoutS, error)) << error;
+  }
+  if (mounted) {
+    std::vector<std::string> left;
+    for (const auto& e : fs::directory_iterator(tiny)) left.push_back(e.path().string());
+    EXPECT_TRUE(left.empty()) << "left on the full disk: " << left[0];
+  } else {
+    std::printf("[cache] the full-disk case skipped: cannot mount a tmpfs here (needs root)\n");
+  }
 }
 
 // --- Start-up failures: mpiexec ends non-zero, soon, with a message ---

@@ -1,6 +1,10 @@
 #include "partition/manifest.h"
 
 #include <algorithm>
+#include <cstdint>
+#include <limits>
+#include <stdexcept>
+#include <type_traits>
 
 #include "absl/strings/str_cat.h"
 #include "common/check.h"
@@ -14,6 +18,37 @@ namespace mortar::partition {
 namespace {
 
 using nlohmann::json;
+
+// A field that is not what the manifest needs (the message says which and why).
+struct BadField : std::runtime_error {
+  using std::runtime_error::runtime_error;
+};
+
+// parent[key] as a T, which must be an integer in T's range: nlohmann's get<T>() casts a float
+// or an out-of-range number as it is, which is undefined for values T cannot hold.
+template <typename T>
+T Integer(const json& parent, const char* key) {
+  const json& v = parent.at(key);
+  bool ok = false;
+  T out{};
+  if (v.is_number_unsigned()) {
+    const uint64_t u = v.get<uint64_t>();
+    ok = u <= static_cast<uint64_t>(std::numeric_limits<T>::max());
+    out = static_cast<T>(u);
+  } else if (v.is_number_integer()) {
+    const int64_t i = v.get<int64_t>();
+    ok = std::is_signed_v<T> ? i >= static_cast<int64_t>(std::numeric_limits<T>::min()) &&
+                                   i <= static_cast<int64_t>(std::numeric_limits<T>::max())
+                             : i >= 0;
+    out = static_cast<T>(i);
+  }
+  if (!ok) {
+    throw BadField(absl::StrCat("\"", key, "\" is ", v.dump().substr(0, 40),
+                                ", not an integer in [", std::numeric_limits<T>::min(), ", ",
+                                std::numeric_limits<T>::max(), "]"));
+  }
+  return out;
+}
 
 }  // namespace
 
@@ -94,24 +129,24 @@ absl::StatusOr<Manifest> ParseManifest(const std::string& text, const std::strin
           absl::StrCat(source, ": not a mortar-chunks version 1 or 2 manifest"));
     }
     Manifest m;
-    m.version = j.at("version").get<int>();
+    m.version = Integer<int>(j, "version");
     const json& mesh = j.at("mesh");
     m.mesh.path = mesh.at("path").get<std::string>();
-    m.mesh.bytes = mesh.at("bytes").get<uint64_t>();
-    m.mesh.facet_count = mesh.at("facet_count").get<uint64_t>();
-    m.mesh.vertex_count = mesh.at("vertex_count").get<uint64_t>();
+    m.mesh.bytes = Integer<uint64_t>(mesh, "bytes");
+    m.mesh.facet_count = Integer<uint64_t>(mesh, "facet_count");
+    m.mesh.vertex_count = Integer<uint64_t>(mesh, "vertex_count");
     m.mesh.sha256_first_mib = mesh.at("sha256_first_mib").get<std::string>();
     m.bbox = j.at("bbox").get<std::array<double, 6>>();
-    m.min_facets_per_chunk = j.at("min_facets_per_chunk").get<uint64_t>();
-    m.header_bits = j.at("header_bits").get<int>();
-    m.ranks = j.at("ranks").get<int>();
+    m.min_facets_per_chunk = Integer<uint64_t>(j, "min_facets_per_chunk");
+    m.header_bits = Integer<int>(j, "header_bits");
+    m.ranks = Integer<int>(j, "ranks");
     if (m.header_bits < 0 || m.header_bits > 64) {
       return absl::InvalidArgumentError(
           absl::StrCat(source, ": header_bits ", m.header_bits, " outside [0, 64]"));
     }
     if (m.version == 2) {
-      m.max_facets_per_chunk = j.at("max_facets_per_chunk").get<uint64_t>();
-      m.material_bytes = j.at("material_bytes").get<uint32_t>();
+      m.max_facets_per_chunk = Integer<uint64_t>(j, "max_facets_per_chunk");
+      m.material_bytes = Integer<uint32_t>(j, "material_bytes");
       m.materials = j.at("materials").get<std::vector<std::string>>();
       if (m.material_bytes != 0 && m.material_bytes != 2) {
         return absl::InvalidArgumentError(
@@ -120,8 +155,8 @@ absl::StatusOr<Manifest> ParseManifest(const std::string& text, const std::strin
     }
     for (const json& c : j.at("chunks")) {
       ChunkInfo info;
-      info.header = c.at("header").get<uint64_t>();
-      info.header_bits = m.version == 1 ? m.header_bits : c.at("header_bits").get<int32_t>();
+      info.header = Integer<uint64_t>(c, "header");
+      info.header_bits = m.version == 1 ? m.header_bits : Integer<int32_t>(c, "header_bits");
       if (info.header_bits < m.header_bits || info.header_bits > 64 ||
           (info.header_bits < 64 && (info.header >> info.header_bits) != 0)) {
         return absl::InvalidArgumentError(absl::StrCat(source, ": chunk ", m.chunks.size(),
@@ -137,14 +172,16 @@ absl::StatusOr<Manifest> ParseManifest(const std::string& text, const std::strin
         }
         m.chunk_sha256.push_back(std::move(sha));
       }
-      info.rank = c.at("rank").get<int32_t>();
-      info.facet_count = c.at("facet_count").get<uint64_t>();
-      info.vertex_count = c.at("vertex_count").get<uint64_t>();
+      info.rank = Integer<int32_t>(c, "rank");
+      info.facet_count = Integer<uint64_t>(c, "facet_count");
+      info.vertex_count = Integer<uint64_t>(c, "vertex_count");
       info.aabb = c.at("aabb").get<std::array<double, 6>>();
       m.chunks.push_back(info);
     }
     return m;
   } catch (const json::exception& e) {
+    return absl::InvalidArgumentError(absl::StrCat(source, ": bad manifest: ", e.what()));
+  } catch (const BadField& e) {
     return absl::InvalidArgumentError(absl::StrCat(source, ": bad manifest: ", e.what()));
   }
 }

@@ -1,6 +1,6 @@
 # --- Partition pipeline (unit and MPI) ---
 # Unit tests of the pure parts, one binary per module.
-foreach(module morton slice_load remap assign scene_chunk)
+foreach(module morton slice_load remap assign scene_chunk manifest)
   mortar_add_gtest(NAME partition_${module}_test SOURCES ${module}_test.cc LIBS mortar_partition)
 endforeach()
 

@@ -74,7 +74,8 @@ class Reader {
     }
     start_ = at_ + sizeof(count);
     v.resize(count);
-    std::memcpy(v.data(), bytes_.data() + start_, count * sizeof(T));
+    // An empty vector's data() may be null, and memcpy(nullptr, ..., 0) is undefined (UBSan).
+    if (count > 0) std::memcpy(v.data(), bytes_.data() + start_, count * sizeof(T));
     at_ = start_ + Padded(count * sizeof(T));
     return absl::OkStatus();
   }

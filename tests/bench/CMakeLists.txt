@@ -42,3 +42,8 @@ target_link_libraries(core_scaling PRIVATE Threads::Threads)
 add_executable(client_floor_bench client_floor_bench.cc)
 target_link_libraries(client_floor_bench PRIVATE mortar_client)
 add_dependencies(client_floor_bench fake_ray_server mortar_query)
+
+# The soak: tests/bench/soak.sh MINUTES (8 clients of mixed calls against a 2-rank mortard).
+add_executable(soak_bench soak_bench.cc)
+target_link_libraries(soak_bench PRIVATE mortar_server_test_support CLI11::CLI11)
+add_dependencies(soak_bench mortard mortar-mesh)

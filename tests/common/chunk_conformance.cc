@@ -71,7 +71,7 @@ absl::StatusOr<Mesh> ReadMesh(const std::string& path) {
   Mesh m;
   m.bytes = b.size();
   m.xyz.resize(3 * nv);
-  std::memcpy(m.xyz.data(), b.data() + 64, 24 * nv);
+  if (nv > 0) std::memcpy(m.xyz.data(), b.data() + 64, 24 * nv);  // memcpy(nullptr, ...) is UB
   m.facets.resize(3 * nf);
   const size_t at = 64 + 24 * nv;
   for (uint64_t i = 0; i < 3 * nf; ++i) {

@@ -44,9 +44,11 @@ const Case& TheCase() {
     auto* out = new Case{testing::Landscape(true).mesh, {}, {}};
     mesh::MeshData& m = out->mesh;
     const uint64_t v = m.vertex_count();
-    const double* p = m.xyz.data();  // a sliver along the first facet's first edge
+    // A sliver along the first facet's first edge. A copy of the vertices: inserting into xyz
+    // may move it (ASan found the old pointer read after the move).
+    const std::vector<double> p(m.xyz.begin(), m.xyz.end());
     const uint64_t a = m.facets[0], b = m.facets[1];
-    for (uint64_t k : {a, b}) m.xyz.insert(m.xyz.end(), p + 3 * k, p + 3 * k + 3);
+    for (uint64_t k : {a, b}) m.xyz.insert(m.xyz.end(), p.begin() + 3 * k, p.begin() + 3 * k + 3);
     m.xyz.insert(m.xyz.end(), {0.5 * (p[3 * a] + p[3 * b]), 0.5 * (p[3 * a + 1] + p[3 * b + 1]),
                                0.5 * (p[3 * a + 2] + p[3 * b + 2]) + 1e-9});
     m.facets.insert(m.facets.end(), {v, v + 1, v + 2});

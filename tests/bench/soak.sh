@@ -1,0 +1,16 @@
+#!/usr/bin/env bash
+# The soak benchmark (not a test): tests/bench/soak.sh MINUTES [--clients 8] [--np 2]
+# 8 clients mixing Intersect, Occluded, both streams, cancelled streams and expired deadlines
+# against a 2-rank mortard; prints calls, errors by code, p50/p99 latency and rank 0's RSS over
+# time. Goal: zero unexpected errors, every sample equal, RSS growth <= 5 % after the first minute.
+set -euo pipefail
+root=$(cd "$(dirname "$0")/../.." && pwd)
+build=${MORTAR_BUILD_DIR:-$root/build}
+minutes=${1:-30}
+shift || true
+export OMPI_MCA_pml=${OMPI_MCA_pml:-ob1}
+export GRPC_ENABLE_FORK_SUPPORT=false
+if [ "$(id -u)" -eq 0 ]; then
+  export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1
+fi
+exec "$build/bin/soak_bench" --minutes "$minutes" "$@"

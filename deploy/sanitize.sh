@@ -15,7 +15,8 @@ seconds=${MORTAR_FUZZ_SECONDS:-20}
 bash "$root/deploy/install-deps.sh" --sanitize
 cmake -S "$root" -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
   -DCMAKE_C_COMPILER=clang -DCMAKE_CXX_COMPILER=clang++ -DMORTAR_SANITIZE=address,undefined \
-  -DMORTAR_FUZZ=ON -DMORTAR_FUZZ_SECONDS="$seconds" -DMORTAR_WERROR=ON -DMORTAR_BUILD_TESTS=ON \
+  -DMORTAR_FUZZ=ON -DMORTAR_FUZZ_SECONDS="$seconds" -DMORTAR_FUZZ_SEED="${MORTAR_FUZZ_SEED:-1}" \
+  -DMORTAR_WERROR=ON -DMORTAR_BUILD_TESTS=ON \
   > /dev/null
 start=$SECONDS
 cmake --build "$build" -j "$(nproc)"

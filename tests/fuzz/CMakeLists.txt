@@ -4,6 +4,9 @@
 # that every input that ever crashed a reader stays a test in every build.
 option(MORTAR_FUZZ "Link the fuzz harnesses with libFuzzer (clang)" OFF)
 set(MORTAR_FUZZ_SECONDS 20 CACHE STRING "Seconds each fuzz test runs")
+# 1: the same mutations every run, so that a CTest run (CI's) finds what the same run found here
+# or nothing; tests/fuzz/run.sh passes 0, a new random seed each run, to explore.
+set(MORTAR_FUZZ_SEED 1 CACHE STRING "libFuzzer -seed for the fuzz tests (0: random)")
 if(MORTAR_FUZZ AND NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
   message(FATAL_ERROR "MORTAR_FUZZ needs clang (libFuzzer): -DCMAKE_CXX_COMPILER=clang++")
 endif()
@@ -44,7 +47,8 @@ foreach(t IN LISTS mortar_fuzz_targets)
     add_test(NAME ${exe}
              COMMAND ${CMAKE_COMMAND} -E env ASAN_OPTIONS=detect_leaks=1
                      $<TARGET_FILE:${exe}> -max_total_time=${MORTAR_FUZZ_SECONDS}
-                     -rss_limit_mb=2048 -timeout=10 -print_final_stats=1
+                     -seed=${MORTAR_FUZZ_SEED} -rss_limit_mb=2048 -timeout=10
+                     -print_final_stats=1
                      -artifact_prefix=${CMAKE_BINARY_DIR}/fuzz-artifacts/${t}/
                      ${CMAKE_BINARY_DIR}/fuzz-corpus/${t} ${inputs})
     set_tests_properties(${exe} PROPERTIES LABELS fuzz FIXTURES_REQUIRED fuzz_seeds

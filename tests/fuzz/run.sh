@@ -6,4 +6,4 @@
 # fix, and every build replays it from then on.
 set -euo pipefail
 root=$(cd "$(dirname "$0")/../.." && pwd)
-MORTAR_FUZZ_SECONDS=${1:-600} exec bash "$root/deploy/sanitize.sh" --fuzz-only
+MORTAR_FUZZ_SEED=${MORTAR_FUZZ_SEED:-0} MORTAR_FUZZ_SECONDS=${1:-600} exec bash "$root/deploy/sanitize.sh" --fuzz-only

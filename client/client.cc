@@ -54,19 +54,6 @@ std::chrono::system_clock::time_point After(double seconds) {
          std::chrono::microseconds(static_cast<int64_t>(seconds * 1e6));
 }
 
-absl::StatusOr<std::string> ReadPem(const std::string& path, const char* what) {
-  absl::StatusOr<std::string> text = ReadWholeFile(path);
-  if (!text.ok()) {
-    return absl::FailedPreconditionError(
-        absl::StrCat(what, " ", path, ": ", text.status().message()));
-  }
-  if (text->find("-----BEGIN ") == std::string::npos) {
-    return absl::FailedPreconditionError(
-        absl::StrCat(what, " ", path, ": not a PEM file (no '-----BEGIN ' line)"));
-  }
-  return text;
-}
-
 // TLS credentials when the options name a CA, else insecure ones.
 absl::StatusOr<std::shared_ptr<grpc::ChannelCredentials>> ChannelCredentials(
     const ClientOptions& options, grpc::ChannelArguments& args) {
@@ -82,10 +69,11 @@ absl::StatusOr<std::shared_ptr<grpc::ChannelCredentials>> ChannelCredentials(
         "a client certificate needs its key and the key its certificate: give both");
   }
   grpc::SslCredentialsOptions ssl;
-  MORTAR_ASSIGN_OR_RETURN(ssl.pem_root_certs, ReadPem(options.tls_ca, "TLS CA"));
+  MORTAR_ASSIGN_OR_RETURN(ssl.pem_root_certs, ReadPemFile(options.tls_ca, "TLS CA"));
   if (!options.tls_cert.empty()) {
-    MORTAR_ASSIGN_OR_RETURN(ssl.pem_cert_chain, ReadPem(options.tls_cert, "client certificate"));
-    MORTAR_ASSIGN_OR_RETURN(ssl.pem_private_key, ReadPem(options.tls_key, "client key"));
+    MORTAR_ASSIGN_OR_RETURN(ssl.pem_cert_chain,
+                            ReadPemFile(options.tls_cert, "client certificate"));
+    MORTAR_ASSIGN_OR_RETURN(ssl.pem_private_key, ReadPemFile(options.tls_key, "client key"));
   }
   if (!options.tls_server_name.empty()) {
     args.SetSslTargetNameOverride(options.tls_server_name);

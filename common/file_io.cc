@@ -204,4 +204,17 @@ absl::StatusOr<std::string> ReadWholeFile(const std::string& path) {
   return text;
 }
 
+absl::StatusOr<std::string> ReadPemFile(const std::string& path, const std::string& what) {
+  absl::StatusOr<std::string> text = ReadWholeFile(path);
+  if (!text.ok()) {
+    return absl::FailedPreconditionError(
+        absl::StrCat(what, " ", path, ": ", text.status().message()));
+  }
+  if (text->find("-----BEGIN ") == std::string::npos) {
+    return absl::FailedPreconditionError(
+        absl::StrCat(what, " ", path, ": not a PEM file (no '-----BEGIN ' line)"));
+  }
+  return text;
+}
+
 }  // namespace mortar

@@ -37,6 +37,10 @@ class ReadOnlyFile {
 // The whole of a (small) file, e.g. a manifest.
 absl::StatusOr<std::string> ReadWholeFile(const std::string& path);
 
+// A PEM file (a certificate, a key, a CA) for TLS: FailedPrecondition naming `what` and the path
+// when it cannot be read or holds no "-----BEGIN " line.
+absl::StatusOr<std::string> ReadPemFile(const std::string& path, const std::string& what);
+
 // Writes a file under a temporary name beside `path` and renames it into place on Commit(), so
 // readers never see a half-written file. Destroying it uncommitted removes the temporary.
 class AtomicFileWriter {

@@ -17,19 +17,6 @@ namespace {
 
 constexpr std::string_view kBearer = "Bearer ";
 
-absl::StatusOr<std::string> ReadPem(const std::string& path, const char* option) {
-  absl::StatusOr<std::string> text = ReadWholeFile(path);
-  if (!text.ok()) {
-    return absl::FailedPreconditionError(
-        absl::StrCat(option, " ", path, ": ", text.status().message()));
-  }
-  if (text->find("-----BEGIN ") == std::string::npos) {
-    return absl::FailedPreconditionError(
-        absl::StrCat(option, " ", path, ": not a PEM file (no '-----BEGIN ' line)"));
-  }
-  return text;
-}
-
 bool IsHealthPath(std::string_view path) {
   return path.substr(0, std::strlen("/grpc.health.v1.Health/")) == "/grpc.health.v1.Health/";
 }
@@ -200,11 +187,11 @@ absl::StatusOr<ListenSecurity> MakeListenSecurity(const ServerOptions& o) {
         o.tls_client_ca.empty() ? GRPC_SSL_DONT_REQUEST_CLIENT_CERTIFICATE
                                 : GRPC_SSL_REQUEST_AND_REQUIRE_CLIENT_CERTIFICATE_AND_VERIFY);
     grpc::SslServerCredentialsOptions::PemKeyCertPair pair;
-    MORTAR_ASSIGN_OR_RETURN(pair.private_key, ReadPem(o.tls_key, "--tls-key"));
-    MORTAR_ASSIGN_OR_RETURN(pair.cert_chain, ReadPem(o.tls_cert, "--tls-cert"));
+    MORTAR_ASSIGN_OR_RETURN(pair.private_key, ReadPemFile(o.tls_key, "--tls-key"));
+    MORTAR_ASSIGN_OR_RETURN(pair.cert_chain, ReadPemFile(o.tls_cert, "--tls-cert"));
     ssl.pem_key_cert_pairs.push_back(std::move(pair));
     if (!o.tls_client_ca.empty()) {
-      MORTAR_ASSIGN_OR_RETURN(ssl.pem_root_certs, ReadPem(o.tls_client_ca, "--tls-client-ca"));
+      MORTAR_ASSIGN_OR_RETURN(ssl.pem_root_certs, ReadPemFile(o.tls_client_ca, "--tls-client-ca"));
     }
     s.credentials = grpc::SslServerCredentials(ssl);
     s.description = o.tls_client_ca.empty()

@@ -106,6 +106,11 @@ void AddServerOptions(CLI::App& app, ServerOptions& o) {
                  "Seconds a connection without calls stays open")
       ->capture_default_str()
       ->check(CLI::Range(1.0, 1e7));
+  app.add_option("--malloc-arenas", o.malloc_arenas,
+                 "glibc malloc arenas (M_ARENA_MAX) for the process; each keeps the memory it "
+                 "freed, so more arenas hold more; 0: glibc's default (8 per core)")
+      ->capture_default_str()
+      ->check(CLI::Range(0, 1024));
   app.add_option("--request-timeout", o.request_timeout_seconds,
                  "Seconds a call may take when the client set no deadline")
       ->capture_default_str()

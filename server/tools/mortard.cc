@@ -52,6 +52,8 @@ int main(int argc, char** argv) {
     MPI_Finalize();
     return code == 0 ? 0 : 2;
   }
+  // Before gRPC's and TBB's threads start (Serve): each new thread would get an arena of its own.
+  if (options.malloc_arenas > 0) mallopt(M_ARENA_MAX, options.malloc_arenas);
   SetUpLogging(std::string("%H:%M:%S.%e %^%l%$ ") +
                    (rank == 0 ? "" : "[rank " + std::to_string(rank) + "] ") + "%v",
                ParseLogColor(options.log_color),

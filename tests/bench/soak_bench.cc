@@ -33,14 +33,6 @@ enum Kind { kUnaryIntersect, kUnaryOccluded, kStreamIntersect, kStreamOccluded, 
 const char* kKindNames[] = {"intersect",       "occluded",         "intersect stream",
                             "occluded stream", "cancelled stream", "expired deadline"};
 
-uint64_t RssBytes(pid_t pid) {
-  std::ifstream in("/proc/" + std::to_string(pid) + "/status");
-  for (std::string line; std::getline(in, line);) {
-    if (line.rfind("VmRSS:", 0) == 0) return std::stoull(line.substr(6)) * 1024;
-  }
-  return 0;
-}
-
 struct Tally {
   std::mutex mu;
   std::map<std::string, uint64_t> codes;  // "kind: CODE" -> calls
@@ -150,7 +142,7 @@ int Run(int argc, char** argv) {
   while (std::chrono::duration<double>(Clock::now() - start).count() < minutes * 60) {
     std::this_thread::sleep_for(std::chrono::seconds(10));
     const double t = std::chrono::duration<double>(Clock::now() - start).count();
-    rss.emplace_back(t, RssBytes(server.rank0_pid()));
+    rss.emplace_back(t, ProcStatusBytes(server.rank0_pid(), "VmRSS:"));
     absl::StatusOr<std::vector<Hit>> again = server.client().Intersect(sample);
     const int64_t diff = again.ok() ? FirstDifference(*again, *first) : 0;
     if (diff != -1) ++differing;

@@ -141,4 +141,12 @@ std::vector<std::string> ListDir(const std::string& path) {
   return names;
 }
 
+uint64_t ProcStatusBytes(int pid, const std::string& field) {
+  std::ifstream in("/proc/" + std::to_string(pid) + "/status");
+  for (std::string line; std::getline(in, line);) {
+    if (line.rfind(field, 0) == 0) return std::stoull(line.substr(field.size())) * 1024;
+  }
+  return 0;
+}
+
 }  // namespace mortar::testing

@@ -24,6 +24,10 @@ std::vector<std::string> MpiExec(int np);
 // Rank count an MPI driver test was registered for (MORTAR_TEST_NP), 1 if unset.
 int TestNp();
 
+// A byte count from /proc/PID/status, e.g. "VmRSS:" (resident now) or "VmHWM:" (its peak);
+// 0 when the process or the field is gone.
+uint64_t ProcStatusBytes(int pid, const std::string& field);
+
 std::string BinDir();      // build/bin
 std::string SharedDir();   // ../shared
 std::string SourceDir();   // repository root

@@ -27,14 +27,6 @@ constexpr uint64_t kMaxInflightRays = 2000000;  // two calls' rays at a time
 // 2484 MiB; at np 1 without the cap either, 2910 MiB.
 constexpr double kRssBoundBytes = 2.75 * (1 << 30);
 
-uint64_t PeakRss(pid_t pid) {
-  std::ifstream in("/proc/" + std::to_string(pid) + "/status");
-  for (std::string line; std::getline(in, line);) {
-    if (line.rfind("VmHWM:", 0) == 0) return std::stoull(line.substr(6)) * 1024;
-  }
-  return 0;
-}
-
 struct LoadResult {
   int completed = 0, refused = 0, wrong = 0;
   std::vector<std::string> other;
@@ -63,7 +55,7 @@ LoadResult Load(const std::vector<std::string>& extra_args) {
   ServerProcess server(config, dir.path());
   EXPECT_TRUE(server.StartServing(error)) << error;
   if (!server.running()) return out;
-  out.idle_rss = PeakRss(server.rank0_pid());
+  out.idle_rss = ProcStatusBytes(server.rank0_pid(), "VmHWM:");
 
   const std::vector<Ray> rays = raycast::testing::LandscapeRays(ref->bounds, kRaysPerCall, 9);
   const std::vector<Ray> sample(rays.begin(), rays.begin() + 2000);
@@ -94,7 +86,7 @@ LoadResult Load(const std::vector<std::string>& extra_args) {
     });
   }
   for (std::thread& t : clients) t.join();
-  out.peak_rss = PeakRss(server.rank0_pid());
+  out.peak_rss = ProcStatusBytes(server.rank0_pid(), "VmHWM:");
   EXPECT_TRUE(server.Stop(60, error)) << error;
   EXPECT_EQ(server.exit_code(), 0) << server.Logs();
   out.logs = server.Stdout() + server.Stderr();

@@ -25,6 +25,9 @@ int main(int argc, char** argv) {
   // fresh pages costs seconds a GiB (a fifth of serving time, measured with perf). Keep them.
   mallopt(M_MMAP_THRESHOLD, 1 << 30);
   mallopt(M_TRIM_THRESHOLD, 1 << 30);
+  // Each malloc arena keeps what it freed (no trim below 1 GiB), so the arenas are few: set
+  // before MPI's threads start, and again below if --malloc-arenas asks for another number.
+  mallopt(M_ARENA_MAX, server::ServerOptions().malloc_arenas);
   // Before any thread exists (MPI's and gRPC's included), so that only the watcher takes them.
   server::BlockStopSignals();
   // Only the engine thread calls MPI; gRPC and tracing threads never do.
@@ -52,8 +55,12 @@ int main(int argc, char** argv) {
     MPI_Finalize();
     return code == 0 ? 0 : 2;
   }
-  // Before gRPC's and TBB's threads start (Serve): each new thread would get an arena of its own.
-  if (options.malloc_arenas > 0) mallopt(M_ARENA_MAX, options.malloc_arenas);
+  // Before gRPC's and TBB's threads start (Serve). 0: glibc's own limit, 8 per core.
+  if (options.malloc_arenas != server::ServerOptions().malloc_arenas) {
+    mallopt(M_ARENA_MAX, options.malloc_arenas > 0
+                             ? options.malloc_arenas
+                             : 8 * static_cast<int>(sysconf(_SC_NPROCESSORS_ONLN)));
+  }
   SetUpLogging(std::string("%H:%M:%S.%e %^%l%$ ") +
                    (rank == 0 ? "" : "[rank " + std::to_string(rank) + "] ") + "%v",
                ParseLogColor(options.log_color),

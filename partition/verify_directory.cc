@@ -21,27 +21,7 @@ absl::Status CheckChunk(const Manifest& m, const std::string& dir, size_t i, uin
   const std::string path = (fs::path(dir) / m.ChunkFile(i)).string();
   MORTAR_ASSIGN_OR_RETURN(SceneChunk c,
                           ReadChunkFile(path, m.version == 2 ? m.chunk_sha256[i] : ""));
-  if (c.header != info.header || c.header_bits != info.header_bits ||
-      c.facet_count() != info.facet_count || c.vertex_count() != info.vertex_count) {
-    return absl::DataLossError(
-        absl::StrCat(path, ": header ", c.header, " of ", c.header_bits, " bits, ", c.facet_count(),
-                     " facets, ", c.vertex_count(), " vertices; manifest.json says header ",
-                     info.header, " of ", info.header_bits, " bits, ", info.facet_count,
-                     " facets, ", info.vertex_count, " vertices"));
-  }
-  const size_t names = m.materials.size();
-  if (c.materials.size() != (m.material_bytes > 0 ? c.facet_count() : 0)) {
-    return absl::DataLossError(
-        absl::StrCat(path, ": ", c.materials.size(), " material ids for ", c.facet_count(),
-                     " facets; manifest.json has material_bytes ", m.material_bytes));
-  }
-  for (uint64_t f = 0; f < c.materials.size(); ++f) {
-    if (c.materials[f] >= names) {
-      return absl::DataLossError(
-          absl::StrCat(path, ": local facet ", f, " (global id ", c.global_ids[f], "): material ",
-                       c.materials[f], " is not below the ", names, " materials of manifest.json"));
-    }
-  }
+  MORTAR_RETURN_IF_ERROR(CheckChunkAgainstEntry(c, info, m.materials.size(), path));
   bytes += c.FileBytes();
   return absl::OkStatus();
 }
@@ -68,6 +48,28 @@ absl::Status CheckAgainstMesh(const Manifest& m, const std::string& manifest_pat
 }
 
 }  // namespace
+
+absl::Status CheckChunkAgainstEntry(const SceneChunk& chunk, const ChunkInfo& info,
+                                    size_t material_count, const std::string& path) {
+  if (chunk.header != info.header || chunk.facet_count() != info.facet_count ||
+      chunk.vertex_count() != info.vertex_count || chunk.header_bits != info.header_bits) {
+    return absl::DataLossError(absl::StrCat(path, ": does not match manifest.json (header ",
+                                            info.header, ", ", info.facet_count, " facets)"));
+  }
+  if (chunk.materials.size() != (material_count > 0 ? chunk.facet_count() : 0)) {
+    return absl::DataLossError(
+        absl::StrCat(path, ": ", chunk.materials.size(), " material ids for ", chunk.facet_count(),
+                     " facets, but manifest.json lists ", material_count, " materials"));
+  }
+  for (uint64_t i = 0; i < chunk.materials.size(); ++i) {
+    if (chunk.materials[i] >= material_count) {
+      return absl::DataLossError(absl::StrCat(
+          path, ": local facet ", i, " (global id ", chunk.global_ids[i], "): material ",
+          chunk.materials[i], " is not below the ", material_count, " materials of manifest.json"));
+    }
+  }
+  return absl::OkStatus();
+}
 
 absl::StatusOr<VerifiedDirectory> VerifyChunkDirectory(MPI_Comm comm, const std::string& dir,
                                                        const std::string& mesh_path) {

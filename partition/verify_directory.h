@@ -4,12 +4,22 @@
 
 #include <mpi.h>
 
+#include <cstddef>
 #include <cstdint>
 #include <string>
 
 #include "absl/status/statusor.h"
 
 namespace mortar::partition {
+
+struct ChunkInfo;
+struct SceneChunk;
+
+// A chunk read from a directory against its manifest entry: header, bits and counts, one
+// material id a facet when the manifest lists `material_count` > 0 names (none otherwise), every
+// id below that count. DataLoss naming `path` and what differs.
+absl::Status CheckChunkAgainstEntry(const SceneChunk& chunk, const ChunkInfo& info,
+                                    size_t material_count, const std::string& path);
 
 struct VerifiedDirectory {
   int version = 0;

@@ -10,6 +10,7 @@
 #include "common/status_macros.h"
 #include "partition/assign.h"
 #include "partition/chunk_directory.h"
+#include "partition/verify_directory.h"
 #include "spdlog/spdlog.h"
 
 namespace mortar::server {
@@ -62,24 +63,8 @@ absl::Status ReadOwnChunks(int rank, const ServerOptions& options, LoadedScene& 
     const std::string path = ChunkPath(options, info);
     MORTAR_ASSIGN_OR_RETURN(partition::SceneChunk chunk,
                             partition::ReadChunkFile(path, scene.chunk_sha256[c]));
-    if (chunk.header != info.header || chunk.facet_count() != info.facet_count ||
-        chunk.vertex_count() != info.vertex_count || chunk.header_bits != info.header_bits) {
-      return absl::DataLossError(absl::StrCat(path, ": does not match manifest.json (header ",
-                                              info.header, ", ", info.facet_count, " facets)"));
-    }
-    const size_t names = scene.material_names.size();
-    if (chunk.materials.size() != (names > 0 ? chunk.facet_count() : 0)) {
-      return absl::DataLossError(absl::StrCat(
-          path, ": ", chunk.materials.size(), " material ids for ", chunk.facet_count(),
-          " facets, but manifest.json lists ", names, " materials"));
-    }
-    for (uint64_t i = 0; i < chunk.materials.size(); ++i) {
-      if (chunk.materials[i] >= names) {
-        return absl::DataLossError(absl::StrCat(
-            path, ": local facet ", i, " (global id ", chunk.global_ids[i], "): material ",
-            chunk.materials[i], " is not below the ", names, " materials of manifest.json"));
-      }
-    }
+    MORTAR_RETURN_IF_ERROR(
+        partition::CheckChunkAgainstEntry(chunk, info, scene.material_names.size(), path));
     scene.chunks.push_back(std::move(chunk));
   }
   return absl::OkStatus();

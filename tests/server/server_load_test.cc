@@ -7,10 +7,12 @@
 #include <atomic>
 #include <cstdio>
 #include <fstream>
+#include <mutex>
 #include <string>
 #include <thread>
 #include <vector>
 
+#include "absl/strings/str_cat.h"
 #include "tests/common/test_support.h"
 #include "tests/raycast/raycast_test_util.h"
 #include "tests/server/server_process.h"
@@ -30,6 +32,7 @@ constexpr double kRssBoundBytes = 2.75 * (1 << 30);
 struct LoadResult {
   int completed = 0, refused = 0, wrong = 0;
   std::vector<std::string> other;
+  std::string after;  // the call made once the burst is over: "" when it completed rightly
   uint64_t idle_rss = 0, peak_rss = 0;
   std::string logs;
 };
@@ -60,24 +63,34 @@ LoadResult Load(const std::vector<std::string>& extra_args) {
   const std::vector<Ray> rays = raycast::testing::LandscapeRays(ref->bounds, kRaysPerCall, 9);
   const std::vector<Ray> sample(rays.begin(), rays.begin() + 2000);
   const std::vector<Hit> expected = raycast::testing::ReferenceHits(*ref->tracer, sample);
+  // One call of all the rays in one 64 MiB message: "" when its answers are right.
+  auto call = [&](absl::StatusOr<std::vector<Hit>>& hits) {
+    client::ClientOptions o;
+    o.target = server.address();
+    o.deadline_seconds = 120;
+    o.ray_precision = client::RayPrecision::kF64;
+    o.max_rays_per_message = kRaysPerCall;
+    absl::StatusOr<std::unique_ptr<client::Client>> cl = client::Client::Connect(o);
+    hits = cl.ok() ? (*cl)->Intersect(rays) : absl::StatusOr<std::vector<Hit>>(cl.status());
+    if (!hits.ok()) return hits.status().ToString();
+    const raycast::testing::Agreement a = raycast::testing::Compare(
+        sample, std::vector<Hit>(hits->begin(), hits->begin() + 2000), expected, 1e-3);
+    if (a.hit_mismatch > 2 || hits->size() != rays.size()) {
+      return absl::StrCat(a.hit_mismatch, " of 2000 sampled hits wrong, ", hits->size(),
+                          " answers");
+    }
+    return std::string();
+  };
   std::mutex mu;
   std::vector<std::thread> clients;
   for (int c = 0; c < kClients; ++c) {
     clients.emplace_back([&] {
-      client::ClientOptions o;
-      o.target = server.address();
-      o.deadline_seconds = 120;
-      o.ray_precision = client::RayPrecision::kF64;
-      o.max_rays_per_message = kRaysPerCall;  // one 64 MiB message a call
-      absl::StatusOr<std::unique_ptr<client::Client>> cl = client::Client::Connect(o);
-      absl::StatusOr<std::vector<Hit>> hits =
-          cl.ok() ? (*cl)->Intersect(rays) : absl::StatusOr<std::vector<Hit>>(cl.status());
+      absl::StatusOr<std::vector<Hit>> hits;
+      const std::string wrong = call(hits);
       std::lock_guard<std::mutex> lock(mu);
       if (hits.ok()) {
         out.completed += 1;
-        const raycast::testing::Agreement a = raycast::testing::Compare(
-            sample, std::vector<Hit>(hits->begin(), hits->begin() + 2000), expected, 1e-3);
-        if (a.hit_mismatch > 2 || hits->size() != rays.size()) out.wrong += 1;
+        if (!wrong.empty()) out.wrong += 1;
       } else if (hits.status().code() == absl::StatusCode::kResourceExhausted) {
         out.refused += 1;  // the cap's wait ran out, or gRPC's memory quota refused the stream
       } else {
@@ -86,6 +99,10 @@ LoadResult Load(const std::vector<std::string>& extra_args) {
     });
   }
   for (std::thread& t : clients) t.join();
+  {
+    absl::StatusOr<std::vector<Hit>> hits;
+    out.after = call(hits);
+  }
   out.peak_rss = ProcStatusBytes(server.rank0_pid(), "VmHWM:");
   EXPECT_TRUE(server.Stop(60, error)) << error;
   EXPECT_EQ(server.exit_code(), 0) << server.Logs();
@@ -101,6 +118,7 @@ TEST(ServerLoad, SixteenClientsWaitForRoomUnderTheCap) {
   EXPECT_TRUE(r.other.empty()) << r.other.size() << " calls failed, e.g. " << r.other[0];
   EXPECT_EQ(r.completed, kClients) << r.refused << " refused";
   EXPECT_EQ(r.wrong, 0);
+  EXPECT_EQ(r.after, "") << "the call after the burst";
   const std::string peak = "rays in flight peaked at ";
   const size_t at = r.logs.find(peak);
   ASSERT_NE(at, std::string::npos) << r.logs;
@@ -110,13 +128,16 @@ TEST(ServerLoad, SixteenClientsWaitForRoomUnderTheCap) {
 }
 
 // With gRPC's memory quota too, rank 0's RSS stays under the bound: each call completes or is
-// refused (RESOURCE_EXHAUSTED), none fails otherwise.
+// refused (RESOURCE_EXHAUSTED), none fails otherwise. How many of the burst complete depends on
+// how their reads interleave (7 to 9 on the VM; none in one CI run, every stream refused once
+// the 16 reads together passed the quota), so what is asserted is that the quota's refusals
+// pass: the call after the burst completes.
 TEST(ServerLoad, WithTheGrpcMemoryQuotaRank0StaysUnderTheBound) {
   const LoadResult r = Load({"--max-grpc-memory", "400MiB"});
   EXPECT_TRUE(r.other.empty()) << r.other.size() << " calls failed otherwise, e.g. " << r.other[0];
   EXPECT_EQ(r.completed + r.refused, kClients);
-  EXPECT_GT(r.completed, 0);
   EXPECT_EQ(r.wrong, 0);
+  EXPECT_EQ(r.after, "") << "the call after the burst";
   EXPECT_LT(static_cast<double>(r.peak_rss), kRssBoundBytes) << "rank 0's peak RSS";
 }
 

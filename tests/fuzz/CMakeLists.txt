@@ -1,15 +1,12 @@
 # Fuzz harnesses for every reader of outside bytes (tests/fuzz/README.md). With MORTAR_FUZZ (clang,
 # deploy/sanitize.sh) each links libFuzzer and runs MORTAR_FUZZ_SECONDS as a CTest test labelled
-# `fuzz`; otherwise each links replay_main.cc and runs its seeds and its regressions once, so
-# that every input that ever crashed a reader stays a test in every build.
-option(MORTAR_FUZZ "Link the fuzz harnesses with libFuzzer (clang)" OFF)
+# `fuzz` (MORTAR_FUZZ, set in the top CMakeLists.txt, instruments all code for coverage);
+# otherwise each links replay_main.cc and runs its seeds and its regressions once, so that every
+# input that ever crashed a reader stays a test in every build.
 set(MORTAR_FUZZ_SECONDS 20 CACHE STRING "Seconds each fuzz test runs")
 # 1: the same mutations every run, so that a CTest run (CI's) finds what the same run found here
 # or nothing; tests/fuzz/run.sh passes 0, a new random seed each run, to explore.
 set(MORTAR_FUZZ_SEED 1 CACHE STRING "libFuzzer -seed for the fuzz tests (0: random)")
-if(MORTAR_FUZZ AND NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
-  message(FATAL_ERROR "MORTAR_FUZZ needs clang (libFuzzer): -DCMAKE_CXX_COMPILER=clang++")
-endif()
 
 set(fuzz_seed_dir ${CMAKE_BINARY_DIR}/fuzz-seeds)
 add_test(NAME fuzz_seeds
@@ -51,8 +48,10 @@ foreach(t IN LISTS mortar_fuzz_targets)
                      -print_final_stats=1
                      -artifact_prefix=${CMAKE_BINARY_DIR}/fuzz-artifacts/${t}/
                      ${CMAKE_BINARY_DIR}/fuzz-corpus/${t} ${inputs})
+    # libFuzzer stops itself after MORTAR_FUZZ_SECONDS; the margin covers loading the corpus.
+    math(EXPR fuzz_timeout "${MORTAR_FUZZ_SECONDS} + 600")
     set_tests_properties(${exe} PROPERTIES LABELS fuzz FIXTURES_REQUIRED fuzz_seeds
-                         TIMEOUT 600)
+                         TIMEOUT ${fuzz_timeout})
     file(MAKE_DIRECTORY ${CMAKE_BINARY_DIR}/fuzz-corpus/${t} ${CMAKE_BINARY_DIR}/fuzz-artifacts/${t})
   else()
     add_executable(${exe} fuzz_${t}.cc replay_main.cc)

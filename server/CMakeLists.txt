@@ -22,6 +22,7 @@ add_library(mortar_server
   scene_loader.cc
   security.cc
   server_options.cc
+  heap_trimmer.cc
   signal_watcher.cc
 )
 target_include_directories(mortar_server PUBLIC ${PROJECT_SOURCE_DIR})

@@ -26,6 +26,7 @@
 #include "server/engine.h"
 #include "server/halo_cache.h"
 #include "server/halo_exchange.h"
+#include "server/heap_trimmer.h"
 #include "server/ray_service.h"
 #include "server/resident_scene.h"
 #include "server/scene_info.h"
@@ -214,6 +215,7 @@ absl::Status Serve(MPI_Comm comm, const ServerOptions& options) {
                           GatherFigures(comm, (*resident)->figures()));
 
   Engine engine(comm, (*resident)->router(), (*resident)->tracer(), (*resident)->owners(), arena);
+  const HeapTrimmer trimmer(options.heap_trim_seconds);
   std::thread shutdown;
   if (rank == 0) {
     v1::SceneInfo info = MakeSceneInfo((*resident)->scene(), figures, options);
@@ -251,8 +253,13 @@ absl::Status Serve(MPI_Comm comm, const ServerOptions& options) {
   if (rank == 0) {
     (*server)->Wait();
     if (!options.pid_file.empty()) std::remove(options.pid_file.c_str());
-    spdlog::info("stopped; rays in flight peaked at {} (--max-inflight-rays {})",
-                 service.budget().peak(), options.max_inflight_rays);
+    const HeapFigures heap = trimmer.last();
+    spdlog::info(
+        "stopped; rays in flight peaked at {} (--max-inflight-rays {}); heap {:.1f} MiB "
+        "in use, {:.1f} MiB free at the last of {} checks; {} trims gave back {:.1f} MiB",
+        service.budget().peak(), options.max_inflight_rays, heap.in_use_bytes / 1048576.0,
+        heap.free_bytes / 1048576.0, trimmer.checks(), trimmer.trims(),
+        trimmer.released_bytes() / 1048576.0);
   }
   return absl::OkStatus();
 }

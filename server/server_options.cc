@@ -111,6 +111,11 @@ void AddServerOptions(CLI::App& app, ServerOptions& o) {
                  "freed, so more arenas hold more; 0: glibc's default (8 per core)")
       ->capture_default_str()
       ->check(CLI::Range(0, 1024));
+  app.add_option("--heap-trim-interval", o.heap_trim_seconds,
+                 "Seconds between the times every rank gives its heap's free memory back to the "
+                 "kernel (malloc_trim), so that RSS follows the load; 0: never")
+      ->capture_default_str()
+      ->check(CLI::Range(0.0, 1e7));
   app.add_option("--request-timeout", o.request_timeout_seconds,
                  "Seconds a call may take when the client set no deadline")
       ->capture_default_str()

@@ -14,6 +14,7 @@
 #include <map>
 #include <mutex>
 #include <random>
+#include <regex>
 #include <string>
 #include <thread>
 #include <vector>
@@ -54,6 +55,8 @@ int Run(int argc, char** argv) {
   app.add_option("--minutes", minutes)->capture_default_str();
   app.add_option("--clients", clients)->capture_default_str();
   app.add_option("--np", np)->capture_default_str();
+  std::vector<std::string> server_args;
+  app.add_option("--server-arg", server_args, "An option for mortard (repeat for each word)");
   CLI11_PARSE(app, argc, argv);
 
   TempDir dir;
@@ -69,6 +72,7 @@ int Run(int argc, char** argv) {
   config.np = np;
   config.mesh = mesh;
   config.min_facets_per_chunk = 4000;
+  config.extra_args = server_args;
   ServerProcess server(config, dir.path());
   if (!server.StartServing(error)) {
     std::fprintf(stderr, "soak: %s\n", error.c_str());
@@ -146,8 +150,12 @@ int Run(int argc, char** argv) {
     absl::StatusOr<std::vector<Hit>> again = server.client().Intersect(sample);
     const int64_t diff = again.ok() ? FirstDifference(*again, *first) : 0;
     if (diff != -1) ++differing;
-    std::printf("soak: %6.0f s  rank 0 RSS %7.1f MiB  sample %s\n", t,
-                rss.back().second / 1048576.0, diff == -1 ? "equal" : "DIFFERS");
+    // Threads: the status line counts them as a plain number ("Threads:\t17"), read as KiB.
+    std::printf(
+        "soak: %6.0f s  rank 0 RSS %7.1f MiB (anon %.1f)  threads %llu  sample %s\n", t,
+        rss.back().second / 1048576.0, ProcStatusBytes(server.rank0_pid(), "RssAnon:") / 1048576.0,
+        static_cast<unsigned long long>(ProcStatusBytes(server.rank0_pid(), "Threads:") / 1024),
+        diff == -1 ? "equal" : "DIFFERS");
     std::fflush(stdout);
   }
   stop.store(true);
@@ -181,6 +189,16 @@ int Run(int argc, char** argv) {
               tally.unexpected ? ", first: " : "", tally.first_unexpected.c_str(),
               static_cast<unsigned long long>(differing));
   if (!server.Stop(120, error)) std::fprintf(stderr, "soak: %s\n", error.c_str());
+  // Rank 0's own view of its heap (server/heap_trimmer.h logs it a minute in, every 10 minutes
+  // and at stop): a heap in use that grows would be a leak; free memory that grows, the allocator.
+  const std::string logs = server.Stdout() + server.Stderr();
+  static const std::regex kHeap(
+      R"((\d\d:\d\d:\d\d)\S* info (?:memory   RSS [0-9.]+ MiB; |stopped;.*; )heap ([0-9.]+) MiB in use, ([0-9.]+) MiB free)");
+  for (auto it = std::sregex_iterator(logs.begin(), logs.end(), kHeap);
+       it != std::sregex_iterator(); ++it) {
+    std::printf("soak: rank 0 at %s: heap %s MiB in use, %s MiB free\n", (*it)[1].str().c_str(),
+                (*it)[2].str().c_str(), (*it)[3].str().c_str());
+  }
   return tally.unexpected == 0 && differing == 0 && growth <= 0.05 ? 0 : 1;
 }
 

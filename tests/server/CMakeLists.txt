@@ -74,6 +74,12 @@ mortar_add_mpi_test(NAME server_halo_exchange_mpi TARGET server_halo_exchange_mp
 # under a real --bind-to core is in server_lifecycle).
 mortar_add_gtest(NAME server_cpu_share_test SOURCES cpu_share_test.cc LIBS mortar_server)
 
+# --max-inflight-rays' budget on its own: leases, waits, refusals naming the option, cancellation.
+mortar_add_gtest(NAME server_ray_budget_test SOURCES ray_budget_test.cc LIBS mortar_server)
+
+# Freed heap memory given back to the kernel every --heap-trim-interval.
+mortar_add_gtest(NAME server_heap_trimmer_test SOURCES heap_trimmer_test.cc LIBS mortar_server)
+
 # Who may call, without a server: loopback addresses, the token file, the token check.
 mortar_add_gtest(NAME server_security_unit_test SOURCES security_test.cc LIBS mortar_server)
 

@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include <atomic>
+#include <chrono>
 #include <cstdio>
 #include <fstream>
 #include <mutex>
@@ -28,12 +29,15 @@ constexpr uint64_t kMaxInflightRays = 2000000;  // two calls' rays at a time
 // np 1, 2022 MiB at np 2 (rank 0 also holds the rays it forwards); without the quota 2045 and
 // 2484 MiB; at np 1 without the cap either, 2910 MiB.
 constexpr double kRssBoundBytes = 2.75 * (1 << 30);
+// After the burst, once the heap trimmer has given its memory back (--heap-trim-interval).
+constexpr uint64_t kSettledRssBytes = uint64_t{256} << 20;
 
 struct LoadResult {
   int completed = 0, refused = 0, wrong = 0;
   std::vector<std::string> other;
   std::string after;  // the call made once the burst is over: "" when it completed rightly
   uint64_t idle_rss = 0, peak_rss = 0;
+  uint64_t settled_rss = 0;  // once the burst is over and the heap trimmer has looked
   std::string logs;
 };
 
@@ -51,9 +55,10 @@ LoadResult Load(const std::vector<std::string>& extra_args) {
   config.np = TestNp();
   config.mesh = mesh;
   config.min_facets_per_chunk = 500;
-  config.extra_args = {"--max-inflight-rays", std::to_string(kMaxInflightRays),
-                       "--max-message-bytes", "80MiB",
-                       "--max-batch-rays",    "1000000"};
+  config.extra_args = {"--max-inflight-rays",  std::to_string(kMaxInflightRays),
+                       "--max-message-bytes",  "80MiB",
+                       "--max-batch-rays",     "1000000",
+                       "--heap-trim-interval", "0.5"};
   config.extra_args.insert(config.extra_args.end(), extra_args.begin(), extra_args.end());
   ServerProcess server(config, dir.path());
   EXPECT_TRUE(server.StartServing(error)) << error;
@@ -104,11 +109,19 @@ LoadResult Load(const std::vector<std::string>& extra_args) {
     out.after = call(hits);
   }
   out.peak_rss = ProcStatusBytes(server.rank0_pid(), "VmHWM:");
+  // The heap trimmer gives the burst's memory back: wait for it (checks every 0.5 s).
+  const auto give_up = std::chrono::steady_clock::now() + std::chrono::seconds(60);
+  do {
+    std::this_thread::sleep_for(std::chrono::milliseconds(250));
+    out.settled_rss = ProcStatusBytes(server.rank0_pid(), "VmRSS:");
+  } while (out.settled_rss > kSettledRssBytes && std::chrono::steady_clock::now() < give_up);
   EXPECT_TRUE(server.Stop(60, error)) << error;
   EXPECT_EQ(server.exit_code(), 0) << server.Logs();
   out.logs = server.Stdout() + server.Stderr();
-  std::printf("[load] %d completed, %d refused; rank 0 RSS %.0f MiB idle, %.0f MiB peak\n",
-              out.completed, out.refused, out.idle_rss / 1048576.0, out.peak_rss / 1048576.0);
+  std::printf(
+      "[load] %d completed, %d refused; rank 0 RSS %.0f MiB idle, %.0f MiB peak, %.0f MiB after\n",
+      out.completed, out.refused, out.idle_rss / 1048576.0, out.peak_rss / 1048576.0,
+      out.settled_rss / 1048576.0);
   return out;
 }
 
@@ -119,6 +132,7 @@ TEST(ServerLoad, SixteenClientsWaitForRoomUnderTheCap) {
   EXPECT_EQ(r.completed, kClients) << r.refused << " refused";
   EXPECT_EQ(r.wrong, 0);
   EXPECT_EQ(r.after, "") << "the call after the burst";
+  EXPECT_LE(r.settled_rss, kSettledRssBytes) << "rank 0's RSS once the burst is over";
   const std::string peak = "rays in flight peaked at ";
   const size_t at = r.logs.find(peak);
   ASSERT_NE(at, std::string::npos) << r.logs;
@@ -138,6 +152,7 @@ TEST(ServerLoad, WithTheGrpcMemoryQuotaRank0StaysUnderTheBound) {
   EXPECT_EQ(r.completed + r.refused, kClients);
   EXPECT_EQ(r.wrong, 0);
   EXPECT_EQ(r.after, "") << "the call after the burst";
+  EXPECT_LE(r.settled_rss, kSettledRssBytes) << "rank 0's RSS once the burst is over";
   EXPECT_LT(static_cast<double>(r.peak_rss), kRssBoundBytes) << "rank 0's peak RSS";
 }
 

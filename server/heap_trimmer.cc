@@ -1,24 +1,14 @@
 #include "server/heap_trimmer.h"
 
 #include <malloc.h>
-#include <unistd.h>
 
 #include <algorithm>
 #include <chrono>
-#include <cstdio>
 
+#include "common/process_memory.h"
 #include "spdlog/spdlog.h"
 
 namespace mortar::server {
-
-uint64_t ResidentBytes() {
-  std::FILE* f = std::fopen("/proc/self/statm", "r");
-  if (f == nullptr) return 0;
-  unsigned long long size = 0, resident = 0;
-  const int got = std::fscanf(f, "%llu %llu", &size, &resident);
-  std::fclose(f);
-  return got == 2 ? resident * static_cast<uint64_t>(sysconf(_SC_PAGESIZE)) : 0;
-}
 
 HeapTrimmer::HeapTrimmer(double interval_seconds, uint64_t base_bytes) : base_(base_bytes) {
   if (interval_seconds > 0)
@@ -39,7 +29,7 @@ HeapFigures ReadHeapFigures() {
   HeapFigures f;
   f.free_bytes = heap.fordblks;
   f.in_use_bytes = heap.uordblks + heap.hblkhd;
-  f.resident_bytes = ResidentBytes();
+  f.resident_bytes = CurrentRssBytes();
   f.base_bytes = f.resident_bytes > f.in_use_bytes ? f.resident_bytes - f.in_use_bytes : 0;
   return f;
 }
@@ -82,8 +72,8 @@ void HeapTrimmer::Loop(double interval_seconds) {
     const bool trim = WorthTrimming(f);
     uint64_t after = f.resident_bytes;
     if (trim) {
-      malloc_trim(0);
-      after = ResidentBytes();
+      ReleaseFreedMemory();
+      after = CurrentRssBytes();
     }
     lock.lock();
     checks_ += 1;

@@ -1,6 +1,6 @@
-// Gives the heap's free memory back to the kernel (malloc_trim) when it has piled up, so that
-// the RSS of a long-running mortard falls back after a burst of load instead of staying at the
-// highest peak it ever served. mortard keeps freed blocks rather than unmapping them
+// Gives the heap's free memory back to the kernel (ReleaseFreedMemory: malloc_trim) when it has
+// piled up, so that the RSS of a long-running mortard falls back after a burst of load instead of
+// staying at the highest peak it ever served. mortard keeps freed blocks rather than unmapping them
 // (M_TRIM_THRESHOLD and M_MMAP_THRESHOLD at 1 GiB, tools/mortard.cc), since refaulting a batch's
 // pages on every batch cost a fifth of the serving time. So the trimmer looks every interval
 // and trims only when the heap holds more than kTrimSlackBytes of free memory that is resident
@@ -18,16 +18,13 @@
 
 namespace mortar::server {
 
-// This process's resident set (/proc/self/statm), in bytes; 0 when it cannot be read.
-uint64_t ResidentBytes();
-
 inline constexpr uint64_t kTrimSlackBytes = uint64_t{64} << 20;
 
 // What the trimmer sees at a check.
 struct HeapFigures {
   uint64_t free_bytes = 0;      // mallinfo2's fordblks
   uint64_t in_use_bytes = 0;    // its uordblks + hblkhd: allocated, from the heap or mmap
-  uint64_t resident_bytes = 0;  // ResidentBytes()
+  uint64_t resident_bytes = 0;  // CurrentRssBytes()
   uint64_t base_bytes = 0;      // resident outside the heap (code, stacks, Embree's own maps)
 };
 // The heap's figures now; base_bytes is the RSS less the heap in use (0 if less).

@@ -13,6 +13,8 @@
 #include <thread>
 #include <vector>
 
+#include "common/process_memory.h"
+
 #if defined(__SANITIZE_ADDRESS__)
 #define MORTAR_OWN_ALLOCATOR 1
 #elif defined(__has_feature)
@@ -55,10 +57,10 @@ class HeapTrimmerTest : public ::testing::Test {
 TEST_F(HeapTrimmerTest, TrimsGiveFreedMemoryBack) {
   malloc_trim(0);  // what earlier tests left
   const uint64_t base = ReadHeapFigures().base_bytes;
-  const uint64_t before = ResidentBytes();
+  const uint64_t before = CurrentRssBytes();
   ASSERT_GT(before, 0u);
   TouchAndFree();
-  const uint64_t kept = ResidentBytes();
+  const uint64_t kept = CurrentRssBytes();
   EXPECT_GE(kept, before + kExpectBack) << "freed memory should stay resident without a trim";
   HeapTrimmer trimmer(0.01, base);
   const auto give_up = std::chrono::steady_clock::now() + std::chrono::seconds(60);
@@ -66,7 +68,7 @@ TEST_F(HeapTrimmerTest, TrimsGiveFreedMemoryBack) {
     std::this_thread::sleep_for(std::chrono::milliseconds(5));
   }
   ASSERT_GE(trimmer.trims(), 1u) << trimmer.checks() << " checks";
-  EXPECT_LE(ResidentBytes() + kExpectBack, kept);
+  EXPECT_LE(CurrentRssBytes() + kExpectBack, kept);
   EXPECT_GE(trimmer.released_bytes(), kExpectBack);
 }
 

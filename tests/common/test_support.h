@@ -28,6 +28,20 @@ int TestNp();
 // 0 when the process or the field is gone.
 uint64_t ProcStatusBytes(int pid, const std::string& field);
 
+// Whether this build runs under AddressSanitizer, whose allocator replaces glibc's (malloc_trim
+// and mallinfo2 then do nothing): the test binaries and the tools they start are built alike.
+#if defined(__SANITIZE_ADDRESS__)
+inline constexpr bool kAddressSanitizer = true;
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer)
+inline constexpr bool kAddressSanitizer = true;
+#else
+inline constexpr bool kAddressSanitizer = false;
+#endif
+#else
+inline constexpr bool kAddressSanitizer = false;
+#endif
+
 std::string BinDir();      // build/bin
 std::string SharedDir();   // ../shared
 std::string SourceDir();   // repository root

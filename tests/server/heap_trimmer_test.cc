@@ -14,14 +14,7 @@
 #include <vector>
 
 #include "common/process_memory.h"
-
-#if defined(__SANITIZE_ADDRESS__)
-#define MORTAR_OWN_ALLOCATOR 1
-#elif defined(__has_feature)
-#if __has_feature(address_sanitizer)
-#define MORTAR_OWN_ALLOCATOR 1
-#endif
-#endif
+#include "tests/common/test_support.h"
 
 namespace mortar::server {
 namespace {
@@ -45,9 +38,10 @@ void TouchAndFree() {
 class HeapTrimmerTest : public ::testing::Test {
  protected:
   void SetUp() override {
-#ifdef MORTAR_OWN_ALLOCATOR
-    GTEST_SKIP() << "AddressSanitizer's allocator replaces glibc's: nothing for malloc_trim to do";
-#endif
+    if (mortar::testing::kAddressSanitizer) {
+      GTEST_SKIP()
+          << "AddressSanitizer's allocator replaces glibc's: nothing for malloc_trim to do";
+    }
     // As mortard (server/tools/mortard.cc): freed blocks are kept, none unmapped.
     mallopt(M_MMAP_THRESHOLD, 1 << 30);
     mallopt(M_TRIM_THRESHOLD, 1 << 30);

@@ -114,7 +114,8 @@ LoadResult Load(const std::vector<std::string>& extra_args) {
   do {
     std::this_thread::sleep_for(std::chrono::milliseconds(250));
     out.settled_rss = ProcStatusBytes(server.rank0_pid(), "VmRSS:");
-  } while (out.settled_rss > kSettledRssBytes && std::chrono::steady_clock::now() < give_up);
+  } while (!kAddressSanitizer && out.settled_rss > kSettledRssBytes &&
+           std::chrono::steady_clock::now() < give_up);
   EXPECT_TRUE(server.Stop(60, error)) << error;
   EXPECT_EQ(server.exit_code(), 0) << server.Logs();
   out.logs = server.Stdout() + server.Stderr();
@@ -132,7 +133,9 @@ TEST(ServerLoad, SixteenClientsWaitForRoomUnderTheCap) {
   EXPECT_EQ(r.completed, kClients) << r.refused << " refused";
   EXPECT_EQ(r.wrong, 0);
   EXPECT_EQ(r.after, "") << "the call after the burst";
-  EXPECT_LE(r.settled_rss, kSettledRssBytes) << "rank 0's RSS once the burst is over";
+  if (!kAddressSanitizer) {  // ASan's allocator keeps what it likes; glibc's is trimmed
+    EXPECT_LE(r.settled_rss, kSettledRssBytes) << "rank 0's RSS once the burst is over";
+  }
   const std::string peak = "rays in flight peaked at ";
   const size_t at = r.logs.find(peak);
   ASSERT_NE(at, std::string::npos) << r.logs;
@@ -152,7 +155,9 @@ TEST(ServerLoad, WithTheGrpcMemoryQuotaRank0StaysUnderTheBound) {
   EXPECT_EQ(r.completed + r.refused, kClients);
   EXPECT_EQ(r.wrong, 0);
   EXPECT_EQ(r.after, "") << "the call after the burst";
-  EXPECT_LE(r.settled_rss, kSettledRssBytes) << "rank 0's RSS once the burst is over";
+  if (!kAddressSanitizer) {  // ASan's allocator keeps what it likes; glibc's is trimmed
+    EXPECT_LE(r.settled_rss, kSettledRssBytes) << "rank 0's RSS once the burst is over";
+  }
   EXPECT_LT(static_cast<double>(r.peak_rss), kRssBoundBytes) << "rank 0's peak RSS";
 }
 

@@ -253,13 +253,12 @@ absl::Status Serve(MPI_Comm comm, const ServerOptions& options) {
   if (rank == 0) {
     (*server)->Wait();
     if (!options.pid_file.empty()) std::remove(options.pid_file.c_str());
-    const HeapFigures heap = trimmer.last();
+    const HeapTrimmer::Stats heap = trimmer.stats();
     spdlog::info(
         "stopped; rays in flight peaked at {} (--max-inflight-rays {}); heap {:.1f} MiB "
         "in use, {:.1f} MiB free at the last of {} checks; {} trims gave back {:.1f} MiB",
-        service.budget().peak(), options.max_inflight_rays, heap.in_use_bytes / 1048576.0,
-        heap.free_bytes / 1048576.0, trimmer.checks(), trimmer.trims(),
-        trimmer.released_bytes() / 1048576.0);
+        service.budget().peak(), options.max_inflight_rays, heap.last.in_use_bytes / 1048576.0,
+        heap.last.free_bytes / 1048576.0, heap.checks, heap.trims, heap.released_bytes / 1048576.0);
   }
   return absl::OkStatus();
 }

@@ -2,7 +2,6 @@
 
 #include <malloc.h>
 
-#include <algorithm>
 #include <chrono>
 
 #include "common/process_memory.h"
@@ -39,24 +38,9 @@ bool WorthTrimming(const HeapFigures& f) {
          f.free_bytes > f.in_use_bytes + kTrimSlackBytes;
 }
 
-uint64_t HeapTrimmer::checks() const {
+HeapTrimmer::Stats HeapTrimmer::stats() const {
   std::lock_guard<std::mutex> lock(mu_);
-  return checks_;
-}
-
-uint64_t HeapTrimmer::trims() const {
-  std::lock_guard<std::mutex> lock(mu_);
-  return trims_;
-}
-
-HeapFigures HeapTrimmer::last() const {
-  std::lock_guard<std::mutex> lock(mu_);
-  return last_;
-}
-
-uint64_t HeapTrimmer::released_bytes() const {
-  std::lock_guard<std::mutex> lock(mu_);
-  return released_;
+  return stats_;
 }
 
 void HeapTrimmer::Loop(double interval_seconds) {
@@ -75,23 +59,24 @@ void HeapTrimmer::Loop(double interval_seconds) {
       ReleaseFreedMemory();
       after = CurrentRssBytes();
     }
-    lock.lock();
-    checks_ += 1;
-    trims_ += trim ? 1 : 0;
-    if (f.resident_bytes > after) released_ += f.resident_bytes - after;
-    last_ = f;
+    const uint64_t gave_back = f.resident_bytes > after ? f.resident_bytes - after : 0;
     const auto now = std::chrono::steady_clock::now();
     if (trim) {
       spdlog::info(
           "memory   gave back {:.1f} MiB: RSS {:.1f} -> {:.1f} MiB; heap {:.1f} MiB in use, "
           "{:.1f} MiB free",
-          (f.resident_bytes - std::min(after, f.resident_bytes)) / kMiB, f.resident_bytes / kMiB,
-          after / kMiB, f.in_use_bytes / kMiB, f.free_bytes / kMiB);
+          gave_back / kMiB, f.resident_bytes / kMiB, after / kMiB, f.in_use_bytes / kMiB,
+          f.free_bytes / kMiB);
     } else if (now >= next_report) {
       spdlog::info("memory   RSS {:.1f} MiB; heap {:.1f} MiB in use, {:.1f} MiB free",
                    f.resident_bytes / kMiB, f.in_use_bytes / kMiB, f.free_bytes / kMiB);
     }
     if (trim || now >= next_report) next_report = now + std::chrono::minutes(10);
+    lock.lock();
+    stats_.checks += 1;
+    stats_.trims += trim ? 1 : 0;
+    stats_.released_bytes += gave_back;
+    stats_.last = f;
   }
 }
 

@@ -42,22 +42,21 @@ class HeapTrimmer {
   HeapTrimmer(const HeapTrimmer&) = delete;
   HeapTrimmer& operator=(const HeapTrimmer&) = delete;
 
-  // Checks and trims so far, and the resident bytes the trims gave back (RSS before less RSS
-  // after, summed).
-  uint64_t checks() const;
-  uint64_t trims() const;
-  uint64_t released_bytes() const;
-  // The figures of the last check (all 0 before the first).
-  HeapFigures last() const;
+  // What the trimmer has done so far.
+  struct Stats {
+    uint64_t checks = 0, trims = 0;
+    uint64_t released_bytes = 0;  // RSS before less RSS after each trim, summed
+    HeapFigures last;             // the figures of the last check (all 0 before the first)
+  };
+  Stats stats() const;
 
  private:
   void Loop(double interval_seconds);
   mutable std::mutex mu_;
   std::condition_variable cv_;
   bool stop_ = false;
-  uint64_t checks_ = 0, trims_ = 0, released_ = 0;
-  uint64_t base_ = 0;
-  HeapFigures last_;
+  const uint64_t base_;
+  Stats stats_;
   std::thread thread_;
 };
 

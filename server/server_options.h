@@ -50,8 +50,8 @@ struct ServerOptions {
   // glibc malloc arenas (M_ARENA_MAX): each keeps what it freed (mortard never trims below 1 GiB),
   // so with one per thread RSS crept up 12 % in 14 minutes of the soak; 0: glibc's default.
   int malloc_arenas = 2;
-  // Every rank gives its heap's free memory back to the kernel this often (server/heap_trimmer.h);
-  // 0: never, and RSS stays at the highest the load ever needed.
+  // Every rank looks at its heap this often and gives free memory back to the kernel when much
+  // of it is resident (server/heap_trimmer.h); 0: never, and RSS stays at the highest peak.
   double heap_trim_seconds = 30;
   double request_timeout_seconds = 600;  // the server's own deadline for calls without one
   double shutdown_grace_seconds = 30;    // how long calls in flight may take to finish on stop

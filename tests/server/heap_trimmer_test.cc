@@ -58,20 +58,20 @@ TEST_F(HeapTrimmerTest, TrimsGiveFreedMemoryBack) {
   EXPECT_GE(kept, before + kExpectBack) << "freed memory should stay resident without a trim";
   HeapTrimmer trimmer(0.01, base);
   const auto give_up = std::chrono::steady_clock::now() + std::chrono::seconds(60);
-  while (trimmer.trims() == 0 && std::chrono::steady_clock::now() < give_up) {
+  while (trimmer.stats().trims == 0 && std::chrono::steady_clock::now() < give_up) {
     std::this_thread::sleep_for(std::chrono::milliseconds(5));
   }
-  ASSERT_GE(trimmer.trims(), 1u) << trimmer.checks() << " checks";
+  ASSERT_GE(trimmer.stats().trims, 1u) << trimmer.stats().checks << " checks";
   EXPECT_LE(CurrentRssBytes() + kExpectBack, kept);
-  EXPECT_GE(trimmer.released_bytes(), kExpectBack);
+  EXPECT_GE(trimmer.stats().released_bytes, kExpectBack);
 }
 
 TEST_F(HeapTrimmerTest, IntervalZeroNeverLooks) {
   const HeapTrimmer trimmer(0);
   TouchAndFree();
-  EXPECT_EQ(trimmer.checks(), 0u);
-  EXPECT_EQ(trimmer.trims(), 0u);
-  EXPECT_EQ(trimmer.released_bytes(), 0u);
+  EXPECT_EQ(trimmer.stats().checks, 0u);
+  EXPECT_EQ(trimmer.stats().trims, 0u);
+  EXPECT_EQ(trimmer.stats().released_bytes, 0u);
 }
 
 TEST(HeapTrimmer, TrimsOnlyWhenMuchFreeMemoryIsResidentAndFreeExceedsInUse) {
@@ -97,11 +97,11 @@ TEST_F(HeapTrimmerTest, DoesNotTrimAgainWhileTheRssStaysLow) {
   TouchAndFree();
   HeapTrimmer trimmer(0.01, base);
   const auto give_up = std::chrono::steady_clock::now() + std::chrono::seconds(60);
-  while (trimmer.checks() < 20 && std::chrono::steady_clock::now() < give_up) {
+  while (trimmer.stats().checks < 20 && std::chrono::steady_clock::now() < give_up) {
     std::this_thread::sleep_for(std::chrono::milliseconds(5));
   }
-  ASSERT_GE(trimmer.checks(), 20u);
-  EXPECT_EQ(trimmer.trims(), 1u);
+  ASSERT_GE(trimmer.stats().checks, 20u);
+  EXPECT_EQ(trimmer.stats().trims, 1u);
 }
 
 }  // namespace

@@ -126,16 +126,22 @@ LoadResult Load(const std::vector<std::string>& extra_args) {
   return out;
 }
 
+// Once the burst is over a call completes rightly, and the heap trimmer has given rank 0's
+// memory back (not under ASan, whose allocator replaces the glibc heap the trimmer trims).
+void ExpectRecoveredAfterTheBurst(const LoadResult& r) {
+  EXPECT_EQ(r.after, "") << "the call after the burst";
+  if (!kAddressSanitizer) {
+    EXPECT_LE(r.settled_rss, kSettledRssBytes) << "rank 0's RSS once the burst is over";
+  }
+}
+
 // The cap alone: every call completes, the right answers, never more rays held than the cap.
 TEST(ServerLoad, SixteenClientsWaitForRoomUnderTheCap) {
   const LoadResult r = Load({});
   EXPECT_TRUE(r.other.empty()) << r.other.size() << " calls failed, e.g. " << r.other[0];
   EXPECT_EQ(r.completed, kClients) << r.refused << " refused";
   EXPECT_EQ(r.wrong, 0);
-  EXPECT_EQ(r.after, "") << "the call after the burst";
-  if (!kAddressSanitizer) {  // ASan's allocator keeps what it likes; glibc's is trimmed
-    EXPECT_LE(r.settled_rss, kSettledRssBytes) << "rank 0's RSS once the burst is over";
-  }
+  ExpectRecoveredAfterTheBurst(r);
   const std::string peak = "rays in flight peaked at ";
   const size_t at = r.logs.find(peak);
   ASSERT_NE(at, std::string::npos) << r.logs;
@@ -146,7 +152,7 @@ TEST(ServerLoad, SixteenClientsWaitForRoomUnderTheCap) {
 
 // With gRPC's memory quota too, rank 0's RSS stays under the bound: each call completes or is
 // refused (RESOURCE_EXHAUSTED), none fails otherwise. How many of the burst complete depends on
-// how their reads interleave (7 to 9 on the VM; none in one CI run, every stream refused once
+// how their reads interleave (2 to 9 on the VM; none in one CI run, every stream refused once
 // the 16 reads together passed the quota), so what is asserted is that the quota's refusals
 // pass: the call after the burst completes.
 TEST(ServerLoad, WithTheGrpcMemoryQuotaRank0StaysUnderTheBound) {
@@ -154,10 +160,7 @@ TEST(ServerLoad, WithTheGrpcMemoryQuotaRank0StaysUnderTheBound) {
   EXPECT_TRUE(r.other.empty()) << r.other.size() << " calls failed otherwise, e.g. " << r.other[0];
   EXPECT_EQ(r.completed + r.refused, kClients);
   EXPECT_EQ(r.wrong, 0);
-  EXPECT_EQ(r.after, "") << "the call after the burst";
-  if (!kAddressSanitizer) {  // ASan's allocator keeps what it likes; glibc's is trimmed
-    EXPECT_LE(r.settled_rss, kSettledRssBytes) << "rank 0's RSS once the burst is over";
-  }
+  ExpectRecoveredAfterTheBurst(r);
   EXPECT_LT(static_cast<double>(r.peak_rss), kRssBoundBytes) << "rank 0's peak RSS";
 }
 

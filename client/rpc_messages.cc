@@ -168,36 +168,41 @@ absl::Status DecodeHitsInto(const v1::HitBatch& batch, const MessageInfo& m, std
   const float* u = batch.u().data();
   const float* v = batch.v().data();
   const float* normals = batch.normals().data();
+  const uint32_t* material = batch.material().data();
+  // A miss unless the facet (or t, material, normal) says otherwise.
+  auto is_hit = [&](size_t i) {
+    if (has_facet) return facet[i] != kNoFacet;
+    if (has_t) return t[i] != kInfinity;
+    if (materials) return material[i] != kNoMaterial;
+    if (has_normals)
+      return normals[3 * i] != 0 || normals[3 * i + 1] != 0 || normals[3 * i + 2] != 0;
+    return false;
+  };
+  if (materials) {  // checked first, so that nothing is written on error
+    for (size_t i = 0; i < n; ++i) {
+      if (material[i] > std::numeric_limits<uint16_t>::max() && is_hit(i)) {
+        return absl::InternalError(absl::StrCat("message ", m.index, ": ray ", i, " hit facet ",
+                                                has_facet ? facet[i] : kNoFacet, " of material ",
+                                                material[i], ", not a u16 material id"));
+      }
+    }
+  }
+  // Each answer is written in place. A Hit made on the stack and then copied was read back by
+  // vector loads before its scalar stores had retired, a store-forwarding stall on every ray:
+  // 5.5 of the 10 ns a ray that parsing and decoding a t,facet message took.
   for (size_t i = 0; i < n; ++i) {
-    Hit h;  // a miss unless the facet (or t, material, normal) says otherwise
-    if (has_facet) {
-      h.hit = facet[i] != kNoFacet;
-    } else if (has_t) {
-      h.hit = t[i] != kInfinity;
-    } else if (materials) {
-      h.hit = batch.material(static_cast<int>(i)) != kNoMaterial;
-    } else if (has_normals) {
-      h.hit = normals[3 * i] != 0 || normals[3 * i + 1] != 0 || normals[3 * i + 2] != 0;
+    Hit& h = out[i];
+    h = Hit{};
+    h.hit = is_hit(i);
+    if (!h.hit) continue;
+    if (has_facet) h.facet = facet[i];
+    if (has_t) h.t = t[i];
+    if (has_u) h.u = u[i];
+    if (has_v) h.v = v[i];
+    if (has_normals) {
+      for (int k = 0; k < 3; ++k) h.normal[k] = normals[3 * i + k];
     }
-    if (h.hit) {
-      if (has_facet) h.facet = facet[i];
-      if (has_t) h.t = t[i];
-      if (has_u) h.u = u[i];
-      if (has_v) h.v = v[i];
-      if (has_normals) {
-        for (int k = 0; k < 3; ++k) h.normal[k] = normals[3 * i + k];
-      }
-      if (materials) {
-        const uint32_t material = batch.material(static_cast<int>(i));
-        if (material > std::numeric_limits<uint16_t>::max()) {
-          return absl::InternalError(absl::StrCat("message ", m.index, ": ray ", i, " hit facet ",
-                                                  h.facet, " of material ", material,
-                                                  ", not a u16 material id"));
-        }
-        h.material = static_cast<uint16_t>(material);
-      }
-    }
-    out[i] = h;
+    if (materials) h.material = static_cast<uint16_t>(material[i]);
   }
   return absl::OkStatus();
 }

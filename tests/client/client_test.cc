@@ -272,6 +272,19 @@ TEST(HitFields, AskedInEveryMessageAndOnlyThoseAreRead) {
   const absl::Status missing = DecodeHitsInto(answer, m, hits, kAllHitFields);
   EXPECT_EQ(missing.code(), absl::StatusCode::kInternal);
   EXPECT_THAT(std::string(missing.message()), HasSubstr("0 u values for 3 rays (expected 3)"));
+  // A hit's material past u16 is refused before any answer is written; a miss's is not read.
+  for (uint32_t material : {1u, 70000u, 2u}) answer.add_material(material);
+  ASSERT_TRUE(DecodeHitsInto(answer, m, hits, kHitFacet | kHitMaterial).ok());  // ray 1 misses
+  EXPECT_FALSE(hits[1].hit);
+  EXPECT_EQ(hits[2].material, 2u);
+  answer.set_facet(1, 4);
+  std::vector<Hit> before(3);
+  before[0].facet = 77;
+  hits = before;
+  const absl::Status wide = DecodeHitsInto(answer, m, hits, kHitFacet | kHitMaterial);
+  EXPECT_EQ(wide.code(), absl::StatusCode::kInternal);
+  EXPECT_THAT(std::string(wide.message()), HasSubstr("ray 1 hit facet 4 of material 70000"));
+  EXPECT_EQ(hits[0].facet, 77u);  // untouched
 
   FakeServer server;
   ClientOptions options;

@@ -215,7 +215,8 @@ absl::Status Serve(MPI_Comm comm, const ServerOptions& options) {
                           GatherFigures(comm, (*resident)->figures()));
 
   Engine engine(comm, (*resident)->router(), (*resident)->tracer(), (*resident)->owners(), arena);
-  const HeapTrimmer trimmer(options.heap_trim_seconds);
+  const HeapTrimmer trimmer(options.heap_trim_seconds, ReadHeapFigures().base_bytes,
+                            rank == 0 ? &service.budget() : nullptr);
   std::thread shutdown;
   if (rank == 0) {
     v1::SceneInfo info = MakeSceneInfo((*resident)->scene(), figures, options);

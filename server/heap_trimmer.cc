@@ -9,7 +9,8 @@
 
 namespace mortar::server {
 
-HeapTrimmer::HeapTrimmer(double interval_seconds, uint64_t base_bytes) : base_(base_bytes) {
+HeapTrimmer::HeapTrimmer(double interval_seconds, uint64_t base_bytes, const RayBudget* budget)
+    : base_(base_bytes), budget_(budget) {
   if (interval_seconds > 0)
     thread_ = std::thread([this, interval_seconds] { Loop(interval_seconds); });
 }
@@ -61,15 +62,19 @@ void HeapTrimmer::Loop(double interval_seconds) {
     }
     const uint64_t gave_back = f.resident_bytes > after ? f.resident_bytes - after : 0;
     const auto now = std::chrono::steady_clock::now();
+    const std::string load = budget_ == nullptr
+                                 ? std::string()
+                                 : fmt::format("; rays in flight {}, at most {} so far",
+                                               budget_->in_flight(), budget_->peak());
     if (trim) {
       spdlog::info(
           "memory   gave back {:.1f} MiB: RSS {:.1f} -> {:.1f} MiB; heap {:.1f} MiB in use, "
-          "{:.1f} MiB free",
+          "{:.1f} MiB free{}",
           gave_back / kMiB, f.resident_bytes / kMiB, after / kMiB, f.in_use_bytes / kMiB,
-          f.free_bytes / kMiB);
+          f.free_bytes / kMiB, load);
     } else if (now >= next_report) {
-      spdlog::info("memory   RSS {:.1f} MiB; heap {:.1f} MiB in use, {:.1f} MiB free",
-                   f.resident_bytes / kMiB, f.in_use_bytes / kMiB, f.free_bytes / kMiB);
+      spdlog::info("memory   RSS {:.1f} MiB; heap {:.1f} MiB in use, {:.1f} MiB free{}",
+                   f.resident_bytes / kMiB, f.in_use_bytes / kMiB, f.free_bytes / kMiB, load);
     }
     if (trim || now >= next_report) next_report = now + std::chrono::minutes(10);
     lock.lock();

@@ -16,6 +16,8 @@
 #include <mutex>
 #include <thread>
 
+#include "server/ray_budget.h"
+
 namespace mortar::server {
 
 inline constexpr uint64_t kTrimSlackBytes = uint64_t{64} << 20;
@@ -35,8 +37,10 @@ bool WorthTrimming(const HeapFigures& f);
 class HeapTrimmer {
  public:
   // Looks every `interval_seconds`; 0 or less: never (no thread). `base_bytes`: what is resident
-  // outside the heap, by default ReadHeapFigures().base_bytes now.
-  explicit HeapTrimmer(double interval_seconds, uint64_t base_bytes = ReadHeapFigures().base_bytes);
+  // outside the heap, by default ReadHeapFigures().base_bytes now. With `budget` (rank 0's), each
+  // memory line also gives the rays in flight now and the most so far, the load the heap serves.
+  explicit HeapTrimmer(double interval_seconds, uint64_t base_bytes = ReadHeapFigures().base_bytes,
+                       const RayBudget* budget = nullptr);
   // Stops the thread.
   ~HeapTrimmer();
   HeapTrimmer(const HeapTrimmer&) = delete;
@@ -56,6 +60,7 @@ class HeapTrimmer {
   std::condition_variable cv_;
   bool stop_ = false;
   const uint64_t base_;
+  const RayBudget* const budget_;
   Stats stats_;
   std::thread thread_;
 };

@@ -55,6 +55,7 @@ struct Options {
   uint64_t seed = 17;
   uint64_t rays_per_message = 0;  // 0: the client's own choice (from SceneInfo)
   int max_in_flight = 4;
+  uint32_t camera_rows = 0;  // TraceCamera's rows_per_message (0: the server's default band)
   uint64_t min_facets_per_chunk = 0;  // 0: mortard's default
   double camera_distance = 2000;      // metres from the landscape centre
   bool profile = false;
@@ -401,10 +402,10 @@ bool RunService(const Options& o, int np, int threads, const Baseline& baseline,
         if (!frame_client.ok()) return false;
         client::Client& fc = **frame_client;
         std::vector<Hit> frame(n);
-        if (!fc.TraceCamera(*set.camera, frame).ok()) return false;  // warm-up
+        if (!fc.TraceCamera(*set.camera, frame, o.camera_rows).ok()) return false;  // warm-up
         const std::optional<std::vector<Run>> frame_runs =
             time_pairs([&] { return baseline.Intersect(set.rays, baseline_hits); },
-                       [&] { return fc.TraceCamera(*set.camera, frame); }, "frame");
+                       [&] { return fc.TraceCamera(*set.camera, frame, o.camera_rows); }, "frame");
         if (!frame_runs) return false;
         ServiceRow frow = make_row(two ? "frame-tf" : "frame", n, with_stats_of(*frame_runs, fc));
         if (!two) frow.agreement = AgreementText(set.rays, frame, set.baseline);
@@ -420,10 +421,10 @@ bool RunService(const Options& o, int np, int threads, const Baseline& baseline,
           Connect(o, server.address(), kHitT | kHitFacet);
       if (!sky_client.ok()) return false;
       std::vector<Hit> frame(n);
-      if (!(**sky_client).TraceCamera(sky, frame).ok()) return false;  // warm-up
-      const std::optional<std::vector<Run>> sky_runs =
-          time_pairs([&] { return baseline.Intersect(set.rays, baseline_hits); },
-                     [&] { return (**sky_client).TraceCamera(sky, frame); }, "frame-sky");
+      if (!(**sky_client).TraceCamera(sky, frame, o.camera_rows).ok()) return false;  // warm-up
+      const std::optional<std::vector<Run>> sky_runs = time_pairs(
+          [&] { return baseline.Intersect(set.rays, baseline_hits); },
+          [&] { return (**sky_client).TraceCamera(sky, frame, o.camera_rows); }, "frame-sky");
       if (!sky_runs) return false;
       ServiceRow srow = make_row("frame-sky", n, with_stats_of(*sky_runs, **sky_client));
       const auto seen =
@@ -628,6 +629,9 @@ int Main(int argc, char** argv) {
   app.add_option("--threads", o.threads, "Total threads (0: cores)")->capture_default_str();
   app.add_option("--seed", o.seed, "Hemisphere ray seed")->capture_default_str();
   app.add_option("--rays-per-message", o.rays_per_message, "Client message size (0: derived)");
+  app.add_option("--camera-rows", o.camera_rows,
+                 "Rows per TraceCamera message band (0: the server's default)")
+      ->capture_default_str();
   app.add_option("--max-in-flight", o.max_in_flight, "Client streamed messages ahead")
       ->capture_default_str();
   app.add_option("--min-facets-per-chunk", o.min_facets_per_chunk, "mortard option (0: default)");

@@ -192,12 +192,17 @@ int Run(int argc, char** argv) {
   // Rank 0's own view of its heap (server/heap_trimmer.h logs it a minute in, every 10 minutes
   // and at stop): a heap in use that grows would be a leak; free memory that grows, the allocator.
   const std::string logs = server.Stdout() + server.Stderr();
+  // With the rays in flight then and the most so far (the stop line: the most over the run).
   static const std::regex kHeap(
-      R"((\d\d:\d\d:\d\d)\S* info (?:memory   RSS [0-9.]+ MiB; |stopped;.*; )heap ([0-9.]+) MiB in use, ([0-9.]+) MiB free)");
+      R"((\d\d:\d\d:\d\d)\S* info (?:memory   RSS [0-9.]+ MiB; |stopped; rays in flight peaked at (\d+).*; )heap ([0-9.]+) MiB in use, ([0-9.]+) MiB free(?:; rays in flight (\d+), at most (\d+))?)");
   for (auto it = std::sregex_iterator(logs.begin(), logs.end(), kHeap);
        it != std::sregex_iterator(); ++it) {
-    std::printf("soak: rank 0 at %s: heap %s MiB in use, %s MiB free\n", (*it)[1].str().c_str(),
-                (*it)[2].str().c_str(), (*it)[3].str().c_str());
+    const std::smatch& m = *it;
+    const std::string most = m[2].matched ? m[2].str() : m[6].str();
+    std::printf(
+        "soak: rank 0 at %s: heap %s MiB in use, %s MiB free; rays in flight %s, at most %s\n",
+        m[1].str().c_str(), m[3].str().c_str(), m[4].str().c_str(),
+        m[5].matched ? m[5].str().c_str() : "-", most.empty() ? "-" : most.c_str());
   }
   return tally.unexpected == 0 && differing == 0 && growth <= 0.05 ? 0 : 1;
 }

@@ -62,7 +62,9 @@ void HeapTrimmer::Loop(double interval_seconds) {
     }
     const uint64_t gave_back = f.resident_bytes > after ? f.resident_bytes - after : 0;
     const auto now = std::chrono::steady_clock::now();
-    const std::string load = budget_ == nullptr
+    const bool report = trim || now >= next_report;
+    // Formed only for a check that logs.
+    const std::string load = !report || budget_ == nullptr
                                  ? std::string()
                                  : fmt::format("; rays in flight {}, at most {} so far",
                                                budget_->in_flight(), budget_->peak());
@@ -72,11 +74,11 @@ void HeapTrimmer::Loop(double interval_seconds) {
           "{:.1f} MiB free{}",
           gave_back / kMiB, f.resident_bytes / kMiB, after / kMiB, f.in_use_bytes / kMiB,
           f.free_bytes / kMiB, load);
-    } else if (now >= next_report) {
+    } else if (report) {
       spdlog::info("memory   RSS {:.1f} MiB; heap {:.1f} MiB in use, {:.1f} MiB free{}",
                    f.resident_bytes / kMiB, f.in_use_bytes / kMiB, f.free_bytes / kMiB, load);
     }
-    if (trim || now >= next_report) next_report = now + std::chrono::minutes(10);
+    if (report) next_report = now + std::chrono::minutes(10);
     lock.lock();
     stats_.checks += 1;
     stats_.trims += trim ? 1 : 0;

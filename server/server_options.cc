@@ -3,6 +3,7 @@
 #include <limits>
 
 #include "absl/strings/str_cat.h"
+#include "server/heap_trimmer.h"
 
 namespace mortar::server {
 
@@ -112,9 +113,11 @@ void AddServerOptions(CLI::App& app, ServerOptions& o) {
       ->capture_default_str()
       ->check(CLI::Range(0, 1024));
   app.add_option("--heap-trim-interval", o.heap_trim_seconds,
-                 "Seconds between the times every rank looks at its heap and gives free memory "
-                 "back to the kernel (malloc_trim) when more than 64 MiB of it is resident and "
-                 "more is free than in use, as after a burst; 0: never")
+                 absl::StrCat("Seconds between the times every rank looks at its heap and gives "
+                              "free memory back to the kernel (malloc_trim) when more than ",
+                              kTrimSlackBytes >> 20,
+                              " MiB of it is resident and more is free than in use, as after a "
+                              "burst; 0: never"))
       ->capture_default_str()
       ->check(CLI::Range(0.0, 1e7));
   app.add_option("--request-timeout", o.request_timeout_seconds,

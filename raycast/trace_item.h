@@ -88,8 +88,9 @@ class ItemTracer {
 
   // Whole rays, for a caller that holds every chunk (one rank): when TracesWholeRays(), each ray
   // is traced from cursor 0 to its route's end and its answer written in place, exactly as
-  // Intersect / Occluded items starting at cursor 0 with t_best = tfar would end; `visits` is
-  // summed. Tracers that cannot (a test's fake) keep the defaults, and callers use items.
+  // Intersect / Occluded items starting at cursor 0 with t_best = tfar would end: every element
+  // of `hits` or `occluded`, misses too (the server passes them unwritten). `visits` is summed.
+  // Tracers that cannot (a test's fake) keep the defaults, and callers use items.
   virtual bool TracesWholeRays() const { return false; }
   virtual absl::Status IntersectAll(std::span<const Ray> rays, std::span<Hit> hits,
                                     uint64_t* visits = nullptr) const;

@@ -1,5 +1,6 @@
 #include "server/batch_codec.h"
 
+#include <algorithm>
 #include <cstring>
 #include <initializer_list>
 #include <string>
@@ -50,19 +51,19 @@ absl::Status CheckWindow(const char* name, int size, uint64_t n) {
 // Fills the directions and windows of `rays` from one kind of fields (float or double).
 template <typename T, typename Field>
 void CopyDirections(const Field& directions, const Field& tnear, const Field& tfar,
-                    std::vector<Ray>& rays) {
+                    UnwrittenVector<Ray>& rays) {
   const T* d = directions.data();
   for (size_t i = 0; i < rays.size(); ++i) {
     Ray& r = rays[i];
     for (int a = 0; a < 3; ++a) r.dir[a] = d[3 * i + a];
-    if (!tnear.empty()) r.tnear = tnear[static_cast<int>(i)];
-    if (!tfar.empty()) r.tfar = tfar[static_cast<int>(i)];
+    r.tnear = tnear.empty() ? 0.0 : double(tnear[static_cast<int>(i)]);
+    r.tfar = tfar.empty() ? kInfinity : double(tfar[static_cast<int>(i)]);
   }
 }
 
 }  // namespace
 
-absl::StatusOr<std::vector<Ray>> DecodeRays(const v1::RayBatch& batch, uint64_t max_rays) {
+absl::StatusOr<UnwrittenVector<Ray>> DecodeRays(const v1::RayBatch& batch, uint64_t max_rays) {
   const absl::StatusOr<bool> kind = RayKindIsF64(batch);
   if (!kind.ok()) return kind.status();
   const bool f64 = *kind;
@@ -90,7 +91,7 @@ absl::StatusOr<std::vector<Ray>> DecodeRays(const v1::RayBatch& batch, uint64_t 
         absl::StrCat("batch of ", n, " rays is over the server's limit of ", max_rays,
                      " rays per message (--max-batch-rays); split it or use IntersectStream"));
   }
-  std::vector<Ray> rays(n);
+  UnwrittenVector<Ray> rays(n);  // every member of every ray is written below
   const double* o = batch.origins().data();
   for (uint64_t i = 0; i < n; ++i) std::memcpy(rays[i].origin, o + 3 * i, sizeof(rays[i].origin));
   if (f64) {
@@ -110,17 +111,19 @@ absl::StatusOr<uint32_t> DecodeHitFields(const google::protobuf::FieldMask& mask
 
 namespace {
 
-// The field's array resized to n * per values, or null when the mask leaves it out.
+// The field's array sized to n * per values left unwritten (the caller writes every one: a
+// Resize would write them all first), or null when the mask leaves it out.
 template <typename Field>
 auto* Sized(Field* field, bool wanted, int n, int per = 1) {
   if (!wanted) return static_cast<decltype(field->mutable_data())>(nullptr);
-  field->Resize(per * n, {});
-  return field->mutable_data();
+  field->Clear();
+  field->Reserve(per * n);
+  return field->AddNAlreadyReserved(per * n);
 }
 
 }  // namespace
 
-void EncodeHits(const std::vector<Hit>& hits, uint32_t fields, bool materials, v1::HitBatch& out) {
+void EncodeHits(std::span<const Hit> hits, uint32_t fields, bool materials, v1::HitBatch& out) {
   const int n = static_cast<int>(hits.size());
   double* t = Sized(out.mutable_t(), fields & kHitT, n);
   uint64_t* facet = Sized(out.mutable_facet(), fields & kHitFacet, n);
@@ -131,9 +134,12 @@ void EncodeHits(const std::vector<Hit>& hits, uint32_t fields, bool materials, v
   // One pass over the hits; the branches on the mask go the same way for every ray.
   for (int i = 0; i < n; ++i) {
     const Hit& h = hits[i];
-    if (!h.hit) {  // the miss encoding; u, v and the normal stay 0
+    if (!h.hit) {  // the miss encoding; u, v and the normal are 0
       if (t) t[i] = kInfinity;
       if (facet) facet[i] = kNoFacet;
+      if (u) u[i] = 0;
+      if (v) v[i] = 0;
+      if (normal) std::fill_n(normal + 3 * i, 3, 0.0f);
       if (material) material[i] = kNoMaterial;
       continue;
     }

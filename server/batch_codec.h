@@ -3,11 +3,13 @@
 #pragma once
 
 #include <cstdint>
+#include <span>
 #include <vector>
 
 #include "absl/status/statusor.h"
 #include "common/hit_fields.h"
 #include "common/ray.h"
+#include "common/unwritten_vector.h"
 #include "mortar/v1/mortar.pb.h"
 
 namespace mortar::server {
@@ -16,7 +18,7 @@ namespace mortar::server {
 // a batch that gives both kinds is INVALID_ARGUMENT naming the fields, as is the first bad ray
 // (or a mismatched array); RESOURCE_EXHAUSTED when the batch holds more than `max_rays`. An empty
 // batch gives no rays.
-absl::StatusOr<std::vector<Ray>> DecodeRays(const v1::RayBatch& batch, uint64_t max_rays);
+absl::StatusOr<UnwrittenVector<Ray>> DecodeRays(const v1::RayBatch& batch, uint64_t max_rays);
 
 // RayBatch.hit_fields (or CameraRequest.hit_fields) as a HitField mask (common/hit_fields.h):
 // every field when empty or unset, INVALID_ARGUMENT naming an unknown one.
@@ -24,7 +26,7 @@ absl::StatusOr<uint32_t> DecodeHitFields(const google::protobuf::FieldMask& mask
 
 // The fields of `fields` (a HitField mask); material only with `materials` (the scene has them):
 // each hit's id, 2^32-1 on a miss.
-void EncodeHits(const std::vector<Hit>& hits, uint32_t fields, bool materials, v1::HitBatch& out);
+void EncodeHits(std::span<const Hit> hits, uint32_t fields, bool materials, v1::HitBatch& out);
 void EncodeOcclusion(const std::vector<uint8_t>& occluded, v1::OcclusionBatch& out);
 
 }  // namespace mortar::server

@@ -68,10 +68,15 @@ void Engine::Submit(std::shared_ptr<Job> job) {
 void Engine::Prepare(const std::shared_ptr<Job>& job) {
   const bool owners_make = job->owner_work != nullptr && ranks_ > 1;
   if (!owners_make) job->MakeRays();
-  const std::vector<Ray>& rays = job->rays();
+  const std::span<const Ray> rays = job->rays();
   const size_t n = rays.size(), blocks = (n + kRouteBlock - 1) / kRouteBlock;
   if (job->kind() == TraceKind::kIntersect) {
-    job->hits.assign(n, Hit{});
+    // Traced whole, the tracer writes every hit; else the merge needs misses to start from.
+    if (TracedWhole(*job)) {
+      job->hits.resize(n);
+    } else {
+      job->hits.assign(n, Hit{});
+    }
   } else if (job->kind() == TraceKind::kIntersectAll) {
     job->crossings.assign(n * job->capacity(), raycast::Crossing{});
     job->crossing_count.assign(n, 0);
@@ -104,8 +109,7 @@ void Engine::Prepare(const std::shared_ptr<Job>& job) {
   tbb::parallel_for(size_t{0}, blocks, [&](size_t b) {
     const size_t first = b * kRouteBlock, last = std::min(n, first + kRouteBlock);
     uint32_t ends[kRouteBlock];
-    router_.RouteAll(std::span<const Ray>(rays).subspan(first, last - first), block_routes[b],
-                     ends);
+    router_.RouteAll(rays.subspan(first, last - first), block_routes[b], ends);
     for (size_t i = first; i < last; ++i) {
       job->route_begin[i + 1] = ends[i - first] - (i == first ? 0 : ends[i - first - 1]);
     }
@@ -299,7 +303,7 @@ void Engine::MergeFacetResults(Job& job, const std::vector<TraceResult>& results
 void Engine::Merge(Job& job, const std::vector<TraceResult>& results,
                    std::span<const raycast::Crossing> crossings) {
   if (!job.route_at.empty()) return MergeFacetResults(job, results);
-  const std::vector<Ray>& rays = job.rays();
+  const std::span<const Ray> rays = job.rays();
   const bool intersect = job.kind() == TraceKind::kIntersect;
   const bool all = job.kind() == TraceKind::kIntersectAll;
   const uint32_t capacity = job.capacity();
@@ -374,6 +378,8 @@ void Engine::Complete(Job& job) {
   absl::Status status = job.failure;
   if (status.ok() && job.abandoned()) status = absl::CancelledError("abandoned");
   const uint64_t id = job.id();
+  // The routing state goes now, not with the job: the answer is encoded while the job lives on.
+  job.ReleaseRouting();
   job.Finish(std::move(status));
   jobs_.erase(id);  // may destroy `job`
 }

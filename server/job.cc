@@ -31,6 +31,15 @@ const Ray& Job::MakeRayAt(size_t i) {
   return rays_[i];
 }
 
+void Job::ReleaseRouting() {
+  route_begin = {};
+  routes = {};
+  next_round = {};
+  next_hints = {};
+  next_entries = {};
+  route_at = {};
+}
+
 void Job::Finish(absl::Status status) {
   std::vector<std::function<void()>> callbacks;
   {

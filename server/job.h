@@ -9,6 +9,7 @@
 #include <functional>
 #include <memory>
 #include <mutex>
+#include <span>
 #include <string>
 #include <utility>
 #include <vector>
@@ -16,6 +17,7 @@
 #include "absl/status/status.h"
 #include "common/hit_fields.h"
 #include "common/ray.h"
+#include "common/unwritten_vector.h"
 #include "raycast/chunk_router.h"
 #include "raycast/trace_item.h"
 #include "server/rank_messages.h"
@@ -36,10 +38,10 @@ class Job {
   // same call would make it alone (valid rays, independent of the blocks asked for).
   using RayMaker = std::function<void(size_t first, size_t n, Ray* out)>;
 
-  Job(uint64_t id, TraceKind kind, std::vector<Ray> rays)
+  Job(uint64_t id, TraceKind kind, UnwrittenVector<Ray> rays)
       : id_(id), kind_(kind), rays_(std::move(rays)), start_(std::chrono::steady_clock::now()) {}
   // `count` rays that `make` writes when the engine prepares the job (MakeRays), in parallel on
-  // its tracing threads rather than on the thread that submits it.
+  // its tracing threads rather than on the thread that submits it; unwritten until then.
   Job(uint64_t id, TraceKind kind, size_t count, RayMaker make)
       : id_(id),
         kind_(kind),
@@ -49,7 +51,7 @@ class Job {
 
   uint64_t id() const { return id_; }
   TraceKind kind() const { return kind_; }
-  const std::vector<Ray>& rays() const { return rays_; }
+  std::span<const Ray> rays() const { return rays_; }
   // Engine, once, in its arena before anything reads rays(): runs the RayMaker, if any, over
   // blocks of rays in parallel (tbb::parallel_for), then lets it go.
   void MakeRays();
@@ -76,6 +78,9 @@ class Job {
   void Abandon() { abandoned_.store(true, std::memory_order_relaxed); }
   bool abandoned() const { return abandoned_.load(std::memory_order_relaxed); }
 
+  // Engine side, before Finish: frees what only the engine reads (routes, next round, route_at),
+  // which would otherwise live on while the answer is encoded and written.
+  void ReleaseRouting();
   // Engine side, once: the answer is final. Runs the OnFinish callbacks.
   void Finish(absl::Status status);
   // Waiting side: true when finished by `until` (then status() is final).
@@ -89,7 +94,8 @@ class Job {
   // Owned by the engine thread until Finish(); read by the waiting side after it.
   std::vector<uint32_t> route_begin;                        // rays + 1 offsets into routes
   std::vector<raycast::RouteEntry> routes;                  // every ray's chunks in entry order
-  std::vector<Hit> hits;                           // Intersect: best hit so far
+  // Intersect: the best hit so far. Unwritten for a job traced whole (its tracer writes each).
+  UnwrittenVector<Hit> hits;
   bool materials = false;  // set before Submit: the scene has materials (HitBatch.material)
   uint32_t hit_fields = kAllHitFields;  // set before Submit: the HitBatch fields asked for
   std::vector<uint8_t> occluded;                            // Occluded: 1 once any chunk occludes
@@ -116,7 +122,7 @@ class Job {
  private:
   const uint64_t id_;
   const TraceKind kind_;
-  std::vector<Ray> rays_;  // fixed once MakeRays has run
+  UnwrittenVector<Ray> rays_;  // fixed once MakeRays has run
   RayMaker make_;
   const std::chrono::steady_clock::time_point start_;
   std::chrono::steady_clock::time_point deadline_ = std::chrono::steady_clock::time_point::max();

@@ -114,7 +114,7 @@ absl::StatusOr<std::shared_ptr<Job>> RayServiceImpl::Start(
 
 absl::StatusOr<std::shared_ptr<Job>> RayServiceImpl::Decode(
     TraceKind kind, const v1::RayBatch& batch, const grpc::ServerContextBase& context) {
-  absl::StatusOr<std::vector<Ray>> rays = DecodeRays(batch, options_.max_batch_rays);
+  absl::StatusOr<UnwrittenVector<Ray>> rays = DecodeRays(batch, options_.max_batch_rays);
   if (!rays.ok()) return rays.status();
   absl::StatusOr<uint32_t> fields =
       DecodeHitFields(batch.hit_fields());  // checked for Occluded too
@@ -141,7 +141,7 @@ absl::StatusOr<std::shared_ptr<Job>> RayServiceImpl::Decode(
   return Launch(std::move(job), *fields, context);
 }
 
-std::shared_ptr<Job> RayServiceImpl::Submit(TraceKind kind, std::vector<Ray> rays,
+std::shared_ptr<Job> RayServiceImpl::Submit(TraceKind kind, UnwrittenVector<Ray> rays,
                                             uint32_t hit_fields,
                                             const grpc::ServerContextBase& context) {
   return Launch(std::make_shared<Job>(next_job_.fetch_add(1), kind, std::move(rays)), hit_fields,

@@ -85,7 +85,7 @@ class RayServiceImpl final : public RayServiceBase, private StreamHost {
                                               const grpc::ServerContextBase& context);
   // The call's deadline, or the server's --request-timeout from now when that comes sooner.
   std::chrono::steady_clock::time_point CallDeadline(const grpc::ServerContextBase& context) const;
-  std::shared_ptr<Job> Submit(TraceKind kind, std::vector<Ray> rays, uint32_t hit_fields,
+  std::shared_ptr<Job> Submit(TraceKind kind, UnwrittenVector<Ray> rays, uint32_t hit_fields,
                               const grpc::ServerContextBase& context) override;
   std::shared_ptr<Job> Submit(TraceKind kind, size_t count, Job::RayMaker make, uint32_t hit_fields,
                               const grpc::ServerContextBase& context) override;

@@ -34,7 +34,8 @@ class StreamHost {
                                                      const grpc::ServerContextBase& context) = 0;
   // Submits rays made on the server (TraceCamera's) as a job with `hit_fields` and `context`'s
   // deadline; the rays are valid (they were made so).
-  virtual std::shared_ptr<Job> Submit(TraceKind kind, std::vector<Ray> rays, uint32_t hit_fields,
+  virtual std::shared_ptr<Job> Submit(TraceKind kind, UnwrittenVector<Ray> rays,
+                                      uint32_t hit_fields,
                                       const grpc::ServerContextBase& context) = 0;
   // The same for `count` rays that `make` writes on the engine's threads (Job::RayMaker).
   virtual std::shared_ptr<Job> Submit(TraceKind kind, size_t count, Job::RayMaker make,

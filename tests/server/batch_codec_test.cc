@@ -26,7 +26,7 @@ v1::RayBatch Batch(int n) {
 }
 
 void ExpectInvalid(const v1::RayBatch& batch, const std::string& why) {
-  const absl::StatusOr<std::vector<Ray>> rays = DecodeRays(batch, 1000);
+  const absl::StatusOr<UnwrittenVector<Ray>> rays = DecodeRays(batch, 1000);
   ASSERT_FALSE(rays.ok()) << "accepted a batch with " << why;
   EXPECT_EQ(rays.status().code(), absl::StatusCode::kInvalidArgument) << rays.status();
   EXPECT_NE(rays.status().message().find(why), std::string::npos) << rays.status();
@@ -34,7 +34,7 @@ void ExpectInvalid(const v1::RayBatch& batch, const std::string& why) {
 
 TEST(DecodeRays, DecodesOriginsDirectionsAndTheDefaultOrGivenWindows) {
   v1::RayBatch b = Batch(3);
-  absl::StatusOr<std::vector<Ray>> rays = DecodeRays(b, 3);
+  absl::StatusOr<UnwrittenVector<Ray>> rays = DecodeRays(b, 3);
   ASSERT_TRUE(rays.ok()) << rays.status();
   ASSERT_EQ(rays->size(), 3u);
   EXPECT_EQ((*rays)[2].origin[0], 2);
@@ -81,7 +81,7 @@ TEST(DecodeRays, F64DirectionsAndWindowsArriveUnrounded) {
     b.add_directions_f64(-1.0 / 3);
     b.add_directions_f64(-0.7);
   }
-  absl::StatusOr<std::vector<Ray>> rays = DecodeRays(b, 2);
+  absl::StatusOr<UnwrittenVector<Ray>> rays = DecodeRays(b, 2);
   ASSERT_TRUE(rays.ok()) << rays.status();
   EXPECT_EQ((*rays)[1].dir[0], 0.1);
   EXPECT_EQ((*rays)[1].dir[1], -1.0 / 3);
@@ -169,7 +169,7 @@ TEST(DecodeRays, RefusesEachKindOfBadRayNamingItsIndex) {
 }
 
 TEST(DecodeRays, ABatchOverTheLimitIsResourceExhaustedWithTheLimit) {
-  const absl::StatusOr<std::vector<Ray>> rays = DecodeRays(Batch(5), 4);
+  const absl::StatusOr<UnwrittenVector<Ray>> rays = DecodeRays(Batch(5), 4);
   ASSERT_FALSE(rays.ok());
   EXPECT_EQ(rays.status().code(), absl::StatusCode::kResourceExhausted);
   EXPECT_NE(rays.status().message().find("batch of 5 rays is over the server's limit of 4"),

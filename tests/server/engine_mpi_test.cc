@@ -195,7 +195,7 @@ void RunEngine(const std::vector<int>& owners, const std::set<uint32_t>& walls,
 }
 
 std::shared_ptr<Job> Traced(Engine& engine, uint64_t id, TraceKind kind, std::vector<Ray> rays) {
-  auto job = std::make_shared<Job>(id, kind, std::move(rays));
+  auto job = std::make_shared<Job>(id, kind, UnwrittenVector<Ray>(rays.begin(), rays.end()));
   engine.Submit(job);
   EXPECT_TRUE(job->WaitUntil(std::chrono::steady_clock::now() + kWait)) << "job " << id;
   return job;
@@ -293,7 +293,8 @@ TEST(EngineMpi, AnAbandonedJobFinishesCancelledOnceItsAnswersAreBack) {
   RunEngine(
       Alternating(ranks), {7},
       [&](Engine& engine) {
-        auto job = std::make_shared<Job>(5, TraceKind::kIntersect, std::vector<Ray>{AlongX(-1, 1)});
+        auto job =
+            std::make_shared<Job>(5, TraceKind::kIntersect, UnwrittenVector<Ray>{AlongX(-1, 1)});
         engine.Submit(job);
         job->Abandon();
         ASSERT_TRUE(job->WaitUntil(std::chrono::steady_clock::now() + kWait));

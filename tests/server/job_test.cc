@@ -11,7 +11,7 @@ namespace {
 using Clock = std::chrono::steady_clock;
 
 TEST(Job, WaitingEndsWhenTheEngineFinishesItFromAnotherThread) {
-  Job job(3, TraceKind::kIntersect, std::vector<Ray>(2));
+  Job job(3, TraceKind::kIntersect, UnwrittenVector<Ray>(2));
   EXPECT_EQ(job.id(), 3u);
   EXPECT_EQ(job.rays().size(), 2u);
   EXPECT_FALSE(job.WaitUntil(Clock::now() + std::chrono::milliseconds(10)))

@@ -212,6 +212,35 @@ TEST(EncodeHits, WritesHitsAndTheMissEncoding) {
   EXPECT_EQ(with.facet(0), 77u);
 }
 
+TEST(EncodeHits, AReusedAnswerKeepsNothingOfTheLastOne) {
+  // A stream encodes every answer into the same HitBatch, cleared: the arrays keep their
+  // memory, so a miss must write its zeros rather than find them there.
+  std::vector<Hit> hits(3);
+  for (Hit& h : hits) {
+    h.hit = true;
+    h.t = 7;
+    h.facet = 9;
+    h.u = h.v = 0.75f;
+    h.normal[0] = h.normal[1] = h.normal[2] = 0.5f;
+    h.material = 4;
+  }
+  v1::HitBatch out;
+  EncodeHits(hits, kAllHitFields, /*materials=*/true, out);
+  out.Clear();
+  const std::vector<Hit> misses(2);
+  EncodeHits(misses, kAllHitFields, /*materials=*/true, out);
+  ASSERT_EQ(out.t_size(), 2);
+  ASSERT_EQ(out.normals_size(), 6);
+  for (int i = 0; i < 2; ++i) {
+    EXPECT_EQ(out.t(i), std::numeric_limits<double>::infinity());
+    EXPECT_EQ(out.facet(i), std::numeric_limits<uint64_t>::max());
+    EXPECT_EQ(out.u(i), 0);
+    EXPECT_EQ(out.v(i), 0);
+    EXPECT_EQ(out.material(i), 0xFFFFFFFFu);
+  }
+  for (int k = 0; k < 6; ++k) EXPECT_EQ(out.normals(k), 0) << k;
+}
+
 TEST(EncodeHits, FillsOnlyTheFieldsAskedFor) {
   std::vector<Hit> hits(3);
   for (int i : {0, 2}) {

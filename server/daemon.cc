@@ -214,7 +214,8 @@ absl::Status Serve(MPI_Comm comm, const ServerOptions& options) {
   MORTAR_ASSIGN_OR_RETURN(std::vector<RankFigures> figures,
                           GatherFigures(comm, (*resident)->figures()));
 
-  Engine engine(comm, (*resident)->router(), (*resident)->tracer(), (*resident)->owners(), arena);
+  Engine engine(comm, (*resident)->router(), (*resident)->tracer(), (*resident)->owners(), arena,
+                options.RoutingWindow(CommSize(comm)));
   const HeapTrimmer trimmer(options.heap_trim_seconds, ReadHeapFigures().base_bytes,
                             rank == 0 ? &service.budget() : nullptr);
   std::thread shutdown;

@@ -40,17 +40,106 @@ double BestT(const Hit& hit, const Ray& ray) {
 
 }  // namespace
 
-Engine::Engine(MPI_Comm comm, const raycast::ChunkRouter& router,
-               const raycast::ItemTracer& tracer, std::vector<int> owners, tbb::task_arena& arena)
+Engine::Engine(MPI_Comm comm, const raycast::ChunkRouter& router, const raycast::ItemTracer& tracer,
+               std::vector<int> owners, tbb::task_arena& arena, uint64_t routing_window)
     : comm_(comm),
       rank_(CommRank(comm)),
       ranks_(CommSize(comm)),
       router_(router),
       tracer_(tracer),
       owners_(std::move(owners)),
-      arena_(arena) {}
+      arena_(arena),
+      window_(routing_window) {}
 
 void Engine::Submit(std::shared_ptr<Job> job) {
+  if (window_ > 0 && !TracedWhole(*job)) {
+    const uint64_t n = job->rays().size();
+    std::lock_guard<std::mutex> lock(mu_);
+    if (!waiting_.empty() || !RoomFor(n)) {
+      waiting_.push_back(std::move(job));
+      waiting_count_.store(waiting_.size());
+      rescan_waiting_.store(true);  // the engine thread looks at its deadline
+      wake_.notify_one();
+      return;
+    }
+    window_rays_ += n;
+    job->window_rays = n;
+  }
+  StartPreparing(std::move(job));
+}
+
+bool Engine::RoomFor(uint64_t rays) const {
+  return window_rays_ == 0 || window_rays_ + rays <= window_;
+}
+
+namespace {
+
+// Why a job still waiting for the routing window is dropped, if it is.
+absl::Status WaitingJobEnd(const Job& job, std::chrono::steady_clock::time_point now) {
+  if (job.abandoned()) return absl::CancelledError("abandoned");
+  if (now >= job.deadline()) return absl::DeadlineExceededError(job.deadline_reason());
+  return absl::OkStatus();
+}
+
+}  // namespace
+
+void Engine::LeaveWindow(Job& job) {
+  if (job.window_rays == 0) return;
+  std::vector<std::shared_ptr<Job>> admitted;
+  std::vector<std::pair<std::shared_ptr<Job>, absl::Status>> dropped;
+  const auto now = std::chrono::steady_clock::now();
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    window_rays_ -= job.window_rays;
+    job.window_rays = 0;
+    while (!waiting_.empty()) {
+      std::shared_ptr<Job>& next = waiting_.front();
+      if (absl::Status end = WaitingJobEnd(*next, now); !end.ok()) {
+        dropped.emplace_back(std::move(next), std::move(end));
+      } else {
+        const uint64_t n = next->rays().size();
+        if (!RoomFor(n)) break;
+        window_rays_ += n;
+        next->window_rays = n;
+        admitted.push_back(std::move(next));
+      }
+      waiting_.pop_front();
+    }
+    waiting_count_.store(waiting_.size());
+  }
+  for (auto& [waiting, end] : dropped) waiting->Finish(std::move(end));
+  for (std::shared_ptr<Job>& next : admitted) StartPreparing(std::move(next));
+}
+
+std::chrono::steady_clock::time_point Engine::ExpireWaitingJobs(
+    std::chrono::steady_clock::time_point now) {
+  constexpr auto kScanEvery = std::chrono::milliseconds(10);  // for abandoned ones
+  if (waiting_count_.load() == 0) return std::chrono::steady_clock::time_point::max();
+  if (now < next_waiting_scan_ && now < waiting_deadline_ && !rescan_waiting_.load()) {
+    return std::min(waiting_deadline_, next_waiting_scan_);
+  }
+  rescan_waiting_.store(false);
+  std::vector<std::pair<std::shared_ptr<Job>, absl::Status>> dropped;
+  waiting_deadline_ = std::chrono::steady_clock::time_point::max();
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    std::erase_if(waiting_, [&](std::shared_ptr<Job>& job) {
+      absl::Status end = WaitingJobEnd(*job, now);
+      if (end.ok()) {
+        waiting_deadline_ = std::min(waiting_deadline_, job->deadline());
+        return false;
+      }
+      dropped.emplace_back(std::move(job), std::move(end));
+      return true;
+    });
+    waiting_count_.store(waiting_.size());
+  }
+  for (auto& [job, end] : dropped) job->Finish(std::move(end));
+  next_waiting_scan_ = now + kScanEvery;
+  return std::min(waiting_deadline_, next_waiting_scan_);
+}
+
+void Engine::StartPreparing(std::shared_ptr<Job> job) {
   preparing_.fetch_add(1);
   arena_.enqueue([this, job = std::move(job)] {
     Prepare(job);
@@ -65,7 +154,17 @@ void Engine::Submit(std::shared_ptr<Job> job) {
 
 // Routes every ray (in parallel blocks) and queues the first round by the owner of each ray's
 // first chunk. Rays that cross no chunk are finished misses.
+bool Engine::GivenUp(Job& job) {
+  if (job.abandoned() || !job.failure.ok()) return true;
+  if (std::chrono::steady_clock::now() < job.deadline()) return false;
+  job.failure = absl::DeadlineExceededError(job.deadline_reason());
+  return true;
+}
+
 void Engine::Prepare(const std::shared_ptr<Job>& job) {
+  // A call that gave up or ran out of time while its job queued for the arena (the soak's calls
+  // with a 2 ms deadline: most of them) is neither routed nor traced: StartRound completes it.
+  if (GivenUp(*job)) return;
   const bool owners_make = job->owner_work != nullptr && ranks_ > 1;
   if (!owners_make) job->MakeRays();
   const std::span<const Ray> rays = job->rays();
@@ -211,6 +310,10 @@ void Engine::ScheduleWhole(std::shared_ptr<Job> job) {
 }
 
 absl::Status Engine::StartRound(Job& job) {
+  if (job.stats.rounds == 0 && GivenUp(job)) {
+    Complete(job);
+    return absl::OkStatus();
+  }
   ++job.stats.rounds;
   if (TracedWhole(job)) {
     // The only round: the tracer writes the answers into the job in place.
@@ -380,6 +483,7 @@ void Engine::Complete(Job& job) {
   const uint64_t id = job.id();
   // The routing state goes now, not with the job: the answer is encoded while the job lives on.
   job.ReleaseRouting();
+  LeaveWindow(job);
   job.Finish(std::move(status));
   jobs_.erase(id);  // may destroy `job`
 }
@@ -548,7 +652,7 @@ absl::Status Engine::StopAll() {
 
 std::chrono::steady_clock::time_point Engine::ExpireLateJobs() {
   const auto now = std::chrono::steady_clock::now();
-  auto next = std::chrono::steady_clock::time_point::max();
+  auto next = ExpireWaitingJobs(now);
   for (auto& [id, job] : jobs_) {
     if (job->abandoned()) continue;
     if (now < job->deadline()) {
@@ -562,7 +666,8 @@ std::chrono::steady_clock::time_point Engine::ExpireLateJobs() {
 }
 
 bool Engine::Idle() const {
-  return jobs_.empty() && preparing_.load() == 0 && tasks_in_flight_.load() == 0 && sends_.empty();
+  return jobs_.empty() && preparing_.load() == 0 && waiting_count_.load() == 0 &&
+         tasks_in_flight_.load() == 0 && sends_.empty();
 }
 
 absl::Status Engine::Run() {
@@ -599,7 +704,7 @@ absl::Status Engine::Run() {
                        std::chrono::microseconds(0));
     }
     wake_.wait_for(lock, sleep, [this] {
-      return !prepared_.empty() || !completions_.empty() ||
+      return !prepared_.empty() || !completions_.empty() || rescan_waiting_.load() ||
              (stop_requested_.load() && !stop_handled_) || (finish_.load() && Idle());
     });
     const auto bound = ranks_ == 1 ? kMaxAloneSleep : Idle() ? kMaxIdleSleep : kMaxBusySleep;

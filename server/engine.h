@@ -34,11 +34,20 @@ class Engine {
  public:
   // `router`, `tracer` and `arena` must outlive the engine; owners[c] is chunk c's rank. The
   // tracer traces what rank 0 sends this rank (LocalTracer over its chunks, or a test's fake).
+  // `routing_window`: the most rays rank 0 routes at once (below); 0: no limit.
   Engine(MPI_Comm comm, const raycast::ChunkRouter& router, const raycast::ItemTracer& tracer,
-         std::vector<int> owners, tbb::task_arena& arena);
+         std::vector<int> owners, tbb::task_arena& arena, uint64_t routing_window = 0);
 
   // Rank 0, any thread: routes the job's rays (in the arena) and runs its rounds; the job
   // finishes through Job::Finish.
+  //
+  // The routing window. A job rank 0 routes holds about 300 bytes a ray while it is traced
+  // (routes, work items, messages, merges) besides its rays and hits, so the rays admitted at
+  // once are bounded: a job waits, in order of submission and holding only its rays, until the
+  // jobs admitted before it leave room for it (a job larger than the window is admitted alone).
+  // A waiting job past its deadline finishes DEADLINE_EXCEEDED and one abandoned is dropped,
+  // neither traced at all. Jobs traced whole (one rank, TracedWhole) route nothing here and do
+  // not wait.
   void Submit(std::shared_ptr<Job> job);
 
   // Any thread: this rank was asked to stop (a signal). On rank 0 the callback below runs on the
@@ -72,6 +81,19 @@ class Engine {
     std::vector<char> buffer;
   };
 
+  // Hands the job to the arena to be prepared (routed), then to the engine thread.
+  void StartPreparing(std::shared_ptr<Job> job);
+  // Under mu_: whether `rays` more fit in the routing window now.
+  bool RoomFor(uint64_t rays) const;
+  // Engine thread: the job's rays leave the window; the waiting jobs that now fit are prepared.
+  void LeaveWindow(Job& job);
+  // Engine thread: finishes the waiting jobs past their deadline or abandoned; returns the
+  // nearest deadline of those still waiting.
+  std::chrono::steady_clock::time_point ExpireWaitingJobs(
+      std::chrono::steady_clock::time_point now);
+  // Whether the job's call gave up (abandoned) or its deadline has passed (then its failure is
+  // DEADLINE_EXCEEDED), so that nothing more is done for it.
+  static bool GivenUp(Job& job);
   void Prepare(const std::shared_ptr<Job>& job);
   // `capacity`: kIntersectAll's crossings a ray (Job::capacity()).
   void ScheduleTrace(int reply_to, uint64_t job, uint32_t round, TraceKind kind, uint32_t capacity,
@@ -138,12 +160,23 @@ class Engine {
   std::atomic<int> tasks_in_flight_{0};
   std::atomic<bool> stop_requested_{false};
   std::atomic<bool> finish_{false};
+  // The routing window (Submit): its size (0: none), the rays of the jobs admitted to it and
+  // not yet complete, and the jobs waiting for room, in order (their count also outside mu_).
+  const uint64_t window_;
+  uint64_t window_rays_ = 0;
+  std::deque<std::shared_ptr<Job>> waiting_;
+  std::atomic<size_t> waiting_count_{0};
+  std::atomic<bool> rescan_waiting_{false};  // a job began to wait: look at its deadline
 
   // Engine thread only.
   std::unordered_map<uint64_t, std::shared_ptr<Job>> jobs_;
   std::list<PendingSend> sends_;
   bool stop_handled_ = false;
   bool stop_received_ = false;
+  // ExpireWaitingJobs: the nearest deadline of the jobs waiting, and when to look again.
+  std::chrono::steady_clock::time_point waiting_deadline_ =
+      std::chrono::steady_clock::time_point::max();
+  std::chrono::steady_clock::time_point next_waiting_scan_{};
 };
 
 }  // namespace mortar::server

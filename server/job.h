@@ -116,6 +116,7 @@ class Job {
   std::shared_ptr<const struct FacetWork> owner_work;
   std::vector<std::pair<uint32_t, uint32_t>> route_at;
   JobStats stats;
+  uint64_t window_rays = 0;  // engine: the rays it holds of the routing window (Engine::Submit)
   int outstanding = 0;   // work messages of the current round not yet answered
   absl::Status failure;  // the first rank error seen; the job finishes with it
 

@@ -10,6 +10,10 @@
 
 namespace mortar::server {
 
+// The routing window's default: rays a rank, so that every rank has work for all its tracing
+// threads while rank 0 holds the routing state of at most this many rays a rank.
+inline constexpr uint64_t kRoutingWindowPerRank = 131072;
+
 struct ServerOptions {
   std::string mesh_path;
   uint64_t min_facets_per_chunk = 100000;
@@ -40,6 +44,12 @@ struct ServerOptions {
   uint64_t max_message_bytes = uint64_t{64} << 20;
   // Rays rank 0 holds for calls at once (server/ray_budget.h); 0: no cap.
   uint64_t max_inflight_rays = uint64_t{1} << 24;
+  // Rays rank 0 routes at once (Engine::Submit's routing window); 0: kRoutingWindowPerRank a rank.
+  uint64_t routing_window_rays = 0;
+  uint64_t RoutingWindow(int ranks) const {
+    return routing_window_rays > 0 ? routing_window_rays
+                                   : kRoutingWindowPerRank * static_cast<uint64_t>(ranks);
+  }
   // gRPC's resource quota on rank 0: memory for connections and messages being read; 0: none.
   uint64_t max_grpc_memory = 0;
   // HTTP/2 keepalive: rank 0 pings a connection idle this long and drops it when no answer comes

@@ -4,10 +4,9 @@
 //
 // The scene is a row of unit chunks along x; chunk c may hold a "wall", the plane x = c + 0.5,
 // as facet 100 + c. Rays run along ±x at y = z = 0.5, so the nearest wall is known exactly.
-#include "server/engine.h"
-
 #include <gtest/gtest.h>
 #include <mpi.h>
+#include <tbb/global_control.h>
 #include <tbb/task_arena.h>
 
 #include <atomic>
@@ -25,6 +24,7 @@
 #include "common/mpi_util.h"
 #include "raycast/chunk_router.h"
 #include "raycast/trace_item.h"
+#include "server/engine.h"
 #include "server/job.h"
 
 namespace mortar::server {
@@ -61,6 +61,9 @@ class WallTracer final : public raycast::ItemTracer {
   bool answer_for_a_stranger = false;       // results name a ray that was never sent
   mutable std::atomic<int> calls{0};
   mutable std::atomic<int> hinted_calls{0};
+  mutable std::atomic<int> tracing{0};       // calls under way now
+  mutable std::atomic<int> most_tracing{0};  // and the most at once
+  mutable std::atomic<uint64_t> items_traced{0};
 
   absl::Status Intersect(std::span<const TraceItem> items, std::span<const RouteHint> hints,
                          std::span<const RouteEntry> entries,
@@ -79,7 +82,16 @@ class WallTracer final : public raycast::ItemTracer {
                      bool occluded) const {
     ++calls;
     if (!hints.empty()) ++hinted_calls;
+    items_traced += items.size();
+    const int now = ++tracing;
+    for (int most = most_tracing.load();
+         now > most && !most_tracing.compare_exchange_weak(most, now);) {
+    }
     std::this_thread::sleep_for(delay);
+    struct Done {
+      std::atomic<int>& tracing;
+      ~Done() { --tracing; }
+    } done{tracing};
     std::vector<RouteEntry> route;
     for (size_t i = 0; i < items.size(); ++i) {
       const TraceItem& item = items[i];
@@ -170,15 +182,17 @@ std::vector<int> Alternating(int ranks) {
 void RunEngine(const std::vector<int>& owners, const std::set<uint32_t>& walls,
                const std::function<void(Engine&)>& drive,
                const std::function<void(WallTracer&, int rank)>& tune = {},
-               const std::function<void(const WallTracer&, int rank)>& inspect = {}) {
+               const std::function<void(const WallTracer&, int rank)>& inspect = {},
+               uint64_t routing_window = 0, int arena_workers = 1) {
   MPI_Comm comm = DupWorldReturningErrors();
   const int rank = CommRank(comm);
   const raycast::ChunkRouter router(RowBoxes());
   WallTracer tracer(router, owners, rank, walls);
   if (tune) tune(tracer, rank);
-  tbb::task_arena arena(2);
+  // The engine thread never joins the arena: its enqueued tasks run on its workers.
+  tbb::task_arena arena(arena_workers + 1, 1);
   {
-    Engine engine(comm, router, tracer, owners, arena);
+    Engine engine(comm, router, tracer, owners, arena, routing_window);
     std::thread driver;
     if (rank == 0) {
       driver = std::thread([&] {
@@ -344,6 +358,121 @@ TEST(EngineMpi, AnAnswerForARayThatWasNotSentIsAnInternalError) {
             << job->status();
       },
       [&](WallTracer& tracer, int rank) { tracer.answer_for_a_stranger = rank == ranks - 1; });
+}
+
+// A job whose deadline has passed before the engine routes it (a call with a 2 ms deadline that
+// queued behind other work) is answered DEADLINE_EXCEEDED and never routed or traced.
+TEST(EngineMpi, AJobPastItsDeadlineBeforeItsFirstRoundIsNeverTraced) {
+  RunEngine(
+      Alternating(Ranks()), {7},
+      [&](Engine& engine) {
+        auto late = std::make_shared<Job>(40, TraceKind::kIntersect,
+                                          UnwrittenVector<Ray>{AlongX(-1, 1), AlongX(9, -1)});
+        late->SetDeadline(std::chrono::steady_clock::now(), "the test's deadline passed");
+        engine.Submit(late);
+        ASSERT_TRUE(late->WaitUntil(std::chrono::steady_clock::now() + kWait));
+        EXPECT_EQ(late->status().code(), absl::StatusCode::kDeadlineExceeded) << late->status();
+        EXPECT_EQ(late->status().message(), "the test's deadline passed");
+        EXPECT_EQ(late->stats.rounds, 0u);
+        const auto next = Traced(engine, 41, TraceKind::kOccluded, {AlongX(9, -1)});
+        EXPECT_TRUE(next->status().ok()) << next->status();
+        EXPECT_EQ(next->occluded[0], 1);
+      },
+      {},
+      [](const WallTracer& tracer, int rank) {
+        if (rank == 0) {
+          EXPECT_EQ(tracer.items_traced.load(), Ranks() == 1 ? 1u : 0u) << "only job 41's ray";
+        }
+      });
+}
+
+// The routing window: rank 0 routes at most `window` rays at once, so jobs past it wait in
+// order and every one is still answered exactly (one larger than the window alone).
+TEST(EngineMpi, JobsPastTheRoutingWindowWaitTheirTurnAndAreAllAnswered) {
+  const int ranks = Ranks();
+  const std::set<uint32_t> walls = {2, 5};
+  std::vector<std::vector<Ray>> batches;
+  for (int j = 0; j < 12; ++j) {
+    std::vector<Ray> rays;
+    const int n = j == 5 ? 9 : 3;  // job 5 is over the window of 4 rays
+    for (int i = 0; i < n; ++i) rays.push_back(AlongX(-1 + 0.7 * (i + j), j % 2 ? 1.0f : -1.0f));
+    batches.push_back(rays);
+  }
+  // TBB gives the process cores - 1 workers: allow 3 for the arena, as on a bigger machine.
+  const tbb::global_control workers(tbb::global_control::max_allowed_parallelism, 4);
+  RunEngine(
+      Alternating(ranks), walls,
+      [&](Engine& engine) {
+        std::vector<std::shared_ptr<Job>> jobs;
+        for (size_t j = 0; j < batches.size(); ++j) {
+          jobs.push_back(
+              std::make_shared<Job>(20 + j, TraceKind::kIntersect,
+                                    UnwrittenVector<Ray>(batches[j].begin(), batches[j].end())));
+          engine.Submit(jobs.back());
+        }
+        for (size_t j = 0; j < jobs.size(); ++j) {
+          ASSERT_TRUE(jobs[j]->WaitUntil(std::chrono::steady_clock::now() + kWait)) << j;
+          ASSERT_TRUE(jobs[j]->status().ok()) << j << ": " << jobs[j]->status();
+          for (size_t i = 0; i < batches[j].size(); ++i) {
+            const Hit want = Expected(batches[j][i], walls);
+            EXPECT_EQ(jobs[j]->hits[i].hit, want.hit) << "job " << j << " ray " << i;
+            EXPECT_EQ(jobs[j]->hits[i].t, want.t) << "job " << j << " ray " << i;
+            EXPECT_EQ(jobs[j]->hits[i].facet, want.facet) << "job " << j << " ray " << i;
+          }
+        }
+      },
+      [](WallTracer& tracer, int) { tracer.delay = std::chrono::milliseconds(5); },
+      [](const WallTracer& tracer, int rank) {
+        // Two jobs of 3 rays never fit in 4 at once, so a rank traces one job at a time
+        // (without the window its 3 workers take up to three).
+        EXPECT_EQ(tracer.most_tracing.load(), 1) << "rank " << rank;
+      },
+      /*routing_window=*/4, /*arena_workers=*/3);
+}
+
+// A job still waiting for the window is not traced at all when its deadline passes (it finishes
+// DEADLINE_EXCEEDED with its reason) or when it is abandoned; the engine serves on and stops.
+TEST(EngineMpi, AWaitingJobPastItsDeadlineOrAbandonedIsDroppedUntraced) {
+  const int ranks = Ranks();
+  RunEngine(
+      Alternating(ranks), {7},
+      [&](Engine& engine) {
+        const auto now = std::chrono::steady_clock::now();
+        auto first = std::make_shared<Job>(30, TraceKind::kIntersect,
+                                           UnwrittenVector<Ray>{AlongX(-1, 1), AlongX(9, -1)});
+        auto late =
+            std::make_shared<Job>(31, TraceKind::kIntersect, UnwrittenVector<Ray>{AlongX(-1, 1)});
+        late->SetDeadline(now + std::chrono::milliseconds(50), "the test's deadline passed");
+        auto gone =
+            std::make_shared<Job>(32, TraceKind::kOccluded, UnwrittenVector<Ray>{AlongX(-1, 1)});
+        engine.Submit(first);
+        engine.Submit(late);
+        engine.Submit(gone);
+        gone->Abandon();
+        ASSERT_TRUE(late->WaitUntil(std::chrono::steady_clock::now() + kWait));
+        EXPECT_EQ(late->status().code(), absl::StatusCode::kDeadlineExceeded) << late->status();
+        EXPECT_EQ(late->status().message(), "the test's deadline passed");
+        EXPECT_FALSE(first->finished()) << "the deadline came while the first job was traced";
+        ASSERT_TRUE(gone->WaitUntil(std::chrono::steady_clock::now() + kWait));
+        EXPECT_EQ(gone->status().code(), absl::StatusCode::kCancelled) << gone->status();
+        ASSERT_TRUE(first->WaitUntil(std::chrono::steady_clock::now() + kWait));
+        ASSERT_TRUE(first->status().ok()) << first->status();
+        EXPECT_EQ(first->hits[0].facet, WallFacet(7));
+        EXPECT_EQ(late->stats.rounds, 0u);
+        EXPECT_EQ(gone->stats.rounds, 0u);
+        const auto next = Traced(engine, 33, TraceKind::kIntersect, {AlongX(9, -1)});
+        EXPECT_TRUE(next->status().ok()) << next->status();
+      },
+      // Each trace call takes 150 ms: the first job (several calls at np > 1) holds the window
+      // well past the late job's 50 ms.
+      [](WallTracer& tracer, int) { tracer.delay = std::chrono::milliseconds(150); },
+      [](const WallTracer& tracer, int rank) {
+        // Only the first job's two rays and the last job's one were ever traced.
+        if (rank == 0 && Ranks() == 1) {
+          EXPECT_EQ(tracer.items_traced.load(), 3u);
+        }
+      },
+      /*routing_window=*/2);
 }
 
 }  // namespace

@@ -8,6 +8,7 @@
 #include <string>
 
 #include "absl/strings/str_cat.h"
+#include "common/check.h"
 #include "common/mpi_util.h"
 #include "common/status_macros.h"
 #include "server/facet_work.h"
@@ -83,15 +84,15 @@ absl::Status WaitingJobEnd(const Job& job, std::chrono::steady_clock::time_point
 
 }  // namespace
 
-void Engine::LeaveWindow(Job& job) {
-  if (job.window_rays == 0) return;
+void Engine::LeaveWindow(Job& job, uint64_t keep) {
+  if (job.window_rays <= keep) return;
   std::vector<std::shared_ptr<Job>> admitted;
   std::vector<std::pair<std::shared_ptr<Job>, absl::Status>> dropped;
   const auto now = std::chrono::steady_clock::now();
   {
     std::lock_guard<std::mutex> lock(mu_);
-    window_rays_ -= job.window_rays;
-    job.window_rays = 0;
+    window_rays_ -= job.window_rays - keep;
+    job.window_rays = keep;
     while (!waiting_.empty()) {
       std::shared_ptr<Job>& next = waiting_.front();
       if (absl::Status end = WaitingJobEnd(*next, now); !end.ok()) {
@@ -152,8 +153,6 @@ void Engine::StartPreparing(std::shared_ptr<Job> job) {
   });
 }
 
-// Routes every ray (in parallel blocks) and queues the first round by the owner of each ray's
-// first chunk. Rays that cross no chunk are finished misses.
 bool Engine::GivenUp(Job& job) {
   if (job.abandoned() || !job.failure.ok()) return true;
   if (std::chrono::steady_clock::now() < job.deadline()) return false;
@@ -161,6 +160,8 @@ bool Engine::GivenUp(Job& job) {
   return true;
 }
 
+// Routes every ray (in parallel blocks) and queues the first round by the owner of each ray's
+// first chunk. Rays that cross no chunk are finished misses.
 void Engine::Prepare(const std::shared_ptr<Job>& job) {
   // A call that gave up or ran out of time while its job queued for the arena (the soak's calls
   // with a 2 ms deadline: most of them) is neither routed nor traced: StartRound completes it.
@@ -217,9 +218,32 @@ void Engine::Prepare(const std::shared_ptr<Job>& job) {
   job->routes.reserve(job->route_begin[n]);
   for (auto& r : block_routes) job->routes.insert(job->routes.end(), r.begin(), r.end());
   job->stats.chunk_candidates = job->routes.size();
+  // Each owner's first round sized exactly, as QueueForOwner will fill it: push_back's growth
+  // would hold up to twice the items (and three times while it moves them), and these are the
+  // biggest arrays rank 0 holds for a job.
+  std::vector<size_t> items(ranks_, 0), entries(ranks_, 0);
+  for (size_t i = 0; i < n; ++i) {
+    const uint32_t begin = job->route_begin[i], end = job->route_begin[i + 1];
+    if (begin == end) continue;
+    const int owner = owners_[job->routes[begin].chunk];
+    ++items[owner];
+    for (uint32_t k = begin; k < end; ++k) {
+      ++entries[owner];
+      if (owners_[job->routes[k].chunk] != owner) break;
+    }
+  }
+  for (int r = 0; r < ranks_; ++r) {
+    job->next_round[r].reserve(items[r]);
+    job->next_hints[r].reserve(items[r]);
+    job->next_entries[r].reserve(entries[r]);
+  }
   for (size_t i = 0; i < n; ++i) {
     if (job->route_begin[i] == job->route_begin[i + 1]) continue;
     QueueForOwner(*job, first_item(i));
+  }
+  for (int r = 0; r < ranks_; ++r) {
+    MORTAR_DCHECK(job->next_round[r].size() == items[r]);
+    MORTAR_DCHECK(job->next_entries[r].size() == entries[r]);
   }
 }
 
@@ -466,12 +490,14 @@ absl::Status Engine::OnResults(uint64_t job_id, uint32_t round, const absl::Stat
     Merge(job, results, crossings);
   }
   if (job.outstanding > 0) return absl::OkStatus();
-  bool more = false;
-  for (const auto& bucket : job.next_round) more |= !bucket.empty();
-  if (!more || !job.failure.ok() || job.abandoned()) {
+  uint64_t going_on = 0;
+  for (const auto& bucket : job.next_round) going_on += bucket.size();
+  if (going_on == 0 || !job.failure.ok() || job.abandoned()) {
     Complete(job);
     return absl::OkStatus();
   }
+  // The rays done in this round leave the window: what it bounds is the work in flight.
+  LeaveWindow(job, going_on);
   return StartRound(job);
 }
 

@@ -41,10 +41,11 @@ class Engine {
   // Rank 0, any thread: routes the job's rays (in the arena) and runs its rounds; the job
   // finishes through Job::Finish.
   //
-  // The routing window. A job rank 0 routes holds about 300 bytes a ray while it is traced
-  // (routes, work items, messages, merges) besides its rays and hits, so the rays admitted at
-  // once are bounded: a job waits, in order of submission and holding only its rays, until the
-  // jobs admitted before it leave room for it (a job larger than the window is admitted alone).
+  // The routing window. A ray rank 0 routes costs about 300 bytes while it is traced (route,
+  // work item, messages, merge) besides the ray and its hit, so the rays being traced at once
+  // are bounded: a job waits, in order of submission and holding only its rays, until the jobs
+  // admitted before it leave room for it (a job larger than the window is admitted alone). A
+  // job's rays leave the window round by round, as they are done.
   // A waiting job past its deadline finishes DEADLINE_EXCEEDED and one abandoned is dropped,
   // neither traced at all. Jobs traced whole (one rank, TracedWhole) route nothing here and do
   // not wait.
@@ -85,8 +86,9 @@ class Engine {
   void StartPreparing(std::shared_ptr<Job> job);
   // Under mu_: whether `rays` more fit in the routing window now.
   bool RoomFor(uint64_t rays) const;
-  // Engine thread: the job's rays leave the window; the waiting jobs that now fit are prepared.
-  void LeaveWindow(Job& job);
+  // Engine thread: the job's rays but `keep` (those going on to its next round) leave the
+  // window; the waiting jobs that now fit are prepared.
+  void LeaveWindow(Job& job, uint64_t keep = 0);
   // Engine thread: finishes the waiting jobs past their deadline or abandoned; returns the
   // nearest deadline of those still waiting.
   std::chrono::steady_clock::time_point ExpireWaitingJobs(

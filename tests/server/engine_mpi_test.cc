@@ -61,7 +61,7 @@ class WallTracer final : public raycast::ItemTracer {
   bool answer_for_a_stranger = false;       // results name a ray that was never sent
   mutable std::atomic<int> calls{0};
   mutable std::atomic<int> hinted_calls{0};
-  mutable std::atomic<int> tracing{0};       // calls under way now
+  mutable std::atomic<int> tracing{0};       // items of the calls under way now
   mutable std::atomic<int> most_tracing{0};  // and the most at once
   mutable std::atomic<uint64_t> items_traced{0};
 
@@ -83,15 +83,17 @@ class WallTracer final : public raycast::ItemTracer {
     ++calls;
     if (!hints.empty()) ++hinted_calls;
     items_traced += items.size();
-    const int now = ++tracing;
+    const int n = static_cast<int>(items.size());
+    const int now = tracing += n;
     for (int most = most_tracing.load();
          now > most && !most_tracing.compare_exchange_weak(most, now);) {
     }
     std::this_thread::sleep_for(delay);
     struct Done {
       std::atomic<int>& tracing;
-      ~Done() { --tracing; }
-    } done{tracing};
+      int n;
+      ~Done() { tracing -= n; }
+    } done{tracing, n};
     std::vector<RouteEntry> route;
     for (size_t i = 0; i < items.size(); ++i) {
       const TraceItem& item = items[i];
@@ -386,16 +388,19 @@ TEST(EngineMpi, AJobPastItsDeadlineBeforeItsFirstRoundIsNeverTraced) {
       });
 }
 
-// The routing window: rank 0 routes at most `window` rays at once, so jobs past it wait in
-// order and every one is still answered exactly (one larger than the window alone).
-TEST(EngineMpi, JobsPastTheRoutingWindowWaitTheirTurnAndAreAllAnswered) {
+// The routing window: rank 0 has at most `window` rays in flight at once, so jobs past it wait
+// in order, every one is still answered exactly, and no rank has more than
+// `most_items_at_once` rays in its trace calls at once.
+void ExpectWindowedJobsAnswered(uint64_t window, const std::vector<int>& sizes,
+                                int most_items_at_once) {
   const int ranks = Ranks();
   const std::set<uint32_t> walls = {2, 5};
   std::vector<std::vector<Ray>> batches;
-  for (int j = 0; j < 12; ++j) {
+  for (size_t j = 0; j < sizes.size(); ++j) {
     std::vector<Ray> rays;
-    const int n = j == 5 ? 9 : 3;  // job 5 is over the window of 4 rays
-    for (int i = 0; i < n; ++i) rays.push_back(AlongX(-1 + 0.7 * (i + j), j % 2 ? 1.0f : -1.0f));
+    for (int i = 0; i < sizes[j]; ++i) {
+      rays.push_back(AlongX(-1 + 0.7 * (i + double(j)), j % 2 ? 1.0f : -1.0f));
+    }
     batches.push_back(rays);
   }
   // TBB gives the process cores - 1 workers: allow 3 for the arena, as on a bigger machine.
@@ -422,12 +427,19 @@ TEST(EngineMpi, JobsPastTheRoutingWindowWaitTheirTurnAndAreAllAnswered) {
         }
       },
       [](WallTracer& tracer, int) { tracer.delay = std::chrono::milliseconds(5); },
-      [](const WallTracer& tracer, int rank) {
-        // Two jobs of 3 rays never fit in 4 at once, so a rank traces one job at a time
-        // (without the window its 3 workers take up to three).
-        EXPECT_EQ(tracer.most_tracing.load(), 1) << "rank " << rank;
+      [&](const WallTracer& tracer, int rank) {
+        EXPECT_LE(tracer.most_tracing.load(), most_items_at_once) << "rank " << rank;
       },
-      /*routing_window=*/4, /*arena_workers=*/3);
+      window, /*arena_workers=*/3);
+}
+
+TEST(EngineMpi, JobsPastTheRoutingWindowWaitTheirTurnAndAreAllAnswered) {
+  // A window of 4 rays: without it, a rank's 3 workers trace three jobs, 9 rays, at once.
+  ExpectWindowedJobsAnswered(4, std::vector<int>(12, 3), 4);
+}
+
+TEST(EngineMpi, AJobLargerThanTheRoutingWindowRunsAlone) {
+  ExpectWindowedJobsAnswered(4, {3, 9, 3, 2}, 9);
 }
 
 // A job still waiting for the window is not traced at all when its deadline passes (it finishes

@@ -73,21 +73,9 @@ bool Engine::RoomFor(uint64_t rays) const {
   return window_rays_ == 0 || window_rays_ + rays <= window_;
 }
 
-namespace {
-
-// Why a job still waiting for the routing window is dropped, if it is.
-absl::Status WaitingJobEnd(const Job& job, std::chrono::steady_clock::time_point now) {
-  if (job.abandoned()) return absl::CancelledError("abandoned");
-  if (now >= job.deadline()) return absl::DeadlineExceededError(job.deadline_reason());
-  return absl::OkStatus();
-}
-
-}  // namespace
-
 void Engine::LeaveWindow(Job& job, uint64_t keep) {
   if (job.window_rays <= keep) return;
-  std::vector<std::shared_ptr<Job>> admitted;
-  std::vector<std::pair<std::shared_ptr<Job>, absl::Status>> dropped;
+  std::vector<std::shared_ptr<Job>> admitted, dropped;
   const auto now = std::chrono::steady_clock::now();
   {
     std::lock_guard<std::mutex> lock(mu_);
@@ -95,8 +83,8 @@ void Engine::LeaveWindow(Job& job, uint64_t keep) {
     job.window_rays = keep;
     while (!waiting_.empty()) {
       std::shared_ptr<Job>& next = waiting_.front();
-      if (absl::Status end = WaitingJobEnd(*next, now); !end.ok()) {
-        dropped.emplace_back(std::move(next), std::move(end));
+      if (GivenUp(*next, now)) {
+        dropped.push_back(std::move(next));
       } else {
         const uint64_t n = next->rays().size();
         if (!RoomFor(n)) break;
@@ -108,7 +96,7 @@ void Engine::LeaveWindow(Job& job, uint64_t keep) {
     }
     waiting_count_.store(waiting_.size());
   }
-  for (auto& [waiting, end] : dropped) waiting->Finish(std::move(end));
+  for (const std::shared_ptr<Job>& waiting : dropped) waiting->Finish(FinalStatus(*waiting));
   for (std::shared_ptr<Job>& next : admitted) StartPreparing(std::move(next));
 }
 
@@ -120,22 +108,21 @@ std::chrono::steady_clock::time_point Engine::ExpireWaitingJobs(
     return std::min(waiting_deadline_, next_waiting_scan_);
   }
   rescan_waiting_.store(false);
-  std::vector<std::pair<std::shared_ptr<Job>, absl::Status>> dropped;
+  std::vector<std::shared_ptr<Job>> dropped;
   waiting_deadline_ = std::chrono::steady_clock::time_point::max();
   {
     std::lock_guard<std::mutex> lock(mu_);
     std::erase_if(waiting_, [&](std::shared_ptr<Job>& job) {
-      absl::Status end = WaitingJobEnd(*job, now);
-      if (end.ok()) {
+      if (!GivenUp(*job, now)) {
         waiting_deadline_ = std::min(waiting_deadline_, job->deadline());
         return false;
       }
-      dropped.emplace_back(std::move(job), std::move(end));
+      dropped.push_back(std::move(job));
       return true;
     });
     waiting_count_.store(waiting_.size());
   }
-  for (auto& [job, end] : dropped) job->Finish(std::move(end));
+  for (const std::shared_ptr<Job>& job : dropped) job->Finish(FinalStatus(*job));
   next_waiting_scan_ = now + kScanEvery;
   return std::min(waiting_deadline_, next_waiting_scan_);
 }
@@ -153,11 +140,16 @@ void Engine::StartPreparing(std::shared_ptr<Job> job) {
   });
 }
 
-bool Engine::GivenUp(Job& job) {
+bool Engine::GivenUp(Job& job, std::chrono::steady_clock::time_point now) {
   if (job.abandoned() || !job.failure.ok()) return true;
-  if (std::chrono::steady_clock::now() < job.deadline()) return false;
+  if (now < job.deadline()) return false;
   job.failure = absl::DeadlineExceededError(job.deadline_reason());
   return true;
+}
+
+absl::Status Engine::FinalStatus(const Job& job) {
+  if (job.failure.ok() && job.abandoned()) return absl::CancelledError("abandoned");
+  return job.failure;
 }
 
 // Routes every ray (in parallel blocks) and queues the first round by the owner of each ray's
@@ -227,10 +219,7 @@ void Engine::Prepare(const std::shared_ptr<Job>& job) {
     if (begin == end) continue;
     const int owner = owners_[job->routes[begin].chunk];
     ++items[owner];
-    for (uint32_t k = begin; k < end; ++k) {
-      ++entries[owner];
-      if (owners_[job->routes[k].chunk] != owner) break;
-    }
+    entries[owner] += OwnerRunEnd(*job, begin, end, owner) - begin;
   }
   for (int r = 0; r < ranks_; ++r) {
     job->next_round[r].reserve(items[r]);
@@ -252,18 +241,22 @@ std::pair<uint32_t, uint32_t> Engine::RouteSpan(const Job& job, uint32_t i) {
   return {job.route_begin[i], job.route_begin[i + 1]};
 }
 
+uint32_t Engine::OwnerRunEnd(const Job& job, uint32_t begin, uint32_t end, int owner) const {
+  for (uint32_t k = begin; k < end; ++k) {
+    if (owners_[job.routes[k].chunk] != owner) return k + 1;
+  }
+  return end;
+}
+
 void Engine::QueueForOwner(Job& job, const TraceItem& item) {
   const auto [route_first, end] = RouteSpan(job, item.ray_index);
   const uint32_t begin = route_first + item.cursor;
   const int owner = owners_[job.routes[begin].chunk];
+  const uint32_t run_end = OwnerRunEnd(job, begin, end, owner);
   std::vector<RouteEntry>& entries = job.next_entries[owner];
-  raycast::RouteHint hint{static_cast<uint32_t>(entries.size()), 0};
-  for (uint32_t k = begin; k < end; ++k) {
-    entries.push_back(job.routes[k]);
-    ++hint.count;
-    if (owners_[job.routes[k].chunk] != owner) break;
-  }
-  job.next_hints[owner].push_back(hint);
+  job.next_hints[owner].push_back(
+      raycast::RouteHint{static_cast<uint32_t>(entries.size()), run_end - begin});
+  entries.insert(entries.end(), job.routes.begin() + begin, job.routes.begin() + run_end);
   job.next_round[owner].push_back(item);
 }
 
@@ -504,8 +497,7 @@ absl::Status Engine::OnResults(uint64_t job_id, uint32_t round, const absl::Stat
 void Engine::Complete(Job& job) {
   job.stats.ranks_used =
       static_cast<uint32_t>(std::count(job.rank_used.begin(), job.rank_used.end(), uint8_t{1}));
-  absl::Status status = job.failure;
-  if (status.ok() && job.abandoned()) status = absl::CancelledError("abandoned");
+  absl::Status status = FinalStatus(job);
   const uint64_t id = job.id();
   // The routing state goes now, not with the job: the answer is encoded while the job lives on.
   job.ReleaseRouting();

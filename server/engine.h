@@ -95,7 +95,10 @@ class Engine {
       std::chrono::steady_clock::time_point now);
   // Whether the job's call gave up (abandoned) or its deadline has passed (then its failure is
   // DEADLINE_EXCEEDED), so that nothing more is done for it.
-  static bool GivenUp(Job& job);
+  static bool GivenUp(Job& job,
+                      std::chrono::steady_clock::time_point now = std::chrono::steady_clock::now());
+  // What a job that ends now finishes with: its failure, CANCELLED if abandoned, else OK.
+  static absl::Status FinalStatus(const Job& job);
   void Prepare(const std::shared_ptr<Job>& job);
   // `capacity`: kIntersectAll's crossings a ray (Job::capacity()).
   void ScheduleTrace(int reply_to, uint64_t job, uint32_t round, TraceKind kind, uint32_t capacity,
@@ -117,6 +120,9 @@ class Engine {
   // One rank with a tracer that TracesWholeRays: the job's rays traced whole, in one task, the
   // answers written into the job.
   void ScheduleWhole(std::shared_ptr<Job> job);
+  // The end of the run of routes[begin, end) that `owner` traces: up to and including the
+  // first entry it does not hold (so that it knows where the ray goes next), or `end`.
+  uint32_t OwnerRunEnd(const Job& job, uint32_t begin, uint32_t end, int owner) const;
   // Puts `item` into the coming round of the owner of its cursor's chunk, with its route from
   // there up to the first chunk that owner does not hold, so the owner need not route it again.
   void QueueForOwner(Job& job, const raycast::TraceItem& item);

@@ -85,8 +85,9 @@ class RayServiceImpl final : public RayServiceBase, private StreamHost {
                                               const grpc::ServerContextBase& context);
   // The call's deadline, or the server's --request-timeout from now when that comes sooner.
   std::chrono::steady_clock::time_point CallDeadline(const grpc::ServerContextBase& context) const;
+  // Decoded rays (Decode's) as a job.
   std::shared_ptr<Job> Submit(TraceKind kind, UnwrittenVector<Ray> rays, uint32_t hit_fields,
-                              const grpc::ServerContextBase& context) override;
+                              const grpc::ServerContextBase& context);
   std::shared_ptr<Job> Submit(TraceKind kind, size_t count, Job::RayMaker make, uint32_t hit_fields,
                               const grpc::ServerContextBase& context) override;
   // Sets the job's fields and deadline, and hands it to the engine.

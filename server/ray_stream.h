@@ -32,12 +32,9 @@ class StreamHost {
   // empty batch. The engine finishes a job past its deadline as DEADLINE_EXCEEDED.
   virtual absl::StatusOr<std::shared_ptr<Job>> Start(TraceKind kind, const v1::RayBatch& batch,
                                                      const grpc::ServerContextBase& context) = 0;
-  // Submits rays made on the server (TraceCamera's) as a job with `hit_fields` and `context`'s
-  // deadline; the rays are valid (they were made so).
-  virtual std::shared_ptr<Job> Submit(TraceKind kind, UnwrittenVector<Ray> rays,
-                                      uint32_t hit_fields,
-                                      const grpc::ServerContextBase& context) = 0;
-  // The same for `count` rays that `make` writes on the engine's threads (Job::RayMaker).
+  // Submits `count` rays made on the server (TraceCamera's), which `make` writes on the engine's
+  // threads (Job::RayMaker), as a job with `hit_fields` and `context`'s deadline; the rays are
+  // valid (they are made so).
   virtual std::shared_ptr<Job> Submit(TraceKind kind, size_t count, Job::RayMaker make,
                                       uint32_t hit_fields,
                                       const grpc::ServerContextBase& context) = 0;

@@ -90,9 +90,10 @@ void AddServerOptions(CLI::App& app, ServerOptions& o) {
                  "RESOURCE_EXHAUSTED; 0: no cap")
       ->capture_default_str();
   app.add_option("--routing-window", o.routing_window_rays,
-                 "Rays rank 0 routes at once, over all calls (about 300 B each of routes, work "
-                 "items and merges at np > 1); a batch past it waits, holding only its rays; "
-                 "0: 131072 a rank")
+                 absl::StrCat("Rays rank 0 routes at once, over all calls (about 300 B each of "
+                              "routes, work items and merges at np > 1); a batch past it waits, "
+                              "holding only its rays; 0: ",
+                              kRoutingWindowPerRank, " a rank"))
       ->capture_default_str();
   app.add_option("--max-grpc-memory", o.max_grpc_memory,
                  "Memory gRPC may use on rank 0 for connections and the messages it is reading "

@@ -240,11 +240,14 @@ absl::Status Client::Run(bool occlusion, const RaySource& next, const HitSink* h
     return deliver(answer, only);
   }
   if (occlusion) {
-    StreamCall<v1::OcclusionBatch> call(context, stub_->OccludedStream(&context),
-                                        options_.max_in_flight);
+    StreamCall<v1::OcclusionBatch> call(
+        context, [this](auto* c, auto* reactor) { stub_->async()->OccludedStream(c, reactor); },
+        options_.max_in_flight);
     return call.Run(source, std::move(first), std::move(second), deliver);
   }
-  StreamCall<v1::HitBatch> call(context, stub_->IntersectStream(&context), options_.max_in_flight);
+  StreamCall<v1::HitBatch> call(
+      context, [this](auto* c, auto* reactor) { stub_->async()->IntersectStream(c, reactor); },
+      options_.max_in_flight);
   return call.Run(source, std::move(first), std::move(second), deliver);
 }
 
@@ -329,8 +332,9 @@ absl::Status Client::IntersectAllBlocks(const RaySource& next, uint32_t max_hits
     MORTAR_RETURN_IF_ERROR(ToAbslStatus(stub_->IntersectAll(&context, first.batch, &answer)));
     return deliver(answer, MessageInfo{0, 0, first.rays});
   }
-  StreamCall<v1::MultiHitBatch> call(context, stub_->IntersectAllStream(&context),
-                                     options_.max_in_flight);
+  StreamCall<v1::MultiHitBatch> call(
+      context, [this](auto* c, auto* reactor) { stub_->async()->IntersectAllStream(c, reactor); },
+      options_.max_in_flight);
   return call.Run(source, std::move(first), std::move(second), deliver);
 }
 

@@ -209,6 +209,35 @@ TEST(Client, StreamErrorNamesTheRayInTheWholeInput) {
             "ray 17 of message 3 (ray 3017 of the input): rejected by fake");
 }
 
+// Streams that end early, many times over: the server's error at the first message while the
+// client still has messages to write, the client's own sink refusing the first answer, and a
+// deadline too short for the call. Each must come back with its own status, the writer never
+// left waiting (a hang here ends the test at its CTest timeout).
+TEST(Client, StreamsEndedEarlyAlwaysReturnTheirStatus) {
+  FakeBehaviour b;
+  b.reject_ox = 5;
+  FakeServer server(b);
+  auto client = Connect(server, 100, 30, /*in_flight=*/2);
+  auto late = Connect(server, 100, /*deadline=*/0.001, /*in_flight=*/2);
+  const std::vector<Ray> rays = Rays(4000);
+  std::vector<Ray> tail(rays.begin() + 100, rays.end());  // no rejected ray
+  for (int i = 0; i < 300; ++i) {
+    absl::StatusOr<std::vector<Hit>> hits = client->Intersect(rays);
+    ASSERT_EQ(hits.status().code(), absl::StatusCode::kInvalidArgument) << i;
+    ASSERT_EQ(hits.status().message(), "ray 5 of message 0 (ray 5 of the input): rejected by fake");
+    const absl::Status refused = client->IntersectBlocks(
+        [&, given = false]() mutable -> absl::StatusOr<std::span<const Ray>> {
+          if (given) return std::span<const Ray>();
+          given = true;
+          return std::span<const Ray>(tail);
+        },
+        [](std::span<const Hit>) { return absl::AbortedError("sink full"); });
+    ASSERT_EQ(refused, absl::AbortedError("sink full")) << i;
+    const absl::Status st = late->Intersect(tail).status();
+    ASSERT_TRUE(st.ok() || st.code() == absl::StatusCode::kDeadlineExceeded) << i << ": " << st;
+  }
+}
+
 TEST(Client, UnaryErrorKeepsTheServerText) {
   FakeBehaviour b;
   b.reject_ox = 5;

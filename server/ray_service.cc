@@ -101,11 +101,21 @@ Clock::time_point RayServiceImpl::CallDeadline(const grpc::ServerContextBase& co
 
 absl::StatusOr<std::shared_ptr<Job>> RayServiceImpl::Start(
     TraceKind kind, const v1::RayBatch& batch, const grpc::ServerContextBase& context) {
+  // A call that gave up before its batch got here (the soak's large batches with a 2 ms
+  // deadline: most of them) takes no lease and no decoded rays: those would count against
+  // --max-inflight-rays and, 64 bytes a ray, against rank 0's memory, for an answer nobody reads.
+  const Clock::time_point deadline = CallDeadline(context);
+  if (context.IsCancelled()) {
+    return absl::CancelledError("the call was cancelled before its batch was decoded");
+  }
+  if (Clock::now() >= deadline) {
+    return absl::DeadlineExceededError("the call's deadline passed before its batch was decoded");
+  }
   // Room for the batch first, so that waiting calls hold no decoded rays. The count is the one
   // DecodeRays checks; a batch it refuses gives the lease back at once.
   const uint64_t count = std::min<uint64_t>(batch.origins_size() / 3, options_.max_batch_rays);
   absl::StatusOr<std::unique_ptr<RayBudget::Lease>> lease =
-      budget_.Acquire(count, CallDeadline(context), [&context] { return context.IsCancelled(); });
+      budget_.Acquire(count, deadline, [&context] { return context.IsCancelled(); });
   if (!lease.ok()) return lease.status();
   absl::StatusOr<std::shared_ptr<Job>> job = Decode(kind, batch, context);
   if (job.ok() && *job != nullptr) (*job)->lease = std::move(*lease);

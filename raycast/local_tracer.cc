@@ -152,6 +152,16 @@ void LocalTracer::StartBatch(std::span<const TraceItem> items, Query query, cons
     std::vector<RouteEntry>& arena = batch.arenas[b];
     std::vector<uint32_t> offsets;
     const size_t first = b * kRouteBlock, last = std::min(items.size(), first + kRouteBlock);
+    // Sized up front rather than grown by push_back: with hints, a run is at most its hint;
+    // routed here, a few entries a ray, with one doubling for the rest.
+    offsets.reserve(last - first);
+    size_t runs = 0;
+    if (routed.hints.empty()) {
+      runs = 4 * (last - first);
+    } else {
+      for (size_t i = first; i < last; ++i) runs += routed.hints[i].count;
+    }
+    arena.reserve(runs);
     for (size_t i = first; i < last; ++i) {
       const TraceItem& item = items[i];
       State& s = batch.states[i];
@@ -239,10 +249,13 @@ void LocalTracer::TraceBlock(Batch& batch, const uint32_t* states, size_t n, uin
 template <typename ChunkOf>
 void LocalTracer::GroupWave(const std::vector<uint32_t>& active, ChunkOf chunk_of, size_t block,
                             std::vector<uint32_t>& order, std::vector<WavePart>& parts) const {
-  std::vector<uint32_t> start(resident_count_ + 1, 0);
+  // Per thread and kept: a wave's two small arrays, allocated on every wave, were a tenth of a
+  // serving rank's allocations (heaptrack).
+  thread_local std::vector<uint32_t> start, fill;
+  start.assign(resident_count_ + 1, 0);
   for (uint32_t i : active) ++start[resident_index_[chunk_of(i)] + 1];
   for (size_t k = 1; k < start.size(); ++k) start[k] += start[k - 1];
-  std::vector<uint32_t> fill(start.begin(), start.end() - 1);
+  fill.assign(start.begin(), start.end() - 1);
   order.resize(active.size());
   for (uint32_t i : active) order[fill[resident_index_[chunk_of(i)]]++] = i;
   parts.clear();
@@ -255,6 +268,7 @@ void LocalTracer::GroupWave(const std::vector<uint32_t>& active, ChunkOf chunk_o
 
 void LocalTracer::RunWaves(Batch& batch, Query query) const {
   std::vector<uint32_t> active, order;
+  active.reserve(batch.states.size());
   for (uint32_t i = 0; i < batch.states.size(); ++i) {
     if (!batch.states[i].done) active.push_back(i);
   }
@@ -377,6 +391,7 @@ absl::Status LocalTracer::TraceWholeBatch(std::span<const Ray> rays, size_t firs
   // stable counting sort by resident slot; the first wave in ray order), each group traced in
   // parallel parts of block_rays rays, so that a chunk's BVH is walked by many rays at once.
   std::vector<uint32_t> active, order;
+  active.reserve(n);
   for (uint32_t j = 0; j < n; ++j) {
     if (!lanes[j].done) active.push_back(j);
   }

@@ -7,6 +7,7 @@
 #include <chrono>
 #include <string>
 
+#include "absl/cleanup/cleanup.h"
 #include "absl/strings/str_cat.h"
 #include "common/check.h"
 #include "common/mpi_util.h"
@@ -152,6 +153,20 @@ absl::Status Engine::FinalStatus(const Job& job) {
   return job.failure;
 }
 
+size_t Engine::RouteReserve(size_t rays) const {
+  // The mean so far in 1/16 entries a ray, plus half an entry a ray and a little: enough for
+  // most batches, and one doubling for the rest.
+  const uint64_t per_ray_16 = route_entries_per_ray_16_.load(std::memory_order_relaxed);
+  return static_cast<size_t>((rays * (per_ray_16 + 8)) / 16 + 64);
+}
+
+void Engine::NoteRouteEntries(size_t rays, size_t entries) {
+  if (rays == 0) return;
+  const uint64_t seen = (uint64_t{entries} * 16) / rays;
+  const uint64_t old = route_entries_per_ray_16_.load(std::memory_order_relaxed);
+  route_entries_per_ray_16_.store((7 * old + seen) / 8, std::memory_order_relaxed);
+}
+
 // Routes every ray (in parallel blocks) and queues the first round by the owner of each ray's
 // first chunk. Rays that cross no chunk are finished misses.
 void Engine::Prepare(const std::shared_ptr<Job>& job) {
@@ -197,19 +212,32 @@ void Engine::Prepare(const std::shared_ptr<Job>& job) {
     for (size_t i = 0; i < n; ++i) all.push_back(first_item(i));
     return;
   }
-  std::vector<std::vector<RouteEntry>> block_routes(blocks);
-  tbb::parallel_for(size_t{0}, blocks, [&](size_t b) {
-    const size_t first = b * kRouteBlock, last = std::min(n, first + kRouteBlock);
+  // Each route array starts with room for the entries rays have had lately (RouteReserve), so
+  // that it seldom grows by push_back: a run of ever larger blocks, each freed as the next is
+  // taken, is what fragments a long-running server's heap.
+  if (blocks == 1) {
+    // One block (a stream's batches, most unary calls): routed straight into the job's array.
+    job->routes.reserve(RouteReserve(n));
     uint32_t ends[kRouteBlock];
-    router_.RouteAll(rays.subspan(first, last - first), block_routes[b], ends);
-    for (size_t i = first; i < last; ++i) {
-      job->route_begin[i + 1] = ends[i - first] - (i == first ? 0 : ends[i - first - 1]);
-    }
-  });
-  for (size_t i = 0; i < n; ++i) job->route_begin[i + 1] += job->route_begin[i];
-  job->routes.reserve(job->route_begin[n]);
-  for (auto& r : block_routes) job->routes.insert(job->routes.end(), r.begin(), r.end());
+    router_.RouteAll(rays, job->routes, ends);
+    for (size_t i = 0; i < n; ++i) job->route_begin[i + 1] = ends[i];
+  } else {
+    std::vector<std::vector<RouteEntry>> block_routes(blocks);
+    tbb::parallel_for(size_t{0}, blocks, [&](size_t b) {
+      const size_t first = b * kRouteBlock, last = std::min(n, first + kRouteBlock);
+      uint32_t ends[kRouteBlock];
+      block_routes[b].reserve(RouteReserve(last - first));
+      router_.RouteAll(rays.subspan(first, last - first), block_routes[b], ends);
+      for (size_t i = first; i < last; ++i) {
+        job->route_begin[i + 1] = ends[i - first] - (i == first ? 0 : ends[i - first - 1]);
+      }
+    });
+    for (size_t i = 0; i < n; ++i) job->route_begin[i + 1] += job->route_begin[i];
+    job->routes.reserve(job->route_begin[n]);
+    for (auto& r : block_routes) job->routes.insert(job->routes.end(), r.begin(), r.end());
+  }
   job->stats.chunk_candidates = job->routes.size();
+  NoteRouteEntries(n, job->routes.size());
   // Each owner's first round sized exactly, as QueueForOwner will fill it: push_back's growth
   // would hold up to twice the items (and three times while it moves them), and these are the
   // biggest arrays rank 0 holds for a job.
@@ -353,7 +381,9 @@ absl::Status Engine::StartRound(Job& job) {
     } else {
       WorkHeader header{job.id(),        job.stats.rounds, job.kind(),
                         items[r].size(), entries.size(),   job.capacity()};
-      MORTAR_RETURN_IF_ERROR(Send(r, kTagWork, PackWork(header, items[r], hints, entries)));
+      std::vector<char> buffer = SpareBuffer();
+      PackWork(header, items[r], hints, entries, buffer);
+      MORTAR_RETURN_IF_ERROR(Send(r, kTagWork, std::move(buffer)));
     }
     items[r] = {};
     hints = {};
@@ -517,12 +547,24 @@ absl::Status Engine::Send(int dest, int tag, std::vector<char> buffer) {
                    "MPI_Isend");
 }
 
+std::vector<char> Engine::SpareBuffer() {
+  if (spare_buffers_.empty()) return {};
+  std::vector<char> buffer = std::move(spare_buffers_.back());
+  spare_buffers_.pop_back();
+  return buffer;
+}
+
 absl::StatusOr<bool> Engine::TestSends() {
   bool progress = false;
   for (auto it = sends_.begin(); it != sends_.end();) {
     int done = 0;
     MORTAR_RETURN_IF_ERROR(MpiStatus(MPI_Test(&it->request, &done, MPI_STATUS_IGNORE), "MPI_Test"));
     if (done) {
+      // Its buffer is kept for a later send (SpareBuffer), a few of them and none too large.
+      if (spare_buffers_.size() < kSpareBuffers && it->buffer.capacity() <= kKeepBufferBytes &&
+          it->buffer.capacity() > 0) {
+        spare_buffers_.push_back(std::move(it->buffer));
+      }
       it = sends_.erase(it);
       progress = true;
     } else {
@@ -564,8 +606,13 @@ absl::Status Engine::HandleResult(const std::vector<char>& buffer) {
     return OnResults(header.job, header.round,
                      absl::Status(static_cast<absl::StatusCode>(header.status_code), text), {});
   }
-  std::vector<TraceResult> results;
-  std::vector<raycast::Crossing> crossings;
+  // Kept from message to message, like the receive buffer: the merge reads them and keeps none.
+  std::vector<TraceResult>& results = recv_results_;
+  std::vector<raycast::Crossing>& crossings = recv_crossings_;
+  absl::Cleanup shrink = [&] {
+    if (results.capacity() * sizeof(TraceResult) > kKeepBufferBytes) results = {};
+    if (crossings.capacity() * sizeof(raycast::Crossing) > kKeepBufferBytes) crossings = {};
+  };
   if (!UnpackResults(buffer, header, results, crossings)) {
     return Invariant(absl::StrCat("a result message of ", buffer.size(), " bytes"));
   }
@@ -584,10 +631,16 @@ absl::StatusOr<bool> Engine::DrainMpi() {
     progress = true;
     int bytes = 0;
     MORTAR_RETURN_IF_ERROR(MpiStatus(MPI_Get_count(&status, MPI_BYTE, &bytes), "MPI_Get_count"));
-    std::vector<char> buffer(static_cast<size_t>(bytes));
+    // One buffer for every message, kept between them (each is handled before the next is
+    // received) unless a large one left it larger than kKeepBufferBytes.
+    std::vector<char>& buffer = recv_buffer_;
+    buffer.resize(static_cast<size_t>(bytes));
     MORTAR_RETURN_IF_ERROR(MpiStatus(MPI_Recv(buffer.data(), bytes, MPI_BYTE, status.MPI_SOURCE,
                                               status.MPI_TAG, comm_, MPI_STATUS_IGNORE),
                                      "MPI_Recv"));
+    absl::Cleanup shrink = [&buffer] {
+      if (buffer.capacity() > kKeepBufferBytes) buffer = std::vector<char>();
+    };
     switch (status.MPI_TAG) {
       case kTagWork:
         MORTAR_RETURN_IF_ERROR(HandleWork(status.MPI_SOURCE, buffer));
@@ -612,13 +665,19 @@ absl::StatusOr<bool> Engine::DrainMpi() {
 }
 
 absl::StatusOr<bool> Engine::DrainLocal() {
-  std::deque<std::shared_ptr<Job>> prepared;
-  std::deque<Completion> completions;
+  // Members swapped in and cleared after: a std::deque allocates even empty, and this runs on
+  // every turn of the loop.
+  std::deque<std::shared_ptr<Job>>& prepared = drained_prepared_;
+  std::deque<Completion>& completions = drained_completions_;
   {
     std::lock_guard<std::mutex> lock(mu_);
     prepared.swap(prepared_);
     completions.swap(completions_);
   }
+  absl::Cleanup clear = [&] {
+    prepared.clear();
+    completions.clear();
+  };
   for (std::shared_ptr<Job>& job : prepared) {
     jobs_.emplace(job->id(), job);
     MORTAR_RETURN_IF_ERROR(StartRound(*job));
@@ -637,8 +696,9 @@ absl::StatusOr<bool> Engine::DrainLocal() {
                         done.crossings.size(),
                         done.extra_visits};
     if (done.status.ok()) {
-      MORTAR_RETURN_IF_ERROR(
-          Send(done.reply_to, kTagResult, PackResults(header, done.results, done.crossings)));
+      std::vector<char> buffer = SpareBuffer();
+      PackResults(header, done.results, done.crossings, buffer);
+      MORTAR_RETURN_IF_ERROR(Send(done.reply_to, kTagResult, std::move(buffer)));
     } else {
       header.count = 0;
       header.crossings = 0;

@@ -84,6 +84,10 @@ class Engine {
 
   // Hands the job to the arena to be prepared (routed), then to the engine thread.
   void StartPreparing(std::shared_ptr<Job> job);
+  // The room a route array of `rays` rays starts with, from the entries a ray has had lately
+  // (NoteRouteEntries): Prepare's arrays then seldom grow by push_back.
+  size_t RouteReserve(size_t rays) const;
+  void NoteRouteEntries(size_t rays, size_t entries);
   // Under mu_: whether `rays` more fit in the routing window now.
   bool RoomFor(uint64_t rays) const;
   // Engine thread: the job's rays but `keep` (those going on to its next round) leave the
@@ -139,6 +143,8 @@ class Engine {
              std::span<const raycast::Crossing> crossings);
   void Complete(Job& job);
   absl::Status Send(int dest, int tag, std::vector<char> buffer);
+  // A buffer to pack the next message into: one a completed send left, or an empty one.
+  std::vector<char> SpareBuffer();
   absl::StatusOr<bool> DrainMpi();
   absl::StatusOr<bool> DrainLocal();
   absl::StatusOr<bool> TestSends();
@@ -176,8 +182,22 @@ class Engine {
   std::atomic<size_t> waiting_count_{0};
   std::atomic<bool> rescan_waiting_{false};  // a job began to wait: look at its deadline
 
+  // Route entries a ray, in sixteenths: a running mean over the jobs prepared (RouteReserve).
+  std::atomic<uint64_t> route_entries_per_ray_16_{32};
+
   // Engine thread only.
   std::unordered_map<uint64_t, std::shared_ptr<Job>> jobs_;
+  // Reused from message to message (DrainMpi, HandleResult), and dropped when a message left
+  // one larger than this, so that one large batch does not pin its size for the server's life.
+  static constexpr size_t kKeepBufferBytes = size_t{16} << 20;
+  std::vector<char> recv_buffer_;
+  std::deque<std::shared_ptr<Job>> drained_prepared_;  // DrainLocal's, swapped with prepared_
+  std::deque<Completion> drained_completions_;         // and with completions_
+  std::vector<raycast::TraceResult> recv_results_;
+  std::vector<raycast::Crossing> recv_crossings_;
+  // The buffers of sends that completed, for the next messages packed (SpareBuffer).
+  static constexpr size_t kSpareBuffers = 8;
+  std::vector<std::vector<char>> spare_buffers_;
   std::list<PendingSend> sends_;
   bool stop_handled_ = false;
   bool stop_received_ = false;

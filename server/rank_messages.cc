@@ -21,14 +21,21 @@ void Take(const std::vector<char>& buffer, size_t& at, uint64_t count, std::vect
 std::vector<char> PackWork(const WorkHeader& header, std::span<const raycast::TraceItem> items,
                            std::span<const raycast::RouteHint> hints,
                            std::span<const raycast::RouteEntry> entries) {
-  std::vector<char> buffer(sizeof(WorkHeader) + items.size_bytes() + hints.size_bytes() +
-                           entries.size_bytes());
+  std::vector<char> buffer;
+  PackWork(header, items, hints, entries, buffer);
+  return buffer;
+}
+
+void PackWork(const WorkHeader& header, std::span<const raycast::TraceItem> items,
+              std::span<const raycast::RouteHint> hints,
+              std::span<const raycast::RouteEntry> entries, std::vector<char>& buffer) {
+  buffer.resize(sizeof(WorkHeader) + items.size_bytes() + hints.size_bytes() +
+                entries.size_bytes());
   std::memcpy(buffer.data(), &header, sizeof(WorkHeader));
   size_t at = sizeof(WorkHeader);
   Append(buffer, at, items);
   Append(buffer, at, hints);
   Append(buffer, at, entries);
-  return buffer;
 }
 
 bool UnpackWork(const std::vector<char>& buffer, WorkHeader& header,
@@ -49,12 +56,18 @@ bool UnpackWork(const std::vector<char>& buffer, WorkHeader& header,
 std::vector<char> PackResults(const ResultHeader& header,
                               std::span<const raycast::TraceResult> results,
                               std::span<const raycast::Crossing> crossings) {
-  std::vector<char> buffer(sizeof(ResultHeader) + results.size_bytes() + crossings.size_bytes());
+  std::vector<char> buffer;
+  PackResults(header, results, crossings, buffer);
+  return buffer;
+}
+
+void PackResults(const ResultHeader& header, std::span<const raycast::TraceResult> results,
+                 std::span<const raycast::Crossing> crossings, std::vector<char>& buffer) {
+  buffer.resize(sizeof(ResultHeader) + results.size_bytes() + crossings.size_bytes());
   std::memcpy(buffer.data(), &header, sizeof(ResultHeader));
   size_t at = sizeof(ResultHeader);
   Append(buffer, at, results);
   Append(buffer, at, crossings);
-  return buffer;
 }
 
 bool UnpackResults(const std::vector<char>& buffer, ResultHeader& header,

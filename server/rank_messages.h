@@ -60,6 +60,11 @@ std::vector<char> Pack(const Header& header, std::span<const T> body) {
 std::vector<char> PackWork(const WorkHeader& header, std::span<const raycast::TraceItem> items,
                            std::span<const raycast::RouteHint> hints,
                            std::span<const raycast::RouteEntry> entries);
+// The same into `out` (resized to the message; a buffer kept from an earlier send keeps its
+// allocation).
+void PackWork(const WorkHeader& header, std::span<const raycast::TraceItem> items,
+              std::span<const raycast::RouteHint> hints,
+              std::span<const raycast::RouteEntry> entries, std::vector<char>& out);
 // Its parts, or false when the buffer's size does not match the header's counts.
 bool UnpackWork(const std::vector<char>& buffer, WorkHeader& header,
                 std::vector<raycast::TraceItem>& items, std::vector<raycast::RouteHint>& hints,
@@ -69,6 +74,8 @@ bool UnpackWork(const std::vector<char>& buffer, WorkHeader& header,
 std::vector<char> PackResults(const ResultHeader& header,
                               std::span<const raycast::TraceResult> results,
                               std::span<const raycast::Crossing> crossings);
+void PackResults(const ResultHeader& header, std::span<const raycast::TraceResult> results,
+                 std::span<const raycast::Crossing> crossings, std::vector<char>& out);
 // Its parts, or false when the buffer's size does not match the header's counts.
 bool UnpackResults(const std::vector<char>& buffer, ResultHeader& header,
                    std::vector<raycast::TraceResult>& results,

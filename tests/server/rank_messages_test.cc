@@ -60,6 +60,35 @@ TEST(RankMessages, AWorkMessageRoundTripsItsHeaderItemsHintsAndEntries) {
   }
 }
 
+// The engine packs into the buffers of sends that completed: a larger or a smaller one must give
+// the same bytes as a fresh buffer, and the receiver's reused vectors the same parts.
+TEST(RankMessages, PackingIntoAReusedBufferGivesTheSameMessage) {
+  const std::vector<TraceItem> items = Items(5);
+  const std::vector<RouteHint> hints = {{0, 1}, {1, 1}, {2, 1}, {3, 1}, {4, 1}};
+  std::vector<RouteEntry> entries;
+  for (uint32_t k = 0; k < 5; ++k) entries.push_back({k, 2.0 * k, 2.0 * k + 1});
+  const WorkHeader header{7, 1, TraceKind::kIntersect, items.size(), entries.size()};
+  const std::vector<char> fresh = PackWork(header, items, hints, entries);
+  for (size_t old : {size_t{0}, size_t{3}, fresh.size() + 1000}) {
+    std::vector<char> reused(old, '\x5a');
+    PackWork(header, items, hints, entries, reused);
+    EXPECT_EQ(reused, fresh) << old;
+  }
+  const std::vector<TraceResult> results(3, TraceResult{4, 1, 2, 1, Hit{}});
+  const ResultHeader rh{7, 1, 0, results.size(), 0, 0};
+  const std::vector<char> fresh_results = PackResults(rh, results, {});
+  std::vector<char> reused(fresh.size(), '\x5a');
+  PackResults(rh, results, {}, reused);
+  EXPECT_EQ(reused, fresh_results);
+  std::vector<TraceResult> out(10);  // a receiver's vectors, left larger by an earlier message
+  std::vector<raycast::Crossing> crossings(4);
+  ResultHeader back;
+  ASSERT_TRUE(UnpackResults(reused, back, out, crossings));
+  EXPECT_EQ(out.size(), 3u);
+  EXPECT_TRUE(crossings.empty());
+  EXPECT_EQ(out[2].ray_index, 4u);
+}
+
 TEST(RankMessages, AWorkMessageOfTheWrongSizeIsRefused) {
   const std::vector<TraceItem> items = Items(2);
   const std::vector<RouteHint> hints = {{0, 1}, {1, 1}};

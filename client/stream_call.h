@@ -6,8 +6,9 @@
 // deadline, the server's status, a cancellation) whatever the threads were doing.
 //
 // Why not the blocking API (a reader in ClientReaderWriter::Read, a writer in Write, both waiting
-// in the call's completion queue): in the soak, about once in 10^4 to 10^5 streams that the server
-// ended early, Read never returned, past the call's deadline and past the connection's close.
+// in the call's completion queue): in the soak, once in about 33 000 calls when the server ended
+// most late streams at their first message (once in 360 000 before), Read never returned, past
+// the call's deadline and past the connection's close.
 #pragma once
 
 #include <grpcpp/client_context.h>
@@ -18,6 +19,7 @@
 #include <functional>
 #include <mutex>
 #include <thread>
+#include <vector>
 
 #include "absl/strings/str_cat.h"
 #include "client/grpc_status.h"
@@ -68,7 +70,10 @@ class StreamCall final : public grpc::ClientBidiReactor<v1::RayBatch, Answer> {
         std::unique_lock<std::mutex> lock(mu_);
         cv_.wait(lock, [&] { return !answers_.empty() || reads_done_; });
         if (answers_.empty()) break;  // no more answers: the call is ending
-        answer = std::move(answers_.front());
+        // The delivered answer's arrays go back for a later read to parse into (OnReadDone):
+        // parsing into a cleared message reuses them instead of allocating each answer anew.
+        answer.Swap(&answers_.front());
+        spare_.push_back(std::move(answers_.front()));
         answers_.pop_front();
         if (unanswered_.empty()) {
           local = absl::InternalError(
@@ -127,6 +132,10 @@ class StreamCall final : public grpc::ClientBidiReactor<v1::RayBatch, Answer> {
     std::lock_guard<std::mutex> lock(mu_);
     if (ok) {
       answers_.push_back(std::move(reading_));
+      if (!spare_.empty()) {
+        reading_.Swap(&spare_.back());
+        spare_.pop_back();
+      }
       reading_.Clear();
       this->StartRead(&reading_);
     } else {
@@ -203,6 +212,7 @@ class StreamCall final : public grpc::ClientBidiReactor<v1::RayBatch, Answer> {
   std::deque<MessageSource::Message> pending_;  // to write; the front one may be being written
   std::deque<uint64_t> unanswered_;  // ray counts of queued or written, unanswered messages
   std::deque<Answer> answers_;       // read, not yet delivered
+  std::vector<Answer> spare_;        // delivered, their arrays kept for the next reads
   Answer reading_;                   // the read in flight fills it
   bool writing_ = false, write_failed_ = false;
   bool source_done_ = false, writes_done_ = false;  // the source ended; WritesDone was started

@@ -29,11 +29,17 @@ std::vector<TraceItem> Items(size_t n) {
   return items;
 }
 
+// `n` route entries for the hints to index: entry k enters at k and leaves half a unit later.
+std::vector<RouteEntry> Entries(uint32_t n) {
+  std::vector<RouteEntry> entries;
+  for (uint32_t k = 0; k < n; ++k) entries.push_back({k, 1.0 * k, 1.0 * k + 0.5});
+  return entries;
+}
+
 TEST(RankMessages, AWorkMessageRoundTripsItsHeaderItemsHintsAndEntries) {
   const std::vector<TraceItem> items = Items(5);
   const std::vector<RouteHint> hints = {{0, 2}, {2, 1}, {3, 1}, {4, 2}, {6, 1}};
-  std::vector<RouteEntry> entries;
-  for (uint32_t k = 0; k < 7; ++k) entries.push_back({k, 1.0 * k, 1.0 * k + 0.5});
+  const std::vector<RouteEntry> entries = Entries(7);
   const WorkHeader header{42, 3, TraceKind::kOccluded, items.size(), entries.size()};
   const std::vector<char> buffer = PackWork(header, items, hints, entries);
   EXPECT_EQ(buffer.size(), sizeof(WorkHeader) + 5 * sizeof(TraceItem) + 5 * sizeof(RouteHint) +
@@ -65,9 +71,8 @@ TEST(RankMessages, AWorkMessageRoundTripsItsHeaderItemsHintsAndEntries) {
 TEST(RankMessages, PackingIntoAReusedBufferGivesTheSameMessage) {
   const std::vector<TraceItem> items = Items(5);
   const std::vector<RouteHint> hints = {{0, 1}, {1, 1}, {2, 1}, {3, 1}, {4, 1}};
-  std::vector<RouteEntry> entries;
-  for (uint32_t k = 0; k < 5; ++k) entries.push_back({k, 2.0 * k, 2.0 * k + 1});
-  const WorkHeader header{7, 1, TraceKind::kIntersect, items.size(), entries.size()};
+  const WorkHeader header{7, 1, TraceKind::kIntersect, items.size(), 5};
+  const std::vector<RouteEntry> entries = Entries(5);
   const std::vector<char> fresh = PackWork(header, items, hints, entries);
   for (size_t old : {size_t{0}, size_t{3}, fresh.size() + 1000}) {
     std::vector<char> reused(old, '\x5a');

@@ -36,6 +36,13 @@ absl::Status Invariant(const std::string& what) {
   return absl::InternalError(absl::StrCat("internal error: ", what));
 }
 
+// Whether a buffer kept from message to message is small enough to keep (Engine::kKeepBufferBytes):
+// one large batch must not pin its size for the server's life.
+template <typename T>
+bool Keepable(const std::vector<T>& v, size_t max_bytes) {
+  return v.capacity() * sizeof(T) <= max_bytes;
+}
+
 double BestT(const Hit& hit, const Ray& ray) {
   return hit.hit ? hit.t : double(ray.tfar);
 }
@@ -215,24 +222,20 @@ void Engine::Prepare(const std::shared_ptr<Job>& job) {
   // Each route array starts with room for the entries rays have had lately (RouteReserve), so
   // that it seldom grows by push_back: a run of ever larger blocks, each freed as the next is
   // taken, is what fragments a long-running server's heap.
-  if (blocks == 1) {
-    // One block (a stream's batches, most unary calls): routed straight into the job's array.
-    job->routes.reserve(RouteReserve(n));
+  std::vector<std::vector<RouteEntry>> block_routes(blocks);
+  tbb::parallel_for(size_t{0}, blocks, [&](size_t b) {
+    const size_t first = b * kRouteBlock, last = std::min(n, first + kRouteBlock);
     uint32_t ends[kRouteBlock];
-    router_.RouteAll(rays, job->routes, ends);
-    for (size_t i = 0; i < n; ++i) job->route_begin[i + 1] = ends[i];
+    block_routes[b].reserve(RouteReserve(last - first));
+    router_.RouteAll(rays.subspan(first, last - first), block_routes[b], ends);
+    for (size_t i = first; i < last; ++i) {
+      job->route_begin[i + 1] = ends[i - first] - (i == first ? 0 : ends[i - first - 1]);
+    }
+  });
+  for (size_t i = 0; i < n; ++i) job->route_begin[i + 1] += job->route_begin[i];
+  if (blocks == 1) {
+    job->routes = std::move(block_routes[0]);  // a stream's batches, most unary calls: no copy
   } else {
-    std::vector<std::vector<RouteEntry>> block_routes(blocks);
-    tbb::parallel_for(size_t{0}, blocks, [&](size_t b) {
-      const size_t first = b * kRouteBlock, last = std::min(n, first + kRouteBlock);
-      uint32_t ends[kRouteBlock];
-      block_routes[b].reserve(RouteReserve(last - first));
-      router_.RouteAll(rays.subspan(first, last - first), block_routes[b], ends);
-      for (size_t i = first; i < last; ++i) {
-        job->route_begin[i + 1] = ends[i - first] - (i == first ? 0 : ends[i - first - 1]);
-      }
-    });
-    for (size_t i = 0; i < n; ++i) job->route_begin[i + 1] += job->route_begin[i];
     job->routes.reserve(job->route_begin[n]);
     for (auto& r : block_routes) job->routes.insert(job->routes.end(), r.begin(), r.end());
   }
@@ -561,8 +564,8 @@ absl::StatusOr<bool> Engine::TestSends() {
     MORTAR_RETURN_IF_ERROR(MpiStatus(MPI_Test(&it->request, &done, MPI_STATUS_IGNORE), "MPI_Test"));
     if (done) {
       // Its buffer is kept for a later send (SpareBuffer), a few of them and none too large.
-      if (spare_buffers_.size() < kSpareBuffers && it->buffer.capacity() <= kKeepBufferBytes &&
-          it->buffer.capacity() > 0) {
+      if (spare_buffers_.size() < kSpareBuffers && it->buffer.capacity() > 0 &&
+          Keepable(it->buffer, kKeepBufferBytes)) {
         spare_buffers_.push_back(std::move(it->buffer));
       }
       it = sends_.erase(it);
@@ -610,8 +613,8 @@ absl::Status Engine::HandleResult(const std::vector<char>& buffer) {
   std::vector<TraceResult>& results = recv_results_;
   std::vector<raycast::Crossing>& crossings = recv_crossings_;
   absl::Cleanup shrink = [&] {
-    if (results.capacity() * sizeof(TraceResult) > kKeepBufferBytes) results = {};
-    if (crossings.capacity() * sizeof(raycast::Crossing) > kKeepBufferBytes) crossings = {};
+    if (!Keepable(results, kKeepBufferBytes)) results = {};
+    if (!Keepable(crossings, kKeepBufferBytes)) crossings = {};
   };
   if (!UnpackResults(buffer, header, results, crossings)) {
     return Invariant(absl::StrCat("a result message of ", buffer.size(), " bytes"));
@@ -639,7 +642,7 @@ absl::StatusOr<bool> Engine::DrainMpi() {
                                               status.MPI_TAG, comm_, MPI_STATUS_IGNORE),
                                      "MPI_Recv"));
     absl::Cleanup shrink = [&buffer] {
-      if (buffer.capacity() > kKeepBufferBytes) buffer = std::vector<char>();
+      if (!Keepable(buffer, kKeepBufferBytes)) buffer = {};
     };
     switch (status.MPI_TAG) {
       case kTagWork:

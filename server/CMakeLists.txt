@@ -31,5 +31,6 @@ target_link_libraries(mortar_server
   PUBLIC mortar_raycast mortar_proto CLI11::CLI11 TBB::tbb gRPC::grpc++
   PRIVATE gRPC::grpc++_reflection spdlog::spdlog Threads::Threads OpenSSL::Crypto)
 
-add_executable(mortard tools/mortard.cc)
+# tools/block_heap_new.cc: mortard's operator new and delete (common/block_heap.h).
+add_executable(mortard tools/mortard.cc tools/block_heap_new.cc)
 target_link_libraries(mortard PRIVATE mortar_log mortar_server spdlog::spdlog)

@@ -4,6 +4,7 @@
 
 #include <chrono>
 
+#include "common/block_heap.h"
 #include "common/process_memory.h"
 #include "spdlog/spdlog.h"
 
@@ -26,9 +27,12 @@ HeapTrimmer::~HeapTrimmer() {
 
 HeapFigures ReadHeapFigures() {
   const struct mallinfo2 heap = mallinfo2();
+  const BlockHeapStats blocks = ReadBlockHeapStats();
   HeapFigures f;
-  f.free_bytes = heap.fordblks;
-  f.in_use_bytes = heap.uordblks + heap.hblkhd;
+  f.blocks_free_bytes = blocks.dirty_free_bytes;
+  f.blocks_in_use_bytes = blocks.in_use_bytes;
+  f.free_bytes = heap.fordblks + blocks.dirty_free_bytes;
+  f.in_use_bytes = heap.uordblks + heap.hblkhd + blocks.in_use_bytes;
   f.resident_bytes = CurrentRssBytes();
   f.base_bytes = f.resident_bytes > f.in_use_bytes ? f.resident_bytes - f.in_use_bytes : 0;
   return f;
@@ -64,10 +68,19 @@ void HeapTrimmer::Loop(double interval_seconds) {
     const auto now = std::chrono::steady_clock::now();
     const bool report = trim || now >= next_report;
     // Formed only for a check that logs.
-    const std::string load = !report || budget_ == nullptr
-                                 ? std::string()
-                                 : fmt::format("; rays in flight {}, at most {} so far",
-                                               budget_->in_flight(), budget_->peak());
+    std::string load;
+    if (report && BlockHeapEnabled()) {
+      const BlockHeapStats blocks = ReadBlockHeapStats();
+      load = fmt::format(
+          " (blocks {:.1f} MiB in use, {:.1f} MiB free; {:.1f} MiB at most in use, "
+          "{:.1f} MiB placed)",
+          f.blocks_in_use_bytes / kMiB, f.blocks_free_bytes / kMiB, blocks.peak_in_use_bytes / kMiB,
+          blocks.top_bytes / kMiB);
+    }
+    if (report && budget_ != nullptr) {
+      load += fmt::format("; rays in flight {}, at most {} so far", budget_->in_flight(),
+                          budget_->peak());
+    }
     if (trim) {
       spdlog::info(
           "memory   gave back {:.1f} MiB: RSS {:.1f} -> {:.1f} MiB; heap {:.1f} MiB in use, "

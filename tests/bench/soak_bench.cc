@@ -194,15 +194,22 @@ int Run(int argc, char** argv) {
   const std::string logs = server.Stdout() + server.Stderr();
   // With the rays in flight then and the most so far (the stop line: the most over the run).
   static const std::regex kHeap(
-      R"((\d\d:\d\d:\d\d)\S* info (?:memory   RSS [0-9.]+ MiB; |stopped; rays in flight peaked at (\d+).*; )heap ([0-9.]+) MiB in use, ([0-9.]+) MiB free(?:; rays in flight (\d+), at most (\d+))?)");
+      R"((\d\d:\d\d:\d\d)\S* info (?:memory   RSS [0-9.]+ MiB; |stopped; rays in flight peaked at (\d+).*; )heap ([0-9.]+) MiB in use, ([0-9.]+) MiB free(?: \(blocks ([^)]*)\))?(?:; rays in flight (\d+), at most (\d+))?)");
   for (auto it = std::sregex_iterator(logs.begin(), logs.end(), kHeap);
        it != std::sregex_iterator(); ++it) {
     const std::smatch& m = *it;
-    const std::string most = m[2].matched ? m[2].str() : m[6].str();
+    const std::string most = m[2].matched ? m[2].str() : m[7].str();
+    const std::string blocks = m[5].matched ? " (blocks " + m[5].str() + ")" : "";
     std::printf(
-        "soak: rank 0 at %s: heap %s MiB in use, %s MiB free; rays in flight %s, at most %s\n",
-        m[1].str().c_str(), m[3].str().c_str(), m[4].str().c_str(),
-        m[5].matched ? m[5].str().c_str() : "-", most.empty() ? "-" : most.c_str());
+        "soak: rank 0 at %s: heap %s MiB in use, %s MiB free%s; rays in flight %s, at most %s\n",
+        m[1].str().c_str(), m[3].str().c_str(), m[4].str().c_str(), blocks.c_str(),
+        m[6].matched ? m[6].str().c_str() : "-", most.empty() ? "-" : most.c_str());
+  }
+  // The block heap's own figures at stop (common/block_heap.h): the most in use at once against
+  // what it ever placed, the room its free extents took beyond that.
+  static const std::regex kBlocks(R"(stopped;.*; block heap: ([^\n]*))");
+  if (std::smatch m; std::regex_search(logs, m, kBlocks)) {
+    std::printf("soak: rank 0's block heap at stop: %s\n", m[1].str().c_str());
   }
   return tally.unexpected == 0 && differing == 0 && growth <= 0.05 ? 0 : 1;
 }

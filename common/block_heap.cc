@@ -31,13 +31,13 @@ struct State {
   std::map<uintptr_t, Extent> free_by_address;
   std::set<std::pair<uintptr_t, uintptr_t>> free_by_size;  // (length, address)
   std::map<uintptr_t, uintptr_t> live;                     // address -> length
-  uintptr_t top = 0, committed = 0, end = 0;
-  uint64_t in_use = 0, peak_in_use = 0, free = 0, dirty = 0, reuses = 0, extensions = 0;
+  uintptr_t top = 0, committed = 0;
+  uint64_t in_use = 0, peak_in_use = 0, free = 0, dirty = 0;
 };
 
 std::mutex g_mu;
 std::atomic<uintptr_t> g_base{0};
-uintptr_t g_end = 0;  // written before g_base is published
+uintptr_t g_end = 0;  // the range's end: written before g_base is published
 // Made in EnableBlockHeap and never destroyed: blocks are freed until the process's last moment.
 alignas(State) unsigned char g_state_storage[sizeof(State)];
 State* g_state = nullptr;
@@ -58,9 +58,9 @@ void RemoveFree(State& s, std::map<uintptr_t, Extent>::iterator it) {
 
 // Takes `length` bytes at the top; false when the range is full or cannot be made writable.
 bool Extend(State& s, uintptr_t length) {
-  if (length > s.end - s.top) return false;
+  if (length > g_end - s.top) return false;
   if (s.top + length > s.committed) {
-    const uintptr_t to = std::min(s.end, RoundUp(s.top + length, kCommitStep));
+    const uintptr_t to = std::min(g_end, RoundUp(s.top + length, kCommitStep));
     if (mprotect(reinterpret_cast<void*>(s.committed), to - s.committed, PROT_READ | PROT_WRITE) !=
         0) {
       return false;
@@ -88,7 +88,7 @@ bool EnableBlockHeap() {
   g_state = new (g_state_storage) State;
   const uintptr_t base = reinterpret_cast<uintptr_t>(range);
   g_state->top = g_state->committed = base;
-  g_state->end = g_end = base + reserve;
+  g_end = base + reserve;
   g_base.store(base, std::memory_order_release);
   return true;
 }
@@ -110,7 +110,6 @@ void* HeapAllocate(size_t bytes, size_t align) noexcept {
       const Extent e = it->second;
       RemoveFree(s, it);
       if (e.length > length) AddFree(s, address + length, {e.length - length, e.dirty});
-      s.reuses += 1;
     } else if (!s.free_by_address.empty() &&
                s.free_by_address.rbegin()->first + s.free_by_address.rbegin()->second.length ==
                    s.top) {
@@ -120,11 +119,9 @@ void* HeapAllocate(size_t bytes, size_t align) noexcept {
       if (!Extend(s, length - have)) return nullptr;
       RemoveFree(s, last);
       address = start;
-      s.extensions += 1;
     } else {
       address = s.top;
       if (!Extend(s, length)) return nullptr;
-      s.extensions += 1;
     }
     s.live.emplace(address, length);
   } catch (const std::bad_alloc&) {
@@ -180,8 +177,6 @@ BlockHeapStats ReadBlockHeapStats() {
   st.dirty_free_bytes = s.dirty;
   st.top_bytes = s.top - g_base.load(std::memory_order_relaxed);
   st.free_extents = s.free_by_address.size();
-  st.reuses = s.reuses;
-  st.extensions = s.extensions;
   return st;
 }
 

@@ -49,7 +49,6 @@ struct BlockHeapStats {
   uint64_t dirty_free_bytes = 0;   // of which freed since the last release: resident, at most
   uint64_t top_bytes = 0;          // the range used so far: in use plus free
   uint64_t free_extents = 0;
-  uint64_t reuses = 0, extensions = 0;  // allocations placed in a free extent, or at the top
 };
 BlockHeapStats ReadBlockHeapStats();
 

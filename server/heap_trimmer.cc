@@ -4,7 +4,6 @@
 
 #include <chrono>
 
-#include "common/block_heap.h"
 #include "common/process_memory.h"
 #include "spdlog/spdlog.h"
 
@@ -27,12 +26,10 @@ HeapTrimmer::~HeapTrimmer() {
 
 HeapFigures ReadHeapFigures() {
   const struct mallinfo2 heap = mallinfo2();
-  const BlockHeapStats blocks = ReadBlockHeapStats();
   HeapFigures f;
-  f.blocks_free_bytes = blocks.dirty_free_bytes;
-  f.blocks_in_use_bytes = blocks.in_use_bytes;
-  f.free_bytes = heap.fordblks + blocks.dirty_free_bytes;
-  f.in_use_bytes = heap.uordblks + heap.hblkhd + blocks.in_use_bytes;
+  f.blocks = ReadBlockHeapStats();
+  f.free_bytes = heap.fordblks + f.blocks.dirty_free_bytes;
+  f.in_use_bytes = heap.uordblks + heap.hblkhd + f.blocks.in_use_bytes;
   f.resident_bytes = CurrentRssBytes();
   f.base_bytes = f.resident_bytes > f.in_use_bytes ? f.resident_bytes - f.in_use_bytes : 0;
   return f;
@@ -70,12 +67,11 @@ void HeapTrimmer::Loop(double interval_seconds) {
     // Formed only for a check that logs.
     std::string load;
     if (report && BlockHeapEnabled()) {
-      const BlockHeapStats blocks = ReadBlockHeapStats();
       load = fmt::format(
           " (blocks {:.1f} MiB in use, {:.1f} MiB free; {:.1f} MiB at most in use, "
           "{:.1f} MiB placed)",
-          f.blocks_in_use_bytes / kMiB, f.blocks_free_bytes / kMiB, blocks.peak_in_use_bytes / kMiB,
-          blocks.top_bytes / kMiB);
+          f.blocks.in_use_bytes / kMiB, f.blocks.dirty_free_bytes / kMiB,
+          f.blocks.peak_in_use_bytes / kMiB, f.blocks.top_bytes / kMiB);
     }
     if (report && budget_ != nullptr) {
       load += fmt::format("; rays in flight {}, at most {} so far", budget_->in_flight(),

@@ -166,6 +166,16 @@ bool HeapFree(void* p) noexcept {
   return true;
 }
 
+size_t HeapBlockBytes(const void* p) noexcept {
+  const uintptr_t base = g_base.load(std::memory_order_acquire);
+  const uintptr_t address = reinterpret_cast<uintptr_t>(p);
+  if (base == 0 || address < base || address >= g_end) return 0;
+  std::lock_guard<std::mutex> lock(g_mu);
+  const auto live = g_state->live.find(address);
+  if (live == g_state->live.end()) std::abort();  // not a block this heap handed out
+  return live->second;
+}
+
 BlockHeapStats ReadBlockHeapStats() {
   BlockHeapStats st;
   if (!BlockHeapEnabled()) return st;

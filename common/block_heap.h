@@ -21,7 +21,8 @@
 // Nothing is placed here before EnableBlockHeap (mortard calls it once its scene is resident, so
 // that the scene's own arrays stay in glibc's heap) nor when the range cannot be reserved (an
 // address-space limit); then, and for small sizes, HeapAllocate returns null and the caller uses
-// malloc. server/tools/block_heap_new.cc routes mortard's operator new and delete here.
+// malloc. server/tools/block_heap_malloc.cc routes mortard's malloc family here, and with it
+// operator new and everything else that allocates, gRPC's buffers included.
 #pragma once
 
 #include <cstddef>
@@ -41,6 +42,8 @@ bool BlockHeapEnabled();
 void* HeapAllocate(size_t bytes, size_t align = alignof(std::max_align_t)) noexcept;
 // True if `p` is the heap's (it is then free); false: not the heap's, free it elsewhere.
 bool HeapFree(void* p) noexcept;
+// The length of the block at `p` if it is the heap's (its size rounded up to pages), else 0.
+size_t HeapBlockBytes(const void* p) noexcept;
 
 struct BlockHeapStats {
   uint64_t in_use_bytes = 0;       // blocks handed out (their sizes rounded up to pages)

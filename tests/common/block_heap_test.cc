@@ -2,8 +2,8 @@
 // page-aligned; best fit, the lowest address among equals; freed neighbours coalesced, and a
 // block at the top grows the top only by what the last free extent lacks; the free extents'
 // pages given back on release and served again after; many threads at once never share a block.
-// This binary calls the heap directly; mortard routes operator new to it
-// (server/tools/block_heap_new.cc). CTest runs each case in a process of its own.
+// This binary calls the heap directly; mortard routes its malloc family to it
+// (server/tools/block_heap_malloc.cc). CTest runs each case in a process of its own.
 #include "common/block_heap.h"
 
 #include <gtest/gtest.h>

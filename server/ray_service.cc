@@ -90,13 +90,20 @@ absl::Status RayServiceImpl::Admit() const {
   return absl::OkStatus();
 }
 
-Clock::time_point RayServiceImpl::CallDeadline(const grpc::ServerContextBase& context) const {
+RayServiceImpl::CallLimit RayServiceImpl::CallDeadline(
+    const grpc::ServerContextBase& context) const {
   const auto client_left = context.deadline() - std::chrono::system_clock::now();
   const auto server_limit = std::chrono::duration_cast<Clock::duration>(
       std::chrono::duration<double>(options_.request_timeout_seconds));
-  return Clock::now() +
-         std::chrono::duration_cast<Clock::duration>(
-             std::min<std::chrono::system_clock::duration>(client_left, server_limit));
+  if (client_left < server_limit) {
+    return {Clock::now() + std::chrono::duration_cast<Clock::duration>(client_left), false};
+  }
+  return {Clock::now() + server_limit, true};
+}
+
+std::string RayServiceImpl::RequestTimeoutReason() const {
+  return absl::StrCat("the batch took longer than the server's --request-timeout of ",
+                      options_.request_timeout_seconds, " s");
 }
 
 absl::StatusOr<std::shared_ptr<Job>> RayServiceImpl::Start(
@@ -104,12 +111,17 @@ absl::StatusOr<std::shared_ptr<Job>> RayServiceImpl::Start(
   // A call that gave up before its batch got here (the soak's large batches with a 2 ms
   // deadline: most of them) takes no lease and no decoded rays: those would count against
   // --max-inflight-rays and, 64 bytes a ray, against rank 0's memory, for an answer nobody reads.
-  const Clock::time_point deadline = CallDeadline(context);
+  const CallLimit limit = CallDeadline(context);
+  const Clock::time_point deadline = limit.deadline;
   if (context.IsCancelled()) {
     return absl::CancelledError("the call was cancelled before its batch was decoded");
   }
   if (Clock::now() >= deadline) {
-    return absl::DeadlineExceededError("the call's deadline passed before its batch was decoded");
+    // Under a --request-timeout shorter than the time from here to the check (a loaded host), the
+    // answer names the server's limit, as the engine's does for a batch it ends.
+    return absl::DeadlineExceededError(
+        limit.server_limit ? RequestTimeoutReason()
+                           : "the call's deadline passed before its batch was decoded");
   }
   // Room for the batch first, so that waiting calls hold no decoded rays. The count is the one
   // DecodeRays checks; a batch it refuses gives the lease back at once.
@@ -177,9 +189,7 @@ std::shared_ptr<Job> RayServiceImpl::Launch(std::shared_ptr<Job> job, uint32_t h
     job->SetDeadline(job->start() + std::chrono::duration_cast<Clock::duration>(client_left),
                      "the call's deadline passed before the batch was traced");
   } else {
-    job->SetDeadline(job->start() + server_limit,
-                     absl::StrCat("the batch took longer than the server's --request-timeout of ",
-                                  options_.request_timeout_seconds, " s"));
+    job->SetDeadline(job->start() + server_limit, RequestTimeoutReason());
   }
   engine_.load()->Submit(job);
   return job;

@@ -23,10 +23,11 @@ constexpr size_t KiB = 1024, MiB = 1024 * 1024;
 
 uintptr_t At(const void* p) { return reinterpret_cast<uintptr_t>(p); }
 
-// Called through these, the compiler neither refuses the overflowing sizes the tests pass nor
-// takes a block whose realloc failed for freed.
+// Called through these, the compiler refuses neither the overflowing sizes nor the bad alignment
+// the tests pass, and does not take a block whose realloc failed for freed.
 void* (*volatile opaque_calloc)(size_t, size_t) = std::calloc;
 void* (*volatile opaque_reallocarray)(void*, size_t, size_t) = reallocarray;
+void* (*volatile opaque_aligned_alloc)(size_t, size_t) = aligned_alloc;
 
 class BlockHeapMallocTest : public ::testing::Test {
  protected:
@@ -176,7 +177,7 @@ TEST_F(BlockHeapMallocTest, AlignedFormsKeepTheirAlignmentAndRefuseBadOnes) {
   EXPECT_EQ(posix_memalign(&p, 24, MiB), EINVAL);
   EXPECT_EQ(posix_memalign(&p, 2, MiB), EINVAL) << "not a multiple of sizeof(void*)";
   errno = 0;
-  EXPECT_EQ(aligned_alloc(3, MiB), nullptr);
+  EXPECT_EQ(opaque_aligned_alloc(3, MiB), nullptr);
   EXPECT_EQ(errno, EINVAL);
   for (void* q : {aligned_alloc(4096, MiB), memalign(256, MiB), valloc(MiB), pvalloc(MiB - 1)}) {
     ASSERT_NE(q, nullptr);

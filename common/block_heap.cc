@@ -71,6 +71,20 @@ bool Extend(State& s, uintptr_t length) {
   return true;
 }
 
+// Whether `address` lies in the range (false while the heap is off).
+bool InRange(uintptr_t address) {
+  const uintptr_t base = g_base.load(std::memory_order_acquire);
+  return base != 0 && address >= base && address < g_end;
+}
+
+// The live block at `address`, which lies in the range; aborts when the heap handed out none
+// there, as a corrupt free does in glibc.
+std::map<uintptr_t, uintptr_t>::iterator LiveBlock(State& s, uintptr_t address) {
+  auto live = s.live.find(address);
+  if (live == s.live.end()) std::abort();
+  return live;
+}
+
 }  // namespace
 
 bool EnableBlockHeap() {
@@ -133,13 +147,11 @@ void* HeapAllocate(size_t bytes, size_t align) noexcept {
 }
 
 bool HeapFree(void* p) noexcept {
-  const uintptr_t base = g_base.load(std::memory_order_acquire);
   const uintptr_t address = reinterpret_cast<uintptr_t>(p);
-  if (base == 0 || address < base || address >= g_end) return false;
+  if (!InRange(address)) return false;
   std::lock_guard<std::mutex> lock(g_mu);
   State& s = *g_state;
-  auto live = s.live.find(address);
-  if (live == s.live.end()) std::abort();  // not a block this heap handed out: a corrupt free
+  const auto live = LiveBlock(s, address);
   uintptr_t start = address, length = live->second;
   s.live.erase(live);
   s.in_use -= length;
@@ -167,13 +179,10 @@ bool HeapFree(void* p) noexcept {
 }
 
 size_t HeapBlockBytes(const void* p) noexcept {
-  const uintptr_t base = g_base.load(std::memory_order_acquire);
   const uintptr_t address = reinterpret_cast<uintptr_t>(p);
-  if (base == 0 || address < base || address >= g_end) return 0;
+  if (!InRange(address)) return 0;
   std::lock_guard<std::mutex> lock(g_mu);
-  const auto live = g_state->live.find(address);
-  if (live == g_state->live.end()) std::abort();  // not a block this heap handed out
-  return live->second;
+  return LiveBlock(*g_state, address)->second;
 }
 
 BlockHeapStats ReadBlockHeapStats() {

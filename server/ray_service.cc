@@ -90,15 +90,15 @@ absl::Status RayServiceImpl::Admit() const {
   return absl::OkStatus();
 }
 
-RayServiceImpl::CallLimit RayServiceImpl::CallDeadline(
-    const grpc::ServerContextBase& context) const {
+RayServiceImpl::CallLimit RayServiceImpl::CallDeadline(const grpc::ServerContextBase& context,
+                                                       Clock::time_point from) const {
   const auto client_left = context.deadline() - std::chrono::system_clock::now();
   const auto server_limit = std::chrono::duration_cast<Clock::duration>(
       std::chrono::duration<double>(options_.request_timeout_seconds));
   if (client_left < server_limit) {
-    return {Clock::now() + std::chrono::duration_cast<Clock::duration>(client_left), false};
+    return {from + std::chrono::duration_cast<Clock::duration>(client_left), false};
   }
-  return {Clock::now() + server_limit, true};
+  return {from + server_limit, true};
 }
 
 std::string RayServiceImpl::RequestTimeoutReason() const {
@@ -111,7 +111,7 @@ absl::StatusOr<std::shared_ptr<Job>> RayServiceImpl::Start(
   // A call that gave up before its batch got here (the soak's large batches with a 2 ms
   // deadline: most of them) takes no lease and no decoded rays: those would count against
   // --max-inflight-rays and, 64 bytes a ray, against rank 0's memory, for an answer nobody reads.
-  const CallLimit limit = CallDeadline(context);
+  const CallLimit limit = CallDeadline(context, Clock::now());
   const Clock::time_point deadline = limit.deadline;
   if (context.IsCancelled()) {
     return absl::CancelledError("the call was cancelled before its batch was decoded");
@@ -182,15 +182,10 @@ std::shared_ptr<Job> RayServiceImpl::Launch(std::shared_ptr<Job> job, uint32_t h
   job->materials = info_.materials_size() > 0;
   job->hit_fields = hit_fields;
   // The call's deadline, or the server's own limit when that comes sooner (or there is none).
-  const auto client_left = context.deadline() - std::chrono::system_clock::now();
-  const auto server_limit = std::chrono::duration_cast<Clock::duration>(
-      std::chrono::duration<double>(options_.request_timeout_seconds));
-  if (client_left < server_limit) {
-    job->SetDeadline(job->start() + std::chrono::duration_cast<Clock::duration>(client_left),
-                     "the call's deadline passed before the batch was traced");
-  } else {
-    job->SetDeadline(job->start() + server_limit, RequestTimeoutReason());
-  }
+  const CallLimit limit = CallDeadline(context, job->start());
+  job->SetDeadline(limit.deadline, limit.server_limit
+                                       ? RequestTimeoutReason()
+                                       : "the call's deadline passed before the batch was traced");
   engine_.load()->Submit(job);
   return job;
 }

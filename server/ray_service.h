@@ -83,13 +83,14 @@ class RayServiceImpl final : public RayServiceBase, private StreamHost {
                                              const grpc::ServerContextBase& context) override;
   absl::StatusOr<std::shared_ptr<Job>> Decode(TraceKind kind, const v1::RayBatch& batch,
                                               const grpc::ServerContextBase& context);
-  // The call's deadline, or the server's --request-timeout from now when that comes sooner
+  // The call's deadline, or the server's --request-timeout from `from` when that comes sooner
   // (server_limit: the answer past it names --request-timeout, RequestTimeoutReason).
   struct CallLimit {
     std::chrono::steady_clock::time_point deadline;
     bool server_limit = false;
   };
-  CallLimit CallDeadline(const grpc::ServerContextBase& context) const;
+  CallLimit CallDeadline(const grpc::ServerContextBase& context,
+                         std::chrono::steady_clock::time_point from) const;
   std::string RequestTimeoutReason() const;
   // Decoded rays (Decode's) as a job.
   std::shared_ptr<Job> Submit(TraceKind kind, UnwrittenVector<Ray> rays, uint32_t hit_fields,

@@ -8,13 +8,14 @@ add_library(mortar_common
   facet_rays.cc
   file_io.cc
   hit_fields.cc
+  mutex_checks.cc
   process_memory.cc
   ray.cc
 )
 target_include_directories(mortar_common PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(mortar_common
   PUBLIC absl::status absl::statusor absl::strings
-  PRIVATE absl::str_format)
+  PRIVATE absl::str_format absl::synchronization)
 
 # mortar_mpi: the MPI helpers the partitioner and the server share (return codes as statuses,
 # agreement on failure, 64-bit collectives).

@@ -18,6 +18,7 @@
 #include "client/rpc_messages.h"
 #include "client/tools/commands.h"
 #include "client/tools/progress_bar.h"
+#include "common/mutex_checks.h"
 
 namespace mortar::client {
 namespace {
@@ -374,4 +375,8 @@ int Main(int argc, char** argv) {
 }  // namespace
 }  // namespace mortar::client
 
-int main(int argc, char** argv) { return mortar::client::Main(argc, argv); }
+int main(int argc, char** argv) {
+  // Abseil's lock-order graph is a debug check (common/mutex_checks.h): off, as in mortard.
+  mortar::TurnOffMutexDeadlockDetection();
+  return mortar::client::Main(argc, argv);
+}

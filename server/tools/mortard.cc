@@ -14,6 +14,7 @@
 #include "CLI/CLI.hpp"
 #include "common/log.h"
 #include "common/mpi_util.h"
+#include "common/mutex_checks.h"
 #include "server/daemon.h"
 #include "server/server_options.h"
 #include "server/signal_watcher.h"
@@ -21,6 +22,9 @@
 
 int main(int argc, char** argv) {
   using namespace mortar;
+  // Abseil's lock-order graph (common/mutex_checks.h): its cost on every gRPC lock, the memory
+  // it keeps growing, and its abort on a cycle have no place in a daemon.
+  TurnOffMutexDeadlockDetection();
   // Every batch allocates tens of MiB of rays, items and hits and frees them when answered. By
   // default glibc gives such blocks back to the kernel (mmap/trim), and on these VMs touching
   // fresh pages costs seconds a GiB (a fifth of serving time, measured with perf). Keep them.

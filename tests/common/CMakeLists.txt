@@ -1,6 +1,8 @@
 # --- mortar_common: rays and hits, file I/O, big vectors ---
 mortar_add_gtest(NAME common_ray_test SOURCES ray_test.cc LIBS mortar_common)
 mortar_add_gtest(NAME common_block_heap_test SOURCES block_heap_test.cc LIBS mortar_common)
+mortar_add_gtest(NAME common_mutex_checks_test SOURCES mutex_checks_test.cc LIBS mortar_common
+                 absl::synchronization)
 mortar_add_gtest(NAME common_hit_fields_test SOURCES hit_fields_test.cc LIBS mortar_common)
 mortar_add_gtest(NAME common_camera_test SOURCES camera_test.cc LIBS mortar_common)
 mortar_add_gtest(NAME common_facet_rays_test SOURCES facet_rays_test.cc LIBS mortar_common)

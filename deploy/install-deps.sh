@@ -1,9 +1,9 @@
 #!/usr/bin/env bash
 # Installs Mortar's build and test dependencies from Debian 12 packages. Idempotent: it only calls
 # apt-get when a package is missing. Run as root or with sudo available. `--tests` adds what only
-# the tests need (a one-node Slurm cluster for the batch script's test, other tools' model files),
-# which deploy/test.sh passes and deploy/quickstart.sh does not; `--sanitize` adds clang for
-# deploy/sanitize.sh.
+# the tests need (a one-node Slurm cluster for the batch script's test, other tools' model files,
+# iproute2 for the simulated cluster), which deploy/test.sh passes and deploy/quickstart.sh does
+# not; `--sanitize` adds clang for deploy/sanitize.sh.
 #
 # Prints one line per step; apt's own output goes to a log file (its path is printed, and its
 # last lines too when a step fails). MORTAR_DEPS_LOG overrides the path.
@@ -23,7 +23,8 @@ PACKAGES=(
   python3-venv python3-pip python3-setuptools python3-wheel
 )
 if [ "${1:-}" = "--tests" ] || [ "${1:-}" = "--sanitize" ]; then
-  PACKAGES+=(slurm-wlm munge assimp-testmodels)
+  # iproute2: tests/cluster's simulated hosts (network namespaces, veths, a bridge, tbf)
+  PACKAGES+=(slurm-wlm munge assimp-testmodels iproute2)
 fi
 if [ "${1:-}" = "--sanitize" ]; then
   PACKAGES+=(clang libclang-rt-14-dev)  # deploy/sanitize.sh: ASan, UBSan and libFuzzer

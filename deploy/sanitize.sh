@@ -30,8 +30,10 @@ export UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1
 export OMPI_MCA_pml=ob1
 cd "$build"
 if [ "${1:-}" != "--fuzz-only" ]; then
+  # Without the 3- and 4-rank MPI tests and the 6-rank cluster tests: their code paths run at
+  # fewer ranks here, and at every rank count in deploy/test.sh.
   start=$SECONDS
-  ctest --output-on-failure -j "$(nproc)" --timeout 1800 -LE fuzz -E '_np[34]$'
+  ctest --output-on-failure -j "$(nproc)" --timeout 1800 -LE fuzz -E '(_np[34]|_h3x2)$'
   echo "sanitize: tests in $((SECONDS - start)) s"
 fi
 start=$SECONDS

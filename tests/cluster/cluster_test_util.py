@@ -1,0 +1,103 @@
+"""What the cluster tests share: the simulated cluster's environment (tests/cluster/cluster.sh runs
+each test inside it), a mortard started on its hosts or on this one, and mortar-query.
+
+Every test here runs as `cluster.sh --hosts H [--ranks-per-host R] -- python3 TEST`, so the
+cluster exists for the test's whole life and is removed when it ends, pass or fail; each server
+a test starts is stopped (and its process tree killed after a grace) on the way out."""
+
+import os
+import re
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "deploy"))
+from deploy_test_util import (BIN_DIR, Failure, check, kill_tree, main,  # noqa: E402,F401
+                              read, run, skip, wait_for)
+
+LISTENING = re.compile(r"mortard: listening on (\S+):(\d+)")
+
+
+def cluster():
+    """(mpirun words, host addresses) of the cluster this test runs in."""
+    words = os.environ.get("MORTAR_CLUSTER_MPIRUN")
+    if not words:
+        skip("not inside tests/cluster/cluster.sh (MORTAR_CLUSTER_MPIRUN is unset)")
+    return words.split(), os.environ["MORTAR_CLUSTER_HOSTS"].split()
+
+
+def log(message):
+    print("[cluster test] " + message, flush=True)
+
+
+def ranks_by_host():
+    """{host address: the mortard processes running in its namespace}."""
+    found = {}
+    with open(os.environ["MORTAR_CLUSTER_DIR"] + "/hosts.map") as f:
+        for line in f:
+            address, namespace = line.split()[:2]
+            pids = run(["ip", "netns", "pids", namespace]).stdout.split()
+            found[address] = [p for p in pids if read(f"/proc/{p}/comm").strip() == "mortard"]
+    return found
+
+
+def workdir():
+    """A directory every simulated host sees (they share this machine's file system)."""
+    return tempfile.mkdtemp(prefix="mortar-cluster-test.")
+
+
+class Server:
+    """mortard under `launcher` (mpirun words, -np included), its output in `log_path`, reached
+    at `host` on the port rank 0 reports; stopped by SIGTERM to rank 0, as an operator would."""
+
+    def __init__(self, launcher, args, host, log_path, pid_path):
+        self.log_path, self.pid_path = log_path, pid_path
+        self.out = open(log_path, "w")
+        self.proc = subprocess.Popen(launcher + [BIN_DIR + "/mortard"] + args +
+                                     ["--pid-file", pid_path], stdout=self.out,
+                                     stderr=subprocess.STDOUT, start_new_session=True)
+        m = wait_for(lambda: LISTENING.search(read(log_path)), 180, "mortard listening",
+                     alive=lambda: self.proc.poll() is None, detail=lambda: read(log_path))
+        self.address = f"{host}:{m.group(2)}"
+        wait_for(lambda: "serving " in read(log_path), 180, "mortard serving",
+                 alive=lambda: self.proc.poll() is None, detail=lambda: read(log_path))
+
+    def stop(self, timeout_s=60):
+        """SIGTERM to rank 0; the exit code of mpirun, once every rank has gone."""
+        if self.proc.poll() is None:
+            try:
+                os.kill(int(read(self.pid_path).strip()), signal.SIGTERM)
+            except (ValueError, ProcessLookupError):
+                pass
+            try:
+                self.proc.wait(timeout=timeout_s)
+            except subprocess.TimeoutExpired:
+                kill_tree(self.proc.pid)
+                self.proc.wait()
+                raise Failure(f"mortard still running {timeout_s} s after SIGTERM\n" +
+                              read(self.log_path))
+        self.out.close()
+        return self.proc.returncode
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        if self.proc.poll() is None:
+            kill_tree(self.proc.pid)
+            self.proc.wait()
+        self.out.close()
+
+
+def query(address, argv, timeout_s=300):
+    """mortar-query against `address`; fails the test, with its output, unless it exits 0."""
+    r = run([BIN_DIR + "/mortar-query", "--server", address, "--wait", "60"] + argv,
+            timeout_s=timeout_s)
+    check(r.returncode == 0, f"mortar-query {' '.join(argv)} on {address} failed", r.stdout)
+    return r.stdout
+
+
+def elapsed(t0):
+    return f"{time.monotonic() - t0:.1f} s"

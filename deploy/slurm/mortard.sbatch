@@ -5,6 +5,7 @@
 #SBATCH --exclusive
 #SBATCH --output=mortard-%j.out
 #SBATCH --signal=B:TERM@120
+#SBATCH --no-kill
 #
 # One mortard job across the nodes of a Slurm allocation. mpirun (Open MPI reads the allocation
 # itself) starts a rank per task, one per node by default so that each rank traces on all of its
@@ -42,6 +43,14 @@
 #   MORTAR_RESTARTS      how many times a job that failed (a rank died: mpirun exits non-zero)
 #                        is started again, from the cache, within this allocation (default: 3)
 #   MORTAR_RESTART_DELAY seconds before each restart (default: 5)
+#   MORTAR_HOSTFILE      the hosts to run on, an Open MPI hostfile of "NAME slots=N" lines
+#                        (default: the allocation's nodes, SLURM_NTASKS_PER_NODE slots each)
+#   MORTAR_ABORT_GRACE   seconds mpirun may outlive a failure its ranks reported before it is
+#                        ended (it may wait minutes on a lost host's daemon; default: 30)
+#
+# A host lost (mortard's log names it, "lost host NAME": its network or the machine gone) is left
+# out of the restarts: the job starts again on the hosts left, which read their chunks from the
+# cache (--no-kill keeps the allocation when Slurm sees the node fail).
 set -euo pipefail
 
 submit_dir=${SLURM_SUBMIT_DIR:-$PWD}
@@ -68,6 +77,22 @@ if [ -n "${MORTAR_TOKEN_FILE:-}" ]; then args+=(--token-file "$MORTAR_TOKEN_FILE
 if [ "${MORTAR_ALLOW_INSECURE:-0}" = 1 ]; then args+=(--allow-insecure); fi
 restarts=${MORTAR_RESTARTS:-3}
 restart_delay=${MORTAR_RESTART_DELAY:-5}
+abort_grace=${MORTAR_ABORT_GRACE:-30}
+
+# The hosts: a hostfile given, or this allocation's nodes (written only once one is lost; until
+# then mpirun reads the allocation itself).
+hosts=$run_dir/hosts
+if [ -n "${MORTAR_HOSTFILE:-}" ]; then
+  grep -v '^[[:space:]]*\(#\|$\)' "$MORTAR_HOSTFILE" > "$hosts"
+elif [ -n "${SLURM_JOB_NODELIST:-}" ] && command -v scontrol > /dev/null; then
+  scontrol show hostnames "$SLURM_JOB_NODELIST" |
+    sed "s/\$/ slots=${SLURM_NTASKS_PER_NODE%%(*}/; s/slots= *\$/slots=1/" > "$hosts"
+fi
+use_hostfile=${MORTAR_HOSTFILE:+1}
+# The ranks of the hostfile's slots (each line's slots=N, 1 where none is given).
+slots() { awk '{n = 1; for (i = 2; i <= NF; i++) if ($i ~ /^slots=/) n = substr($i, 7); s += n}
+               END {print s + 0}' "$hosts"; }
+if [ -n "$use_hostfile" ]; then ranks=$(slots); fi
 
 port=""
 # The address file goes with the job, unless another job has written its own there since.
@@ -103,8 +128,10 @@ run_once() {
   port=""
   # --bind-to none: the ranks trace with threads on all the cores they are given. stdout and
   # stderr go to the job's output and to $log, which is read below for the port and readiness.
-  mpirun -np "$ranks" --bind-to none "${mpirun_args[@]}" "$bin/mortard" "${args[@]}" "$@" \
-    > >(tee -a "$log") 2>&1 &
+  local where=()
+  if [ -n "$use_hostfile" ]; then where=(--hostfile "$hosts"); fi
+  mpirun -np "$ranks" "${where[@]}" --bind-to none "${mpirun_args[@]}" "$bin/mortard" \
+    "${args[@]}" "$@" > >(tee -a "$log") 2>&1 &
   mpirun_pid=$!
 
   # The port line comes once rank 0 listens (port 0 asks for a free one); the address file is
@@ -122,20 +149,50 @@ run_once() {
     sleep 0.5
   done
 
-  # A trapped signal ends `wait` early; wait again until mpirun has exited, then for its status.
-  while kill -0 "$mpirun_pid" 2>/dev/null; do wait "$mpirun_pid" || true; done
+  # Until mpirun has exited. Once a rank reported the job failed (a host lost: every rank ends
+  # itself), mpirun may still wait minutes on the lost host's daemon; it gets $abort_grace s.
+  local failed_at=""
+  while kill -0 "$mpirun_pid" 2>/dev/null; do
+    if [ -z "$failed_at" ] && grep -q "serving failed" "$log"; then failed_at=$SECONDS; fi
+    if [ -n "$failed_at" ] && [ $((SECONDS - failed_at)) -ge "$abort_grace" ]; then
+      echo "mortard.sbatch: mpirun still running $abort_grace s after the job failed; ending it"
+      kill -KILL "$mpirun_pid" 2>/dev/null || true
+    fi
+    sleep 0.5
+  done
   status=0
   wait "$mpirun_pid" || status=$?
   wait  # for tee, so that the job's output is complete
   echo "mortard.sbatch: mpirun exited with status $status"
 }
 
-# A failure (a rank killed, a node's process gone: mpirun exits non-zero) restarts the job from
-# the cache, at most $restarts times; a graceful stop or a clean exit ends it.
+# The hosts a failed run's log names as lost leave the hostfile; false when none is left.
+drop_lost_hosts() {
+  local lost
+  lost=$(sed -n 's/.*lost host \([^ ]*\) (rank.*/\1/p' "$log" | sort -u)
+  [ -n "$lost" ] || return 0
+  if [ ! -s "$hosts" ]; then
+    echo "mortard.sbatch: lost $(echo $lost), but no host list to leave them out of" >&2
+    return 0
+  fi
+  local name
+  for name in $lost; do
+    awk -v h="$name" '$1 != h' "$hosts" > "$hosts.new" && mv "$hosts.new" "$hosts"
+  done
+  use_hostfile=1
+  ranks=$(slots)
+  echo "mortard.sbatch: lost $(echo $lost); restarting on $(awk '{print $1}' "$hosts" |
+    paste -sd ' ') ($ranks ranks)"
+  [ "$ranks" -gt 0 ]
+}
+
+# A failure (a rank killed, a host lost: mpirun exits non-zero) restarts the job from the cache,
+# without the hosts lost, at most $restarts times; a graceful stop or a clean exit ends it.
 attempt=0
 for (( ; ; )); do
   run_once "$@"
   if [ "$status" -eq 0 ] || [ -n "$stopping" ] || [ "$attempt" -ge "$restarts" ]; then break; fi
+  drop_lost_hosts || break
   attempt=$((attempt + 1))
   # Clients must not reach a dead address meanwhile.
   if [ "$(cat "$address_file" 2>/dev/null)" = "$host:$port" ]; then rm -f "$address_file"; fi

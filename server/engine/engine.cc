@@ -31,12 +31,14 @@ constexpr auto kMaxAloneSleep = std::chrono::microseconds(100000);
 }  // namespace
 
 Engine::Engine(MPI_Comm comm, const raycast::ChunkRouter& router, const raycast::ItemTracer& tracer,
-               std::vector<int> owners, tbb::task_arena& arena, uint64_t routing_window)
+               std::vector<int> owners, tbb::task_arena& arena, uint64_t routing_window,
+               PeerTimes peers)
     : rank_(CommRank(comm)),
       ranks_(CommSize(comm)),
       owners_(std::move(owners)),
       context_{rank_, ranks_, &router, &owners_, tracer.TracesWholeRays(), &route_sizer_, &shelf_},
       link_(comm, shelf_),
+      peers_(rank_, GatherHostNames(comm), peers, std::chrono::steady_clock::now()),
       tasks_(rank_, tracer, arena, wakeup_),
       window_(routing_window) {}
 
@@ -200,6 +202,8 @@ absl::Status Engine::HandleMessage(RankLink::Message& message) {
     case kTagStop:
       stop_received_ = true;
       return absl::OkStatus();
+    case kTagHeartbeat:  // DrainMpi heard it
+      return absl::OkStatus();
     case kTagStopRequest:
       spdlog::info("rank {} asks to stop", message.source);
       stop_requested_.store(true);
@@ -215,6 +219,7 @@ absl::StatusOr<bool> Engine::DrainMpi() {
     MORTAR_ASSIGN_OR_RETURN(std::optional<RankLink::Message> message, link_.Receive());
     if (!message.has_value()) return progress;
     progress = true;
+    peers_.Heard(message->source, std::chrono::steady_clock::now());
     const absl::Status handled = HandleMessage(*message);
     link_.Done(*message);
     MORTAR_RETURN_IF_ERROR(handled);
@@ -309,6 +314,29 @@ std::chrono::steady_clock::time_point Engine::ExpireLateJobs() {
   return next;
 }
 
+absl::Status Engine::WatchPeers() {
+  if (ranks_ == 1 || stop_received_) return absl::OkStatus();
+  const auto now = std::chrono::steady_clock::now();
+  if (peers_.BeatDue(now)) {
+    for (int r = 0; r < ranks_; ++r) {
+      if (r != rank_) MORTAR_RETURN_IF_ERROR(link_.Send(r, kTagHeartbeat, {}));
+    }
+  }
+  absl::Status alive = peers_.Check(now);
+  if (!alive.ok()) FailAll(alive);
+  return alive;
+}
+
+void Engine::FailAll(const absl::Status& status) {
+  window_.FailWaiting(status);
+  for (auto& [id, rounds] : jobs_) {
+    rounds->job().Abandon();
+    JobResult so_far;
+    so_far.stats = rounds->stats();
+    rounds->job().Finish(status, std::move(so_far));
+  }
+}
+
 bool Engine::Idle() const {
   return jobs_.empty() && window_.waiting() == 0 && tasks_.idle() && !link_.sending();
 }
@@ -319,6 +347,7 @@ absl::Status Engine::Run() {
   auto sleep = kMinSleep;
   for (;;) {
     MORTAR_ASSIGN_OR_RETURN(bool mpi, DrainMpi());
+    MORTAR_RETURN_IF_ERROR(WatchPeers());
     MORTAR_ASSIGN_OR_RETURN(bool local, DrainLocal());
     MORTAR_ASSIGN_OR_RETURN(bool sent, link_.TestSends());
     MORTAR_RETURN_IF_ERROR(HandleStopRequest());

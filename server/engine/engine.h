@@ -25,6 +25,7 @@
 #include "server/engine/arena_tasks.h"
 #include "server/engine/job.h"
 #include "server/engine/job_rounds.h"
+#include "server/engine/peer_watch.h"
 #include "server/engine/rank_link.h"
 #include "server/engine/rank_messages.h"
 #include "server/engine/routing_window.h"
@@ -36,8 +37,11 @@ class Engine final : private RoundSink {
   // `router`, `tracer` and `arena` must outlive the engine; owners[c] is chunk c's rank. The
   // tracer traces what rank 0 sends this rank (LocalTracer over its chunks, or a test's fake).
   // `routing_window`: the most rays rank 0 routes at once (RoutingWindow); 0: no limit.
+  // `peers`: how often each rank tells the others it is there, and how long a silence means a
+  // rank is lost (PeerWatch). Collective: every rank of `comm` makes its engine.
   Engine(MPI_Comm comm, const raycast::ChunkRouter& router, const raycast::ItemTracer& tracer,
-         std::vector<int> owners, tbb::task_arena& arena, uint64_t routing_window = 0);
+         std::vector<int> owners, tbb::task_arena& arena, uint64_t routing_window = 0,
+         PeerTimes peers = {});
 
   // Rank 0, any thread: the job's rounds are made for its mode, admitted to the routing window
   // (or wait for it), prepared in the arena and run; the job finishes through Job::Finish.
@@ -53,8 +57,9 @@ class Engine final : private RoundSink {
   // included, whose answers are still on their way) are done, every rank is told to stop.
   void Finish();
 
-  // Every rank: the loop. Returns when stopped, or with an MPI error (the caller aborts the job,
-  // because the other ranks can't be told reliably).
+  // Every rank: the loop. Returns when stopped, or with an MPI error or UNAVAILABLE for a rank
+  // lost (PeerWatch), every job in flight then finished with that status; the caller aborts the
+  // job, because the other ranks can't be told reliably.
   absl::Status Run();
 
  private:
@@ -86,6 +91,10 @@ class Engine final : private RoundSink {
   absl::Status Answer(TaskAnswer& done);
   // Runs the stop callback or forwards the stop request, once.
   absl::Status HandleStopRequest();
+  // Heartbeats to the other ranks when due; UNAVAILABLE once one is lost.
+  absl::Status WatchPeers();
+  // Every job in flight or waiting finishes with `status` (the engine is failing).
+  void FailAll(const absl::Status& status);
   // Finishes every job in flight past its deadline as DEADLINE_EXCEEDED (its late answers are
   // dropped when they come); returns the nearest deadline still to come.
   std::chrono::steady_clock::time_point ExpireLateJobs();
@@ -102,6 +111,7 @@ class Engine final : private RoundSink {
   RouteSizer route_sizer_;
   const RoundContext context_;
   RankLink link_;
+  PeerWatch peers_;
   Wakeup wakeup_;
   ArenaTasks tasks_;
   RoutingWindow window_;

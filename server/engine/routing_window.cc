@@ -83,4 +83,14 @@ std::chrono::steady_clock::time_point RoutingWindow::ExpireWaiting(
   return std::min(waiting_deadline_, next_scan_);
 }
 
+void RoutingWindow::FailWaiting(const absl::Status& status) {
+  std::deque<std::unique_ptr<JobRounds>> failed;
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    failed.swap(waiting_);
+    waiting_count_.store(0);
+  }
+  for (const std::unique_ptr<JobRounds>& rounds : failed) rounds->job().Finish(status);
+}
+
 }  // namespace mortar::server

@@ -16,6 +16,7 @@
 #include <mutex>
 #include <vector>
 
+#include "absl/status/status.h"
 #include "server/engine/job_rounds.h"
 
 namespace mortar::server {
@@ -36,6 +37,8 @@ class RoutingWindow {
   // nearest deadline of those still waiting (they are looked at again every few milliseconds
   // for abandoned ones, and at once when a job begins to wait).
   std::chrono::steady_clock::time_point ExpireWaiting(std::chrono::steady_clock::time_point now);
+  // Engine thread, when the engine fails: every waiting job finishes with `status`, untraced.
+  void FailWaiting(const absl::Status& status);
   // Any thread: the jobs waiting; whether one began to wait since ExpireWaiting last looked.
   size_t waiting() const { return waiting_count_.load(); }
   bool rescan_due() const { return rescan_.load(); }

@@ -180,6 +180,13 @@ void AddConnectionOptions(CLI::App& app, ServerOptions& o) {
       ->capture_default_str()
       ->check(CLI::NonNegativeNumber)
       ->group(group);
+  app.add_option("--peer-timeout", o.peer_timeout_seconds,
+                 "Seconds without word from a rank (each sends a heartbeat every tenth of it) "
+                 "before it counts as lost: its calls get UNAVAILABLE naming its host and the job "
+                 "ends, for its supervisor to start again on the hosts left")
+      ->capture_default_str()
+      ->check(CLI::Range(0.5, 3600.0))
+      ->group(group);
 }
 
 void AddTracingOptions(CLI::App& app, ServerOptions& o) {

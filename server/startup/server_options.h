@@ -65,6 +65,8 @@ struct ServerOptions {
   double heap_trim_seconds = 30;
   double request_timeout_seconds = 600;  // the server's own deadline for calls without one
   double shutdown_grace_seconds = 30;    // how long calls in flight may take to finish on stop
+  // A rank not heard from for this long is lost and the job ends (server/engine/peer_watch.h).
+  double peer_timeout_seconds = 5;
   int threads = 0;                       // tracing threads per rank; 0: cores / ranks on the node
   // The scene's memory layout (raycast/scene_layout.h): "quads", "grids,compact", ...
   std::string layout = "quads";

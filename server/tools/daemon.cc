@@ -13,6 +13,7 @@
 #include <atomic>
 #include <chrono>
 #include <cstdio>
+#include <cstdlib>
 #include <memory>
 #include <mutex>
 #include <optional>
@@ -39,6 +40,10 @@ namespace mortar::server {
 namespace {
 
 constexpr const char* kServiceName = "mortar.v1.RayService";
+// When serving fails: how long the calls the engine failed get to send their status, and how long
+// MPI_Abort gets before the process ends without it.
+constexpr auto kFailedCallsGrace = std::chrono::seconds(2);
+constexpr auto kAbortWatchdog = std::chrono::seconds(5);
 
 absl::Status WritePidFile(const std::string& path) {
   MORTAR_ASSIGN_OR_RETURN(AtomicFileWriter writer,
@@ -148,6 +153,8 @@ class Daemon {
   void StartShutdown(Engine& engine);
   // Rank 0, once the engine has stopped: the server's end, the pid file, the last log line.
   void Stopped(const HeapTrimmer& trimmer);
+  // The engine failed (a rank lost, an MPI error): the job ends, on every rank.
+  [[noreturn]] void Fail(const absl::Status& run);
 
   const MPI_Comm comm_;
   const ServerOptions& options_;
@@ -299,8 +306,10 @@ void Daemon::StartShutdown(Engine& engine) {
 
 void Daemon::ServeUntilStopped(ResidentScene& resident, const std::vector<RankFigures>& figures,
                                tbb::task_arena& arena) {
+  const auto peer_timeout = std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+      std::chrono::duration<double>(options_.peer_timeout_seconds));
   Engine engine(comm_, resident.router(), resident.tracer(), resident.owners(), arena,
-                options_.RoutingWindow(CommSize(comm_)));
+                options_.RoutingWindow(CommSize(comm_)), PeerTimes{peer_timeout / 10, peer_timeout});
   const HeapTrimmer trimmer(options_.heap_trim_seconds, ReadHeapFigures().base_bytes,
                             rank_ == 0 ? &service_.budget() : nullptr);
   if (rank_ == 0) {
@@ -315,13 +324,28 @@ void Daemon::ServeUntilStopped(ResidentScene& resident, const std::vector<RankFi
   engine_.store(&engine);
   if (stop_early_.load()) engine.RequestStop();
   const absl::Status run = engine.Run();
-  if (!run.ok()) {
-    spdlog::critical("rank {}: serving failed: {}", rank_, std::string(run.message()));
-    MPI_Abort(MPI_COMM_WORLD, 1);
-  }
+  if (!run.ok()) Fail(run);
   engine_.store(nullptr);
   if (shutdown_.joinable()) shutdown_.join();
   if (rank_ == 0) Stopped(trimmer);
+}
+
+void Daemon::Fail(const absl::Status& run) {
+  spdlog::critical("rank {}: serving failed: {}", rank_, std::string(run.message()));
+  // MPI_Abort may wait on a host that cannot be reached (the one lost): the process ends anyway.
+  std::thread([] {
+    std::this_thread::sleep_for(kAbortWatchdog);
+    std::fputs("mortard: MPI_Abort did not return; exiting\n", stderr);
+    std::_Exit(1);
+  }).detach();
+  if (server_ != nullptr) {
+    // The engine finished every job with the failure: its answers go out before the job ends.
+    service_.SetStopping();
+    server_->GetHealthCheckService()->SetServingStatus(false);
+    server_->Shutdown(std::chrono::system_clock::now() + kFailedCallsGrace);
+  }
+  MPI_Abort(MPI_COMM_WORLD, 1);
+  std::_Exit(1);
 }
 
 void Daemon::Stopped(const HeapTrimmer& trimmer) {

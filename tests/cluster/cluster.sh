@@ -9,8 +9,12 @@
 # runs COMMAND in the root namespace with the cluster up and removes everything it made when
 # COMMAND ends, however it ends. COMMAND sees:
 #   MORTAR_CLUSTER_MPIRUN  the mpirun words that start ranks on the hosts (append -np N PROGRAM)
-#   MORTAR_CLUSTER_DIR     the cluster's state (hostfile, agent, hosts.map)
-#   MORTAR_CLUSTER_HOSTS   the hosts' addresses, space-separated (10.77.0.1 ...)
+#   MORTAR_CLUSTER_MPIRUN_ARGS, MORTAR_CLUSTER_HOSTFILE  the same in two parts: the options but
+#                          the hostfile, and the hostfile (lines "mortar-hI slots=R")
+#   MORTAR_CLUSTER_DIR     the cluster's state (hostfile, agent, hosts.map: name, namespace,
+#                          UTS namespace, address)
+#   MORTAR_CLUSTER_HOSTS   the hosts' addresses, space-separated (10.77.0.1 ...); host I is
+#                          10.77.0.I, named mortar-hI
 #   MORTAR_CLUSTER_RANKS_PER_HOST  the ranks mpirun places on each host
 # Exits 77 (CTest's skip code), saying why, where namespaces cannot be made.
 set -euo pipefail
@@ -102,8 +106,10 @@ for i in $(seq 1 "$hosts"); do
     tc -n "$ns" qdisc add dev eth0 root tbf rate "$rate" burst 256kb latency 50ms
     tc -n "$tag-sw" qdisc add dev "h$i" root tbf rate "$rate" burst 256kb latency 50ms
   fi
-  echo "$subnet.$i slots=$per_host" >> "$state/hostfile"
-  echo "$subnet.$i $ns $state/uts/h$i" >> "$state/hosts.map"
+  # Open MPI knows the hosts by name (what each one's ranks call their host) and never resolves
+  # them: it reaches them through the agent, and their daemons call back to mpirun's address.
+  echo "mortar-h$i slots=$per_host" >> "$state/hostfile"
+  echo "mortar-h$i $ns $state/uts/h$i $subnet.$i" >> "$state/hosts.map"
   addresses="$addresses $subnet.$i"
 done
 
@@ -116,22 +122,25 @@ while [ \$# -gt 0 ]; do case \$1 in -*) shift ;; *) break ;; esac; done
 host=\$1; shift
 line=\$(grep "^\$host " "$state/hosts.map") || { echo "agent: unknown host \$host" >&2; exit 255; }
 set -- \$line "\$@"
-ns=\$2 uts=\$3; shift 3
+ns=\$2 uts=\$3; shift 4
 exec nsenter --net=/run/netns/\$ns --uts=\$uts -- env -i HOME=/root USER=root LOGNAME=root \
   SHELL=/bin/sh PATH=/usr/local/sbin:/usr/local/bin:/usr/sbin:/usr/bin:/sbin:/bin /bin/sh -c "\$*"
 AGENT
 chmod +x "$state/agent"
 
 # TCP between hosts on the cluster's subnet only; ob1, and no UCX (built into Debian's Open MPI).
-export MORTAR_CLUSTER_MPIRUN="mpirun --hostfile $state/hostfile --map-by ppr:$per_host:node \
+export MORTAR_CLUSTER_MPIRUN_ARGS="--map-by ppr:$per_host:node \
 --bind-to none --mca plm_rsh_agent $state/agent --mca plm_rsh_no_tree_spawn 1 --mca pml ob1 \
 --mca osc ^ucx --mca btl tcp,vader,self --mca btl_tcp_if_include $subnet.0/24 \
---mca oob_tcp_if_include $subnet.0/24 -x OMPI_ALLOW_RUN_AS_ROOT -x OMPI_ALLOW_RUN_AS_ROOT_CONFIRM \
+--mca oob_tcp_if_include $subnet.0/24 --mca oob_tcp_keepalive_time 5 \
+--mca oob_tcp_keepalive_intvl 2 --mca oob_tcp_keepalive_probes 3 -x OMPI_ALLOW_RUN_AS_ROOT -x OMPI_ALLOW_RUN_AS_ROOT_CONFIRM \
 -x LD_LIBRARY_PATH"
 # A sanitized build's settings reach the ranks as they would over ssh: named on mpirun's line.
 for name in ASAN_OPTIONS UBSAN_OPTIONS LSAN_OPTIONS; do
-  [ -z "${!name:-}" ] || MORTAR_CLUSTER_MPIRUN="$MORTAR_CLUSTER_MPIRUN -x $name"
+  [ -z "${!name:-}" ] || MORTAR_CLUSTER_MPIRUN_ARGS="$MORTAR_CLUSTER_MPIRUN_ARGS -x $name"
 done
+export MORTAR_CLUSTER_HOSTFILE=$state/hostfile
+export MORTAR_CLUSTER_MPIRUN="mpirun --hostfile $state/hostfile $MORTAR_CLUSTER_MPIRUN_ARGS"
 export MORTAR_CLUSTER_DIR=$state MORTAR_CLUSTER_HOSTS=${addresses# }
 export MORTAR_CLUSTER_RANKS_PER_HOST=$per_host
 export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 LD_LIBRARY_PATH=${LD_LIBRARY_PATH:-}

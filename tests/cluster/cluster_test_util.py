@@ -37,10 +37,20 @@ def ranks_by_host():
     found = {}
     with open(os.environ["MORTAR_CLUSTER_DIR"] + "/hosts.map") as f:
         for line in f:
-            address, namespace = line.split()[:2]
+            _, namespace, _, address = line.split()
             pids = run(["ip", "netns", "pids", namespace]).stdout.split()
             found[address] = [p for p in pids if read(f"/proc/{p}/comm").strip() == "mortard"]
     return found
+
+
+def namespace_of(address):
+    """The network namespace of the host at `address`."""
+    with open(os.environ["MORTAR_CLUSTER_DIR"] + "/hosts.map") as f:
+        for line in f:
+            _, namespace, _, host_address = line.split()
+            if host_address == address:
+                return namespace
+    raise KeyError(address)
 
 
 def workdir():

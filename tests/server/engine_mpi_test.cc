@@ -487,5 +487,51 @@ TEST(EngineMpi, AWaitingJobPastItsDeadlineOrAbandonedIsDroppedUntraced) {
       /*routing_window=*/2);
 }
 
+// A rank that falls silent (its host's network gone; here, its engine kept from its loop) is lost
+// after the peer timeout: the jobs waiting on it finish UNAVAILABLE naming it and its host, and
+// every rank's loop ends with that error, for the daemon to end the job.
+TEST(EngineMpi, ARankThatFallsSilentIsLostAndItsJobsFailUnavailable) {
+  const int ranks = Ranks();
+  if (ranks < 2) GTEST_SKIP() << "needs a second rank to fall silent";
+  MPI_Comm comm = DupWorldReturningErrors();
+  const int rank = CommRank(comm);
+  const int silent = ranks - 1;
+  const std::vector<int> owners = Alternating(ranks);
+  const raycast::ChunkRouter router(RowBoxes());
+  WallTracer tracer(router, owners, rank, {static_cast<uint32_t>(RowBoxes().size() - 1)});
+  tbb::task_arena arena(2, 1);
+  const PeerTimes times{std::chrono::milliseconds(50), std::chrono::milliseconds(600)};
+  {
+    Engine engine(comm, router, tracer, owners, arena, 0, times);
+    std::shared_ptr<Job> job;
+    if (rank == 0) {
+      job = std::make_shared<Job>(1, TraceKind::kIntersect, UnwrittenVector<Ray>{AlongX(-1, 1)});
+      engine.Submit(job);
+    }
+    if (rank == silent) std::this_thread::sleep_for(std::chrono::milliseconds(1500));
+    const auto start = std::chrono::steady_clock::now();
+    const absl::Status run = engine.Run();
+    const double took =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    EXPECT_EQ(run.code(), absl::StatusCode::kUnavailable) << run;
+    const std::string said(run.message());
+    EXPECT_NE(said.find("lost host"), std::string::npos) << said;
+    if (rank != silent) {
+      EXPECT_NE(said.find(absl::StrCat("(rank ", silent, "): nothing heard from it")),
+                std::string::npos)
+          << said;
+      EXPECT_LT(took, 1.4) << "lost after the timeout, not before the rank came back";
+    }
+    if (rank == 0) {
+      ASSERT_TRUE(job->finished());
+      EXPECT_EQ(job->status().code(), absl::StatusCode::kUnavailable) << job->status();
+      EXPECT_NE(job->status().message().find(absl::StrCat("(rank ", silent, ")")),
+                std::string::npos)
+          << job->status();
+    }
+  }
+  MPI_Comm_free(&comm);
+}
+
 }  // namespace
 }  // namespace mortar::server

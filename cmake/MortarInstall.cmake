@@ -6,7 +6,7 @@
 #                               libmortar_proto.a)
 #   lib/cmake/Mortar/           the CMake package: find_package(Mortar CONFIG), Mortar::client
 #   lib/systemd/system/         mortard.service, naming the installed paths
-#   libexec/mortar/             mortard-stop.sh, the unit's ExecStop
+#   libexec/mortar/             mortard-run.sh, mortard-stop.sh: the unit's ExecStart, ExecStop
 #   share/mortar/               mortar.toml, hostfile.example, slurm/mortard.sbatch, proto/
 #   share/doc/mortar/           README.md
 # The Python client installs with pip instead (client/python/pyproject.toml).
@@ -98,7 +98,8 @@ install(FILES ${PROJECT_SOURCE_DIR}/README.md DESTINATION ${CMAKE_INSTALL_DOCDIR
 # lib/systemd/system, not the multiarch libdir: under /usr/local that is a folder systemd reads.
 set(MORTAR_INSTALL_SYSTEMD_UNITDIR lib/systemd/system CACHE STRING
     "Where mortard.service goes, relative to the install prefix (or absolute)")
-install(PROGRAMS ${PROJECT_SOURCE_DIR}/deploy/systemd/mortard-stop.sh
+install(PROGRAMS ${PROJECT_SOURCE_DIR}/deploy/systemd/mortard-run.sh
+                 ${PROJECT_SOURCE_DIR}/deploy/systemd/mortard-stop.sh
         DESTINATION ${CMAKE_INSTALL_LIBEXECDIR}/mortar)
 install(CODE "
   set(MORTAR_DEPLOY_SOURCE \"${PROJECT_SOURCE_DIR}/deploy\")

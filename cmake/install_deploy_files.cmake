@@ -86,6 +86,7 @@ if(NOT CMAKE_INSTALL_COMPONENT OR CMAKE_INSTALL_COMPONENT STREQUAL "Unspecified"
       "/opt/mortar/deploy/systemd/mortard.service" "${unitdir}/mortard.service"
       "file:///opt/mortar/README.md" "file://${docdir}/README.md"
       "MORTAR_BIN=/opt/mortar/build/bin" "MORTAR_BIN=${bindir}"
+      "/opt/mortar/deploy/systemd/mortard-run.sh" "${libexecdir}/mortar/mortard-run.sh"
       "/opt/mortar/deploy/systemd/mortard-stop.sh" "${libexecdir}/mortar/mortard-stop.sh")
 
   mortar_installed_copy(SOURCE slurm/mortard.sbatch DESTINATION "${datadir}/mortar/slurm" PROGRAM

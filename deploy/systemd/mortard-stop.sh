@@ -1,17 +1,18 @@
 #!/usr/bin/env bash
 # ExecStop of mortard.service: the graceful stop. A SIGTERM to mpirun (what systemd would send)
 # makes Open MPI abort the job with status 1; a SIGTERM to rank 0 lets the calls in flight finish,
-# every rank finalises and mpirun exits 0. Waits for mpirun to exit, so that the kill systemd sends
-# after ExecStop finds nothing left; after $MORTAR_STOP_TIMEOUT seconds (default 90) it gives up
-# with status 1 and leaves the rest to systemd.
+# every rank finalises and mpirun exits 0. Waits for the main process (mortard-run.sh, which ends
+# with mpirun, or mpirun itself) to exit, so that the kill systemd sends after ExecStop finds
+# nothing left; after $MORTAR_STOP_TIMEOUT seconds (default 90) it gives up with status 1 and
+# leaves the rest to systemd.
 #
-#   mortard-stop.sh PID_FILE [MPIRUN_PID]
+#   mortard-stop.sh PID_FILE [MAIN_PID]
 #
-# Without MPIRUN_PID (systemd passes $MAINPID, empty when mpirun is already gone) it waits for
+# Without MAIN_PID (systemd passes $MAINPID, empty when the job is already gone) it waits for
 # rank 0 alone.
 set -euo pipefail
 
-pid_file=${1:?usage: mortard-stop.sh PID_FILE [MPIRUN_PID]}
+pid_file=${1:?usage: mortard-stop.sh PID_FILE [MAIN_PID]}
 mpirun_pid=${2:-}
 timeout=${MORTAR_STOP_TIMEOUT:-90}
 
@@ -25,10 +26,15 @@ running() {
   [ "${stat%% *}" != Z ]
 }
 
-# The ranks this host runs are mpirun's children.
-local_ranks() {
-  cat "/proc/$mpirun_pid"/task/*/children 2>/dev/null || true
+# The processes under the main process (mortard-run.sh, then mpirun, then this host's ranks).
+descendants() {
+  local child
+  for child in $(cat "/proc/$1"/task/*/children 2>/dev/null || true); do
+    echo "$child"
+    descendants "$child"
+  done
 }
+local_ranks() { descendants "$mpirun_pid"; }
 
 rank0=$(cat "$pid_file" 2>/dev/null || true)
 rank0=${rank0//[[:space:]]/}

@@ -334,7 +334,7 @@ void Daemon::Fail(const absl::Status& run) {
   spdlog::critical("rank {}: serving failed: {}", rank_, std::string(run.message()));
   // MPI_Abort may wait on a host that cannot be reached (the one lost): the process ends anyway.
   std::thread([] {
-    std::this_thread::sleep_for(kAbortWatchdog);
+    std::this_thread::sleep_for(kFailedCallsGrace + kAbortWatchdog);
     std::fputs("mortard: MPI_Abort did not return; exiting\n", stderr);
     std::_Exit(1);
   }).detach();
@@ -343,6 +343,10 @@ void Daemon::Fail(const absl::Status& run) {
     service_.SetStopping();
     server_->GetHealthCheckService()->SetServingStatus(false);
     server_->Shutdown(std::chrono::system_clock::now() + kFailedCallsGrace);
+  } else {
+    // The other ranks, which see a lost rank as soon as rank 0 does, abort only after rank 0's
+    // calls had their time: an abort from any rank ends every rank at once.
+    std::this_thread::sleep_for(kFailedCallsGrace);
   }
   MPI_Abort(MPI_COMM_WORLD, 1);
   std::_Exit(1);

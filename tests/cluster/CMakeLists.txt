@@ -4,13 +4,21 @@
 # everything it made; where namespaces cannot be made (not root, no iproute2) it exits 77 and
 # CTest reports the test skipped, with the reason in its output. The hosts use one subnet, so
 # these tests run one at a time (RESOURCE_LOCK).
-# mortar_add_cluster_test(name hosts per_host [cluster.sh options]): tests/cluster/<name>_test.py.
-function(mortar_add_cluster_test name hosts per_host)
-  set(test cluster_${name}_h${hosts}x${per_host})
+#
+# mortar_add_cluster_test(SCRIPT s HOSTS h PER_HOST r [NAME n] [OPTIONS cluster.sh options...]
+#                         [ARGS test arguments...]): cluster_<n or s>_h<h>x<r>, running
+# tests/cluster/cluster_<s>_test.py.
+function(mortar_add_cluster_test)
+  cmake_parse_arguments(ARG "" "SCRIPT;HOSTS;PER_HOST;NAME" "OPTIONS;ARGS" ${ARGN})
+  if(NOT ARG_NAME)
+    set(ARG_NAME ${ARG_SCRIPT})
+  endif()
+  set(test cluster_${ARG_NAME}_h${ARG_HOSTS}x${ARG_PER_HOST})
   add_test(NAME ${test}
-           COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cluster.sh --hosts ${hosts}
-                   --ranks-per-host ${per_host} ${ARGN}
-                   -- ${MORTAR_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/cluster_${name}_test.py)
+           COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cluster.sh --hosts ${ARG_HOSTS}
+                   --ranks-per-host ${ARG_PER_HOST} ${ARG_OPTIONS}
+                   -- ${MORTAR_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/cluster_${ARG_SCRIPT}_test.py
+                   ${ARG_ARGS})
   set_tests_properties(${test} PROPERTIES
     ENVIRONMENT "${MORTAR_TEST_ENV};PYTHONDONTWRITEBYTECODE=1"
     SKIP_RETURN_CODE 77
@@ -21,7 +29,12 @@ function(mortar_add_cluster_test name hosts per_host)
 endfunction()
 
 foreach(per_host 1 2)
-  mortar_add_cluster_test(partition 3 ${per_host})
-  mortar_add_cluster_test(serve 3 ${per_host})
+  mortar_add_cluster_test(SCRIPT partition HOSTS 3 PER_HOST ${per_host})
+  mortar_add_cluster_test(SCRIPT serve HOSTS 3 PER_HOST ${per_host})
 endforeach()
-mortar_add_cluster_test(host_lost 3 1 --rate 5mbit)
+# A host's link cut mid-stream, under each supervisor's restart loop; the links limited so that
+# the stream lasts until the cut.
+foreach(supervisor slurm systemd)
+  mortar_add_cluster_test(SCRIPT host_lost NAME host_lost_${supervisor} HOSTS 3 PER_HOST 1
+                          OPTIONS --rate 5mbit ARGS ${supervisor})
+endforeach()

@@ -45,6 +45,7 @@ def check_tree(prefix):
         "cmake/Mortar/MortarConfig.cmake", "cmake/Mortar/MortarConfigVersion.cmake",
         "cmake/Mortar/MortarTargets.cmake")]
     expected += [os.path.join(d["UNITDIR"], "mortard.service"),
+                 os.path.join(d["LIBEXECDIR"], "mortar", "mortard-run.sh"),
                  os.path.join(d["LIBEXECDIR"], "mortar", "mortard-stop.sh"),
                  os.path.join(d["DOCDIR"], "README.md")]
     expected += [os.path.join(d["DATADIR"], "mortar", f) for f in (
@@ -53,7 +54,8 @@ def check_tree(prefix):
     missing = [os.path.relpath(p, prefix) for p in expected if not os.path.isfile(p)]
     check(not missing, "not installed: " + ", ".join(missing),
           "\n".join(installed_files(prefix)))
-    for path in expected[:4] + [os.path.join(d["LIBEXECDIR"], "mortar", "mortard-stop.sh")]:
+    for path in expected[:4] + [os.path.join(d["LIBEXECDIR"], "mortar", f)
+                                for f in ("mortard-run.sh", "mortard-stop.sh")]:
         check(os.access(path, os.X_OK), f"{path} is not executable")
     top = sorted(os.listdir(d["INCLUDEDIR"]))
     check(top == ["mortar"], f"include/ holds {top}: an outside project would see those names")
@@ -82,8 +84,9 @@ def check_systemd_unit(prefix, tmp):
     env = systemd_unit.environment(service)
     check(env.get("MORTAR_BIN") == d["BINDIR"], f"the unit's MORTAR_BIN is {env.get('MORTAR_BIN')}")
     start = systemd_unit.command(systemd_unit.values(service, "ExecStart")[0], env, "/run")
-    check(os.path.join(d["BINDIR"], "mortard") in start, "ExecStart runs the installed mortard",
-          " ".join(start))
+    check(start[0] == os.path.join(d["LIBEXECDIR"], "mortar", "mortard-run.sh"),
+          "ExecStart runs the installed mortard-run.sh", " ".join(start))
+    check('"$bin/mortard"' in read(start[0]), "mortard-run.sh runs $MORTAR_BIN/mortard")
     stop = systemd_unit.command(systemd_unit.values(service, "ExecStop")[0], env, "/run")
     check(stop[0] == os.path.join(d["LIBEXECDIR"], "mortar", "mortard-stop.sh"),
           "ExecStop runs the installed mortard-stop.sh", " ".join(stop))

@@ -27,6 +27,14 @@ def write_config(path, mesh, cache):
         f.write(text)
 
 
+def descendants(pid):
+    """The processes under `pid` (mortard-run.sh, then mpirun, then the ranks)."""
+    found = []
+    for child in children(pid):
+        found += [child] + descendants(child)
+    return found
+
+
 class Service:
     """One start of the unit's ExecStart, as systemd's main process."""
 
@@ -57,7 +65,7 @@ class Service:
         return m.group(1)
 
     def exec_stop(self):
-        """Runs ExecStop as systemd does, with $MAINPID the main process (mpirun)."""
+        """Runs ExecStop as systemd does, with $MAINPID the main process (mortard-run.sh)."""
         env = {**self.env, "MAINPID": str(self.proc.pid)}
         argv = systemd_unit.command(systemd_unit.values(self.service, "ExecStop")[0], env,
                                     self.runtime_dir)
@@ -68,7 +76,7 @@ class Service:
         except subprocess.TimeoutExpired as e:
             raise Failure(f"ExecStop still running after 120 s: {e.output}")
         check(r.returncode == 0, f"ExecStop exited {r.returncode}", r.stdout + self.logs())
-        # The helper returned only once mpirun had exited; this just reaps it.
+        # The helper returned only once the main process had exited; this just reaps it.
         try:
             status = self.proc.wait(timeout=10)
         except subprocess.TimeoutExpired:
@@ -111,7 +119,8 @@ def test():
                   f"SceneInfo: ranks {info['ranks']}, mesh {info['mesh_path']}", s.logs())
             query_hits_terrain(address)
             rank0 = int(read(s.pid_file))
-            check(rank0 in children(s.proc.pid), "the pid file does not name a rank", s.logs())
+            check(rank0 in descendants(s.proc.pid), "the pid file does not name a rank",
+                  s.logs())
             return s
 
         try:

@@ -7,7 +7,7 @@ import shutil
 import tempfile
 
 import systemd_unit
-from deploy_test_util import check, log, main, run, skip
+from deploy_test_util import SOURCE_DIR, check, log, main, read, run, skip
 
 
 def verify(path):
@@ -45,9 +45,11 @@ def test():
         check(any(v.startswith("-") for v in systemd_unit.values(service, "EnvironmentFile")),
               "an optional EnvironmentFile=")
         exec_start = systemd_unit.values(service, "ExecStart")
-        check(len(exec_start) == 1 and "--config ${MORTAR_CONFIG}" in exec_start[0]
-              and "--pid-file" in exec_start[0], "ExecStart runs mortard with the config",
-              str(exec_start))
+        check(len(exec_start) == 1 and "mortard-run.sh %t/mortar" in exec_start[0],
+              "ExecStart runs mortard-run.sh in the runtime directory", str(exec_start))
+        helper = read(SOURCE_DIR + "/deploy/systemd/mortard-run.sh")
+        check('--config "$config"' in helper and '--pid-file "$dir/mortard.pid"' in helper,
+              "mortard-run.sh runs mortard with the config and the pid file")
         exec_stop = systemd_unit.values(service, "ExecStop")
         check(len(exec_stop) == 1 and "mortard-stop.sh" in exec_stop[0],
               "ExecStop is the graceful helper", str(exec_stop))

@@ -110,10 +110,13 @@ absl::StatusOr<std::unique_ptr<Client>> Client::Connect(const ClientOptions& opt
   // attempt, and at 100 ms a loaded server's handshake failed calls with UNAVAILABLE.
   args.SetInt(GRPC_ARG_INITIAL_RECONNECT_BACKOFF_MS, 100);
   args.SetInt(GRPC_ARG_MAX_RECONNECT_BACKOFF_MS, 1000);
-  // During a call, a server that went silent (its host gone) is noticed within 40 s instead of
-  // the kernel's TCP timeout; mortard accepts pings every 10 s or more.
-  args.SetInt(GRPC_ARG_KEEPALIVE_TIME_MS, 30000);
-  args.SetInt(GRPC_ARG_KEEPALIVE_TIMEOUT_MS, 10000);
+  // During a call, a server that went silent (its host or its network gone) is noticed within
+  // 7 s instead of the kernel's TCP timeout: a ping every 4 s, 3 s for its answer, and pings go
+  // on while nothing else can be sent (gRPC stops after 2 such pings by default). mortard
+  // answers pings at any rate.
+  args.SetInt(GRPC_ARG_KEEPALIVE_TIME_MS, 4000);
+  args.SetInt(GRPC_ARG_KEEPALIVE_TIMEOUT_MS, 3000);
+  args.SetInt(GRPC_ARG_HTTP2_MAX_PINGS_WITHOUT_DATA, 0);
   MORTAR_ASSIGN_OR_RETURN(std::shared_ptr<grpc::ChannelCredentials> credentials,
                           ChannelCredentials(options, args));
   std::shared_ptr<grpc::Channel> channel =

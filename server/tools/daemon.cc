@@ -74,13 +74,13 @@ absl::StatusOr<std::unique_ptr<grpc::Server>> ListenForCalls(
   }
   // Keepalive (docs/operations.md, Deadlines, keepalive and dead clients): silent connections
   // are pinged and dropped when they do not answer, so a dead client's calls end; clients may
-  // ping as often as every 10 s; idle connections close. No connection-age limit: a stream may
-  // rightly run for hours.
+  // ping as often as every 3 s (Mortar's ping every 4 s during a call); idle connections close.
+  // No connection-age limit: a stream may rightly run for hours.
   const auto ms = [](double s) { return static_cast<int>(std::min(s * 1000, 2e9)); };
   builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_TIME_MS, ms(options.keepalive_seconds));
   builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_TIMEOUT_MS, ms(options.keepalive_timeout_seconds));
   builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_PERMIT_WITHOUT_CALLS, 1);
-  builder.AddChannelArgument(GRPC_ARG_HTTP2_MIN_RECV_PING_INTERVAL_WITHOUT_DATA_MS, 10000);
+  builder.AddChannelArgument(GRPC_ARG_HTTP2_MIN_RECV_PING_INTERVAL_WITHOUT_DATA_MS, 3000);
   builder.AddChannelArgument(GRPC_ARG_HTTP2_MAX_PING_STRIKES, 0);
   builder.AddChannelArgument(GRPC_ARG_MAX_CONNECTION_IDLE_MS,
                              ms(options.max_connection_idle_seconds));

@@ -38,3 +38,5 @@ foreach(supervisor slurm systemd)
   mortar_add_cluster_test(SCRIPT host_lost NAME host_lost_${supervisor} HOSTS 3 PER_HOST 1
                           OPTIONS --rate 5mbit ARGS ${supervisor})
 endforeach()
+# Rank 0's own host cut off: only the client's keepalive can tell it.
+mortar_add_cluster_test(SCRIPT gateway_lost HOSTS 3 PER_HOST 1 OPTIONS --rate 5mbit)

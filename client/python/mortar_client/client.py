@@ -45,10 +45,12 @@ _CHANNEL_OPTIONS = [
     # SETTINGS frame").
     ("grpc.initial_reconnect_backoff_ms", 100),
     ("grpc.max_reconnect_backoff_ms", 1000),
-    # During a call, a server gone silent is noticed within 40 s (mortard accepts pings every
-    # 10 s or more).
-    ("grpc.keepalive_time_ms", 30000),
-    ("grpc.keepalive_timeout_ms", 10000),
+    # During a call, a server gone silent (its host or its network) is noticed within 7 s: a
+    # ping every 4 s, 3 s for its answer, pings going on while nothing else can be sent; mortard
+    # answers pings at any rate.
+    ("grpc.keepalive_time_ms", 4000),
+    ("grpc.keepalive_timeout_ms", 3000),
+    ("grpc.http2.max_pings_without_data", 0),
 ]
 
 

@@ -35,7 +35,7 @@ constexpr double kMiB = 1048576.0;
 // The goal's numbers. k: rank 0's bytes a ray it may hold beyond its RSS once loaded, at np 2,
 // above what capped soaks measured (docs/benchmarks.md, Soak).
 constexpr double kMaxLastHalfGrowth = 0.01;
-constexpr double kDefaultBytesPerRay = 600;
+constexpr double kDefaultBytesPerRay = 700;
 constexpr uint64_t kMortardMaxInflightRays = uint64_t{1} << 24;  // mortard's default
 
 enum Kind { kUnaryIntersect, kUnaryOccluded, kStreamIntersect, kStreamOccluded, kCancel, kLate };

@@ -23,8 +23,8 @@ import subprocess
 import sys
 import time
 
-from cluster_test_util import (BIN_DIR, LISTENING, check, cluster, log, main, namespace_of,
-                               query, ranks_by_host, read, run, wait_for, workdir)
+from cluster_test_util import (BIN_DIR, LISTENING, check, cluster, cut_mid_stream, landscape,
+                               log, main, query, ranks_by_host, read, run, wait_for, workdir)
 from cluster_serve_test import write_rays
 
 SOURCE_DIR = os.environ["MORTAR_SOURCE_DIR"]
@@ -130,44 +130,12 @@ class SystemdUnit:
         return read(self.output)[-6000:]
 
 
-def cut_mid_stream(address, d, hosts, detail):
-    """Streams rays to `address`, cuts the last host's link once answers flow; the client's
-    UNAVAILABLE must come within 10 s. Returns when the cut was made."""
-    hits = d + "/hits.csv"
-    client = subprocess.Popen(
-        [BIN_DIR + "/mortar-query", "--server", address, "--max-rays-per-message", "500",
-         "intersect", "--rays", d + "/flat.csv", "--out", hits],
-        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    time.sleep(3)
-    check(client.poll() is None, "the stream ended before the cut: make it longer")
-    run(["ip", "-n", namespace_of(hosts[-1]), "link", "set", "eth0", "down"])
-    cut = time.monotonic()
-    log(f"cut the link of {hosts[-1]}")
-    try:
-        said, _ = client.communicate(timeout=10)
-    except subprocess.TimeoutExpired:
-        client.kill()
-        said, _ = client.communicate()
-        check(False, "the client still waited 10 s after the cut", said[-2000:] + detail())
-    last = said.strip().splitlines()[-1] if said.strip() else ""
-    log(f"the client exited {client.returncode} after {time.monotonic() - cut:.1f} s: {last}")
-    check(client.returncode == 3, f"mortar-query exited {client.returncode}, not 3",
-          said[-2000:])
-    check("UNAVAILABLE" in said and f"lost host mortar-h{len(hosts)}" in said,
-          "the client's error is not UNAVAILABLE naming the lost host", said[-2000:])
-    check(not os.path.exists(hits), "mortar-query left an output file behind")
-    return cut
-
-
 def test():
     supervisor = sys.argv[1] if len(sys.argv) > 1 else ""
     check(supervisor in ("slurm", "systemd"), f"give slurm or systemd, not '{supervisor}'")
     _, hosts = cluster()
     d = workdir()
-    mesh = d + "/land.mesh"
-    r = run([BIN_DIR + "/mortar-mesh", "generate", "-o", mesh, "--grid", "60", "--tiles", "2x2",
-             "--vegetation", "0.5", "--seed", "7"])
-    check(r.returncode == 0, "mortar-mesh generate failed", r.stdout)
+    mesh, _ = landscape(d, materials=False)
     write_rays(d + "/flat.csv", 200000, 3, [0, 0, -4, 120, 120, 11], horizontal=True)
     write_rays(d + "/small.csv", 300, 4, [0, 0, -4, 120, 120, 11], horizontal=True)
     job = (SlurmScript if supervisor == "slurm" else SystemdUnit)(d, mesh, hosts)
@@ -179,7 +147,9 @@ def test():
         check(len(old_ranks) == len(hosts), f"{len(old_ranks)} ranks, not {len(hosts)}",
               job.detail())
 
-        cut = cut_mid_stream(address, d, hosts, job.detail)
+        cut, said = cut_mid_stream(address, d + "/flat.csv", hosts[-1], job.detail)
+        check(f"lost host mortar-h{len(hosts)}" in said,
+              "the client's error does not name the lost host", said[-2000:])
         wait_for(lambda: not any(os.path.exists(f"/proc/{p}") for p in old_ranks), 30,
                  "every rank of the job gone", detail=job.detail)
         log(f"every rank of the job gone {time.monotonic() - cut:.1f} s after the cut")

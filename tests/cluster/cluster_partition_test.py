@@ -11,7 +11,7 @@ mortar-partition --verify must accept it. Where ../shared/tools/check_chunks.py 
 import json
 import os
 
-from cluster_test_util import BIN_DIR, check, cluster, log, main, run, workdir
+from cluster_test_util import BIN_DIR, check, cluster, landscape, log, main, run, workdir
 
 CHUNK = ["--min-facets-per-chunk", "1500", "--max-exchange-bytes", "256KiB"]
 
@@ -44,10 +44,7 @@ def test():
     per_host = int(os.environ.get("MORTAR_CLUSTER_RANKS_PER_HOST", "1"))
     np = len(hosts) * per_host
     d = workdir()
-    mesh = d + "/land.mesh"
-    r = run([BIN_DIR + "/mortar-mesh", "generate", "-o", mesh, "--grid", "60", "--tiles", "2x2",
-             "--vegetation", "0.5", "--materials", "--seed", "7"])
-    check(r.returncode == 0, "mortar-mesh generate failed", r.stdout)
+    mesh, _ = landscape(d)
     local = [os.environ.get("MORTAR_MPIEXEC", "mpirun"), "--oversubscribe", "--bind-to", "none",
              "-np"]
     partition(local + ["1"], mesh, d + "/np1")

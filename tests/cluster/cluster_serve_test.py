@@ -17,7 +17,7 @@ import os
 import random
 import time
 
-from cluster_test_util import (BIN_DIR, Server, check, cluster, elapsed, log, main, query,
+from cluster_test_util import (Server, check, cluster, elapsed, landscape, log, main, query,
                                ranks_by_host, read, run, workdir)
 
 CHUNK = ["--min-facets-per-chunk", "1500"]
@@ -118,13 +118,7 @@ def test():
     per_host = int(os.environ.get("MORTAR_CLUSTER_RANKS_PER_HOST", "1"))
     np = len(hosts) * per_host
     d = workdir()
-    mesh = d + "/land.mesh"
-    r = run([BIN_DIR + "/mortar-mesh", "generate", "-o", mesh, "--grid", "60", "--tiles", "2x2",
-             "--vegetation", "0.5", "--materials", "--seed", "7"])
-    check(r.returncode == 0, "mortar-mesh generate failed", r.stdout)
-    r = run([BIN_DIR + "/mortar-mesh", "info", "--json", mesh])
-    check(r.returncode == 0, "mortar-mesh info failed", r.stdout)
-    bbox = json.loads(r.stdout)["bbox"]
+    mesh, bbox = landscape(d)
     write_rays(d + "/small.csv", 200, 1, bbox, horizontal=False)
     write_rays(d + "/down.csv", 3000, 2, bbox, horizontal=False)
     write_rays(d + "/flat.csv", 3000, 3, bbox, horizontal=True)

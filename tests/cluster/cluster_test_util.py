@@ -5,6 +5,7 @@ Every test here runs as `cluster.sh --hosts H [--ranks-per-host R] -- python3 TE
 cluster exists for the test's whole life and is removed when it ends, pass or fail; each server
 a test starts is stopped (and its process tree killed after a grace) on the way out."""
 
+import json
 import os
 import re
 import signal
@@ -99,6 +100,45 @@ class Server:
             kill_tree(self.proc.pid)
             self.proc.wait()
         self.out.close()
+
+
+def landscape(d, materials=True):
+    """A 43 136-facet landscape with plants (and materials) in directory d: (its path, bbox)."""
+    mesh = d + "/land.mesh"
+    r = run([BIN_DIR + "/mortar-mesh", "generate", "-o", mesh, "--grid", "60", "--tiles", "2x2",
+             "--vegetation", "0.5", "--seed", "7"] + (["--materials"] if materials else []))
+    check(r.returncode == 0, "mortar-mesh generate failed", r.stdout)
+    r = run([BIN_DIR + "/mortar-mesh", "info", "--json", mesh])
+    check(r.returncode == 0, "mortar-mesh info failed", r.stdout)
+    return mesh, json.loads(r.stdout)["bbox"]
+
+
+def cut_mid_stream(address, rays, host, detail=lambda: ""):
+    """Streams `rays` to `address` and, once answers flow, sets the link of the host at `host`
+    down; the client must then end UNAVAILABLE within 10 s, leaving no output file. Returns
+    (when the cut was made, what the client printed)."""
+    hits = rays + ".hits.csv"
+    client = subprocess.Popen(
+        [BIN_DIR + "/mortar-query", "--server", address, "--max-rays-per-message", "500",
+         "intersect", "--rays", rays, "--out", hits],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    time.sleep(3)
+    check(client.poll() is None, "the stream ended before the cut: make it longer")
+    run(["ip", "-n", namespace_of(host), "link", "set", "eth0", "down"])
+    cut = time.monotonic()
+    log(f"cut the link of {host}")
+    try:
+        said, _ = client.communicate(timeout=10)
+    except subprocess.TimeoutExpired:
+        client.kill()
+        said, _ = client.communicate()
+        check(False, "the client still waited 10 s after the cut", said[-2000:] + detail())
+    last = said.strip().splitlines()[-1] if said.strip() else ""
+    log(f"the client exited {client.returncode} after {time.monotonic() - cut:.1f} s: {last}")
+    check(client.returncode == 3 and "UNAVAILABLE" in said,
+          f"mortar-query exited {client.returncode}, not 3 with UNAVAILABLE", said[-2000:])
+    check(not os.path.exists(hits), "mortar-query left an output file behind")
+    return cut, said
 
 
 def query(address, argv, timeout_s=300):

@@ -79,11 +79,12 @@ trap 'exit 143' TERM
 mkdir -p "$state/uts"
 ip netns add "$tag-sw" 2> /dev/null || skip "cannot create a network namespace"
 ip -n "$tag-sw" link set lo up
-ip -n "$tag-sw" link add br0 type bridge
+ip -n "$tag-sw" link add br0 type bridge || skip "cannot create a bridge (the kernel's bridge module)"
 ip -n "$tag-sw" link set br0 up
 # The bridge lives in a namespace of its own, whose firewall is empty (the root namespace's may
 # drop bridged frames). The root namespace joins it too: mpirun and the clients run there.
-ip link add "$tag-r" type veth peer name root netns "$tag-sw"
+ip link add "$tag-r" type veth peer name root netns "$tag-sw" ||
+  skip "cannot create a veth pair (the kernel's veth module)"
 ip addr add "$subnet.254/24" dev "$tag-r"
 ip link set "$tag-r" up
 ip -n "$tag-sw" link set root master br0 up
@@ -103,8 +104,11 @@ for i in $(seq 1 "$hosts"); do
   unshare --uts="$state/uts/h$i" hostname "mortar-h$i" || skip "cannot create a UTS namespace"
   if [ -n "$rate" ]; then
     # Both directions of the host's link; tbf on a veth wants a burst above a GSO segment.
-    tc -n "$ns" qdisc add dev eth0 root tbf rate "$rate" burst 256kb latency 50ms
-    tc -n "$tag-sw" qdisc add dev "h$i" root tbf rate "$rate" burst 256kb latency 50ms
+    for side in "$ns eth0" "$tag-sw h$i"; do
+      read -r side_ns side_dev <<< "$side"
+      tc -n "$side_ns" qdisc add dev "$side_dev" root tbf rate "$rate" burst 256kb latency 50ms ||
+        skip "cannot limit a link's rate (tc's tbf qdisc)"
+    done
   fi
   # Open MPI knows the hosts by name (what each one's ranks call their host) and never resolves
   # them: it reaches them through the agent, and their daemons call back to mpirun's address.

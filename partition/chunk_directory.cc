@@ -48,16 +48,50 @@ absl::StatusOr<std::string> MakeTempDirBeside(const std::string& out_dir, bool f
   return temp;
 }
 
+// On a host whose disk does not hold rank 0's temporary directory: the same checks of
+// `out_dir`, naming the host, then the same `temp` path made here. False when it was there after
+// all (shared storage that showed it late): rank 0 commits it.
+absl::StatusOr<bool> MakeDirOnThisHost(const std::string& out_dir, const std::string& temp,
+                                       bool force) {
+  std::error_code ec;
+  char host[256] = "?";
+  gethostname(host, sizeof(host) - 1);
+  if (fs::exists(out_dir, ec) && !force) {
+    return absl::AlreadyExistsError(
+        absl::StrCat(out_dir, ": output exists on host ", host, " (pass --force to replace it)"));
+  }
+  if (::mkdir(temp.c_str(), 0755) == 0) return true;
+  if (errno == EEXIST) return false;
+  return absl::PermissionDeniedError(absl::StrCat(
+      out_dir, ": cannot create output beside it on host ", host, ": ", std::strerror(errno)));
+}
+
 }  // namespace
 
 absl::StatusOr<ChunkDirectoryWriter> ChunkDirectoryWriter::Begin(MPI_Comm comm,
                                                                  const std::string& out_dir,
                                                                  bool force) {
+  const int rank = CommRank(comm);
   absl::StatusOr<std::string> temp = std::string();
-  if (CommRank(comm) == 0) temp = MakeTempDirBeside(out_dir, force);
+  if (rank == 0) temp = MakeTempDirBeside(out_dir, force);
   MORTAR_RETURN_IF_ERROR(AgreeOnStatus(comm, temp.status()));
-  MORTAR_RETURN_IF_ERROR(BroadcastString(comm, *temp));
-  return ChunkDirectoryWriter(comm, out_dir, *temp, force);
+  std::string path = *temp;
+  MORTAR_RETURN_IF_ERROR(BroadcastString(comm, path));
+  // Each host's lowest rank looks for it, after rank 0 made it: where it is not there, the
+  // host's own disk holds the output, and the host gets a directory of its own.
+  MPI_Comm host;
+  MORTAR_RETURN_IF_ERROR(MpiStatus(
+      MPI_Comm_split_type(comm, MPI_COMM_TYPE_SHARED, rank, MPI_INFO_NULL, &host),
+      "MPI_Comm_split_type"));
+  const bool host_leader = CommRank(host) == 0;
+  MPI_Comm_free(&host);
+  std::error_code ec;
+  absl::StatusOr<bool> made = rank == 0;
+  if (rank != 0 && host_leader && !fs::is_directory(path, ec)) {
+    made = MakeDirOnThisHost(out_dir, path, force);
+  }
+  MORTAR_RETURN_IF_ERROR(AgreeOnStatus(comm, made.status()));
+  return ChunkDirectoryWriter(comm, out_dir, path, force, *made);
 }
 
 ChunkDirectoryWriter::ChunkDirectoryWriter(ChunkDirectoryWriter&& other) noexcept
@@ -65,12 +99,13 @@ ChunkDirectoryWriter::ChunkDirectoryWriter(ChunkDirectoryWriter&& other) noexcep
       out_dir_(std::move(other.out_dir_)),
       temp_dir_(std::move(other.temp_dir_)),
       force_(other.force_),
+      maker_(other.maker_),
       committed_(other.committed_) {
   other.committed_ = true;  // the moved-from object owns nothing to clean up
 }
 
 ChunkDirectoryWriter::~ChunkDirectoryWriter() {
-  if (committed_ || temp_dir_.empty() || CommRank(comm_) != 0) return;
+  if (committed_ || temp_dir_.empty() || !maker_) return;
   std::error_code ec;
   fs::remove_all(temp_dir_, ec);
 }
@@ -107,9 +142,11 @@ absl::StatusOr<std::vector<std::string>> ChunkDirectoryWriter::WriteChunks(
 
 absl::Status ChunkDirectoryWriter::Commit(const Manifest& manifest) {
   absl::Status local;
-  if (CommRank(comm_) == 0) {
+  // Rank 0's manifest (it alone holds every chunk's SHA-256), for every host's copy.
+  std::string json = CommRank(comm_) == 0 ? ManifestJson(manifest) : std::string();
+  MORTAR_RETURN_IF_ERROR(BroadcastString(comm_, json));
+  if (maker_) {
     local = [&]() -> absl::Status {
-      const std::string json = ManifestJson(manifest);
       MORTAR_RETURN_IF_ERROR(
           WriteNewFile(temp_dir_ + "/manifest.json", {{json.data(), json.size()}}));
       std::error_code ec;

@@ -31,6 +31,9 @@ endfunction()
 foreach(per_host 1 2)
   mortar_add_cluster_test(SCRIPT partition HOSTS 3 PER_HOST ${per_host})
   mortar_add_cluster_test(SCRIPT serve HOSTS 3 PER_HOST ${per_host})
+  # The chunk cache at one path that is each host's own disk.
+  mortar_add_cluster_test(SCRIPT serve NAME serve_own_disks HOSTS 3 PER_HOST ${per_host}
+                          OPTIONS --per-host-disk)
 endforeach()
 # A host's link cut mid-stream, under each supervisor's restart loop; the links limited so that
 # the stream lasts until the cut.

@@ -4,26 +4,31 @@
 # distinct nodes and never uses shared memory between them; an Open MPI rsh agent that runs a
 # command on a host as ssh would (in its namespaces, with a login's clean environment).
 #
-#   tests/cluster/cluster.sh --hosts 3 [--ranks-per-host 1] [--rate 100mbit] -- COMMAND...
+#   tests/cluster/cluster.sh --hosts 3 [--ranks-per-host 1] [--rate 100mbit] [--per-host-disk]
+#                            -- COMMAND...
 #
 # runs COMMAND in the root namespace with the cluster up and removes everything it made when
 # COMMAND ends, however it ends. COMMAND sees:
 #   MORTAR_CLUSTER_MPIRUN  the mpirun words that start ranks on the hosts (append -np N PROGRAM)
 #   MORTAR_CLUSTER_MPIRUN_ARGS, MORTAR_CLUSTER_HOSTFILE  the same in two parts: the options but
 #                          the hostfile, and the hostfile (lines "mortar-hI slots=R")
-#   MORTAR_CLUSTER_DIR     the cluster's state (hostfile, agent, hosts.map: name, namespace,
-#                          UTS namespace, address)
+#   MORTAR_CLUSTER_DIR     the cluster's state (hostfile, agent, hosts.map: name, network
+#                          namespace, UTS namespace, address, mount namespace or -)
 #   MORTAR_CLUSTER_HOSTS   the hosts' addresses, space-separated (10.77.0.1 ...); host I is
 #                          10.77.0.I, named mortar-hI
 #   MORTAR_CLUSTER_RANKS_PER_HOST  the ranks mpirun places on each host
+#   MORTAR_CLUSTER_LOCAL   with --per-host-disk: a directory that is each host's own disk (a
+#                          mount namespace a host binds its own folder there); the command sees
+#                          host I's as $MORTAR_CLUSTER_DIR/disk/hI
 # Exits 77 (CTest's skip code), saying why, where namespaces cannot be made.
 set -euo pipefail
-hosts=3 per_host=1 rate=""
+hosts=3 per_host=1 rate="" per_host_disk=""
 while [ $# -gt 0 ]; do
   case $1 in
     --hosts) hosts=$2; shift 2 ;;
     --ranks-per-host) per_host=$2; shift 2 ;;
     --rate) rate=$2; shift 2 ;;
+    --per-host-disk) per_host_disk=1; shift ;;
     --) shift; break ;;
     *) echo "cluster.sh: unknown option $1" >&2; exit 2 ;;
   esac
@@ -66,7 +71,9 @@ cleanup() {
     for pid in $(ip netns pids "$tag-h$i" 2> /dev/null); do kill -KILL "$pid" 2> /dev/null; done
     ip netns del "$tag-h$i" 2> /dev/null
     umount "$state/uts/h$i" 2> /dev/null
+    umount "$state/mnt/h$i" 2> /dev/null
   done
+  umount "$state/mnt" 2> /dev/null
   ip netns del "$tag-sw" 2> /dev/null
   ip link del "$tag-r" 2> /dev/null
   rm -rf "$state"
@@ -77,6 +84,12 @@ trap 'exit 130' INT
 trap 'exit 143' TERM
 
 mkdir -p "$state/uts"
+if [ -n "$per_host_disk" ]; then
+  # Mount namespaces kept by bind mounts under a private mount of their own.
+  mkdir -p "$state/mnt" "$state/local"
+  mount --bind "$state/mnt" "$state/mnt" && mount --make-private "$state/mnt" ||
+    skip "cannot make a private mount for the hosts' mount namespaces"
+fi
 ip netns add "$tag-sw" 2> /dev/null || skip "cannot create a network namespace"
 ip -n "$tag-sw" link set lo up
 ip -n "$tag-sw" link add br0 type bridge || skip "cannot create a bridge (the kernel's bridge module)"
@@ -102,6 +115,15 @@ for i in $(seq 1 "$hosts"); do
   # A UTS namespace kept by a bind mount, not by a process: the host's own hostname.
   touch "$state/uts/h$i"
   unshare --uts="$state/uts/h$i" hostname "mortar-h$i" || skip "cannot create a UTS namespace"
+  mount_ns=-
+  if [ -n "$per_host_disk" ]; then
+    # The host's own disk: its folder bound at $state/local in a mount namespace of its own.
+    mkdir -p "$state/disk/h$i"
+    touch "$state/mnt/h$i"
+    unshare --mount="$state/mnt/h$i" --propagation private \
+      mount --bind "$state/disk/h$i" "$state/local" || skip "cannot create a mount namespace"
+    mount_ns=$state/mnt/h$i
+  fi
   if [ -n "$rate" ]; then
     # Both directions of the host's link; tbf on a veth wants a burst above a GSO segment.
     for side in "$ns eth0" "$tag-sw h$i"; do
@@ -113,7 +135,7 @@ for i in $(seq 1 "$hosts"); do
   # Open MPI knows the hosts by name (what each one's ranks call their host) and never resolves
   # them: it reaches them through the agent, and their daemons call back to mpirun's address.
   echo "mortar-h$i slots=$per_host" >> "$state/hostfile"
-  echo "mortar-h$i $ns $state/uts/h$i $subnet.$i" >> "$state/hosts.map"
+  echo "mortar-h$i $ns $state/uts/h$i $subnet.$i $mount_ns" >> "$state/hosts.map"
   addresses="$addresses $subnet.$i"
 done
 
@@ -126,8 +148,9 @@ while [ \$# -gt 0 ]; do case \$1 in -*) shift ;; *) break ;; esac; done
 host=\$1; shift
 line=\$(grep "^\$host " "$state/hosts.map") || { echo "agent: unknown host \$host" >&2; exit 255; }
 set -- \$line "\$@"
-ns=\$2 uts=\$3; shift 4
-exec nsenter --net=/run/netns/\$ns --uts=\$uts -- env -i HOME=/root USER=root LOGNAME=root \
+ns=\$2 uts=\$3 mnt=\$5; shift 5
+if [ "\$mnt" = - ]; then mount=""; else mount=--mount=\$mnt; fi
+exec nsenter --net=/run/netns/\$ns --uts=\$uts \$mount -- env -i HOME=/root USER=root LOGNAME=root \
   SHELL=/bin/sh PATH=/usr/local/sbin:/usr/local/bin:/usr/sbin:/usr/bin:/sbin:/bin /bin/sh -c "\$*"
 AGENT
 chmod +x "$state/agent"
@@ -147,6 +170,7 @@ export MORTAR_CLUSTER_HOSTFILE=$state/hostfile
 export MORTAR_CLUSTER_MPIRUN="mpirun --hostfile $state/hostfile $MORTAR_CLUSTER_MPIRUN_ARGS"
 export MORTAR_CLUSTER_DIR=$state MORTAR_CLUSTER_HOSTS=${addresses# }
 export MORTAR_CLUSTER_RANKS_PER_HOST=$per_host
+if [ -n "$per_host_disk" ]; then export MORTAR_CLUSTER_LOCAL=$state/local; fi
 export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 LD_LIBRARY_PATH=${LD_LIBRARY_PATH:-}
 "$@" &
 started+=($!)

@@ -8,8 +8,10 @@ asked the same questions by mortar-query from the root namespace, over the bridg
   rays, IntersectAll, TraceCamera and the same frame through IntersectStream, FacetQuery (sky
   view and sun), GetFacets + Occluded (skyview --via-rays), SceneInfo.
 Every answer file must equal the reference byte for byte. The cluster mortard writes its chunk
-cache to a directory every host shares; it is stopped with SIGTERM (every rank must exit 0),
-started again, must say it read the cache, and must answer the same again."""
+cache to a directory every host shares (or, under `cluster.sh --per-host-disk`, to one path that
+is each host's own disk: each must then hold the manifest and its ranks' chunks); it is stopped
+with SIGTERM (every rank must exit 0), started again, must say it read the cache, and must
+answer the same again."""
 
 import json
 import math
@@ -113,6 +115,25 @@ def compare(reference, out, label):
     log(f"{label}: all {len(os.listdir(reference))} answer files equal np 1's")
 
 
+def check_own_disks(hosts):
+    """Each host's disk holds a cache of its own: the manifest, and the chunks its ranks own
+    (every chunk once over the hosts); the shared file system has none at that path."""
+    manifests, chunks = set(), []
+    for i in range(1, len(hosts) + 1):
+        own = f"{os.environ['MORTAR_CLUSTER_DIR']}/disk/h{i}/cache"
+        names = sorted(os.listdir(own)) if os.path.isdir(own) else []
+        check("manifest.json" in names, f"host {i}'s disk has no cache manifest: {names}")
+        manifests.add(read(own + "/manifest.json"))
+        mine = [n for n in names if n.endswith(".mchunk")]
+        check(mine, f"host {i}'s disk holds no chunk files: {names}")
+        chunks += mine
+    check(len(manifests) == 1, "the hosts' manifests differ")
+    check(len(chunks) == len(set(chunks)), "a chunk file is on two hosts' disks")
+    check(not os.path.exists(os.environ["MORTAR_CLUSTER_LOCAL"] + "/cache"),
+          "the cache is on the shared file system too")
+    log(f"each host's disk holds the manifest and its own chunks ({len(chunks)} in all)")
+
+
 def test():
     mpirun, hosts = cluster()
     per_host = int(os.environ.get("MORTAR_CLUSTER_RANKS_PER_HOST", "1"))
@@ -134,9 +155,14 @@ def test():
 
     # Rank 0 runs on the first host; it listens on every address of that host, and the client
     # reaches it at the host's own address, across the bridge.
+    # The cache on storage every host shares, or (cluster.sh --per-host-disk) at one path that
+    # is each host's own disk.
+    own_disks = os.environ.get("MORTAR_CLUSTER_LOCAL")
+    cache = own_disks + "/cache" if own_disks else d + "/cache"
     args = ["--mesh", mesh, "--listen", "0.0.0.0:0", "--allow-insecure", "--cache",
-            d + "/cache"] + CHUNK
-    label = f"{len(hosts)} hosts x {per_host}"
+            cache] + CHUNK
+    label = f"{len(hosts)} hosts x {per_host}" + (", a cache on each host's disk" if own_disks
+                                                  else "")
     for start in ("first start", "restart"):
         launcher = mpirun + ["-np", str(np)]
         log_path = f"{d}/cluster_{start.replace(' ', '_')}.log"
@@ -148,13 +174,15 @@ def test():
             placed = ranks_by_host()
             check(all(len(p) == per_host for p in placed.values()),
                   f"{label}: expected {per_host} mortard a host, found {placed}")
-            loaded = "(cache " + d + "/cache)" in read(log_path)
+            loaded = "(cache " + cache + ")" in read(log_path)
             check(loaded == (start == "restart"),
                   f"{label}, {start}: the chunks were {'' if loaded else 'not '}read from the "
                   "cache", read(log_path))
             ask(server.address, qs, f"{d}/{start.replace(' ', '_')}", f"{label}, {start}")
             code = server.stop()
             check(code == 0, f"{label}: mpirun exited {code} after SIGTERM", read(log_path))
+        if own_disks and start == "first start":
+            check_own_disks(hosts)
         compare(d + "/np1", f"{d}/{start.replace(' ', '_')}", f"{label}, {start}")
     run(["rm", "-rf", d])
 

@@ -38,7 +38,7 @@ def ranks_by_host():
     found = {}
     with open(os.environ["MORTAR_CLUSTER_DIR"] + "/hosts.map") as f:
         for line in f:
-            _, namespace, _, address = line.split()
+            _, namespace, _, address = line.split()[:4]
             pids = run(["ip", "netns", "pids", namespace]).stdout.split()
             found[address] = [p for p in pids if read(f"/proc/{p}/comm").strip() == "mortard"]
     return found
@@ -48,7 +48,7 @@ def namespace_of(address):
     """The network namespace of the host at `address`."""
     with open(os.environ["MORTAR_CLUSTER_DIR"] + "/hosts.map") as f:
         for line in f:
-            _, namespace, _, host_address = line.split()
+            _, namespace, _, host_address = line.split()[:4]
             if host_address == address:
                 return namespace
     raise KeyError(address)

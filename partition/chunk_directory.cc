@@ -80,9 +80,9 @@ absl::StatusOr<ChunkDirectoryWriter> ChunkDirectoryWriter::Begin(MPI_Comm comm,
   // Each host's lowest rank looks for it, after rank 0 made it: where it is not there, the
   // host's own disk holds the output, and the host gets a directory of its own.
   MPI_Comm host;
-  MORTAR_RETURN_IF_ERROR(MpiStatus(
-      MPI_Comm_split_type(comm, MPI_COMM_TYPE_SHARED, rank, MPI_INFO_NULL, &host),
-      "MPI_Comm_split_type"));
+  MORTAR_RETURN_IF_ERROR(
+      MpiStatus(MPI_Comm_split_type(comm, MPI_COMM_TYPE_SHARED, rank, MPI_INFO_NULL, &host),
+                "MPI_Comm_split_type"));
   const bool host_leader = CommRank(host) == 0;
   MPI_Comm_free(&host);
   std::error_code ec;

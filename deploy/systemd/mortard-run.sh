@@ -72,6 +72,8 @@ wait  # for tee
 if [ "$status" -ne 0 ]; then
   lost=$(sed -n 's/.*lost host \([^ ]*\) (rank.*/\1/p' "$log" | sort -u | not_lost)
   if [ -n "$lost" ]; then echo "$lost" >> "$lost_file"; fi
-  if [ -s "$lost_file" ]; then echo "mortard-run: lost hosts so far: $(paste -sd ' ' "$lost_file")"; fi
+  if [ -s "$lost_file" ]; then
+    echo "mortard-run: lost hosts so far: $(paste -sd ' ' "$lost_file")"
+  fi
 fi
 exit "$status"

@@ -36,9 +36,9 @@ absl::Status PeerWatch::Check(Clock::time_point now) const {
   }
   if (lost.empty()) return absl::OkStatus();
   const double timeout = std::chrono::duration<double>(times_.timeout).count();
-  return absl::UnavailableError(
-      absl::StrFormat("%s (--peer-timeout %g s; seen from rank %d on %s)", lost, timeout, rank_,
-                      hosts_[static_cast<size_t>(rank_)]));
+  return absl::UnavailableError(absl::StrFormat("%s (--peer-timeout %g s; seen from rank %d on %s)",
+                                                lost, timeout, rank_,
+                                                hosts_[static_cast<size_t>(rank_)]));
 }
 
 std::vector<std::string> GatherHostNames(MPI_Comm comm) {
@@ -50,7 +50,8 @@ std::vector<std::string> GatherHostNames(MPI_Comm comm) {
   std::vector<char> all(static_cast<size_t>(ranks) * kNameBytes);
   MPI_Allgather(mine.data(), kNameBytes, MPI_CHAR, all.data(), kNameBytes, MPI_CHAR, comm);
   std::vector<std::string> hosts;
-  for (int r = 0; r < ranks; ++r) hosts.emplace_back(all.data() + static_cast<size_t>(r) * kNameBytes);
+  for (int r = 0; r < ranks; ++r)
+    hosts.emplace_back(all.data() + static_cast<size_t>(r) * kNameBytes);
   return hosts;
 }
 

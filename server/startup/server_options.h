@@ -67,7 +67,7 @@ struct ServerOptions {
   double shutdown_grace_seconds = 30;    // how long calls in flight may take to finish on stop
   // A rank not heard from for this long is lost and the job ends (server/engine/peer_watch.h).
   double peer_timeout_seconds = 5;
-  int threads = 0;                       // tracing threads per rank; 0: cores / ranks on the node
+  int threads = 0;  // tracing threads per rank; 0: cores / ranks on the node
   // The scene's memory layout (raycast/scene_layout.h): "quads", "grids,compact", ...
   std::string layout = "quads";
   // Halos at chunk seams and the f64 sliver test: with Embree's robust mode (always on), no

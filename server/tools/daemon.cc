@@ -309,7 +309,8 @@ void Daemon::ServeUntilStopped(ResidentScene& resident, const std::vector<RankFi
   const auto peer_timeout = std::chrono::duration_cast<std::chrono::steady_clock::duration>(
       std::chrono::duration<double>(options_.peer_timeout_seconds));
   Engine engine(comm_, resident.router(), resident.tracer(), resident.owners(), arena,
-                options_.RoutingWindow(CommSize(comm_)), PeerTimes{peer_timeout / 10, peer_timeout});
+                options_.RoutingWindow(CommSize(comm_)),
+                PeerTimes{peer_timeout / 10, peer_timeout});
   const HeapTrimmer trimmer(options_.heap_trim_seconds, ReadHeapFigures().base_bytes,
                             rank_ == 0 ? &service_.budget() : nullptr);
   if (rank_ == 0) {

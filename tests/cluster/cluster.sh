@@ -92,7 +92,8 @@ if [ -n "$per_host_disk" ]; then
 fi
 ip netns add "$tag-sw" 2> /dev/null || skip "cannot create a network namespace"
 ip -n "$tag-sw" link set lo up
-ip -n "$tag-sw" link add br0 type bridge || skip "cannot create a bridge (the kernel's bridge module)"
+ip -n "$tag-sw" link add br0 type bridge ||
+  skip "cannot create a bridge (the kernel's bridge module)"
 ip -n "$tag-sw" link set br0 up
 # The bridge lives in a namespace of its own, whose firewall is empty (the root namespace's may
 # drop bridged frames). The root namespace joins it too: mpirun and the clients run there.
@@ -160,7 +161,8 @@ export MORTAR_CLUSTER_MPIRUN_ARGS="--map-by ppr:$per_host:node \
 --bind-to none --mca plm_rsh_agent $state/agent --mca plm_rsh_no_tree_spawn 1 --mca pml ob1 \
 --mca osc ^ucx --mca btl tcp,vader,self --mca btl_tcp_if_include $subnet.0/24 \
 --mca oob_tcp_if_include $subnet.0/24 --mca oob_tcp_keepalive_time 5 \
---mca oob_tcp_keepalive_intvl 2 --mca oob_tcp_keepalive_probes 3 -x OMPI_ALLOW_RUN_AS_ROOT -x OMPI_ALLOW_RUN_AS_ROOT_CONFIRM \
+--mca oob_tcp_keepalive_intvl 2 --mca oob_tcp_keepalive_probes 3 -x OMPI_ALLOW_RUN_AS_ROOT \
+-x OMPI_ALLOW_RUN_AS_ROOT_CONFIRM \
 -x LD_LIBRARY_PATH"
 # A sanitized build's settings reach the ranks as they would over ssh: named on mpirun's line.
 for name in ASAN_OPTIONS UBSAN_OPTIONS LSAN_OPTIONS; do
@@ -171,7 +173,8 @@ export MORTAR_CLUSTER_MPIRUN="mpirun --hostfile $state/hostfile $MORTAR_CLUSTER_
 export MORTAR_CLUSTER_DIR=$state MORTAR_CLUSTER_HOSTS=${addresses# }
 export MORTAR_CLUSTER_RANKS_PER_HOST=$per_host
 if [ -n "$per_host_disk" ]; then export MORTAR_CLUSTER_LOCAL=$state/local; fi
-export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 LD_LIBRARY_PATH=${LD_LIBRARY_PATH:-}
+export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1
+export LD_LIBRARY_PATH=${LD_LIBRARY_PATH:-}
 "$@" &
 started+=($!)
 wait "${started[0]}"

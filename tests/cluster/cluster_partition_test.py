@@ -1,4 +1,4 @@
-"""mortar-partition on the simulated cluster writes the chunk directory one host does, byte for byte.
+"""mortar-partition on the simulated cluster writes the chunk directory one host does, bit for bit.
 
 Run by CTest as `cluster.sh --hosts H --ranks-per-host R -- python3 cluster_partition_test.py`:
 the same landscape (plants and materials) partitioned by H x R ranks on the hosts, whose facets
@@ -6,7 +6,8 @@ cross the bridge in the exchange rounds (kept small, so there are many), and on 
 by as many ranks and by one. The cluster's directory must equal the one-host run's of as many
 ranks in every file (the manifest less its timings and peak RSS), and np 1's in every chunk file
 (the manifest names the rank that wrote each chunk, which depends on the rank count), and
-mortar-partition --verify must accept it. Where ../shared/tools/check_chunks.py exists, it checks the cluster's directory too."""
+mortar-partition --verify must accept it. Where ../shared/tools/check_chunks.py exists, it checks
+the cluster's directory too."""
 
 import json
 import os

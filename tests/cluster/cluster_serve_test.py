@@ -11,7 +11,8 @@ Every answer file must equal the reference byte for byte. The cluster mortard wr
 cache to a directory every host shares (or, under `cluster.sh --per-host-disk`, to one path that
 is each host's own disk: each must then hold the manifest and its ranks' chunks); it is stopped
 with SIGTERM (every rank must exit 0), started again, must say it read the cache, and must
-answer the same again."""
+answer the same again. With each host's own disk, a third start without the last host finds
+its chunks missing, partitions again, rewrites the caches and answers the same too."""
 
 import json
 import math
@@ -163,21 +164,32 @@ def test():
             cache] + CHUNK
     label = f"{len(hosts)} hosts x {per_host}" + (", a cache on each host's disk" if own_disks
                                                   else "")
-    for start in ("first start", "restart"):
-        launcher = mpirun + ["-np", str(np)]
+    starts = ["first start", "restart"]
+    if own_disks:
+        starts.append("restart without the last host")
+    for start in starts:
+        ranks = np - per_host if start == "restart without the last host" else np
+        launcher = mpirun + ["-np", str(ranks)]
         log_path = f"{d}/cluster_{start.replace(' ', '_')}.log"
         with Server(launcher, args, hosts[0], log_path, d + "/cluster.pid") as server:
             serving = [line for line in read(log_path).splitlines() if "serving " in line]
             log(f"{label}, {start}: {serving[0].strip() if serving else '?'}")
-            check(f"on {np} ranks" in read(log_path), f"{label}: not serving on {np} ranks",
+            check(f"on {ranks} ranks" in read(log_path), f"{label}: not serving on {ranks} ranks",
                   read(log_path))
             placed = ranks_by_host()
-            check(all(len(p) == per_host for p in placed.values()),
-                  f"{label}: expected {per_host} mortard a host, found {placed}")
-            loaded = "(cache " + cache + ")" in read(log_path)
+            expected = [per_host] * (ranks // per_host) + [0] * (len(hosts) - ranks // per_host)
+            check([len(placed[h]) for h in hosts] == expected,
+                  f"{label}: expected {expected} mortard on the hosts, found {placed}")
+            text = read(log_path)
+            rebuilt = "partitioning again" in text
+            loaded = "(cache " + cache + ")" in text and not rebuilt
             check(loaded == (start == "restart"),
                   f"{label}, {start}: the chunks were {'' if loaded else 'not '}read from the "
-                  "cache", read(log_path))
+                  "cache", text)
+            if start == "restart without the last host":
+                # Its chunks were on the lost host's disk: the hosts left partition again.
+                check(rebuilt and "cache    wrote" in text,
+                      f"{label}, {start}: the cache was not rebuilt", text)
             ask(server.address, qs, f"{d}/{start.replace(' ', '_')}", f"{label}, {start}")
             code = server.stop()
             check(code == 0, f"{label}: mpirun exited {code} after SIGTERM", read(log_path))

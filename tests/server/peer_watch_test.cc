@@ -27,8 +27,7 @@ TEST(PeerWatch, ARankSilentPastTheTimeoutIsLostByNameAndHost) {
   const absl::Status st = watch.Check(t0 + milliseconds(1500));
   EXPECT_EQ(st.code(), absl::StatusCode::kUnavailable);
   const std::string said(st.message());
-  EXPECT_NE(said.find("lost host h3 (rank 2): nothing heard from it for 1.5 s"),
-            std::string::npos)
+  EXPECT_NE(said.find("lost host h3 (rank 2): nothing heard from it for 1.5 s"), std::string::npos)
       << said;
   EXPECT_EQ(said.find("rank 0)"), std::string::npos) << "rank 0 was heard: " << said;
   EXPECT_EQ(said.find("(rank 1)"), std::string::npos) << "a rank never waits on itself: " << said;

@@ -48,6 +48,40 @@ int CommSize(MPI_Comm comm) {
   return s;
 }
 
+absl::StatusOr<NodePlace> PlaceOnNode(MPI_Comm comm) {
+  MPI_Comm node;
+  const int rc =
+      MPI_Comm_split_type(comm, MPI_COMM_TYPE_SHARED, CommRank(comm), MPI_INFO_NULL, &node);
+  if (rc != MPI_SUCCESS) return MpiStatus(rc, "MPI_Comm_split_type");
+  const NodePlace place{CommRank(node), CommSize(node)};
+  MPI_Comm_free(&node);
+  return place;
+}
+
+std::string ProcessorName() {
+  char name[MPI_MAX_PROCESSOR_NAME] = {};
+  int length = 0;
+  if (MPI_Get_processor_name(name, &length) != MPI_SUCCESS || length <= 0) return "?";
+  return std::string(name, static_cast<size_t>(length));
+}
+
+std::vector<std::string> GatherProcessorNames(MPI_Comm comm) {
+  const int ranks = CommSize(comm);
+  std::vector<char> mine(MPI_MAX_PROCESSOR_NAME, '\0');
+  const std::string name = ProcessorName();
+  name.copy(mine.data(), mine.size() - 1);
+  std::vector<char> all(static_cast<size_t>(ranks) * MPI_MAX_PROCESSOR_NAME, '\0');
+  if (MPI_Allgather(mine.data(), MPI_MAX_PROCESSOR_NAME, MPI_CHAR, all.data(),
+                    MPI_MAX_PROCESSOR_NAME, MPI_CHAR, comm) != MPI_SUCCESS) {
+    return std::vector<std::string>(static_cast<size_t>(ranks), "?");
+  }
+  std::vector<std::string> names;
+  for (int r = 0; r < ranks; ++r) {
+    names.emplace_back(all.data() + static_cast<size_t>(r) * MPI_MAX_PROCESSOR_NAME);
+  }
+  return names;
+}
+
 absl::Status AgreeOnStatus(MPI_Comm comm, const absl::Status& local) {
   const int rank = CommRank(comm);
   int mine = local.ok() ? INT_MAX : rank, first = INT_MAX;

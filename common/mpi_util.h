@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "absl/status/status.h"
+#include "absl/status/statusor.h"
 
 namespace mortar {
 
@@ -23,6 +24,19 @@ MPI_Comm DupWorldReturningErrors();
 
 int CommRank(MPI_Comm comm);
 int CommSize(MPI_Comm comm);
+
+// Collective: this rank's place among the ranks of `comm` on its node (the ranks that can share
+// memory, MPI_COMM_TYPE_SHARED): its rank there and how many they are.
+struct NodePlace {
+  int rank = 0;
+  int ranks = 1;
+};
+absl::StatusOr<NodePlace> PlaceOnNode(MPI_Comm comm);
+
+// This process's node as MPI names it (MPI_Get_processor_name: the host name); "?" if it can't.
+std::string ProcessorName();
+// Collective: every rank's ProcessorName(), in rank order ("?" for all if the gather fails).
+std::vector<std::string> GatherProcessorNames(MPI_Comm comm);
 
 // Collective: every rank passes its own status and every rank gets back the same answer, OK only
 // if all ranks were OK, otherwise the error of the lowest failing rank, prefixed with that rank.

@@ -54,8 +54,7 @@ absl::StatusOr<std::string> MakeTempDirBeside(const std::string& out_dir, bool f
 absl::StatusOr<bool> MakeDirOnThisHost(const std::string& out_dir, const std::string& temp,
                                        bool force) {
   std::error_code ec;
-  char host[256] = "?";
-  gethostname(host, sizeof(host) - 1);
+  const std::string host = ProcessorName();
   if (fs::exists(out_dir, ec) && !force) {
     return absl::AlreadyExistsError(
         absl::StrCat(out_dir, ": output exists on host ", host, " (pass --force to replace it)"));
@@ -79,15 +78,10 @@ absl::StatusOr<ChunkDirectoryWriter> ChunkDirectoryWriter::Begin(MPI_Comm comm,
   MORTAR_RETURN_IF_ERROR(BroadcastString(comm, path));
   // Each host's lowest rank looks for it, after rank 0 made it: where it is not there, the
   // host's own disk holds the output, and the host gets a directory of its own.
-  MPI_Comm host;
-  MORTAR_RETURN_IF_ERROR(
-      MpiStatus(MPI_Comm_split_type(comm, MPI_COMM_TYPE_SHARED, rank, MPI_INFO_NULL, &host),
-                "MPI_Comm_split_type"));
-  const bool host_leader = CommRank(host) == 0;
-  MPI_Comm_free(&host);
+  MORTAR_ASSIGN_OR_RETURN(const NodePlace node, PlaceOnNode(comm));
   std::error_code ec;
   absl::StatusOr<bool> made = rank == 0;
-  if (rank != 0 && host_leader && !fs::is_directory(path, ec)) {
+  if (rank != 0 && node.rank == 0 && !fs::is_directory(path, ec)) {
     made = MakeDirOnThisHost(out_dir, path, force);
   }
   MORTAR_RETURN_IF_ERROR(AgreeOnStatus(comm, made.status()));

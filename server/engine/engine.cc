@@ -38,7 +38,7 @@ Engine::Engine(MPI_Comm comm, const raycast::ChunkRouter& router, const raycast:
       owners_(std::move(owners)),
       context_{rank_, ranks_, &router, &owners_, tracer.TracesWholeRays(), &route_sizer_, &shelf_},
       link_(comm, shelf_),
-      peers_(rank_, GatherHostNames(comm), peers, std::chrono::steady_clock::now()),
+      peers_(rank_, GatherProcessorNames(comm), peers, std::chrono::steady_clock::now()),
       tasks_(rank_, tracer, arena, wakeup_),
       window_(routing_window) {}
 
@@ -289,11 +289,23 @@ absl::Status Engine::HandleStopRequest() {
   return absl::OkStatus();
 }
 
-absl::Status Engine::StopAll() {
+absl::Status Engine::SendToOthers(MessageTag tag) {
   for (int r = 0; r < ranks_; ++r) {
-    if (r != rank_) MORTAR_RETURN_IF_ERROR(link_.Send(r, kTagStop, {}));
+    if (r != rank_) MORTAR_RETURN_IF_ERROR(link_.Send(r, tag, {}));
   }
+  return absl::OkStatus();
+}
+
+absl::Status Engine::StopAll() {
+  MORTAR_RETURN_IF_ERROR(SendToOthers(kTagStop));
   return link_.FlushSends();
+}
+
+void Engine::GiveUp(JobRounds& rounds, absl::Status status) {
+  rounds.job().Abandon();
+  JobResult so_far;
+  so_far.stats = rounds.stats();
+  rounds.job().Finish(std::move(status), std::move(so_far));
 }
 
 std::chrono::steady_clock::time_point Engine::ExpireLateJobs() {
@@ -306,10 +318,7 @@ std::chrono::steady_clock::time_point Engine::ExpireLateJobs() {
       next = std::min(next, job.deadline());
       continue;
     }
-    job.Abandon();
-    JobResult so_far;
-    so_far.stats = rounds->stats();
-    job.Finish(absl::DeadlineExceededError(job.deadline_reason()), std::move(so_far));
+    GiveUp(*rounds, absl::DeadlineExceededError(job.deadline_reason()));
   }
   return next;
 }
@@ -317,11 +326,7 @@ std::chrono::steady_clock::time_point Engine::ExpireLateJobs() {
 absl::Status Engine::WatchPeers() {
   if (ranks_ == 1 || stop_received_) return absl::OkStatus();
   const auto now = std::chrono::steady_clock::now();
-  if (peers_.BeatDue(now)) {
-    for (int r = 0; r < ranks_; ++r) {
-      if (r != rank_) MORTAR_RETURN_IF_ERROR(link_.Send(r, kTagHeartbeat, {}));
-    }
-  }
+  if (peers_.BeatDue(now)) MORTAR_RETURN_IF_ERROR(SendToOthers(kTagHeartbeat));
   absl::Status alive = peers_.Check(now);
   if (!alive.ok()) FailAll(alive);
   return alive;
@@ -329,12 +334,7 @@ absl::Status Engine::WatchPeers() {
 
 void Engine::FailAll(const absl::Status& status) {
   window_.FailWaiting(status);
-  for (auto& [id, rounds] : jobs_) {
-    rounds->job().Abandon();
-    JobResult so_far;
-    so_far.stats = rounds->stats();
-    rounds->job().Finish(status, std::move(so_far));
-  }
+  for (auto& [id, rounds] : jobs_) GiveUp(*rounds, status);
 }
 
 bool Engine::Idle() const {

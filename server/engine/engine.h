@@ -102,6 +102,11 @@ class Engine final : private RoundSink {
   bool Stopped() const;
   bool Idle() const;
   absl::Status StopAll();
+  // An empty message with `tag` to every other rank.
+  absl::Status SendToOthers(MessageTag tag);
+  // The job finishes now with `status` (its statistics so far) and is abandoned: its answers
+  // still on their way are dropped when they come.
+  static void GiveUp(JobRounds& rounds, absl::Status status);
 
   const int rank_, ranks_;
   const std::vector<int> owners_;

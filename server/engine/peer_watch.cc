@@ -1,9 +1,5 @@
 #include "server/engine/peer_watch.h"
 
-#include <unistd.h>
-
-#include <array>
-#include <cstdio>
 #include <utility>
 
 #include "absl/strings/str_cat.h"
@@ -39,20 +35,6 @@ absl::Status PeerWatch::Check(Clock::time_point now) const {
   return absl::UnavailableError(absl::StrFormat("%s (--peer-timeout %g s; seen from rank %d on %s)",
                                                 lost, timeout, rank_,
                                                 hosts_[static_cast<size_t>(rank_)]));
-}
-
-std::vector<std::string> GatherHostNames(MPI_Comm comm) {
-  constexpr int kNameBytes = 256;  // HOST_NAME_MAX is 64 on Linux
-  std::array<char, kNameBytes> mine{};
-  if (gethostname(mine.data(), mine.size() - 1) != 0) std::snprintf(mine.data(), mine.size(), "?");
-  int ranks = 1;
-  MPI_Comm_size(comm, &ranks);
-  std::vector<char> all(static_cast<size_t>(ranks) * kNameBytes);
-  MPI_Allgather(mine.data(), kNameBytes, MPI_CHAR, all.data(), kNameBytes, MPI_CHAR, comm);
-  std::vector<std::string> hosts;
-  for (int r = 0; r < ranks; ++r)
-    hosts.emplace_back(all.data() + static_cast<size_t>(r) * kNameBytes);
-  return hosts;
 }
 
 }  // namespace mortar::server

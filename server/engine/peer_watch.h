@@ -7,8 +7,6 @@
 // (docs/operations.md, Faults survived). Engine thread only.
 #pragma once
 
-#include <mpi.h>
-
 #include <chrono>
 #include <string>
 #include <vector>
@@ -37,8 +35,6 @@ class PeerWatch {
   // ranks not heard from, their hosts and for how long ("lost host H (rank r): ...").
   absl::Status Check(Clock::time_point now) const;
 
-  const std::string& host(int rank) const { return hosts_[static_cast<size_t>(rank)]; }
-
  private:
   const int rank_;
   const std::vector<std::string> hosts_;
@@ -46,8 +42,5 @@ class PeerWatch {
   std::vector<Clock::time_point> heard_;
   Clock::time_point next_beat_;
 };
-
-// Collective: every rank's host name (gethostname), in rank order.
-std::vector<std::string> GatherHostNames(MPI_Comm comm);
 
 }  // namespace mortar::server

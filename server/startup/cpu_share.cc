@@ -93,12 +93,8 @@ absl::StatusOr<CpuShare> ReadCpuShare(MPI_Comm comm) {
   }
   const int cgroup = CgroupCpus();
   share.node_cpus = std::max<int>(cgroup > 0 ? cgroup : online, 1);
-  MPI_Comm node;
-  MORTAR_RETURN_IF_ERROR(
-      MpiStatus(MPI_Comm_split_type(comm, MPI_COMM_TYPE_SHARED, 0, MPI_INFO_NULL, &node),
-                "MPI_Comm_split_type"));
-  share.local_ranks = std::max(1, CommSize(node));
-  MPI_Comm_free(&node);
+  MORTAR_ASSIGN_OR_RETURN(const NodePlace node, PlaceOnNode(comm));
+  share.local_ranks = std::max(1, node.ranks);
   return share;
 }
 

@@ -17,7 +17,8 @@ from cluster_serve_test import write_rays
 
 
 def test():
-    mpirun, hosts = cluster()
+    c = cluster()
+    mpirun, hosts = c.mpirun, c.hosts
     d = workdir()
     mesh, _ = landscape(d, materials=False)
     write_rays(d + "/flat.csv", 200000, 3, [0, 0, -4, 120, 120, 11], horizontal=True)

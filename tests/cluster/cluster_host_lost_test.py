@@ -32,7 +32,17 @@ sys.path.insert(0, os.path.join(SOURCE_DIR, "tests", "deploy"))
 import systemd_unit  # noqa: E402
 
 
-class SlurmScript:
+class Supervisor:
+    """What both supervisors share: their process and their output."""
+
+    def running(self):
+        return self.proc.poll() is None
+
+    def detail(self):
+        return read(self.output)[-6000:]
+
+
+class SlurmScript(Supervisor):
     """deploy/slurm/mortard.sbatch as the supervisor: its address file says where it serves."""
 
     def __init__(self, d, mesh, hosts):
@@ -64,14 +74,8 @@ class SlurmScript:
         check(code == 0, f"the script exited {code} after SIGTERM", self.detail())
         check(not os.path.exists(self.address_file), "the address file outlived the job")
 
-    def running(self):
-        return self.proc.poll() is None
 
-    def detail(self):
-        return read(self.output)[-6000:]
-
-
-class SystemdUnit:
+class SystemdUnit(Supervisor):
     """mortard.service's ExecStart in a loop that starts it again when it fails, as
     Restart=on-failure does (RestartSec from the unit), in a runtime directory kept over the
     restarts (RuntimeDirectoryPreserve=restart); where it serves is in mortard-run.sh's log."""
@@ -123,17 +127,11 @@ class SystemdUnit:
         code = self.proc.wait(timeout=120)
         check(code == 0, f"the unit's loop exited {code} after SIGTERM to rank 0", self.detail())
 
-    def running(self):
-        return self.proc.poll() is None
-
-    def detail(self):
-        return read(self.output)[-6000:]
-
 
 def test():
     supervisor = sys.argv[1] if len(sys.argv) > 1 else ""
     check(supervisor in ("slurm", "systemd"), f"give slurm or systemd, not '{supervisor}'")
-    _, hosts = cluster()
+    hosts = cluster().hosts
     d = workdir()
     mesh, _ = landscape(d, materials=False)
     write_rays(d + "/flat.csv", 200000, 3, [0, 0, -4, 120, 120, 11], horizontal=True)

@@ -41,9 +41,8 @@ def contents(path, name):
 
 
 def test():
-    mpirun, hosts = cluster()
-    per_host = int(os.environ.get("MORTAR_CLUSTER_RANKS_PER_HOST", "1"))
-    np = len(hosts) * per_host
+    c = cluster()
+    mpirun, hosts, per_host, np = c.mpirun, c.hosts, c.per_host, c.np
     d = workdir()
     mesh, _ = landscape(d)
     local = [os.environ.get("MORTAR_MPIEXEC", "mpirun"), "--oversubscribe", "--bind-to", "none",

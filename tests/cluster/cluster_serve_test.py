@@ -136,9 +136,8 @@ def check_own_disks(hosts):
 
 
 def test():
-    mpirun, hosts = cluster()
-    per_host = int(os.environ.get("MORTAR_CLUSTER_RANKS_PER_HOST", "1"))
-    np = len(hosts) * per_host
+    c = cluster()
+    mpirun, hosts, per_host, np = c.mpirun, c.hosts, c.per_host, c.np
     d = workdir()
     mesh, bbox = landscape(d)
     write_rays(d + "/small.csv", 200, 1, bbox, horizontal=False)

@@ -21,12 +21,21 @@ from deploy_test_util import (BIN_DIR, Failure, check, kill_tree, main,  # noqa:
 LISTENING = re.compile(r"mortard: listening on (\S+):(\d+)")
 
 
+class Cluster:
+    """The simulated cluster this test runs in, as cluster.sh describes it."""
+
+    def __init__(self):
+        words = os.environ.get("MORTAR_CLUSTER_MPIRUN")
+        if not words:
+            skip("not inside tests/cluster/cluster.sh (MORTAR_CLUSTER_MPIRUN is unset)")
+        self.mpirun = words.split()  # append -np N and the program
+        self.hosts = os.environ["MORTAR_CLUSTER_HOSTS"].split()  # the hosts' addresses
+        self.per_host = int(os.environ.get("MORTAR_CLUSTER_RANKS_PER_HOST", "1"))
+        self.np = len(self.hosts) * self.per_host
+
+
 def cluster():
-    """(mpirun words, host addresses) of the cluster this test runs in."""
-    words = os.environ.get("MORTAR_CLUSTER_MPIRUN")
-    if not words:
-        skip("not inside tests/cluster/cluster.sh (MORTAR_CLUSTER_MPIRUN is unset)")
-    return words.split(), os.environ["MORTAR_CLUSTER_HOSTS"].split()
+    return Cluster()
 
 
 def log(message):

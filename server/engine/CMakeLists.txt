@@ -11,6 +11,7 @@ add_library(mortar_server_engine
   job_rounds.cc
   next_round.cc
   peer_watch.cc
+  rank_counters.cc
   rank_link.cc
   rank_messages.cc
   ray_budget.cc

@@ -61,6 +61,7 @@ void ArenaTasks::TraceItems(int reply_to, const WorkHeader& header, RoundWork wo
     const RoundWork& w = a.work;
     a.results.resize(w.items.size());
     a.crossings.clear();
+    a.rays = w.items.size();
     switch (header.kind) {
       case TraceKind::kIntersect:
         a.status = tracer_.Intersect(w.items, w.hints, w.entries, a.results);
@@ -94,8 +95,8 @@ void ArenaTasks::TraceFacets(int reply_to, UnpackedFacetWork work,
       TaskAnswer{reply_to, work.job, work.round, absl::OkStatus(), std::move(results)});
   arena_.enqueue([this, work = std::move(work), answer = std::move(answer)] {
     TaskAnswer& a = *answer;
-    a.status =
-        EvaluateFacetWork(tracer_, *work.spec, work.offset, work.facets, a.results, a.extra_visits);
+    a.status = EvaluateFacetWork(tracer_, *work.spec, work.offset, work.facets, a.results,
+                                 a.extra_visits, a.rays);
     if (!a.status.ok()) a.results.clear();
     Push(std::move(a));
   });
@@ -109,6 +110,7 @@ void ArenaTasks::TraceWhole(uint64_t job, uint32_t round, TraceKind kind, std::s
   }
   arena_.enqueue([this, job, round, kind, rays, hits, occluded] {
     TaskAnswer answer{rank_, job, round, absl::OkStatus()};
+    answer.rays = rays.size();
     answer.status = kind == TraceKind::kIntersect
                         ? tracer_.IntersectWholeRays(rays, hits, &answer.extra_visits)
                         : tracer_.OccludedWholeRays(rays, occluded, &answer.extra_visits);

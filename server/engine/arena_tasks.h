@@ -34,6 +34,7 @@ struct TaskAnswer {
   std::vector<raycast::Crossing> crossings{};  // kIntersectAll: what the results found
   uint64_t extra_visits = 0;  // chunks traced for rays without a result (facet work, whole rays)
   RoundWork work{};           // the task's items, for the shelf
+  uint64_t rays = 0;          // rays the task traced (RankCounters)
 };
 
 // The engine thread's sleep: whatever has work for it (a task, a submitted job, a signal)

@@ -37,12 +37,14 @@ Engine::Engine(MPI_Comm comm, const raycast::ChunkRouter& router, const raycast:
       ranks_(CommSize(comm)),
       owners_(std::move(owners)),
       context_{rank_, ranks_, &router, &owners_, tracer.TracesWholeRays(), &route_sizer_, &shelf_},
-      link_(comm, shelf_),
-      peers_(rank_, GatherProcessorNames(comm), peers, std::chrono::steady_clock::now()),
+      counters_(rank_, GatherProcessorNames(comm), std::chrono::steady_clock::now()),
+      link_(comm, shelf_, counters_),
+      peers_(rank_, counters_.hosts(), peers, std::chrono::steady_clock::now()),
       tasks_(rank_, tracer, arena, wakeup_),
       window_(routing_window) {}
 
 void Engine::Submit(std::shared_ptr<Job> job) {
+  counters_.Accepted(job->ray_count());
   std::unique_ptr<JobRounds> rounds = window_.Admit(MakeJobRounds(std::move(job), context_));
   if (rounds != nullptr) {
     tasks_.Prepare(std::move(rounds));
@@ -104,6 +106,7 @@ absl::Status Engine::TraceItems(int rank, const WorkHeader& header, RoundWork wo
     TraceHere(rank_, header, std::move(work));
     return absl::OkStatus();
   }
+  counters_.Forwarded(header.count);
   std::vector<char> buffer = link_.TakeBuffer(WorkMessageBytes(header.count, header.entries));
   PackWork(header, work.items, work.hints, work.entries, buffer);
   work.GiveBack(shelf_);
@@ -113,6 +116,7 @@ absl::Status Engine::TraceItems(int rank, const WorkHeader& header, RoundWork wo
 absl::Status Engine::TraceFacets(int rank, uint64_t job, uint32_t round, const FacetWork& work,
                                  std::vector<FacetWorkItem> facets) {
   if (rank != rank_) {
+    counters_.Forwarded(facets.size());
     return link_.Send(rank, kTagFacetWork, PackFacetWork(job, round, work, facets));
   }
   UnpackedFacetWork local;
@@ -191,6 +195,15 @@ absl::Status Engine::HandleResult(const std::vector<char>& buffer) {
                   RoundAnswer{absl::OkStatus(), results, crossings, header.extra_visits});
 }
 
+absl::Status Engine::HandleHeartbeat(int source, const std::vector<char>& buffer) {
+  RankCounts counts;
+  if (!UnpackCounts(buffer, counts)) {
+    return Invariant(absl::StrCat("a heartbeat of ", buffer.size(), " bytes from rank ", source));
+  }
+  counters_.Update(source, counts, std::chrono::steady_clock::now());
+  return absl::OkStatus();
+}
+
 absl::Status Engine::HandleMessage(RankLink::Message& message) {
   switch (message.tag) {
     case kTagWork:
@@ -202,8 +215,8 @@ absl::Status Engine::HandleMessage(RankLink::Message& message) {
     case kTagStop:
       stop_received_ = true;
       return absl::OkStatus();
-    case kTagHeartbeat:  // DrainMpi heard it
-      return absl::OkStatus();
+    case kTagHeartbeat:
+      return HandleHeartbeat(message.source, message.bytes);
     case kTagStopRequest:
       spdlog::info("rank {} asks to stop", message.source);
       stop_requested_.store(true);
@@ -232,6 +245,7 @@ absl::Status Engine::Answer(TaskAnswer& done) {
     shelf_.Give(std::move(done.results));
     shelf_.Give(std::move(done.crossings));
   };
+  counters_.Traced(done.rays);
   if (done.reply_to == rank_) {
     return OnAnswer(done.job, done.round,
                     RoundAnswer{done.status, done.results, done.crossings, done.extra_visits});
@@ -249,6 +263,7 @@ absl::Status Engine::Answer(TaskAnswer& done) {
     return link_.Send(done.reply_to, kTagResult,
                       Pack(header, std::span<const char>(text.data(), text.size())));
   }
+  counters_.Answered(done.results.size());
   std::vector<char> buffer =
       link_.TakeBuffer(ResultMessageBytes(done.results.size(), done.crossings.size()));
   PackResults(header, done.results, done.crossings, buffer);
@@ -289,9 +304,9 @@ absl::Status Engine::HandleStopRequest() {
   return absl::OkStatus();
 }
 
-absl::Status Engine::SendToOthers(MessageTag tag) {
+absl::Status Engine::SendToOthers(MessageTag tag, const std::vector<char>& payload) {
   for (int r = 0; r < ranks_; ++r) {
-    if (r != rank_) MORTAR_RETURN_IF_ERROR(link_.Send(r, tag, {}));
+    if (r != rank_) MORTAR_RETURN_IF_ERROR(link_.Send(r, tag, payload));
   }
   return absl::OkStatus();
 }
@@ -326,7 +341,9 @@ std::chrono::steady_clock::time_point Engine::ExpireLateJobs() {
 absl::Status Engine::WatchPeers() {
   if (ranks_ == 1 || stop_received_) return absl::OkStatus();
   const auto now = std::chrono::steady_clock::now();
-  if (peers_.BeatDue(now)) MORTAR_RETURN_IF_ERROR(SendToOthers(kTagHeartbeat));
+  if (peers_.BeatDue(now)) {
+    MORTAR_RETURN_IF_ERROR(SendToOthers(kTagHeartbeat, PackCounts(counters_.Own())));
+  }
   absl::Status alive = peers_.Check(now);
   if (!alive.ok()) FailAll(alive);
   return alive;

@@ -26,6 +26,7 @@
 #include "server/engine/job.h"
 #include "server/engine/job_rounds.h"
 #include "server/engine/peer_watch.h"
+#include "server/engine/rank_counters.h"
 #include "server/engine/rank_link.h"
 #include "server/engine/rank_messages.h"
 #include "server/engine/routing_window.h"
@@ -61,6 +62,9 @@ class Engine final : private RoundSink {
   // lost (PeerWatch), every job in flight then finished with that status; the caller aborts the
   // job, because the other ranks can't be told reliably.
   absl::Status Run();
+
+  // Every rank's counters (this rank's live, the others' from their heartbeats). Any thread.
+  const RankCounters& counters() const { return counters_; }
 
  private:
   // RoundSink: a rank's part of a round, to this rank's arena or in a message.
@@ -102,8 +106,9 @@ class Engine final : private RoundSink {
   bool Stopped() const;
   bool Idle() const;
   absl::Status StopAll();
-  // An empty message with `tag` to every other rank.
-  absl::Status SendToOthers(MessageTag tag);
+  // A message with `tag` and `payload` to every other rank.
+  absl::Status SendToOthers(MessageTag tag, const std::vector<char>& payload = {});
+  absl::Status HandleHeartbeat(int source, const std::vector<char>& buffer);
   // The job finishes now with `status` (its statistics so far) and is abandoned: its answers
   // still on their way are dropped when they come.
   static void GiveUp(JobRounds& rounds, absl::Status status);
@@ -115,6 +120,7 @@ class Engine final : private RoundSink {
   WorkShelf shelf_;
   RouteSizer route_sizer_;
   const RoundContext context_;
+  RankCounters counters_;
   RankLink link_;
   PeerWatch peers_;
   Wakeup wakeup_;

@@ -118,7 +118,7 @@ bool UnpackFacetWork(const std::vector<char>& buffer, UnpackedFacetWork& out) {
 absl::Status EvaluateFacetWork(const raycast::ItemTracer& tracer, const FacetQuerySpec& spec,
                                double offset, std::span<const FacetWorkItem> facets,
                                std::vector<raycast::TraceResult>& results,
-                               uint64_t& unreported_visits) {
+                               uint64_t& unreported_visits, uint64_t& rays_made) {
   // The facets as a block of their own, whose rays are the job's facet by facet.
   std::vector<uint64_t> ids(facets.size());
   std::vector<double> xyz(9 * facets.size());
@@ -130,6 +130,7 @@ absl::Status EvaluateFacetWork(const raycast::ItemTracer& tracer, const FacetQue
   auto shared_spec = std::make_shared<const FacetQuerySpec>(spec);
   const Job::RayMaker make = FacetRayMaker(block, shared_spec, offset);
   const size_t n = block->rays();
+  rays_made = n;
   std::vector<raycast::TraceItem> items(n);
   tbb::parallel_for(size_t{0}, (n + kMakeBlock - 1) / kMakeBlock, [&](size_t b) {
     const size_t first = b * kMakeBlock, count = std::min(kMakeBlock, n - first);

@@ -76,10 +76,11 @@ bool UnpackFacetWork(const std::vector<char>& buffer, UnpackedFacetWork& out);
 
 // On the owner: makes the facets' rays and traces them with `tracer` (Occluded, routed there).
 // `results` gets the rays that are occluded or must go on (ray_index: the ray's index in the job;
-// cursor: where its route goes on), `unreported_visits` the chunks traced for the others.
+// cursor: where its route goes on), `unreported_visits` the chunks traced for the others,
+// `rays_made` the rays made and traced.
 absl::Status EvaluateFacetWork(const raycast::ItemTracer& tracer, const FacetQuerySpec& spec,
                                double offset, std::span<const FacetWorkItem> facets,
                                std::vector<raycast::TraceResult>& results,
-                               uint64_t& unreported_visits);
+                               uint64_t& unreported_visits, uint64_t& rays_made);
 
 }  // namespace mortar::server

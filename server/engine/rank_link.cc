@@ -8,13 +8,18 @@
 
 namespace mortar::server {
 
-RankLink::RankLink(MPI_Comm comm, WorkShelf& shelf)
-    : comm_(comm), rank_(CommRank(comm)), ranks_(CommSize(comm)), shelf_(shelf) {}
+RankLink::RankLink(MPI_Comm comm, WorkShelf& shelf, RankCounters& counters)
+    : comm_(comm),
+      rank_(CommRank(comm)),
+      ranks_(CommSize(comm)),
+      shelf_(shelf),
+      counters_(counters) {}
 
 absl::Status RankLink::Send(int dest, int tag, std::vector<char> buffer) {
   if (buffer.size() > size_t(std::numeric_limits<int>::max())) {
     return Invariant(absl::StrCat("a message of ", buffer.size(), " bytes"));
   }
+  counters_.Sent(dest, buffer.size());
   sends_.push_back(PendingSend{MPI_REQUEST_NULL, std::move(buffer)});
   PendingSend& send = sends_.back();
   return MpiStatus(MPI_Isend(send.buffer.data(), static_cast<int>(send.buffer.size()), MPI_BYTE,
@@ -58,6 +63,7 @@ absl::StatusOr<std::optional<RankLink::Message>> RankLink::Receive() {
       MpiStatus(MPI_Recv(message.bytes.data(), bytes, MPI_BYTE, status.MPI_SOURCE, status.MPI_TAG,
                          comm_, MPI_STATUS_IGNORE),
                 "MPI_Recv"));
+  counters_.Received(message.source, message.bytes.size());
   return std::optional<Message>(std::move(message));
 }
 

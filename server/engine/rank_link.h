@@ -1,6 +1,7 @@
 // This rank's MPI traffic for the engine thread (the only thread that calls MPI): nonblocking
 // sends, each buffer owned by its pending send until it completes and then given back to the
-// shelf, and the messages waiting, received one at a time into a buffer from the shelf.
+// shelf, and the messages waiting, received one at a time into a buffer from the shelf. Every
+// message in and out is counted (RankCounters).
 #pragma once
 
 #include <mpi.h>
@@ -12,12 +13,14 @@
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "server/engine/job_rounds.h"
+#include "server/engine/rank_counters.h"
 
 namespace mortar::server {
 
 class RankLink {
  public:
-  RankLink(MPI_Comm comm, WorkShelf& shelf);
+  // `counters` must outlive the link.
+  RankLink(MPI_Comm comm, WorkShelf& shelf, RankCounters& counters);
 
   int rank() const { return rank_; }
   int ranks() const { return ranks_; }
@@ -52,6 +55,7 @@ class RankLink {
   const MPI_Comm comm_;
   const int rank_, ranks_;
   WorkShelf& shelf_;
+  RankCounters& counters_;
   std::list<PendingSend> sends_;
 };
 

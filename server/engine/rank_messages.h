@@ -19,7 +19,7 @@ enum MessageTag : int {
   kTagStop = 103,         // rank 0 → all: finish and finalise
   kTagStopRequest = 104,  // any rank → rank 0: this rank was signalled; please stop the job
   kTagFacetWork = 105,    // rank 0 → owner: facets whose rays it makes and traces (facet_work.h)
-  kTagHeartbeat = 109,    // any rank → all: still here (peer_watch.h); empty
+  kTagHeartbeat = 109,    // any rank → all: still here (peer_watch.h), with its RankCounts
 };
 
 // kIntersectAll: every crossing (raycast/crossings.h), up to WorkHeader::capacity a ray.

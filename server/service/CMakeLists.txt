@@ -11,6 +11,7 @@ add_library(mortar_server_service
   ray_service_jobs.cc
   ray_stream.cc
   security.cc
+  server_stats.cc
 )
 target_include_directories(mortar_server_service PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(mortar_server_service

@@ -13,6 +13,7 @@
 #include "server/service/facet_query.h"
 #include "server/service/facet_reader.h"
 #include "server/service/grpc_status.h"
+#include "server/service/server_stats.h"
 
 namespace mortar::server {
 namespace {
@@ -80,8 +81,11 @@ bool RayServiceImpl::WaitIdle(Clock::time_point until) const {
   return true;
 }
 
-void RayServiceImpl::SetReady(Engine* engine, v1::SceneInfo info) {
+void RayServiceImpl::SetReady(Engine* engine, v1::SceneInfo info, int rank,
+                              std::vector<int> gateways) {
   info_ = std::move(info);
+  rank_ = rank;
+  gateways_ = std::move(gateways);
   engine_.store(engine);
 }
 
@@ -155,6 +159,14 @@ grpc::Status RayServiceImpl::GetSceneInfo(grpc::ServerContext*, const v1::SceneI
     return ToGrpcStatus(absl::UnavailableError("the scene is still loading"));
   }
   *response = info_;
+  return grpc::Status::OK;
+}
+
+grpc::Status RayServiceImpl::GetStats(grpc::ServerContext*, const v1::StatsRequest*,
+                                      v1::ServerStats* response) {
+  const Engine* engine = engine_.load();
+  if (engine == nullptr) return ToGrpcStatus(absl::UnavailableError("the scene is still loading"));
+  *response = MakeServerStats(engine->counters(), rank_, gateways_, Clock::now());
   return grpc::Status::OK;
 }
 

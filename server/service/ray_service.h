@@ -42,8 +42,9 @@ class RayServiceImpl final : public RayServiceBase, private StreamHost {
   // Runs what the streams posted, then stops their thread.
   ~RayServiceImpl() override;
 
-  // Calls are answered UNAVAILABLE until the scene is resident on every rank.
-  void SetReady(Engine* engine, v1::SceneInfo info);
+  // Calls are answered UNAVAILABLE until the scene is resident on every rank. `gateways`: the
+  // ranks that serve gRPC (GetStats); `rank` this one.
+  void SetReady(Engine* engine, v1::SceneInfo info, int rank, std::vector<int> gateways);
   // New calls are refused (UNAVAILABLE) from now on; calls in flight finish.
   void SetStopping() { stopping_.store(true); }
   // After SetStopping(): true once no RayService call is in flight, false if `until` came first.
@@ -70,6 +71,8 @@ class RayServiceImpl final : public RayServiceBase, private StreamHost {
                                                       const v1::CameraRequest* request) override;
   grpc::Status GetSceneInfo(grpc::ServerContext* context, const v1::SceneInfoRequest* request,
                             v1::SceneInfo* response) override;
+  grpc::Status GetStats(grpc::ServerContext* context, const v1::StatsRequest* request,
+                        v1::ServerStats* response) override;
   // Read from the mesh file by rank 0 alone, in blocks of kFacetsPerBatch.
   grpc::Status GetFacets(grpc::ServerContext* context, const v1::FacetRequest* request,
                          grpc::ServerWriter<v1::FacetBatch>* writer) override;
@@ -151,7 +154,10 @@ class RayServiceImpl final : public RayServiceBase, private StreamHost {
   std::atomic<bool> stopping_{false};
   std::atomic<uint64_t> next_job_{1};
   mutable std::atomic<int> active_calls_{0};
-  v1::SceneInfo info_;  // written once, before engine_ is set
+  // Written once, before engine_ is set.
+  v1::SceneInfo info_;
+  int rank_ = 0;
+  std::vector<int> gateways_;
 
   // What the streams post (answers to encode and write once a job is done), run in order by one
   // thread of its own: a job finishes on the engine thread, which only moves messages.

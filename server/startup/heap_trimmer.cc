@@ -9,8 +9,9 @@
 
 namespace mortar::server {
 
-HeapTrimmer::HeapTrimmer(double interval_seconds, uint64_t base_bytes, const RayBudget* budget)
-    : base_(base_bytes), budget_(budget) {
+HeapTrimmer::HeapTrimmer(double interval_seconds, uint64_t base_bytes, const RayBudget* budget,
+                         const RankCounters* counters)
+    : base_(base_bytes), budget_(budget), counters_(counters) {
   if (interval_seconds > 0)
     thread_ = std::thread([this, interval_seconds] { Loop(interval_seconds); });
 }
@@ -78,6 +79,11 @@ void HeapTrimmer::Loop(double interval_seconds) {
     } else if (report) {
       spdlog::info("memory   RSS {:.1f} MiB; heap {:.1f} MiB in use, {:.1f} MiB free{}",
                    f.resident_bytes / kMiB, f.in_use_bytes / kMiB, f.free_bytes / kMiB, load);
+    }
+    if (report && counters_ != nullptr) {
+      for (const std::string& line : CounterLines(counters_->Report(now))) {
+        spdlog::info("counters {}", line);
+      }
     }
     if (report) next_report = now + std::chrono::minutes(10);
     lock.lock();

@@ -16,6 +16,7 @@
 #include <mutex>
 #include <thread>
 
+#include "server/engine/rank_counters.h"
 #include "server/engine/ray_budget.h"
 
 namespace mortar::server {
@@ -38,9 +39,10 @@ class HeapTrimmer {
  public:
   // Looks every `interval_seconds`; 0 or less: never (no thread). `base_bytes`: what is resident
   // outside the heap, by default ReadHeapFigures().base_bytes now. With `budget` (rank 0's), each
-  // memory line also gives the rays in flight now and the most so far, the load the heap serves.
+  // memory line also gives the rays in flight now and the most so far, the load the heap serves;
+  // with `counters`, every rank's counters follow it, a line each.
   explicit HeapTrimmer(double interval_seconds, uint64_t base_bytes = ReadHeapFigures().base_bytes,
-                       const RayBudget* budget = nullptr);
+                       const RayBudget* budget = nullptr, const RankCounters* counters = nullptr);
   // Stops the thread.
   ~HeapTrimmer();
   HeapTrimmer(const HeapTrimmer&) = delete;
@@ -61,6 +63,7 @@ class HeapTrimmer {
   bool stop_ = false;
   const uint64_t base_;
   const RayBudget* const budget_;
+  const RankCounters* const counters_;
   Stats stats_;
   std::thread thread_;
 };

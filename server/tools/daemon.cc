@@ -152,7 +152,7 @@ class Daemon {
   // calls in flight given --shutdown-grace, then the server shut down and the engine finished.
   void StartShutdown(Engine& engine);
   // Rank 0, once the engine has stopped: the server's end, the pid file, the last log line.
-  void Stopped(const HeapTrimmer& trimmer);
+  void Stopped(const HeapTrimmer& trimmer, const RankCounters& counters);
   // The engine failed (a rank lost, an MPI error): the job ends, on every rank.
   [[noreturn]] void Fail(const absl::Status& run);
 
@@ -312,11 +312,12 @@ void Daemon::ServeUntilStopped(ResidentScene& resident, const std::vector<RankFi
                 options_.RoutingWindow(CommSize(comm_)),
                 PeerTimes{peer_timeout / 10, peer_timeout});
   const HeapTrimmer trimmer(options_.heap_trim_seconds, ReadHeapFigures().base_bytes,
-                            rank_ == 0 ? &service_.budget() : nullptr);
+                            rank_ == 0 ? &service_.budget() : nullptr,
+                            rank_ == 0 ? &engine.counters() : nullptr);
   if (rank_ == 0) {
     v1::SceneInfo info = MakeSceneInfo(resident.scene(), figures, options_);
     LogSceneInfo(info);
-    service_.SetReady(&engine, std::move(info));
+    service_.SetReady(&engine, std::move(info), rank_, {0});
     engine.set_on_stop_requested([this, &engine] { StartShutdown(engine); });
     server_->GetHealthCheckService()->SetServingStatus(true);
     server_->GetHealthCheckService()->SetServingStatus(kServiceName, true);
@@ -328,7 +329,7 @@ void Daemon::ServeUntilStopped(ResidentScene& resident, const std::vector<RankFi
   if (!run.ok()) Fail(run);
   engine_.store(nullptr);
   if (shutdown_.joinable()) shutdown_.join();
-  if (rank_ == 0) Stopped(trimmer);
+  if (rank_ == 0) Stopped(trimmer, engine.counters());
 }
 
 void Daemon::Fail(const absl::Status& run) {
@@ -353,7 +354,7 @@ void Daemon::Fail(const absl::Status& run) {
   std::_Exit(1);
 }
 
-void Daemon::Stopped(const HeapTrimmer& trimmer) {
+void Daemon::Stopped(const HeapTrimmer& trimmer, const RankCounters& counters) {
   server_->Wait();
   if (!options_.pid_file.empty()) std::remove(options_.pid_file.c_str());
   const HeapTrimmer::Stats heap = trimmer.stats();
@@ -362,6 +363,9 @@ void Daemon::Stopped(const HeapTrimmer& trimmer) {
       "in use, {:.1f} MiB free at the last of {} checks; {} trims gave back {:.1f} MiB",
       service_.budget().peak(), options_.max_inflight_rays, heap.last.in_use_bytes / 1048576.0,
       heap.last.free_bytes / 1048576.0, heap.checks, heap.trims, heap.released_bytes / 1048576.0);
+  for (const std::string& line : CounterLines(counters.Report(std::chrono::steady_clock::now()))) {
+    spdlog::info("counters {}", line);
+  }
 }
 
 absl::Status Daemon::Serve() {

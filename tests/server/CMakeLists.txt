@@ -105,6 +105,8 @@ mortar_add_gtest(NAME server_job_test SOURCES job_test.cc LIBS mortar_server_eng
 mortar_add_gtest(NAME server_job_rounds_test SOURCES job_rounds_test.cc LIBS mortar_server_engine)
 mortar_add_gtest(NAME server_buffer_shelf_test SOURCES buffer_shelf_test.cc LIBS mortar_server_engine)
 mortar_add_gtest(NAME server_peer_watch_test SOURCES peer_watch_test.cc LIBS mortar_server_engine)
+mortar_add_gtest(NAME server_rank_counters_test SOURCES rank_counters_test.cc
+                 LIBS mortar_server_engine)
 
 # The halo files of a chunk cache: round trip, stale, short and damaged files.
 mortar_add_gtest(NAME server_halo_cache_test SOURCES halo_cache_test.cc LIBS mortar_server_startup)

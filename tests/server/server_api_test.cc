@@ -20,6 +20,7 @@
 #include "client/client.h"
 #include "client/ray_files.h"
 #include "mesh/mesh_reader.h"
+#include "raycast/trace_item.h"
 #include "tests/common/test_support.h"
 #include "tests/raycast/raycast_test_util.h"
 #include "tests/server/server_process.h"
@@ -323,6 +324,75 @@ TEST_F(ServerApi, ReflectionListsTheRayServiceAndHealth) {
   EXPECT_TRUE(status.ok()) << status.error_message();
   cq.Shutdown();
   while (cq.Next(&tag, &ok)) {
+  }
+}
+
+// GetStats' counters are counts the engine keeps, not estimates: one Intersect call's rays, once
+// every rank's heartbeat has brought its figures (polled until two answers a beat apart agree).
+TEST_F(ServerApi, GetStatsCountsOneCallsRaysOnEveryRank) {
+  auto stats = [&] {
+    grpc::ClientContext context;
+    context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(30));
+    v1::ServerStats out;
+    const grpc::Status status = stub_->GetStats(&context, v1::StatsRequest(), &out);
+    EXPECT_TRUE(status.ok()) << status.error_message();
+    return out;
+  };
+  auto rays_of = [](const v1::ServerStats& s) {
+    std::vector<std::array<uint64_t, 4>> rays;
+    for (const v1::RankCounters& r : s.ranks()) {
+      rays.push_back({r.rays_accepted(), r.rays_traced(), r.rays_forwarded(), r.answers_sent()});
+    }
+    return rays;
+  };
+  auto settled = [&] {
+    v1::ServerStats last = stats();
+    for (int tries = 0; tries < 100; ++tries) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(600));  // a beat is 0.5 s here
+      v1::ServerStats now = stats();
+      if (rays_of(now) == rays_of(last)) return now;
+      last = std::move(now);
+    }
+    ADD_FAILURE() << "the counters never settled: " << last.DebugString();
+    return last;
+  };
+  const v1::ServerStats before = settled();
+  ASSERT_EQ(before.ranks_size(), TestNp());
+  const size_t n = 900;
+  const std::vector<Ray> rays = DownRays(reference().bounds, n, 7);
+  size_t hits = 0;
+  for (const Ray& ray : rays) hits += reference().tracer->Intersect(ray).hit;
+  ASSERT_TRUE(server().client().Intersect(rays).ok());
+  const v1::ServerStats after = settled();
+  ASSERT_EQ(after.ranks_size(), TestNp());
+  EXPECT_EQ(after.answered_by(), 0u);
+  uint64_t traced = 0, traced_elsewhere = 0, answers_elsewhere = 0;
+  for (int r = 0; r < TestNp(); ++r) {
+    const v1::RankCounters& a = after.ranks(r);
+    const v1::RankCounters& b = before.ranks(r);
+    EXPECT_EQ(a.rank(), static_cast<uint32_t>(r));
+    EXPECT_FALSE(a.host().empty());
+    EXPECT_EQ(a.gateway(), r == 0);
+    EXPECT_EQ(a.mpi_bytes_sent_off_host(), 0u) << "one host";
+    EXPECT_GE(a.mpi_bytes_sent(), b.mpi_bytes_sent());
+    traced += a.rays_traced() - b.rays_traced();
+    if (r == 0) continue;
+    EXPECT_EQ(a.rays_accepted(), b.rays_accepted()) << "rank " << r << " is no gateway";
+    traced_elsewhere += a.rays_traced() - b.rays_traced();
+    answers_elsewhere += a.answers_sent() - b.answers_sent();
+  }
+  const v1::RankCounters& a0 = after.ranks(0);
+  const v1::RankCounters& b0 = before.ranks(0);
+  EXPECT_EQ(a0.rays_accepted() - b0.rays_accepted(), n);
+  EXPECT_GE(traced, hits) << "every ray that hits is traced at least once";
+  const uint64_t forwarded = a0.rays_forwarded() - b0.rays_forwarded();
+  EXPECT_EQ(traced_elsewhere, forwarded);
+  EXPECT_EQ(answers_elsewhere, forwarded);
+  if (TestNp() == 1) {
+    EXPECT_EQ(forwarded, 0u);
+  } else {
+    EXPECT_GT(forwarded, 0u);
+    EXPECT_GE(a0.mpi_bytes_sent() - b0.mpi_bytes_sent(), forwarded * sizeof(raycast::TraceItem));
   }
 }
 

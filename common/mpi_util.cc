@@ -128,4 +128,21 @@ absl::Status BroadcastString(MPI_Comm comm, std::string& s) {
   return MpiStatus(MPI_Bcast(s.data(), len, MPI_CHAR, 0, comm), "MPI_Bcast");
 }
 
+absl::StatusOr<std::vector<std::string>> AllgatherStrings(MPI_Comm comm, const std::string& mine) {
+  const int ranks = CommSize(comm);
+  std::vector<int> lengths(static_cast<size_t>(ranks));
+  int length = static_cast<int>(mine.size());
+  MORTAR_RETURN_IF_ERROR(MpiStatus(
+      MPI_Allgather(&length, 1, MPI_INT, lengths.data(), 1, MPI_INT, comm), "MPI_Allgather"));
+  std::vector<int> offsets(static_cast<size_t>(ranks), 0);
+  for (size_t r = 1; r < offsets.size(); ++r) offsets[r] = offsets[r - 1] + lengths[r - 1];
+  std::string all(static_cast<size_t>(offsets.back() + lengths.back()), '\0');
+  MORTAR_RETURN_IF_ERROR(MpiStatus(MPI_Allgatherv(mine.data(), length, MPI_CHAR, all.data(),
+                                                  lengths.data(), offsets.data(), MPI_CHAR, comm),
+                                   "MPI_Allgatherv"));
+  std::vector<std::string> out;
+  for (size_t r = 0; r < offsets.size(); ++r) out.push_back(all.substr(offsets[r], lengths[r]));
+  return out;
+}
+
 }  // namespace mortar

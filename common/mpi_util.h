@@ -45,6 +45,8 @@ absl::Status AgreeOnStatus(MPI_Comm comm, const absl::Status& local);
 
 // Collective: rank 0's `s` on every rank.
 absl::Status BroadcastString(MPI_Comm comm, std::string& s);
+// Collective: every rank's `mine`, in rank order, on every rank.
+absl::StatusOr<std::vector<std::string>> AllgatherStrings(MPI_Comm comm, const std::string& mine);
 
 // Element-wise sum/min/max across ranks, in place.
 absl::Status AllreduceSum(MPI_Comm comm, std::vector<uint64_t>& values);

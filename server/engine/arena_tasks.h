@@ -1,5 +1,5 @@
 // What this rank's tracing threads (a TBB arena) do for the engine thread, and what they hand
-// back to it: jobs prepared for their first round (rank 0), and the answers of trace tasks.
+// back to it: jobs prepared for their first round (the gateway), and the answers of trace tasks.
 // Every task ends by queueing its outcome and waking the engine thread, which takes them all
 // at once (TakeDone).
 #pragma once
@@ -57,7 +57,7 @@ class ArenaTasks {
   ArenaTasks(int rank, const raycast::ItemTracer& tracer, tbb::task_arena& arena, Wakeup& wakeup)
       : rank_(rank), tracer_(tracer), arena_(arena), wakeup_(wakeup) {}
 
-  // Rank 0: rounds->Prepare() in the arena, then the rounds go to the engine thread.
+  // The gateway: rounds->Prepare() in the arena, then the rounds go to the engine thread.
   void Prepare(std::unique_ptr<JobRounds> rounds);
   // A round's items for this rank's chunks; `results` and `crossings` are arrays to fill (the
   // shelf's). `header.capacity`: kIntersectAll's crossings a ray.

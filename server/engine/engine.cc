@@ -32,10 +32,12 @@ constexpr auto kMaxAloneSleep = std::chrono::microseconds(100000);
 
 Engine::Engine(MPI_Comm comm, const raycast::ChunkRouter& router, const raycast::ItemTracer& tracer,
                std::vector<int> owners, tbb::task_arena& arena, uint64_t routing_window,
-               PeerTimes peers)
+               PeerTimes peers, std::vector<int> gateways)
     : rank_(CommRank(comm)),
       ranks_(CommSize(comm)),
       owners_(std::move(owners)),
+      gateways_(std::move(gateways)),
+      gateway_(std::binary_search(gateways_.begin(), gateways_.end(), rank_)),
       context_{rank_, ranks_, &router, &owners_, tracer.TracesWholeRays(), &route_sizer_, &shelf_},
       counters_(rank_, GatherProcessorNames(comm), std::chrono::steady_clock::now()),
       link_(comm, shelf_, counters_),
@@ -221,6 +223,15 @@ absl::Status Engine::HandleMessage(RankLink::Message& message) {
       spdlog::info("rank {} asks to stop", message.source);
       stop_requested_.store(true);
       return absl::OkStatus();
+    case kTagDrain:
+      Drain();
+      return absl::OkStatus();
+    case kTagDrained:
+      ++gateways_drained_;
+      return absl::OkStatus();
+    case kTagReload:
+      if (on_reload_) on_reload_();
+      return absl::OkStatus();
     default:
       return Invariant(absl::StrCat("a message with tag ", message.tag));
   }
@@ -296,17 +307,49 @@ void Engine::Finish() {
   wakeup_.Notify();
 }
 
+void Engine::RequestReload() {
+  reload_requested_.store(true);
+  wakeup_.Notify();
+}
+
 absl::Status Engine::HandleStopRequest() {
   if (!stop_requested_.load() || stop_handled_) return absl::OkStatus();
   stop_handled_ = true;
   if (rank_ != 0) return link_.Send(0, kTagStopRequest, {});
+  Drain();
+  return SendToOtherGateways(kTagDrain);
+}
+
+void Engine::Drain() {
+  if (drained_ || !gateway_) return;
+  drained_ = true;
   if (on_stop_) on_stop_();
-  return absl::OkStatus();
+}
+
+absl::Status Engine::ReportDrained() {
+  if (rank_ == 0 || !gateway_ || drain_reported_ || !finish_.load() || !Idle()) {
+    return absl::OkStatus();
+  }
+  drain_reported_ = true;
+  return link_.Send(0, kTagDrained, {});
+}
+
+absl::Status Engine::HandleReloadRequest() {
+  if (!reload_requested_.exchange(false)) return absl::OkStatus();
+  if (gateway_ && on_reload_) on_reload_();
+  return SendToOtherGateways(kTagReload);
 }
 
 absl::Status Engine::SendToOthers(MessageTag tag, const std::vector<char>& payload) {
   for (int r = 0; r < ranks_; ++r) {
     if (r != rank_) MORTAR_RETURN_IF_ERROR(link_.Send(r, tag, payload));
+  }
+  return absl::OkStatus();
+}
+
+absl::Status Engine::SendToOtherGateways(MessageTag tag) {
+  for (int r : gateways_) {
+    if (r != rank_) MORTAR_RETURN_IF_ERROR(link_.Send(r, tag, {}));
   }
   return absl::OkStatus();
 }
@@ -358,7 +401,10 @@ bool Engine::Idle() const {
   return jobs_.empty() && window_.waiting() == 0 && tasks_.idle() && !link_.sending();
 }
 
-bool Engine::Stopped() const { return (rank_ == 0 ? finish_.load() : stop_received_) && Idle(); }
+bool Engine::Stopped() const {
+  if (rank_ != 0) return stop_received_ && Idle();
+  return finish_.load() && gateways_drained_ + 1 == gateways_.size() && Idle();
+}
 
 absl::Status Engine::Run() {
   auto sleep = kMinSleep;
@@ -368,6 +414,8 @@ absl::Status Engine::Run() {
     MORTAR_ASSIGN_OR_RETURN(bool local, DrainLocal());
     MORTAR_ASSIGN_OR_RETURN(bool sent, link_.TestSends());
     MORTAR_RETURN_IF_ERROR(HandleStopRequest());
+    MORTAR_RETURN_IF_ERROR(HandleReloadRequest());
+    MORTAR_RETURN_IF_ERROR(ReportDrained());
     if (Stopped()) break;
     const auto next_deadline = ExpireLateJobs();
     if (mpi || local || sent) {

@@ -1,8 +1,8 @@
 // FacetQuery's rays (mortar.v1, server/service/facet_query.h): a block of facets laid out as rays
 // (the sky rays, then one per sun direction the facet faces), made block by block on the tracing
 // threads exactly as mortar-query's client-side skyview and sun make them (common/facet_rays.h).
-// The engine's part: rank 0 makes the rays of a block (or, at np > 1, each facet's owner makes its
-// facets' rays, server/engine/facet_work.h).
+// The engine's part: the gateway makes the rays of a block (or, at np > 1, each facet's owner makes
+// its facets' rays, server/engine/facet_work.h).
 #pragma once
 
 #include <array>

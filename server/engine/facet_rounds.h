@@ -1,6 +1,6 @@
 // FacetQuery at np > 1 (server/engine/facet_work.h, job_rounds.h): round 1 sends each rank the
 // facets it owns, which makes their rays and traces them through its own chunks, answering only the
-// rays that are occluded or go on into chunks it does not hold. Rank 0 makes and routes those
+// rays that are occluded or go on into chunks it does not hold. The gateway makes and routes those
 // alone, when they first go on, and forwards them as any Occluded ray; every other ray is free.
 #pragma once
 

@@ -1,8 +1,8 @@
-// FacetQuery at np > 1, evaluated where the facets live: rank 0 finds the rank that owns each
+// FacetQuery at np > 1, evaluated where the facets live: the gateway finds the rank that owns each
 // facet (the chunk its centroid's Morton code falls in, FORMATS.md §2), sends each rank its
-// facets (kTagFacetWork), and that rank makes their rays (common/facet_rays.h, as rank 0 would)
-// and traces them through its own chunks. It answers only the rays that are occluded or that go
-// on into chunks it does not hold; rank 0 makes, routes and forwards those alone, as any
+// facets (kTagFacetWork), and that rank makes their rays (common/facet_rays.h, as the gateway
+// would) and traces them through its own chunks. It answers only the rays that are occluded or that
+// go on into chunks it does not hold; the gateway makes, routes and forwards those alone, as any
 // Occluded ray, and every other ray is free.
 #pragma once
 

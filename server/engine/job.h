@@ -1,4 +1,4 @@
-// One ray batch on rank 0 as the gRPC side holds it: what it asks (kind, rays, options,
+// One ray batch on the gateway as the gRPC side holds it: what it asks (kind, rays, options,
 // deadline), the handshake with the engine thread that answers it, and, once it has finished, its
 // answer, read-only. The engine's working set for the job (routes, rounds, merges) is not here:
 // it is the job's JobRounds (server/engine/job_rounds.h), which only the engine thread touches.
@@ -48,8 +48,8 @@ struct JobResult {
 
 // Where a job's rays come from; the engine picks its rounds by it (MakeJobRounds).
 enum class RaySource {
-  kGiven,         // decoded from a call
-  kMadeOnRank0,   // written by a RayMaker on rank 0's tracing threads (TraceCamera, FacetQuery)
+  kGiven,        // decoded from a call
+  kMadeOnRank0,  // written by a RayMaker on the gateway's tracing threads (TraceCamera, FacetQuery)
   kMadeByOwners,  // FacetQuery at np > 1: each facet's owner makes its rays
                   // (server/engine/facet_work.h)
 };
@@ -72,7 +72,8 @@ class Job {
   // its tracing threads rather than on the thread that submits it; unwritten until then.
   Job(uint64_t id, TraceKind kind, size_t count, RayMaker make, JobOptions options = {});
   // FacetQuery's Occluded job at np > 1: round 1 sends each rank the facets of `work` it owns,
-  // which it makes the rays of and traces; rank 0 makes (MakeRayAt) only the rays they forward.
+  // which it makes the rays of and traces; the gateway makes (MakeRayAt) only the rays they
+  // forward.
   Job(uint64_t id, size_t count, RayMaker make, std::shared_ptr<const FacetWork> work);
   Job(const Job&) = delete;
   Job& operator=(const Job&) = delete;
@@ -93,7 +94,7 @@ class Job {
   // Engine, once, in its arena before anything reads rays(): runs the RayMaker, if any, over
   // blocks of rays in parallel (tbb::parallel_for), then lets it go.
   void MakeRays();
-  // kMadeByOwners, instead of MakeRays: ray i alone, when rank 0 needs it to forward it.
+  // kMadeByOwners, instead of MakeRays: ray i alone, when the gateway needs it to forward it.
   const Ray& MakeRayAt(size_t i);
 
   // The rays of --max-inflight-rays this job holds, given back when it is destroyed (after its

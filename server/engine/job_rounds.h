@@ -1,4 +1,4 @@
-// The engine's working set for one job on rank 0: its routes, the round being laid out, the
+// The engine's working set for one job on the gateway: its routes, the round being laid out, the
 // answer being merged. The engine thread owns it from the job's admission to its completion (an
 // arena task prepares it in between), so that nothing else reads or writes it; the gRPC side sees
 // only the Job, and the answer once the job has finished. One kind of rounds per mode, chosen by
@@ -7,11 +7,12 @@
 //     one task traces every ray to the end of its route and writes the answers in place.
 //   - OneRankRounds (routed_rounds.h): one rank, a tracer that takes items (IntersectAll, a test's
 //     fake): one round, the tracer routing each ray itself.
-//   - RoutedRounds (routed_rounds.h): several ranks: rank 0 routes every ray, sends each owner its
+//   - RoutedRounds (routed_rounds.h): several ranks: the gateway routes every ray, sends each owner
+//   its
 //     run of chunks, merges the answers and sends the rays that may still find a nearer hit on to
 //     the next owner, round after round.
 //   - OwnerFacetRounds (facet_rounds.h): FacetQuery at np > 1: round 1 sends each rank the facets
-//     it owns, which makes and traces their rays; rank 0 routes only the rays they pass on.
+//     it owns, which makes and traces their rays; the gateway routes only the rays they pass on.
 #pragma once
 
 #include <atomic>
@@ -103,7 +104,7 @@ class JobRounds {
   Job& job() const { return *job_; }
 
   // Whether the job's rays count against the routing window (RoutingWindow): all but those traced
-  // whole, which route nothing on rank 0.
+  // whole, which route nothing on the gateway.
   virtual bool routed() const { return true; }
   // In the arena, before round 1 (nothing for a job that has given up): makes the rays unless
   // their owners do, sizes the answer and lays out round 1.

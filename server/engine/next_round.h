@@ -1,5 +1,5 @@
-// The coming round of a job as rank 0 lays it out: for each rank, the items it will trace, each
-// with the run of its route that rank holds (RouteHint into the rank's entries), so that the
+// The coming round of a job as the gateway lays it out: for each rank, the items it will trace,
+// each with the run of its route that rank holds (RouteHint into the rank's entries), so that the
 // owner need not route it again.
 #pragma once
 

@@ -13,7 +13,6 @@
 #include <type_traits>
 #include <vector>
 
-
 namespace mortar::server {
 
 struct RankCounts {
@@ -76,8 +75,8 @@ class RankCounters {
   const Clock::time_point start_;
   Atomics own_;
   mutable std::mutex mu_;
-  std::vector<RankCounts> peers_;              // under mu_
-  std::vector<Clock::time_point> heard_;       // under mu_
+  std::vector<RankCounts> peers_;         // under mu_
+  std::vector<Clock::time_point> heard_;  // under mu_
 };
 
 // One line a rank for the log: "rank 1 on mortar-h2: rays accepted 0, traced 52113, ...".

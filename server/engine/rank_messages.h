@@ -14,12 +14,15 @@
 namespace mortar::server {
 
 enum MessageTag : int {
-  kTagWork = 101,         // rank 0 → owner: rays to trace in the owner's chunks
-  kTagResult = 102,       // owner → rank 0: what it found and where each ray goes next
+  kTagWork = 101,         // gateway → owner: rays to trace in the owner's chunks
+  kTagResult = 102,       // owner → gateway: what it found and where each ray goes next
   kTagStop = 103,         // rank 0 → all: finish and finalise
   kTagStopRequest = 104,  // any rank → rank 0: this rank was signalled; please stop the job
-  kTagFacetWork = 105,    // rank 0 → owner: facets whose rays it makes and traces (facet_work.h)
+  kTagFacetWork = 105,    // gateway → owner: facets whose rays it makes and traces (facet_work.h)
   kTagHeartbeat = 109,    // any rank → all: still here (peer_watch.h), with its RankCounts
+  kTagDrain = 110,        // rank 0 → the other gateways: refuse new calls, finish those in flight
+  kTagDrained = 111,      // a gateway → rank 0: finished, and nothing of its calls in flight
+  kTagReload = 112,       // a signalled rank → the other gateways: read the token file again
 };
 
 // kIntersectAll: every crossing (raycast/crossings.h), up to WorkHeader::capacity a ray.
@@ -30,7 +33,7 @@ struct WorkHeader {
   uint32_t round = 0;
   TraceKind kind = TraceKind::kIntersect;
   uint64_t count = 0;     // TraceItems that follow, then as many RouteHints
-  uint64_t entries = 0;   // RouteEntries after the hints (rank 0 routed every item already)
+  uint64_t entries = 0;   // RouteEntries after the hints (the gateway routed every item already)
   uint32_t capacity = 0;  // kIntersectAll: the crossings kept a ray (max_hits + 1)
 };
 

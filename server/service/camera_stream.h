@@ -1,8 +1,8 @@
-// TraceCamera (FORMATS.md §5, common/camera.h): rank 0 generates a camera frame band by band, each
-// band of whole rows a job of the engine like a decoded RayBatch, and writes the bands' answers
-// in row order. Up to kStreamAhead bands are in flight while the front one is written. The rays
-// are made here, on rank 0, from the camera's few numbers: the client sends 100 bytes, not 48-72
-// a pixel; the ranks receive their rays as for any batch.
+// TraceCamera (FORMATS.md §5, common/camera.h): the gateway generates a camera frame band by band,
+// each band of whole rows a job of the engine like a decoded RayBatch, and writes the bands'
+// answers in row order. Up to kStreamAhead bands are in flight while the front one is written. The
+// rays are made here, on the gateway, from the camera's few numbers: the client sends 100 bytes,
+// not 48-72 a pixel; the ranks receive their rays as for any batch.
 #pragma once
 
 #include <grpcpp/grpcpp.h>

@@ -1,5 +1,5 @@
 // FacetQuery (mortar.v1): sky-view factors and sun visibility of facets, evaluated on the server.
-// Rank 0 reads each block of facets from the mesh file, lays out their rays
+// The gateway reads each block of facets from the mesh file, lays out their rays
 // (server/engine/facet_block.h) and hands the block to the engine as one Occluded job whose rays
 // are made on the tracing threads; the answer reduces each facet's flags to its values
 // (facet_answer.h, which also runs the adaptive rounds). Here: the request's checks.

@@ -1,4 +1,4 @@
-// The geometry of facets by global id, read by rank 0 from the mesh file for GetFacets: facets
+// The geometry of facets by global id, read by the gateway from the mesh file for GetFacets: facets
 // in blocks, their vertices by sorted unique id with neighbouring ids coalesced into one read.
 #pragma once
 

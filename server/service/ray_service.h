@@ -1,5 +1,5 @@
-// mortar.v1.RayService on rank 0: decodes and checks each batch, hands it to the engine as a job
-// with the call's deadline (or the server's own --request-timeout), and encodes the answer. No
+// mortar.v1.RayService on the gateway: decodes and checks each batch, hands it to the engine as a
+// job with the call's deadline (or the server's own --request-timeout), and encodes the answer. No
 // exception leaves a handler; every failure is a grpc::Status.
 #pragma once
 
@@ -73,12 +73,12 @@ class RayServiceImpl final : public RayServiceBase, private StreamHost {
                             v1::SceneInfo* response) override;
   grpc::Status GetStats(grpc::ServerContext* context, const v1::StatsRequest* request,
                         v1::ServerStats* response) override;
-  // Read from the mesh file by rank 0 alone, in blocks of kFacetsPerBatch.
+  // Read from the mesh file by the gateway, in blocks of kFacetsPerBatch.
   grpc::Status GetFacets(grpc::ServerContext* context, const v1::FacetRequest* request,
                          grpc::ServerWriter<v1::FacetBatch>* writer) override;
   static constexpr uint64_t kFacetsPerBatch = 65536;
-  // server/service/facet_query.h: blocks of facets read by rank 0, their rays made and traced as
-  // Occluded jobs, two blocks in flight.
+  // server/service/facet_query.h: blocks of facets read by the gateway, their rays made and traced
+  // as Occluded jobs, two blocks in flight.
   grpc::Status FacetQuery(grpc::ServerContext* context, const v1::FacetQueryRequest* request,
                           grpc::ServerWriter<v1::FacetValues>* writer) override;
 

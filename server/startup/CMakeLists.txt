@@ -3,6 +3,7 @@
 # describe it (SceneInfo). Builds on the engine (the heap trimmer reads the rays in flight).
 add_library(mortar_server_startup
   cpu_share.cc
+  gateway_plan.cc
   halo_cache.cc
   halo_exchange.cc
   heap_trimmer.cc

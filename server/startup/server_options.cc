@@ -37,11 +37,26 @@ void AddSceneOptions(CLI::App& app, ServerOptions& o) {
 }
 
 void AddEndpointOptions(CLI::App& app, ServerOptions& o) {
-  app.add_option("--listen", o.listen, "gRPC address of rank 0 (HOST:PORT; port 0: any free one)")
+  app.add_option("--listen", o.listen,
+                 "gRPC address of each gateway (HOST:PORT; port 0: any free one; 0.0.0.0:PORT: "
+                 "every address of the gateway's host)")
       ->capture_default_str()
       ->group(kEndpoint);
+  app.add_option("--gateways", o.gateways,
+                 "Ranks that serve gRPC: node (the lowest rank on each host), rank0, or all "
+                 "(every rank; with a port other than 0, the port plus the rank's place on its "
+                 "host); SceneInfo.gateways lists them")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"rank0", "node", "all"}))
+      ->group(AdvancedGroup("endpoint"));
   app.add_option("--pid-file", o.pid_file, "Write rank 0's pid here (signal it to stop)")
       ->group(kEndpoint);
+  app.add_option("--advertise-host", o.advertise_host,
+                 "The host clients reach each gateway by, in SceneInfo.gateways: a name or "
+                 "address, with {host} for the gateway's host name and {ip:CIDR} for its "
+                 "address within CIDR (default: --listen's host, or {host} for 0.0.0.0)")
+      ->type_name("PATTERN")
+      ->group(AdvancedGroup("endpoint"));
 }
 
 void AddSecurityOptions(CLI::App& app, ServerOptions& o) {

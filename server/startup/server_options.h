@@ -2,6 +2,7 @@
 // lists the ones an operator sets; --help-all adds the advanced groups.
 #pragma once
 
+#include <algorithm>
 #include <cstdint>
 #include <string>
 
@@ -28,6 +29,10 @@ struct ServerOptions {
   uint64_t max_exchange_bytes = uint64_t{512} << 20;
   std::string cache_dir;  // empty: partition in memory only
   std::string listen = "127.0.0.1:50051";
+  // Which ranks serve gRPC (server/startup/gateway_plan.h): rank0, node (each host's lowest rank)
+  // or all; and the host name or address clients reach a gateway by ("{host}", "{ip:CIDR}").
+  std::string gateways = "node";
+  std::string advertise_host;
   // Who may call (server/service/security.h): TLS from PEM files, mutual with a client CA;
   // bearer tokens.
   std::string tls_cert, tls_key, tls_client_ca;
@@ -41,13 +46,16 @@ struct ServerOptions {
   uint32_t max_rays_per_facet = 4096;           // FacetQuery: the largest rays_per_facet
   uint32_t max_sun_directions = 1440;           // FacetQuery: a day at one a minute
   uint64_t max_message_bytes = uint64_t{64} << 20;
-  // Rays rank 0 holds for calls at once (server/engine/ray_budget.h); 0: no cap.
+  // Rays each gateway holds for calls at once (server/engine/ray_budget.h); 0: no cap.
   uint64_t max_inflight_rays = uint64_t{1} << 24;
-  // Rays rank 0 routes at once (Engine::Submit's routing window); 0: kRoutingWindowPerRank a rank.
+  // Rays the gateways route at once, over all of them (Engine::Submit's routing window, each
+  // gateway an equal share); 0: kRoutingWindowPerRank a rank.
   uint64_t routing_window_rays = 0;
-  uint64_t RoutingWindow(int ranks) const {
-    return routing_window_rays > 0 ? routing_window_rays
-                                   : kRoutingWindowPerRank * static_cast<uint64_t>(ranks);
+  uint64_t RoutingWindow(int ranks, int gateway_count = 1) const {
+    const uint64_t total = routing_window_rays > 0
+                               ? routing_window_rays
+                               : kRoutingWindowPerRank * static_cast<uint64_t>(ranks);
+    return std::max<uint64_t>(1, total / static_cast<uint64_t>(gateway_count));
   }
   // gRPC's resource quota on rank 0: memory for connections and messages being read; 0: none.
   uint64_t max_grpc_memory = 0;

@@ -20,6 +20,7 @@
 #include <thread>
 
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_join.h"
 #include "common/file_io.h"
 #include "common/mpi_util.h"
 #include "common/status_macros.h"
@@ -27,6 +28,7 @@
 #include "server/service/ray_service.h"
 #include "server/service/security.h"
 #include "server/startup/cpu_share.h"
+#include "server/startup/gateway_plan.h"
 #include "server/startup/halo_cache.h"
 #include "server/startup/halo_exchange.h"
 #include "server/startup/heap_trimmer.h"
@@ -53,18 +55,21 @@ absl::Status WritePidFile(const std::string& path) {
   return writer.Commit();
 }
 
-// Rank 0's gRPC server, listening before the scene loads so that health can say NOT_SERVING.
+// A gateway's gRPC server on `listen`, listening before the scene loads so that health can say
+// NOT_SERVING; `port` gets the port it listens on.
 absl::StatusOr<std::unique_ptr<grpc::Server>> ListenForCalls(
-    const ServerOptions& options, RayServiceImpl& service, std::string& address,
+    const ServerOptions& options, const std::string& listen, RayServiceImpl& service, int& port,
     std::shared_ptr<TokenAuthProcessor>& tokens) {
-  MORTAR_ASSIGN_OR_RETURN(ListenSecurity security, MakeListenSecurity(options));
-  spdlog::info("security {}: {}", options.listen, security.description);
+  ServerOptions here = options;
+  here.listen = listen;
+  MORTAR_ASSIGN_OR_RETURN(ListenSecurity security, MakeListenSecurity(here));
+  spdlog::info("security {}: {}", listen, security.description);
   tokens = security.tokens;
   grpc::EnableDefaultHealthCheckService(true);
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   grpc::ServerBuilder builder;
-  int port = 0;
-  builder.AddListeningPort(options.listen, security.credentials, &port);
+  port = 0;
+  builder.AddListeningPort(listen, security.credentials, &port);
   builder.RegisterService(&service);
   builder.SetMaxReceiveMessageSize(static_cast<int>(options.max_message_bytes));
   grpc::ResourceQuota quota("mortard");
@@ -88,14 +93,9 @@ absl::StatusOr<std::unique_ptr<grpc::Server>> ListenForCalls(
   std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
   if (server == nullptr || port == 0) {
     return absl::UnavailableError(
-        absl::StrCat("cannot listen on ", options.listen, " (address in use or not local?)"));
+        absl::StrCat("cannot listen on ", listen, " (address in use or not local?)"));
   }
   server->GetHealthCheckService()->SetServingStatus(false);
-  const std::string host = options.listen.substr(0, options.listen.rfind(':'));
-  // Tests and scripts read this line to learn the port when --listen asked for port 0.
-  address = absl::StrCat(host, ":", port);
-  std::printf("mortard: listening on %s\n", address.c_str());
-  std::fflush(stdout);
   return server;
 }
 
@@ -129,8 +129,9 @@ class Daemon {
  private:
   void OnSignal(int signo);
   void ReloadTokens();
-  // Rank 0: the pid file and the gRPC server, listening before the scene loads so that health
-  // can say NOT_SERVING. Collective: every rank agrees on the outcome.
+  // Which ranks are gateways (PlanGateways); rank 0's pid file; each gateway's gRPC server,
+  // listening before the scene loads so that health can say NOT_SERVING. Collective: every rank
+  // agrees on the outcome and learns every gateway's address.
   absl::Status Listen();
   // Collective: this rank's chunks, from the mesh or the cache (`rebuild_reason`: why a cache
   // found unusable is rebuilt), with the prepared scenes the cache holds for them.
@@ -145,13 +146,14 @@ class Daemon {
   absl::StatusOr<std::unique_ptr<ResidentScene>> Build(SceneParts parts, tbb::task_arena& arena,
                                                        int threads,
                                                        std::vector<RankFigures>& figures);
-  // Serves until stopped: the engine's loop on every rank, calls on rank 0.
+  // Serves until stopped: the engine's loop on every rank, calls on each gateway.
   void ServeUntilStopped(ResidentScene& resident, const std::vector<RankFigures>& figures,
                          tbb::task_arena& arena);
-  // Rank 0, on the engine thread when a stop is asked: health NOT_SERVING, new calls refused,
+  // A gateway, on the engine thread when a stop is asked: health NOT_SERVING, new calls refused,
   // calls in flight given --shutdown-grace, then the server shut down and the engine finished.
   void StartShutdown(Engine& engine);
-  // Rank 0, once the engine has stopped: the server's end, the pid file, the last log line.
+  // A gateway, once the engine has stopped: the server's end; on rank 0 the pid file and the
+  // last log lines.
   void Stopped(const HeapTrimmer& trimmer, const RankCounters& counters);
   // The engine failed (a rank lost, an MPI error): the job ends, on every rank.
   [[noreturn]] void Fail(const absl::Status& run);
@@ -162,17 +164,24 @@ class Daemon {
   std::atomic<Engine*> engine_{nullptr};
   std::atomic<bool> stop_early_{false};
   std::mutex tokens_mu_;
-  std::shared_ptr<TokenAuthProcessor> tokens_;  // rank 0 with --token-file
+  std::shared_ptr<TokenAuthProcessor> tokens_;  // a gateway's with --token-file
   RayServiceImpl service_;
-  std::unique_ptr<grpc::Server> server_;  // rank 0
-  std::string address_;
+  GatewayPlan plan_;
+  std::unique_ptr<grpc::Server> server_;        // a gateway's
+  std::string address_;                         // a gateway's, as clients reach it
+  std::vector<std::string> gateway_addresses_;  // every gateway's, rank order
   std::thread shutdown_;
   SignalWatcher watcher_;  // last: its callback uses the members above
 };
 
 void Daemon::OnSignal(int signo) {
   if (signo == SIGHUP) {
-    ReloadTokens();
+    // Every gateway reads its token file again (the engine passes the word on).
+    if (Engine* e = engine_.load()) {
+      e->RequestReload();
+    } else {
+      ReloadTokens();
+    }
     return;
   }
   spdlog::info("rank {}: {} received; stopping gracefully", rank_,
@@ -194,20 +203,37 @@ void Daemon::ReloadTokens() {
 }
 
 absl::Status Daemon::Listen() {
+  absl::StatusOr<GatewayPlan> plan = PlanGateways(comm_, options_);
+  MORTAR_RETURN_IF_ERROR(AgreeOnStatus(comm_, plan.status()));
+  plan_ = *std::move(plan);
   absl::Status status;
-  if (rank_ == 0) {
-    status = options_.pid_file.empty() ? absl::OkStatus() : WritePidFile(options_.pid_file);
+  int port = 0;
+  if (rank_ == 0 && !options_.pid_file.empty()) status = WritePidFile(options_.pid_file);
+  if (plan_.here && status.ok()) {
     std::shared_ptr<TokenAuthProcessor> tokens;
-    if (status.ok()) {
-      absl::StatusOr<std::unique_ptr<grpc::Server>> server =
-          ListenForCalls(options_, service_, address_, tokens);
-      status = server.status();
-      if (server.ok()) server_ = *std::move(server);
-    }
+    absl::StatusOr<std::unique_ptr<grpc::Server>> server =
+        ListenForCalls(options_, plan_.listen, service_, port, tokens);
+    status = server.status();
+    if (server.ok()) server_ = *std::move(server);
     std::lock_guard<std::mutex> lock(tokens_mu_);
     tokens_ = std::move(tokens);
   }
-  return AgreeOnStatus(comm_, status);
+  if (server_ != nullptr) {
+    address_ = absl::StrCat(plan_.advertise_host, ":", port);
+    const std::string listening = absl::StrCat(ParseListen(plan_.listen)->host, ":", port);
+    // Tests and scripts read rank 0's line to learn the port when --listen asked for port 0.
+    if (rank_ == 0) {
+      std::printf("mortard: listening on %s\n", listening.c_str());
+    } else {
+      std::printf("mortard: gateway rank %d on %s listening on %s\n", rank_,
+                  ProcessorName().c_str(), listening.c_str());
+    }
+    std::fflush(stdout);
+  }
+  MORTAR_RETURN_IF_ERROR(AgreeOnStatus(comm_, status));
+  MORTAR_ASSIGN_OR_RETURN(std::vector<std::string> addresses, AllgatherStrings(comm_, address_));
+  for (int r : plan_.ranks) gateway_addresses_.push_back(addresses[static_cast<size_t>(r)]);
+  return absl::OkStatus();
 }
 
 absl::StatusOr<SceneParts> Daemon::ReadScene(tbb::task_arena& arena,
@@ -308,20 +334,34 @@ void Daemon::ServeUntilStopped(ResidentScene& resident, const std::vector<RankFi
                                tbb::task_arena& arena) {
   const auto peer_timeout = std::chrono::duration_cast<std::chrono::steady_clock::duration>(
       std::chrono::duration<double>(options_.peer_timeout_seconds));
+  const int gateways = static_cast<int>(plan_.ranks.size());
   Engine engine(comm_, resident.router(), resident.tracer(), resident.owners(), arena,
-                options_.RoutingWindow(CommSize(comm_)),
-                PeerTimes{peer_timeout / 10, peer_timeout});
+                options_.RoutingWindow(CommSize(comm_), gateways),
+                PeerTimes{peer_timeout / 10, peer_timeout}, plan_.ranks);
   const HeapTrimmer trimmer(options_.heap_trim_seconds, ReadHeapFigures().base_bytes,
-                            rank_ == 0 ? &service_.budget() : nullptr,
+                            plan_.here ? &service_.budget() : nullptr,
                             rank_ == 0 ? &engine.counters() : nullptr);
+  // Every gateway answers with rank 0's SceneInfo, so that answers are the same through each.
+  std::string info_bytes;
   if (rank_ == 0) {
     v1::SceneInfo info = MakeSceneInfo(resident.scene(), figures, options_);
+    for (const std::string& address : gateway_addresses_) info.add_gateways(address);
     LogSceneInfo(info);
-    service_.SetReady(&engine, std::move(info), rank_, {0});
+    info_bytes = info.SerializeAsString();
+  }
+  if (const absl::Status sent = BroadcastString(comm_, info_bytes); !sent.ok()) Fail(sent);
+  engine.set_on_reload([this] { ReloadTokens(); });
+  if (plan_.here) {
+    v1::SceneInfo info;
+    if (!info.ParseFromString(info_bytes)) Fail(Invariant("rank 0's SceneInfo does not parse"));
+    service_.SetReady(&engine, std::move(info), rank_, plan_.ranks);
     engine.set_on_stop_requested([this, &engine] { StartShutdown(engine); });
     server_->GetHealthCheckService()->SetServingStatus(true);
     server_->GetHealthCheckService()->SetServingStatus(kServiceName, true);
-    spdlog::info("serving  {} on {} ranks", address_, CommSize(comm_));
+  }
+  if (rank_ == 0) {
+    spdlog::info("serving  {} on {} ranks; gateways {}", address_, CommSize(comm_),
+                 absl::StrJoin(gateway_addresses_, ","));
   }
   engine_.store(&engine);
   if (stop_early_.load()) engine.RequestStop();
@@ -329,7 +369,7 @@ void Daemon::ServeUntilStopped(ResidentScene& resident, const std::vector<RankFi
   if (!run.ok()) Fail(run);
   engine_.store(nullptr);
   if (shutdown_.joinable()) shutdown_.join();
-  if (rank_ == 0) Stopped(trimmer, engine.counters());
+  if (plan_.here) Stopped(trimmer, engine.counters());
 }
 
 void Daemon::Fail(const absl::Status& run) {
@@ -356,6 +396,7 @@ void Daemon::Fail(const absl::Status& run) {
 
 void Daemon::Stopped(const HeapTrimmer& trimmer, const RankCounters& counters) {
   server_->Wait();
+  if (rank_ != 0) return;
   if (!options_.pid_file.empty()) std::remove(options_.pid_file.c_str());
   const HeapTrimmer::Stats heap = trimmer.stats();
   spdlog::info(

@@ -171,7 +171,7 @@ done
 export MORTAR_CLUSTER_HOSTFILE=$state/hostfile
 export MORTAR_CLUSTER_MPIRUN="mpirun --hostfile $state/hostfile $MORTAR_CLUSTER_MPIRUN_ARGS"
 export MORTAR_CLUSTER_DIR=$state MORTAR_CLUSTER_HOSTS=${addresses# }
-export MORTAR_CLUSTER_RANKS_PER_HOST=$per_host
+export MORTAR_CLUSTER_RANKS_PER_HOST=$per_host MORTAR_CLUSTER_SUBNET=$subnet.0/24
 if [ -n "$per_host_disk" ]; then export MORTAR_CLUSTER_LOCAL=$state/local; fi
 export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1
 export LD_LIBRARY_PATH=${LD_LIBRARY_PATH:-}

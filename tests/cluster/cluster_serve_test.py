@@ -2,8 +2,9 @@
 
 Run by CTest as `cluster.sh --hosts H --ranks-per-host R -- python3 cluster_serve_test.py`:
 a landscape with plants and materials; a reference mortard at np 1 in this (the root)
-namespace; then mortard on the H hosts (rank 0 on the first, listening on its own address),
-asked the same questions by mortar-query from the root namespace, over the bridge:
+namespace; then mortard on the H hosts (a gateway on each, listening on its host's addresses),
+asked the same questions by mortar-query from the root namespace, over the bridge, through
+every gateway SceneInfo.gateways lists (on a restart, through the last):
   Intersect and Occluded (one message), IntersectStream and OccludedStream (many), f32 and f64
   rays, IntersectAll, TraceCamera and the same frame through IntersectStream, FacetQuery (sky
   view and sun), GetFacets + Occluded (skyview --via-rays), SceneInfo.
@@ -20,8 +21,8 @@ import os
 import random
 import time
 
-from cluster_test_util import (Server, check, cluster, elapsed, landscape, log, main, query,
-                               ranks_by_host, read, run, workdir)
+from cluster_test_util import (BIN_DIR, Server, check, cluster, elapsed, landscape, log, main,
+                               query, ranks_by_host, read, run, workdir)
 
 CHUNK = ["--min-facets-per-chunk", "1500"]
 
@@ -83,9 +84,10 @@ def questions(d, bbox):
 
 def info_without_ranks(address):
     """SceneInfo less what depends on how many ranks hold the scene: their count and summaries,
-    each chunk's rank, and the bytes resident (halos differ with the partition)."""
+    each chunk's rank, the bytes resident (halos differ with the partition) and the gateways."""
     info = json.loads(query(address, ["info"]))
-    for key in ("ranks", "rank_summaries", "resident_bytes", "resident_bytes_per_facet"):
+    for key in ("ranks", "rank_summaries", "resident_bytes", "resident_bytes_per_facet",
+                "gateways"):
         check(key in info, f"SceneInfo has no {key}", json.dumps(info)[:1000])
         del info[key]
     for chunk in info["chunks"]:
@@ -135,6 +137,18 @@ def check_own_disks(hosts):
     log(f"each host's disk holds the manifest and its own chunks ({len(chunks)} in all)")
 
 
+def check_one_address_refused(mpirun, np, mesh, host, d):
+    """Gateways on every host cannot all listen on one host's address: mortard refuses, naming
+    the way out, before it loads anything."""
+    r = run(mpirun + ["-np", str(np), BIN_DIR + "/mortard", "--mesh", mesh, "--listen",
+                      host + ":0", "--allow-insecure"], timeout_s=120)
+    said = r.stdout
+    check(r.returncode != 0, f"mortard --listen {host}:0 on several hosts started", said)
+    for words in ("is one host's address", "0.0.0.0:PORT", "--gateways rank0"):
+        check(words in said, f"mortard's refusal of --listen {host}:0 does not say '{words}'", said)
+    log(f"--listen {host}:0 with a gateway on each host: refused, naming --gateways rank0")
+
+
 def test():
     c = cluster()
     mpirun, hosts, per_host, np = c.mpirun, c.hosts, c.per_host, c.np
@@ -147,20 +161,22 @@ def test():
         f.write("".join(f"{i}\n" for i in range(0, 43000, 97)))
     qs = questions(d, bbox)
 
+    check_one_address_refused(mpirun, np, mesh, hosts[0], d)
     local = [os.environ.get("MORTAR_MPIEXEC", "mpirun"), "-np", "1", "--bind-to", "none"]
     with Server(local, ["--mesh", mesh] + CHUNK, "127.0.0.1", d + "/np1.log",
                 d + "/np1.pid") as ref:
         ask(ref.address, qs, d + "/np1", "np 1")
         check(ref.stop() == 0, "the np 1 mortard did not exit 0", read(d + "/np1.log"))
 
-    # Rank 0 runs on the first host; it listens on every address of that host, and the client
-    # reaches it at the host's own address, across the bridge.
+    # A gateway on each host (--gateways node, the default) listens on every address of its host;
+    # the client reaches each at the host's own address, across the bridge, as SceneInfo.gateways
+    # gives it (--advertise-host {ip:SUBNET}).
     # The cache on storage every host shares, or (cluster.sh --per-host-disk) at one path that
     # is each host's own disk.
     own_disks = os.environ.get("MORTAR_CLUSTER_LOCAL")
     cache = own_disks + "/cache" if own_disks else d + "/cache"
     args = ["--mesh", mesh, "--listen", "0.0.0.0:0", "--allow-insecure", "--cache",
-            cache] + CHUNK
+            cache] + CHUNK + c.advertise
     label = f"{len(hosts)} hosts x {per_host}" + (", a cache on each host's disk" if own_disks
                                                   else "")
     starts = ["first start", "restart"]
@@ -189,12 +205,22 @@ def test():
                 # Its chunks were on the lost host's disk: the hosts left partition again.
                 check(rebuilt and "cache    wrote" in text,
                       f"{label}, {start}: the cache was not rebuilt", text)
-            ask(server.address, qs, f"{d}/{start.replace(' ', '_')}", f"{label}, {start}")
+            gateways = json.loads(query(server.address, ["info"]))["gateways"]
+            serving_hosts = sorted({h for h in hosts[:ranks // per_host]})
+            check(sorted(g.rsplit(":", 1)[0] for g in gateways) == serving_hosts,
+                  f"{label}: SceneInfo.gateways {gateways}, not one on each of {serving_hosts}")
+            # Every gateway on the first start; the last one on a restart.
+            asked = gateways if start == "first start" else gateways[-1:]
+            for g, address in enumerate(asked):
+                ask(address, qs, f"{d}/{start.replace(' ', '_')}_{g}",
+                    f"{label}, {start}, gateway {address}")
             code = server.stop()
             check(code == 0, f"{label}: mpirun exited {code} after SIGTERM", read(log_path))
         if own_disks and start == "first start":
             check_own_disks(hosts)
-        compare(d + "/np1", f"{d}/{start.replace(' ', '_')}", f"{label}, {start}")
+        for g, address in enumerate(asked):
+            compare(d + "/np1", f"{d}/{start.replace(' ', '_')}_{g}",
+                    f"{label}, {start}, gateway {address}")
     run(["rm", "-rf", d])
 
 

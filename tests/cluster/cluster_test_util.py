@@ -32,6 +32,8 @@ class Cluster:
         self.hosts = os.environ["MORTAR_CLUSTER_HOSTS"].split()  # the hosts' addresses
         self.per_host = int(os.environ.get("MORTAR_CLUSTER_RANKS_PER_HOST", "1"))
         self.np = len(self.hosts) * self.per_host
+        # What mortard advertises its gateways by: the hosts' names do not resolve here.
+        self.advertise = ["--advertise-host", "{ip:" + os.environ["MORTAR_CLUSTER_SUBNET"] + "}"]
 
 
 def cluster():

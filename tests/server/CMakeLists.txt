@@ -16,6 +16,12 @@ foreach(name correctness api lifecycle)
                       TIMEOUT 300)
 endforeach()
 
+# Gateways on every rank (--gateways all): the same answers through each, and the drained stop.
+add_executable(server_gateways_test server_gateways_test.cc)
+target_link_libraries(server_gateways_test PRIVATE mortar_server_test_support GTest::gtest_main)
+add_dependencies(server_gateways_test mortard)
+mortar_add_mpi_test(NAME server_gateways TARGET server_gateways_test DRIVER NP 2 3 TIMEOUT 300)
+
 # Who may call: tokens (SIGHUP reload), health, TLS and mutual TLS with certificates made by
 # openssl at test time, and the refusal to listen off loopback unprotected.
 add_executable(server_security_test server_security_test.cc)
@@ -105,6 +111,8 @@ mortar_add_gtest(NAME server_job_test SOURCES job_test.cc LIBS mortar_server_eng
 mortar_add_gtest(NAME server_job_rounds_test SOURCES job_rounds_test.cc LIBS mortar_server_engine)
 mortar_add_gtest(NAME server_buffer_shelf_test SOURCES buffer_shelf_test.cc LIBS mortar_server_engine)
 mortar_add_gtest(NAME server_peer_watch_test SOURCES peer_watch_test.cc LIBS mortar_server_engine)
+mortar_add_gtest(NAME server_gateway_plan_test SOURCES gateway_plan_test.cc
+                 LIBS mortar_server_startup)
 mortar_add_gtest(NAME server_rank_counters_test SOURCES rank_counters_test.cc
                  LIBS mortar_server_engine)
 

@@ -4,9 +4,11 @@
 add_library(mortar_server_engine
   arena_tasks.cc
   engine.cc
+  engine_travel.cc
   facet_block.cc
   facet_rounds.cc
   facet_work.cc
+  forwarded_rays.cc
   job.cc
   job_rounds.cc
   next_round.cc
@@ -14,9 +16,12 @@ add_library(mortar_server_engine
   rank_counters.cc
   rank_link.cc
   rank_messages.cc
+  ray_relay.cc
   ray_budget.cc
+  route_rays.cc
   routed_rounds.cc
   routing_window.cc
+  travel_messages.cc
   whole_rounds.cc
 )
 target_include_directories(mortar_server_engine PUBLIC ${PROJECT_SOURCE_DIR})

@@ -118,17 +118,36 @@ void ArenaTasks::TraceWhole(uint64_t job, uint32_t round, TraceKind kind, std::s
   });
 }
 
+void ArenaTasks::Relay(const RayRelay& relay, RelayWork work) {
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    ++tracing_;
+  }
+  auto owned = std::make_unique<RelayWork>(std::move(work));
+  arena_.enqueue([this, &relay, owned = std::move(owned)] {
+    relay.Run(*owned);
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      relayed_.push_back(std::move(*owned));
+      --tracing_;
+    }
+    wakeup_.Notify();
+  });
+}
+
 bool ArenaTasks::TakeDone(std::deque<std::unique_ptr<JobRounds>>& prepared,
-                          std::deque<TaskAnswer>& answers) {
+                          std::deque<TaskAnswer>& answers, std::deque<RelayWork>& relayed) {
   std::lock_guard<std::mutex> lock(mu_);
   prepared.swap(prepared_);
   answers.swap(answers_);
-  return !prepared.empty() || !answers.empty();
+  relayed.swap(relayed_);
+  return !prepared.empty() || !answers.empty() || !relayed.empty();
 }
 
 bool ArenaTasks::idle() const {
   std::lock_guard<std::mutex> lock(mu_);
-  return preparing_ == 0 && tracing_ == 0 && prepared_.empty() && answers_.empty();
+  return preparing_ == 0 && tracing_ == 0 && prepared_.empty() && answers_.empty() &&
+         relayed_.empty();
 }
 
 }  // namespace mortar::server

@@ -21,6 +21,7 @@
 #include "server/engine/facet_work.h"
 #include "server/engine/job_rounds.h"
 #include "server/engine/rank_messages.h"
+#include "server/engine/ray_relay.h"
 
 namespace mortar::server {
 
@@ -66,6 +67,8 @@ class ArenaTasks {
                   std::vector<raycast::Crossing> crossings);
   // Facet work (server/engine/facet_work.h): the facets' rays made and traced here.
   void TraceFacets(int reply_to, UnpackedFacetWork work, std::vector<raycast::TraceResult> results);
+  // Rays passed from owner to owner (ray_relay.h): `relay` runs `work` in the arena.
+  void Relay(const RayRelay& relay, RelayWork work);
   // Whole rays (ItemTracer::IntersectWholeRays / OccludedWholeRays), answers written in place
   // into `hits` or `occluded`, which must live until the answer is taken; the chunks traced come
   // back as extra_visits.
@@ -74,7 +77,8 @@ class ArenaTasks {
 
   // Engine thread: what is done since the last call (swapped into the caller's, which must be
   // empty); whether there was anything.
-  bool TakeDone(std::deque<std::unique_ptr<JobRounds>>& prepared, std::deque<TaskAnswer>& answers);
+  bool TakeDone(std::deque<std::unique_ptr<JobRounds>>& prepared, std::deque<TaskAnswer>& answers,
+                std::deque<RelayWork>& relayed);
   // Nothing being prepared or traced, and nothing done left to take.
   bool idle() const;
 
@@ -88,6 +92,7 @@ class ArenaTasks {
   mutable std::mutex mu_;
   std::deque<std::unique_ptr<JobRounds>> prepared_;
   std::deque<TaskAnswer> answers_;
+  std::deque<RelayWork> relayed_;
   int preparing_ = 0, tracing_ = 0;  // under mu_
 };
 

@@ -43,6 +43,7 @@ Engine::Engine(MPI_Comm comm, const raycast::ChunkRouter& router, const raycast:
       link_(comm, shelf_, counters_),
       peers_(rank_, counters_.hosts(), peers, std::chrono::steady_clock::now()),
       tasks_(rank_, tracer, arena, wakeup_),
+      relay_(rank_, tracer, router, owners_),
       window_(routing_window) {}
 
 void Engine::Submit(std::shared_ptr<Job> job) {
@@ -214,6 +215,10 @@ absl::Status Engine::HandleMessage(RankLink::Message& message) {
       return HandleResult(message.bytes);
     case kTagFacetWork:
       return HandleFacetWork(message.source, message.bytes);
+    case kTagTravel:
+      return HandleTravel(message.source, message.bytes);
+    case kTagArrival:
+      return HandleArrival(message.source, message.bytes);
     case kTagStop:
       stop_received_ = true;
       return absl::OkStatus();
@@ -283,10 +288,11 @@ absl::Status Engine::Answer(TaskAnswer& done) {
 
 absl::StatusOr<bool> Engine::DrainLocal() {
   // Into members, cleared after: a std::deque allocates even empty, and this runs every turn.
-  if (!tasks_.TakeDone(prepared_, answers_)) return false;
+  if (!tasks_.TakeDone(prepared_, answers_, relayed_)) return false;
   absl::Cleanup clear = [&] {
     prepared_.clear();
     answers_.clear();
+    relayed_.clear();
   };
   for (std::unique_ptr<JobRounds>& prepared : prepared_) {
     JobRounds& rounds = *prepared;
@@ -294,6 +300,7 @@ absl::StatusOr<bool> Engine::DrainLocal() {
     MORTAR_RETURN_IF_ERROR(StartRound(rounds));
   }
   for (TaskAnswer& done : answers_) MORTAR_RETURN_IF_ERROR(Answer(done));
+  for (RelayWork& work : relayed_) MORTAR_RETURN_IF_ERROR(Relayed(work));
   return true;
 }
 

@@ -78,6 +78,8 @@ class Engine final : private RoundSink {
  private:
   // RoundSink: a rank's part of a round, to this rank's arena or in a message.
   absl::Status TraceItems(int rank, const WorkHeader& header, RoundWork work) override;
+  absl::Status Travel(int rank, const TravelHeader& header,
+                      std::vector<raycast::TraceItem> items) override;
   absl::Status TraceFacets(int rank, uint64_t job, uint32_t round, const FacetWork& work,
                            std::vector<FacetWorkItem> facets) override;
   void TraceWhole(uint64_t job, uint32_t round, TraceKind kind, std::span<const Ray> rays,
@@ -102,6 +104,13 @@ class Engine final : private RoundSink {
   absl::Status HandleFacetWork(int source, const std::vector<char>& buffer);
   // A trace task's answer, to this rank's jobs or in a result message.
   absl::Status Answer(TaskAnswer& done);
+  // Rays that go from owner to owner: a message of them to trace here; what the relay decided
+  // (each ray on to its next owner, or its answer to its gateway); answers for this gateway.
+  absl::Status HandleTravel(int source, const std::vector<char>& buffer);
+  absl::Status Relayed(RelayWork& work);
+  absl::Status SendArrival(int origin, uint64_t job, const Arrival& arrival);
+  absl::Status HandleArrival(int source, const std::vector<char>& buffer);
+  absl::Status OnArrival(uint64_t job_id, const Arrival& arrival);
   // Forwards the stop request to rank 0, or on rank 0 drains every gateway; once.
   absl::Status HandleStopRequest();
   // A gateway: the stop callback, once.
@@ -144,6 +153,7 @@ class Engine final : private RoundSink {
   PeerWatch peers_;
   Wakeup wakeup_;
   ArenaTasks tasks_;
+  const RayRelay relay_;
   RoutingWindow window_;
 
   std::atomic<bool> stop_requested_{false};
@@ -154,6 +164,7 @@ class Engine final : private RoundSink {
   // DrainLocal's, kept: a std::deque allocates even empty, and this runs on every turn.
   std::deque<std::unique_ptr<JobRounds>> prepared_;
   std::deque<TaskAnswer> answers_;
+  std::deque<RelayWork> relayed_;
   bool stop_handled_ = false;
   bool drained_ = false;  // a gateway: its stop callback ran
   bool drain_reported_ = false;

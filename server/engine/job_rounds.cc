@@ -4,6 +4,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "server/engine/facet_rounds.h"
+#include "server/engine/forwarded_rays.h"
 #include "server/engine/ray_answers.h"
 #include "server/engine/routed_rounds.h"
 #include "server/engine/whole_rounds.h"
@@ -52,6 +53,14 @@ void JobRounds::Sent(int rank) {
   ++outstanding;
   rank_used_[rank] = 1;
 }
+
+void JobRounds::TracedOn(uint64_t ranks) {
+  for (size_t r = 0; r < rank_used_.size(); ++r) {
+    if (ranks & (uint64_t{1} << (r % 64))) rank_used_[r] = 1;
+  }
+}
+
+void JobRounds::Arrive(const Arrival&) { Fail(Invariant("owners' answers for a job of rounds")); }
 
 JobResult JobRounds::TakeResult() {
   ReleaseWork();
@@ -103,7 +112,15 @@ std::unique_ptr<JobRounds> MakeJobRounds(std::shared_ptr<Job> job, const RoundCo
     }
     return ForKind<OneRankRounds>(std::move(job), context);
   }
-  return ForKind<RoutedRounds>(std::move(job), context);
+  // Several ranks: rays go from owner to owner; IntersectAll's lists go round by round.
+  switch (job->kind()) {
+    case TraceKind::kIntersect:
+      return std::make_unique<ForwardedRays<NearestHits>>(std::move(job), context);
+    case TraceKind::kOccluded:
+      return std::make_unique<ForwardedRays<OcclusionFlags>>(std::move(job), context);
+    default:
+      return std::make_unique<RoutedRounds<CrossingLists>>(std::move(job), context);
+  }
 }
 
 }  // namespace mortar::server

@@ -11,6 +11,8 @@
 //   its
 //     run of chunks, merges the answers and sends the rays that may still find a nearer hit on to
 //     the next owner, round after round.
+//   - ForwardedRays (forwarded_rays.h): several ranks, Intersect and Occluded: the gateway sends
+//     each ray to the owner of its first chunk; owners pass it on and answer the gateway.
 //   - OwnerFacetRounds (facet_rounds.h): FacetQuery at np > 1: round 1 sends each rank the facets
 //     it owns, which makes and traces their rays; the gateway routes only the rays they pass on.
 #pragma once
@@ -30,6 +32,7 @@
 #include "server/engine/facet_work.h"
 #include "server/engine/job.h"
 #include "server/engine/rank_messages.h"
+#include "server/engine/travel_messages.h"
 
 namespace mortar::server {
 
@@ -59,10 +62,23 @@ struct RoundAnswer {
   uint64_t extra_visits = 0;  // chunks traced for rays without a result (facet work, whole rays)
 };
 
+// Answers of rays that went from owner to owner (forwarded_rays.h), from one owner: from a
+// kTagArrival message or from this rank.
+struct Arrival {
+  absl::Status status{};  // the owner's error: the job fails with it
+  std::span<const raycast::TraceResult> answers{};
+  uint64_t settled = 0;  // the rays of the job these answers (or the error) end
+  uint32_t max_hops = 0;
+  uint64_t ranks = 0;
+};
+
 // Where the rounds' work goes: the engine sends it to this rank's arena or to another rank.
 class RoundSink {
  public:
   virtual ~RoundSink() = default;
+  // Rays that go from owner to owner, their first hop: to `rank`'s relay (ray_relay.h).
+  virtual absl::Status Travel(int rank, const TravelHeader& header,
+                              std::vector<raycast::TraceItem> items) = 0;
   virtual absl::Status TraceItems(int rank, const WorkHeader& header, RoundWork work) = 0;
   virtual absl::Status TraceFacets(int rank, uint64_t job, uint32_t round, const FacetWork& work,
                                    std::vector<FacetWorkItem> facets) = 0;
@@ -117,6 +133,9 @@ class JobRounds {
   virtual void Merge(const RoundAnswer& answer) = 0;
   // The rays of the coming round so far (0 once the round is answered: the job is done).
   virtual uint64_t rays_going_on() const = 0;
+  // Engine thread, rays that go from owner to owner: one owner's answers (outstanding then goes
+  // down by arrival.settled). Other kinds of rounds get none: the job fails.
+  virtual void Arrive(const Arrival& arrival);
 
   // Engine thread, once, when the job is complete: the working arrays go back to the shelf, and
   // what the job found is moved out.
@@ -140,6 +159,8 @@ class JobRounds {
  protected:
   // Counts one message or task of the current round, to `rank`.
   void Sent(int rank);
+  // The ranks (bit r % 64: rank r) that traced rays of the job, for ranks_used.
+  void TracedOn(uint64_t ranks);
   // TakeResult's first step: the mode's working arrays go back to the shelf.
   virtual void ReleaseWork() {}
 

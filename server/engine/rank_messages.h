@@ -18,6 +18,8 @@ enum MessageTag : int {
   kTagResult = 102,       // owner → gateway: what it found and where each ray goes next
   kTagStop = 103,         // rank 0 → all: finish and finalise
   kTagStopRequest = 104,  // any rank → rank 0: this rank was signalled; please stop the job
+  kTagTravel = 106,       // gateway or owner → owner: rays to trace on, passed on (ray_relay.h)
+  kTagArrival = 107,      // owner → gateway: answers of the rays it finished
   kTagFacetWork = 105,    // gateway → owner: facets whose rays it makes and traces (facet_work.h)
   kTagHeartbeat = 109,    // any rank → all: still here (peer_watch.h), with its RankCounts
   kTagDrain = 110,        // rank 0 → the other gateways: refuse new calls, finish those in flight

@@ -1,11 +1,10 @@
 #include "server/engine/routed_rounds.h"
 
-#include <tbb/parallel_for.h>
-
 #include <algorithm>
 
 #include "common/check.h"
 #include "server/engine/ray_answers.h"
+#include "server/engine/route_rays.h"
 
 namespace mortar::server {
 namespace {
@@ -13,8 +12,6 @@ namespace {
 using raycast::RouteEntry;
 using raycast::TraceItem;
 using raycast::TraceResult;
-
-constexpr size_t kRouteBlock = 4096;
 
 TraceItem FirstItem(std::span<const Ray> rays, size_t i) {
   return TraceItem{rays[i], static_cast<uint32_t>(i), 0, double(rays[i].tfar), kNoFacet};
@@ -94,38 +91,10 @@ void RoutedRounds<Answers>::Prepare() {
 
 template <typename Answers>
 void RoutedRounds<Answers>::Route() {
-  const std::span<const Ray> rays = job().rays();
-  const size_t n = rays.size(), blocks = (n + kRouteBlock - 1) / kRouteBlock;
-  WorkShelf& shelf = *context_.shelf;
-  route_begin_ = shelf.Take<uint32_t>(n + 1);
-  route_begin_.assign(n + 1, 0);
-  // Each block's route array starts with room for the entries rays have had lately, so that it
-  // seldom grows by push_back.
-  std::vector<std::vector<RouteEntry>> block_routes(blocks);
-  tbb::parallel_for(size_t{0}, blocks, [&](size_t b) {
-    const size_t first = b * kRouteBlock, last = std::min(n, first + kRouteBlock);
-    uint32_t ends[kRouteBlock];
-    const size_t room = context_.route_sizer->Reserve(last - first);
-    block_routes[b] = shelf.Take<RouteEntry>(room);
-    block_routes[b].reserve(room);
-    context_.router->RouteAll(rays.subspan(first, last - first), block_routes[b], ends);
-    for (size_t i = first; i < last; ++i) {
-      route_begin_[i + 1] = ends[i - first] - (i == first ? 0 : ends[i - first - 1]);
-    }
-  });
-  for (size_t i = 0; i < n; ++i) route_begin_[i + 1] += route_begin_[i];
-  if (blocks == 1) {
-    routes_ = std::move(block_routes[0]);  // a stream's batches, most unary calls: no copy
-  } else {
-    routes_ = shelf.Take<RouteEntry>(route_begin_[n]);
-    routes_.reserve(route_begin_[n]);
-    for (auto& r : block_routes) {
-      routes_.insert(routes_.end(), r.begin(), r.end());
-      shelf.Give(std::move(r));
-    }
-  }
+  RayRoutes routed = RouteRays(job().rays(), context_);
+  route_begin_ = std::move(routed.begin);
+  routes_ = std::move(routed.entries);
   stats().chunk_candidates = routes_.size();
-  context_.route_sizer->Note(n, routes_.size());
 }
 
 template <typename Answers>
@@ -195,8 +164,6 @@ void RoutedRounds<Answers>::ReleaseWork() {
 template class OneRankRounds<NearestHits>;
 template class OneRankRounds<OcclusionFlags>;
 template class OneRankRounds<CrossingLists>;
-template class RoutedRounds<NearestHits>;
-template class RoutedRounds<OcclusionFlags>;
 template class RoutedRounds<CrossingLists>;
 
 }  // namespace mortar::server

@@ -31,10 +31,10 @@ class OneRankRounds final : public JobRounds {
   RoundWork work_;  // the round, until it is sent
 };
 
-// Several ranks: rank 0 routes every ray through the chunk boxes (in parallel blocks) and sends
-// each ray to the owner of its first chunk with its run of the route; the owners' answers merge
-// into the job's, and a ray whose next chunk may still hold a nearer hit goes on to its owner in
-// the next round. Rays that cross no chunk are finished misses.
+// Several ranks, IntersectAll: the gateway routes every ray through the chunk boxes (in parallel
+// blocks) and sends each ray to the owner of its first chunk with its run of the route; the owners'
+// answers merge into the job's, and a ray whose next chunk may still hold a nearer hit goes on to
+// its owner in the next round. Rays that cross no chunk are finished misses.
 template <typename Answers>
 class RoutedRounds final : public JobRounds {
  public:

@@ -285,22 +285,30 @@ TEST(EngineMpi, OccludedIsAnyWallWithinTfar) {
   });
 }
 
-TEST(EngineMpi, WithSeveralRanksEveryTraceGetsItsRoutesFromRank0) {
+// Rays go from owner to owner: no trace is handed a route (each owner routes the ray again from
+// its cursor), and the ray's gateway hears once, from the owner that finished it.
+TEST(EngineMpi, WithSeveralRanksRaysGoFromOwnerToOwnerEachRoutingThemAgain) {
   const int ranks = Ranks();
   RunEngine(
       Alternating(ranks), {7},
       [&](Engine& engine) {
+        const RankCounts before = engine.counters().Own();
         const auto job = Traced(engine, 4, TraceKind::kIntersect, {AlongX(-1, 1)});
         ASSERT_TRUE(job->status().ok()) << job->status();
         EXPECT_EQ(job->result().hits[0].facet, WallFacet(7));
+        EXPECT_EQ(job->result().stats.rounds, ranks == 1 ? 1u : kChunks) << "an owner run a chunk";
+        const RankCounts after = engine.counters().Own();
+        EXPECT_EQ(after.rays_accepted - before.rays_accepted, 1u);
+        // Chunk 0 is rank 0's: the first hop stays here, and rank 0 passes the ray on from each of
+        // its chunks before the wall's.
+        uint64_t passed_on = 0;
+        for (uint32_t c = 0; c < 7 && ranks > 1; ++c) passed_on += c % ranks == 0;
+        EXPECT_EQ(after.rays_forwarded - before.rays_forwarded, passed_on);
       },
       {},
       [&](const WallTracer& tracer, int rank) {
-        // Every rank traces part of the row. One rank alone is not routed on rank 0 (its tracer
-        // follows every route to the end); with more, every call carries its routes.
         EXPECT_GT(tracer.calls.load(), 0) << "rank " << rank;
-        EXPECT_EQ(tracer.hinted_calls.load(), ranks == 1 ? 0 : tracer.calls.load())
-            << "rank " << rank;
+        EXPECT_EQ(tracer.hinted_calls.load(), 0) << "rank " << rank;
       });
 }
 

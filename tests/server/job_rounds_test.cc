@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "server/engine/facet_rounds.h"
+#include "server/engine/forwarded_rays.h"
 #include "server/engine/ray_answers.h"
 #include "server/engine/routed_rounds.h"
 #include "server/engine/whole_rounds.h"
@@ -43,6 +44,17 @@ struct Sent {
 
 class RecordingSink final : public RoundSink {
  public:
+  absl::Status Travel(int rank, const TravelHeader& header,
+                      std::vector<raycast::TraceItem> items) override {
+    travelled.push_back({rank, header, std::move(items)});
+    return absl::OkStatus();
+  }
+  struct Hop {
+    int rank;
+    TravelHeader header;
+    std::vector<raycast::TraceItem> items;
+  };
+  std::vector<Hop> travelled;
   absl::Status TraceItems(int rank, const WorkHeader& header, RoundWork work) override {
     sent.push_back({rank, header, std::move(work)});
     return absl::OkStatus();
@@ -85,11 +97,13 @@ TEST_F(JobRoundsTest, TheModeFollowsTheRanksTheTracerTheKindAndTheRaySource) {
   EXPECT_TRUE(Is<WholeRays>(MakeJobRounds(intersect(), Context(1, true))));
   EXPECT_FALSE(MakeJobRounds(intersect(), Context(1, true))->routed());
   EXPECT_TRUE(Is<OneRankRounds<NearestHits>>(MakeJobRounds(intersect(), Context(1, false))));
-  EXPECT_TRUE(Is<RoutedRounds<NearestHits>>(MakeJobRounds(intersect(), Context(2, true))));
+  EXPECT_TRUE(Is<ForwardedRays<NearestHits>>(MakeJobRounds(intersect(), Context(2, true))));
+  EXPECT_TRUE(Is<RoutedRounds<CrossingLists>>(
+      MakeJobRounds(Rays(TraceKind::kIntersectAll, {AlongX(-1)}, 2), Context(2, false))));
   // Every hit is gathered by items, even where the tracer takes whole rays.
   EXPECT_TRUE(Is<OneRankRounds<CrossingLists>>(
       MakeJobRounds(Rays(TraceKind::kIntersectAll, {AlongX(-1)}, 2), Context(1, true))));
-  EXPECT_TRUE(Is<RoutedRounds<OcclusionFlags>>(
+  EXPECT_TRUE(Is<ForwardedRays<OcclusionFlags>>(
       MakeJobRounds(Rays(TraceKind::kOccluded, {AlongX(-1)}), Context(2, false))));
   const Job::RayMaker make = [](size_t first, size_t n, Ray* out) {
     for (size_t k = 0; k < n; ++k) out[k] = AlongX(double(first + k));
@@ -103,9 +117,10 @@ TEST_F(JobRoundsTest, TheModeFollowsTheRanksTheTracerTheKindAndTheRaySource) {
 }
 
 TEST_F(JobRoundsTest, RoutedRoundsSendEachOwnerItsRunAndForwardWhatMayStillFindANearerHit) {
-  // Crosses chunks 0-3; a ray that starts past the row crosses none and is a finished miss.
+  // IntersectAll with one hit a ray. Crosses chunks 0-3; a ray that starts past the row crosses
+  // none and is a finished miss.
   std::unique_ptr<JobRounds> rounds =
-      MakeJobRounds(Rays(TraceKind::kIntersect, {AlongX(-1), AlongX(9)}), Context(2, false));
+      MakeJobRounds(Rays(TraceKind::kIntersectAll, {AlongX(-1), AlongX(9)}, 1), Context(2, false));
   rounds->Prepare();
   EXPECT_EQ(rounds->stats().chunk_candidates, kChunks);
   EXPECT_EQ(rounds->rays_going_on(), 1u);
@@ -137,26 +152,95 @@ TEST_F(JobRoundsTest, RoutedRoundsSendEachOwnerItsRunAndForwardWhatMayStillFindA
   EXPECT_EQ(sink.sent[1].work.items[0].cursor, 1u);
   EXPECT_EQ(sink.sent[1].header.round, 2u);
 
-  // Rank 1 hits in chunk 1: nothing past it can be nearer.
+  // Rank 1 crosses a surface in chunk 1: the ray keeps one, so nothing past it counts.
   r.cursor = raycast::kRouteDone;
   r.found = 1;
-  r.hit.hit = true;
-  r.hit.t = 1.7;
-  r.hit.facet = 42;
+  raycast::Crossing crossing;
+  crossing.hit.hit = true;
+  crossing.hit.t = 1.7;
+  crossing.hit.facet = 42;
   --rounds->outstanding;
-  rounds->Merge(RoundAnswer{absl::OkStatus(), {&r, 1}});
+  rounds->Merge(RoundAnswer{absl::OkStatus(), {&r, 1}, {&crossing, 1}});
   EXPECT_EQ(rounds->rays_going_on(), 0u);
   const JobResult result = rounds->TakeResult();
-  ASSERT_EQ(result.hits.size(), 2u);
-  EXPECT_EQ(result.hits[0].facet, 42u);
-  EXPECT_FALSE(result.hits[1].hit);
+  ASSERT_EQ(result.crossing_count.size(), 2u);
+  EXPECT_EQ(result.crossing_count[0], 1u);
+  EXPECT_EQ(result.crossings[0].hit.facet, 42u);
+  EXPECT_EQ(result.crossing_count[1], 0u);
   EXPECT_EQ(result.stats.chunk_visits, 2u);
   EXPECT_EQ(result.stats.ranks_used, 2u);
 }
 
-TEST_F(JobRoundsTest, AnAnswerForARayThatWasNotSentFailsTheJob) {
+TEST_F(JobRoundsTest, ForwardedRaysSendEachRayToItsFirstOwnerAndTakeTheOwnersAnswers) {
+  // Ray 0 starts in chunk 0 (rank 0's), ray 1 in chunk 1 (rank 1's); ray 2 crosses no chunk.
+  std::unique_ptr<JobRounds> rounds = MakeJobRounds(
+      Rays(TraceKind::kIntersect, {AlongX(-1), AlongX(1.5), AlongX(9)}), Context(2, false));
+  rounds->Prepare();
+  EXPECT_EQ(rounds->stats().chunk_candidates, 4u + 3u);
+  RecordingSink sink;
+  ++rounds->stats().rounds;
+  ASSERT_TRUE(rounds->SendRound(sink).ok());
+  ASSERT_EQ(sink.travelled.size(), 2u);
+  EXPECT_EQ(sink.travelled[0].rank, 0);
+  EXPECT_EQ(sink.travelled[1].rank, 1);
+  ASSERT_EQ(sink.travelled[1].items.size(), 1u);
+  EXPECT_EQ(sink.travelled[1].items[0].ray_index, 1u);
+  EXPECT_EQ(sink.travelled[1].items[0].cursor, 0u);
+  EXPECT_EQ(sink.travelled[1].header.job, 7u);
+  EXPECT_EQ(rounds->outstanding, 2) << "a ray each";
+  EXPECT_TRUE(sink.sent.empty());
+
+  // Ray 1's owner answers first; ray 0 went through both ranks, three owner runs.
+  TraceResult r;
+  r.ray_index = 1;
+  r.cursor = raycast::kRouteDone;
+  r.visits = 2;
+  r.found = 1;
+  r.hit.hit = true;
+  r.hit.t = 0.5;
+  r.hit.facet = 9;
+  rounds->Arrive(Arrival{absl::OkStatus(), {&r, 1}, 1, 1, 0b10});
+  EXPECT_EQ(rounds->outstanding, 1);
+  r.ray_index = 0;
+  r.visits = 3;
+  r.hit.t = 2.25;
+  r.hit.facet = 11;
+  rounds->Arrive(Arrival{absl::OkStatus(), {&r, 1}, 1, 3, 0b11});
+  EXPECT_EQ(rounds->outstanding, 0);
+  const JobResult result = rounds->TakeResult();
+  ASSERT_EQ(result.hits.size(), 3u);
+  EXPECT_EQ(result.hits[0].facet, 11u);
+  EXPECT_EQ(result.hits[0].t, 2.25);
+  EXPECT_EQ(result.hits[1].facet, 9u);
+  EXPECT_FALSE(result.hits[2].hit);
+  EXPECT_EQ(result.stats.chunk_visits, 5u);
+  EXPECT_EQ(result.stats.rounds, 3u);
+  EXPECT_EQ(result.stats.ranks_used, 2u);
+}
+
+TEST_F(JobRoundsTest, AnOwnersErrorOrAnAnswerForARayNotSentFailsAForwardedJob) {
   std::unique_ptr<JobRounds> rounds =
       MakeJobRounds(Rays(TraceKind::kOccluded, {AlongX(-1)}), Context(2, false));
+  rounds->Prepare();
+  RecordingSink sink;
+  ASSERT_TRUE(rounds->SendRound(sink).ok());
+  TraceResult r;
+  r.ray_index = 5;
+  rounds->Arrive(Arrival{absl::OkStatus(), {&r, 1}, 1, 1, 1});
+  EXPECT_EQ(rounds->failure().code(), absl::StatusCode::kInternal);
+  EXPECT_NE(rounds->failure().message().find("not sent"), std::string::npos);
+  std::unique_ptr<JobRounds> other =
+      MakeJobRounds(Rays(TraceKind::kOccluded, {AlongX(-1)}), Context(2, false));
+  other->Prepare();
+  ASSERT_TRUE(other->SendRound(sink).ok());
+  other->Arrive(Arrival{absl::InternalError("rank 1: it broke"), {}, 1, 0, 0});
+  EXPECT_EQ(other->outstanding, 0);
+  EXPECT_EQ(other->failure().message(), "rank 1: it broke");
+}
+
+TEST_F(JobRoundsTest, AnAnswerForARayThatWasNotSentFailsTheJob) {
+  std::unique_ptr<JobRounds> rounds =
+      MakeJobRounds(Rays(TraceKind::kIntersectAll, {AlongX(-1)}, 1), Context(2, false));
   rounds->Prepare();
   TraceResult r;
   r.ray_index = 5;
@@ -165,7 +249,7 @@ TEST_F(JobRoundsTest, AnAnswerForARayThatWasNotSentFailsTheJob) {
   EXPECT_NE(rounds->failure().message().find("not sent"), std::string::npos);
   // A cursor past the ray's route is as bad.
   std::unique_ptr<JobRounds> other =
-      MakeJobRounds(Rays(TraceKind::kOccluded, {AlongX(-1)}), Context(2, false));
+      MakeJobRounds(Rays(TraceKind::kIntersectAll, {AlongX(-1)}, 1), Context(2, false));
   other->Prepare();
   r.ray_index = 0;
   r.cursor = kChunks;
@@ -185,7 +269,7 @@ TEST_F(JobRoundsTest, AJobPastItsDeadlineIsGivenUpAndNeverPrepared) {
 
 TEST_F(JobRoundsTest, TheWorkingArraysGoBackToTheShelfWhenTheJobIsDone) {
   std::unique_ptr<JobRounds> rounds =
-      MakeJobRounds(Rays(TraceKind::kIntersect, {AlongX(-1), AlongX(-2)}), Context(2, false));
+      MakeJobRounds(Rays(TraceKind::kIntersectAll, {AlongX(-1), AlongX(-2)}, 1), Context(2, false));
   rounds->Prepare();
   EXPECT_EQ(shelf_.kept_bytes(), 0u);
   rounds->TakeResult();

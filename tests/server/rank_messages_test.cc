@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "server/engine/facet_work.h"
+#include "server/engine/travel_messages.h"
 
 namespace mortar::server {
 namespace {
@@ -201,6 +202,73 @@ TEST(RankMessages, FacetWorkRoundTripsItsQueryAndFacets) {
   EXPECT_EQ(std::memcmp(got.facets.data(), work.facets.data(), 3 * sizeof(FacetWorkItem)), 0);
   EXPECT_FALSE(UnpackFacetWork(std::vector<char>(buffer.begin(), buffer.end() - 8), got));
   EXPECT_FALSE(UnpackFacetWork(std::vector<char>(10), got));
+}
+
+TEST(TravelMessages, AFirstHopCarriesItemsOnlyAndLaterHopsTheirStates) {
+  std::vector<TraceItem> items(3);
+  for (uint32_t i = 0; i < 3; ++i) {
+    items[i].ray_index = 10 + i;
+    items[i].cursor = i;
+    items[i].t_best = 1.5 * i;
+  }
+  std::vector<TravelState> states(3);
+  states[2].hops = 4;
+  states[2].visits = 9;
+  states[2].ranks = 0b101;
+  states[2].hit = 1;
+  states[2].u = 0.25f;
+  TravelHeader header{77, 2, TraceKind::kOccluded, 3, 0, 0};
+  std::vector<char> first, later;
+  PackTravel(header, items, {}, first);
+  EXPECT_EQ(first.size(), sizeof(TravelHeader) + 3 * sizeof(TraceItem));
+  header.with_states = 1;
+  PackTravel(header, items, states, later);
+  EXPECT_EQ(later.size(), first.size() + 3 * sizeof(TravelState));
+
+  TravelHeader got;
+  std::vector<TraceItem> got_items;
+  std::vector<TravelState> got_states;
+  ASSERT_TRUE(UnpackTravel(first, got, got_items, got_states));
+  EXPECT_EQ(got.job, 77u);
+  EXPECT_EQ(got.origin, 2);
+  EXPECT_EQ(got.kind, TraceKind::kOccluded);
+  EXPECT_EQ(std::memcmp(got_items.data(), items.data(), 3 * sizeof(TraceItem)), 0);
+  ASSERT_EQ(got_states.size(), 3u);
+  EXPECT_EQ(got_states[2].hops, 0) << "a first hop: every state untraced";
+  ASSERT_TRUE(UnpackTravel(later, got, got_items, got_states));
+  EXPECT_EQ(got_states[2].hops, 4);
+  EXPECT_EQ(got_states[2].visits, 9u);
+  EXPECT_EQ(got_states[2].ranks, 0b101u);
+  EXPECT_EQ(BestHit(got_items[2], got_states[2]).u, 0.25f);
+  EXPECT_EQ(BestHit(got_items[2], got_states[2]).t, 3.0);
+  later.pop_back();
+  EXPECT_FALSE(UnpackTravel(later, got, got_items, got_states));
+  EXPECT_FALSE(UnpackTravel(std::vector<char>(5), got, got_items, got_states));
+}
+
+TEST(TravelMessages, AnArrivalCarriesAnswersOrAnOwnersError) {
+  std::vector<TraceResult> answers(2);
+  answers[1].ray_index = 5;
+  answers[1].found = 1;
+  answers[1].hit.facet = 123;
+  const ArrivalHeader header{9, 0, 3, 2, 2, 0b11};
+  ArrivalHeader got;
+  std::vector<TraceResult> got_answers;
+  std::string text;
+  ASSERT_TRUE(UnpackArrival(PackArrival(header, answers), got, got_answers, text));
+  EXPECT_EQ(got.max_hops, 3u);
+  EXPECT_EQ(got.settled, 2u);
+  ASSERT_EQ(got_answers.size(), 2u);
+  EXPECT_EQ(got_answers[1].hit.facet, 123u);
+  ArrivalHeader failed = header;
+  failed.status_code = static_cast<int32_t>(absl::StatusCode::kInternal);
+  ASSERT_TRUE(UnpackArrival(PackArrivalError(failed, "rank 1: no"), got, got_answers, text));
+  EXPECT_EQ(text, "rank 1: no");
+  EXPECT_TRUE(got_answers.empty());
+  EXPECT_EQ(got.settled, 2u);
+  std::vector<char> short_answer = PackArrival(header, answers);
+  short_answer.resize(short_answer.size() - 1);
+  EXPECT_FALSE(UnpackArrival(short_answer, got, got_answers, text));
 }
 
 }  // namespace

@@ -366,7 +366,7 @@ TEST_F(ServerApi, GetStatsCountsOneCallsRaysOnEveryRank) {
   const v1::ServerStats after = settled();
   ASSERT_EQ(after.ranks_size(), TestNp());
   EXPECT_EQ(after.answered_by(), 0u);
-  uint64_t traced = 0, traced_elsewhere = 0, answers_elsewhere = 0;
+  uint64_t traced = 0, traced_elsewhere = 0, answers_elsewhere = 0, forwarded = 0;
   for (int r = 0; r < TestNp(); ++r) {
     const v1::RankCounters& a = after.ranks(r);
     const v1::RankCounters& b = before.ranks(r);
@@ -376,6 +376,7 @@ TEST_F(ServerApi, GetStatsCountsOneCallsRaysOnEveryRank) {
     EXPECT_EQ(a.mpi_bytes_sent_off_host(), 0u) << "one host";
     EXPECT_GE(a.mpi_bytes_sent(), b.mpi_bytes_sent());
     traced += a.rays_traced() - b.rays_traced();
+    forwarded += a.rays_forwarded() - b.rays_forwarded();
     if (r == 0) continue;
     EXPECT_EQ(a.rays_accepted(), b.rays_accepted()) << "rank " << r << " is no gateway";
     traced_elsewhere += a.rays_traced() - b.rays_traced();
@@ -385,14 +386,18 @@ TEST_F(ServerApi, GetStatsCountsOneCallsRaysOnEveryRank) {
   const v1::RankCounters& b0 = before.ranks(0);
   EXPECT_EQ(a0.rays_accepted() - b0.rays_accepted(), n);
   EXPECT_GE(traced, hits) << "every ray that hits is traced at least once";
-  const uint64_t forwarded = a0.rays_forwarded() - b0.rays_forwarded();
-  EXPECT_EQ(traced_elsewhere, forwarded);
-  EXPECT_EQ(answers_elsewhere, forwarded);
+  // Every trace on another rank is of a ray sent there; every ray sent is traced.
+  EXPECT_LE(traced_elsewhere, forwarded);
+  EXPECT_GE(traced, forwarded);
+  EXPECT_LE(answers_elsewhere, n) << "a ray is answered once";
   if (TestNp() == 1) {
     EXPECT_EQ(forwarded, 0u);
+    EXPECT_EQ(answers_elsewhere, 0u);
   } else {
     EXPECT_GT(forwarded, 0u);
-    EXPECT_GE(a0.mpi_bytes_sent() - b0.mpi_bytes_sent(), forwarded * sizeof(raycast::TraceItem));
+    EXPECT_GT(answers_elsewhere, 0u);
+    EXPECT_GE(a0.mpi_bytes_sent() - b0.mpi_bytes_sent(),
+              (a0.rays_forwarded() - b0.rays_forwarded()) * sizeof(raycast::TraceItem));
   }
 }
 

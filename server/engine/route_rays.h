@@ -1,0 +1,22 @@
+// Every ray of a job routed through the chunk boxes (ChunkRouter::RouteAll) in parallel blocks,
+// for the routed rounds and for the rays that go from owner to owner alike, so that the two
+// cannot route differently.
+#pragma once
+
+#include <cstdint>
+#include <span>
+#include <vector>
+
+#include "server/engine/job_rounds.h"
+
+namespace mortar::server {
+
+// Ray i's chunks in entry order are entries[begin[i], begin[i + 1]); both arrays come from the
+// context's shelf.
+struct RayRoutes {
+  std::vector<uint32_t> begin;
+  std::vector<raycast::RouteEntry> entries;
+};
+RayRoutes RouteRays(std::span<const Ray> rays, const RoundContext& context);
+
+}  // namespace mortar::server

@@ -1,0 +1,87 @@
+#include "server/engine/travel_messages.h"
+
+#include <algorithm>
+#include <cstring>
+
+namespace mortar::server {
+
+using raycast::TraceItem;
+using raycast::TraceResult;
+
+Hit BestHit(const TraceItem& item, const TravelState& state) {
+  Hit hit;
+  if (!state.hit) return hit;
+  hit.hit = true;
+  hit.t = item.t_best;
+  hit.facet = item.facet_best;
+  hit.u = state.u;
+  hit.v = state.v;
+  std::copy(state.normal, state.normal + 3, hit.normal);
+  hit.material = state.material;
+  return hit;
+}
+
+void SetBest(const Hit& hit, TraceItem& item, TravelState& state) {
+  state.hit = hit.hit ? 1 : 0;
+  item.t_best = hit.t;
+  item.facet_best = hit.facet;
+  state.u = hit.u;
+  state.v = hit.v;
+  std::copy(hit.normal, hit.normal + 3, state.normal);
+  state.material = hit.material;
+}
+
+size_t TravelMessageBytes(uint64_t rays, bool with_states) {
+  return sizeof(TravelHeader) +
+         rays * (sizeof(TraceItem) + (with_states ? sizeof(TravelState) : 0));
+}
+
+void PackTravel(const TravelHeader& header, std::span<const TraceItem> items,
+                std::span<const TravelState> states, std::vector<char>& out) {
+  out.resize(TravelMessageBytes(items.size(), header.with_states != 0));
+  char* p = out.data();
+  std::memcpy(p, &header, sizeof(header));
+  p += sizeof(header);
+  if (!items.empty()) std::memcpy(p, items.data(), items.size_bytes());
+  p += items.size_bytes();
+  if (header.with_states && !states.empty()) std::memcpy(p, states.data(), states.size_bytes());
+}
+
+bool UnpackTravel(const std::vector<char>& buffer, TravelHeader& header,
+                  std::vector<TraceItem>& items, std::vector<TravelState>& states) {
+  if (!UnpackHeader(buffer, header) || header.count > buffer.size() ||
+      buffer.size() != TravelMessageBytes(header.count, header.with_states != 0)) {
+    return false;
+  }
+  const char* p = buffer.data() + sizeof(TravelHeader);
+  items.resize(header.count);
+  if (header.count) std::memcpy(items.data(), p, header.count * sizeof(TraceItem));
+  p += header.count * sizeof(TraceItem);
+  states.assign(header.count, TravelState{});
+  if (header.with_states && header.count) {
+    std::memcpy(states.data(), p, header.count * sizeof(TravelState));
+  }
+  return true;
+}
+
+std::vector<char> PackArrival(const ArrivalHeader& header, std::span<const TraceResult> answers) {
+  return Pack(header, answers);
+}
+
+std::vector<char> PackArrivalError(ArrivalHeader header, const std::string& text) {
+  header.count = 0;
+  return Pack(header, std::span<const char>(text.data(), text.size()));
+}
+
+bool UnpackArrival(const std::vector<char>& buffer, ArrivalHeader& header,
+                   std::vector<TraceResult>& answers, std::string& text) {
+  if (!UnpackHeader(buffer, header)) return false;
+  if (header.status_code != 0) {
+    text.assign(buffer.begin() + sizeof(ArrivalHeader), buffer.end());
+    answers.clear();
+    return true;
+  }
+  return header.count <= buffer.size() && UnpackBody<ArrivalHeader>(buffer, header.count, answers);
+}
+
+}  // namespace mortar::server

@@ -2,8 +2,11 @@
 # common/ and proto/ alone: no MPI, no Embree.
 add_library(mortar_client
   client.cc
+  connect.cc
+  gateway_set.cc
+  gateway_pool.cc
   trace_camera.cc
-  facet_cursor.cc
+  facet_calls.cc
   multi_hit_file.cc
   csv_fields.cc
   grpc_status.cc

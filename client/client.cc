@@ -1,28 +1,21 @@
+// Client's ray calls: messages cut from the input, one message by the unary RPC, more streamed
+// (client/stream_call.h with one gateway, client/spread_stream.h with several).
 #include "client/client.h"
 
-#include <grpcpp/create_channel.h>
-#include <grpcpp/security/credentials.h>
-#include <grpcpp/support/channel_arguments.h>
-
 #include <algorithm>
-#include <chrono>
-#include <thread>
 
 #include "absl/cleanup/cleanup.h"
-#include "absl/strings/ascii.h"
 #include "absl/strings/str_cat.h"
-#include "absl/strings/str_split.h"
+#include "client/gateway_pool.h"
 #include "client/grpc_status.h"
 #include "client/rpc_messages.h"
+#include "client/spread_stream.h"
 #include "client/stream_call.h"
-#include "common/file_io.h"
 #include "common/status_macros.h"
-#include "grpc/health/v1/health.grpc.pb.h"
 
 namespace mortar::client {
 namespace {
 
-constexpr int kMaxMessageBytes = 1 << 30;
 constexpr uint64_t kGrpcDefaultMessageBytes = 4 << 20;
 constexpr uint64_t kMessageHeadroomBytes = 4096;
 // The largest message the client makes unless told otherwise: big enough that per-message costs
@@ -49,129 +42,79 @@ absl::Status FirstMessages(MessageSource& source, MessageSource::Message& first,
   return absl::OkStatus();
 }
 
-std::chrono::system_clock::time_point After(double seconds) {
-  return std::chrono::system_clock::now() +
-         std::chrono::microseconds(static_cast<int64_t>(seconds * 1e6));
+// The messages after the first two on one stream when there is one gateway (as before there
+// were several), else spread over a stream per gateway. `open` starts the RPC on a stub.
+template <typename Answer, typename Open, typename Deliver>
+absl::Status Stream(GatewayPool& pool, int max_in_flight, const char* what, const Open& open,
+                    MessageSource& source, MessageSource::Message first,
+                    MessageSource::Message second, Deliver& deliver) {
+  if (pool.size() > 1) {
+    SpreadStream<Answer> call(pool, what, open, max_in_flight);
+    return call.Run(source, std::move(first), std::move(second), deliver);
+  }
+  grpc::ClientContext context;
+  pool.Prepare(context, pool.CallDeadline());
+  StreamCall<Answer> call(
+      context, [&](grpc::ClientContext* c, auto* reactor) { open(pool.stub(0), c, reactor); },
+      max_in_flight);
+  return call.Run(source, std::move(first), std::move(second), deliver);
 }
 
-// TLS credentials when the options name a CA, else insecure ones.
-absl::StatusOr<std::shared_ptr<grpc::ChannelCredentials>> ChannelCredentials(
-    const ClientOptions& options, grpc::ChannelArguments& args) {
-  if (options.tls_ca.empty()) {
-    if (!options.tls_cert.empty() || !options.tls_key.empty() || !options.tls_server_name.empty()) {
-      return absl::InvalidArgumentError(
-          "a client certificate or TLS server name without a CA: give the CA (--tls-ca) too");
-    }
-    return grpc::InsecureChannelCredentials();
+// A ray RPC by its unary and streaming forms.
+template <typename Answer>
+struct RayRpc {
+  const char* name;
+  const char* stream_name;
+  grpc::Status (*unary)(GatewayPool::Stub& stub, grpc::ClientContext& context,
+                        const v1::RayBatch& batch, Answer* answer);
+  void (*stream)(GatewayPool::Stub& stub, grpc::ClientContext* context,
+                 grpc::ClientBidiReactor<v1::RayBatch, Answer>* reactor);
+};
+
+const RayRpc<v1::HitBatch> kIntersect{
+    "Intersect", "IntersectStream",
+    [](auto& stub, auto& context, const auto& batch, auto* answer) {
+      return stub.Intersect(&context, batch, answer);
+    },
+    [](auto& stub, auto* context, auto* reactor) {
+      stub.async()->IntersectStream(context, reactor);
+    }};
+const RayRpc<v1::OcclusionBatch> kOccluded{
+    "Occluded", "OccludedStream",
+    [](auto& stub, auto& context, const auto& batch, auto* answer) {
+      return stub.Occluded(&context, batch, answer);
+    },
+    [](auto& stub, auto* context, auto* reactor) {
+      stub.async()->OccludedStream(context, reactor);
+    }};
+const RayRpc<v1::MultiHitBatch> kIntersectAll{
+    "IntersectAll", "IntersectAllStream",
+    [](auto& stub, auto& context, const auto& batch, auto* answer) {
+      return stub.IntersectAll(&context, batch, answer);
+    },
+    [](auto& stub, auto* context, auto* reactor) {
+      stub.async()->IntersectAllStream(context, reactor);
+    }};
+
+// A call's messages: one goes by the unary RPC (whose errors name rays of the input), more
+// stream. The unary call moves to another gateway on UNAVAILABLE (GatewayPool::Unary).
+template <typename Answer, typename Deliver>
+absl::Status Send(GatewayPool& pool, int max_in_flight, const RayRpc<Answer>& rpc,
+                  MessageSource& source, MessageSource::Message first,
+                  MessageSource::Message second, Deliver& deliver) {
+  if (second.rays == 0) {
+    Answer answer;
+    MORTAR_RETURN_IF_ERROR(pool.Unary(rpc.name, first.rays, [&](auto& stub, auto& context) {
+      answer.Clear();
+      return rpc.unary(stub, context, first.batch, &answer);
+    }));
+    return deliver(answer, MessageInfo{0, 0, first.rays});
   }
-  if (options.tls_cert.empty() != options.tls_key.empty()) {
-    return absl::InvalidArgumentError(
-        "a client certificate needs its key and the key its certificate: give both");
-  }
-  grpc::SslCredentialsOptions ssl;
-  MORTAR_ASSIGN_OR_RETURN(ssl.pem_root_certs, ReadPemFile(options.tls_ca, "TLS CA"));
-  if (!options.tls_cert.empty()) {
-    MORTAR_ASSIGN_OR_RETURN(ssl.pem_cert_chain,
-                            ReadPemFile(options.tls_cert, "client certificate"));
-    MORTAR_ASSIGN_OR_RETURN(ssl.pem_private_key, ReadPemFile(options.tls_key, "client key"));
-  }
-  if (!options.tls_server_name.empty()) {
-    args.SetSslTargetNameOverride(options.tls_server_name);
-  }
-  return grpc::SslCredentials(ssl);
+  return Stream<Answer>(pool, max_in_flight, rpc.stream_name, rpc.stream, source, std::move(first),
+                        std::move(second), deliver);
 }
 
 }  // namespace
-
-absl::StatusOr<std::string> ReadClientToken(const std::string& path) {
-  absl::StatusOr<std::string> text = ReadWholeFile(path);
-  if (!text.ok()) {
-    return absl::FailedPreconditionError(
-        absl::StrCat("token file ", path, ": ", text.status().message()));
-  }
-  for (absl::string_view line : absl::StrSplit(*text, '\n')) {
-    line = absl::StripAsciiWhitespace(line);
-    if (!line.empty() && line.front() != '#') return std::string(line);
-  }
-  return absl::InvalidArgumentError(absl::StrCat("token file ", path, ": no token in it"));
-}
-
-absl::StatusOr<std::unique_ptr<Client>> Client::Connect(const ClientOptions& options) {
-  if (options.target.empty()) return absl::InvalidArgumentError("no server target given");
-  if (options.max_in_flight < 1) {
-    return absl::InvalidArgumentError("max_in_flight must be at least 1");
-  }
-  MORTAR_RETURN_IF_ERROR(ValidClientHitFields(options.hit_fields));
-  grpc::ChannelArguments args;
-  args.SetMaxReceiveMessageSize(kMaxMessageBytes);
-  args.SetMaxSendMessageSize(kMaxMessageBytes);
-  // A client started with (or before) its server should not sit out long reconnect backoffs.
-  // Not GRPC_ARG_MIN_RECONNECT_BACKOFF_MS: gRPC also takes it as the timeout of each connection
-  // attempt, and at 100 ms a loaded server's handshake failed calls with UNAVAILABLE.
-  args.SetInt(GRPC_ARG_INITIAL_RECONNECT_BACKOFF_MS, 100);
-  args.SetInt(GRPC_ARG_MAX_RECONNECT_BACKOFF_MS, 1000);
-  // During a call, a server that went silent (its host or its network gone) is noticed within
-  // 7 s instead of the kernel's TCP timeout: a ping every 4 s, 3 s for its answer, and pings go
-  // on while nothing else can be sent (gRPC stops after 2 such pings by default). mortard
-  // answers pings at any rate.
-  args.SetInt(GRPC_ARG_KEEPALIVE_TIME_MS, 4000);
-  args.SetInt(GRPC_ARG_KEEPALIVE_TIMEOUT_MS, 3000);
-  args.SetInt(GRPC_ARG_HTTP2_MAX_PINGS_WITHOUT_DATA, 0);
-  MORTAR_ASSIGN_OR_RETURN(std::shared_ptr<grpc::ChannelCredentials> credentials,
-                          ChannelCredentials(options, args));
-  std::shared_ptr<grpc::Channel> channel =
-      grpc::CreateCustomChannel(options.target, credentials, args);
-  if (channel == nullptr) {
-    return absl::InvalidArgumentError(absl::StrCat("cannot create a channel to ", options.target));
-  }
-  return std::unique_ptr<Client>(new Client(options, std::move(channel)));
-}
-
-Client::Client(ClientOptions options, std::shared_ptr<grpc::Channel> channel)
-    : options_(std::move(options)),
-      channel_(std::move(channel)),
-      stub_(v1::RayService::NewStub(channel_)) {}
-
-void Client::PrepareContext(grpc::ClientContext& context) const {
-  if (options_.deadline_seconds > 0) context.set_deadline(After(options_.deadline_seconds));
-  if (!options_.token.empty()) context.AddMetadata("authorization", "Bearer " + options_.token);
-}
-
-absl::Status Client::WaitForServing(double timeout_seconds) {
-  auto health = grpc::health::v1::Health::NewStub(channel_);
-  const auto deadline = std::chrono::steady_clock::now() +
-                        std::chrono::microseconds(static_cast<int64_t>(timeout_seconds * 1e6));
-  std::string last = "no answer";
-  for (;;) {
-    grpc::ClientContext context;
-    if (!options_.token.empty()) context.AddMetadata("authorization", "Bearer " + options_.token);
-    context.set_deadline(After(std::clamp(timeout_seconds, 0.05, 1.0)));
-    grpc::health::v1::HealthCheckRequest request;
-    grpc::health::v1::HealthCheckResponse response;
-    grpc::Status status = health->Check(&context, request, &response);
-    if (status.ok() && response.status() == grpc::health::v1::HealthCheckResponse::SERVING) {
-      return absl::OkStatus();
-    }
-    last = status.ok()
-               ? absl::StrCat(
-                     "health status ",
-                     grpc::health::v1::HealthCheckResponse::ServingStatus_Name(response.status()))
-               : absl::StrCat(absl::StatusCodeToString(ToAbslStatus(status).code()), ": ",
-                              status.error_message());
-    if (std::chrono::steady_clock::now() >= deadline) break;
-    std::this_thread::sleep_for(std::chrono::milliseconds(100));
-  }
-  return absl::DeadlineExceededError(absl::StrCat("server ", options_.target, " not SERVING after ",
-                                                  timeout_seconds, " s; last seen: ", last));
-}
-
-absl::StatusOr<v1::SceneInfo> Client::GetSceneInfo() {
-  grpc::ClientContext context;
-  PrepareContext(context);
-  v1::SceneInfo info;
-  MORTAR_RETURN_IF_ERROR(ToAbslStatus(stub_->GetSceneInfo(&context, {}, &info)));
-  return info;
-}
 
 absl::StatusOr<uint64_t> Client::RaysPerMessage() {
   if (options_.max_rays_per_message > 0) return options_.max_rays_per_message;
@@ -229,29 +172,12 @@ absl::Status Client::Run(bool occlusion, const RaySource& next, const HitSink* h
     return absl::OkStatus();
   };
 
-  grpc::ClientContext context;
-  PrepareContext(context);
-  const MessageInfo only{0, 0, first.rays};
-  if (second.rays == 0) {  // one message: the unary RPC, whose errors name rays of the input
-    if (occlusion) {
-      v1::OcclusionBatch answer;
-      MORTAR_RETURN_IF_ERROR(ToAbslStatus(stub_->Occluded(&context, first.batch, &answer)));
-      return deliver(answer, only);
-    }
-    v1::HitBatch answer;
-    MORTAR_RETURN_IF_ERROR(ToAbslStatus(stub_->Intersect(&context, first.batch, &answer)));
-    return deliver(answer, only);
-  }
   if (occlusion) {
-    StreamCall<v1::OcclusionBatch> call(
-        context, [this](auto* c, auto* reactor) { stub_->async()->OccludedStream(c, reactor); },
-        options_.max_in_flight);
-    return call.Run(source, std::move(first), std::move(second), deliver);
+    return Send(*pool_, options_.max_in_flight, kOccluded, source, std::move(first),
+                std::move(second), deliver);
   }
-  StreamCall<v1::HitBatch> call(
-      context, [this](auto* c, auto* reactor) { stub_->async()->IntersectStream(c, reactor); },
-      options_.max_in_flight);
-  return call.Run(source, std::move(first), std::move(second), deliver);
+  return Send(*pool_, options_.max_in_flight, kIntersect, source, std::move(first),
+              std::move(second), deliver);
 }
 
 absl::Status Client::IntersectBlocks(const RaySource& next, const HitSink& sink,
@@ -328,17 +254,8 @@ absl::Status Client::IntersectAllBlocks(const RaySource& next, uint32_t max_hits
     if (options_.progress) options_.progress(done, total_rays);
     return absl::OkStatus();
   };
-  grpc::ClientContext context;
-  PrepareContext(context);
-  if (second.rays == 0) {
-    v1::MultiHitBatch answer;
-    MORTAR_RETURN_IF_ERROR(ToAbslStatus(stub_->IntersectAll(&context, first.batch, &answer)));
-    return deliver(answer, MessageInfo{0, 0, first.rays});
-  }
-  StreamCall<v1::MultiHitBatch> call(
-      context, [this](auto* c, auto* reactor) { stub_->async()->IntersectAllStream(c, reactor); },
-      options_.max_in_flight);
-  return call.Run(source, std::move(first), std::move(second), deliver);
+  return Send(*pool_, options_.max_in_flight, kIntersectAll, source, std::move(first),
+              std::move(second), deliver);
 }
 
 absl::StatusOr<MultiHits> Client::IntersectAll(std::span<const Ray> rays, uint32_t max_hits) {
@@ -358,71 +275,6 @@ absl::StatusOr<MultiHits> Client::IntersectAll(std::span<const Ray> rays, uint32
       },
       rays.size()));
   return all;
-}
-
-absl::Status Client::FacetQuery(const v1::FacetQueryRequest& request, const FacetValuesSink& sink) {
-  last_stats_.Clear();
-  constexpr int kIdsPerCall = 1 << 20;
-  uint64_t total = request.ids_size();
-  if (request.ids_size() == 0) {
-    MORTAR_ASSIGN_OR_RETURN(v1::SceneInfo info, GetSceneInfo());
-    total = request.count() > 0                    ? request.count()
-            : request.first() < info.facet_count() ? info.facet_count() - request.first()
-                                                   : 0;
-  }
-  const size_t dirs = static_cast<size_t>(request.sun_directions_size());
-  uint64_t done = 0, block = 0;
-  for (int first_id = 0; first_id == 0 || first_id < request.ids_size(); first_id += kIdsPerCall) {
-    v1::FacetQueryRequest part = request;
-    uint64_t expected = total;
-    if (request.ids_size() > 0) {
-      const int n = std::min(kIdsPerCall, request.ids_size() - first_id);
-      part.clear_ids();
-      part.mutable_ids()->Add(request.ids().begin() + first_id,
-                              request.ids().begin() + first_id + n);
-      expected = static_cast<uint64_t>(n);
-    }
-    grpc::ClientContext context;
-    PrepareContext(context);
-    std::unique_ptr<grpc::ClientReader<v1::FacetValues>> reader = stub_->FacetQuery(&context, part);
-    v1::FacetValues values;
-    uint64_t got = 0;
-    absl::Status local;
-    while (reader->Read(&values)) {
-      const size_t m = static_cast<size_t>(values.ids_size());
-      const size_t sky = request.rays_per_facet() > 0 ? m : 0;
-      if (m == 0 || got + m > expected || static_cast<size_t>(values.skyview_size()) != sky ||
-          values.lit().size() != m * dirs) {
-        local = absl::InternalError(
-            absl::StrCat("FacetQuery block ", block, ": ", m, " ids, ", values.skyview_size(),
-                         " skyview values and ", values.lit().size(), " lit flags (expected ", sky,
-                         " and ", m * dirs, ", at most ", expected - got, " facets left)"));
-        break;
-      }
-      AddStats(values.stats(), last_stats_);
-      local = sink(values);
-      if (!local.ok()) break;
-      got += m;
-      done += m;
-      ++block;
-      if (options_.progress) options_.progress(done, total);
-    }
-    if (!local.ok()) context.TryCancel();
-    const grpc::Status status = reader->Finish();
-    if (!local.ok()) return local;
-    MORTAR_RETURN_IF_ERROR(ToAbslStatus(status));
-    if (got != expected) {
-      return absl::InternalError(
-          absl::StrCat("FacetQuery: the server answered ", got, " of ", expected, " facets"));
-    }
-    if (request.ids_size() == 0) break;
-  }
-  return absl::OkStatus();
-}
-
-std::unique_ptr<FacetCursor> Client::OpenFacets(const v1::FacetRequest& request) {
-  return std::make_unique<FacetCursor>(*stub_, request,
-                                       [this](grpc::ClientContext& c) { PrepareContext(c); });
 }
 
 }  // namespace mortar::client

@@ -29,12 +29,18 @@ namespace mortar::client {
 enum class RayPrecision { kAuto, kF32, kF64 };
 
 struct ClientOptions {
-  std::string target;           // "host:port" or any gRPC target string
+  // The server: one gateway as `target` ("host:port" or any gRPC target string), or several as
+  // `targets` (SceneInfo.gateways lists a server's), not both. Given several, the client sends
+  // each call, and each streamed message, to the gateway with the fewest rays in flight, and
+  // moves it to another when one answers UNAVAILABLE (which then rests 1 s, doubling to 8 s);
+  // every gateway gives the same answers.
+  std::string target;
+  std::vector<std::string> targets;
   double deadline_seconds = 0;  // per call (a whole stream is one call); 0 = none
   // 0: derive from the server's SceneInfo as
   // min(max_batch_rays, (max_message_bytes - 4096) / 72, 65536).
   uint64_t max_rays_per_message = 0;
-  int max_in_flight = 4;  // streamed messages written ahead of their answers
+  int max_in_flight = 4;  // streamed messages written ahead of their answers, per gateway
   // The HitBatch fields Intersect asks for (common/hit_fields.h; RayBatch.hit_fields): the
   // others stay at Hit's defaults (t = +inf, facet 2^64-1, u = v = 0, normal 0, material 0).
   // Must name t, facet, material or normals, so that a hit is told from a miss.
@@ -78,17 +84,22 @@ using MultiHitSink = std::function<absl::Status(const MultiHits&)>;
 // Receives one block of FacetQuery's answer, its shape checked against the request.
 using FacetValuesSink = std::function<absl::Status(const mortar::v1::FacetValues&)>;
 
+class GatewayPool;  // client/gateway_pool.h
+
 class Client {
  public:
-  // Creates the channel (insecure, message limits raised to 1 GiB: the server enforces its own).
-  // Does not wait for the server.
+  // Creates a channel per target (message limits raised to 1 GiB: the server enforces its own).
+  // Does not wait for the server. INVALID_ARGUMENT names a bad target or option.
   static absl::StatusOr<std::unique_ptr<Client>> Connect(const ClientOptions& options);
+  ~Client();
 
-  // Polls grpc.health.v1.Health/Check (service "") until SERVING; on timeout the error says
-  // what was seen last.
+  // Polls grpc.health.v1.Health/Check (service "") of every target until each is SERVING; on
+  // timeout the error names those that are not and what was seen last of each.
   absl::Status WaitForServing(double timeout_seconds);
 
   absl::StatusOr<mortar::v1::SceneInfo> GetSceneInfo();
+  // Every rank's counters (GetStats), from whichever gateway answers.
+  absl::StatusOr<mortar::v1::ServerStats> GetStats();
 
   // Closest hit of every ray, in ray order.
   absl::StatusOr<std::vector<Hit>> Intersect(std::span<const Ray> rays);
@@ -103,6 +114,9 @@ class Client {
   // Streaming forms for inputs of any size. `next` may be called from a helper thread, `sink`
   // and the progress callback are called from the calling thread; none concurrently with itself.
   // Errors from `next` and `sink` are returned unchanged. `total_rays` only feeds progress.
+  // With several targets the messages go out on a stream per gateway and the answers still come
+  // to `sink` in ray order; a stream ending UNAVAILABLE has its unanswered messages resent on
+  // the others.
   absl::Status IntersectBlocks(const RaySource& next, const HitSink& sink, uint64_t total_rays = 0);
   absl::Status OccludedBlocks(const RaySource& next, const OcclusionSink& sink,
                               uint64_t total_rays = 0);
@@ -117,7 +131,9 @@ class Client {
   // Per-facet sky-view factors and sun visibility evaluated on the server (FacetQuery): the
   // request's facets in order, block by block to `sink`. A list of more than 2^20 ids goes as
   // several calls. Each block's shape (ids, skyview and lit values per facet) is checked
-  // (INTERNAL naming the block); progress counts facets.
+  // (INTERNAL naming the block); progress counts facets. A call that ends UNAVAILABLE goes on on
+  // another gateway from the first facet not yet answered: a facet's values depend on its id and
+  // the request alone, so the blocks are those one call would have given.
   absl::Status FacetQuery(const mortar::v1::FacetQueryRequest& request,
                           const FacetValuesSink& sink);
 
@@ -125,7 +141,9 @@ class Client {
   // of every pixel, row-major from the top-left, into `hits` (width x height slots), with the
   // options' hit_fields. Bit for bit the frame's rays (Camera::PixelRay) sent to IntersectInto
   // in f64. `rows_per_message` 0: the server's choice. The camera is checked here first
-  // (INVALID_ARGUMENT naming the field); progress counts pixels.
+  // (INVALID_ARGUMENT naming the field); progress counts pixels. A frame that ends UNAVAILABLE
+  // is traced again whole on another gateway, over the rows already written (CameraRequest
+  // cannot ask for the rest of a frame).
   absl::Status TraceCamera(const CameraSpec& camera, std::span<Hit> hits,
                            uint32_t rows_per_message = 0);
 
@@ -138,21 +156,24 @@ class Client {
   // The message size in use: the option, or derived from SceneInfo on first use.
   absl::StatusOr<uint64_t> RaysPerMessage();
 
-  // Streams facet geometry (GetFacets) under the call deadline of the options.
+  // Streams facet geometry (GetFacets) under the call deadline of the options; on UNAVAILABLE
+  // it goes on on another gateway after the last facet received.
   std::unique_ptr<FacetCursor> OpenFacets(const mortar::v1::FacetRequest& request);
 
  private:
-  Client(ClientOptions options, std::shared_ptr<grpc::Channel> channel);
-  // Every call's context: the deadline of the options and the token.
-  void PrepareContext(grpc::ClientContext& context) const;
+  Client(ClientOptions options, std::unique_ptr<GatewayPool> pool);
+  // One part of FacetQuery: its facets (`expected` of them) to `sink`, resumed on another
+  // gateway after UNAVAILABLE; `done` and `block` count over the parts.
+  absl::Status FacetQueryPart(const mortar::v1::FacetQueryRequest& part, uint64_t expected,
+                              uint64_t total, const FacetValuesSink& sink, uint64_t& done,
+                              uint64_t& block);
   // Answers go to the sinks, or (when given) straight into hit_out / occluded_out at their rays.
   absl::Status Run(bool occlusion, const RaySource& next, const HitSink* hit_sink,
                    const OcclusionSink* occlusion_sink, uint64_t total_rays,
                    Hit* hit_out = nullptr, uint8_t* occluded_out = nullptr);
 
   ClientOptions options_;
-  std::shared_ptr<grpc::Channel> channel_;
-  std::unique_ptr<mortar::v1::RayService::Stub> stub_;
+  std::unique_ptr<GatewayPool> pool_;  // the channels, one per target
   uint64_t rays_per_message_ = 0;
   uint64_t max_batch_hits_ = 0;  // SceneInfo's, once RaysPerMessage has read it
   mortar::v1::TraceStats last_stats_;

@@ -5,8 +5,8 @@
 
 #include <grpcpp/grpcpp.h>
 
+#include <chrono>
 #include <cstdint>
-#include <functional>
 #include <memory>
 #include <vector>
 
@@ -15,21 +15,34 @@
 
 namespace mortar::client {
 
+class GatewayPool;  // client/gateway_pool.h
+class Failover;
+
 class FacetCursor {
  public:
-  // Starts the call; `prepare` sets its deadline and metadata (Client::PrepareContext).
-  FacetCursor(v1::RayService::Stub& stub, const v1::FacetRequest& request,
-              const std::function<void(grpc::ClientContext&)>& prepare);
+  // Starts the call on one of the pool's gateways (Client::OpenFacets), with the pool's deadline
+  // and token.
+  FacetCursor(GatewayPool& pool, const v1::FacetRequest& request);
   ~FacetCursor();  // cancels a call not read to its end
   FacetCursor(const FacetCursor&) = delete;
   FacetCursor& operator=(const FacetCursor&) = delete;
 
   // The next block: ids and 9 doubles per facet (v0, v1, v2). False once the stream has ended
-  // well; the server's status when it failed.
+  // well; the server's status when it failed. A stream that ends UNAVAILABLE goes on on another
+  // gateway after the last facet received.
   absl::StatusOr<bool> Next(std::vector<uint64_t>& ids, std::vector<double>& xyz);
 
  private:
-  grpc::ClientContext context_;
+  bool Open();  // on the next gateway, from `received_` on; false when none is left
+  void Cancel();
+
+  GatewayPool& pool_;
+  const v1::FacetRequest request_;
+  const std::chrono::system_clock::time_point deadline_;
+  std::unique_ptr<Failover> failover_;
+  size_t gateway_ = 0;
+  uint64_t received_ = 0;                         // facets handed out so far
+  std::unique_ptr<grpc::ClientContext> context_;  // the reader's: outlives it
   std::unique_ptr<grpc::ClientReader<v1::FacetBatch>> reader_;
   bool finished_ = false;
 };

@@ -1,10 +1,15 @@
 // Client::TraceCamera: one CameraRequest out, a stream of HitBatch bands of whole rows back.
+// CameraRequest has no way to ask for the rest of a frame, so a frame that ends UNAVAILABLE is
+// traced again whole on another gateway, over the rows already written.
 #include <grpcpp/client_context.h>
 
 #include <algorithm>
+#include <functional>
+#include <span>
 
 #include "absl/strings/str_cat.h"
 #include "client/client.h"
+#include "client/gateway_pool.h"
 #include "client/grpc_status.h"
 #include "client/rpc_messages.h"
 #include "common/status_macros.h"
@@ -41,6 +46,40 @@ size_t BandRays(const v1::HitBatch& b) {
   return static_cast<size_t>(std::max(b.u_size(), b.v_size()));
 }
 
+// One attempt's bands into the frame, checked as they come.
+struct FrameReader {
+  uint64_t width, pixels;
+  uint32_t fields;
+  std::span<Hit> hits;
+  v1::TraceStats& stats;
+  std::function<void(uint64_t done)> progress;
+  uint64_t done = 0, index = 0;
+
+  absl::Status ReadAll(grpc::ClientReader<v1::HitBatch>& reader) {
+    v1::HitBatch band;
+    while (reader.Read(&band)) {
+      const uint64_t n = BandRays(band);
+      if (n == 0 || n % width != 0 || n > pixels - done) {
+        return absl::InternalError(absl::StrCat("TraceCamera: message ", index, " holds ", n,
+                                                " pixels: not whole rows of ", width,
+                                                " within the ", pixels - done, " left"));
+      }
+      const MessageInfo m{index, done, n};
+      MORTAR_RETURN_IF_ERROR(DecodeHitsInto(band, m, hits.subspan(done, n), fields));
+      AddStats(band.stats(), stats);
+      done += n;
+      ++index;
+      progress(done);
+    }
+    return absl::OkStatus();
+  }
+  absl::Status Complete() const {
+    if (done == pixels) return absl::OkStatus();
+    return absl::InternalError(absl::StrCat("TraceCamera: the server ended the frame after ", done,
+                                            " of ", pixels, " pixels"));
+  }
+};
+
 }  // namespace
 
 absl::Status Client::TraceCamera(const CameraSpec& camera, std::span<Hit> hits,
@@ -68,39 +107,34 @@ absl::Status Client::TraceCamera(const CameraSpec& camera, std::span<Hit> hits,
   request.set_rows_per_message(rows_per_message);
   const uint32_t fields = options_.hit_fields;
   if (fields != kAllHitFields) SetHitFieldPaths(fields, *request.mutable_hit_fields());
-  grpc::ClientContext context;
-  PrepareContext(context);
-  std::unique_ptr<grpc::ClientReader<v1::HitBatch>> reader = stub_->TraceCamera(&context, request);
-  v1::HitBatch band;
-  uint64_t done = 0, index = 0;
-  absl::Status local;
-  while (reader->Read(&band)) {
-    const uint64_t n = BandRays(band);
-    if (n == 0 || n % width != 0 || n > pixels - done) {
-      local = absl::InternalError(absl::StrCat("TraceCamera: message ", index, " holds ", n,
-                                               " pixels: not whole rows of ", width, " within the ",
-                                               pixels - done, " left"));
-      break;
+  const GatewayPool::Deadline deadline = pool_->CallDeadline();
+  Failover failover(*pool_, "TraceCamera");
+  absl::Status status;
+  uint64_t reported = 0;  // progress never goes back when a frame starts again
+  while (std::optional<size_t> g = failover.Next()) {
+    last_stats_.Clear();
+    grpc::ClientContext context;
+    pool_->Prepare(context, deadline);
+    std::unique_ptr<grpc::ClientReader<v1::HitBatch>> reader =
+        pool_->stub(*g).TraceCamera(&context, request);
+    auto progress = [&](uint64_t done) {
+      if (done <= reported) return;
+      reported = done;
+      if (options_.progress) options_.progress(done, pixels);
+    };
+    FrameReader frame{width, pixels, fields, hits, last_stats_, progress};
+    absl::Status local = frame.ReadAll(*reader);
+    if (!local.ok()) {
+      context.TryCancel();
+      reader->Finish().ok();  // the call's own status says only that it was cancelled
+      return local;
     }
-    const MessageInfo m{index, done, n};
-    local = DecodeHitsInto(band, m, hits.subspan(done, n), fields);
-    if (!local.ok()) break;
-    AddStats(band.stats(), last_stats_);
-    done += n;
-    ++index;
-    if (options_.progress) options_.progress(done, pixels);
+    status = ToAbslStatus(reader->Finish());
+    if (failover.ShouldRetry(*g, status)) continue;
+    MORTAR_RETURN_IF_ERROR(status);
+    return frame.Complete();
   }
-  if (!local.ok()) {
-    context.TryCancel();
-    reader->Finish().ok();  // the call's own status says only that it was cancelled
-    return local;
-  }
-  MORTAR_RETURN_IF_ERROR(ToAbslStatus(reader->Finish()));
-  if (done != pixels) {
-    return absl::InternalError(absl::StrCat("TraceCamera: the server ended the frame after ", done,
-                                            " of ", pixels, " pixels"));
-  }
-  return absl::OkStatus();
+  return failover.Exhausted(status);
 }
 
 }  // namespace mortar::client

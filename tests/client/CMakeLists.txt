@@ -1,11 +1,14 @@
 # --- mortar_client: ray files, the gRPC client (against an in-process fake server), mortar-query ---
-add_library(mortar_fake_ray_service STATIC fake_ray_service.cc)
+add_library(mortar_fake_ray_service STATIC fake_ray_service.cc fake_camera_facets.cc)
 target_link_libraries(mortar_fake_ray_service PUBLIC mortar_client mortar_test_support)
 
 mortar_add_gtest(NAME client_ray_files_test SOURCES ray_files_test.cc LIBS mortar_client)
 mortar_add_gtest(NAME client_ray_files_errors_test SOURCES ray_files_errors_test.cc
                  LIBS mortar_client GTest::gmock)
 mortar_add_gtest(NAME client_test SOURCES client_test.cc LIBS mortar_fake_ray_service GTest::gmock)
+# Several gateways (ClientOptions::targets) against fakes: the pick, spreading and failover.
+mortar_add_gtest(NAME client_targets_test SOURCES client_targets_test.cc
+                 LIBS mortar_fake_ray_service GTest::gmock)
 mortar_add_gtest(NAME client_mortar_query_test SOURCES mortar_query_test.cc
                  LIBS mortar_fake_ray_service GTest::gmock)
 add_dependencies(client_mortar_query_test mortar_query)
@@ -21,3 +24,4 @@ add_test(NAME client_python_test
          COMMAND ${MORTAR_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/python_client_test.py)
 set_tests_properties(client_python_test PROPERTIES
   ENVIRONMENT "PYTHONPATH=$<TARGET_PROPERTY:mortar_python,MORTAR_PYTHON_DIR>" TIMEOUT 120)
+

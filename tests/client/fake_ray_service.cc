@@ -46,8 +46,18 @@ Ray IndexRay(uint64_t index) {
   return r;
 }
 
+grpc::Status FakeRayService::CountAnswer(bool count) {
+  if (behaviour_.unavailable_after >= 0 && counters_.answers >= behaviour_.unavailable_after) {
+    return grpc::Status(grpc::StatusCode::UNAVAILABLE, "fake: gone");
+  }
+  if (count) counters_.answers++;
+  return grpc::Status::OK;
+}
+
 grpc::Status FakeRayService::Answer(const mortar::v1::RayBatch& r, mortar::v1::HitBatch* reply) {
   if (grpc::Status s = CheckShape(r); !s.ok()) return s;
+  if (grpc::Status s = CountAnswer(); !s.ok()) return s;
+  counters_.rays += static_cast<uint64_t>(r.origins_size() / 3);
   const int n = r.origins_size() / 3;
   const bool f64 = r.directions_f64_size() > 0;
   counters_.messages++;
@@ -108,6 +118,32 @@ grpc::Status FakeRayService::Answer(const mortar::v1::RayBatch& r,
   return grpc::Status::OK;
 }
 
+grpc::Status FakeRayService::Answer(const mortar::v1::RayBatch& r,
+                                    mortar::v1::MultiHitBatch* reply) {
+  if (grpc::Status s = CheckShape(r); !s.ok()) return s;
+  if (grpc::Status s = CountAnswer(); !s.ok()) return s;
+  const int n = r.origins_size() / 3;
+  counters_.messages++;
+  counters_.rays += static_cast<uint64_t>(n);
+  mortar::v1::HitBatch* hits = reply->mutable_hits();
+  for (int i = 0; i < n; ++i) {
+    const double ox = r.origins(3 * i);
+    const uint32_t crossings = static_cast<uint32_t>(static_cast<uint64_t>(ox) % 3);
+    const uint32_t count = std::min(crossings, r.max_hits());
+    reply->add_count(count);
+    reply->mutable_more()->push_back(crossings > count ? 1 : 0);
+    for (uint32_t k = 0; k < count; ++k) {
+      hits->add_t(ox + k);
+      hits->add_facet(10 * static_cast<uint64_t>(ox) + k);
+      hits->add_u(0.25f);
+      hits->add_v(0.5f);
+      for (int c = 0; c < 3; ++c) hits->add_normals(c == 2 ? 1.f : 0.f);
+    }
+  }
+  reply->mutable_stats()->set_rays(uint64_t(n));
+  return grpc::Status::OK;
+}
+
 grpc::Status FakeRayService::Intersect(grpc::ServerContext*, const mortar::v1::RayBatch* request,
                                        mortar::v1::HitBatch* reply) {
   counters_.unary_calls++;
@@ -158,8 +194,34 @@ grpc::Status FakeRayService::OccludedStream(
   return Stream(stream);
 }
 
+grpc::Status FakeRayService::IntersectAll(grpc::ServerContext*, const mortar::v1::RayBatch* request,
+                                          mortar::v1::MultiHitBatch* reply) {
+  counters_.unary_calls++;
+  return Answer(*request, reply);
+}
+
+grpc::Status FakeRayService::IntersectAllStream(
+    grpc::ServerContext*,
+    grpc::ServerReaderWriter<mortar::v1::MultiHitBatch, mortar::v1::RayBatch>* stream) {
+  return Stream(stream);
+}
+
+grpc::Status FakeRayService::GetStats(grpc::ServerContext*, const mortar::v1::StatsRequest*,
+                                      mortar::v1::ServerStats* reply) {
+  if (grpc::Status s = CountAnswer(false); !s.ok()) return s;
+  reply->set_answered_by(behaviour_.rank);
+  reply->set_uptime_seconds(1.5);
+  mortar::v1::RankCounters* rank = reply->add_ranks();
+  rank->set_rank(behaviour_.rank);
+  rank->set_host("fake");
+  rank->set_gateway(true);
+  rank->set_rays_accepted(counters_.rays);
+  return grpc::Status::OK;
+}
+
 grpc::Status FakeRayService::GetSceneInfo(grpc::ServerContext*, const mortar::v1::SceneInfoRequest*,
                                           mortar::v1::SceneInfo* reply) {
+  if (grpc::Status s = CountAnswer(false); !s.ok()) return s;
   reply->set_facet_count(12);
   reply->set_vertex_count(8);
   reply->set_chunk_count(2);
@@ -167,14 +229,17 @@ grpc::Status FakeRayService::GetSceneInfo(grpc::ServerContext*, const mortar::v1
   reply->set_mesh_path("fake.mesh");
   reply->set_max_batch_rays(behaviour_.max_batch_rays);
   reply->set_max_message_bytes(behaviour_.max_message_bytes);
+  reply->set_max_batch_hits(1 << 20);
+  reply->set_max_hits(16);
   reply->mutable_mode()->set_vertex_frame("chunk-f32");
   return grpc::Status::OK;
 }
 
-FakeServer::FakeServer(FakeBehaviour behaviour) : service_(behaviour) {
+FakeServer::FakeServer(FakeBehaviour behaviour, int port) : service_(behaviour) {
   grpc::EnableDefaultHealthCheckService(true);
   grpc::ServerBuilder builder;
-  builder.AddListeningPort("127.0.0.1:0", grpc::InsecureServerCredentials(), &port_);
+  builder.AddListeningPort("127.0.0.1:" + std::to_string(port), grpc::InsecureServerCredentials(),
+                           &port_);
   builder.RegisterService(&service_);
   builder.SetMaxReceiveMessageSize(256 << 20);
   server_ = builder.BuildAndStart();

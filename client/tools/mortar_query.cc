@@ -1,6 +1,6 @@
 // mortar-query: sends rays from a file (or one --ray) to a running mortard and writes the hits
-// or occlusion answers; `info` prints the server's SceneInfo as JSON; `render`, `skyview` and
-// `sun` are the image and facet queries of commands.h.
+// or occlusion answers; `info` and `stats` print the server's SceneInfo and ServerStats as JSON;
+// `render`, `skyview` and `sun` are the image and facet queries of commands.h.
 #include <google/protobuf/util/json_util.h>
 #include <unistd.h>
 
@@ -16,6 +16,7 @@
 #include "client/client.h"
 #include "client/ray_files.h"
 #include "client/rpc_messages.h"
+#include "client/tools/cli_options.h"
 #include "client/tools/commands.h"
 #include "client/tools/progress_bar.h"
 #include "common/mutex_checks.h"
@@ -197,20 +198,56 @@ int RunQuery(Client& client, bool occlusion, const QueryArgs& args, ProgressBar&
   return RunFile(client, occlusion, args, bar);
 }
 
-int RunInfo(Client& client) {
-  absl::StatusOr<v1::SceneInfo> info = client.GetSceneInfo();
-  if (!info.ok()) return Fail(kExitServerError, info.status());
+// `message` as JSON with the proto's field names, zero fields included.
+int PrintJson(const google::protobuf::Message& message) {
   google::protobuf::util::JsonPrintOptions options;
   options.add_whitespace = true;
   options.always_print_primitive_fields = true;
   options.preserve_proto_field_names = true;
   std::string json;
-  if (auto s = google::protobuf::util::MessageToJsonString(*info, &json, options); !s.ok()) {
+  if (auto s = google::protobuf::util::MessageToJsonString(message, &json, options); !s.ok()) {
     return Fail(kExitServerError, absl::InternalError(s.ToString()));
   }
   std::fputs(json.c_str(), stdout);
   if (json.empty() || json.back() != '\n') std::fputc('\n', stdout);
   return kExitOk;
+}
+
+int RunInfo(Client& client) {
+  absl::StatusOr<v1::SceneInfo> info = client.GetSceneInfo();
+  if (!info.ok()) return Fail(kExitServerError, info.status());
+  return PrintJson(*info);
+}
+
+int RunStats(Client& client) {
+  absl::StatusOr<v1::ServerStats> stats = client.GetStats();
+  if (!stats.ok()) return Fail(kExitServerError, stats.status());
+  return PrintJson(*stats);
+}
+
+// --stats: the server's statistics of the last call, after a success; returns `rc`.
+int PrintTraceStats(const Client& client, int rc) {
+  if (rc != kExitOk) return rc;
+  const v1::TraceStats& s = client.last_stats();
+  std::fprintf(stderr,
+               "stats: rays %" PRIu64 ", chunk candidates %" PRIu64 ", chunk visits %" PRIu64
+               ", rounds %u, ranks used %u, server %.6f s, sent in f64 %" PRIu64 "\n",
+               s.rays(), s.chunk_candidates(), s.chunk_visits(), s.rounds(), s.ranks_used(),
+               s.server_seconds(), client.last_f64_rays());
+  return rc;
+}
+
+// --server into the options: one gateway as target (as before lists), several as targets.
+absl::Status SetServers(const std::string& text, ClientOptions& options) {
+  absl::StatusOr<std::vector<std::string>> servers = ParseServerList(text);
+  if (!servers.ok()) return servers.status();
+  options.target.clear();
+  if (servers->size() == 1) {
+    options.target = servers->front();
+  } else {
+    options.targets = std::move(*servers);
+  }
+  return absl::OkStatus();
 }
 
 void AddQueryOptions(CLI::App& sub, QueryArgs& args, const char* out_help) {
@@ -228,11 +265,14 @@ int Main(int argc, char** argv) {
   app.require_subcommand(1);
   app.fallthrough();
   ClientOptions options;
-  options.target = "127.0.0.1:50051";
+  std::string servers = "127.0.0.1:50051";
   double wait_seconds = 0;
   int progress_flag = 0;  // +1 --progress, -1 --no-progress, 0 when stderr is a terminal
   bool print_stats = false;
-  app.add_option("--server", options.target, "Server address HOST:PORT")->capture_default_str();
+  app.add_option("--server", servers,
+                 "Server address HOST:PORT, or a server's gateways HOST:PORT,HOST:PORT,... "
+                 "(each message goes to the least loaded one; UNAVAILABLE moves it to another)")
+      ->capture_default_str();
   app.add_option("--deadline", options.deadline_seconds,
                  "Deadline of each RPC in seconds (0: none)");
   std::string token_file;
@@ -299,6 +339,8 @@ int Main(int argc, char** argv) {
       app.add_subcommand("occluded", "Whether each ray is blocked in [tnear, tfar]");
   AddQueryOptions(*occluded, query, "Occlusion file: .csv or .bin (one byte per ray)");
   CLI::App* info = app.add_subcommand("info", "Print the server's SceneInfo as JSON");
+  CLI::App* server_stats = app.add_subcommand(
+      "stats", "Print the server's counters (GetStats: rays and MPI traffic per rank) as JSON");
   CLI::App *skyview = nullptr, *sun = nullptr, *render = nullptr;
   const CommandRunner run_skyview = AddSkyviewCommand(app, skyview);
   const CommandRunner run_sun = AddSunCommand(app, sun);
@@ -310,7 +352,8 @@ int Main(int argc, char** argv) {
   }
 
   const bool show_progress = progress_flag > 0 || (progress_flag == 0 && ::isatty(2));
-  ProgressBar bar(show_progress && query.ray_text.empty() && !info->parsed());
+  ProgressBar bar(show_progress && query.ray_text.empty() && !info->parsed() &&
+                  !server_stats->parsed());
   // Facet queries count facets, not rays, on their bar.
   if (!skyview->parsed() && !sun->parsed()) {
     options.progress = [&bar](uint64_t done, uint64_t total) { bar.Update(done, total); };
@@ -326,6 +369,7 @@ int Main(int argc, char** argv) {
   options.ray_precision = f64_rays   ? RayPrecision::kF64
                           : f32_rays ? RayPrecision::kF32
                                      : RayPrecision::kAuto;
+  if (absl::Status s = SetServers(servers, options); !s.ok()) return Fail(kExitBadInput, s);
   if (!token_file.empty()) {
     absl::StatusOr<std::string> token = ReadClientToken(token_file);
     if (!token.ok()) return Fail(kExitBadInput, token.status());
@@ -339,17 +383,8 @@ int Main(int argc, char** argv) {
     }
   }
   if (info->parsed()) return RunInfo(**client);
-  auto stats = [&](int rc) {
-    if (print_stats && rc == kExitOk) {
-      const v1::TraceStats& s = (*client)->last_stats();
-      std::fprintf(stderr,
-                   "stats: rays %" PRIu64 ", chunk candidates %" PRIu64 ", chunk visits %" PRIu64
-                   ", rounds %u, ranks used %u, server %.6f s, sent in f64 %" PRIu64 "\n",
-                   s.rays(), s.chunk_candidates(), s.chunk_visits(), s.rounds(), s.ranks_used(),
-                   s.server_seconds(), (*client)->last_f64_rays());
-    }
-    return rc;
-  };
+  if (server_stats->parsed()) return RunStats(**client);
+  auto stats = [&](int rc) { return print_stats ? PrintTraceStats(**client, rc) : rc; };
   if (skyview->parsed()) return stats(run_skyview(**client, bar));
   if (sun->parsed()) return stats(run_sun(**client, bar));
   if (render->parsed()) {

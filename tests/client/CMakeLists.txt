@@ -25,3 +25,10 @@ add_test(NAME client_python_test
 set_tests_properties(client_python_test PROPERTIES
   ENVIRONMENT "PYTHONPATH=$<TARGET_PROPERTY:mortar_python,MORTAR_PYTHON_DIR>" TIMEOUT 120)
 
+# Two real mortards (np 1) serving the same mesh, as two gateways: answers through both equal
+# those of one, mortar-query's --server list, and a stream outliving a server killed half way.
+# Its support library is tests/server's (defined later in the tree: targets resolve at the end).
+add_executable(client_gateways_test client_gateways_test.cc)
+target_link_libraries(client_gateways_test PRIVATE mortar_server_test_support GTest::gtest_main)
+add_dependencies(client_gateways_test mortard mortar_query)
+mortar_add_mpi_test(NAME client_gateways TARGET client_gateways_test DRIVER NP 1 TIMEOUT 300)

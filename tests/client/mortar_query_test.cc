@@ -1,5 +1,6 @@
 // mortar-query end to end: the binary runs as a subprocess against a fake RayService hosted in
-// this test process, through files of every format, one --ray, info, and every exit code.
+// this test process, through files of every format, one --ray, info, stats, a --server list, and
+// every exit code.
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -106,6 +107,47 @@ TEST(MortarQuery, InfoPrintsJsonWithProtoFieldNames) {
   EXPECT_THAT(r.output, HasSubstr("\"mesh_path\": \"fake.mesh\""));
   EXPECT_THAT(r.output, HasSubstr("\"vertex_frame\": \"chunk-f32\""));
   EXPECT_THAT(r.output, HasSubstr("\"degenerate_facets\""));  // zero fields are printed too
+}
+
+TEST(MortarQuery, StatsPrintsJsonWithProtoFieldNames) {
+  FakeBehaviour b;
+  b.rank = 2;
+  FakeServer server(b);
+  CommandResult r = Query(server, {"stats"});
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_THAT(r.output, HasSubstr("\"answered_by\": 2"));
+  EXPECT_THAT(r.output, HasSubstr("\"uptime_seconds\": 1.5"));
+  EXPECT_THAT(r.output, HasSubstr("\"host\": \"fake\""));
+  EXPECT_THAT(r.output, HasSubstr("\"mpi_bytes_sent_off_host\": \"0\""));  // zero fields too
+}
+
+// A server list spreads the messages over the gateways; the files are those of one gateway.
+TEST(MortarQuery, ServerListWritesTheSameFilesAsOneServer) {
+  FakeServer a, b;
+  TempDir dir;
+  ASSERT_TRUE(WriteAllRays(dir.File("r.rays"), Rays(5000)).ok());
+  for (const char* out : {"h.hits", "h.csv", "o.bin"}) {
+    const std::string sub = out[0] == 'o' ? "occluded" : "intersect";
+    std::vector<std::string> files;
+    // As `--server "$(cat mortard.address)"` of a file "a,b": blanks and a line end are dropped.
+    for (const std::string& servers : {a.target(), " " + a.target() + ", " + b.target() + "\n"}) {
+      const std::string path = dir.File(std::to_string(files.size()) + out);
+      CommandResult r = RunCommand({kQuery, "--server", servers, "--max-rays-per-message", "300",
+                                    sub, "--rays", dir.File("r.rays"), "--out", path});
+      ASSERT_EQ(r.exit_code, 0) << servers << ": " << r.output;
+      files.push_back(ReadFileBytes(path));
+    }
+    EXPECT_FALSE(files[0].empty()) << out;
+    EXPECT_TRUE(files[0] == files[1]) << out << " differs through two servers";
+  }
+  EXPECT_GT(b.service().counters().messages, 0);
+  EXPECT_GT(a.service().counters().messages, 3 * 17);  // its own runs and its share of the others
+  CommandResult r = RunCommand({kQuery, "--server", a.target() + ",," + b.target(), "info"});
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_THAT(r.output, HasSubstr("entry 2 is empty"));
+  r = RunCommand({kQuery, "--server", a.target() + "," + a.target(), "info"});
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_THAT(r.output, HasSubstr("is given twice"));
 }
 
 TEST(MortarQuery, ServerErrorExitsThreeWithTheServerMessageAndNoOutput) {

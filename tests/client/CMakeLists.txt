@@ -24,6 +24,13 @@ add_test(NAME client_python_test
          COMMAND ${MORTAR_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/python_client_test.py)
 set_tests_properties(client_python_test PROPERTIES
   ENVIRONMENT "PYTHONPATH=$<TARGET_PROPERTY:mortar_python,MORTAR_PYTHON_DIR>" TIMEOUT 120)
+# The Python client given several gateways, against fake_ray_server processes.
+add_test(NAME client_python_targets_test
+         COMMAND ${MORTAR_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/python_targets_test.py)
+set_tests_properties(client_python_targets_test PROPERTIES
+  ENVIRONMENT
+  "PYTHONPATH=$<TARGET_PROPERTY:mortar_python,MORTAR_PYTHON_DIR>;MORTAR_FAKE_RAY_SERVER=$<TARGET_FILE:fake_ray_server>"
+  TIMEOUT 180)
 
 # Two real mortards (np 1) serving the same mesh, as two gateways: answers through both equal
 # those of one, mortar-query's --server list, and a stream outliving a server killed half way.

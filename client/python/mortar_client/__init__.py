@@ -8,6 +8,9 @@ Rays and answers are NumPy arrays::
         hits = client.intersect(origins, directions)   # origins N x 3, directions N x 3
         blocked = client.occluded(origins, directions, tfar=distances)
 
+A server's several gateways (SceneInfo.gateways) go as a list or as "host:port,host:port": the
+client spreads messages over them and moves a message to another on UNAVAILABLE.
+
 Installed with ``pip install --no-build-isolation client/python`` once the project is built (the
 build generates the protobuf and gRPC modules into ``mortar_client/_generated/``); in a built
 checkout, ``PYTHONPATH=client/python`` is enough. The generated messages are

@@ -2,7 +2,9 @@
 
 Like the C++ client (client/client.h), it splits any number of rays into messages under the
 server's limits, sends one message with the unary RPC and more through the streaming RPC with a
-few messages in flight, and returns the answers in ray order.
+few messages in flight, and returns the answers in ray order. Given several gateways of a
+server, it sends each call, and each streamed message, to the one with the fewest rays in flight
+and moves it to another on UNAVAILABLE (gateways.py, spread.py).
 """
 
 import dataclasses
@@ -25,6 +27,9 @@ except ImportError as e:
         "mortar_client's generated modules (mortar_client/_generated/) are missing: build the "
         "project first (cmake --build build writes them into client/python/mortar_client/), "
         "then use the package from client/python or pip install client/python") from e
+from mortar_client.errors import MortarError
+from mortar_client.gateways import Failover, Gateway, GatewaySet, parse_targets
+from mortar_client.spread import SpreadCall
 
 NO_FACET = np.uint64(2**64 - 1)  # the facet of a miss
 NO_MATERIAL = np.uint32(2**32 - 1)  # the material of a miss, and of every ray without materials
@@ -52,15 +57,6 @@ _CHANNEL_OPTIONS = [
     ("grpc.keepalive_timeout_ms", 3000),
     ("grpc.http2.max_pings_without_data", 0),
 ]
-
-
-class MortarError(Exception):
-    """A failed call: the gRPC status code and the server's (or the client's) message."""
-
-    def __init__(self, code, details):
-        super().__init__(f"{code.name}: {details}")
-        self.code = code
-        self.details = details
 
 
 @dataclasses.dataclass
@@ -553,13 +549,80 @@ def read_token_file(path):
     raise ValueError(f"token file {path}: no token in it")
 
 
+def _channel(target, tls_ca, tls_cert, tls_key, tls_server_name):
+    """A channel to `target` with the client's options: TLS when tls_ca is given."""
+    options = list(_CHANNEL_OPTIONS)
+    if tls_ca is None:
+        if tls_cert is not None or tls_key is not None or tls_server_name is not None:
+            raise ValueError("a client certificate or TLS server name without tls_ca")
+        return grpc.insecure_channel(target, options=options)
+    if (tls_cert is None) != (tls_key is None):
+        raise ValueError("tls_cert and tls_key go together")
+
+    def pem(path):
+        with open(path, "rb") as f:
+            return f.read()
+
+    credentials = grpc.ssl_channel_credentials(
+        root_certificates=pem(tls_ca),
+        private_key=pem(tls_key) if tls_key else None,
+        certificate_chain=pem(tls_cert) if tls_cert else None)
+    if tls_server_name is not None:
+        options.append(("grpc.ssl_target_name_override", tls_server_name))
+    return grpc.secure_channel(target, credentials, options=options)
+
+
+def _gateway(target, channel):
+    """A Gateway with the callables of the RPCs on its channel. The ray RPCs carry bytes made and
+    read by the codec above, not protobuf objects."""
+    g = Gateway(target, channel)
+    service = mortar_pb2.DESCRIPTOR.services_by_name["RayService"]
+    g.stub = mortar_pb2_grpc.RayServiceStub(channel)
+    g.unary = {kind: channel.unary_unary(_method_path(service, kind))
+               for kind in ("Intersect", "Occluded", "IntersectAll")}
+    g.stream = {kind: channel.stream_stream(_method_path(service, kind + "Stream"))
+                for kind in ("Intersect", "Occluded", "IntersectAll")}
+    g.trace_camera = channel.unary_stream(
+        _method_path(service, "TraceCamera"),
+        request_serializer=mortar_pb2.CameraRequest.SerializeToString)
+    g.facet_query = channel.unary_stream(
+        _method_path(service, "FacetQuery"),
+        request_serializer=mortar_pb2.FacetQueryRequest.SerializeToString,
+        response_deserializer=mortar_pb2.FacetValues.FromString)
+    health = health_pb2.DESCRIPTOR.services_by_name["Health"]
+    g.health_check = channel.unary_unary(
+        _method_path(health, "Check"),
+        request_serializer=health_pb2.HealthCheckRequest.SerializeToString,
+        response_deserializer=health_pb2.HealthCheckResponse.FromString)
+    return g
+
+
+def _facets_after(request, received):
+    """A FacetQueryRequest less its first `received` facets: the ids after them, or the range
+    from past them."""
+    rest = type(request)()
+    rest.CopyFrom(request)
+    if request.ids:
+        del rest.ids[:]
+        rest.ids.extend(request.ids[received:])
+    else:
+        rest.first = request.first + received
+        if request.count:
+            rest.count = request.count - received
+    return rest
+
+
 class Client:
-    """A connection to one mortard (rank 0's gRPC address, "host:port")."""
+    """A connection to a mortard: one gateway ("host:port", rank 0's by default), or several."""
 
     def __init__(self, target, deadline=None, *, tls_ca=None, tls_cert=None, tls_key=None,
                  tls_server_name=None, token=None, token_file=None):
-        """Opens a channel to `target` ("host:port"); does not wait for the server.
+        """Opens a channel to each gateway; does not wait for the server.
 
+        target: "host:port", or several gateways of one server (SceneInfo.gateways) as a list or
+            a comma-separated string: each call, and each streamed message, goes to the one with
+            the fewest rays in flight, and moves to another on UNAVAILABLE (the gateway then
+            rests 1 s, doubling to 8 s). ValueError names an empty or repeated entry.
         deadline: seconds per call (a whole stream is one call), None for none.
         tls_ca: path of the PEM CA that signed the server's certificate: the channel is TLS
             (else plain); tls_cert and tls_key (PEM paths) add a client certificate for mutual
@@ -567,52 +630,16 @@ class Client:
         token, or token_file (its first token; '#' comments): sent with every call as
             "authorization: Bearer <token>".
         """
-        self._target = target
+        targets = parse_targets(target)
         self._deadline = deadline
         if token_file is not None:
             if token is not None:
                 raise ValueError("give token or token_file, not both")
             token = read_token_file(token_file)
         self._metadata = (("authorization", "Bearer " + token),) if token else None
-        options = list(_CHANNEL_OPTIONS)
-        if tls_ca is None:
-            if tls_cert is not None or tls_key is not None or tls_server_name is not None:
-                raise ValueError("a client certificate or TLS server name without tls_ca")
-            self._channel = grpc.insecure_channel(target, options=options)
-        else:
-            if (tls_cert is None) != (tls_key is None):
-                raise ValueError("tls_cert and tls_key go together")
-
-            def pem(path):
-                with open(path, "rb") as f:
-                    return f.read()
-
-            credentials = grpc.ssl_channel_credentials(
-                root_certificates=pem(tls_ca),
-                private_key=pem(tls_key) if tls_key else None,
-                certificate_chain=pem(tls_cert) if tls_cert else None)
-            if tls_server_name is not None:
-                options.append(("grpc.ssl_target_name_override", tls_server_name))
-            self._channel = grpc.secure_channel(target, credentials, options=options)
-        self._stub = mortar_pb2_grpc.RayServiceStub(self._channel)
-        # The ray RPCs carry bytes made and read by the codec above, not protobuf objects.
-        service = mortar_pb2.DESCRIPTOR.services_by_name["RayService"]
-        self._unary = {kind: self._channel.unary_unary(_method_path(service, kind))
-                       for kind in ("Intersect", "Occluded", "IntersectAll")}
-        self._stream = {kind: self._channel.stream_stream(_method_path(service, kind + "Stream"))
-                        for kind in ("Intersect", "Occluded", "IntersectAll")}
-        self._trace_camera = self._channel.unary_stream(
-            _method_path(service, "TraceCamera"),
-            request_serializer=mortar_pb2.CameraRequest.SerializeToString)
-        self._facet_query = self._channel.unary_stream(
-            _method_path(service, "FacetQuery"),
-            request_serializer=mortar_pb2.FacetQueryRequest.SerializeToString,
-            response_deserializer=mortar_pb2.FacetValues.FromString)
-        health = health_pb2.DESCRIPTOR.services_by_name["Health"]
-        self._health_check = self._channel.unary_unary(
-            _method_path(health, "Check"),
-            request_serializer=health_pb2.HealthCheckRequest.SerializeToString,
-            response_deserializer=health_pb2.HealthCheckResponse.FromString)
+        self._gateways = GatewaySet(
+            [_gateway(t, _channel(t, tls_ca, tls_cert, tls_key, tls_server_name))
+             for t in targets])
         self._rays_per_message = 0
         # Server statistics summed over the messages of the last intersect/occluded call.
         self.last_stats = mortar_pb2.TraceStats()
@@ -620,8 +647,9 @@ class Client:
         self.last_f64_rays = 0
 
     def close(self):
-        """Closes the channel."""
-        self._channel.close()
+        """Closes the channels."""
+        for g in self._gateways.gateways:
+            g.channel.close()
 
     def __enter__(self):
         return self
@@ -630,36 +658,83 @@ class Client:
         self.close()
 
     def wait_for_serving(self, timeout):
-        """Polls grpc.health.v1.Health/Check until the server is SERVING.
+        """Polls grpc.health.v1.Health/Check of every gateway until each is SERVING.
 
-        After `timeout` seconds, raises MortarError(DEADLINE_EXCEEDED) saying what it saw last.
+        After `timeout` seconds, raises MortarError(DEADLINE_EXCEEDED) naming those that are not
+        and what it saw last of each.
         """
         end = time.monotonic() + timeout
-        last = "no answer"
+        waiting = {g.target: "no answer" for g in self._gateways.gateways}
         while True:
-            try:
-                answer = self._health_check(health_pb2.HealthCheckRequest(),
-                                            timeout=min(max(timeout, 0.05), 1.0),
-                                            metadata=self._metadata)
-                if answer.status == health_pb2.HealthCheckResponse.SERVING:
-                    return
-                last = "health status " + health_pb2.HealthCheckResponse.ServingStatus.Name(
-                    answer.status)
-            except grpc.RpcError as e:
-                last = f"{e.code().name}: {e.details()}"
+            for g in self._gateways.gateways:
+                if g.target in waiting:
+                    seen = self._health(g, timeout)
+                    if seen is None:
+                        del waiting[g.target]
+                    else:
+                        waiting[g.target] = seen
+            if not waiting:
+                return
             if time.monotonic() >= end:
+                many = len(self._gateways) > 1
+                seen = "; ".join(f"{t}: {s}" if many else s for t, s in waiting.items())
                 raise MortarError(grpc.StatusCode.DEADLINE_EXCEEDED,
-                                  f"server {self._target} not SERVING after {timeout} s; "
-                                  f"last seen: {last}")
+                                  f"server{'s' if len(waiting) > 1 else ''} "
+                                  f"{', '.join(waiting)} not SERVING after {timeout} s; "
+                                  f"last seen: {seen}")
             time.sleep(0.1)
+
+    def _health(self, gateway, timeout):
+        """None when the gateway is SERVING, else what it said."""
+        try:
+            answer = gateway.health_check(health_pb2.HealthCheckRequest(),
+                                          timeout=min(max(timeout, 0.05), 1.0),
+                                          metadata=self._metadata)
+            if answer.status == health_pb2.HealthCheckResponse.SERVING:
+                return None
+            return "health status " + health_pb2.HealthCheckResponse.ServingStatus.Name(
+                answer.status)
+        except grpc.RpcError as e:
+            return f"{e.code().name}: {e.details()}"
+
+    def _call_end(self):
+        """When a call started now must end (monotonic), None without a deadline."""
+        return None if self._deadline is None else time.monotonic() + self._deadline
+
+    @staticmethod
+    def _left(end):
+        """The timeout of an attempt of a call that must end at `end`."""
+        return None if end is None else max(end - time.monotonic(), 0.001)
+
+    def _unary(self, what, rays, call):
+        """call(gateway, timeout) on a picked gateway, moved to another on UNAVAILABLE within the
+        call's deadline; `rays` count as in flight there meanwhile. MortarError on failure."""
+        end = self._call_end()
+        failover = Failover(self._gateways, what)
+        for i in failover:
+            self._gateways.add_rays(i, rays)
+            try:
+                answer = call(self._gateways.gateways[i], self._left(end))
+            except grpc.RpcError as e:
+                if failover.retry(i, e):
+                    continue
+                raise MortarError(e.code(), e.details()) from None
+            finally:
+                self._gateways.add_rays(i, -rays)
+            failover.succeeded(i)
+            return answer
+        raise failover.exhausted()
 
     def scene_info(self):
         """The server's mortar.v1.SceneInfo message."""
-        try:
-            return self._stub.GetSceneInfo(mortar_pb2.SceneInfoRequest(), timeout=self._deadline,
-                                           metadata=self._metadata)
-        except grpc.RpcError as e:
-            raise MortarError(e.code(), e.details()) from None
+        return self._unary("GetSceneInfo", 0, lambda g, timeout: g.stub.GetSceneInfo(
+            mortar_pb2.SceneInfoRequest(), timeout=timeout, metadata=self._metadata))
+
+    def get_stats(self):
+        """Every rank's counters since it started (rays, MPI traffic): the server's
+        mortar.v1.ServerStats message, from whichever gateway answers."""
+        return self._unary("GetStats", 0, lambda g, timeout: g.stub.GetStats(
+            mortar_pb2.StatsRequest(), timeout=timeout, metadata=self._metadata))
 
     def materials(self):
         """The scene's material names, in id order (Hits.material indexes them); empty when its
@@ -767,27 +842,27 @@ class Client:
             request.sun_directions.add(x=float(x), y=float(y), z=float(z))
         self.last_stats = mortar_pb2.TraceStats()
         out_ids, sky, err, rays, lit = [], [], [], [], []
-        try:
-            for block in self._facet_query(request, timeout=self._deadline,
-                                           metadata=self._metadata):
-                n = len(block.ids)
-                sky_n = n if rays_per_facet > 0 else 0
-                if len(block.skyview) != sky_n or len(block.skyview_stderr) != sky_n or \
-                        len(block.sky_rays) != sky_n or len(block.lit) != n * len(directions):
-                    raise MortarError(grpc.StatusCode.INTERNAL,
-                                      f"FacetQuery: a block of {n} facets holds "
-                                      f"{len(block.skyview)} skyview values, "
-                                      f"{len(block.skyview_stderr)} standard errors, "
-                                      f"{len(block.sky_rays)} ray counts and {len(block.lit)} "
-                                      "lit flags")
-                out_ids.append(np.array(block.ids, np.uint64))
-                sky.append(np.array(block.skyview, np.float64))
-                err.append(np.array(block.skyview_stderr, np.float64))
-                rays.append(np.array(block.sky_rays, np.uint32))
-                lit.append(np.frombuffer(block.lit, np.uint8).reshape(n, len(directions)))
-                _add_stats(self.last_stats, block.stats)
-        except grpc.RpcError as e:
-            raise MortarError(e.code(), e.details()) from None
+
+        def take(block):
+            n = len(block.ids)
+            sky_n = n if rays_per_facet > 0 else 0
+            if len(block.skyview) != sky_n or len(block.skyview_stderr) != sky_n or \
+                    len(block.sky_rays) != sky_n or len(block.lit) != n * len(directions):
+                raise MortarError(grpc.StatusCode.INTERNAL,
+                                  f"FacetQuery: a block of {n} facets holds "
+                                  f"{len(block.skyview)} skyview values, "
+                                  f"{len(block.skyview_stderr)} standard errors, "
+                                  f"{len(block.sky_rays)} ray counts and {len(block.lit)} "
+                                  "lit flags")
+            out_ids.append(np.array(block.ids, np.uint64))
+            sky.append(np.array(block.skyview, np.float64))
+            err.append(np.array(block.skyview_stderr, np.float64))
+            rays.append(np.array(block.sky_rays, np.uint32))
+            lit.append(np.frombuffer(block.lit, np.uint8).reshape(n, len(directions)))
+            _add_stats(self.last_stats, block.stats)
+            return n
+
+        self._facet_blocks(request, take)
         cat = (lambda parts, empty: np.concatenate(parts) if parts else empty)
         return FacetValues(
             ids=cat(out_ids, np.empty(0, np.uint64)),
@@ -796,6 +871,28 @@ class Client:
             sky_rays=cat(rays, np.empty(0, np.uint32)) if rays_per_facet > 0 else None,
             lit=cat(lit, np.empty((0, len(directions)), np.uint8)).astype(bool)
             if len(directions) else None)
+
+    def _facet_blocks(self, request, take):
+        """FacetQuery's blocks to take(block), which returns its facets. A facet's values depend
+        on its id and the request alone, so a call that ends UNAVAILABLE goes on on another
+        gateway from the first facet not yet received."""
+        end = self._call_end()
+        failover = Failover(self._gateways, "FacetQuery")
+        received = 0
+        for i in failover:
+            blocks = self._gateways.gateways[i].facet_query(
+                _facets_after(request, received), timeout=self._left(end),
+                metadata=self._metadata)
+            try:
+                for block in blocks:
+                    received += take(block)
+            except grpc.RpcError as e:
+                if failover.retry(i, e):
+                    continue
+                raise MortarError(e.code(), e.details()) from None
+            failover.succeeded(i)
+            return
+        raise failover.exhausted()
 
     def trace_camera(self, eye, look_at, width, height, up=(0.0, 0.0, 1.0), fov=60.0,
                      projection="pinhole", ortho_width=0.0, jitter_seed=None, fields=None,
@@ -825,31 +922,45 @@ class Client:
             getattr(request, name).CopyFrom(mortar_pb2.Vec3(x=x, y=y, z=z))
         if wanted is not None:
             request.hit_fields.paths.extend(wanted)
-        n = width * height
-        out = _empty_hits(n)
-        self.last_stats = mortar_pb2.TraceStats()
+        out = _empty_hits(width * height)
         self.last_f64_rays = 0
+        # CameraRequest cannot ask for the rest of a frame: a frame that ends UNAVAILABLE is
+        # traced again whole on another gateway, over the rows already written.
+        end = self._call_end()
+        failover = Failover(self._gateways, "TraceCamera")
+        for i in failover:
+            bands = self._gateways.gateways[i].trace_camera(request, timeout=self._left(end),
+                                                            metadata=self._metadata)
+            try:
+                self._read_frame(bands, width, wanted, out)
+            except grpc.RpcError as e:
+                if failover.retry(i, e):
+                    continue
+                raise MortarError(e.code(), e.details()) from None
+            failover.succeeded(i)
+            return out
+        raise failover.exhausted()
+
+    def _read_frame(self, bands, width, wanted, out):
+        """A TraceCamera call's bands of whole rows into `out`, checked as they come."""
+        n = len(out)
+        self.last_stats = mortar_pb2.TraceStats()
         done = index = 0
-        try:
-            for data in self._trace_camera(request, timeout=self._deadline,
-                                           metadata=self._metadata):
-                split = _split_hits(data, index)
-                rays = _band_rays(split[1])
-                if rays == 0 or rays % width or rays > n - done:
-                    raise MortarError(grpc.StatusCode.INTERNAL,
-                                      f"TraceCamera: message {index} holds {rays} pixels: not "
-                                      f"whole rows of {width} within the {n - done} left")
-                _add_stats(self.last_stats,
-                           _decode_hits(data, _Message(index, done, rays), out, wanted, split))
-                done += rays
-                index += 1
-        except grpc.RpcError as e:
-            raise MortarError(e.code(), e.details()) from None
+        for data in bands:
+            split = _split_hits(data, index)
+            rays = _band_rays(split[1])
+            if rays == 0 or rays % width or rays > n - done:
+                raise MortarError(grpc.StatusCode.INTERNAL,
+                                  f"TraceCamera: message {index} holds {rays} pixels: not "
+                                  f"whole rows of {width} within the {n - done} left")
+            _add_stats(self.last_stats,
+                       _decode_hits(data, _Message(index, done, rays), out, wanted, split))
+            done += rays
+            index += 1
         if done != n:
             raise MortarError(grpc.StatusCode.INTERNAL,
                               f"TraceCamera: the server ended the frame after {done} of {n} "
                               "pixels")
-        return out
 
     def occluded(self, origins, directions, tnear=None, tfar=None, precision="auto"):
         """Whether anything is hit within [tnear, tfar]: one bool per ray, in ray order.
@@ -886,16 +997,21 @@ class Client:
             return _encode_ray_batch(*part, mask, f64) + extra
 
         if len(messages) == 1:  # the unary RPC, whose errors name rays of the input
-            try:
-                answer = self._unary[kind](encode(messages[0]), timeout=self._deadline,
-                                           metadata=self._metadata)
-            except grpc.RpcError as e:
-                raise MortarError(e.code(), e.details()) from None
+            data = encode(messages[0])
+            answer = self._unary(kind, messages[0].rays, lambda g, timeout: g.unary[kind](
+                data, timeout=timeout, metadata=self._metadata))
             _add_stats(self.last_stats, decode(answer, messages[0]))
+            return
+        if len(self._gateways) > 1:
+            SpreadCall(self._gateways, kind, messages, encode,
+                       lambda answer, m: _add_stats(self.last_stats, decode(answer, m)),
+                       _annotate_ray_index, self._deadline, self._metadata,
+                       _MAX_IN_FLIGHT).run()
             return
         self._stream_messages(kind, messages, encode, decode)
 
     def _stream_messages(self, kind, messages, encode, decode):
+        """The messages on one stream to the one gateway."""
         # gRPC pulls the requests from its own thread; the semaphore holds that thread back to
         # _MAX_IN_FLIGHT unanswered messages, and `stop` lets it go when the call ends early.
         in_flight = threading.Semaphore(_MAX_IN_FLIGHT)
@@ -908,7 +1024,8 @@ class Client:
                     return
                 yield encode(m)
 
-        call = self._stream[kind](requests(), timeout=self._deadline, metadata=self._metadata)
+        call = self._gateways.gateways[0].stream[kind](requests(), timeout=self._deadline,
+                                                       metadata=self._metadata)
         answered = 0
         try:
             for answer in call:

@@ -33,7 +33,7 @@ void SetBest(const Hit& hit, TraceItem& item, TravelState& state) {
 
 size_t TravelMessageBytes(uint64_t rays, bool with_states) {
   return sizeof(TravelHeader) +
-         rays * (sizeof(TraceItem) + (with_states ? sizeof(TravelState) : 0));
+         rays * (with_states ? sizeof(TraceItem) + sizeof(TravelState) : sizeof(FirstHop));
 }
 
 void PackTravel(const TravelHeader& header, std::span<const TraceItem> items,
@@ -42,9 +42,17 @@ void PackTravel(const TravelHeader& header, std::span<const TraceItem> items,
   char* p = out.data();
   std::memcpy(p, &header, sizeof(header));
   p += sizeof(header);
+  if (!header.with_states) {
+    for (const TraceItem& item : items) {
+      const FirstHop hop{item.ray, item.ray_index, 0};
+      std::memcpy(p, &hop, sizeof(hop));
+      p += sizeof(hop);
+    }
+    return;
+  }
   if (!items.empty()) std::memcpy(p, items.data(), items.size_bytes());
   p += items.size_bytes();
-  if (header.with_states && !states.empty()) std::memcpy(p, states.data(), states.size_bytes());
+  if (!states.empty()) std::memcpy(p, states.data(), states.size_bytes());
 }
 
 bool UnpackTravel(const std::vector<char>& buffer, TravelHeader& header,
@@ -55,17 +63,34 @@ bool UnpackTravel(const std::vector<char>& buffer, TravelHeader& header,
   }
   const char* p = buffer.data() + sizeof(TravelHeader);
   items.resize(header.count);
+  states.assign(header.count, TravelState{});
+  if (!header.with_states) {
+    for (TraceItem& item : items) {
+      FirstHop hop;
+      std::memcpy(&hop, p, sizeof(hop));
+      p += sizeof(hop);
+      // As the gateway made it: cursor 0, no hit yet (t_best the ray's tfar).
+      item = TraceItem{hop.ray, hop.ray_index, 0, double(hop.ray.tfar), kNoFacet};
+    }
+    return true;
+  }
   if (header.count) std::memcpy(items.data(), p, header.count * sizeof(TraceItem));
   p += header.count * sizeof(TraceItem);
-  states.assign(header.count, TravelState{});
-  if (header.with_states && header.count) {
-    std::memcpy(states.data(), p, header.count * sizeof(TravelState));
-  }
+  if (header.count) std::memcpy(states.data(), p, header.count * sizeof(TravelState));
   return true;
 }
 
 std::vector<char> PackArrival(const ArrivalHeader& header, std::span<const TraceResult> answers) {
-  return Pack(header, answers);
+  std::vector<char> buffer(sizeof(ArrivalHeader) + answers.size() * sizeof(RayAnswer));
+  std::memcpy(buffer.data(), &header, sizeof(header));
+  char* p = buffer.data() + sizeof(ArrivalHeader);
+  for (const TraceResult& r : answers) {
+    RayAnswer answer{r.ray_index, r.visits, r.hit};
+    answer.hit.hit = r.found != 0;
+    std::memcpy(p, &answer, sizeof(answer));
+    p += sizeof(answer);
+  }
+  return buffer;
 }
 
 std::vector<char> PackArrivalError(ArrivalHeader header, const std::string& text) {
@@ -76,12 +101,25 @@ std::vector<char> PackArrivalError(ArrivalHeader header, const std::string& text
 bool UnpackArrival(const std::vector<char>& buffer, ArrivalHeader& header,
                    std::vector<TraceResult>& answers, std::string& text) {
   if (!UnpackHeader(buffer, header)) return false;
+  answers.clear();
   if (header.status_code != 0) {
     text.assign(buffer.begin() + sizeof(ArrivalHeader), buffer.end());
-    answers.clear();
     return true;
   }
-  return header.count <= buffer.size() && UnpackBody<ArrivalHeader>(buffer, header.count, answers);
+  if (header.count > buffer.size() ||
+      buffer.size() != sizeof(ArrivalHeader) + header.count * sizeof(RayAnswer)) {
+    return false;
+  }
+  const char* p = buffer.data() + sizeof(ArrivalHeader);
+  answers.resize(header.count);
+  for (TraceResult& r : answers) {
+    RayAnswer answer;
+    std::memcpy(&answer, p, sizeof(answer));
+    p += sizeof(answer);
+    r = TraceResult{answer.ray_index, raycast::kRouteDone, answer.visits,
+                    answer.hit.hit ? 1u : 0u, answer.hit};
+  }
+  return true;
 }
 
 }  // namespace mortar::server

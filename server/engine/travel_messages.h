@@ -35,7 +35,8 @@ Hit BestHit(const raycast::TraceItem& item, const TravelState& state);
 void SetBest(const Hit& hit, raycast::TraceItem& item, TravelState& state);
 
 // kTagTravel: rays of job `job` of gateway `origin` for the receiver to trace from each one's
-// cursor. A gateway's first hop carries no states (every ray is untraced: no hit, nothing yet).
+// cursor. A gateway's first hop carries only each ray and its index (FirstHop: cursor 0, no best
+// hit, nothing traced yet); a later hop carries the items and their states.
 struct TravelHeader {
   uint64_t job = 0;
   int32_t origin = 0;
@@ -45,9 +46,23 @@ struct TravelHeader {
   uint32_t reserved = 0;
 };
 
-// kTagArrival: answers of finished rays for their gateway (TraceResults with cursor kRouteDone:
-// found, the best hit, the ray's visits over every owner), or an owner's error (the text follows
-// instead); `settled`: the rays of the job this message ends.
+struct FirstHop {
+  Ray ray;
+  uint32_t ray_index = 0;
+  uint32_t reserved = 0;
+};
+static_assert(sizeof(FirstHop) == 72);
+
+// kTagArrival: answers of finished rays for their gateway (RayAnswer: the ray's visits over every
+// owner and its best hit, whose `hit` flag is what was found: a hit, or for Occluded an
+// occluder), or an owner's error (the text follows instead); `settled`: the rays of the job this
+// message ends. Unpacked as TraceResults with cursor kRouteDone, as the hub's merge takes them.
+struct RayAnswer {
+  uint32_t ray_index = 0;
+  uint32_t visits = 0;
+  Hit hit;
+};
+static_assert(sizeof(RayAnswer) == 48);
 struct ArrivalHeader {
   uint64_t job = 0;
   int32_t status_code = 0;  // absl::StatusCode

@@ -220,10 +220,10 @@ TEST(TravelMessages, AFirstHopCarriesItemsOnlyAndLaterHopsTheirStates) {
   TravelHeader header{77, 2, TraceKind::kOccluded, 3, 0, 0};
   std::vector<char> first, later;
   PackTravel(header, items, {}, first);
-  EXPECT_EQ(first.size(), sizeof(TravelHeader) + 3 * sizeof(TraceItem));
+  EXPECT_EQ(first.size(), sizeof(TravelHeader) + 3 * 72) << "a ray and its index";
   header.with_states = 1;
   PackTravel(header, items, states, later);
-  EXPECT_EQ(later.size(), first.size() + 3 * sizeof(TravelState));
+  EXPECT_EQ(later.size(), sizeof(TravelHeader) + 3 * (sizeof(TraceItem) + sizeof(TravelState)));
 
   TravelHeader got;
   std::vector<TraceItem> got_items;
@@ -232,10 +232,14 @@ TEST(TravelMessages, AFirstHopCarriesItemsOnlyAndLaterHopsTheirStates) {
   EXPECT_EQ(got.job, 77u);
   EXPECT_EQ(got.origin, 2);
   EXPECT_EQ(got.kind, TraceKind::kOccluded);
-  EXPECT_EQ(std::memcmp(got_items.data(), items.data(), 3 * sizeof(TraceItem)), 0);
+  ASSERT_EQ(got_items.size(), 3u);
+  EXPECT_EQ(got_items[2].ray_index, 12u);
+  EXPECT_EQ(got_items[2].cursor, 0u) << "a first hop starts at the route's start";
+  EXPECT_EQ(got_items[2].t_best, got_items[2].ray.tfar) << "with no hit yet";
   ASSERT_EQ(got_states.size(), 3u);
   EXPECT_EQ(got_states[2].hops, 0) << "a first hop: every state untraced";
   ASSERT_TRUE(UnpackTravel(later, got, got_items, got_states));
+  EXPECT_EQ(std::memcmp(got_items.data(), items.data(), 3 * sizeof(TraceItem)), 0);
   EXPECT_EQ(got_states[2].hops, 4);
   EXPECT_EQ(got_states[2].visits, 9u);
   EXPECT_EQ(got_states[2].ranks, 0b101u);
@@ -260,12 +264,16 @@ TEST(TravelMessages, AnArrivalCarriesAnswersOrAnOwnersError) {
   EXPECT_EQ(got.settled, 2u);
   ASSERT_EQ(got_answers.size(), 2u);
   EXPECT_EQ(got_answers[1].hit.facet, 123u);
+  EXPECT_EQ(got_answers[1].found, 1u);
+  EXPECT_EQ(got_answers[1].cursor, raycast::kRouteDone);
+  EXPECT_EQ(got_answers[0].found, 0u);
   ArrivalHeader failed = header;
   failed.status_code = static_cast<int32_t>(absl::StatusCode::kInternal);
   ASSERT_TRUE(UnpackArrival(PackArrivalError(failed, "rank 1: no"), got, got_answers, text));
   EXPECT_EQ(text, "rank 1: no");
   EXPECT_TRUE(got_answers.empty());
   EXPECT_EQ(got.settled, 2u);
+  EXPECT_EQ(PackArrival(header, answers).size(), sizeof(ArrivalHeader) + 2 * 48);
   std::vector<char> short_answer = PackArrival(header, answers);
   short_answer.resize(short_answer.size() - 1);
   EXPECT_FALSE(UnpackArrival(short_answer, got, got_answers, text));

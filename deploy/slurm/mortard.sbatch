@@ -29,15 +29,17 @@
 #   MORTAR_CACHE         --cache: the chunk directory, on shared storage, so that every node
 #                        reads its chunks from it and the next job skips the partition
 #                        (default: the config's)
-#   MORTAR_PORT          rank 0 listens on 0.0.0.0:PORT, over the config's listen (default: 50051;
-#                        0: any free port)
-#   MORTAR_HOST          the host name written for clients (default: the first node's hostname)
-#   MORTAR_ADDRESS_FILE  where HOST:PORT goes (default: mortard.address in the directory sbatch
-#                        ran in); removed when the job ends
+#   MORTAR_PORT          each node's gateway listens on 0.0.0.0:PORT, over the config's listen
+#                        (default: 50051; 0: any free port)
+#   MORTAR_ADVERTISE_HOST --advertise-host: the name or address clients reach each node by, with
+#                        {host} and {ip:CIDR} (default: each node's hostname)
+#   MORTAR_ADDRESS_FILE  where the gateways go, one line HOST:PORT,HOST:PORT,... (default:
+#                        mortard.address in the directory sbatch ran in; mortar-query --server
+#                        "$(cat mortard.address)"); removed when the job ends
 #   MORTAR_MPIRUN_ARGS   more mpirun options, e.g. "--mca btl_tcp_if_include 10.1.0.0/16"
 #   MORTAR_TLS_CERT, MORTAR_TLS_KEY, MORTAR_TLS_CLIENT_CA, MORTAR_TOKEN_FILE
 #                        --tls-cert, --tls-key, --tls-client-ca, --token-file (docs/operations.md,
-#                        Authentication): rank 0 listens on 0.0.0.0, so mortard refuses to start
+#                        Authentication): the gateways listen on 0.0.0.0, so mortard refuses to start
 #                        without TLS or tokens (tokens off loopback need TLS too) unless
 #   MORTAR_ALLOW_INSECURE=1 passes --allow-insecure
 #   MORTAR_RESTARTS      how many times a job that failed (a rank died: mpirun exits non-zero)
@@ -58,7 +60,6 @@ home=${MORTAR_HOME:-$submit_dir}
 bin=${MORTAR_BIN:-$home/build/bin}
 config=${MORTAR_CONFIG:-$home/deploy/mortar.toml}
 address_file=${MORTAR_ADDRESS_FILE:-$submit_dir/mortard.address}
-host=${MORTAR_HOST:-$(hostname)}
 ranks=${SLURM_NTASKS:-${SLURM_JOB_NUM_NODES:-1}}
 read -r -a mpirun_args <<< "${MORTAR_MPIRUN_ARGS:-}"
 
@@ -68,6 +69,7 @@ pid_file=$run_dir/rank0.pid
 log=$run_dir/mortard.log
 
 args=(--config "$config" --listen "0.0.0.0:${MORTAR_PORT:-50051}" --pid-file "$pid_file")
+if [ -n "${MORTAR_ADVERTISE_HOST:-}" ]; then args+=(--advertise-host "$MORTAR_ADVERTISE_HOST"); fi
 if [ -n "${MORTAR_MESH:-}" ]; then args+=(--mesh "$MORTAR_MESH"); fi
 if [ -n "${MORTAR_CACHE:-}" ]; then args+=(--cache "$MORTAR_CACHE"); fi
 if [ -n "${MORTAR_TLS_CERT:-}" ]; then args+=(--tls-cert "$MORTAR_TLS_CERT"); fi
@@ -94,15 +96,17 @@ slots() { awk '{n = 1; for (i = 2; i <= NF; i++) if ($i ~ /^slots=/) n = substr(
                END {print s + 0}' "$hosts"; }
 if [ -n "$use_hostfile" ]; then ranks=$(slots); fi
 
-port=""
+address=""
 # The address file goes with the job, unless another job has written its own there since.
 cleanup() {
-  if [ "$(cat "$address_file" 2>/dev/null)" = "$host:$port" ]; then rm -f "$address_file"; fi
+  if [ -n "$address" ] && [ "$(cat "$address_file" 2>/dev/null)" = "$address" ]; then
+    rm -f "$address_file"
+  fi
   rm -rf "$run_dir"
 }
 trap cleanup EXIT
 
-echo "mortard.sbatch: job ${SLURM_JOB_ID:-none} on ${SLURM_JOB_NODELIST:-$host}, $ranks ranks"
+echo "mortard.sbatch: job ${SLURM_JOB_ID:-none} on ${SLURM_JOB_NODELIST:-$(hostname)}, $ranks ranks"
 
 # SIGTERM to rank 0 stops every rank gracefully and mpirun exits 0; a SIGTERM to mpirun would
 # abort the job. Rank 0 writes its pid file right after MPI starts, so a stop that comes sooner
@@ -125,25 +129,24 @@ trap stop TERM INT
 run_once() {
   : > "$log"
   rm -f "$pid_file"
-  port=""
+  address=""
   # --bind-to none: the ranks trace with threads on all the cores they are given. stdout and
-  # stderr go to the job's output and to $log, which is read below for the port and readiness.
+  # stderr go to the job's output and to $log, which is read below for the gateways and readiness.
   local where=()
   if [ -n "$use_hostfile" ]; then where=(--hostfile "$hosts"); fi
   mpirun -np "$ranks" "${where[@]}" --bind-to none "${mpirun_args[@]}" "$bin/mortard" \
     "${args[@]}" "$@" > >(tee -a "$log") 2>&1 &
   mpirun_pid=$!
 
-  # The port line comes once rank 0 listens (port 0 asks for a free one); the address file is
-  # written only once the scene is loaded and the service answers.
+  # Rank 0's serving line, once the scene is loaded and the service answers, lists every node's
+  # gateway as clients reach it (port 0 asks each for a free one): the address file gets them.
   while [ -z "$stopping" ] && kill -0 "$mpirun_pid" 2>/dev/null; do
-    if [ -z "$port" ]; then
-      port=$(sed -n 's/^mortard: listening on .*:\([0-9][0-9]*\)$/\1/p' "$log" 2>/dev/null |
-        head -n 1 || true)
-    elif grep -q "serving  " "$log"; then
-      echo "$host:$port" > "$address_file.tmp"
+    address=$(sed -n 's/.*serving  .* gateways \([^ ]*\)$/\1/p' "$log" 2>/dev/null | head -n 1 ||
+      true)
+    if [ -n "$address" ]; then
+      echo "$address" > "$address_file.tmp"
       mv "$address_file.tmp" "$address_file"
-      echo "mortard.sbatch: serving at $host:$port (written to $address_file)"
+      echo "mortard.sbatch: serving at $address (written to $address_file)"
       break
     fi
     sleep 0.5
@@ -195,7 +198,9 @@ for (( ; ; )); do
   drop_lost_hosts || break
   attempt=$((attempt + 1))
   # Clients must not reach a dead address meanwhile.
-  if [ "$(cat "$address_file" 2>/dev/null)" = "$host:$port" ]; then rm -f "$address_file"; fi
+  if [ -n "$address" ] && [ "$(cat "$address_file" 2>/dev/null)" = "$address" ]; then
+    rm -f "$address_file"
+  fi
   echo "mortard.sbatch: restart $attempt of $restarts in $restart_delay s"
   sleep "$restart_delay" &
   wait $! || true

@@ -47,8 +47,10 @@ class SlurmScript(Supervisor):
 
     def __init__(self, d, mesh, hosts):
         self.address_file, self.output = d + "/mortard.address", d + "/job.out"
+        # Each host's gateway by its address on the cluster's subnet: the names do not resolve.
+        advertise = "{ip:" + os.environ["MORTAR_CLUSTER_SUBNET"] + "}"
         env = dict(os.environ, MORTAR_HOME=SOURCE_DIR, MORTAR_BIN=BIN_DIR, MORTAR_MESH=mesh,
-                   MORTAR_CACHE=d + "/cache", MORTAR_PORT="0", MORTAR_HOST=hosts[0],
+                   MORTAR_CACHE=d + "/cache", MORTAR_PORT="0", MORTAR_ADVERTISE_HOST=advertise,
                    MORTAR_ADDRESS_FILE=self.address_file, MORTAR_ALLOW_INSECURE="1",
                    MORTAR_HOSTFILE=os.environ["MORTAR_CLUSTER_HOSTFILE"],
                    MORTAR_MPIRUN_ARGS=os.environ["MORTAR_CLUSTER_MPIRUN_ARGS"],

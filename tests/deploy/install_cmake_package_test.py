@@ -195,7 +195,7 @@ def serve_and_query(prefix, tmp, outside_client):
     env = {k: v for k, v in os.environ.items()
            if k not in ("MORTAR_HOME", "MORTAR_BIN", "MORTAR_CONFIG")}
     env.update(MORTAR_MESH=mesh, MORTAR_CACHE=os.path.join(tmp, "cache"), MORTAR_PORT="0",
-               MORTAR_HOST="127.0.0.1", MORTAR_ADDRESS_FILE=address_file,
+               MORTAR_ADVERTISE_HOST="127.0.0.1", MORTAR_ADDRESS_FILE=address_file,
                MORTAR_ALLOW_INSECURE="1", MORTAR_RESTARTS="0", TMPDIR=tmp)
     script = os.path.join(d["DATADIR"], "mortar", "slurm", "mortard.sbatch")
     output = os.path.join(tmp, "sbatch.out")

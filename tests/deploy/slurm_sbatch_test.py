@@ -95,7 +95,7 @@ def test():
             socket.gethostbyname(socket.gethostname())
         except OSError:
             # The script writes this host's name for clients; here it does not resolve.
-            settings["MORTAR_HOST"] = "127.0.0.1"
+            settings["MORTAR_ADVERTISE_HOST"] = "127.0.0.1"
         cluster = SlurmCluster(tmp)
         try:
             cluster.start()

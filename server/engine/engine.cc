@@ -28,6 +28,12 @@ constexpr auto kMaxBusySleep = std::chrono::microseconds(200);
 constexpr auto kMaxIdleSleep = std::chrono::microseconds(2000);
 constexpr auto kMaxAloneSleep = std::chrono::microseconds(100000);
 
+std::vector<uint8_t> SameHost(const std::vector<std::string>& hosts, int rank) {
+  std::vector<uint8_t> same(hosts.size());
+  for (size_t r = 0; r < hosts.size(); ++r) same[r] = hosts[r] == hosts[static_cast<size_t>(rank)];
+  return same;
+}
+
 }  // namespace
 
 Engine::Engine(MPI_Comm comm, const raycast::ChunkRouter& router, const raycast::ItemTracer& tracer,
@@ -38,8 +44,11 @@ Engine::Engine(MPI_Comm comm, const raycast::ChunkRouter& router, const raycast:
       owners_(std::move(owners)),
       gateways_(std::move(gateways)),
       gateway_(std::binary_search(gateways_.begin(), gateways_.end(), rank_)),
-      context_{rank_, ranks_, &router, &owners_, tracer.TracesWholeRays(), &route_sizer_, &shelf_},
-      counters_(rank_, GatherProcessorNames(comm), std::chrono::steady_clock::now()),
+      hosts_(GatherProcessorNames(comm)),
+      same_host_(SameHost(hosts_, rank_)),
+      context_{rank_,         ranks_,  &router,    &owners_, tracer.TracesWholeRays(),
+               &route_sizer_, &shelf_, &same_host_},
+      counters_(rank_, hosts_, std::chrono::steady_clock::now()),
       link_(comm, shelf_, counters_),
       peers_(rank_, counters_.hosts(), peers, std::chrono::steady_clock::now()),
       tasks_(rank_, tracer, arena, wakeup_),

@@ -78,8 +78,7 @@ class Engine final : private RoundSink {
  private:
   // RoundSink: a rank's part of a round, to this rank's arena or in a message.
   absl::Status TraceItems(int rank, const WorkHeader& header, RoundWork work) override;
-  absl::Status Travel(int rank, const TravelHeader& header,
-                      std::vector<raycast::TraceItem> items) override;
+  absl::Status Travel(int rank, const TravelHeader& header, RoundWork work) override;
   absl::Status TraceFacets(int rank, uint64_t job, uint32_t round, const FacetWork& work,
                            std::vector<FacetWorkItem> facets) override;
   void TraceWhole(uint64_t job, uint32_t round, TraceKind kind, std::span<const Ray> rays,
@@ -143,6 +142,8 @@ class Engine final : private RoundSink {
   const std::vector<int> owners_;
   const std::vector<int> gateways_;
   const bool gateway_;  // this rank is one
+  const std::vector<std::string> hosts_;   // rank r's host
+  const std::vector<uint8_t> same_host_;   // rank r is on this rank's host
   std::function<void()> on_stop_, on_reload_;
 
   WorkShelf shelf_;

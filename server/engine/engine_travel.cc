@@ -13,33 +13,41 @@ namespace mortar::server {
 
 using raycast::TraceResult;
 
-absl::Status Engine::Travel(int rank, const TravelHeader& header,
-                            std::vector<raycast::TraceItem> items) {
-  const size_t n = items.size();
+absl::Status Engine::Travel(int rank, const TravelHeader& header, RoundWork work) {
+  const size_t n = work.items.size();
   TravelHeader first = header;
   first.count = n;
   first.with_states = 0;
+  first.with_runs = work.hints.empty() ? 0 : 1;
+  first.entries = work.entries.size();
   if (rank == rank_) {
-    RelayWork work;
-    work.header = first;
-    work.items = std::move(items);
-    work.states.assign(n, TravelState{});
-    tasks_.Relay(relay_, std::move(work));
+    RelayWork relay;
+    relay.header = first;
+    relay.items = std::move(work.items);
+    relay.states.assign(n, TravelState{});
+    relay.hints = std::move(work.hints);
+    relay.entries = std::move(work.entries);
+    tasks_.Relay(relay_, std::move(relay));
     return absl::OkStatus();
   }
   counters_.Forwarded(n);
-  std::vector<char> buffer = link_.TakeBuffer(TravelMessageBytes(n, false));
-  PackTravel(first, items, {}, buffer);
-  shelf_.Give(std::move(items));
+  std::vector<char> buffer = link_.TakeBuffer(TravelMessageBytes(first));
+  PackTravel(first, work.items, {}, work.hints, work.entries, buffer);
+  work.GiveBack(shelf_);
   return link_.Send(rank, kTagTravel, std::move(buffer));
 }
 
 absl::Status Engine::HandleTravel(int source, const std::vector<char>& buffer) {
   RelayWork work;
   work.items = shelf_.TakeRoomiest<raycast::TraceItem>();
-  if (!UnpackTravel(buffer, work.header, work.items, work.states) || work.header.origin < 0 ||
+  work.hints = shelf_.TakeRoomiest<raycast::RouteHint>();
+  work.entries = shelf_.TakeRoomiest<raycast::RouteEntry>();
+  if (!UnpackTravel(buffer, work.header, work.items, work.states, work.hints, work.entries) ||
+      work.header.origin < 0 ||
       work.header.origin >= ranks_) {
     shelf_.Give(std::move(work.items));
+    shelf_.Give(std::move(work.hints));
+    shelf_.Give(std::move(work.entries));
     return Invariant(
         absl::StrCat("a travel message of ", buffer.size(), " bytes from rank ", source));
   }
@@ -54,6 +62,8 @@ absl::Status Engine::Relayed(RelayWork& work) {
     shelf_.Give(std::move(work.items));
     shelf_.Give(std::move(work.results));
     shelf_.Give(std::move(work.answers));
+    shelf_.Give(std::move(work.hints));
+    shelf_.Give(std::move(work.entries));
   };
   const TravelHeader& h = work.header;
   if (!work.status.ok()) {
@@ -82,9 +92,9 @@ absl::Status Engine::Relayed(RelayWork& work) {
     const auto& go = items[static_cast<size_t>(r)];
     if (go.empty()) continue;
     counters_.Forwarded(go.size());
-    TravelHeader on{h.job, h.origin, h.kind, go.size(), 1, 0};
-    std::vector<char> buffer = link_.TakeBuffer(TravelMessageBytes(go.size(), true));
-    PackTravel(on, go, states[static_cast<size_t>(r)], buffer);
+    TravelHeader on{h.job, h.origin, h.kind, go.size(), 1, 0, 0};
+    std::vector<char> buffer = link_.TakeBuffer(TravelMessageBytes(on));
+    PackTravel(on, go, states[static_cast<size_t>(r)], {}, {}, buffer);
     MORTAR_RETURN_IF_ERROR(link_.Send(r, kTagTravel, std::move(buffer)));
   }
   arrival.answers = answers;

@@ -27,24 +27,42 @@ void ForwardedRays<Answers>::Prepare() {
   RayRoutes routes = RouteRays(rays, context_);
   stats().chunk_candidates = routes.entries.size();
   // Each owner's first hop sized exactly: these are the largest arrays the gateway holds.
-  std::vector<size_t> counts(static_cast<size_t>(context_.ranks), 0);
   const std::vector<int>& owners = *context_.owners;
+  const std::vector<uint8_t>& same_host = *context_.same_host;
+  const std::span<const raycast::RouteEntry> entries(routes.entries);
+  // Ray i's run on its first owner: its entries up to and including the first one held elsewhere.
+  auto run_end = [&](size_t i, int owner) {
+    uint32_t k = routes.begin[i];
+    while (k < routes.begin[i + 1] && owners[entries[k].chunk] == owner) ++k;
+    return std::min(k + 1, routes.begin[i + 1]);
+  };
+  std::vector<size_t> counts(static_cast<size_t>(context_.ranks), 0), runs(counts.size(), 0);
   for (size_t i = 0; i < rays.size(); ++i) {
-    if (routes.begin[i] != routes.begin[i + 1]) {
-      ++counts[owners[routes.entries[routes.begin[i]].chunk]];
-    }
+    if (routes.begin[i] == routes.begin[i + 1]) continue;
+    const int owner = owners[entries[routes.begin[i]].chunk];
+    ++counts[owner];
+    if (same_host[owner]) runs[owner] += run_end(i, owner) - routes.begin[i];
   }
   first_hops_.resize(counts.size());
   for (size_t r = 0; r < counts.size(); ++r) {
-    first_hops_[r] = context_.shelf->Take<TraceItem>(counts[r]);
-    first_hops_[r].reserve(counts[r]);
+    first_hops_[r] = RoundWork::Take(*context_.shelf, counts[r], runs[r]);
+    first_hops_[r].items.reserve(counts[r]);
+    if (same_host[r]) first_hops_[r].hints.reserve(counts[r]);
+    first_hops_[r].entries.reserve(runs[r]);
   }
   // Rays that cross no chunk stay the misses Start made them.
   for (size_t i = 0; i < rays.size(); ++i) {
     if (routes.begin[i] == routes.begin[i + 1]) continue;
-    const int owner = owners[routes.entries[routes.begin[i]].chunk];
-    first_hops_[owner].push_back(
+    const int owner = owners[entries[routes.begin[i]].chunk];
+    RoundWork& hop = first_hops_[owner];
+    hop.items.push_back(
         TraceItem{rays[i], static_cast<uint32_t>(i), 0, double(rays[i].tfar), kNoFacet});
+    if (!same_host[owner]) continue;
+    const uint32_t end = run_end(i, owner);
+    hop.hints.push_back(raycast::RouteHint{static_cast<uint32_t>(hop.entries.size()),
+                                           end - routes.begin[i]});
+    hop.entries.insert(hop.entries.end(), entries.begin() + routes.begin[i],
+                       entries.begin() + end);
   }
   context_.shelf->Give(std::move(routes.begin));
   context_.shelf->Give(std::move(routes.entries));
@@ -54,8 +72,8 @@ template <typename Answers>
 absl::Status ForwardedRays<Answers>::SendRound(RoundSink& sink) {
   const TravelHeader header{job().id(), context_.rank, job().kind(), 0, 0, 0};
   for (size_t r = 0; r < first_hops_.size(); ++r) {
-    if (first_hops_[r].empty()) continue;
-    outstanding += static_cast<int>(first_hops_[r].size());
+    if (first_hops_[r].items.empty()) continue;
+    outstanding += static_cast<int>(first_hops_[r].items.size());
     MORTAR_RETURN_IF_ERROR(sink.Travel(static_cast<int>(r), header, std::move(first_hops_[r])));
   }
   return absl::OkStatus();
@@ -82,7 +100,7 @@ void ForwardedRays<Answers>::Arrive(const Arrival& arrival) {
 
 template <typename Answers>
 void ForwardedRays<Answers>::ReleaseWork() {
-  for (std::vector<TraceItem>& hop : first_hops_) context_.shelf->Give(std::move(hop));
+  for (RoundWork& hop : first_hops_) hop.GiveBack(*context_.shelf);
 }
 
 template class ForwardedRays<NearestHits>;

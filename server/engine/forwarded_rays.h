@@ -32,7 +32,7 @@ class ForwardedRays final : public JobRounds {
 
   const RoundContext context_;
   Answers answers_;
-  std::vector<std::vector<raycast::TraceItem>> first_hops_;  // per rank
+  std::vector<RoundWork> first_hops_;  // per rank
 };
 
 }  // namespace mortar::server

@@ -76,9 +76,10 @@ struct Arrival {
 class RoundSink {
  public:
   virtual ~RoundSink() = default;
-  // Rays that go from owner to owner, their first hop: to `rank`'s relay (ray_relay.h).
-  virtual absl::Status Travel(int rank, const TravelHeader& header,
-                              std::vector<raycast::TraceItem> items) = 0;
+  // Rays that go from owner to owner, their first hop: to `rank`'s relay (ray_relay.h). `work`'s
+  // hints and entries give each ray's run on that rank when the gateway sends them (a rank on
+  // its own host), else they are empty and the relay routes the rays.
+  virtual absl::Status Travel(int rank, const TravelHeader& header, RoundWork work) = 0;
   virtual absl::Status TraceItems(int rank, const WorkHeader& header, RoundWork work) = 0;
   virtual absl::Status TraceFacets(int rank, uint64_t job, uint32_t round, const FacetWork& work,
                                    std::vector<FacetWorkItem> facets) = 0;
@@ -108,6 +109,9 @@ struct RoundContext {
   bool tracer_takes_whole_rays = false;      // ItemTracer::TracesWholeRays
   RouteSizer* route_sizer = nullptr;
   WorkShelf* shelf = nullptr;
+  // Rank r is on this rank's host (1) or not (0): a first hop there carries its run of the
+  // route, as bytes cost less than routing again there; across hosts it is routed again.
+  const std::vector<uint8_t>* same_host = nullptr;
 };
 
 class JobRounds {

@@ -2,8 +2,9 @@
 // traces the rays another rank passed it (or its own gateway's first hop) from each one's cursor
 // through its resident chunks, keeps each ray's best hit by the tracer's rule (the tracer reports
 // only a hit nearer than the ray's best, by IsNearer), and decides where each goes: on to the
-// owner of the next chunk of its route that may still hold a nearer hit (the route computed again
-// here, bit for bit the gateway's), or, done, back to its gateway as an answer.
+// owner of the next chunk of its route that may still hold a nearer hit, or, done, back to its
+// gateway as an answer. Each ray is routed here once (bit for bit the gateway's route), and the
+// run of the route it traces here goes to the tracer as its hint, which then routes nothing.
 #pragma once
 
 #include <cstdint>
@@ -28,6 +29,8 @@ struct RelayWork {
   std::vector<int32_t> next;                  // per item: the rank it goes to, or kRelayDone
   std::vector<raycast::TraceResult> answers;  // per item (when done): its answer
   std::vector<raycast::TraceResult> results;  // the tracer's, kept for the shelf
+  std::vector<raycast::RouteHint> hints;       // each ray's run here, into `entries`
+  std::vector<raycast::RouteEntry> entries;
 };
 
 class RayRelay {
@@ -42,8 +45,11 @@ class RayRelay {
   void Run(RelayWork& work) const;
 
  private:
+  // Every ray's run of its route here, from its cursor up to and including the first chunk held
+  // elsewhere: work.hints and work.entries.
+  absl::Status RouteRuns(RelayWork& work) const;
   // Ray i after its trace here: its state merged, then its next rank or its answer.
-  absl::Status Decide(RelayWork& work, size_t i, std::vector<raycast::RouteEntry>& route) const;
+  absl::Status Decide(RelayWork& work, size_t i) const;
 
   const int rank_;
   const raycast::ItemTracer& tracer_;

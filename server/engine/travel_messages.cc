@@ -5,6 +5,8 @@
 
 namespace mortar::server {
 
+using raycast::RouteEntry;
+using raycast::RouteHint;
 using raycast::TraceItem;
 using raycast::TraceResult;
 
@@ -31,52 +33,75 @@ void SetBest(const Hit& hit, TraceItem& item, TravelState& state) {
   state.material = hit.material;
 }
 
-size_t TravelMessageBytes(uint64_t rays, bool with_states) {
-  return sizeof(TravelHeader) +
-         rays * (with_states ? sizeof(TraceItem) + sizeof(TravelState) : sizeof(FirstHop));
+size_t TravelMessageBytes(const TravelHeader& header) {
+  const uint64_t n = header.count;
+  if (header.with_states) return sizeof(TravelHeader) + n * (sizeof(TraceItem) + sizeof(TravelState));
+  return sizeof(TravelHeader) + n * sizeof(FirstHop) +
+         (header.with_runs ? n * sizeof(RouteHint) + header.entries * sizeof(RouteEntry) : 0);
 }
 
 void PackTravel(const TravelHeader& header, std::span<const TraceItem> items,
-                std::span<const TravelState> states, std::vector<char>& out) {
-  out.resize(TravelMessageBytes(items.size(), header.with_states != 0));
+                std::span<const TravelState> states, std::span<const RouteHint> hints,
+                std::span<const RouteEntry> entries, std::vector<char>& out) {
+  out.resize(TravelMessageBytes(header));
   char* p = out.data();
-  std::memcpy(p, &header, sizeof(header));
-  p += sizeof(header);
-  if (!header.with_states) {
-    for (const TraceItem& item : items) {
-      const FirstHop hop{item.ray, item.ray_index, 0};
-      std::memcpy(p, &hop, sizeof(hop));
-      p += sizeof(hop);
-    }
+  auto put = [&p](const void* data, size_t bytes) {
+    if (bytes) std::memcpy(p, data, bytes);
+    p += bytes;
+  };
+  put(&header, sizeof(header));
+  if (header.with_states) {
+    put(items.data(), items.size_bytes());
+    put(states.data(), states.size_bytes());
     return;
   }
-  if (!items.empty()) std::memcpy(p, items.data(), items.size_bytes());
-  p += items.size_bytes();
-  if (!states.empty()) std::memcpy(p, states.data(), states.size_bytes());
+  for (const TraceItem& item : items) {
+    const FirstHop hop{item.ray, item.ray_index, 0};
+    put(&hop, sizeof(hop));
+  }
+  if (header.with_runs) {
+    put(hints.data(), hints.size_bytes());
+    put(entries.data(), entries.size_bytes());
+  }
 }
 
 bool UnpackTravel(const std::vector<char>& buffer, TravelHeader& header,
-                  std::vector<TraceItem>& items, std::vector<TravelState>& states) {
+                  std::vector<TraceItem>& items, std::vector<TravelState>& states,
+                  std::vector<RouteHint>& hints, std::vector<RouteEntry>& entries) {
   if (!UnpackHeader(buffer, header) || header.count > buffer.size() ||
-      buffer.size() != TravelMessageBytes(header.count, header.with_states != 0)) {
+      header.entries > buffer.size() || buffer.size() != TravelMessageBytes(header)) {
     return false;
   }
   const char* p = buffer.data() + sizeof(TravelHeader);
+  auto get = [&p](void* data, size_t bytes) {
+    if (bytes) std::memcpy(data, p, bytes);
+    p += bytes;
+  };
   items.resize(header.count);
   states.assign(header.count, TravelState{});
-  if (!header.with_states) {
-    for (TraceItem& item : items) {
-      FirstHop hop;
-      std::memcpy(&hop, p, sizeof(hop));
-      p += sizeof(hop);
-      // As the gateway made it: cursor 0, no hit yet (t_best the ray's tfar).
-      item = TraceItem{hop.ray, hop.ray_index, 0, double(hop.ray.tfar), kNoFacet};
-    }
+  hints.clear();
+  entries.clear();
+  if (header.with_states) {
+    get(items.data(), header.count * sizeof(TraceItem));
+    get(states.data(), header.count * sizeof(TravelState));
     return true;
   }
-  if (header.count) std::memcpy(items.data(), p, header.count * sizeof(TraceItem));
-  p += header.count * sizeof(TraceItem);
-  if (header.count) std::memcpy(states.data(), p, header.count * sizeof(TravelState));
+  for (TraceItem& item : items) {
+    FirstHop hop;
+    get(&hop, sizeof(hop));
+    // As the gateway made it: cursor 0, no hit yet (t_best the ray's tfar).
+    item = TraceItem{hop.ray, hop.ray_index, 0, double(hop.ray.tfar), kNoFacet};
+  }
+  if (!header.with_runs) return true;
+  hints.resize(header.count);
+  entries.resize(header.entries);
+  get(hints.data(), header.count * sizeof(RouteHint));
+  get(entries.data(), header.entries * sizeof(RouteEntry));
+  for (const RouteHint& h : hints) {
+    if (h.count == 0 || h.first > entries.size() || h.count > entries.size() - h.first) {
+      return false;
+    }
+  }
   return true;
 }
 

@@ -36,14 +36,17 @@ void SetBest(const Hit& hit, raycast::TraceItem& item, TravelState& state);
 
 // kTagTravel: rays of job `job` of gateway `origin` for the receiver to trace from each one's
 // cursor. A gateway's first hop carries only each ray and its index (FirstHop: cursor 0, no best
-// hit, nothing traced yet); a later hop carries the items and their states.
+// hit, nothing traced yet), and to a rank on the gateway's host each ray's run of its route there
+// (RouteHints into RouteEntries, as the routed rounds send them); a later hop carries the items
+// and their states.
 struct TravelHeader {
   uint64_t job = 0;
   int32_t origin = 0;
   TraceKind kind = TraceKind::kIntersect;
   uint64_t count = 0;
-  uint32_t with_states = 0;
-  uint32_t reserved = 0;
+  uint32_t with_states = 0;  // a later hop: items and states
+  uint32_t with_runs = 0;    // a first hop with each ray's run here: hints, then `entries` entries
+  uint64_t entries = 0;
 };
 
 struct FirstHop {
@@ -72,13 +75,18 @@ struct ArrivalHeader {
   uint64_t ranks = 0;  // the OR of their TravelState::ranks
 };
 
-size_t TravelMessageBytes(uint64_t rays, bool with_states);
-// Into `out` (resized to the message).
+size_t TravelMessageBytes(const TravelHeader& header);
+// Into `out` (resized to the message): states with with_states, hints and entries with
+// with_runs.
 void PackTravel(const TravelHeader& header, std::span<const raycast::TraceItem> items,
-                std::span<const TravelState> states, std::vector<char>& out);
-// Its parts (states default when the message has none), or false when the sizes do not match.
+                std::span<const TravelState> states, std::span<const raycast::RouteHint> hints,
+                std::span<const raycast::RouteEntry> entries, std::vector<char>& out);
+// Its parts (states default, hints and entries empty, when the message has none), or false when
+// the sizes do not match or a hint lies outside the entries.
 bool UnpackTravel(const std::vector<char>& buffer, TravelHeader& header,
-                  std::vector<raycast::TraceItem>& items, std::vector<TravelState>& states);
+                  std::vector<raycast::TraceItem>& items, std::vector<TravelState>& states,
+                  std::vector<raycast::RouteHint>& hints,
+                  std::vector<raycast::RouteEntry>& entries);
 
 std::vector<char> PackArrival(const ArrivalHeader& header,
                               std::span<const raycast::TraceResult> answers);

@@ -285,9 +285,10 @@ TEST(EngineMpi, OccludedIsAnyWallWithinTfar) {
   });
 }
 
-// Rays go from owner to owner: no trace is handed a route (each owner routes the ray again from
-// its cursor), and the ray's gateway hears once, from the owner that finished it.
-TEST(EngineMpi, WithSeveralRanksRaysGoFromOwnerToOwnerEachRoutingThemAgain) {
+// Rays go from owner to owner: each owner routes a ray it is given once and hands the tracer its
+// run of the route (so every trace carries routes: at one rank the tracer routes each ray
+// itself), and rank 0 passes the ray on from each of its chunks.
+TEST(EngineMpi, WithSeveralRanksRaysGoFromOwnerToOwnerEachRoutingThemOnce) {
   const int ranks = Ranks();
   RunEngine(
       Alternating(ranks), {7},
@@ -308,7 +309,8 @@ TEST(EngineMpi, WithSeveralRanksRaysGoFromOwnerToOwnerEachRoutingThemAgain) {
       {},
       [&](const WallTracer& tracer, int rank) {
         EXPECT_GT(tracer.calls.load(), 0) << "rank " << rank;
-        EXPECT_EQ(tracer.hinted_calls.load(), 0) << "rank " << rank;
+        EXPECT_EQ(tracer.hinted_calls.load(), ranks == 1 ? 0 : tracer.calls.load())
+            << "rank " << rank;
       });
 }
 

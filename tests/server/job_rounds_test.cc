@@ -44,15 +44,14 @@ struct Sent {
 
 class RecordingSink final : public RoundSink {
  public:
-  absl::Status Travel(int rank, const TravelHeader& header,
-                      std::vector<raycast::TraceItem> items) override {
-    travelled.push_back({rank, header, std::move(items)});
+  absl::Status Travel(int rank, const TravelHeader& header, RoundWork work) override {
+    travelled.push_back({rank, header, std::move(work)});
     return absl::OkStatus();
   }
   struct Hop {
     int rank;
     TravelHeader header;
-    std::vector<raycast::TraceItem> items;
+    RoundWork work;
   };
   std::vector<Hop> travelled;
   absl::Status TraceItems(int rank, const WorkHeader& header, RoundWork work) override {
@@ -74,7 +73,7 @@ class RecordingSink final : public RoundSink {
 class JobRoundsTest : public ::testing::Test {
  protected:
   RoundContext Context(int ranks, bool whole_rays) {
-    return RoundContext{0, ranks, &router_, &owners_, whole_rays, &sizer_, &shelf_};
+    return RoundContext{0, ranks, &router_, &owners_, whole_rays, &sizer_, &shelf_, &same_host_};
   }
   static std::shared_ptr<Job> Rays(TraceKind kind, std::vector<Ray> rays, uint32_t max_hits = 0) {
     return std::make_shared<Job>(7, kind, UnwrittenVector<Ray>(rays.begin(), rays.end()),
@@ -83,6 +82,7 @@ class JobRoundsTest : public ::testing::Test {
 
   const raycast::ChunkRouter router_{RowBoxes()};
   const std::vector<int> owners_{0, 1, 0, 1};
+  const std::vector<uint8_t> same_host_{1, 0};  // rank 1 on another host
   RouteSizer sizer_;
   WorkShelf shelf_;
 };
@@ -183,9 +183,14 @@ TEST_F(JobRoundsTest, ForwardedRaysSendEachRayToItsFirstOwnerAndTakeTheOwnersAns
   ASSERT_EQ(sink.travelled.size(), 2u);
   EXPECT_EQ(sink.travelled[0].rank, 0);
   EXPECT_EQ(sink.travelled[1].rank, 1);
-  ASSERT_EQ(sink.travelled[1].items.size(), 1u);
-  EXPECT_EQ(sink.travelled[1].items[0].ray_index, 1u);
-  EXPECT_EQ(sink.travelled[1].items[0].cursor, 0u);
+  ASSERT_EQ(sink.travelled[1].work.items.size(), 1u);
+  EXPECT_EQ(sink.travelled[1].work.items[0].ray_index, 1u);
+  EXPECT_EQ(sink.travelled[1].work.items[0].cursor, 0u);
+  EXPECT_TRUE(sink.travelled[1].work.hints.empty()) << "another host's: it routes the rays again";
+  // Rank 0's own (this host): ray 0's run, chunk 0 and chunk 1 where it goes next.
+  ASSERT_EQ(sink.travelled[0].work.hints.size(), 1u);
+  EXPECT_EQ(sink.travelled[0].work.hints[0].count, 2u);
+  EXPECT_EQ(sink.travelled[0].work.entries[1].chunk, 1u);
   EXPECT_EQ(sink.travelled[1].header.job, 7u);
   EXPECT_EQ(rounds->outstanding, 2) << "a ray each";
   EXPECT_TRUE(sink.sent.empty());

@@ -217,18 +217,21 @@ TEST(TravelMessages, AFirstHopCarriesItemsOnlyAndLaterHopsTheirStates) {
   states[2].ranks = 0b101;
   states[2].hit = 1;
   states[2].u = 0.25f;
-  TravelHeader header{77, 2, TraceKind::kOccluded, 3, 0, 0};
+  TravelHeader header{77, 2, TraceKind::kOccluded, 3, 0, 0, 0};
   std::vector<char> first, later;
-  PackTravel(header, items, {}, first);
+  PackTravel(header, items, {}, {}, {}, first);
   EXPECT_EQ(first.size(), sizeof(TravelHeader) + 3 * 72) << "a ray and its index";
   header.with_states = 1;
-  PackTravel(header, items, states, later);
+  PackTravel(header, items, states, {}, {}, later);
   EXPECT_EQ(later.size(), sizeof(TravelHeader) + 3 * (sizeof(TraceItem) + sizeof(TravelState)));
 
   TravelHeader got;
   std::vector<TraceItem> got_items;
   std::vector<TravelState> got_states;
-  ASSERT_TRUE(UnpackTravel(first, got, got_items, got_states));
+  std::vector<RouteHint> got_hints;
+  std::vector<RouteEntry> got_entries;
+  ASSERT_TRUE(UnpackTravel(first, got, got_items, got_states, got_hints, got_entries));
+  EXPECT_TRUE(got_hints.empty());
   EXPECT_EQ(got.job, 77u);
   EXPECT_EQ(got.origin, 2);
   EXPECT_EQ(got.kind, TraceKind::kOccluded);
@@ -238,7 +241,7 @@ TEST(TravelMessages, AFirstHopCarriesItemsOnlyAndLaterHopsTheirStates) {
   EXPECT_EQ(got_items[2].t_best, got_items[2].ray.tfar) << "with no hit yet";
   ASSERT_EQ(got_states.size(), 3u);
   EXPECT_EQ(got_states[2].hops, 0) << "a first hop: every state untraced";
-  ASSERT_TRUE(UnpackTravel(later, got, got_items, got_states));
+  ASSERT_TRUE(UnpackTravel(later, got, got_items, got_states, got_hints, got_entries));
   EXPECT_EQ(std::memcmp(got_items.data(), items.data(), 3 * sizeof(TraceItem)), 0);
   EXPECT_EQ(got_states[2].hops, 4);
   EXPECT_EQ(got_states[2].visits, 9u);
@@ -246,8 +249,27 @@ TEST(TravelMessages, AFirstHopCarriesItemsOnlyAndLaterHopsTheirStates) {
   EXPECT_EQ(BestHit(got_items[2], got_states[2]).u, 0.25f);
   EXPECT_EQ(BestHit(got_items[2], got_states[2]).t, 3.0);
   later.pop_back();
-  EXPECT_FALSE(UnpackTravel(later, got, got_items, got_states));
-  EXPECT_FALSE(UnpackTravel(std::vector<char>(5), got, got_items, got_states));
+  EXPECT_FALSE(UnpackTravel(later, got, got_items, got_states, got_hints, got_entries));
+  EXPECT_FALSE(
+      UnpackTravel(std::vector<char>(5), got, got_items, got_states, got_hints, got_entries));
+
+  // A first hop to a rank on the gateway's host: each ray's run of its route there.
+  const std::vector<RouteHint> hints = {{0, 1}, {1, 2}, {3, 1}};
+  const std::vector<RouteEntry> entries = {{4, 0, 1}, {5, 0, 1}, {6, 1, 2}, {7, 0, 3}};
+  TravelHeader with_runs{77, 2, TraceKind::kIntersect, 3, 0, 1, 4};
+  std::vector<char> runs;
+  PackTravel(with_runs, items, {}, hints, entries, runs);
+  EXPECT_EQ(runs.size(), sizeof(TravelHeader) + 3 * (72 + sizeof(RouteHint)) +
+                             4 * sizeof(RouteEntry));
+  ASSERT_TRUE(UnpackTravel(runs, got, got_items, got_states, got_hints, got_entries));
+  ASSERT_EQ(got_hints.size(), 3u);
+  EXPECT_EQ(got_hints[1].count, 2u);
+  ASSERT_EQ(got_entries.size(), 4u);
+  EXPECT_EQ(got_entries[3].chunk, 7u);
+  // A hint past the entries is refused.
+  const std::vector<RouteHint> bad = {{0, 1}, {1, 2}, {3, 2}};
+  PackTravel(with_runs, items, {}, bad, entries, runs);
+  EXPECT_FALSE(UnpackTravel(runs, got, got_items, got_states, got_hints, got_entries));
 }
 
 TEST(TravelMessages, AnArrivalCarriesAnswersOrAnOwnersError) {

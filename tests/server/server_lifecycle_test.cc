@@ -44,9 +44,7 @@ class ServerLifecycle : public ::testing::Test {
  protected:
   void SetUp() override {
     mesh_ = dir_.File("small.mesh");
-    std::string error;
-    ASSERT_TRUE(WriteLandscape(kSmall, mesh_, error)) << error;
-    absl::StatusOr<MeshReference> ref = LoadReference(mesh_);
+    absl::StatusOr<MeshReference> ref = WriteLandscapeAndReference(kSmall, mesh_);
     ASSERT_TRUE(ref.ok()) << ref.status();
     reference_ = std::move(*ref);
   }

@@ -77,9 +77,7 @@ class ServerSecurity : public ::testing::Test {
  protected:
   void SetUp() override {
     mesh_ = dir_.File("small.mesh");
-    std::string error;
-    ASSERT_TRUE(WriteLandscape(kSmall, mesh_, error)) << error;
-    absl::StatusOr<MeshReference> ref = LoadReference(mesh_);
+    absl::StatusOr<MeshReference> ref = WriteLandscapeAndReference(kSmall, mesh_);
     ASSERT_TRUE(ref.ok()) << ref.status();
     rays_ = raycast::testing::LandscapeRays(ref->bounds, 3000, 4);
     expected_ = raycast::testing::ReferenceHits(*ref->tracer, rays_);

@@ -15,6 +15,13 @@
 
 namespace mortar::testing {
 
+absl::StatusOr<MeshReference> WriteLandscapeAndReference(const LandscapeSpec& spec,
+                                                         const std::string& path) {
+  std::string error;
+  if (!WriteLandscape(spec, path, error)) return absl::InternalError(error);
+  return LoadReference(path);
+}
+
 absl::StatusOr<MeshReference> LoadReference(const std::string& mesh_path) {
   MORTAR_ASSIGN_OR_RETURN(mesh::MeshFile file, mesh::MeshFile::Open(mesh_path));
   MeshReference ref;

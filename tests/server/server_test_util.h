@@ -15,6 +15,7 @@
 #include "raycast/chunk_scene.h"
 #include "raycast/local_tracer.h"
 #include "raycast/reference_tracer.h"
+#include "tests/server/server_process.h"
 
 namespace mortar::testing {
 
@@ -25,6 +26,9 @@ struct MeshReference {
   uint64_t facet_count = 0;
 };
 absl::StatusOr<MeshReference> LoadReference(const std::string& mesh_path);
+// A generated landscape written to `path` (WriteLandscape), and its reference.
+absl::StatusOr<MeshReference> WriteLandscapeAndReference(const LandscapeSpec& spec,
+                                                         const std::string& path);
 
 // A mix of the rays a user sends: camera rays from a sensor above one side, random rays from
 // above, rays leaving the surface upwards, rays pointing away from everything, rays with a finite

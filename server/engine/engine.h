@@ -141,9 +141,9 @@ class Engine final : private RoundSink {
   const int rank_, ranks_;
   const std::vector<int> owners_;
   const std::vector<int> gateways_;
-  const bool gateway_;  // this rank is one
-  const std::vector<std::string> hosts_;   // rank r's host
-  const std::vector<uint8_t> same_host_;   // rank r is on this rank's host
+  const bool gateway_;                    // this rank is one
+  const std::vector<std::string> hosts_;  // rank r's host
+  const std::vector<uint8_t> same_host_;  // rank r is on this rank's host
   std::function<void()> on_stop_, on_reload_;
 
   WorkShelf shelf_;

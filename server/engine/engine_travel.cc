@@ -43,8 +43,7 @@ absl::Status Engine::HandleTravel(int source, const std::vector<char>& buffer) {
   work.hints = shelf_.TakeRoomiest<raycast::RouteHint>();
   work.entries = shelf_.TakeRoomiest<raycast::RouteEntry>();
   if (!UnpackTravel(buffer, work.header, work.items, work.states, work.hints, work.entries) ||
-      work.header.origin < 0 ||
-      work.header.origin >= ranks_) {
+      work.header.origin < 0 || work.header.origin >= ranks_) {
     shelf_.Give(std::move(work.items));
     shelf_.Give(std::move(work.hints));
     shelf_.Give(std::move(work.entries));

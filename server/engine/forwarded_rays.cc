@@ -59,10 +59,9 @@ void ForwardedRays<Answers>::Prepare() {
         TraceItem{rays[i], static_cast<uint32_t>(i), 0, double(rays[i].tfar), kNoFacet});
     if (!same_host[owner]) continue;
     const uint32_t end = run_end(i, owner);
-    hop.hints.push_back(raycast::RouteHint{static_cast<uint32_t>(hop.entries.size()),
-                                           end - routes.begin[i]});
-    hop.entries.insert(hop.entries.end(), entries.begin() + routes.begin[i],
-                       entries.begin() + end);
+    hop.hints.push_back(
+        raycast::RouteHint{static_cast<uint32_t>(hop.entries.size()), end - routes.begin[i]});
+    hop.entries.insert(hop.entries.end(), entries.begin() + routes.begin[i], entries.begin() + end);
   }
   context_.shelf->Give(std::move(routes.begin));
   context_.shelf->Give(std::move(routes.entries));

@@ -70,8 +70,8 @@ absl::Status RayRelay::RouteRuns(RelayWork& work) const {
         runs[b].push_back(routes[k]);
         if (owners_[routes[k].chunk] != rank_) break;
       }
-      work.hints[i] = RouteHint{static_cast<uint32_t>(first),
-                                static_cast<uint32_t>(runs[b].size() - first)};
+      work.hints[i] =
+          RouteHint{static_cast<uint32_t>(first), static_cast<uint32_t>(runs[b].size() - first)};
     }
   });
   if (past_the_end.load()) return Invariant("a ray sent on with a cursor past its route");

@@ -29,7 +29,7 @@ struct RelayWork {
   std::vector<int32_t> next;                  // per item: the rank it goes to, or kRelayDone
   std::vector<raycast::TraceResult> answers;  // per item (when done): its answer
   std::vector<raycast::TraceResult> results;  // the tracer's, kept for the shelf
-  std::vector<raycast::RouteHint> hints;       // each ray's run here, into `entries`
+  std::vector<raycast::RouteHint> hints;      // each ray's run here, into `entries`
   std::vector<raycast::RouteEntry> entries;
 };
 

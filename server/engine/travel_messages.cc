@@ -35,7 +35,8 @@ void SetBest(const Hit& hit, TraceItem& item, TravelState& state) {
 
 size_t TravelMessageBytes(const TravelHeader& header) {
   const uint64_t n = header.count;
-  if (header.with_states) return sizeof(TravelHeader) + n * (sizeof(TraceItem) + sizeof(TravelState));
+  if (header.with_states)
+    return sizeof(TravelHeader) + n * (sizeof(TraceItem) + sizeof(TravelState));
   return sizeof(TravelHeader) + n * sizeof(FirstHop) +
          (header.with_runs ? n * sizeof(RouteHint) + header.entries * sizeof(RouteEntry) : 0);
 }
@@ -141,8 +142,8 @@ bool UnpackArrival(const std::vector<char>& buffer, ArrivalHeader& header,
     RayAnswer answer;
     std::memcpy(&answer, p, sizeof(answer));
     p += sizeof(answer);
-    r = TraceResult{answer.ray_index, raycast::kRouteDone, answer.visits,
-                    answer.hit.hit ? 1u : 0u, answer.hit};
+    r = TraceResult{answer.ray_index, raycast::kRouteDone, answer.visits, answer.hit.hit ? 1u : 0u,
+                    answer.hit};
   }
   return true;
 }

@@ -91,7 +91,7 @@ TEST(GatewaySet, PicksTheLeastLoadedUpGatewayAndTakesTiesInTurn) {
   for (int i = 0; i < 5; ++i) EXPECT_EQ(set.Pick(any), 1u);
   EXPECT_EQ(set.Pick([](size_t g, bool up) { return up && g != 1; }), 2u);
   set.MarkDown(1, absl::UnavailableError("gone"));
-  EXPECT_EQ(set.Pick(any), 2u);  // resting, however light
+  EXPECT_EQ(set.Pick(any), 2u);                                // resting, however light
   EXPECT_EQ(set.Pick([](size_t, bool) { return true; }), 1u);  // unless counted up anyway
   set.AddRays(1, -100);
   EXPECT_EQ(set.Pick(any), 2u);

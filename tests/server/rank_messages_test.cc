@@ -259,8 +259,8 @@ TEST(TravelMessages, AFirstHopCarriesItemsOnlyAndLaterHopsTheirStates) {
   TravelHeader with_runs{77, 2, TraceKind::kIntersect, 3, 0, 1, 4};
   std::vector<char> runs;
   PackTravel(with_runs, items, {}, hints, entries, runs);
-  EXPECT_EQ(runs.size(), sizeof(TravelHeader) + 3 * (72 + sizeof(RouteHint)) +
-                             4 * sizeof(RouteEntry));
+  EXPECT_EQ(runs.size(),
+            sizeof(TravelHeader) + 3 * (72 + sizeof(RouteHint)) + 4 * sizeof(RouteEntry));
   ASSERT_TRUE(UnpackTravel(runs, got, got_items, got_states, got_hints, got_entries));
   ASSERT_EQ(got_hints.size(), 3u);
   EXPECT_EQ(got_hints[1].count, 2u);

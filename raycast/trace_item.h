@@ -50,6 +50,12 @@ struct RouteHint {
   uint32_t count = 0;
 };
 
+// Ray `ray_index` before any rank traced it: from the start of its route, no hit yet (t_best its
+// tfar).
+inline TraceItem FirstItem(const Ray& ray, uint32_t ray_index) {
+  return TraceItem{ray, ray_index, 0, double(ray.tfar), kNoFacet};
+}
+
 static_assert(std::is_trivially_copyable_v<TraceItem>);
 static_assert(std::is_trivially_copyable_v<RouteHint>);
 static_assert(std::is_trivially_copyable_v<TraceResult>);

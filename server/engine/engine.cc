@@ -50,7 +50,7 @@ Engine::Engine(MPI_Comm comm, const raycast::ChunkRouter& router, const raycast:
                &route_sizer_, &shelf_, &same_host_},
       counters_(rank_, hosts_, std::chrono::steady_clock::now()),
       link_(comm, shelf_, counters_),
-      peers_(rank_, counters_.hosts(), peers, std::chrono::steady_clock::now()),
+      peers_(rank_, hosts_, peers, std::chrono::steady_clock::now()),
       tasks_(rank_, tracer, arena, wakeup_),
       relay_(rank_, tracer, router, owners_),
       window_(routing_window) {}

@@ -74,12 +74,13 @@ absl::Status Engine::Relayed(RelayWork& work) {
   }
   std::vector<std::vector<raycast::TraceItem>> items(static_cast<size_t>(ranks_));
   std::vector<std::vector<TravelState>> states(static_cast<size_t>(ranks_));
-  std::vector<TraceResult> answers = shelf_.Take<TraceResult>(n);
+  // The finished rays' answers move to the front of work.answers, in order.
+  size_t done = 0;
   Arrival arrival;
   for (size_t i = 0; i < n; ++i) {
     const int32_t next = work.next[i];
     if (next == kRelayDone) {
-      answers.push_back(work.answers[i]);
+      work.answers[done++] = work.answers[i];
       arrival.max_hops = std::max<uint32_t>(arrival.max_hops, work.states[i].hops);
       arrival.ranks |= work.states[i].ranks;
       continue;
@@ -96,12 +97,9 @@ absl::Status Engine::Relayed(RelayWork& work) {
     PackTravel(on, go, states[static_cast<size_t>(r)], {}, {}, buffer);
     MORTAR_RETURN_IF_ERROR(link_.Send(r, kTagTravel, std::move(buffer)));
   }
-  arrival.answers = answers;
-  arrival.settled = answers.size();
-  const absl::Status sent =
-      arrival.settled > 0 ? SendArrival(h.origin, h.job, arrival) : absl::OkStatus();
-  shelf_.Give(std::move(answers));
-  return sent;
+  arrival.answers = std::span<const TraceResult>(work.answers).first(done);
+  arrival.settled = done;
+  return done > 0 ? SendArrival(h.origin, h.job, arrival) : absl::OkStatus();
 }
 
 absl::Status Engine::SendArrival(int origin, uint64_t job, const Arrival& arrival) {

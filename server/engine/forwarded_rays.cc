@@ -30,11 +30,9 @@ void ForwardedRays<Answers>::Prepare() {
   const std::vector<int>& owners = *context_.owners;
   const std::vector<uint8_t>& same_host = *context_.same_host;
   const std::span<const raycast::RouteEntry> entries(routes.entries);
-  // Ray i's run on its first owner: its entries up to and including the first one held elsewhere.
+  // Ray i's run on its first owner.
   auto run_end = [&](size_t i, int owner) {
-    uint32_t k = routes.begin[i];
-    while (k < routes.begin[i + 1] && owners[entries[k].chunk] == owner) ++k;
-    return std::min(k + 1, routes.begin[i + 1]);
+    return OwnerRunEnd(entries, routes.begin[i], routes.begin[i + 1], owner, owners);
   };
   std::vector<size_t> counts(static_cast<size_t>(context_.ranks), 0), runs(counts.size(), 0);
   for (size_t i = 0; i < rays.size(); ++i) {
@@ -55,8 +53,7 @@ void ForwardedRays<Answers>::Prepare() {
     if (routes.begin[i] == routes.begin[i + 1]) continue;
     const int owner = owners[entries[routes.begin[i]].chunk];
     RoundWork& hop = first_hops_[owner];
-    hop.items.push_back(
-        TraceItem{rays[i], static_cast<uint32_t>(i), 0, double(rays[i].tfar), kNoFacet});
+    hop.items.push_back(raycast::FirstItem(rays[i], static_cast<uint32_t>(i)));
     if (!same_host[owner]) continue;
     const uint32_t end = run_end(i, owner);
     hop.hints.push_back(

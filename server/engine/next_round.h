@@ -11,6 +11,7 @@
 #include "raycast/chunk_router.h"
 #include "raycast/trace_item.h"
 #include "server/engine/job_rounds.h"
+#include "server/engine/route_rays.h"
 
 namespace mortar::server {
 
@@ -18,14 +19,10 @@ class NextRound {
  public:
   NextRound(int ranks, const std::vector<int>& owners, WorkShelf& shelf);
 
-  // The end of the run of route[begin, end) that `owner` traces: up to and including the first
-  // entry it does not hold (so that it knows where the ray goes next), or `end`.
+  // route_rays.h's OwnerRunEnd over this round's owners.
   uint32_t OwnerRunEnd(std::span<const raycast::RouteEntry> route, uint32_t begin, uint32_t end,
                        int owner) const {
-    for (uint32_t k = begin; k < end; ++k) {
-      if (owners_[route[k].chunk] != owner) return k + 1;
-    }
-    return end;
+    return server::OwnerRunEnd(route, begin, end, owner, owners_);
   }
   int OwnerOf(const raycast::RouteEntry& entry) const { return owners_[entry.chunk]; }
 

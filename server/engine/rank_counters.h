@@ -56,8 +56,6 @@ class RankCounters {
   std::vector<RankReport> Report(Clock::time_point now) const;
   double SecondsSinceStart(Clock::time_point now) const;
 
-  const std::vector<std::string>& hosts() const { return hosts_; }
-
  private:
   struct Atomics {
     std::atomic<uint64_t> rays_accepted{0}, rays_traced{0}, rays_forwarded{0}, answers_sent{0};

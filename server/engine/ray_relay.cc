@@ -6,6 +6,7 @@
 #include <atomic>
 
 #include "server/engine/job_rounds.h"
+#include "server/engine/route_rays.h"
 
 namespace mortar::server {
 namespace {
@@ -38,7 +39,7 @@ void RayRelay::Run(RelayWork& work) const {
   tbb::parallel_for(size_t{0}, (n + kBlock - 1) / kBlock, [&](size_t b) {
     const size_t last = std::min(n, (b + 1) * kBlock);
     for (size_t i = b * kBlock; i < last; ++i) {
-      if (!Decide(work, i).ok()) failed.store(true);
+      if (!Decide(work, i)) failed.store(true);
     }
   });
   if (failed.load()) work.status = Invariant("a rank answered for a ray it was not sent");
@@ -65,13 +66,10 @@ absl::Status RayRelay::RouteRuns(RelayWork& work) const {
         work.hints[i] = RouteHint{static_cast<uint32_t>(runs[b].size()), 0};
         continue;
       }
-      const size_t first = runs[b].size();
-      for (size_t k = start + item.cursor; k < end; ++k) {
-        runs[b].push_back(routes[k]);
-        if (owners_[routes[k].chunk] != rank_) break;
-      }
-      work.hints[i] =
-          RouteHint{static_cast<uint32_t>(first), static_cast<uint32_t>(runs[b].size() - first)};
+      const uint32_t from = static_cast<uint32_t>(start + item.cursor);
+      const uint32_t to = OwnerRunEnd(routes, from, static_cast<uint32_t>(end), rank_, owners_);
+      work.hints[i] = RouteHint{static_cast<uint32_t>(runs[b].size()), to - from};
+      runs[b].insert(runs[b].end(), routes.begin() + from, routes.begin() + to);
     }
   });
   if (past_the_end.load()) return Invariant("a ray sent on with a cursor past its route");
@@ -88,11 +86,11 @@ absl::Status RayRelay::RouteRuns(RelayWork& work) const {
   return absl::OkStatus();
 }
 
-absl::Status RayRelay::Decide(RelayWork& work, size_t i) const {
+bool RayRelay::Decide(RelayWork& work, size_t i) const {
   const TraceResult& r = work.results[i];
   TraceItem& item = work.items[i];
   TravelState& state = work.states[i];
-  if (r.ray_index != item.ray_index) return Invariant("stranger");
+  if (r.ray_index != item.ray_index) return false;
   state.visits += r.visits;
   state.hops = static_cast<uint8_t>(std::min(255, state.hops + 1));
   state.ranks |= uint64_t{1} << (rank_ % 64);
@@ -107,16 +105,14 @@ absl::Status RayRelay::Decide(RelayWork& work, size_t i) const {
       answer.hit = BestHit(item, state);
       answer.found = answer.hit.hit ? 1 : 0;
     }
-    return absl::OkStatus();
+    return true;
   }
   // The tracer stopped at the first chunk held elsewhere: the last entry of the ray's run here.
   const raycast::RouteHint& hint = work.hints[i];
-  if (r.cursor < item.cursor || r.cursor - item.cursor >= hint.count) {
-    return Invariant("a cursor outside the ray's run");
-  }
+  if (r.cursor < item.cursor || r.cursor - item.cursor >= hint.count) return false;
   work.next[i] = owners_[work.entries[hint.first + (r.cursor - item.cursor)].chunk];
   item.cursor = r.cursor;
-  return absl::OkStatus();
+  return true;
 }
 
 }  // namespace mortar::server

@@ -48,8 +48,9 @@ class RayRelay {
   // Every ray's run of its route here, from its cursor up to and including the first chunk held
   // elsewhere: work.hints and work.entries.
   absl::Status RouteRuns(RelayWork& work) const;
-  // Ray i after its trace here: its state merged, then its next rank or its answer.
-  absl::Status Decide(RelayWork& work, size_t i) const;
+  // Ray i after its trace here: its state merged, then its next rank or its answer; false when
+  // the tracer's result does not fit the ray (another ray's, or a cursor outside its run here).
+  bool Decide(RelayWork& work, size_t i) const;
 
   const int rank_;
   const raycast::ItemTracer& tracer_;

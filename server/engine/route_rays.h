@@ -19,4 +19,15 @@ struct RayRoutes {
 };
 RayRoutes RouteRays(std::span<const Ray> rays, const RoundContext& context);
 
+// The end of the run of route[begin, end) that `owner` traces (owners[c]: chunk c's rank): up to
+// and including the first entry it does not hold (so that it knows where the ray goes next), or
+// `end`.
+inline uint32_t OwnerRunEnd(std::span<const raycast::RouteEntry> route, uint32_t begin,
+                            uint32_t end, int owner, const std::vector<int>& owners) {
+  for (uint32_t k = begin; k < end; ++k) {
+    if (owners[route[k].chunk] != owner) return k + 1;
+  }
+  return end;
+}
+
 }  // namespace mortar::server

@@ -13,10 +13,6 @@ using raycast::RouteEntry;
 using raycast::TraceItem;
 using raycast::TraceResult;
 
-TraceItem FirstItem(std::span<const Ray> rays, size_t i) {
-  return TraceItem{rays[i], static_cast<uint32_t>(i), 0, double(rays[i].tfar), kNoFacet};
-}
-
 WorkHeader RoundHeader(const Job& job, uint32_t round) {
   return WorkHeader{job.id(), round, job.kind(), 0, 0, job.capacity()};
 }
@@ -39,7 +35,8 @@ void OneRankRounds<Answers>::Prepare() {
   answers_.Start(rays.size());
   work_ = RoundWork::Take(shelf_, rays.size(), 0);
   work_.items.reserve(rays.size());
-  for (size_t i = 0; i < rays.size(); ++i) work_.items.push_back(FirstItem(rays, i));
+  for (size_t i = 0; i < rays.size(); ++i)
+    work_.items.push_back(raycast::FirstItem(rays[i], static_cast<uint32_t>(i)));
 }
 
 template <typename Answers>
@@ -117,7 +114,9 @@ void RoutedRounds<Answers>::LayOutFirstRound() {
   const std::span<const RouteEntry> routes(routes_);
   for (size_t i = 0; i < n; ++i) {
     const uint32_t begin = route_begin_[i], end = route_begin_[i + 1];
-    if (begin != end) next_.Queue(FirstItem(rays, i), routes.subspan(begin, end - begin));
+    if (begin != end)
+      next_.Queue(raycast::FirstItem(rays[i], static_cast<uint32_t>(i)),
+                  routes.subspan(begin, end - begin));
   }
   for (int r = 0; r < ranks; ++r) {
     MORTAR_DCHECK(next_.items(r) == items[r]);

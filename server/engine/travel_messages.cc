@@ -90,8 +90,7 @@ bool UnpackTravel(const std::vector<char>& buffer, TravelHeader& header,
   for (TraceItem& item : items) {
     FirstHop hop;
     get(&hop, sizeof(hop));
-    // As the gateway made it: cursor 0, no hit yet (t_best the ray's tfar).
-    item = TraceItem{hop.ray, hop.ray_index, 0, double(hop.ray.tfar), kNoFacet};
+    item = raycast::FirstItem(hop.ray, hop.ray_index);
   }
   if (!header.with_runs) return true;
   hints.resize(header.count);
